@@ -1,0 +1,482 @@
+//! One TOML file describes a whole experiment: robot, plant deviations,
+//! reference, controller, observer and timing.
+//!
+//! Every field is required and unknown fields are rejected, so a config
+//! says exactly what ran. [`Config::validate`] checks the tuning rules of
+//! the paper and names the field and rule that a bad value breaks.
+
+use std::fmt;
+use std::path::Path;
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::robot::Robot;
+
+/// Largest measurement delay p the plant and the observer support.
+pub const MAX_DELAY: usize = 16;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub robot: RobotConfig,
+    pub plant: PlantConfig,
+    pub reference: ReferenceConfig,
+    pub controller: ControllerConfig,
+    pub observer: ObserverConfig,
+    pub timing: TimingConfig,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// Table I, α_i \[rad\].
+    pub dh_alpha: [f64; 3],
+    /// Table I, a_i \[m\].
+    pub dh_a: [f64; 3],
+    /// Table I, d_i \[m\].
+    pub dh_d: [f64; 3],
+    /// Along −z0 \[m/s²\].
+    pub gravity: f64,
+    /// Jm \[kg·m²\].
+    pub rotor_inertia: [f64; 3],
+    /// Nominal actuator torques \[Nm\] (section III).
+    pub torque_limit: [f64; 3],
+    pub friction: FrictionConfig,
+    pub link: [LinkConfig; 3],
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkConfig {
+    /// \[kg\]
+    pub mass: f64,
+    /// COM in the link's DH frame \[m\].
+    pub com: [f64; 3],
+    /// About the COM in the link frame: \[Ixx, Iyy, Izz, Ixy, Ixz, Iyz\] \[kg·m²\].
+    pub inertia: [f64; 6],
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrictionConfig {
+    /// fc \[Nm\]
+    pub coulomb: [f64; 3],
+    /// fs \[Nm\]
+    #[serde(rename = "static")]
+    pub static_: [f64; 3],
+    /// vs \[rad/s\]
+    pub stribeck_velocity: f64,
+    /// fv \[Nm·s/rad\]
+    pub viscous: [f64; 3],
+    /// sgn(q̇) ≈ tanh(q̇/sgn_eps) \[rad/s\]; 0 means the exact sign.
+    pub sgn_eps: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantConfig {
+    /// RK4 sub-steps per sample, torque held constant (zero-order hold).
+    pub substeps: u32,
+    /// True friction = friction_scale × the nominal model's.
+    pub friction_scale: f64,
+    /// Measurement delay p of the plant's encoder output (eq. 10) \[samples\].
+    pub delay_samples: usize,
+    pub encoder: EncoderConfig,
+    pub base: BaseConfig,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EncoderConfig {
+    /// Quantize the output to 2π/counts_per_rev; off gives the exact angle.
+    pub quantize: bool,
+    pub counts_per_rev: u64,
+    /// Standard deviation of white noise added before quantization \[rad\].
+    pub noise_std: f64,
+    /// Seed of the plant's noise generator.
+    pub seed: u64,
+}
+
+/// Base flexibility about z0 (section III: the 28 Hz base resonance).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseConfig {
+    pub enabled: bool,
+    /// J_b \[kg·m²\]
+    pub inertia: f64,
+    /// Resonance at the start configuration \[Hz\].
+    pub frequency_hz: f64,
+    /// ζ of that mode.
+    pub damping_ratio: f64,
+}
+
+/// Quintic point-to-point motion of every joint (Fig. 4).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceConfig {
+    /// q0 \[rad\]
+    pub start: [f64; 3],
+    /// Displacement of each joint \[rad\].
+    pub distance: [f64; 3],
+    /// Duration of the move \[s\].
+    pub duration: f64,
+    /// Rest before the move \[s\].
+    pub dwell_before: f64,
+    /// Rest after the move \[s\].
+    pub dwell_after: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ControlLaw {
+    /// Discrete-time sliding mode, eq. (15)–(19).
+    Dsmc,
+    /// PD baseline, eq. (24).
+    Pd,
+}
+
+impl ControlLaw {
+    pub fn name(self) -> &'static str {
+        match self {
+            ControlLaw::Dsmc => "dsmc",
+            ControlLaw::Pd => "pd",
+        }
+    }
+}
+
+/// Which speed the friction part of h in eq. (2) is evaluated at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FrictionVelocity {
+    /// q̇_r: smooth, and zero at rest, so no chatter from a noisy estimate.
+    Reference,
+    /// q̄̇ = q̇_r + ē̇ from the observer.
+    Estimate,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    pub law: ControlLaw,
+    pub friction_velocity: FrictionVelocity,
+    pub dsmc: DsmcConfig,
+    pub pd: PdConfig,
+    pub calibration: CalibrationConfig,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DsmcConfig {
+    /// λ^p of eq. (15) \[1/s\].
+    pub lambda_p: [f64; 3],
+    /// λ^d of eq. (15) \[-\].
+    pub lambda_d: [f64; 3],
+    /// σ of eq. (18) \[rad/s²\].
+    pub sigma: [f64; 3],
+    /// ρ of eq. (18) \[1/s\].
+    pub rho: [f64; 3],
+    /// μ of assumption (i): bound on |v| \[rad/s²\].
+    pub mu: [f64; 3],
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PdConfig {
+    /// κ^p of eq. (24) \[1/s²\].
+    pub kappa_p: [f64; 3],
+    /// κ^d of eq. (24) \[1/s\].
+    pub kappa_d: [f64; 3],
+}
+
+/// μ calibration of section IV.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationConfig {
+    /// μ_i = margin × max|v̄_i| of the PD run.
+    pub margin: f64,
+    /// σ_i = sigma_factor × (0.5Ts·λp + λd)·μ_i; > 1 for condition (vi).
+    pub sigma_factor: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObserverConfig {
+    /// Measurement delay p the observer assumes (eq. 12) \[samples\].
+    pub p: usize,
+    /// Variance of ζ in eq. (11) \[(rad/s³)²\].
+    pub zeta_var: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimingConfig {
+    /// Sampling period Ts \[s\].
+    pub ts: f64,
+}
+
+/// A config that cannot run: the field, and the rule it breaks.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConfigError {
+    pub field: String,
+    pub rule: String,
+}
+
+impl ConfigError {
+    pub fn new(field: impl Into<String>, rule: impl Into<String>) -> Self {
+        Self { field: field.into(), rule: rule.into() }
+    }
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.field.is_empty() {
+            write!(f, "{}", self.rule)
+        } else {
+            write!(f, "{} {}", self.field, self.rule)
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+fn check(ok: bool, field: impl Into<String>, rule: &str) -> Result<(), ConfigError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, rule))
+    }
+}
+
+fn finite3(v: &[f64; 3], field: &str) -> Result<(), ConfigError> {
+    for (i, x) in v.iter().enumerate() {
+        check(x.is_finite(), format!("{field}[{i}]"), "must be a finite number")?;
+    }
+    Ok(())
+}
+
+fn positive3(v: &[f64; 3], field: &str) -> Result<(), ConfigError> {
+    for (i, x) in v.iter().enumerate() {
+        check(x.is_finite() && *x > 0.0, format!("{field}[{i}]"), "must be > 0")?;
+    }
+    Ok(())
+}
+
+fn nonneg3(v: &[f64; 3], field: &str) -> Result<(), ConfigError> {
+    for (i, x) in v.iter().enumerate() {
+        check(x.is_finite() && *x >= 0.0, format!("{field}[{i}]"), "must be >= 0")?;
+    }
+    Ok(())
+}
+
+impl Config {
+    /// Parse TOML text and check every rule.
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| {
+            let msg = e.message().to_string();
+            let at = e
+                .span()
+                .map(|s| {
+                    let line = text[..s.start.min(text.len())].matches('\n').count() + 1;
+                    format!(" (line {line})")
+                })
+                .unwrap_or_default();
+            ConfigError::new("", format!("invalid config: {msg}{at}"))
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Read, parse and check a config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::new("", format!("cannot read config {}: {e}", path.display())))?;
+        Self::from_toml_str(&text).map_err(|e| {
+            ConfigError::new(e.field, format!("{} [in {}]", e.rule, path.display()))
+        })
+    }
+
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Number of samples of the experiment: k = 0 … N−1 covers the dwell
+    /// before, the move and the dwell after.
+    pub fn samples(&self) -> u64 {
+        let r = &self.reference;
+        let total = r.dwell_before + r.duration + r.dwell_after;
+        (total / self.timing.ts).round() as u64 + 1
+    }
+
+    /// Every rule a runnable experiment obeys.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let ts = self.timing.ts;
+        check(ts.is_finite() && ts > 0.0, "timing.ts", "= Ts must be > 0")?;
+
+        let r = &self.robot;
+        finite3(&r.dh_alpha, "robot.dh_alpha")?;
+        finite3(&r.dh_a, "robot.dh_a")?;
+        finite3(&r.dh_d, "robot.dh_d")?;
+        check(r.gravity.is_finite() && r.gravity >= 0.0, "robot.gravity", "must be >= 0")?;
+        nonneg3(&r.rotor_inertia, "robot.rotor_inertia")?;
+        positive3(&r.torque_limit, "robot.torque_limit")?;
+        for (i, l) in r.link.iter().enumerate() {
+            let f = format!("robot.link[{i}]");
+            check(l.mass.is_finite() && l.mass > 0.0, format!("{f}.mass"), "must be > 0")?;
+            finite3(&l.com, &format!("{f}.com"))?;
+            let [ixx, iyy, izz, ixy, ixz, iyz] = l.inertia;
+            let m = nalgebra::Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
+            check(
+                m.iter().all(|x| x.is_finite()) && m.cholesky().is_some(),
+                format!("{f}.inertia"),
+                "must be a positive definite inertia tensor",
+            )?;
+        }
+        let fr = &r.friction;
+        nonneg3(&fr.coulomb, "robot.friction.coulomb")?;
+        nonneg3(&fr.static_, "robot.friction.static")?;
+        nonneg3(&fr.viscous, "robot.friction.viscous")?;
+        check(
+            fr.stribeck_velocity.is_finite() && fr.stribeck_velocity > 0.0,
+            "robot.friction.stribeck_velocity",
+            "= vs must be > 0",
+        )?;
+        check(
+            fr.sgn_eps.is_finite() && fr.sgn_eps >= 0.0,
+            "robot.friction.sgn_eps",
+            "must be >= 0 (0 = exact sign)",
+        )?;
+
+        let p = &self.plant;
+        check(p.substeps >= 1 && p.substeps <= 10_000, "plant.substeps", "must be in 1..=10000")?;
+        check(
+            p.friction_scale.is_finite() && p.friction_scale >= 0.0,
+            "plant.friction_scale",
+            "must be >= 0",
+        )?;
+        check(
+            p.delay_samples <= MAX_DELAY,
+            "plant.delay_samples",
+            &format!("= p must be <= {MAX_DELAY}"),
+        )?;
+        check(p.encoder.counts_per_rev >= 1, "plant.encoder.counts_per_rev", "must be >= 1")?;
+        check(
+            p.encoder.noise_std.is_finite() && p.encoder.noise_std >= 0.0,
+            "plant.encoder.noise_std",
+            "must be >= 0",
+        )?;
+        let b = &p.base;
+        check(b.inertia.is_finite() && b.inertia > 0.0, "plant.base.inertia", "= J_b must be > 0")?;
+        check(
+            b.frequency_hz.is_finite() && b.frequency_hz > 0.0,
+            "plant.base.frequency_hz",
+            "must be > 0",
+        )?;
+        check(
+            b.damping_ratio.is_finite() && b.damping_ratio >= 0.0,
+            "plant.base.damping_ratio",
+            "= zeta must be >= 0",
+        )?;
+        if b.enabled {
+            let h = ts / p.substeps as f64;
+            let omega = 2.0 * std::f64::consts::PI * b.frequency_hz;
+            check(
+                omega * h < 1.0,
+                "plant.base.frequency_hz",
+                "times 2π times the RK4 sub-step must be < 1 (raise plant.substeps)",
+            )?;
+        }
+        self.check_friction_stiffness()?;
+
+        let rf = &self.reference;
+        finite3(&rf.start, "reference.start")?;
+        finite3(&rf.distance, "reference.distance")?;
+        check(rf.duration.is_finite() && rf.duration > 0.0, "reference.duration", "must be > 0")?;
+        check(
+            rf.dwell_before.is_finite() && rf.dwell_before >= 0.0,
+            "reference.dwell_before",
+            "must be >= 0",
+        )?;
+        check(
+            rf.dwell_after.is_finite() && rf.dwell_after >= 0.0,
+            "reference.dwell_after",
+            "must be >= 0",
+        )?;
+
+        let d = &self.controller.dsmc;
+        for i in 0..3 {
+            let (lp, ld) = (d.lambda_p[i], d.lambda_d[i]);
+            check(
+                lp.is_finite() && ld.is_finite(),
+                format!("controller.dsmc.lambda_p[{i}], lambda_d[{i}]"),
+                "must be finite",
+            )?;
+            check(
+                ld != 0.0 && lp / ld > 0.0,
+                format!("controller.dsmc.lambda_p[{i}] / lambda_d[{i}]"),
+                "= beta must be > 0 (eq. 23)",
+            )?;
+            let rho_ts = d.rho[i] * ts;
+            check(
+                d.rho[i].is_finite() && (0.0..1.0).contains(&rho_ts),
+                format!("controller.dsmc.rho[{i}]"),
+                "must satisfy 0 <= rho*Ts < 1 (eq. 18)",
+            )?;
+            check(
+                d.mu[i].is_finite() && d.mu[i] >= 0.0,
+                format!("controller.dsmc.mu[{i}]"),
+                "must be >= 0 (assumption i)",
+            )?;
+            let lb = (0.5 * ts * lp + ld).abs();
+            check(
+                d.sigma[i].is_finite() && d.sigma[i] > lb * d.mu[i] && d.sigma[i] > 0.0,
+                format!("controller.dsmc.sigma[{i}]"),
+                &format!(
+                    "= {} must be > (0.5*Ts*lambda_p + lambda_d)*mu = {} (condition vi, eq. 18)",
+                    d.sigma[i],
+                    lb * d.mu[i]
+                ),
+            )?;
+        }
+        let pd = &self.controller.pd;
+        finite3(&pd.kappa_p, "controller.pd.kappa_p")?;
+        finite3(&pd.kappa_d, "controller.pd.kappa_d")?;
+        let c = &self.controller.calibration;
+        check(c.margin.is_finite() && c.margin > 0.0, "controller.calibration.margin", "must be > 0")?;
+        check(
+            c.sigma_factor.is_finite() && c.sigma_factor > 1.0,
+            "controller.calibration.sigma_factor",
+            "must be > 1 (condition vi needs sigma strictly above the bound)",
+        )?;
+
+        let o = &self.observer;
+        check(o.p <= MAX_DELAY, "observer.p", &format!("must be <= {MAX_DELAY}"))?;
+        check(o.zeta_var.is_finite() && o.zeta_var > 0.0, "observer.zeta_var", "must be > 0")?;
+        Ok(())
+    }
+
+    /// RK4 is stable for λh up to about 2.8. The smoothed Coulomb term has
+    /// slope fs/sgn_eps at rest, so the plant's friction ODE has an eigenvalue
+    /// of about that times λmax(M⁻¹); keep it well inside (< 2).
+    fn check_friction_stiffness(&self) -> Result<(), ConfigError> {
+        let robot = Robot::from_config(&self.robot);
+        let friction = robot.friction.scaled(self.plant.friction_scale);
+        let slope = friction.max_slope();
+        if slope == 0.0 {
+            return Ok(());
+        }
+        let q0 = Vector3::from(self.reference.start);
+        let m = robot.mass_matrix(&q0);
+        let min_eig = m.symmetric_eigenvalues().min();
+        let lam_max_minv = if min_eig > 0.0 { 1.0 / min_eig } else { f64::INFINITY };
+        let h = self.timing.ts / self.plant.substeps as f64;
+        let product = slope * lam_max_minv * h;
+        check(
+            product < 2.0,
+            "robot.friction.sgn_eps",
+            &format!(
+                "makes the plant's friction ODE too stiff for RK4: fs/sgn_eps * lambda_max(M^-1) * h = {product:.2} must be < 2 (raise sgn_eps or plant.substeps)"
+            ),
+        )
+    }
+}

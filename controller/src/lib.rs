@@ -1,0 +1,169 @@
+//! The controller of the paper: Kalman observer (eq. 12–13), DSMC
+//! (eq. 15–19) or the PD baseline (eq. 24), and computed torque (eq. 2, 5).
+//!
+//! [`Controller::step`] is the per-sample critical path: allocation-free,
+//! lock-free and without IO.
+
+pub mod calibrate;
+pub mod dsmc;
+pub mod gains;
+pub mod observer;
+
+use nalgebra::Vector3;
+use rrr_common::config::{ControlLaw, Config, FrictionVelocity};
+use rrr_common::{Reference, Robot};
+
+pub use dsmc::{equivalent_pd, Dsmc, Pd};
+pub use observer::{JointObserver, ObserverDesign};
+
+/// Everything the controller computed at sample k.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ControlOutput {
+    pub k: u64,
+    /// Whether y(k) arrived (false: prediction-only observer step).
+    pub measured: bool,
+    /// Commanded torque τ(k) of eq. (2) \[Nm\].
+    pub tau: [f64; 3],
+    /// u*(k) \[rad/s²\].
+    pub u_star: [f64; 3],
+    /// ē(k) \[rad\].
+    pub e_bar: [f64; 3],
+    /// ē̇(k) \[rad/s\].
+    pub ed_bar: [f64; 3],
+    /// v̄(k) \[rad/s²\].
+    pub v_bar: [f64; 3],
+    /// s(k) of eq. (15) \[rad/s\] (for PD too, with the DSMC's λ).
+    pub s: [f64; 3],
+    /// Half-width of S^rs, eq. (19a) \[rad/s\].
+    pub s_bound: [f64; 3],
+    /// y(k) − q̄(k−p): the reconstruction check of section IV \[rad\].
+    pub reconstruction: [f64; 3],
+}
+
+/// The controller of all three joints.
+#[derive(Clone, Debug)]
+pub struct Controller {
+    robot: Robot,
+    reference: Reference,
+    law: ControlLaw,
+    friction_velocity: FrictionVelocity,
+    ts: f64,
+    p: usize,
+    observers: [JointObserver; 3],
+    dsmc: [Dsmc; 3],
+    pd: [Pd; 3],
+    /// u*(k−1): what the plant is assumed to apply when τ(k) is not sent.
+    last_u_star: [f64; 3],
+}
+
+/// ζ_var·γγᵀ and η_var = Δ²/12 of the encoder step Δ.
+pub fn eta_var(cfg: &Config) -> f64 {
+    let delta = 2.0 * std::f64::consts::PI / cfg.plant.encoder.counts_per_rev as f64;
+    delta * delta / 12.0
+}
+
+impl Controller {
+    /// Design the observer and set up the control law. Allocates; call once.
+    pub fn new(cfg: &Config) -> Result<Self, String> {
+        let ts = cfg.timing.ts;
+        let design = ObserverDesign::new(cfg.observer.p, ts, cfg.observer.zeta_var, eta_var(cfg))?;
+        let d = &cfg.controller.dsmc;
+        let pd = &cfg.controller.pd;
+        Ok(Self {
+            robot: Robot::from_config(&cfg.robot),
+            reference: Reference::from_config(&cfg.reference),
+            law: cfg.controller.law,
+            friction_velocity: cfg.controller.friction_velocity,
+            ts,
+            p: cfg.observer.p,
+            observers: [JointObserver::new(&design); 3],
+            dsmc: core::array::from_fn(|i| Dsmc {
+                lambda_p: d.lambda_p[i],
+                lambda_d: d.lambda_d[i],
+                sigma: d.sigma[i],
+                rho: d.rho[i],
+                ts,
+            }),
+            pd: core::array::from_fn(|i| Pd { kappa_p: pd.kappa_p[i], kappa_d: pd.kappa_d[i] }),
+            last_u_star: [0.0; 3],
+        })
+    }
+
+    pub fn law(&self) -> ControlLaw {
+        self.law
+    }
+
+    pub fn dsmc(&self) -> &[Dsmc; 3] {
+        &self.dsmc
+    }
+
+    /// τ(k) from y(k): eq. (13) update, the feedback law, eq. (2) and (5),
+    /// then the eq. (13) time update to x̂(k+1).
+    #[inline]
+    pub fn step(&mut self, k: u64, y: &[f64; 3]) -> ControlOutput {
+        let delayed = self.reference.at_sample(k as i64 - self.p as i64, self.ts);
+        for i in 0..3 {
+            self.observers[i].update(y[i] - delayed.q[i]);
+        }
+        let mut out = self.control(k, true);
+        for i in 0..3 {
+            out.reconstruction[i] = y[i] - (delayed.q[i] + self.observers[i].e_bar_delayed());
+        }
+        out
+    }
+
+    /// τ(k) without y(k) (a lost sample): a prediction-only observer step.
+    #[inline]
+    pub fn step_without_sample(&mut self, k: u64) -> ControlOutput {
+        for obs in &mut self.observers {
+            obs.skip_update();
+        }
+        self.control(k, false)
+    }
+
+    /// Observer time update only, for a sample whose τ(k) the plant will not
+    /// get: the plant holds τ(k−1), so predict with u*(k−1).
+    #[inline]
+    pub fn coast(&mut self) {
+        for i in 0..3 {
+            self.observers[i].skip_update();
+            self.observers[i].predict(self.last_u_star[i]);
+        }
+    }
+
+    #[inline]
+    fn control(&mut self, k: u64, measured: bool) -> ControlOutput {
+        let r = self.reference.at_sample(k as i64, self.ts);
+        let mut out = ControlOutput { k, measured, ..Default::default() };
+        let mut u_star = Vector3::zeros();
+        for i in 0..3 {
+            let obs = &self.observers[i];
+            let (e, ed) = (obs.e_bar(), obs.ed_bar());
+            let dsmc = self.dsmc[i].step(e, ed);
+            u_star[i] = match self.law {
+                ControlLaw::Dsmc => dsmc.u_star,
+                ControlLaw::Pd => self.pd[i].step(e, ed),
+            };
+            out.e_bar[i] = e;
+            out.ed_bar[i] = ed;
+            out.v_bar[i] = obs.v_bar();
+            out.s[i] = dsmc.s;
+            out.s_bound[i] = self.dsmc[i].s_bound();
+        }
+        // eq. (2) with u = q̈_r + u* (eq. 5), at q̄ = q_r + ē, q̄̇ = q̇_r + ē̇.
+        let q_bar = r.q + Vector3::from(out.e_bar);
+        let qd_bar = r.qd + Vector3::from(out.ed_bar);
+        let qd_friction = match self.friction_velocity {
+            FrictionVelocity::Reference => r.qd,
+            FrictionVelocity::Estimate => qd_bar,
+        };
+        let tau = self.robot.mass_matrix(&q_bar) * (r.qdd + u_star) + self.robot.h(&q_bar, &qd_bar, &qd_friction);
+        for i in 0..3 {
+            out.u_star[i] = u_star[i];
+            out.tau[i] = tau[i];
+            self.observers[i].predict(u_star[i]);
+            self.last_u_star[i] = u_star[i];
+        }
+        out
+    }
+}

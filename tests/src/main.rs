@@ -1,0 +1,112 @@
+//! `rrr-inprocess`: the closed loop in one process, for calibration and
+//! sweeps without the process trio.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use rrr_common::config::ControlLaw;
+use rrr_common::Config;
+
+#[derive(Parser)]
+#[command(name = "rrr-inprocess", about = "Run the RRR experiment in one process (plant + controller libraries)")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run the experiment and print a JSON summary.
+    Run {
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// Override controller.law.
+        #[arg(long)]
+        controller: Option<String>,
+        /// Also write every sample as CSV.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+    },
+    /// Section IV: PD run, then mu and sigma; prints the calibrated [controller.dsmc].
+    Calibrate {
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+    },
+    /// Closed-loop DSMC runs over beta = lambda_p / lambda_d.
+    BetaSweep {
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        #[arg(long, value_delimiter = ',')]
+        betas: Option<Vec<f64>>,
+    },
+}
+
+fn fail(msg: impl std::fmt::Display) -> ExitCode {
+    eprintln!("rrr-inprocess: error: {msg}");
+    ExitCode::from(2)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.cmd {
+        Cmd::Run { config, controller, csv } => {
+            let mut cfg = match Config::load(&config) {
+                Ok(c) => c,
+                Err(e) => return fail(e),
+            };
+            match controller.as_deref() {
+                None => {}
+                Some("dsmc") => cfg.controller.law = ControlLaw::Dsmc,
+                Some("pd") => cfg.controller.law = ControlLaw::Pd,
+                Some(other) => return fail(format!("--controller {other}: must be dsmc or pd")),
+            }
+            let run = match rrr_tests::run(&cfg) {
+                Ok(r) => r,
+                Err(e) => return fail(e),
+            };
+            let s = rrr_tests::summarize(&cfg, &run);
+            if let Some(path) = csv {
+                if let Err(e) = std::fs::write(&path, rrr_tests::to_csv(&run)) {
+                    return fail(format!("cannot write {}: {e}", path.display()));
+                }
+            }
+            println!("{}", serde_json::to_string_pretty(&s).unwrap_or_default());
+        }
+        Cmd::Calibrate { config } => {
+            let cfg = match Config::load(&config) {
+                Ok(c) => c,
+                Err(e) => return fail(e),
+            };
+            let (cal, pd) = match rrr_tests::calibrate_in_process(&cfg) {
+                Ok(r) => r,
+                Err(e) => return fail(e),
+            };
+            let s = rrr_tests::summarize(&cfg, &pd);
+            eprintln!("PD run: max|e| = {:?} rad, max|vbar| = {:?} rad/s^2", s.max_abs_error_rad, s.max_abs_vbar);
+            let d = &cal.controller.dsmc;
+            println!("mu = {:?}\nsigma = {:?}", d.mu, d.sigma);
+        }
+        Cmd::BetaSweep { config, betas } => {
+            let cfg = match Config::load(&config) {
+                Ok(c) => c,
+                Err(e) => return fail(e),
+            };
+            let betas = betas.unwrap_or_else(|| vec![0.5, 1.0, 2.0, 5.0, 10.0, 12.0, 20.0, 50.0, 100.0, 200.0, 414.0, 1000.0, 2000.0, 5000.0, 10000.0]);
+            match rrr_tests::beta_sweep(&cfg, &betas) {
+                Ok(points) => {
+                    println!("{:>10} {:>8} {:>12} {:>12} {:>12} {:>8} {:>8} {:>8}", "beta", "bounded", "max|e1|", "max|e2|", "max|e3|", "in1", "in2", "in3");
+                    for p in points {
+                        println!(
+                            "{:>10.3} {:>8} {:>12.3e} {:>12.3e} {:>12.3e} {:>8.4} {:>8.4} {:>8.4}",
+                            p.beta, p.bounded, p.max_abs_error_rad[0], p.max_abs_error_rad[1], p.max_abs_error_rad[2],
+                            p.inside_fraction[0], p.inside_fraction[1], p.inside_fraction[2]
+                        );
+                    }
+                }
+                Err(e) => return fail(e),
+            }
+        }
+    }
+    ExitCode::SUCCESS
+}
