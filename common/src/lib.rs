@@ -4,6 +4,7 @@
 //! Everything here is pure computation without IO, so that the plant, the
 //! controller and the in-process loop run exactly the same arithmetic.
 
+pub mod cli;
 pub mod config;
 pub mod reference;
 pub mod robot;

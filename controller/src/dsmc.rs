@@ -53,12 +53,14 @@ impl Dsmc {
         }
     }
 
-    /// u* = −(λp·ē + φ(s))/(0.5Ts·λp + λd), eq. (17).
+    /// u* = −(λᵀA^δ x̄ + φ(s))/(λᵀb^δ) = −(λp·ē̇ + φ(s))/(0.5Ts·λp + λd),
+    /// eq. (17). λᵀA^δ x̄ = λp·ē̇ by (14b); the printed second line of (17)
+    /// reads λp·ē, a typo: only ē̇ reproduces the PD gains of (21b).
     #[inline]
     pub fn step(&self, e: f64, ed: f64) -> DsmcOutput {
         let s = self.s(e, ed);
         let inside = s.abs() < self.s_bound();
-        let u_star = -(self.lambda_p * e + self.phi(s)) / self.lambda_b();
+        let u_star = -(self.lambda_p * ed + self.phi(s)) / self.lambda_b();
         DsmcOutput { u_star, s, inside }
     }
 }

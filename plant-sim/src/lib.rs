@@ -134,6 +134,18 @@ impl Plant {
         plant
     }
 
+    /// Place the robot at (q, q̇) with the base at rest, and refill the
+    /// delay line with that position (for tests and free-motion studies).
+    pub fn set_state(&mut self, q: &[f64; 3], qd: &[f64; 3]) {
+        self.x = State::zeros();
+        for i in 0..3 {
+            self.x[i] = q[i];
+            self.x[3 + i] = qd[i];
+        }
+        let m = self.measure();
+        self.history = [m; HISTORY];
+    }
+
     /// Current sample index k.
     pub fn k(&self) -> u64 {
         self.k

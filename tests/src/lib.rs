@@ -2,6 +2,8 @@
 //! one process through the same `step` APIs that the processes use, so the
 //! physics and the control law are testable without IO.
 
+pub mod fixtures;
+
 use rrr_common::config::ControlLaw;
 use rrr_common::{Config, Reference};
 use rrr_controller::calibrate;
