@@ -277,8 +277,16 @@ impl Config {
             let at = e
                 .span()
                 .map(|s| {
-                    let line = text[..s.start.min(text.len())].matches('\n').count() + 1;
-                    format!(" (line {line})")
+                    let before = &text[..s.start.min(text.len())];
+                    let line = before.matches('\n').count() + 1;
+                    let table = before
+                        .lines()
+                        .rev()
+                        .map(str::trim)
+                        .find(|l| l.starts_with('['))
+                        .map(|h| format!(" in {h}"))
+                        .unwrap_or_default();
+                    format!(" (line {line}{table})")
                 })
                 .unwrap_or_default();
             ConfigError::new("", format!("invalid config: {msg}{at}"))

@@ -173,9 +173,25 @@ pub fn calibrate_in_process(cfg: &Config) -> Result<(Config, Vec<Sample>), Strin
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct BetaPoint {
     pub beta: f64,
+    /// |e| stayed below [`DIVERGENCE_RAD`] for the whole run.
     pub bounded: bool,
+    /// Bounded, and every s_i stayed inside S^rs after its first entry: the
+    /// paper's "stability within S^rs" (section IV).
+    pub stable: bool,
     pub max_abs_error_rad: [f64; 3],
     pub inside_fraction: [f64; 3],
+}
+
+/// The largest β of a sweep below which every point is stable.
+pub fn beta_limit(points: &[BetaPoint]) -> Option<f64> {
+    let mut limit = None;
+    for p in points {
+        if !p.stable {
+            break;
+        }
+        limit = Some(p.beta);
+    }
+    limit
 }
 
 /// Closed-loop DSMC runs with λd = 1 and λp = β on every joint, σ
@@ -192,9 +208,11 @@ pub fn beta_sweep(cfg: &Config, betas: &[f64]) -> Result<Vec<BetaPoint>, String>
         c.validate().map_err(|e| e.to_string())?;
         let r = run(&c)?;
         let s = summarize(&c, &r);
+        let inside = s.first_entry_k.iter().all(Option::is_some) && s.inside_fraction.iter().all(|f| *f == 1.0);
         points.push(BetaPoint {
             beta,
             bounded: !s.diverged,
+            stable: !s.diverged && inside,
             max_abs_error_rad: s.max_abs_error_rad,
             inside_fraction: s.inside_fraction,
         });

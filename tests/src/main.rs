@@ -95,13 +95,17 @@ fn main() -> ExitCode {
             let betas = betas.unwrap_or_else(|| vec![0.5, 1.0, 2.0, 5.0, 10.0, 12.0, 20.0, 50.0, 100.0, 200.0, 414.0, 1000.0, 2000.0, 5000.0, 10000.0]);
             match rrr_tests::beta_sweep(&cfg, &betas) {
                 Ok(points) => {
-                    println!("{:>10} {:>8} {:>12} {:>12} {:>12} {:>8} {:>8} {:>8}", "beta", "bounded", "max|e1|", "max|e2|", "max|e3|", "in1", "in2", "in3");
-                    for p in points {
+                    println!("{:>10} {:>8} {:>7} {:>12} {:>12} {:>12} {:>8} {:>8} {:>8}", "beta", "bounded", "stable", "max|e1|", "max|e2|", "max|e3|", "in1", "in2", "in3");
+                    for p in &points {
                         println!(
-                            "{:>10.3} {:>8} {:>12.3e} {:>12.3e} {:>12.3e} {:>8.4} {:>8.4} {:>8.4}",
-                            p.beta, p.bounded, p.max_abs_error_rad[0], p.max_abs_error_rad[1], p.max_abs_error_rad[2],
+                            "{:>10.3} {:>8} {:>7} {:>12.3e} {:>12.3e} {:>12.3e} {:>8.4} {:>8.4} {:>8.4}",
+                            p.beta, p.bounded, p.stable, p.max_abs_error_rad[0], p.max_abs_error_rad[1], p.max_abs_error_rad[2],
                             p.inside_fraction[0], p.inside_fraction[1], p.inside_fraction[2]
                         );
+                    }
+                    match rrr_tests::beta_limit(&points) {
+                        Some(b) => println!("# stable within S^rs up to beta = {b}"),
+                        None => println!("# not stable within S^rs at the smallest beta"),
                     }
                 }
                 Err(e) => return fail(e),

@@ -1,0 +1,91 @@
+//! `rrr-controller gains` through the real binary.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn default_config() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/default.toml")
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rrr-controller")).args(args).output().expect("spawn rrr-controller")
+}
+
+fn temp_config(name: &str, edit: impl Fn(String) -> String) -> PathBuf {
+    let text = std::fs::read_to_string(default_config()).unwrap();
+    let path = std::env::temp_dir().join(format!("rrr-controller-cli-{}-{name}.toml", std::process::id()));
+    std::fs::write(&path, edit(text)).unwrap();
+    path
+}
+
+#[test]
+fn gains_prints_every_field_per_joint() {
+    let cfg = default_config();
+    let out = run(&["gains", "--config", cfg.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["Ts"], 0.001);
+    let joints = v["joints"].as_array().unwrap();
+    assert_eq!(joints.len(), 3);
+    for j in joints {
+        for key in [
+            "beta", "kappa_p", "kappa_d", "lambda_p", "lambda_d", "sigma", "rho", "mu", "s_bound", "p", "zeta_var",
+            "eta_var", "observer_gain", "observer_spectral_radius",
+        ] {
+            assert!(!j[key].is_null(), "missing {key}");
+        }
+        assert!((j["kappa_p"].as_f64().unwrap() - 4987.53).abs() < 0.01);
+        assert!((j["kappa_d"].as_f64().unwrap() - 1002.49).abs() < 0.01);
+        assert_eq!(j["observer_gain"].as_array().unwrap().len(), 2 + 3);
+        assert!(j["observer_spectral_radius"].as_f64().unwrap() < 1.0);
+        let (sigma, mu) = (j["sigma"].as_f64().unwrap(), j["mu"].as_f64().unwrap());
+        assert!((j["s_bound"].as_f64().unwrap() - sigma * 1e-3).abs() < 1e-15);
+        assert!(sigma > 1.0025 * mu);
+        let eta = j["eta_var"].as_f64().unwrap();
+        let delta = 2.0 * std::f64::consts::PI / 524288.0;
+        assert!((eta - delta * delta / 12.0).abs() < 1e-20);
+    }
+}
+
+#[test]
+fn beta_sweep_prints_fig1_with_the_crossing_at_414() {
+    let cfg = default_config();
+    let cfg = cfg.to_str().unwrap();
+    let out = run(&["gains", "--config", cfg, "--beta-sweep", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!((v["crossing_beta"].as_f64().unwrap() - 414.2136).abs() < 1e-3);
+    let rows = v["rows"].as_array().unwrap();
+    assert!(rows.len() > 50);
+    // κd − 2√κp changes sign exactly once, at the crossing.
+    let signs: Vec<bool> = rows
+        .iter()
+        .map(|r| r["kappa_d"].as_f64().unwrap() >= r["two_sqrt_kappa_p"].as_f64().unwrap() - 1e-9)
+        .collect();
+    assert_eq!(signs.windows(2).filter(|w| w[0] != w[1]).count(), 1);
+    let text = run(&["gains", "--config", cfg, "--beta-sweep"]);
+    let text = String::from_utf8(text.stdout).unwrap();
+    assert!(text.contains("kappa_d = 2*sqrt(kappa_p) at beta = 414.2136"), "{text}");
+}
+
+#[test]
+fn bad_config_gives_one_line_and_exit_code_2() {
+    let cases: [(&str, fn(String) -> String, &str); 3] = [
+        ("beta", |t| t.replace("lambda_p = [5.0, 5.0, 5.0]", "lambda_p = [5.0, -5.0, 5.0]"), "beta must be > 0 (eq. 23)"),
+        ("sigma", |t| t.replace("rho = [0.0, 0.0, 0.0]", "rho = [0.0, 0.0, 1e6]"), "rho*Ts < 1"),
+        ("unknown", |t| t.replace("[observer]", "[observer]\ngain = 3"), "unknown field `gain`"),
+    ];
+    for (name, edit, want) in cases {
+        let path = temp_config(name, edit);
+        let out = run(&["gains", "--config", path.to_str().unwrap()]);
+        let _ = std::fs::remove_file(&path);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(want), "{name}: {err}");
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{name}: {err}");
+    }
+    let out = run(&["gains", "--config", "/nonexistent.toml"]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = run(&["gains", "--no-such-flag"]);
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -1,0 +1,58 @@
+//! `rrr-plant-sim model` through the real binary.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use nalgebra::{Matrix3, Vector3};
+use rrr_common::{Config, Robot};
+
+fn default_config() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/default.toml")
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rrr-plant-sim")).args(args).output().expect("spawn rrr-plant-sim")
+}
+
+fn vec3(v: &serde_json::Value) -> Vector3<f64> {
+    Vector3::from_iterator(v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()))
+}
+
+#[test]
+fn model_prints_m_bias_friction_and_tau() {
+    let cfg = default_config();
+    let out = run(&["model", "--config", cfg.to_str().unwrap(), "--q", "0.1,-0.4,1.2", "--qd", "-1,0.5,2", "--qdd", "3,-2,1"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let m = Matrix3::from_fn(|i, j| v["M"][i][j].as_f64().unwrap());
+    let (bias, friction, tau) = (vec3(&v["bias"]), vec3(&v["friction"]), vec3(&v["tau"]));
+    let qdd = Vector3::new(3.0, -2.0, 1.0);
+    assert!((m * qdd + bias + friction - tau).norm() < 1e-9);
+    assert!((m - m.transpose()).norm() < 1e-12);
+
+    // The same numbers as the library, rotor inertias included.
+    let robot = Robot::from_config(&Config::load(&cfg).unwrap().robot);
+    let q = Vector3::new(0.1, -0.4, 1.2);
+    let qd = Vector3::new(-1.0, 0.5, 2.0);
+    assert!((robot.mass_matrix(&q) - m).norm() < 1e-12);
+    let rnea = robot.rnea(&q, &qd, &qdd, 9.81) + robot.rotor_inertia.component_mul(&qdd) + robot.friction.torque(&qd);
+    assert!((rnea - tau).norm() < 1e-9, "{rnea} vs {tau}");
+    // Friction at q̇ is the nominal model's: Coulomb + viscous far from rest.
+    assert!((friction[2] - (1.2 + 0.2 * 2.0)).abs() < 1e-6);
+}
+
+#[test]
+fn bad_vectors_and_configs_exit_2_without_panicking() {
+    for args in [
+        vec!["model", "--q", "1,2"],
+        vec!["model", "--q", "1,x,3"],
+        vec!["model", "--q", "1,2,3", "--qd", "inf,0,0"],
+        vec!["model"],
+        vec!["model", "--q", "0,0,0", "--config", "/nonexistent.toml"],
+    ] {
+        let out = run(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}

@@ -1,0 +1,100 @@
+//! Bad configs: every rule gives one clear error naming the field and the
+//! rule, never a panic.
+
+use rrr_common::Config;
+use rrr_tests::fixtures::default_config_path;
+
+fn default_text() -> String {
+    std::fs::read_to_string(default_config_path()).unwrap()
+}
+
+/// Replace the first line starting with `key =` (after `section` header) by `line`.
+fn set(text: &str, section: &str, key: &str, line: &str) -> String {
+    let mut out = Vec::new();
+    let mut in_section = false;
+    let mut done = false;
+    for l in text.lines() {
+        if l.starts_with('[') {
+            in_section = l.trim() == format!("[{section}]");
+        }
+        if in_section && !done && l.trim_start().starts_with(&format!("{key} =")) {
+            done = true;
+            if !line.is_empty() {
+                out.push(line.to_string());
+            }
+            continue;
+        }
+        out.push(l.to_string());
+    }
+    assert!(done, "{section}.{key} not found");
+    out.join("\n")
+}
+
+fn err(text: &str) -> String {
+    match Config::from_toml_str(text) {
+        Ok(_) => panic!("config was accepted"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn the_default_config_is_valid() {
+    Config::from_toml_str(&default_text()).unwrap();
+}
+
+#[test]
+fn each_tuning_rule_is_named() {
+    let t = default_text();
+    let cases = [
+        ("controller.dsmc", "lambda_p", "lambda_p = [-5.0, 5.0, 5.0]", "controller.dsmc.lambda_p[0] / lambda_d[0] = beta must be > 0 (eq. 23)"),
+        ("controller.dsmc", "lambda_d", "lambda_d = [1.0, 0.0, 1.0]", "lambda_d[1] = beta must be > 0 (eq. 23)"),
+        ("controller.dsmc", "rho", "rho = [0.0, 0.0, 1000.0]", "controller.dsmc.rho[2] must satisfy 0 <= rho*Ts < 1"),
+        ("controller.dsmc", "rho", "rho = [-1.0, 0.0, 0.0]", "controller.dsmc.rho[0] must satisfy 0 <= rho*Ts < 1"),
+        ("controller.dsmc", "sigma", "sigma = [10.0, 10.4, 16.9]", "controller.dsmc.sigma[0] = 10 must be > (0.5*Ts*lambda_p + lambda_d)*mu"),
+        ("controller.dsmc", "mu", "mu = [10.0, -1.0, 16.0]", "controller.dsmc.mu[1] must be >= 0"),
+        ("timing", "ts", "ts = 0.0", "timing.ts = Ts must be > 0"),
+        ("observer", "p", "p = 99", "observer.p must be <= 16"),
+        ("observer", "zeta_var", "zeta_var = 0.0", "observer.zeta_var must be > 0"),
+        ("plant", "delay_samples", "delay_samples = 40", "plant.delay_samples = p must be <= 16"),
+        ("plant", "substeps", "substeps = 0", "plant.substeps must be in 1..=10000"),
+        ("robot.friction", "sgn_eps", "sgn_eps = 0.0001", "robot.friction.sgn_eps makes the plant's friction ODE too stiff for RK4"),
+        ("robot.friction", "stribeck_velocity", "stribeck_velocity = 0.0", "robot.friction.stribeck_velocity = vs must be > 0"),
+        ("reference", "duration", "duration = -3.0", "reference.duration must be > 0"),
+        ("robot", "torque_limit", "torque_limit = [60.0, 0.0, 15.0]", "robot.torque_limit[1] must be > 0"),
+        ("controller.calibration", "sigma_factor", "sigma_factor = 1.0", "controller.calibration.sigma_factor must be > 1"),
+        ("plant.base", "frequency_hz", "frequency_hz = 0.0", "plant.base.frequency_hz must be > 0"),
+    ];
+    for (section, key, line, want) in cases {
+        let e = err(&set(&t, section, key, line));
+        assert!(e.contains(want), "{section}.{key}: got '{e}', want '{want}'");
+    }
+}
+
+#[test]
+fn a_link_inertia_must_be_positive_definite() {
+    let t = default_text().replacen("inertia = [0.20, 0.045, 0.20, 0.0, 0.0, 0.0]", "inertia = [0.20, -0.045, 0.20, 0.0, 0.0, 0.0]", 1);
+    assert!(err(&t).contains("robot.link[0].inertia must be a positive definite inertia tensor"));
+}
+
+#[test]
+fn missing_unknown_and_mistyped_fields_are_named() {
+    let t = default_text();
+    let e = err(&set(&t, "plant.encoder", "seed", ""));
+    assert!(e.contains("missing field `seed`"), "{e}");
+    let e = err(&t.replace("[plant.encoder]", "[plant.encoder]\ncolour = 3"));
+    assert!(e.contains("unknown field `colour`"), "{e}");
+    let e = err(&set(&t, "timing", "ts", "ts = \"fast\""));
+    assert!(e.contains("invalid config") && e.contains("line"), "{e}");
+    let e = err(&set(&t, "controller", "law", "law = \"bang-bang\""));
+    assert!(e.contains("bang-bang"), "{e}");
+    let e = err(&set(&t, "reference", "start", "start = [0.0, 0.3]"));
+    assert!(e.contains("invalid length 2"), "{e}");
+    let e = err(&t.replace("[observer]", "[observer_typo]"));
+    assert!(e.contains("observer"), "{e}");
+}
+
+#[test]
+fn an_unreadable_file_is_named() {
+    let e = Config::load(std::path::Path::new("/nonexistent/rrr.toml")).unwrap_err().to_string();
+    assert!(e.contains("cannot read config /nonexistent/rrr.toml"), "{e}");
+}
