@@ -34,3 +34,43 @@ pub fn bad_input(program: &str, msg: impl std::fmt::Display) -> ExitCode {
 pub fn load_config(path: &Path) -> Result<Config, String> {
     Config::load(path).map_err(|e| e.to_string())
 }
+
+/// Flags every process of the trio takes on top of its config file.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct Overrides {
+    /// The experiment config.
+    #[arg(long, default_value = "config/default.toml")]
+    pub config: std::path::PathBuf,
+    /// Override timing.mode: realtime or lockstep.
+    #[arg(long)]
+    pub mode: Option<String>,
+    /// Override controller.law: dsmc or pd.
+    #[arg(long)]
+    pub controller: Option<String>,
+    /// Override services.prefix (each test uses its own).
+    #[arg(long)]
+    pub prefix: Option<String>,
+}
+
+/// Load the config and apply the command-line overrides, then re-check it.
+pub fn apply_overrides(o: &Overrides) -> Result<Config, String> {
+    use crate::config::{ClockMode, ControlLaw};
+    let mut cfg = load_config(&o.config)?;
+    match o.mode.as_deref() {
+        None => {}
+        Some("realtime") => cfg.timing.mode = ClockMode::Realtime,
+        Some("lockstep") => cfg.timing.mode = ClockMode::Lockstep,
+        Some(m) => return Err(format!("--mode {m}: must be realtime or lockstep")),
+    }
+    match o.controller.as_deref() {
+        None => {}
+        Some("dsmc") => cfg.controller.law = ControlLaw::Dsmc,
+        Some("pd") => cfg.controller.law = ControlLaw::Pd,
+        Some(c) => return Err(format!("--controller {c}: must be dsmc or pd")),
+    }
+    if let Some(p) = &o.prefix {
+        cfg.services.prefix = p.clone();
+    }
+    cfg.validate().map_err(|e| e.to_string())?;
+    Ok(cfg)
+}

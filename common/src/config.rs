@@ -25,6 +25,8 @@ pub struct Config {
     pub controller: ControllerConfig,
     pub observer: ObserverConfig,
     pub timing: TimingConfig,
+    pub services: ServicesConfig,
+    pub rt: RtSection,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -208,11 +210,76 @@ pub struct ObserverConfig {
     pub zeta_var: f64,
 }
 
+/// Who sets the pace of the trio.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ClockMode {
+    /// The plant ticks at 1/Ts of CLOCK_MONOTONIC.
+    Realtime,
+    /// The plant waits for every command and never sleeps.
+    Lockstep,
+}
+
+impl ClockMode {
+    pub fn name(self) -> &'static str {
+        match self {
+            ClockMode::Realtime => "realtime",
+            ClockMode::Lockstep => "lockstep",
+        }
+    }
+}
+
+/// How the controller waits for a sample.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WakeMode {
+    /// Block on the encoder event service's listener.
+    Event,
+    /// Spin on the subscriber (needs its own core: it starves a shared one).
+    BusyPoll,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TimingConfig {
     /// Sampling period Ts \[s\].
     pub ts: f64,
+    pub mode: ClockMode,
+    /// Realtime: τ(k) must arrive this long after tick k \[s\].
+    pub command_deadline: f64,
+    pub controller_wake: WakeMode,
+    /// How long a process waits for its peers at start-up \[s\].
+    pub peer_timeout: f64,
+    /// How long the plant waits for a supervisor before it starts without one \[s\].
+    pub supervisor_wait: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServicesConfig {
+    /// Service names are `<prefix>/encoder`, `<prefix>/torque`, …
+    pub prefix: String,
+    /// Samples each telemetry subscriber buffers: ≥ 100 ms of hiccup.
+    pub telemetry_buffer: usize,
+}
+
+/// Per-process real-time settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RtConfig {
+    /// CPU core to pin to; −1 leaves the process unpinned.
+    pub core: i32,
+    /// SCHED_FIFO priority 1–99; 0 keeps normal scheduling.
+    pub fifo_priority: i32,
+    pub mlockall: bool,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RtSection {
+    pub plant: RtConfig,
+    pub controller: RtConfig,
+    pub supervisor: RtConfig,
 }
 
 /// A config that cannot run: the field, and the rule it breaks.
@@ -320,6 +387,40 @@ impl Config {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let ts = self.timing.ts;
         check(ts.is_finite() && ts > 0.0, "timing.ts", "= Ts must be > 0")?;
+        let t = &self.timing;
+        check(
+            t.command_deadline.is_finite() && t.command_deadline > 0.0 && t.command_deadline < ts,
+            "timing.command_deadline",
+            "must be > 0 and < Ts (the plant integrates after it)",
+        )?;
+        check(t.peer_timeout.is_finite() && t.peer_timeout > 0.0, "timing.peer_timeout", "must be > 0")?;
+        check(
+            t.supervisor_wait.is_finite() && t.supervisor_wait >= 0.0,
+            "timing.supervisor_wait",
+            "must be >= 0",
+        )?;
+        let sv = &self.services;
+        check(
+            !sv.prefix.is_empty()
+                && sv.prefix.len() <= 64
+                && sv.prefix.chars().all(|c| c.is_ascii_alphanumeric() || "-_./".contains(c)),
+            "services.prefix",
+            "must be 1-64 characters of [A-Za-z0-9-_./]",
+        )?;
+        let hiccup = (0.1 / ts).ceil() as usize;
+        check(
+            sv.telemetry_buffer >= hiccup.max(16) && sv.telemetry_buffer <= 1 << 20,
+            "services.telemetry_buffer",
+            &format!("must hold a 100 ms hiccup: >= {} samples (and <= 2^20)", hiccup.max(16)),
+        )?;
+        for (name, r) in [("plant", &self.rt.plant), ("controller", &self.rt.controller), ("supervisor", &self.rt.supervisor)] {
+            check(r.core >= -1 && r.core < 1024, format!("rt.{name}.core"), "must be -1 (unpinned) or a core index")?;
+            check(
+                (0..=99).contains(&r.fifo_priority),
+                format!("rt.{name}.fifo_priority"),
+                "must be 0 (normal scheduling) or 1..=99",
+            )?;
+        }
 
         let r = &self.robot;
         finite3(&r.dh_alpha, "robot.dh_alpha")?;

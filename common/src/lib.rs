@@ -4,8 +4,13 @@
 //! Everything here is pure computation without IO, so that the plant, the
 //! controller and the in-process loop run exactly the same arithmetic.
 
+pub mod alloc;
 pub mod cli;
 pub mod config;
+pub mod msg;
+pub mod rt;
+pub mod transport;
+pub mod record;
 pub mod reference;
 pub mod robot;
 

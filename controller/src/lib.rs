@@ -8,6 +8,7 @@ pub mod calibrate;
 pub mod dsmc;
 pub mod gains;
 pub mod observer;
+pub mod process;
 
 use nalgebra::Vector3;
 use rrr_common::config::{ControlLaw, Config, FrictionVelocity};

@@ -4,8 +4,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use rrr_common::cli::{bad_input, load_config};
+use rrr_common::cli::{apply_overrides, bad_input, load_config, Overrides};
+use rrr_common::{rt, transport};
 use rrr_controller::gains;
+use rrr_controller::process::{ControllerLoop, Outcome};
+
+#[global_allocator]
+static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
 
 const PROGRAM: &str = "rrr-controller";
 
@@ -18,6 +23,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Run as the controller process of the trio: observer + DSMC/PD + computed torque.
+    Run {
+        #[command(flatten)]
+        overrides: Overrides,
+    },
     /// Print the controller and observer gains as JSON, or with --beta-sweep
     /// the table of Fig. 1 (kappa_p, kappa_d and 2 sqrt(kappa_p) against beta).
     Gains {
@@ -31,10 +41,66 @@ enum Cmd {
     },
 }
 
+fn fail(msg: impl std::fmt::Display) -> ExitCode {
+    eprintln!("{PROGRAM}: error: {msg}");
+    ExitCode::from(1)
+}
+
+fn run(overrides: Overrides) -> ExitCode {
+    let cfg = match apply_overrides(&overrides) {
+        Ok(c) => c,
+        Err(e) => return bad_input(PROGRAM, e),
+    };
+    rt::install_termination_handler();
+    let node = match transport::node(&transport::Names::new(&cfg.services.prefix), "controller") {
+        Ok(n) => n,
+        Err(e) => return fail(e),
+    };
+    let mut lp = match ControllerLoop::new(&cfg, &node) {
+        Ok(l) => l,
+        Err(e) => return fail(e),
+    };
+    if let Err(e) = lp.wait_for_plant(cfg.timing.peer_timeout) {
+        return fail(e);
+    }
+    let _rt = rt::setup(PROGRAM, &cfg.rt.controller);
+
+    let outcome = lp.run();
+
+    let s = lp.stats;
+    eprintln!(
+        "{PROGRAM}: answered {} samples ({}), {} gaps, {} stale, {} loop allocations",
+        s.answered,
+        cfg.controller.law.name(),
+        s.gaps,
+        s.stale,
+        lp.loop_allocations()
+    );
+    match outcome {
+        Outcome::Finished => ExitCode::SUCCESS,
+        Outcome::PlantAborted => {
+            eprintln!("{PROGRAM}: the plant stopped the run early");
+            ExitCode::SUCCESS
+        }
+        Outcome::Terminated => {
+            eprintln!("{PROGRAM}: stopped by {}", rt::termination_signal().unwrap_or("signal"));
+            ExitCode::SUCCESS
+        }
+        Outcome::PlantLost => fail(format!("the plant is gone (last sample k = {:?})", s.last_k)),
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Gains { config, beta_sweep, json } => {
+        Cmd::Run { overrides } => run(overrides),
+        Cmd::Gains { config, beta_sweep, json } => gains_cmd(config, beta_sweep, json),
+    }
+}
+
+fn gains_cmd(config: PathBuf, beta_sweep: bool, json: bool) -> ExitCode {
+    {
+        {
             let cfg = match load_config(&config) {
                 Ok(c) => c,
                 Err(e) => return bad_input(PROGRAM, e),

@@ -6,6 +6,8 @@
 //! [`Plant::step`] is deterministic and allocation-free: the same config and
 //! the same torques give bit-identical samples.
 
+pub mod process;
+
 use nalgebra::{SVector, Vector3};
 use rrr_common::config::{Config, MAX_DELAY};
 use rrr_common::{Friction, Robot};

@@ -1,15 +1,21 @@
-//! `rrr-plant-sim`: the simulated RRR robot.
+//! `rrr-plant-sim`: the simulated RRR robot. It owns the 1 kHz clock,
+//! publishes encoder samples and applies torque commands.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Duration;
 
 use clap::{Parser, Subcommand};
 use nalgebra::Vector3;
-use rrr_common::cli::{bad_input, load_config, parse_vec3};
-use rrr_common::Robot;
+use rrr_common::cli::{apply_overrides, bad_input, load_config, parse_vec3, Overrides};
+use rrr_common::{rt, transport, Robot};
+use rrr_plant_sim::process::{self, Outcome, PlantLoop};
 use serde_json::json;
 
 const PROGRAM: &str = "rrr-plant-sim";
+
+#[global_allocator]
+static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
 
 #[derive(Parser)]
 #[command(name = PROGRAM, version, about = "Simulated direct-drive RRR robot (plant of the rrr system)")]
@@ -20,6 +26,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Run the experiment as the plant process of the trio.
+    Run {
+        #[command(flatten)]
+        overrides: Overrides,
+    },
     /// Print the nominal model at one state as JSON: M, bias, friction, tau (eq. 1).
     Model {
         #[arg(long, default_value = "config/default.toml")]
@@ -40,32 +51,86 @@ fn rows(m: &nalgebra::Matrix3<f64>) -> [[f64; 3]; 3] {
     core::array::from_fn(|i| core::array::from_fn(|j| m[(i, j)]))
 }
 
-fn main() -> ExitCode {
-    let cli = Cli::parse();
-    match cli.cmd {
-        Cmd::Model { config, q, qd, qdd } => {
-            let cfg = match load_config(&config) {
-                Ok(c) => c,
-                Err(e) => return bad_input(PROGRAM, e),
-            };
-            let robot = Robot::from_config(&cfg.robot);
-            let (q, qd, qdd) = (Vector3::from(q), Vector3::from(qd), Vector3::from(qdd));
-            let m = robot.mass_matrix(&q);
-            let bias = robot.bias(&q, &qd);
-            let friction = robot.friction.torque(&qd);
-            let tau = m * qdd + bias + friction;
-            let v = |x: Vector3<f64>| [x[0], x[1], x[2]];
-            let out = json!({
-                "q": v(q), "qd": v(qd), "qdd": v(qdd),
-                "M": rows(&m),
-                "bias": v(bias),
-                "gravity": v(robot.gravity_torque(&q)),
-                "friction": v(friction),
-                "tau": v(tau),
-                "tool_point": v(robot.tool_point(&q)),
-            });
-            println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
-        }
-    }
+fn model(config: PathBuf, q: [f64; 3], qd: [f64; 3], qdd: [f64; 3]) -> ExitCode {
+    let cfg = match load_config(&config) {
+        Ok(c) => c,
+        Err(e) => return bad_input(PROGRAM, e),
+    };
+    let robot = Robot::from_config(&cfg.robot);
+    let (q, qd, qdd) = (Vector3::from(q), Vector3::from(qd), Vector3::from(qdd));
+    let m = robot.mass_matrix(&q);
+    let bias = robot.bias(&q, &qd);
+    let friction = robot.friction.torque(&qd);
+    let tau = m * qdd + bias + friction;
+    let v = |x: Vector3<f64>| [x[0], x[1], x[2]];
+    let out = json!({
+        "q": v(q), "qd": v(qd), "qdd": v(qdd),
+        "M": rows(&m),
+        "bias": v(bias),
+        "gravity": v(robot.gravity_torque(&q)),
+        "friction": v(friction),
+        "tau": v(tau),
+        "tool_point": v(robot.tool_point(&q)),
+    });
+    println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
     ExitCode::SUCCESS
+}
+
+fn run(overrides: Overrides) -> ExitCode {
+    let cfg = match apply_overrides(&overrides) {
+        Ok(c) => c,
+        Err(e) => return bad_input(PROGRAM, e),
+    };
+    rt::install_termination_handler();
+    let node = match transport::node(&transport::Names::new(&cfg.services.prefix), "plant") {
+        Ok(n) => n,
+        Err(e) => return fail(e),
+    };
+    let mut lp = match PlantLoop::new(&cfg, &node) {
+        Ok(l) => l,
+        Err(e) => return fail(e),
+    };
+    let supervised = match lp.wait_for_peers(cfg.timing.peer_timeout, cfg.timing.supervisor_wait) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    if !supervised {
+        eprintln!("{PROGRAM}: note: no supervisor connected; running unsupervised");
+    }
+    let _rt = process::setup_realtime(&cfg);
+
+    let outcome = lp.run();
+
+    lp.finish(outcome, Duration::from_secs(2));
+    let s = lp.stats;
+    eprintln!(
+        "{PROGRAM}: {} of {} samples ({}), {} deadline misses, {} late commands, {} loop allocations, max tick lateness {} us",
+        s.ticks,
+        lp.samples(),
+        cfg.timing.mode.name(),
+        s.deadline_misses,
+        s.late_commands,
+        lp.loop_allocations(),
+        s.max_lateness_ns / 1000
+    );
+    match outcome {
+        Outcome::Finished => ExitCode::SUCCESS,
+        Outcome::Terminated => {
+            eprintln!("{PROGRAM}: stopped by {} at k = {}", rt::termination_signal().unwrap_or("signal"), s.ticks);
+            ExitCode::SUCCESS
+        }
+        Outcome::ControllerLost => fail(format!("the controller stopped answering at k = {} and its node is gone", s.ticks)),
+    }
+}
+
+fn fail(msg: impl std::fmt::Display) -> ExitCode {
+    eprintln!("{PROGRAM}: error: {msg}");
+    ExitCode::from(1)
+}
+
+fn main() -> ExitCode {
+    match Cli::parse().cmd {
+        Cmd::Run { overrides } => run(overrides),
+        Cmd::Model { config, q, qd, qdd } => model(config, q, qd, qdd),
+    }
 }

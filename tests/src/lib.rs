@@ -5,6 +5,7 @@
 pub mod fixtures;
 
 use rrr_common::config::ControlLaw;
+use rrr_common::record::{self, TrajectoryRow};
 use rrr_common::{Config, Reference};
 use rrr_controller::calibrate;
 use rrr_controller::{ControlOutput, Controller};
@@ -26,6 +27,30 @@ pub struct Sample {
 }
 
 impl Sample {
+    /// This sample as a row of `trajectory.csv`.
+    pub fn row(&self) -> TrajectoryRow {
+        let c = &self.ctrl;
+        TrajectoryRow {
+            k: self.k,
+            t: self.t,
+            q_r: self.q_r,
+            y: self.y,
+            q: self.q,
+            qd: self.qd,
+            e_bar: c.e_bar,
+            ed_bar: c.ed_bar,
+            v_bar: c.v_bar,
+            s: c.s,
+            s_bound: c.s_bound,
+            u_star: c.u_star,
+            tau_cmd: c.tau,
+            tau_applied: self.applied,
+            saturated: self.saturated,
+            deadline_miss: false,
+            measured: c.measured,
+        }
+    }
+
     /// True tracking error e = q − q_r (eq. 6).
     pub fn e(&self) -> [f64; 3] {
         core::array::from_fn(|i| self.q[i] - self.q_r[i])
@@ -220,24 +245,11 @@ pub fn beta_sweep(cfg: &Config, betas: &[f64]) -> Result<Vec<BetaPoint>, String>
     Ok(points)
 }
 
-/// The run as CSV, one row per k, SI units (columns in the header).
+/// The run as `trajectory.csv` (the format of [`rrr_common::record`]).
 pub fn to_csv(run: &[Sample]) -> String {
-    use std::fmt::Write;
-    let mut out = String::new();
-    let cols3 = |name: &str| format!("{name}_1,{name}_2,{name}_3");
-    let names = ["q_r", "y", "q", "qd", "e_bar", "ed_bar", "v_bar", "s", "s_bound", "u_star", "tau_cmd", "tau_applied"];
-    let header: Vec<String> = names.iter().map(|n| cols3(n)).collect();
-    let _ = writeln!(out, "k,t,{}", header.join(","));
+    let mut out = record::header();
     for x in run {
-        let c = &x.ctrl;
-        let groups = [x.q_r, x.y, x.q, x.qd, c.e_bar, c.ed_bar, c.v_bar, c.s, c.s_bound, c.u_star, c.tau, x.applied];
-        let _ = write!(out, "{},{:?}", x.k, x.t);
-        for g in groups {
-            for v in g {
-                let _ = write!(out, ",{v:?}");
-            }
-        }
-        out.push('\n');
+        x.row().write_csv(&mut out);
     }
     out
 }

@@ -1,58 +1,44 @@
-//! The per-sample code of plant and controller makes zero heap allocations.
+//! Zero heap allocations per cycle: the pure per-sample code, and the
+//! iceoryx2 port calls the process loops make, under the processes' own
+//! counting allocator.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 
+use iceoryx2::service::port_factory::PortFactory as _;
+use rrr_common::alloc;
+use rrr_common::msg::{EncoderMsg, PlantTelemetry};
+use rrr_common::transport::{self, Names, Services};
 use rrr_tests::fixtures::default_config;
 use rrr_tests::ClosedLoop;
 
-struct Counting;
-
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-thread_local! {
-    // Only the thread under test counts: the harness's own threads allocate.
-    static ARMED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-fn count() {
-    if ARMED.with(|a| a.get()) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc::CountingAllocator = alloc::CountingAllocator;
+
+/// The counters are global: one armed test at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+#[test]
+fn the_counter_sees_an_allocation() {
+    let _g = SERIAL.lock().unwrap();
+    alloc::arm();
+    let before = alloc::count();
+    drop(std::hint::black_box(vec![1u8; 4096]));
+    let after = alloc::count();
+    alloc::disarm();
+    assert_eq!(after - before, 1);
+}
 
 #[test]
 fn plant_and_controller_steps_allocate_nothing() {
+    let _g = SERIAL.lock().unwrap();
     let cfg = default_config();
     let mut lp = ClosedLoop::new(&cfg).unwrap();
-    // Warm up once outside the count, as the processes do before mlockall.
     lp.tick();
-    // The counter must see an allocation on this thread.
-    ARMED.with(|a| a.set(true));
-    let probe = ALLOCATIONS.load(Ordering::SeqCst);
-    drop(std::hint::black_box(vec![1u8; 16]));
-    assert!(ALLOCATIONS.load(Ordering::SeqCst) > probe, "the counting allocator counts nothing");
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    alloc::arm();
+    let (heap, pooled) = (alloc::count(), alloc::pooled());
     let mut checksum = 0.0;
     for k in 1..cfg.samples() {
-        let s = if k % 50 == 0 {
+        checksum += if k % 50 == 0 {
             let k = lp.plant.k();
             let c = lp.controller.step_without_sample(k);
             lp.plant.step(&c.tau);
@@ -60,10 +46,51 @@ fn plant_and_controller_steps_allocate_nothing() {
         } else {
             lp.tick().applied[0]
         };
-        checksum += s;
     }
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
-    ARMED.with(|a| a.set(false));
+    let (heap, pooled) = (alloc::count() - heap, alloc::pooled() - pooled);
+    alloc::disarm();
     assert!(checksum.is_finite());
-    assert_eq!(after - before, 0, "{} allocations in {} cycles", after - before, cfg.samples() - 1);
+    assert_eq!(heap, 0, "{heap} heap allocations in {} cycles", cfg.samples() - 1);
+    assert_eq!(pooled, 0, "the pure computation needs no pool either");
+}
+
+#[test]
+fn iceoryx2_send_notify_and_receive_touch_no_heap() {
+    let _g = SERIAL.lock().unwrap();
+    let names = Names::new(&format!("rrr-test-alloc-{}", std::process::id()));
+    let node = transport::node(&names, "probe").unwrap();
+    let s = Services::open(&node, &names, 64).unwrap();
+    let publisher = transport::publisher(&s.encoder, "encoder").unwrap();
+    let subscriber = transport::subscriber(&s.encoder, "encoder", 16).unwrap();
+    let tel_pub = transport::publisher(&s.telemetry_plant, "telemetry").unwrap();
+    let tel_sub = transport::subscriber(&s.telemetry_plant, "telemetry", 64).unwrap();
+    let notifier = transport::notifier(&s.encoder_event, "event").unwrap();
+    let listener = transport::listener(&s.encoder_event, "event").unwrap();
+    let cycle = |k: u64| {
+        assert!(transport::send(&publisher, EncoderMsg { k, ..Default::default() }));
+        notifier.notify().unwrap();
+        let _ = listener.try_wait(|_| {});
+        let mut got = 0;
+        while let Ok(Some(m)) = subscriber.receive() {
+            assert_eq!(m.payload().k, k);
+            got += 1;
+        }
+        assert!(transport::send(&tel_pub, PlantTelemetry { k, ..Default::default() }));
+        while let Ok(Some(_)) = tel_sub.receive() {}
+        assert_eq!(s.encoder.dynamic_config().number_of_subscribers(), 1);
+        got
+    };
+    cycle(0);
+    alloc::arm();
+    let (heap, pooled) = (alloc::count(), alloc::pooled());
+    let mut received = 0;
+    for k in 1..2000 {
+        received += cycle(k);
+    }
+    let (heap, pooled) = (alloc::count() - heap, alloc::pooled() - pooled);
+    alloc::disarm();
+    assert_eq!(received, 1999);
+    assert_eq!(heap, 0, "{heap} heap allocations in 1999 cycles");
+    // iceoryx2 0.10 takes one small Rc per loan: two sends per cycle.
+    assert_eq!(pooled, 2 * 1999, "pool use per cycle changed: {pooled}");
 }

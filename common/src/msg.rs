@@ -1,0 +1,158 @@
+//! Every message of the trio, defined once. Plain `#[repr(C)]` payloads
+//! for zero-copy iceoryx2 services; the `type_name` carries a layout
+//! version so that a mismatched peer fails with a clear error instead of
+//! reading garbage.
+//!
+//! Times are CLOCK_MONOTONIC nanoseconds, shared by all processes on the
+//! host. Simulation time is k·Ts and never comes from these clocks.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Bumped whenever any payload's layout changes.
+pub const LAYOUT_VERSION: u32 = 1;
+
+/// `EncoderMsg::flags` and `PlantTelemetry::flags`: the experiment is over;
+/// `k` is the number of samples that ran.
+pub const FLAG_END_OF_RUN: u32 = 1 << 0;
+/// `PlantTelemetry::flags`: τ(k) missed the command deadline, τ(k−1) was held.
+pub const FLAG_DEADLINE_MISS: u32 = 1 << 1;
+/// `PlantTelemetry::flags`: a torque was clipped (per joint in `saturated`).
+pub const FLAG_SATURATED: u32 = 1 << 2;
+/// `PlantTelemetry::flags`: no supervisor was connected at this tick.
+pub const FLAG_NO_SUPERVISOR: u32 = 1 << 3;
+/// `ControllerTelemetry::flags`: y(k) arrived (else a prediction-only step).
+pub const FLAG_MEASURED: u32 = 1 << 4;
+/// `PlantTelemetry::flags` / `EncoderMsg::flags`: the plant stopped early
+/// (termination signal or lost controller); `k` is the last tick + 1.
+pub const FLAG_ABORTED: u32 = 1 << 5;
+
+/// Controller mode reported in `TorqueMsg::mode`.
+pub const MODE_TRACKING: u32 = 0;
+pub const MODE_SAFE_STOP: u32 = 1;
+
+/// Supervisor command in `SupervisorMsg::command`.
+pub const COMMAND_RUN: u32 = 0;
+pub const COMMAND_SAFE_STOP: u32 = 1;
+
+/// `<prefix>/encoder`: y(k) from the plant to the controller.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("rrr::EncoderMsg/v1")]
+#[repr(C)]
+pub struct EncoderMsg {
+    pub k: u64,
+    /// Ideal time of tick k: t0 + k·Ts.
+    pub tick_ns: u64,
+    /// When the plant published this sample.
+    pub publish_ns: u64,
+    /// y(k) = counts × resolution \[rad\], the position of sample k − p.
+    pub y: [f64; 3],
+    pub counts: [i64; 3],
+    /// Encoder step Δ \[rad\].
+    pub resolution: f64,
+    pub flags: u32,
+    pub _pad: u32,
+}
+
+/// `<prefix>/torque`: τ(k) from the controller to the plant.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("rrr::TorqueMsg/v1")]
+#[repr(C)]
+pub struct TorqueMsg {
+    /// The k of the sample this command answers.
+    pub k: u64,
+    /// When the controller received y(k).
+    pub recv_ns: u64,
+    /// When it sent τ(k).
+    pub send_ns: u64,
+    /// The encoder sample's publish time, echoed for the round trip.
+    pub sample_publish_ns: u64,
+    pub tau: [f64; 3],
+    /// Controller compute time for this sample.
+    pub compute_ns: u64,
+    pub mode: u32,
+    pub _pad: u32,
+}
+
+/// `<prefix>/telemetry/plant`: the truth, and what the plant did at tick k.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("rrr::PlantTelemetry/v1")]
+#[repr(C)]
+pub struct PlantTelemetry {
+    /// Per-stream sequence number: gaps count lost telemetry.
+    pub seq: u64,
+    pub k: u64,
+    pub tick_ns: u64,
+    /// Wake-up lateness of tick k against its ideal time \[ns\].
+    pub tick_lateness_ns: i64,
+    pub publish_ns: u64,
+    /// When τ(k) arrived at the plant (0: missed).
+    pub cmd_recv_ns: u64,
+    /// Copied from the command: controller receive and send times.
+    pub ctrl_recv_ns: u64,
+    pub ctrl_send_ns: u64,
+    pub ctrl_compute_ns: u64,
+    /// y(k) as published.
+    pub y: [f64; 3],
+    /// q_r(k) the plant's copy of the reference (for the record).
+    pub q_r: [f64; 3],
+    /// True q(k) and q̇(k) at the tick, before τ(k) acts.
+    pub q: [f64; 3],
+    pub qd: [f64; 3],
+    /// τ(k) as commanded (τ(k−1) when missed) and as applied after saturation.
+    pub tau_cmd: [f64; 3],
+    pub tau_applied: [f64; 3],
+    pub saturated: [u8; 3],
+    pub _pad0: [u8; 5],
+    /// Deadline misses and late (discarded) commands so far.
+    pub deadline_misses: u64,
+    pub late_commands: u64,
+    /// Heap allocations the plant loop made since it started (must stay 0).
+    pub loop_allocations: u64,
+    pub flags: u32,
+    pub _pad1: u32,
+}
+
+/// `<prefix>/telemetry/controller`: the controller's view at sample k.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("rrr::ControllerTelemetry/v1")]
+#[repr(C)]
+pub struct ControllerTelemetry {
+    pub seq: u64,
+    pub k: u64,
+    pub recv_ns: u64,
+    pub send_ns: u64,
+    /// Time from the encoder publish to the controller's wake-up \[ns\].
+    pub wake_latency_ns: u64,
+    pub compute_ns: u64,
+    pub e_bar: [f64; 3],
+    pub ed_bar: [f64; 3],
+    pub v_bar: [f64; 3],
+    pub s: [f64; 3],
+    pub s_bound: [f64; 3],
+    pub u_star: [f64; 3],
+    pub tau: [f64; 3],
+    /// y(k) − q̄(k−p) (section IV).
+    pub reconstruction: [f64; 3],
+    /// Samples the controller saw missing so far (prediction-only steps).
+    pub gaps: u64,
+    pub loop_allocations: u64,
+    pub mode: u32,
+    pub flags: u32,
+}
+
+/// `<prefix>/supervisor`: command and heartbeat to plant and controller.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("rrr::SupervisorMsg/v1")]
+#[repr(C)]
+pub struct SupervisorMsg {
+    pub seq: u64,
+    pub heartbeat_ns: u64,
+    /// Last plant / controller telemetry k received, −1 for none: credit
+    /// for the lockstep plant, which never runs further ahead than the
+    /// supervisor's buffers hold.
+    pub ack_plant_k: i64,
+    pub ack_controller_k: i64,
+    pub command: u32,
+    /// Joint that triggered a safe stop (or u32::MAX).
+    pub joint: u32,
+}

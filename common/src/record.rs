@@ -1,0 +1,93 @@
+//! `trajectory.csv`: one row per sample k, simulation quantities only, so
+//! two runs compare with `cmp`. The supervisor writes it from telemetry,
+//! the in-process loop from its own samples: one format, defined here.
+
+use std::fmt::Write;
+
+use crate::msg::{ControllerTelemetry, PlantTelemetry, FLAG_DEADLINE_MISS, FLAG_MEASURED};
+
+/// One row of `trajectory.csv`. Units: rad, rad/s, rad/s², Nm, s.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TrajectoryRow {
+    pub k: u64,
+    /// t = k·Ts \[s\]
+    pub t: f64,
+    pub q_r: [f64; 3],
+    pub y: [f64; 3],
+    /// True q(k) and q̇(k) at tick k.
+    pub q: [f64; 3],
+    pub qd: [f64; 3],
+    pub e_bar: [f64; 3],
+    pub ed_bar: [f64; 3],
+    pub v_bar: [f64; 3],
+    pub s: [f64; 3],
+    pub s_bound: [f64; 3],
+    pub u_star: [f64; 3],
+    pub tau_cmd: [f64; 3],
+    pub tau_applied: [f64; 3],
+    pub saturated: [bool; 3],
+    pub deadline_miss: bool,
+    /// y(k) reached the controller (false: prediction-only step).
+    pub measured: bool,
+}
+
+const GROUPS: [&str; 14] =
+    ["q_r", "y", "q", "qd", "e_bar", "ed_bar", "v_bar", "s", "s_bound", "u_star", "tau_cmd", "tau_applied", "", ""];
+
+/// The header row.
+pub fn header() -> String {
+    let mut h = String::from("k,t");
+    for g in &GROUPS[..12] {
+        for i in 1..=3 {
+            let _ = write!(h, ",{g}_{i}");
+        }
+    }
+    h.push_str(",sat_1,sat_2,sat_3,deadline_miss,measured\n");
+    h
+}
+
+impl TrajectoryRow {
+    /// Append this row; f64 in shortest round-trip form, so equal rows are
+    /// equal bytes.
+    pub fn write_csv(&self, out: &mut String) {
+        let _ = write!(out, "{},{:?}", self.k, self.t);
+        let groups = [
+            self.q_r, self.y, self.q, self.qd, self.e_bar, self.ed_bar, self.v_bar, self.s, self.s_bound, self.u_star,
+            self.tau_cmd, self.tau_applied,
+        ];
+        for g in groups {
+            for v in g {
+                let _ = write!(out, ",{v:?}");
+            }
+        }
+        for b in self.saturated {
+            let _ = write!(out, ",{}", b as u8);
+        }
+        let _ = writeln!(out, ",{},{}", self.deadline_miss as u8, self.measured as u8);
+    }
+
+    /// The row of sample k from the two telemetry streams. Without the
+    /// controller's message (lost or never sent) its columns are NaN.
+    pub fn from_telemetry(p: &PlantTelemetry, c: Option<&ControllerTelemetry>, ts: f64) -> Self {
+        let nan = [f64::NAN; 3];
+        Self {
+            k: p.k,
+            t: p.k as f64 * ts,
+            q_r: p.q_r,
+            y: p.y,
+            q: p.q,
+            qd: p.qd,
+            e_bar: c.map_or(nan, |c| c.e_bar),
+            ed_bar: c.map_or(nan, |c| c.ed_bar),
+            v_bar: c.map_or(nan, |c| c.v_bar),
+            s: c.map_or(nan, |c| c.s),
+            s_bound: c.map_or(nan, |c| c.s_bound),
+            u_star: c.map_or(nan, |c| c.u_star),
+            tau_cmd: p.tau_cmd,
+            tau_applied: p.tau_applied,
+            saturated: p.saturated.map(|s| s != 0),
+            deadline_miss: p.flags & FLAG_DEADLINE_MISS != 0,
+            measured: c.is_some_and(|c| c.flags & FLAG_MEASURED != 0),
+        }
+    }
+}

@@ -1,0 +1,166 @@
+//! Real-time plumbing shared by the processes: the monotonic clock,
+//! absolute-deadline sleep, SCHED_FIFO, core pinning, mlockall, and
+//! termination signals. Nothing here allocates after set-up.
+
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
+
+use crate::config::RtConfig;
+
+/// CLOCK_MONOTONIC in nanoseconds.
+#[inline]
+pub fn now_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: valid pointer to a timespec; CLOCK_MONOTONIC always exists.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+fn timespec(ns: u64) -> libc::timespec {
+    libc::timespec { tv_sec: (ns / 1_000_000_000) as libc::time_t, tv_nsec: (ns % 1_000_000_000) as libc::c_long }
+}
+
+/// Sleep until the absolute CLOCK_MONOTONIC time `deadline_ns`
+/// (clock_nanosleep with TIMER_ABSTIME: no drift). Returns false if a
+/// termination signal arrived first.
+#[inline]
+pub fn sleep_until_ns(deadline_ns: u64) -> bool {
+    let ts = timespec(deadline_ns);
+    loop {
+        // SAFETY: valid timespec; a null remainder is allowed with TIMER_ABSTIME.
+        let rc = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+        if terminated() {
+            return false;
+        }
+        if rc != libc::EINTR {
+            return true;
+        }
+    }
+}
+
+/// Wait until `fd` is readable or CLOCK_MONOTONIC reaches `deadline_ns`
+/// (ppoll: nanosecond timeout, no allocation). True when readable.
+#[inline]
+pub fn wait_readable_until(fd: i32, deadline_ns: u64) -> bool {
+    let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+    loop {
+        let now = now_ns();
+        let left = deadline_ns.saturating_sub(now);
+        let ts = timespec(left);
+        // SAFETY: one valid pollfd, valid timespec, no signal mask change.
+        let rc = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+        if rc > 0 {
+            return true;
+        }
+        if rc == 0 || terminated() || now_ns() >= deadline_ns {
+            return false;
+        }
+    }
+}
+
+static TERMINATED: AtomicBool = AtomicBool::new(false);
+static SIGNAL: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn on_termination(sig: libc::c_int) {
+    SIGNAL.store(sig, Ordering::SeqCst);
+    TERMINATED.store(true, Ordering::SeqCst);
+}
+
+/// Route SIGINT and SIGTERM to a flag the loops poll. No SA_RESTART, so
+/// blocking calls return EINTR and the loop sees the flag at once.
+pub fn install_termination_handler() {
+    for sig in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: the handler only stores to atomics (async-signal-safe).
+        unsafe {
+            let mut sa: libc::sigaction = std::mem::zeroed();
+            sa.sa_sigaction = on_termination as *const () as usize;
+            libc::sigemptyset(&mut sa.sa_mask);
+            sa.sa_flags = 0;
+            libc::sigaction(sig, &sa, std::ptr::null_mut());
+        }
+    }
+}
+
+#[inline]
+pub fn terminated() -> bool {
+    TERMINATED.load(Ordering::Relaxed)
+}
+
+/// The signal that requested termination, if any ("SIGINT"/"SIGTERM").
+pub fn termination_signal() -> Option<&'static str> {
+    match SIGNAL.load(Ordering::SeqCst) {
+        0 => None,
+        s if s == libc::SIGINT => Some("SIGINT"),
+        s if s == libc::SIGTERM => Some("SIGTERM"),
+        _ => Some("signal"),
+    }
+}
+
+/// What real-time set-up achieved; the warnings were printed once.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct RtStatus {
+    pub pinned_core: Option<usize>,
+    pub fifo_priority: Option<u8>,
+    pub memory_locked: bool,
+    pub warnings: Vec<String>,
+}
+
+/// Pin the calling thread, raise it to SCHED_FIFO, lock and prefault
+/// memory, as `cfg` asks. Where the OS refuses, print one warning and go on.
+pub fn setup(program: &str, cfg: &RtConfig) -> RtStatus {
+    let mut st = RtStatus::default();
+    if cfg.core >= 0 {
+        let core = cfg.core as usize;
+        let ids = core_affinity::get_core_ids().unwrap_or_default();
+        match ids.into_iter().find(|c| c.id == core) {
+            Some(id) if core_affinity::set_for_current(id) => st.pinned_core = Some(core),
+            _ => st.warnings.push(format!("cannot pin to core {core}: running unpinned")),
+        }
+    }
+    if cfg.fifo_priority > 0 {
+        use thread_priority::unix::{
+            set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy, ThreadSchedulePolicy,
+        };
+        use thread_priority::{ThreadPriority, ThreadPriorityValue};
+        let prio = cfg.fifo_priority.clamp(1, 99) as u8;
+        let result = ThreadPriorityValue::try_from(prio)
+            .map_err(|e| format!("{e:?}"))
+            .and_then(|v| {
+                set_thread_priority_and_policy(
+                    thread_native_id(),
+                    ThreadPriority::Crossplatform(v),
+                    ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+                )
+                .map_err(|e| format!("{e:?}"))
+            });
+        match result {
+            Ok(()) => st.fifo_priority = Some(prio),
+            Err(e) => st.warnings.push(format!("SCHED_FIFO {prio} not permitted ({e}): running with normal scheduling")),
+        }
+    }
+    if cfg.mlockall {
+        // SAFETY: plain syscall.
+        let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+        if rc == 0 {
+            st.memory_locked = true;
+            prefault_stack();
+            crate::alloc::prefault_pool();
+        } else {
+            st.warnings.push(format!("mlockall failed ({}): memory may page", std::io::Error::last_os_error()));
+        }
+    }
+    for w in &st.warnings {
+        eprintln!("{program}: warning: {w}");
+    }
+    st
+}
+
+/// Touch 512 KiB of stack so the loop never page-faults on it.
+#[inline(never)]
+fn prefault_stack() {
+    let mut buf = [0u8; 512 * 1024];
+    for i in (0..buf.len()).step_by(4096) {
+        // SAFETY: in-bounds volatile write, keeps the page from being optimised away.
+        unsafe { std::ptr::write_volatile(&mut buf[i], 1) };
+    }
+    std::hint::black_box(&buf);
+}

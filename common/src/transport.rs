@@ -1,0 +1,212 @@
+//! The trio's iceoryx2 services, opened the same way by every process, so
+//! that their settings always match.
+
+use std::fmt::Debug;
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+
+use crate::msg::{ControllerTelemetry, EncoderMsg, PlantTelemetry, SupervisorMsg, TorqueMsg};
+
+pub type Svc = ipc::Service;
+pub type Pub<T> = Publisher<Svc, T, ()>;
+pub type Sub<T> = Subscriber<Svc, T, ()>;
+
+/// Samples an encoder or torque subscriber queues: a stalled reader loses
+/// the oldest (safe overflow) and sees the gap in k.
+pub const CONTROL_BUFFER: usize = 16;
+
+/// The service names under one prefix.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Names {
+    pub prefix: String,
+}
+
+impl Names {
+    pub fn new(prefix: &str) -> Self {
+        Self { prefix: prefix.to_string() }
+    }
+    pub fn encoder(&self) -> String {
+        format!("{}/encoder", self.prefix)
+    }
+    pub fn encoder_event(&self) -> String {
+        format!("{}/encoder/event", self.prefix)
+    }
+    pub fn torque(&self) -> String {
+        format!("{}/torque", self.prefix)
+    }
+    pub fn torque_event(&self) -> String {
+        format!("{}/torque/event", self.prefix)
+    }
+    pub fn telemetry_plant(&self) -> String {
+        format!("{}/telemetry/plant", self.prefix)
+    }
+    pub fn telemetry_controller(&self) -> String {
+        format!("{}/telemetry/controller", self.prefix)
+    }
+    pub fn supervisor(&self) -> String {
+        format!("{}/supervisor", self.prefix)
+    }
+    pub fn node(&self, role: &str) -> String {
+        format!("{}/{role}", self.prefix)
+    }
+}
+
+/// A node for `role`, with iceoryx2's own signal handling off (the
+/// processes route SIGINT/SIGTERM to [`crate::rt`]). Creating it also
+/// removes the resources of dead nodes left by a SIGKILL.
+pub fn node(names: &Names, role: &str) -> Result<Node<Svc>, String> {
+    set_log_level(LogLevel::Error);
+    let name: NodeName = names.node(role).as_str().try_into().map_err(|e| format!("node name {:?}: {e:?}", names.node(role)))?;
+    let node = NodeBuilder::new()
+        .name(&name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(|e| format!("cannot create iceoryx2 node {}: {e:?}", names.node(role)))?;
+    Ok(node)
+}
+
+fn service_name(name: &str) -> Result<ServiceName, String> {
+    name.try_into().map_err(|e| format!("service name {name:?}: {e:?}"))
+}
+
+/// open_or_create races with a peer creating the same service: retry briefly.
+fn retry<T, E: Debug>(what: &str, mut f: impl FnMut() -> Result<T, E>) -> Result<T, String> {
+    let mut last = None;
+    for _ in 0..200 {
+        match f() {
+            Ok(v) => return Ok(v),
+            Err(e) => last = Some(e),
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    Err(format!("cannot open iceoryx2 service {what}: {:?}", last.unwrap()))
+}
+
+/// A publish-subscribe service with `buffer` samples per subscriber.
+pub fn pubsub<T>(node: &Node<Svc>, name: &str, buffer: usize) -> Result<PubSubFactory<Svc, T, ()>, String>
+where
+    T: Debug + ZeroCopySend + Copy + 'static,
+{
+    let sn = service_name(name)?;
+    retry(name, || {
+        node.service_builder(&sn)
+            .publish_subscribe::<T>()
+            .history_size(0)
+            .subscriber_max_buffer_size(buffer)
+            .enable_safe_overflow(true)
+            .max_publishers(4)
+            .max_subscribers(8)
+            .max_nodes(16)
+            .open_or_create()
+    })
+}
+
+pub fn event(node: &Node<Svc>, name: &str) -> Result<EventFactory<Svc>, String> {
+    let sn = service_name(name)?;
+    retry(name, || node.service_builder(&sn).event().max_nodes(16).max_notifiers(4).max_listeners(4).open_or_create())
+}
+
+pub fn publisher<T: Debug + ZeroCopySend + Copy + 'static>(f: &PubSubFactory<Svc, T, ()>, name: &str) -> Result<Pub<T>, String> {
+    f.publisher_builder()
+        .max_loaned_samples(2)
+        .create()
+        .map_err(|e| format!("cannot create publisher on {name}: {e:?}"))
+}
+
+pub fn subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
+    f: &PubSubFactory<Svc, T, ()>,
+    name: &str,
+    buffer: usize,
+) -> Result<Sub<T>, String> {
+    f.subscriber_builder()
+        .buffer_size(buffer)
+        .create()
+        .map_err(|e| format!("cannot create subscriber on {name}: {e:?}"))
+}
+
+pub fn notifier(f: &EventFactory<Svc>, name: &str) -> Result<Notifier<Svc>, String> {
+    f.notifier_builder().create().map_err(|e| format!("cannot create notifier on {name}: {e:?}"))
+}
+
+pub fn listener(f: &EventFactory<Svc>, name: &str) -> Result<Listener<Svc>, String> {
+    f.listener_builder().create().map_err(|e| format!("cannot create listener on {name}: {e:?}"))
+}
+
+/// The raw fd a listener wakes on, for ppoll with a nanosecond deadline.
+pub fn listener_fd(l: &Listener<Svc>) -> i32 {
+    // SAFETY: the fd lives as long as the listener, which outlives every poll.
+    unsafe { l.file_descriptor().native_handle() }
+}
+
+/// Publish one value (allocation-free: a loan from the shared-memory pool).
+#[inline]
+pub fn send<T: Debug + ZeroCopySend + Copy + 'static>(p: &Pub<T>, value: T) -> bool {
+    match p.loan_uninit() {
+        Ok(s) => s.write_payload(value).send().is_ok(),
+        Err(_) => false,
+    }
+}
+
+/// All the factories of one prefix, with the sizes every process agrees on.
+pub struct Services {
+    pub names: Names,
+    pub encoder: PubSubFactory<Svc, EncoderMsg, ()>,
+    pub encoder_event: EventFactory<Svc>,
+    pub torque: PubSubFactory<Svc, TorqueMsg, ()>,
+    pub torque_event: EventFactory<Svc>,
+    pub telemetry_plant: PubSubFactory<Svc, PlantTelemetry, ()>,
+    pub telemetry_controller: PubSubFactory<Svc, ControllerTelemetry, ()>,
+    pub supervisor: PubSubFactory<Svc, SupervisorMsg, ()>,
+    pub telemetry_buffer: usize,
+}
+
+impl Services {
+    pub fn open(node: &Node<Svc>, names: &Names, telemetry_buffer: usize) -> Result<Self, String> {
+        Ok(Self {
+            encoder: pubsub(node, &names.encoder(), CONTROL_BUFFER)?,
+            encoder_event: event(node, &names.encoder_event())?,
+            torque: pubsub(node, &names.torque(), CONTROL_BUFFER)?,
+            torque_event: event(node, &names.torque_event())?,
+            telemetry_plant: pubsub(node, &names.telemetry_plant(), telemetry_buffer)?,
+            telemetry_controller: pubsub(node, &names.telemetry_controller(), telemetry_buffer)?,
+            supervisor: pubsub(node, &names.supervisor(), CONTROL_BUFFER)?,
+            names: names.clone(),
+            telemetry_buffer,
+        })
+    }
+}
+
+/// Liveness of the node `<prefix>/<role>` as iceoryx2 sees it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Liveness {
+    Alive,
+    Dead,
+    Absent,
+}
+
+/// Look `role`'s node up in iceoryx2's node list (allocates; not for the hot path).
+pub fn liveness(names: &Names, role: &str) -> Liveness {
+    let want = names.node(role);
+    let mut state = Liveness::Absent;
+    let _ = Node::<Svc>::list(Config::global_config(), |n| {
+        let (name, s) = match &n {
+            NodeState::Alive(v) => (v.details().as_ref().map(|d| d.name().to_string()), Liveness::Alive),
+            NodeState::Dead(v) => (v.details().as_ref().map(|d| d.name().to_string()), Liveness::Dead),
+            _ => (None, Liveness::Absent),
+        };
+        if name.as_deref() == Some(want.as_str()) && state != Liveness::Alive {
+            state = s;
+        }
+        CallbackProgression::Continue
+    });
+    state
+}

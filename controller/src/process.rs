@@ -1,0 +1,210 @@
+//! The controller process: wakes on each encoder sample and answers τ(k).
+//!
+//! The critical path is [`ControllerLoop::handle`]: observer, control law,
+//! computed torque, two sends. Waiting, liveness and reporting sit outside it.
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::service::port_factory::PortFactory as _;
+use rrr_common::alloc;
+use rrr_common::config::{Config, WakeMode};
+use rrr_common::msg::*;
+use rrr_common::rt::{now_ns, terminated, wait_readable_until};
+use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
+
+use crate::Controller;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    /// The plant announced the end of the run.
+    Finished,
+    /// The plant stopped early (signal) and said so.
+    PlantAborted,
+    Terminated,
+    /// No samples and the plant's node is gone.
+    PlantLost,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Stats {
+    pub answered: u64,
+    pub gaps: u64,
+    pub stale: u64,
+    pub last_k: Option<u64>,
+}
+
+pub struct ControllerLoop {
+    controller: Controller,
+    wake: WakeMode,
+    names: Names,
+    services: Services,
+    encoder: Sub<EncoderMsg>,
+    encoder_event: Listener<Svc>,
+    encoder_fd: i32,
+    torque: Pub<TorqueMsg>,
+    torque_event: Notifier<Svc>,
+    telemetry: Pub<ControllerTelemetry>,
+    expected_k: u64,
+    seq: u64,
+    mode: u32,
+    alloc_base: u64,
+    armed: bool,
+    pub stats: Stats,
+}
+
+/// Liveness is checked when no sample came for this long.
+const WATCHDOG_NS: u64 = 50_000_000;
+
+impl ControllerLoop {
+    pub fn new(cfg: &Config, node: &iceoryx2::node::Node<Svc>) -> Result<Self, String> {
+        let names = Names::new(&cfg.services.prefix);
+        let services = Services::open(node, &names, cfg.services.telemetry_buffer)?;
+        let encoder_event = transport::listener(&services.encoder_event, &names.encoder_event())?;
+        Ok(Self {
+            controller: Controller::new(cfg)?,
+            wake: cfg.timing.controller_wake,
+            encoder: transport::subscriber(&services.encoder, &names.encoder(), transport::CONTROL_BUFFER)?,
+            encoder_fd: transport::listener_fd(&encoder_event),
+            encoder_event,
+            torque: transport::publisher(&services.torque, &names.torque())?,
+            torque_event: transport::notifier(&services.torque_event, &names.torque_event())?,
+            telemetry: transport::publisher(&services.telemetry_controller, &names.telemetry_controller())?,
+            names,
+            services,
+            expected_k: 0,
+            seq: 0,
+            mode: MODE_TRACKING,
+            alloc_base: 0,
+            armed: false,
+            stats: Stats::default(),
+        })
+    }
+
+    /// Wait until a plant publishes samples.
+    pub fn wait_for_plant(&self, timeout: f64) -> Result<(), String> {
+        let start = now_ns();
+        while self.services.encoder.dynamic_config().number_of_publishers() == 0 {
+            if terminated() {
+                return Err("terminated while waiting for the plant".into());
+            }
+            if now_ns() - start > (timeout * 1e9) as u64 {
+                return Err(format!("no plant publishes on {} within {timeout} s (timing.peer_timeout)", self.names.encoder()));
+            }
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        Ok(())
+    }
+
+    pub fn loop_allocations(&self) -> u64 {
+        alloc::count() - self.alloc_base
+    }
+
+    /// Serve samples until the plant ends the run.
+    pub fn run(&mut self) -> Outcome {
+        let mut last_sample_ns = now_ns();
+        self.alloc_base = alloc::count();
+        let outcome = loop {
+            let woke = match self.wake {
+                WakeMode::Event => wait_readable_until(self.encoder_fd, now_ns() + WATCHDOG_NS),
+                WakeMode::BusyPoll => true,
+            };
+            if terminated() {
+                break Outcome::Terminated;
+            }
+            if woke {
+                let _ = self.encoder_event.try_wait(|_| {});
+            }
+            let mut any = false;
+            let mut end = None;
+            while let Ok(Some(sample)) = self.encoder.receive() {
+                let recv_ns = now_ns();
+                let m = *sample.payload();
+                drop(sample);
+                any = true;
+                if m.flags & FLAG_END_OF_RUN != 0 {
+                    end = Some(if m.flags & FLAG_ABORTED != 0 { Outcome::PlantAborted } else { Outcome::Finished });
+                    break;
+                }
+                self.handle(&m, recv_ns);
+            }
+            if let Some(o) = end {
+                break o;
+            }
+            if any {
+                last_sample_ns = now_ns();
+            } else if now_ns() - last_sample_ns > WATCHDOG_NS {
+                last_sample_ns = now_ns();
+                if transport::liveness(&self.names, "plant") != Liveness::Alive {
+                    break Outcome::PlantLost;
+                }
+            }
+        };
+        alloc::disarm();
+        outcome
+    }
+
+    /// y(k) in, τ(k) out. Samples the plant published but we never saw get
+    /// prediction-only observer steps first.
+    #[inline]
+    fn handle(&mut self, m: &EncoderMsg, recv_ns: u64) {
+        if m.k < self.expected_k {
+            self.stats.stale += 1;
+            return;
+        }
+        while self.expected_k < m.k {
+            self.controller.coast();
+            self.expected_k += 1;
+            self.stats.gaps += 1;
+        }
+        let out = self.controller.step(m.k, &m.y);
+        let send_ns = now_ns();
+        let compute_ns = send_ns - recv_ns;
+        transport::send(
+            &self.torque,
+            TorqueMsg {
+                k: m.k,
+                recv_ns,
+                send_ns,
+                sample_publish_ns: m.publish_ns,
+                tau: out.tau,
+                compute_ns,
+                mode: self.mode,
+                _pad: 0,
+            },
+        );
+        let _ = self.torque_event.notify();
+        self.seq += 1;
+        transport::send(
+            &self.telemetry,
+            ControllerTelemetry {
+                seq: self.seq,
+                k: m.k,
+                recv_ns,
+                send_ns,
+                wake_latency_ns: recv_ns.saturating_sub(m.publish_ns),
+                compute_ns,
+                e_bar: out.e_bar,
+                ed_bar: out.ed_bar,
+                v_bar: out.v_bar,
+                s: out.s,
+                s_bound: out.s_bound,
+                u_star: out.u_star,
+                tau: out.tau,
+                reconstruction: out.reconstruction,
+                gaps: self.stats.gaps,
+                loop_allocations: alloc::count() - self.alloc_base,
+                mode: self.mode,
+                flags: FLAG_MEASURED,
+            },
+        );
+        self.expected_k = m.k + 1;
+        self.stats.answered += 1;
+        self.stats.last_k = Some(m.k);
+        if !self.armed {
+            // Warm-up done after the first answer: count from here on.
+            self.armed = true;
+            alloc::arm();
+            self.alloc_base = alloc::count();
+        }
+    }
+}

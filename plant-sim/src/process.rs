@@ -1,0 +1,357 @@
+//! The plant process: owns the 1 kHz clock, publishes y(k), applies τ(k).
+//!
+//! The critical path is [`PlantLoop::tick`]; start-up and reporting are
+//! best-effort work around it.
+
+use std::time::Duration;
+
+use rrr_common::config::{ClockMode, Config};
+use rrr_common::msg::*;
+use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
+use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
+use rrr_common::{alloc, Reference};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::service::port_factory::PortFactory as _;
+
+use crate::Plant;
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    Finished,
+    /// SIGINT/SIGTERM.
+    Terminated,
+    /// The controller stopped answering in lockstep and its node is gone.
+    ControllerLost,
+}
+
+/// Counters of one run.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Stats {
+    pub ticks: u64,
+    pub deadline_misses: u64,
+    pub late_commands: u64,
+    pub max_lateness_ns: i64,
+    pub supervisor_waits: u64,
+}
+
+pub struct PlantLoop {
+    plant: Plant,
+    reference: Reference,
+    mode: ClockMode,
+    ts_ns: u64,
+    deadline_ns: u64,
+    samples: u64,
+    telemetry_buffer: u64,
+    names: Names,
+    encoder: Pub<EncoderMsg>,
+    encoder_event: Notifier<Svc>,
+    torque: Sub<TorqueMsg>,
+    torque_event: Listener<Svc>,
+    torque_fd: i32,
+    telemetry: Pub<PlantTelemetry>,
+    supervisor: Sub<SupervisorMsg>,
+    services: Services,
+    last_tau: [f64; 3],
+    seq: u64,
+    ack_plant_k: i64,
+    last_heartbeat_ns: u64,
+    alloc_base: u64,
+    pub stats: Stats,
+}
+
+impl PlantLoop {
+    /// Open every port. Allocates; runs before the real-time set-up.
+    pub fn new(cfg: &Config, node: &iceoryx2::node::Node<Svc>) -> Result<Self, String> {
+        let names = Names::new(&cfg.services.prefix);
+        let services = Services::open(node, &names, cfg.services.telemetry_buffer)?;
+        let torque_event = transport::listener(&services.torque_event, &names.torque_event())?;
+        Ok(Self {
+            plant: Plant::new(cfg),
+            reference: Reference::from_config(&cfg.reference),
+            mode: cfg.timing.mode,
+            ts_ns: (cfg.timing.ts * 1e9).round() as u64,
+            deadline_ns: (cfg.timing.command_deadline * 1e9).round() as u64,
+            samples: cfg.samples(),
+            telemetry_buffer: cfg.services.telemetry_buffer as u64,
+            encoder: transport::publisher(&services.encoder, &names.encoder())?,
+            encoder_event: transport::notifier(&services.encoder_event, &names.encoder_event())?,
+            torque: transport::subscriber(&services.torque, &names.torque(), transport::CONTROL_BUFFER)?,
+            torque_fd: transport::listener_fd(&torque_event),
+            torque_event,
+            telemetry: transport::publisher(&services.telemetry_plant, &names.telemetry_plant())?,
+            supervisor: transport::subscriber(&services.supervisor, &names.supervisor(), transport::CONTROL_BUFFER)?,
+            names,
+            services,
+            last_tau: [0.0; 3],
+            seq: 0,
+            ack_plant_k: -1,
+            last_heartbeat_ns: 0,
+            alloc_base: 0,
+            stats: Stats::default(),
+        })
+    }
+
+    fn controller_connected(&self) -> bool {
+        self.services.torque.dynamic_config().number_of_publishers() > 0
+            && self.services.encoder.dynamic_config().number_of_subscribers() > 0
+    }
+
+    fn supervisor_connected(&self) -> bool {
+        self.services.telemetry_plant.dynamic_config().number_of_subscribers() > 0
+    }
+
+    /// Wait for the controller (required) and the supervisor (optional).
+    pub fn wait_for_peers(&self, peer_timeout: f64, supervisor_wait: f64) -> Result<bool, String> {
+        let start = now_ns();
+        while !self.controller_connected() {
+            if terminated() {
+                return Err("terminated while waiting for the controller".into());
+            }
+            if now_ns() - start > (peer_timeout * 1e9) as u64 {
+                return Err(format!(
+                    "no controller connected to {} within {peer_timeout} s (timing.peer_timeout)",
+                    self.names.torque()
+                ));
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let start = now_ns();
+        while !self.supervisor_connected() && now_ns() - start < (supervisor_wait * 1e9) as u64 {
+            if terminated() {
+                return Err("terminated while waiting for the supervisor".into());
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        Ok(self.supervisor_connected())
+    }
+
+    /// Run the experiment from k = 0 to the end, or until stopped.
+    pub fn run(&mut self) -> Outcome {
+        let t0 = (now_ns() / self.ts_ns + 20) * self.ts_ns;
+        self.alloc_base = alloc::count();
+        let mut outcome = Outcome::Finished;
+        for k in 0..self.samples {
+            if let Err(o) = self.tick(k, t0 + k * self.ts_ns) {
+                outcome = o;
+                break;
+            }
+            if k == 0 {
+                // Warm-up done: from here on every allocation is counted.
+                alloc::arm();
+                self.alloc_base = alloc::count();
+            }
+        }
+        alloc::disarm();
+        outcome
+    }
+
+    pub fn loop_allocations(&self) -> u64 {
+        alloc::count() - self.alloc_base
+    }
+
+    /// Tick k: publish y(k), wait for τ(k) until the command deadline,
+    /// integrate [k, k+1], report.
+    #[inline]
+    fn tick(&mut self, k: u64, ideal_ns: u64) -> Result<(), Outcome> {
+        let lateness = if self.mode == ClockMode::Realtime {
+            if !sleep_until_ns(ideal_ns) {
+                return Err(Outcome::Terminated);
+            }
+            now_ns() as i64 - ideal_ns as i64
+        } else {
+            0
+        };
+        if terminated() {
+            return Err(Outcome::Terminated);
+        }
+        let y = self.plant.output();
+        let publish_ns = now_ns();
+        transport::send(
+            &self.encoder,
+            EncoderMsg {
+                k,
+                tick_ns: ideal_ns,
+                publish_ns,
+                y: y.y,
+                counts: y.counts,
+                resolution: y.resolution,
+                flags: 0,
+                _pad: 0,
+            },
+        );
+        let _ = self.encoder_event.notify();
+
+        let cmd = self.await_command(k, ideal_ns)?;
+        let cmd_recv_ns = if cmd.is_some() { now_ns() } else { 0 };
+        let mut flags = 0;
+        let tau = match cmd {
+            Some(c) => c.tau,
+            None => {
+                self.stats.deadline_misses += 1;
+                flags |= FLAG_DEADLINE_MISS;
+                self.last_tau
+            }
+        };
+        self.last_tau = tau;
+        let (q, qd) = (self.plant.q(), self.plant.qd());
+        let applied = self.plant.step(&tau);
+        if applied.saturated.iter().any(|s| *s) {
+            flags |= FLAG_SATURATED;
+        }
+        let supervised = self.supervisor_connected();
+        if !supervised {
+            flags |= FLAG_NO_SUPERVISOR;
+        }
+        let r = self.reference.at_sample(k as i64, self.plant.ts());
+        let c = cmd.unwrap_or_default();
+        self.seq += 1;
+        transport::send(
+            &self.telemetry,
+            PlantTelemetry {
+                seq: self.seq,
+                k,
+                tick_ns: ideal_ns,
+                tick_lateness_ns: lateness,
+                publish_ns,
+                cmd_recv_ns,
+                ctrl_recv_ns: c.recv_ns,
+                ctrl_send_ns: c.send_ns,
+                ctrl_compute_ns: c.compute_ns,
+                y: y.y,
+                q_r: [r.q[0], r.q[1], r.q[2]],
+                q,
+                qd,
+                tau_cmd: tau,
+                tau_applied: applied.tau,
+                saturated: applied.saturated.map(|s| s as u8),
+                _pad0: [0; 5],
+                deadline_misses: self.stats.deadline_misses,
+                late_commands: self.stats.late_commands,
+                loop_allocations: alloc::count() - self.alloc_base,
+                flags,
+                _pad1: 0,
+            },
+        );
+        self.stats.ticks = k + 1;
+        self.stats.max_lateness_ns = self.stats.max_lateness_ns.max(lateness);
+        self.read_supervisor();
+        if self.mode == ClockMode::Lockstep && supervised {
+            self.await_supervisor_credit(k)?;
+        }
+        Ok(())
+    }
+
+    /// Drain the torque subscriber: Some(τ(k)) once it is there. Answers to
+    /// earlier samples are late: discarded and counted.
+    #[inline]
+    fn take_command(&mut self, k: u64) -> Option<TorqueMsg> {
+        let mut found = None;
+        while let Ok(Some(s)) = self.torque.receive() {
+            let m = *s.payload();
+            if m.k == k {
+                found = Some(m);
+            } else if m.k < k {
+                self.stats.late_commands += 1;
+            }
+        }
+        found
+    }
+
+    #[inline]
+    fn await_command(&mut self, k: u64, ideal_ns: u64) -> Result<Option<TorqueMsg>, Outcome> {
+        let realtime = self.mode == ClockMode::Realtime;
+        let deadline = ideal_ns + self.deadline_ns;
+        loop {
+            let _ = self.torque_event.try_wait(|_| {});
+            if let Some(m) = self.take_command(k) {
+                return Ok(Some(m));
+            }
+            if realtime {
+                if !wait_readable_until(self.torque_fd, deadline) {
+                    // One last look: the answer may have landed with the deadline.
+                    let _ = self.torque_event.try_wait(|_| {});
+                    return Ok(self.take_command(k));
+                }
+            } else if !wait_readable_until(self.torque_fd, now_ns() + 100_000_000) {
+                // Lockstep has no deadline, but a dead controller must not hang us.
+                if terminated() {
+                    return Err(Outcome::Terminated);
+                }
+                if transport::liveness(&self.names, "controller") != Liveness::Alive {
+                    return Err(Outcome::ControllerLost);
+                }
+            }
+        }
+    }
+
+    #[inline]
+    fn read_supervisor(&mut self) {
+        while let Ok(Some(s)) = self.supervisor.receive() {
+            let m = s.payload();
+            self.ack_plant_k = m.ack_plant_k;
+            self.last_heartbeat_ns = now_ns();
+        }
+    }
+
+    /// Lockstep backpressure: never run more than half a telemetry buffer
+    /// ahead of what the supervisor acknowledged, so nothing overflows. A
+    /// supervisor silent for 0.5 s no longer holds the loop back.
+    fn await_supervisor_credit(&mut self, k: u64) -> Result<(), Outcome> {
+        let limit = self.telemetry_buffer / 2;
+        let mut waited = false;
+        while (k as i64 - self.ack_plant_k) as u64 > limit {
+            if self.last_heartbeat_ns == 0 {
+                self.last_heartbeat_ns = now_ns();
+            }
+            if now_ns() - self.last_heartbeat_ns > 500_000_000 || !self.supervisor_connected() {
+                break;
+            }
+            if terminated() {
+                return Err(Outcome::Terminated);
+            }
+            waited = true;
+            sleep_until_ns(now_ns() + 100_000);
+            self.read_supervisor();
+        }
+        self.stats.supervisor_waits += waited as u64;
+        Ok(())
+    }
+
+    /// Tell the controller and the supervisor that the run is over, then
+    /// give the supervisor up to `linger` to take the last telemetry.
+    pub fn finish(&mut self, outcome: Outcome, linger: Duration) {
+        let flags = FLAG_END_OF_RUN | if outcome == Outcome::Finished { 0 } else { FLAG_ABORTED };
+        let k = self.stats.ticks;
+        transport::send(&self.encoder, EncoderMsg { k, publish_ns: now_ns(), flags, ..Default::default() });
+        let _ = self.encoder_event.notify();
+        self.seq += 1;
+        transport::send(
+            &self.telemetry,
+            PlantTelemetry {
+                seq: self.seq,
+                k,
+                deadline_misses: self.stats.deadline_misses,
+                late_commands: self.stats.late_commands,
+                loop_allocations: self.loop_allocations(),
+                flags,
+                ..Default::default()
+            },
+        );
+        let start = now_ns();
+        while self.supervisor_connected() && self.ack_plant_k < k as i64 && now_ns() - start < linger.as_nanos() as u64 {
+            std::thread::sleep(Duration::from_millis(1));
+            self.read_supervisor();
+        }
+    }
+
+    pub fn samples(&self) -> u64 {
+        self.samples
+    }
+}
+
+/// Set up real time for the plant as its config asks.
+pub fn setup_realtime(cfg: &Config) -> rt::RtStatus {
+    rt::setup("rrr-plant-sim", &cfg.rt.plant)
+}
