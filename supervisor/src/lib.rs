@@ -1,1 +1,340 @@
+//! The supervisor's pure part: it ingests both telemetry streams and turns
+//! them into timing statistics, S^rs and tracking figures, the report and
+//! the recordings. No IO here, so it is testable in-process.
 
+use std::fmt::Write;
+
+use hdrhistogram::Histogram;
+use rrr_common::msg::*;
+use rrr_common::record::{self, TrajectoryRow};
+use rrr_common::Config;
+use serde::Serialize;
+
+/// Percentiles of one latency distribution \[ns\].
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Percentiles {
+    pub count: u64,
+    pub p50: u64,
+    pub p99: u64,
+    pub p999: u64,
+    pub max: u64,
+    pub mean: f64,
+}
+
+/// A latency histogram in nanoseconds, 1 ns to 100 s, 3 significant digits.
+pub struct Latency(pub Histogram<u64>);
+
+impl Default for Latency {
+    fn default() -> Self {
+        Self(Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid histogram bounds"))
+    }
+}
+
+impl Latency {
+    pub fn record(&mut self, ns: i64) {
+        let _ = self.0.record((ns.max(1) as u64).min(100_000_000_000));
+    }
+    pub fn percentiles(&self) -> Percentiles {
+        let h = &self.0;
+        if h.is_empty() {
+            return Percentiles::default();
+        }
+        Percentiles {
+            count: h.len(),
+            p50: h.value_at_quantile(0.5),
+            p99: h.value_at_quantile(0.99),
+            p999: h.value_at_quantile(0.999),
+            max: h.max(),
+            mean: h.mean(),
+        }
+    }
+}
+
+#[derive(Default)]
+pub struct Timing {
+    pub tick_lateness: Latency,
+    pub period: Latency,
+    pub rtt: Latency,
+    pub compute: Latency,
+    pub plant_to_controller: Latency,
+    pub controller_to_plant: Latency,
+    pub wake_latency: Latency,
+}
+
+/// What the supervisor knows of one process at the end.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct ProcessReport {
+    /// "end_of_run", "aborted", "dead", "hung", "finished", "unknown".
+    pub exit: String,
+    pub last_k: Option<u64>,
+    /// Heap allocations of its loop after start-up (must be 0).
+    pub loop_allocations: u64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct JointSliding {
+    pub inside_fraction: f64,
+    pub first_entry_k: Option<u64>,
+    pub max_abs_s_over_bound: f64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct SafeStop {
+    pub k: u64,
+    pub reason: String,
+    pub joint: Option<usize>,
+}
+
+/// Ingests telemetry of one run.
+pub struct Monitor {
+    pub ts: f64,
+    pub mode: String,
+    pub law: String,
+    pub samples: u64,
+    pub plant: Vec<Option<PlantTelemetry>>,
+    pub controller: Vec<Option<ControllerTelemetry>>,
+    last_plant_seq: Option<u64>,
+    last_controller_seq: Option<u64>,
+    pub lost_plant_telemetry: u64,
+    pub lost_controller_telemetry: u64,
+    pub timing: Timing,
+    pub deadline_misses: u64,
+    pub longest_miss_run: u64,
+    miss_run: u64,
+    last_wake_ns: Option<(u64, u64)>,
+    pub late_commands: u64,
+    pub end: Option<PlantTelemetry>,
+    pub last_plant_k: Option<u64>,
+    pub last_controller_k: Option<u64>,
+    pub plant_allocations: u64,
+    pub controller_allocations: u64,
+    pub unsupervised_ticks: u64,
+    pub dropped_samples: u64,
+    pub safe_stop: Option<SafeStop>,
+}
+
+impl Monitor {
+    pub fn new(cfg: &Config) -> Self {
+        let n = cfg.samples() as usize;
+        Self {
+            ts: cfg.timing.ts,
+            mode: cfg.timing.mode.name().into(),
+            law: cfg.controller.law.name().into(),
+            samples: cfg.samples(),
+            plant: vec![None; n],
+            controller: vec![None; n],
+            last_plant_seq: None,
+            last_controller_seq: None,
+            lost_plant_telemetry: 0,
+            lost_controller_telemetry: 0,
+            timing: Timing::default(),
+            deadline_misses: 0,
+            longest_miss_run: 0,
+            miss_run: 0,
+            last_wake_ns: None,
+            late_commands: 0,
+            end: None,
+            last_plant_k: None,
+            last_controller_k: None,
+            plant_allocations: 0,
+            controller_allocations: 0,
+            unsupervised_ticks: 0,
+            dropped_samples: 0,
+            safe_stop: None,
+        }
+    }
+
+    /// Sequence numbers start at 1 on each stream. A supervisor that joins
+    /// late counts from the first message it sees.
+    fn gap(last: &mut Option<u64>, seq: u64) -> u64 {
+        let lost = match *last {
+            Some(prev) if seq > prev + 1 => seq - prev - 1,
+            _ => 0,
+        };
+        *last = Some(seq.max(last.unwrap_or(0)));
+        lost
+    }
+
+    pub fn ingest_plant(&mut self, m: &PlantTelemetry) {
+        self.lost_plant_telemetry += Self::gap(&mut self.last_plant_seq, m.seq);
+        self.plant_allocations = self.plant_allocations.max(m.loop_allocations);
+        self.late_commands = self.late_commands.max(m.late_commands);
+        if m.flags & FLAG_END_OF_RUN != 0 {
+            self.end = Some(*m);
+            return;
+        }
+        let Some(slot) = self.plant.get_mut(m.k as usize) else { return };
+        *slot = Some(*m);
+        self.last_plant_k = Some(m.k);
+        let t = &mut self.timing;
+        if self.mode == "realtime" {
+            t.tick_lateness.record(m.tick_lateness_ns);
+            let wake = m.tick_ns as i64 + m.tick_lateness_ns;
+            if let Some((k0, w0)) = self.last_wake_ns {
+                if m.k == k0 + 1 {
+                    t.period.record(wake - w0 as i64);
+                }
+            }
+            self.last_wake_ns = Some((m.k, wake as u64));
+        }
+        if m.cmd_recv_ns != 0 {
+            t.rtt.record(m.cmd_recv_ns as i64 - m.publish_ns as i64);
+            t.compute.record(m.ctrl_compute_ns as i64);
+            t.plant_to_controller.record(m.ctrl_recv_ns as i64 - m.publish_ns as i64);
+            t.controller_to_plant.record(m.cmd_recv_ns as i64 - m.ctrl_send_ns as i64);
+        }
+        if m.flags & FLAG_DEADLINE_MISS != 0 {
+            self.deadline_misses += 1;
+            self.miss_run += 1;
+            self.longest_miss_run = self.longest_miss_run.max(self.miss_run);
+        } else {
+            self.miss_run = 0;
+        }
+        if m.flags & FLAG_NO_SUPERVISOR != 0 {
+            self.unsupervised_ticks += 1;
+        }
+    }
+
+    pub fn ingest_controller(&mut self, m: &ControllerTelemetry) {
+        self.lost_controller_telemetry += Self::gap(&mut self.last_controller_seq, m.seq);
+        self.controller_allocations = self.controller_allocations.max(m.loop_allocations);
+        self.dropped_samples = self.dropped_samples.max(m.gaps);
+        let Some(slot) = self.controller.get_mut(m.k as usize) else { return };
+        *slot = Some(*m);
+        self.last_controller_k = Some(m.k);
+        self.timing.wake_latency.record(m.wake_latency_ns as i64);
+    }
+
+    /// Rows for every k the plant reported, in order.
+    pub fn rows(&self) -> impl Iterator<Item = TrajectoryRow> + '_ {
+        self.plant
+            .iter()
+            .zip(&self.controller)
+            .filter_map(|(p, c)| p.as_ref().map(|p| TrajectoryRow::from_telemetry(p, c.as_ref(), self.ts)))
+    }
+
+    pub fn trajectory_csv(&self) -> String {
+        let mut out = record::header();
+        for r in self.rows() {
+            r.write_csv(&mut out);
+        }
+        out
+    }
+
+    pub fn timing_csv(&self) -> String {
+        let mut out = String::from(
+            "k,tick_ns,tick_lateness_ns,publish_ns,ctrl_recv_ns,ctrl_send_ns,cmd_recv_ns,rtt_ns,ctrl_compute_ns,wake_latency_ns,deadline_miss\n",
+        );
+        for (p, c) in self.plant.iter().zip(&self.controller) {
+            let Some(p) = p else { continue };
+            let rtt = if p.cmd_recv_ns != 0 { p.cmd_recv_ns as i64 - p.publish_ns as i64 } else { -1 };
+            let wake = c.map_or(-1, |c| c.wake_latency_ns as i64);
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{},{},{},{},{},{},{}",
+                p.k,
+                p.tick_ns,
+                p.tick_lateness_ns,
+                p.publish_ns,
+                p.ctrl_recv_ns,
+                p.ctrl_send_ns,
+                p.cmd_recv_ns,
+                rtt,
+                p.ctrl_compute_ns,
+                wake,
+                (p.flags & FLAG_DEADLINE_MISS != 0) as u8
+            );
+        }
+        out
+    }
+
+    pub fn sliding(&self) -> Vec<JointSliding> {
+        (0..3)
+            .map(|i| {
+                let mut j = JointSliding::default();
+                let (mut after, mut inside) = (0u64, 0u64);
+                for c in self.controller.iter().flatten() {
+                    let ratio = c.s[i].abs() / c.s_bound[i];
+                    let is_in = ratio < 1.0;
+                    if j.first_entry_k.is_none() && is_in {
+                        j.first_entry_k = Some(c.k);
+                    }
+                    if j.first_entry_k.is_some() {
+                        after += 1;
+                        inside += is_in as u64;
+                        j.max_abs_s_over_bound = j.max_abs_s_over_bound.max(ratio);
+                    }
+                }
+                j.inside_fraction = if after > 0 { inside as f64 / after as f64 } else { 0.0 };
+                j
+            })
+            .collect()
+    }
+
+    /// (max |e|, rms e) per joint from the plant's truth.
+    pub fn tracking(&self) -> ([f64; 3], [f64; 3]) {
+        let (mut max, mut sq, mut n) = ([0.0f64; 3], [0.0f64; 3], 0usize);
+        for p in self.plant.iter().flatten() {
+            for i in 0..3 {
+                let e = p.q[i] - p.q_r[i];
+                max[i] = max[i].max(e.abs());
+                sq[i] += e * e;
+            }
+            n += 1;
+        }
+        (max, sq.map(|s| (s / n.max(1) as f64).sqrt()))
+    }
+
+    pub fn max_reconstruction(&self) -> [f64; 3] {
+        let mut m = [0.0f64; 3];
+        for c in self.controller.iter().flatten() {
+            for i in 0..3 {
+                m[i] = m[i].max(c.reconstruction[i].abs());
+            }
+        }
+        m
+    }
+
+    pub fn recorded(&self) -> u64 {
+        self.plant.iter().flatten().count() as u64
+    }
+
+    pub fn report(&self, plant: ProcessReport, controller: ProcessReport) -> serde_json::Value {
+        let (max_e, rms_e) = self.tracking();
+        let t = &self.timing;
+        serde_json::json!({
+            "run": {
+                "mode": self.mode,
+                "controller": self.law,
+                "samples": self.recorded(),
+                "planned_samples": self.samples,
+                "Ts": self.ts,
+            },
+            "timing": {
+                "tick_lateness_ns": t.tick_lateness.percentiles(),
+                "period_ns": t.period.percentiles(),
+                "rtt_ns": t.rtt.percentiles(),
+                "controller_compute_ns": t.compute.percentiles(),
+                "plant_to_controller_ns": t.plant_to_controller.percentiles(),
+                "controller_to_plant_ns": t.controller_to_plant.percentiles(),
+                "controller_wake_latency_ns": t.wake_latency.percentiles(),
+                "deadline_misses": self.deadline_misses,
+                "deadline_misses_per_million": if self.recorded() > 0 { self.deadline_misses as f64 * 1e6 / self.recorded() as f64 } else { 0.0 },
+                "longest_miss_run": self.longest_miss_run,
+                "late_commands": self.late_commands,
+            },
+            "sliding": { "joints": self.sliding() },
+            "tracking": { "max_abs_error_rad": max_e, "rms_error_rad": rms_e },
+            "observer": { "max_abs_reconstruction_error_rad": self.max_reconstruction() },
+            "faults": {
+                "dropped_samples": self.dropped_samples,
+                "lost_telemetry": self.lost_plant_telemetry + self.lost_controller_telemetry,
+                "lost_plant_telemetry": self.lost_plant_telemetry,
+                "lost_controller_telemetry": self.lost_controller_telemetry,
+                "unsupervised_ticks": self.unsupervised_ticks,
+                "safe_stop": self.safe_stop,
+            },
+            "processes": { "plant": plant, "controller": controller },
+        })
+    }
+}
