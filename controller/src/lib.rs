@@ -5,6 +5,7 @@
 //! lock-free and without IO.
 
 pub mod calibrate;
+pub mod calibrate_cli;
 pub mod dsmc;
 pub mod gains;
 pub mod observer;

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use rrr_common::cli::{apply_overrides, bad_input, load_config, Overrides};
 use rrr_common::{rt, transport};
-use rrr_controller::gains;
+use rrr_controller::{calibrate_cli, gains};
 use rrr_controller::process::{ControllerLoop, Outcome};
 
 #[global_allocator]
@@ -27,6 +27,18 @@ enum Cmd {
     Run {
         #[command(flatten)]
         overrides: Overrides,
+    },
+    /// Section IV: mu_i = margin * max|vbar_i| from a PD run's trajectory.csv,
+    /// sigma_i from condition (vi); writes the config with both set.
+    Calibrate {
+        /// Directory of the PD run (holds trajectory.csv).
+        #[arg(long)]
+        run: PathBuf,
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// The calibrated config to write.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Print the controller and observer gains as JSON, or with --beta-sweep
     /// the table of Fig. 1 (kappa_p, kappa_d and 2 sqrt(kappa_p) against beta).
@@ -94,8 +106,33 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Run { overrides } => run(overrides),
+        Cmd::Calibrate { run, config, out } => calibrate_cmd(&run, &config, &out),
         Cmd::Gains { config, beta_sweep, json } => gains_cmd(config, beta_sweep, json),
     }
+}
+
+fn calibrate_cmd(run: &std::path::Path, config: &std::path::Path, out: &std::path::Path) -> ExitCode {
+    let cfg = match load_config(config) {
+        Ok(c) => c,
+        Err(e) => return bad_input(PROGRAM, e),
+    };
+    let text = match std::fs::read_to_string(config) {
+        Ok(t) => t,
+        Err(e) => return bad_input(PROGRAM, format!("cannot read {}: {e}", config.display())),
+    };
+    let v_bar = match calibrate_cli::read_vbar(&run.join("trajectory.csv")) {
+        Ok(v) => v,
+        Err(e) => return bad_input(PROGRAM, format!("--run: {e}")),
+    };
+    let (new_text, mu, sigma) = match calibrate_cli::calibrated_config(&text, &cfg, &v_bar) {
+        Ok(r) => r,
+        Err(e) => return fail(e),
+    };
+    if let Err(e) = std::fs::write(out, new_text) {
+        return fail(format!("cannot write {}: {e}", out.display()));
+    }
+    println!("{}", serde_json::json!({ "samples": v_bar.len(), "margin": cfg.controller.calibration.margin, "mu": mu, "sigma": sigma, "out": out }));
+    ExitCode::SUCCESS
 }
 
 fn gains_cmd(config: PathBuf, beta_sweep: bool, json: bool) -> ExitCode {

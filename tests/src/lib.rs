@@ -3,6 +3,7 @@
 //! physics and the control law are testable without IO.
 
 pub mod fixtures;
+pub mod trio;
 
 use rrr_common::config::ControlLaw;
 use rrr_common::record::{self, TrajectoryRow};

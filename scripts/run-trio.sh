@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Run the paper's experiment as three processes over iceoryx2:
+#   scripts/run-trio.sh [--config F] [--mode realtime|lockstep] [--controller dsmc|pd]
+#                       [--out DIR] [--prefix P]
+# Leaves report.json, trajectory.csv and timing.csv in DIR (default results/run)
+# and exits non-zero if any process failed.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+CONFIG=config/default.toml
+OUT=results/run
+ARGS=()
+PREFIX=""
+while [[ $# -gt 0 ]]; do
+    case "$1" in
+        --config) CONFIG="$2"; shift 2 ;;
+        --mode) ARGS+=(--mode "$2"); shift 2 ;;
+        --controller) ARGS+=(--controller "$2"); shift 2 ;;
+        --out) OUT="$2"; shift 2 ;;
+        --prefix) PREFIX="$2"; shift 2 ;;
+        -h|--help) sed -n '2,6p' "$0"; exit 0 ;;
+        *) echo "run-trio.sh: error: unknown argument '$1' (see --help)" >&2; exit 2 ;;
+    esac
+done
+[[ -f "$CONFIG" ]] || { echo "run-trio.sh: error: --config $CONFIG: no such file" >&2; exit 2; }
+[[ -n "$PREFIX" ]] && ARGS+=(--prefix "$PREFIX")
+
+cargo build --release --quiet --bin rrr-plant-sim --bin rrr-controller --bin rrr-supervisor
+BIN=target/release
+mkdir -p "$OUT"
+
+# Every process is bounded in time: the experiment plus start-up margin.
+LIMIT=${RRR_TRIO_TIMEOUT:-120}
+PIDS=()
+cleanup() { for p in "${PIDS[@]}"; do kill -TERM "$p" 2>/dev/null || true; done; }
+trap cleanup INT TERM
+
+# The supervisor starts first so that it records from k = 0; any order works.
+timeout -k 5 "$LIMIT" "$BIN/rrr-supervisor" run --config "$CONFIG" "${ARGS[@]}" --out "$OUT" & SUP=$!; PIDS+=($SUP)
+timeout -k 5 "$LIMIT" "$BIN/rrr-controller" run --config "$CONFIG" "${ARGS[@]}" & CTL=$!; PIDS+=($CTL)
+timeout -k 5 "$LIMIT" "$BIN/rrr-plant-sim" run --config "$CONFIG" "${ARGS[@]}" & PLANT=$!; PIDS+=($PLANT)
+
+status=0
+wait "$PLANT" || { echo "run-trio.sh: rrr-plant-sim failed (exit $?)" >&2; status=1; }
+wait "$CTL" || { echo "run-trio.sh: rrr-controller failed (exit $?)" >&2; status=1; }
+wait "$SUP" || { echo "run-trio.sh: rrr-supervisor failed (exit $?)" >&2; status=1; }
+[[ -f "$OUT/report.json" ]] || { echo "run-trio.sh: no report in $OUT" >&2; status=1; }
+exit $status
