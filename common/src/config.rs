@@ -233,7 +233,11 @@ impl ClockMode {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum WakeMode {
-    /// Block on the encoder event service's listener.
+    /// An iceoryx2 WaitSet on the encoder event's listener, with a
+    /// deadline as watchdog.
+    Waitset,
+    /// ppoll on the listener's file descriptor directly (the same kernel
+    /// wait a WaitSet does, without its per-wake bookkeeping).
     Event,
     /// Spin on the subscriber (needs its own core: it starves a shared one).
     BusyPoll,

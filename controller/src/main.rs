@@ -77,7 +77,10 @@ fn run(overrides: Overrides) -> ExitCode {
     }
     let _rt = rt::setup(PROGRAM, &cfg.rt.controller);
 
-    let outcome = lp.run();
+    let outcome = match lp.run() {
+        Ok(o) => o,
+        Err(e) => return fail(e),
+    };
 
     let s = lp.stats;
     eprintln!(

@@ -6,6 +6,9 @@
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::service::port_factory::PortFactory as _;
+use std::time::Duration;
+
+use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
 use rrr_common::alloc;
 use rrr_common::config::{Config, WakeMode};
 use rrr_common::msg::*;
@@ -39,8 +42,8 @@ pub struct ControllerLoop {
     names: Names,
     services: Services,
     encoder: Sub<EncoderMsg>,
-    encoder_event: Listener<Svc>,
-    encoder_fd: i32,
+    /// Taken by `run`, which lends it to the WaitSet.
+    encoder_event: Option<Listener<Svc>>,
     torque: Pub<TorqueMsg>,
     torque_event: Notifier<Svc>,
     telemetry: Pub<ControllerTelemetry>,
@@ -64,8 +67,7 @@ impl ControllerLoop {
             controller: Controller::new(cfg)?,
             wake: cfg.timing.controller_wake,
             encoder: transport::subscriber(&services.encoder, &names.encoder(), transport::CONTROL_BUFFER)?,
-            encoder_fd: transport::listener_fd(&encoder_event),
-            encoder_event,
+            encoder_event: Some(encoder_event),
             torque: transport::publisher(&services.torque, &names.torque())?,
             torque_event: transport::notifier(&services.torque_event, &names.torque_event())?,
             telemetry: transport::publisher(&services.telemetry_controller, &names.telemetry_controller())?,
@@ -100,19 +102,39 @@ impl ControllerLoop {
     }
 
     /// Serve samples until the plant ends the run.
-    pub fn run(&mut self) -> Outcome {
+    pub fn run(&mut self) -> Result<Outcome, String> {
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .map_err(|e| format!("cannot create WaitSet: {e:?}"))?;
+        let listener = self.encoder_event.take().ok_or("the controller loop runs once")?;
+        let guard = waitset
+            .attach_deadline(&listener, Duration::from_nanos(WATCHDOG_NS))
+            .map_err(|e| format!("cannot attach the encoder listener to the WaitSet: {e:?}"))?;
+        let wait_fd = transport::listener_fd(&listener);
         let mut last_sample_ns = now_ns();
         self.alloc_base = alloc::count();
         let outcome = loop {
             let woke = match self.wake {
-                WakeMode::Event => wait_readable_until(self.encoder_fd, now_ns() + WATCHDOG_NS),
+                WakeMode::Waitset => {
+                    let mut event = false;
+                    let r = waitset.wait_and_process_once(|id| {
+                        event |= id.has_event_from(&guard);
+                        CallbackProgression::Continue
+                    });
+                    if event {
+                        let _ = listener.try_wait(|_| {});
+                    }
+                    r.is_ok() && event
+                }
+                WakeMode::Event => wait_readable_until(wait_fd, now_ns() + WATCHDOG_NS),
                 WakeMode::BusyPoll => true,
             };
             if terminated() {
                 break Outcome::Terminated;
             }
             if woke {
-                let _ = self.encoder_event.try_wait(|_| {});
+                let _ = listener.try_wait(|_| {});
             }
             let mut any = false;
             let mut end = None;
@@ -140,7 +162,7 @@ impl ControllerLoop {
             }
         };
         alloc::disarm();
-        outcome
+        Ok(outcome)
     }
 
     /// y(k) in, τ(k) out. Samples the plant published but we never saw get

@@ -257,3 +257,40 @@ fn bad_flags_exit_2_with_one_clear_line() {
         assert_eq!(err.trim().lines().count(), 1, "{role}: {err}");
     }
 }
+
+#[test]
+fn calibrating_from_a_lockstep_pd_run_reproduces_the_default_mu() {
+    let _g = serial();
+    let t = Trio::new("calibrate", &[]);
+    let dir = t.out("pd");
+    let out = dir.to_str().unwrap().to_string();
+    let mut procs = Vec::new();
+    for role in ORDER {
+        let mut args = vec!["--mode", "lockstep", "--controller", "pd"];
+        if role == "supervisor" {
+            args.extend(["--out", out.as_str()]);
+        }
+        procs.push(t.spawn(role, &args));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    for p in procs.iter_mut() {
+        let ok = p.wait(LIMIT).success();
+        let err = p.stderr_text();
+        assert!(ok, "{}: {err}", p.name);
+    }
+    assert_eq!(report(&dir)["run"]["controller"], "pd");
+    let calibrated = t.dir.join("calibrated.toml");
+    let st = std::process::Command::new(rrr_tests::trio::bin("rrr-controller"))
+        .args(["calibrate", "--run", &out, "--config", t.config.to_str().unwrap(), "--out", calibrated.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let cal = rrr_common::Config::load(&calibrated).unwrap();
+    let def = default_config();
+    assert_eq!(cal.controller.dsmc.mu, def.controller.dsmc.mu);
+    assert_eq!(cal.controller.dsmc.sigma, def.controller.dsmc.sigma);
+    // Only μ and σ changed: the rest of the file, comments included, stays.
+    let before = std::fs::read_to_string(&t.config).unwrap();
+    let after = std::fs::read_to_string(&calibrated).unwrap();
+    assert_eq!(before.lines().count(), after.lines().count());
+}
