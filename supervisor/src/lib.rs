@@ -87,6 +87,8 @@ pub struct SafeStop {
 
 /// Ingests telemetry of one run.
 pub struct Monitor {
+    /// The experiment config, as run (written beside the recordings).
+    pub config_toml: String,
     pub ts: f64,
     pub mode: String,
     pub law: String,
@@ -117,6 +119,7 @@ impl Monitor {
     pub fn new(cfg: &Config) -> Self {
         let n = cfg.samples() as usize;
         Self {
+            config_toml: cfg.to_toml_string(),
             ts: cfg.timing.ts,
             mode: cfg.timing.mode.name().into(),
             law: cfg.controller.law.name().into(),

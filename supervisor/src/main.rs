@@ -209,6 +209,7 @@ fn write_outputs(dir: &Path, mon: &Monitor, report: &serde_json::Value) -> Resul
             .and_then(|_| std::fs::rename(&tmp, &path))
             .map_err(|e| format!("cannot write {}: {e}", path.display()))
     };
+    write("config.toml", &mon.config_toml)?;
     write("trajectory.csv", &mon.trajectory_csv())?;
     write("timing.csv", &mon.timing_csv())?;
     write("report.json", &(serde_json::to_string_pretty(report).unwrap_or_default() + "\n"))?;
