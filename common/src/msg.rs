@@ -9,7 +9,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bumped whenever any payload's layout changes.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 
 /// `EncoderMsg::flags` and `PlantTelemetry::flags`: the experiment is over;
 /// `k` is the number of samples that ran.
@@ -26,6 +26,15 @@ pub const FLAG_MEASURED: u32 = 1 << 4;
 /// (termination signal or lost controller); `k` is the last tick + 1.
 pub const FLAG_ABORTED: u32 = 1 << 5;
 
+/// `PlantTelemetry::flags`: the watchdog brakes (τ = −b·q̇), latched.
+pub const FLAG_BRAKING: u32 = 1 << 6;
+/// `PlantTelemetry::flags`: y(k) was dropped by fault injection.
+pub const FLAG_SAMPLE_DROPPED: u32 = 1 << 7;
+/// `PlantTelemetry::flags`: τ(k) was rejected (NaN, ±inf or beyond 10× the limits).
+pub const FLAG_COMMAND_REJECTED: u32 = 1 << 8;
+/// `PlantTelemetry::flags`: τ(k) was dropped by fault injection.
+pub const FLAG_COMMAND_DROPPED: u32 = 1 << 9;
+
 /// Controller mode reported in `TorqueMsg::mode`.
 pub const MODE_TRACKING: u32 = 0;
 pub const MODE_SAFE_STOP: u32 = 1;
@@ -36,7 +45,7 @@ pub const COMMAND_SAFE_STOP: u32 = 1;
 
 /// `<prefix>/encoder`: y(k) from the plant to the controller.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("rrr::EncoderMsg/v1")]
+#[type_name("rrr::EncoderMsg/v2")]
 #[repr(C)]
 pub struct EncoderMsg {
     pub k: u64,
@@ -55,7 +64,7 @@ pub struct EncoderMsg {
 
 /// `<prefix>/torque`: τ(k) from the controller to the plant.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("rrr::TorqueMsg/v1")]
+#[type_name("rrr::TorqueMsg/v2")]
 #[repr(C)]
 pub struct TorqueMsg {
     /// The k of the sample this command answers.
@@ -75,7 +84,7 @@ pub struct TorqueMsg {
 
 /// `<prefix>/telemetry/plant`: the truth, and what the plant did at tick k.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("rrr::PlantTelemetry/v1")]
+#[type_name("rrr::PlantTelemetry/v2")]
 #[repr(C)]
 pub struct PlantTelemetry {
     /// Per-stream sequence number: gaps count lost telemetry.
@@ -106,6 +115,12 @@ pub struct PlantTelemetry {
     /// Deadline misses and late (discarded) commands so far.
     pub deadline_misses: u64,
     pub late_commands: u64,
+    /// Fault counters so far: samples not published, commands lost, commands rejected.
+    pub dropped_samples: u64,
+    pub dropped_commands: u64,
+    pub rejected_commands: u64,
+    /// First k of dynamic braking, −1 while not braking.
+    pub brake_k: i64,
     /// Heap allocations the plant loop made since it started (must stay 0).
     pub loop_allocations: u64,
     pub flags: u32,
@@ -114,7 +129,7 @@ pub struct PlantTelemetry {
 
 /// `<prefix>/telemetry/controller`: the controller's view at sample k.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("rrr::ControllerTelemetry/v1")]
+#[type_name("rrr::ControllerTelemetry/v2")]
 #[repr(C)]
 pub struct ControllerTelemetry {
     pub seq: u64,
@@ -133,6 +148,10 @@ pub struct ControllerTelemetry {
     pub tau: [f64; 3],
     /// y(k) − q̄(k−p) (section IV).
     pub reconstruction: [f64; 3],
+    /// The reference in effect at k (the stop profile after a safe stop).
+    pub q_r: [f64; 3],
+    /// k at which the controlled stop began, −1 while tracking.
+    pub safe_stop_k: i64,
     /// Samples the controller saw missing so far (prediction-only steps).
     pub gaps: u64,
     pub loop_allocations: u64,
@@ -142,7 +161,7 @@ pub struct ControllerTelemetry {
 
 /// `<prefix>/supervisor`: command and heartbeat to plant and controller.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("rrr::SupervisorMsg/v1")]
+#[type_name("rrr::SupervisorMsg/v2")]
 #[repr(C)]
 pub struct SupervisorMsg {
     pub seq: u64,

@@ -73,7 +73,7 @@ impl TrajectoryRow {
         Self {
             k: p.k,
             t: p.k as f64 * ts,
-            q_r: p.q_r,
+            q_r: c.map_or(p.q_r, |c| c.q_r),
             y: p.y,
             q: p.q,
             qd: p.qd,

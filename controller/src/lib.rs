@@ -13,6 +13,7 @@ pub mod process;
 
 use nalgebra::Vector3;
 use rrr_common::config::{ControlLaw, Config, FrictionVelocity};
+use rrr_common::reference::RefPoint;
 use rrr_common::{Reference, Robot};
 
 pub use dsmc::{equivalent_pd, Dsmc, Pd};
@@ -40,6 +41,38 @@ pub struct ControlOutput {
     pub s_bound: [f64; 3],
     /// y(k) − q̄(k−p): the reconstruction check of section IV \[rad\].
     pub reconstruction: [f64; 3],
+    /// q_r(k) in effect: the experiment's, or the stop profile's.
+    pub q_r: [f64; 3],
+}
+
+/// The controlled stop: from the reference state at k0, every joint's speed
+/// goes to zero at a bounded deceleration, then the position is held.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StopProfile {
+    pub k0: u64,
+    pub q0: Vector3<f64>,
+    pub qd0: Vector3<f64>,
+    pub deceleration: f64,
+}
+
+impl StopProfile {
+    /// (q_r, q̇_r, q̈_r) at t seconds after k0.
+    #[inline]
+    pub fn at(&self, t: f64) -> RefPoint {
+        let mut r = RefPoint { q: self.q0, qd: Vector3::zeros(), qdd: Vector3::zeros() };
+        for i in 0..3 {
+            let v0 = self.qd0[i];
+            let a = -v0.signum() * self.deceleration;
+            let t_stop = v0.abs() / self.deceleration;
+            let tt = t.clamp(0.0, t_stop);
+            r.q[i] = self.q0[i] + v0 * tt + 0.5 * a * tt * tt;
+            if t < t_stop {
+                r.qd[i] = v0 + a * t;
+                r.qdd[i] = a;
+            }
+        }
+        r
+    }
 }
 
 /// The controller of all three joints.
@@ -56,6 +89,8 @@ pub struct Controller {
     pd: [Pd; 3],
     /// u*(k−1): what the plant is assumed to apply when τ(k) is not sent.
     last_u_star: [f64; 3],
+    stop: Option<StopProfile>,
+    stop_deceleration: f64,
 }
 
 /// ζ_var·γγᵀ and η_var = Δ²/12 of the encoder step Δ.
@@ -88,7 +123,31 @@ impl Controller {
             }),
             pd: core::array::from_fn(|i| Pd { kappa_p: pd.kappa_p[i], kappa_d: pd.kappa_d[i] }),
             last_u_star: [0.0; 3],
+            stop: None,
+            stop_deceleration: cfg.safety.stop_deceleration,
         })
+    }
+
+    /// The reference in effect at sample k (eq. 5 tracks it).
+    #[inline]
+    pub fn reference_at(&self, k: i64) -> RefPoint {
+        match &self.stop {
+            Some(s) if k >= s.k0 as i64 => s.at((k - s.k0 as i64) as f64 * self.ts),
+            _ => self.reference.at_sample(k, self.ts),
+        }
+    }
+
+    /// Safe stop from sample k on: bring the reference to rest with bounded
+    /// deceleration, then hold it (gravity is compensated by h in eq. 2).
+    pub fn begin_safe_stop(&mut self, k: u64) {
+        if self.stop.is_none() {
+            let r = self.reference_at(k as i64);
+            self.stop = Some(StopProfile { k0: k, q0: r.q, qd0: r.qd, deceleration: self.stop_deceleration });
+        }
+    }
+
+    pub fn safe_stop(&self) -> Option<&StopProfile> {
+        self.stop.as_ref()
     }
 
     pub fn law(&self) -> ControlLaw {
@@ -103,7 +162,7 @@ impl Controller {
     /// then the eq. (13) time update to x̂(k+1).
     #[inline]
     pub fn step(&mut self, k: u64, y: &[f64; 3]) -> ControlOutput {
-        let delayed = self.reference.at_sample(k as i64 - self.p as i64, self.ts);
+        let delayed = self.reference_at(k as i64 - self.p as i64);
         for i in 0..3 {
             self.observers[i].update(y[i] - delayed.q[i]);
         }
@@ -135,8 +194,8 @@ impl Controller {
 
     #[inline]
     fn control(&mut self, k: u64, measured: bool) -> ControlOutput {
-        let r = self.reference.at_sample(k as i64, self.ts);
-        let mut out = ControlOutput { k, measured, ..Default::default() };
+        let r = self.reference_at(k as i64);
+        let mut out = ControlOutput { k, measured, q_r: [r.q[0], r.q[1], r.q[2]], ..Default::default() };
         let mut u_star = Vector3::zeros();
         for i in 0..3 {
             let obs = &self.observers[i];

@@ -63,6 +63,9 @@ fn run(overrides: Overrides) -> ExitCode {
         Ok(c) => c,
         Err(e) => return bad_input(PROGRAM, e),
     };
+    for fault in cfg.faults.active_controller() {
+        eprintln!("{PROGRAM}: FAULT INJECTION ON: {fault}");
+    }
     rt::install_termination_handler();
     let node = match transport::node(&transport::Names::new(&cfg.services.prefix), "controller") {
         Ok(n) => n,

@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
 use rrr_common::alloc;
-use rrr_common::config::{Config, WakeMode};
+use rrr_common::config::{fault_draw, BadTorque, Config, FaultConfig, WakeMode};
 use rrr_common::msg::*;
 use rrr_common::rt::{now_ns, terminated, wait_readable_until};
 use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
@@ -47,6 +47,9 @@ pub struct ControllerLoop {
     torque: Pub<TorqueMsg>,
     torque_event: Notifier<Svc>,
     telemetry: Pub<ControllerTelemetry>,
+    supervisor: Sub<SupervisorMsg>,
+    faults: FaultConfig,
+    torque_limit: [f64; 3],
     expected_k: u64,
     seq: u64,
     mode: u32,
@@ -71,6 +74,9 @@ impl ControllerLoop {
             torque: transport::publisher(&services.torque, &names.torque())?,
             torque_event: transport::notifier(&services.torque_event, &names.torque_event())?,
             telemetry: transport::publisher(&services.telemetry_controller, &names.telemetry_controller())?,
+            supervisor: transport::subscriber(&services.supervisor, &names.supervisor(), transport::CONTROL_BUFFER)?,
+            faults: cfg.faults.clone(),
+            torque_limit: cfg.robot.torque_limit,
             names,
             services,
             expected_k: 0,
@@ -165,6 +171,17 @@ impl ControllerLoop {
         Ok(outcome)
     }
 
+    /// A safe-stop command from the supervisor starts the controlled stop.
+    #[inline]
+    fn read_supervisor(&mut self, k: u64) {
+        while let Ok(Some(s)) = self.supervisor.receive() {
+            if s.payload().command == COMMAND_SAFE_STOP && self.controller.safe_stop().is_none() {
+                self.controller.begin_safe_stop(k);
+                self.mode = MODE_SAFE_STOP;
+            }
+        }
+    }
+
     /// y(k) in, τ(k) out. Samples the plant published but we never saw get
     /// prediction-only observer steps first.
     #[inline]
@@ -178,9 +195,24 @@ impl ControllerLoop {
             self.expected_k += 1;
             self.stats.gaps += 1;
         }
-        let out = self.controller.step(m.k, &m.y);
+        self.read_supervisor(m.k);
+        let mut out = self.controller.step(m.k, &m.y);
+        let f = &self.faults;
+        if f.stall > 0.0 && f.stall_fraction > 0.0 && fault_draw(f.seed, 3, m.k) < f.stall_fraction {
+            spin_until(recv_ns + (f.stall * 1e9) as u64);
+        }
+        if f.bad_torque != BadTorque::None && m.k >= f.bad_torque_at && m.k < f.bad_torque_at + f.bad_torque_count {
+            out.tau = match f.bad_torque {
+                BadTorque::Nan => [f64::NAN; 3],
+                BadTorque::Inf => [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY],
+                _ => self.torque_limit.map(|l| 20.0 * l),
+            };
+        }
+        let compute_ns = now_ns() - recv_ns;
+        if f.transport_delay > 0.0 {
+            spin_until(now_ns() + (f.transport_delay * 1e9) as u64);
+        }
         let send_ns = now_ns();
-        let compute_ns = send_ns - recv_ns;
         transport::send(
             &self.torque,
             TorqueMsg {
@@ -213,6 +245,8 @@ impl ControllerLoop {
                 u_star: out.u_star,
                 tau: out.tau,
                 reconstruction: out.reconstruction,
+                q_r: out.q_r,
+                safe_stop_k: self.controller.safe_stop().map_or(-1, |s| s.k0 as i64),
                 gaps: self.stats.gaps,
                 loop_allocations: alloc::count() - self.alloc_base,
                 mode: self.mode,
@@ -228,5 +262,14 @@ impl ControllerLoop {
             alloc::arm();
             self.alloc_base = alloc::count();
         }
+    }
+}
+
+/// Busy-wait: an injected stall or transport delay must hold the CPU like
+/// real work would, not sleep.
+#[inline]
+fn spin_until(t_ns: u64) {
+    while now_ns() < t_ns {
+        std::hint::spin_loop();
     }
 }

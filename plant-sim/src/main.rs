@@ -81,6 +81,9 @@ fn run(overrides: Overrides) -> ExitCode {
         Ok(c) => c,
         Err(e) => return bad_input(PROGRAM, e),
     };
+    for fault in cfg.faults.active_plant() {
+        eprintln!("{PROGRAM}: FAULT INJECTION ON: {fault}");
+    }
     rt::install_termination_handler();
     let node = match transport::node(&transport::Names::new(&cfg.services.prefix), "plant") {
         Ok(n) => n,
@@ -113,6 +116,18 @@ fn run(overrides: Overrides) -> ExitCode {
         lp.loop_allocations(),
         s.max_lateness_ns / 1000
     );
+    if s.dropped_samples + s.dropped_commands + s.rejected_commands > 0 {
+        eprintln!(
+            "{PROGRAM}: faults: {} samples dropped, {} commands dropped, {} commands rejected",
+            s.dropped_samples, s.dropped_commands, s.rejected_commands
+        );
+    }
+    if let Some(k) = s.brake_k {
+        eprintln!("{PROGRAM}: watchdog: dynamic braking from k = {k} ({} consecutive missing commands)", cfg.safety.watchdog_misses);
+    }
+    if s.unsupervised_ticks > 0 {
+        eprintln!("{PROGRAM}: note: {} ticks ran without a supervisor", s.unsupervised_ticks);
+    }
     match outcome {
         Outcome::Finished => ExitCode::SUCCESS,
         Outcome::Terminated => {

@@ -5,7 +5,7 @@
 
 use std::time::Duration;
 
-use rrr_common::config::{ClockMode, Config};
+use rrr_common::config::{fault_draw, ClockMode, Config, FaultConfig};
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
 use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
@@ -34,10 +34,21 @@ pub struct Stats {
     pub late_commands: u64,
     pub max_lateness_ns: i64,
     pub supervisor_waits: u64,
+    pub dropped_samples: u64,
+    pub dropped_commands: u64,
+    pub rejected_commands: u64,
+    pub brake_k: Option<u64>,
+    pub unsupervised_ticks: u64,
 }
 
 pub struct PlantLoop {
     plant: Plant,
+    faults: FaultConfig,
+    p: usize,
+    watchdog_misses: u32,
+    brake_damping: [f64; 3],
+    torque_limit: [f64; 3],
+    consecutive_missing: u32,
     reference: Reference,
     mode: ClockMode,
     ts_ns: u64,
@@ -69,6 +80,12 @@ impl PlantLoop {
         let torque_event = transport::listener(&services.torque_event, &names.torque_event())?;
         Ok(Self {
             plant: Plant::new(cfg),
+            faults: cfg.faults.clone(),
+            p: cfg.plant.delay_samples,
+            watchdog_misses: cfg.safety.watchdog_misses,
+            brake_damping: cfg.safety.brake_damping,
+            torque_limit: cfg.robot.torque_limit,
+            consecutive_missing: 0,
             reference: Reference::from_config(&cfg.reference),
             mode: cfg.timing.mode,
             ts_ns: (cfg.timing.ts * 1e9).round() as u64,
@@ -166,36 +183,80 @@ impl PlantLoop {
         if terminated() {
             return Err(Outcome::Terminated);
         }
+        let f = &self.faults;
+        if f.extra_delay > 0 && k == f.extra_delay_at {
+            self.plant.set_delay(self.p + f.extra_delay);
+        }
+        let drop_sample = (f.drop_samples_burst > 0 && k >= f.drop_samples_at && k < f.drop_samples_at + f.drop_samples_burst)
+            || (f.drop_samples_rate > 0.0 && fault_draw(f.seed, 1, k) < f.drop_samples_rate);
+        let drop_command = (f.drop_commands_burst > 0 && k >= f.drop_commands_at && k < f.drop_commands_at + f.drop_commands_burst)
+            || (f.drop_commands_rate > 0.0 && fault_draw(f.seed, 2, k) < f.drop_commands_rate);
+
         let y = self.plant.output();
         let publish_ns = now_ns();
-        transport::send(
-            &self.encoder,
-            EncoderMsg {
-                k,
-                tick_ns: ideal_ns,
-                publish_ns,
-                y: y.y,
-                counts: y.counts,
-                resolution: y.resolution,
-                flags: 0,
-                _pad: 0,
-            },
-        );
-        let _ = self.encoder_event.notify();
-
-        let cmd = self.await_command(k, ideal_ns)?;
-        let cmd_recv_ns = if cmd.is_some() { now_ns() } else { 0 };
         let mut flags = 0;
-        let tau = match cmd {
-            Some(c) => c.tau,
+        let cmd = if drop_sample {
+            // Not published: the controller never sees y(k), so no τ(k) comes.
+            self.stats.dropped_samples += 1;
+            flags |= FLAG_SAMPLE_DROPPED;
+            None
+        } else {
+            transport::send(
+                &self.encoder,
+                EncoderMsg {
+                    k,
+                    tick_ns: ideal_ns,
+                    publish_ns,
+                    y: y.y,
+                    counts: y.counts,
+                    resolution: y.resolution,
+                    flags: 0,
+                    _pad: 0,
+                },
+            );
+            let _ = self.encoder_event.notify();
+            self.await_command(k, ideal_ns)?
+        };
+        let cmd_recv_ns = if cmd.is_some() { now_ns() } else { 0 };
+        let valid = match cmd {
+            Some(_) if drop_command => {
+                self.stats.dropped_commands += 1;
+                flags |= FLAG_COMMAND_DROPPED;
+                None
+            }
+            Some(c) if !self.acceptable(&c.tau) => {
+                // Never integrate a NaN, an infinity or an absurd torque.
+                self.stats.rejected_commands += 1;
+                flags |= FLAG_COMMAND_REJECTED;
+                None
+            }
+            other => other,
+        };
+        let (q, qd) = (self.plant.q(), self.plant.qd());
+        let tau = match valid {
+            Some(c) => {
+                self.consecutive_missing = 0;
+                c.tau
+            }
             None => {
-                self.stats.deadline_misses += 1;
-                flags |= FLAG_DEADLINE_MISS;
+                self.consecutive_missing += 1;
+                if !drop_sample {
+                    self.stats.deadline_misses += 1;
+                    flags |= FLAG_DEADLINE_MISS;
+                }
                 self.last_tau
             }
         };
+        if self.stats.brake_k.is_none() && self.consecutive_missing >= self.watchdog_misses {
+            self.stats.brake_k = Some(k);
+        }
+        let tau = if self.stats.brake_k.is_some() {
+            flags |= FLAG_BRAKING;
+            core::array::from_fn(|i| (-self.brake_damping[i] * qd[i]).clamp(-self.torque_limit[i], self.torque_limit[i]))
+        } else {
+            tau
+        };
         self.last_tau = tau;
-        let (q, qd) = (self.plant.q(), self.plant.qd());
         let applied = self.plant.step(&tau);
         if applied.saturated.iter().any(|s| *s) {
             flags |= FLAG_SATURATED;
@@ -203,6 +264,7 @@ impl PlantLoop {
         let supervised = self.supervisor_connected();
         if !supervised {
             flags |= FLAG_NO_SUPERVISOR;
+            self.stats.unsupervised_ticks += 1;
         }
         let r = self.reference.at_sample(k as i64, self.plant.ts());
         let c = cmd.unwrap_or_default();
@@ -229,6 +291,10 @@ impl PlantLoop {
                 _pad0: [0; 5],
                 deadline_misses: self.stats.deadline_misses,
                 late_commands: self.stats.late_commands,
+                dropped_samples: self.stats.dropped_samples,
+                dropped_commands: self.stats.dropped_commands,
+                rejected_commands: self.stats.rejected_commands,
+                brake_k: self.stats.brake_k.map_or(-1, |b| b as i64),
                 loop_allocations: alloc::count() - self.alloc_base,
                 flags,
                 _pad1: 0,
@@ -241,6 +307,12 @@ impl PlantLoop {
             self.await_supervisor_credit(k)?;
         }
         Ok(())
+    }
+
+    /// A command the plant may integrate: finite and within 10× the limits.
+    #[inline]
+    fn acceptable(&self, tau: &[f64; 3]) -> bool {
+        (0..3).all(|i| tau[i].is_finite() && tau[i].abs() <= 10.0 * self.torque_limit[i])
     }
 
     /// Drain the torque subscriber: Some(τ(k)) once it is there. Answers to
@@ -334,6 +406,10 @@ impl PlantLoop {
                 k,
                 deadline_misses: self.stats.deadline_misses,
                 late_commands: self.stats.late_commands,
+                dropped_samples: self.stats.dropped_samples,
+                dropped_commands: self.stats.dropped_commands,
+                rejected_commands: self.stats.rejected_commands,
+                brake_k: self.stats.brake_k.map_or(-1, |b| b as i64),
                 loop_allocations: self.loop_allocations(),
                 flags,
                 ..Default::default()

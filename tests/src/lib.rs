@@ -34,7 +34,7 @@ impl Sample {
         TrajectoryRow {
             k: self.k,
             t: self.t,
-            q_r: self.q_r,
+            q_r: c.q_r,
             y: self.y,
             q: self.q,
             qd: self.qd,

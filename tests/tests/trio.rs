@@ -134,6 +134,7 @@ fn the_loop_runs_without_a_supervisor_and_one_can_join_late() {
         assert!(st.success(), "{} exited {st}: {err}", p.name);
     }
     let r = report(&dir);
+    assert!(r["faults"]["safe_stop"].is_null(), "{}", r["faults"]);
     let n = default_config().samples();
     let got = r["run"]["samples"].as_u64().unwrap();
     assert!(got > 1000 && got < n, "late supervisor recorded {got} samples");
@@ -145,7 +146,8 @@ fn the_loop_runs_without_a_supervisor_and_one_can_join_late() {
     // Joining late did not disturb the loop: same samples as the in-process run.
     let reference = in_process_csv();
     let tail = trajectory(&dir);
-    let first = tail.lines().nth(1).unwrap();
+    // The first row where both streams were already subscribed.
+    let first = tail.lines().skip(1).find(|l| !l.contains("NaN")).unwrap();
     let start = reference.find(first).expect("late rows are rows of the reference run");
     if r["timing"]["deadline_misses"] == 0 {
         assert!(reference[start..] == tail[tail.find(first).unwrap()..]);
