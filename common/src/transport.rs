@@ -96,7 +96,7 @@ where
     T: Debug + ZeroCopySend + Copy + 'static,
 {
     let sn = service_name(name)?;
-    retry(name, || {
+    let r = retry(name, || {
         node.service_builder(&sn)
             .publish_subscribe::<T>()
             .history_size(0)
@@ -106,6 +106,16 @@ where
             .max_subscribers(8)
             .max_nodes(16)
             .open_or_create()
+    });
+    r.map_err(|e| {
+        if e.contains("IncompatibleTypes") {
+            format!(
+                "iceoryx2 service {name} carries another message layout than {} (versioned type names differ): the peer comes from another build version",
+                core::any::type_name::<T>()
+            )
+        } else {
+            e
+        }
     })
 }
 

@@ -115,8 +115,11 @@ impl PlantLoop {
             && self.services.encoder.dynamic_config().number_of_subscribers() > 0
     }
 
+    /// A subscriber is there, and (once running) its heartbeat is fresh: a
+    /// SIGKILLed supervisor leaves its port behind until someone cleans up.
     fn supervisor_connected(&self) -> bool {
         self.services.telemetry_plant.dynamic_config().number_of_subscribers() > 0
+            && (self.last_heartbeat_ns == 0 || now_ns() - self.last_heartbeat_ns < 100_000_000)
     }
 
     /// Wait for the controller (required) and the supervisor (optional).
@@ -215,7 +218,10 @@ impl PlantLoop {
                 },
             );
             let _ = self.encoder_event.notify();
-            self.await_command(k, ideal_ns)?
+            // A tick that woke late (VM pause, preemption) still gives the
+            // controller the full command window: it runs from the later of
+            // the ideal tick time and the actual publish.
+            self.await_command(k, ideal_ns.max(publish_ns))?
         };
         let cmd_recv_ns = if cmd.is_some() { now_ns() } else { 0 };
         let valid = match cmd {
@@ -332,16 +338,16 @@ impl PlantLoop {
     }
 
     #[inline]
-    fn await_command(&mut self, k: u64, ideal_ns: u64) -> Result<Option<TorqueMsg>, Outcome> {
+    fn await_command(&mut self, k: u64, window_start_ns: u64) -> Result<Option<TorqueMsg>, Outcome> {
         let realtime = self.mode == ClockMode::Realtime;
-        let deadline = ideal_ns + self.deadline_ns;
+        let deadline = window_start_ns + self.deadline_ns;
         loop {
             let _ = self.torque_event.try_wait(|_| {});
             if let Some(m) = self.take_command(k) {
                 return Ok(Some(m));
             }
             if realtime {
-                if !wait_readable_until(self.torque_fd, deadline) {
+                if now_ns() >= deadline || !wait_readable_until(self.torque_fd, deadline) {
                     // One last look: the answer may have landed with the deadline.
                     let _ = self.torque_event.try_wait(|_| {});
                     return Ok(self.take_command(k));

@@ -2,6 +2,7 @@
 //! one process through the same `step` APIs that the processes use, so the
 //! physics and the control law are testable without IO.
 
+pub mod faults;
 pub mod fixtures;
 pub mod trio;
 

@@ -11,8 +11,9 @@ use crate::fixtures::default_config_path;
 /// `target/<profile>/`, where cargo put the binaries of this build.
 pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("current_exe");
-    let dir = exe.parent().and_then(Path::parent).expect("target/<profile>/deps/<test>");
-    dir.to_path_buf()
+    let dir = exe.parent().expect("the executable's directory");
+    // Tests live in target/<profile>/deps, binaries one level up.
+    if dir.file_name().is_some_and(|n| n == "deps") { dir.parent().unwrap_or(dir).to_path_buf() } else { dir.to_path_buf() }
 }
 
 pub fn bin(name: &str) -> PathBuf {

@@ -1,0 +1,551 @@
+//! Fault scenarios through the real binaries: each injects one fault,
+//! runs the trio, and checks the defined behaviour against the report.
+//! `rrr-faults` and `scripts/fault-inject.sh` run them; so do the tests.
+
+use std::time::Duration;
+
+use serde::Serialize;
+use serde_json::Value;
+
+use crate::trio::{ks, Proc, Trio};
+
+/// Something done to a process during the run.
+#[derive(Clone, Copy, Debug)]
+pub enum Action {
+    None,
+    /// Signal `role` `after` the plant started.
+    Signal { role: &'static str, after_ms: u64, signal: i32 },
+    /// SIGSTOP `role`, SIGCONT it `for_ms` later.
+    Hang { role: &'static str, after_ms: u64, for_ms: u64 },
+    /// Publish another payload type on `<prefix>/encoder` before the controller starts.
+    WrongLayout,
+}
+
+pub struct Scenario {
+    pub name: &'static str,
+    pub fault: &'static str,
+    pub mode: &'static str,
+    pub edits: &'static [(&'static str, &'static str)],
+    pub action: Action,
+    pub expected: &'static str,
+    /// Judges the run: Ok(response seen) or Err(why it fails the expectation).
+    pub check: fn(&Run) -> Result<String, String>,
+}
+
+/// What a scenario run left behind.
+pub struct Run {
+    pub report: Value,
+    pub exits: Vec<(String, Option<i32>, String)>,
+    pub rows: Vec<u64>,
+    pub samples: u64,
+}
+
+impl Run {
+    pub fn exit(&self, name: &str) -> Option<i32> {
+        self.exits.iter().find(|e| e.0 == name).and_then(|e| e.1)
+    }
+    pub fn stderr(&self, name: &str) -> &str {
+        self.exits.iter().find(|e| e.0 == name).map_or("", |e| e.2.as_str())
+    }
+    pub fn faults(&self) -> &Value {
+        &self.report["faults"]
+    }
+    pub fn max_e(&self) -> f64 {
+        (0..3).map(|i| self.report["tracking"]["max_abs_error_rad"][i].as_f64().unwrap_or(f64::NAN)).fold(0.0, f64::max)
+    }
+    pub fn inside(&self) -> bool {
+        (0..3).all(|i| self.report["sliding"]["joints"][i]["inside_fraction"].as_f64() == Some(1.0))
+    }
+    pub fn safe_stop(&self) -> Option<(u64, String)> {
+        let s = &self.faults()["safe_stop"];
+        s["k"].as_u64().map(|k| (k, s["reason"].as_str().unwrap_or("").to_string()))
+    }
+    pub fn count(&self, key: &str) -> u64 {
+        self.faults()[key].as_u64().or_else(|| self.report["timing"][key].as_u64()).unwrap_or(0)
+    }
+    fn all_ok(&self) -> Result<(), String> {
+        for (n, c, e) in &self.exits {
+            if *c != Some(0) {
+                return Err(format!("{n} exited {c:?}: {}", e.lines().last().unwrap_or("")));
+            }
+        }
+        Ok(())
+    }
+    fn complete(&self) -> Result<(), String> {
+        if self.rows.first() != Some(&0) || !self.rows.windows(2).all(|w| w[1] == w[0] + 1) {
+            return Err("trajectory.csv is not contiguous from k = 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// One line of the scenario table.
+#[derive(Clone, Debug, Serialize)]
+pub struct Verdict {
+    pub scenario: String,
+    pub fault: String,
+    pub expected: String,
+    pub detected: String,
+    pub response: String,
+    pub max_abs_error_rad: f64,
+    pub s_inside_srs: bool,
+    pub pass: bool,
+}
+
+fn detected(r: &Run) -> String {
+    let f = r.faults();
+    let mut d = Vec::new();
+    for key in ["dropped_samples", "dropped_commands", "rejected_commands"] {
+        if r.count(key) > 0 {
+            d.push(format!("{key} {}", r.count(key)));
+        }
+    }
+    let misses = r.report["timing"]["deadline_misses"].as_u64().unwrap_or(0);
+    if misses > 0 {
+        d.push(format!("deadline misses {misses}, late {}", r.report["timing"]["late_commands"]));
+    }
+    if let Some(c) = f["controller_detected"].as_object() {
+        d.push(format!("controller {} at k {} ({:.1} ms silent)", c["state"].as_str().unwrap_or("?"), c["k"], c["silence_ms"].as_f64().unwrap_or(0.0)));
+    }
+    if d.is_empty() {
+        d.push("nothing".into());
+    }
+    d.join("; ")
+}
+
+fn response(r: &Run) -> String {
+    let f = r.faults();
+    let mut v = Vec::new();
+    if let Some((k, why)) = r.safe_stop() {
+        v.push(format!("safe stop at k {k} ({why})"));
+    }
+    if let Some(k) = f["watchdog_brake_k"].as_u64() {
+        v.push(format!("plant brakes from k {k}"));
+    }
+    if let Some(k) = f["controlled_stop_k"].as_u64() {
+        v.push(format!("controlled stop from k {k}"));
+    }
+    if v.is_empty() {
+        v.push("none needed".into());
+    }
+    v.join("; ")
+}
+
+const NO_SAFE_STOP: fn(&Run) -> Result<(), String> = |r| match r.safe_stop() {
+    None => Ok(()),
+    Some((k, why)) => Err(format!("unexpected safe stop at k {k}: {why}")),
+};
+
+pub fn scenarios() -> Vec<Scenario> {
+    vec![
+        Scenario {
+            name: "drop-samples-1pct",
+            fault: "1 % of encoder samples dropped (random, seeded)",
+            mode: "lockstep",
+            edits: &[("drop_samples_rate = 0.0", "drop_samples_rate = 0.01")],
+            action: Action::None,
+            expected: "prediction-only steps, drops counted, |e| <= 1e-3, no safe stop",
+            check: |r| {
+                r.all_ok()?;
+                r.complete()?;
+                NO_SAFE_STOP(r)?;
+                let d = r.count("dropped_samples");
+                if d == 0 || d > r.samples / 50 {
+                    return Err(format!("{d} drops counted"));
+                }
+                if r.max_e() > 1e-3 {
+                    return Err(format!("max|e| {:e}", r.max_e()));
+                }
+                Ok(format!("{d} prediction-only steps"))
+            },
+        },
+        Scenario {
+            name: "drop-samples-20pct",
+            fault: "20 % of encoder samples dropped",
+            mode: "lockstep",
+            edits: &[("drop_samples_rate = 0.0", "drop_samples_rate = 0.2")],
+            action: Action::None,
+            expected: "graceful degradation: bounded |e| < 0.05 or a safe stop before it",
+            check: |r| {
+                r.all_ok()?;
+                r.complete()?;
+                if r.count("dropped_samples") < r.samples / 10 {
+                    return Err("drops not counted".into());
+                }
+                if r.max_e() > 0.05 && r.safe_stop().is_none() {
+                    return Err(format!("max|e| {:e} without a safe stop", r.max_e()));
+                }
+                Ok("bounded".into())
+            },
+        },
+        Scenario {
+            name: "drop-samples-burst",
+            fault: "8 consecutive encoder samples dropped at k = 1500",
+            mode: "lockstep",
+            edits: &[("drop_samples_burst = 0 ", "drop_samples_burst = 8 "), ("drop_samples_at = 0 ", "drop_samples_at = 1500 ")],
+            action: Action::None,
+            expected: "8 drops, no braking (watchdog at 10), no safe stop",
+            check: |r| {
+                r.all_ok()?;
+                NO_SAFE_STOP(r)?;
+                if r.count("dropped_samples") != 8 || !r.faults()["watchdog_brake_k"].is_null() {
+                    return Err(format!("drops {} brake {}", r.count("dropped_samples"), r.faults()["watchdog_brake_k"]));
+                }
+                Ok("observer coasted over the burst".into())
+            },
+        },
+        Scenario {
+            name: "drop-commands-5pct",
+            fault: "5 % of torque commands lost",
+            mode: "lockstep",
+            edits: &[("drop_commands_rate = 0.0", "drop_commands_rate = 0.05")],
+            action: Action::None,
+            expected: "plant holds tau(k-1), misses counted, no braking",
+            check: |r| {
+                r.all_ok()?;
+                let d = r.count("dropped_commands");
+                if d == 0 || r.report["timing"]["deadline_misses"].as_u64() != Some(d) {
+                    return Err(format!("dropped {d}, misses {}", r.report["timing"]["deadline_misses"]));
+                }
+                if !r.faults()["watchdog_brake_k"].is_null() {
+                    return Err("braked".into());
+                }
+                Ok(format!("held tau(k-1) {d} times"))
+            },
+        },
+        Scenario {
+            name: "drop-commands-burst",
+            fault: "30 consecutive torque commands lost at k = 1500",
+            mode: "lockstep",
+            edits: &[("drop_commands_burst = 0", "drop_commands_burst = 30"), ("drop_commands_at = 0", "drop_commands_at = 1500")],
+            action: Action::None,
+            expected: "watchdog brakes after 10 misses (k = 1509), latched",
+            check: |r| {
+                r.all_ok()?;
+                match r.faults()["watchdog_brake_k"].as_u64() {
+                    Some(1509) => Ok("dynamic braking".into()),
+                    other => Err(format!("brake k {other:?}")),
+                }
+            },
+        },
+        Scenario {
+            name: "delay-plus-1",
+            fault: "measurement delay 2 -> 3 samples at k = 500 (observer keeps p = 2)",
+            mode: "lockstep",
+            edits: &[("extra_delay = 0 ", "extra_delay = 1 "), ("extra_delay_at = 0 ", "extra_delay_at = 500 ")],
+            action: Action::None,
+            expected: "stays stable (|e| < 5e-3), error growth reported; leaving S^rs is safe-stopped by policy",
+            check: |r| {
+                r.all_ok()?;
+                if let Some((_, why)) = r.safe_stop() {
+                    if !why.contains("S^rs") {
+                        return Err(format!("safe stop: {why}"));
+                    }
+                }
+                if r.max_e() > 5e-3 {
+                    return Err(format!("max|e| {:e}", r.max_e()));
+                }
+                Ok(format!("stable, max|e| {:.2e} rad (nominal 4.9e-4)", r.max_e()))
+            },
+        },
+        Scenario {
+            name: "delay-plus-8",
+            fault: "measurement delay 2 -> 10 samples at k = 500",
+            mode: "lockstep",
+            edits: &[("extra_delay = 0 ", "extra_delay = 8 "), ("extra_delay_at = 0 ", "extra_delay_at = 500 ")],
+            action: Action::None,
+            expected: "bounded below 0.05 rad, or safe-stopped before |e| > 0.05 rad",
+            check: |r| {
+                r.all_ok()?;
+                if r.max_e() <= 0.05 {
+                    return Ok(format!("bounded, max|e| {:.2e}", r.max_e()));
+                }
+                Err(format!("max|e| {:e}", r.max_e()))
+            },
+        },
+        Scenario {
+            name: "controller-stall",
+            fault: "controller stalls 700 us on 3 % of samples",
+            mode: "realtime",
+            edits: &[("stall = 0.0 ", "stall = 0.0007 "), ("stall_fraction = 1.0", "stall_fraction = 0.03")],
+            action: Action::None,
+            expected: "late commands counted and discarded; plant holds tau(k-1)",
+            check: |r| {
+                r.all_ok()?;
+                let (m, late) = (r.report["timing"]["deadline_misses"].as_u64().unwrap_or(0), r.count("late_commands"));
+                if m == 0 || late == 0 {
+                    return Err(format!("misses {m}, late {late}"));
+                }
+                Ok(format!("{late} late commands discarded"))
+            },
+        },
+        Scenario {
+            name: "transport-delay-300us",
+            fault: "every command held back 300 us before it is sent",
+            mode: "realtime",
+            edits: &[("transport_delay = 0.0", "transport_delay = 0.0003")],
+            action: Action::None,
+            expected: "RTT p50 >= 300 us, inside the 500 us deadline margin",
+            check: |r| {
+                r.all_ok()?;
+                let p50 = r.report["timing"]["rtt_ns"]["p50"].as_u64().unwrap_or(0);
+                if p50 < 300_000 {
+                    return Err(format!("RTT p50 {p50} ns"));
+                }
+                Ok(format!("RTT p50 {:.0} us", p50 as f64 / 1e3))
+            },
+        },
+        Scenario {
+            name: "transport-delay-600us",
+            fault: "every command held back 600 us: past the 500 us deadline",
+            mode: "realtime",
+            edits: &[("transport_delay = 0.0", "transport_delay = 0.0006")],
+            action: Action::None,
+            expected: "every command late; watchdog brakes at k = 9",
+            check: |r| {
+                r.all_ok()?;
+                match r.faults()["watchdog_brake_k"].as_u64() {
+                    Some(k) if k < 20 => Ok(format!("braking from k {k}")),
+                    other => Err(format!("brake k {other:?}")),
+                }
+            },
+        },
+        Scenario {
+            name: "kill-controller",
+            fault: "SIGKILL to the controller at 1.5 s",
+            mode: "realtime",
+            edits: &[],
+            action: Action::Signal { role: "controller", after_ms: 1500, signal: libc::SIGKILL },
+            expected: "supervisor detects it within 50 ms, plant brakes, report says so",
+            check: |r| {
+                if r.exit("rrr-plant-sim") != Some(0) || r.exit("rrr-supervisor") != Some(0) {
+                    return Err(format!("plant {:?}, supervisor {:?}", r.exit("rrr-plant-sim"), r.exit("rrr-supervisor")));
+                }
+                let c = &r.faults()["controller_detected"];
+                if c["state"] != "dead" || c["silence_ms"].as_f64().unwrap_or(1e9) > 50.0 {
+                    return Err(format!("detected {c}"));
+                }
+                if r.faults()["watchdog_brake_k"].is_null() || r.report["processes"]["controller"]["exit"] != "dead" {
+                    return Err("no braking or not reported dead".into());
+                }
+                r.complete()?;
+                Ok("detected dead, plant braked".into())
+            },
+        },
+        Scenario {
+            name: "kill-plant",
+            fault: "SIGKILL to the plant at 1.5 s",
+            mode: "realtime",
+            edits: &[],
+            action: Action::Signal { role: "plant", after_ms: 1500, signal: libc::SIGKILL },
+            expected: "controller and supervisor exit non-zero with a clear message; files complete up to the crash",
+            check: |r| {
+                for p in ["rrr-controller", "rrr-supervisor"] {
+                    if r.exit(p).unwrap_or(0) == 0 || !r.stderr(p).contains("plant") {
+                        return Err(format!("{p} exited {:?}: {}", r.exit(p), r.stderr(p)));
+                    }
+                }
+                r.complete()?;
+                if r.rows.len() as u64 >= r.samples || r.rows.len() < 1000 {
+                    return Err(format!("{} rows", r.rows.len()));
+                }
+                Ok(format!("both noticed; {} rows recorded", r.rows.len()))
+            },
+        },
+        Scenario {
+            name: "hung-controller",
+            fault: "SIGSTOP to the controller at 1.5 s, SIGCONT 300 ms later",
+            mode: "realtime",
+            edits: &[],
+            action: Action::Hang { role: "controller", after_ms: 1500, for_ms: 300 },
+            expected: "detected as hung (not dead), safe stop, plant brakes; all exit 0",
+            check: |r| {
+                r.all_ok()?;
+                let c = &r.faults()["controller_detected"];
+                if c["state"] != "hung" {
+                    return Err(format!("detected {c}"));
+                }
+                if r.safe_stop().is_none() || r.faults()["watchdog_brake_k"].is_null() {
+                    return Err("no safe stop or no braking".into());
+                }
+                Ok("hung detected, safe stop".into())
+            },
+        },
+        Scenario {
+            name: "kill-supervisor",
+            fault: "SIGKILL to the supervisor at 1.5 s",
+            mode: "realtime",
+            edits: &[],
+            action: Action::Signal { role: "supervisor", after_ms: 1500, signal: libc::SIGKILL },
+            expected: "plant and controller go on to the end and note the missing supervisor",
+            check: |r| {
+                for p in ["rrr-plant-sim", "rrr-controller"] {
+                    if r.exit(p) != Some(0) {
+                        return Err(format!("{p} exited {:?}", r.exit(p)));
+                    }
+                }
+                if !r.stderr("rrr-plant-sim").contains("without a supervisor") || !r.stderr("rrr-plant-sim").contains("4501 of 4501") {
+                    return Err(r.stderr("rrr-plant-sim").to_string());
+                }
+                Ok("loop undisturbed".into())
+            },
+        },
+        Scenario {
+            name: "bad-torque-nan",
+            fault: "5 NaN torque commands at k = 1000",
+            mode: "lockstep",
+            edits: &[("bad_torque = \"none\"", "bad_torque = \"nan\""), ("bad_torque_at = 0 ", "bad_torque_at = 1000 "), ("bad_torque_count = 0 ", "bad_torque_count = 5 ")],
+            action: Action::None,
+            expected: "rejected (never integrated), counted as misses, no braking",
+            check: check_bad_torque,
+        },
+        Scenario {
+            name: "bad-torque-inf",
+            fault: "5 infinite torque commands at k = 1000",
+            mode: "lockstep",
+            edits: &[("bad_torque = \"none\"", "bad_torque = \"inf\""), ("bad_torque_at = 0 ", "bad_torque_at = 1000 "), ("bad_torque_count = 0 ", "bad_torque_count = 5 ")],
+            action: Action::None,
+            expected: "rejected, counted, no braking",
+            check: check_bad_torque,
+        },
+        Scenario {
+            name: "bad-torque-huge",
+            fault: "5 torque commands at 20x the limits at k = 1000",
+            mode: "lockstep",
+            edits: &[("bad_torque = \"none\"", "bad_torque = \"huge\""), ("bad_torque_at = 0 ", "bad_torque_at = 1000 "), ("bad_torque_count = 0 ", "bad_torque_count = 5 ")],
+            action: Action::None,
+            expected: "rejected, counted, no braking",
+            check: check_bad_torque,
+        },
+        Scenario {
+            name: "wrong-layout",
+            fault: "a peer publishes another message layout on <prefix>/encoder",
+            mode: "lockstep",
+            edits: &[],
+            action: Action::WrongLayout,
+            expected: "the controller refuses at connection with a clear error",
+            check: |r| {
+                let err = r.stderr("rrr-controller");
+                if r.exit("rrr-controller") == Some(0) || !err.contains("another message layout") {
+                    return Err(format!("controller exited {:?}: {err}", r.exit("rrr-controller")));
+                }
+                Ok("refused: versioned type names differ".into())
+            },
+        },
+    ]
+}
+
+fn check_bad_torque(r: &Run) -> Result<String, String> {
+    r.all_ok()?;
+    if r.count("rejected_commands") != 5 || !r.faults()["watchdog_brake_k"].is_null() {
+        return Err(format!("rejected {}, brake {}", r.count("rejected_commands"), r.faults()["watchdog_brake_k"]));
+    }
+    Ok("5 commands rejected".into())
+}
+
+const LIMIT: Duration = Duration::from_secs(60);
+
+/// Run one scenario under `prefix`-unique names, writing into `out`.
+pub fn run_scenario(s: &Scenario, tag: &str, out: &std::path::Path) -> Verdict {
+    let trio = Trio::new(&format!("{tag}-{}", s.name), s.edits);
+    let dir = out.join(s.name);
+    let _ = std::fs::remove_dir_all(&dir);
+    let d = dir.to_str().unwrap().to_string();
+    let mode = ["--mode", s.mode];
+    let _layout_guard = if let Action::WrongLayout = s.action { Some(wrong_layout_publisher(&trio.prefix)) } else { None };
+    let mut sup = trio.spawn("supervisor", &[mode[0], mode[1], "--out", &d]);
+    std::thread::sleep(Duration::from_millis(100));
+    let mut ctl = trio.spawn("controller", &mode);
+    let mut plant = trio.spawn("plant", &mode);
+    match s.action {
+        Action::Signal { role, after_ms, signal } => {
+            std::thread::sleep(Duration::from_millis(after_ms));
+            pick(role, &plant, &ctl, &sup).signal(signal);
+        }
+        Action::Hang { role, after_ms, for_ms } => {
+            std::thread::sleep(Duration::from_millis(after_ms));
+            pick(role, &plant, &ctl, &sup).signal(libc::SIGSTOP);
+            std::thread::sleep(Duration::from_millis(for_ms));
+            pick(role, &plant, &ctl, &sup).signal(libc::SIGCONT);
+        }
+        Action::None | Action::WrongLayout => {}
+    }
+    if let Action::WrongLayout = s.action {
+        // The plant and supervisor would wait for a controller that never comes.
+        let st = ctl.wait(Duration::from_secs(20));
+        std::thread::sleep(Duration::from_millis(50));
+        plant.signal(libc::SIGTERM);
+        sup.signal(libc::SIGTERM);
+        let _ = st;
+    }
+    let mut exits = Vec::new();
+    for p in [&mut plant, &mut ctl, &mut sup] {
+        let st = p.wait(LIMIT);
+        exits.push((p.name.clone(), st.code(), p.stderr_text()));
+    }
+    let report = std::fs::read_to_string(dir.join("report.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or(Value::Null);
+    let rows = std::fs::read_to_string(dir.join("trajectory.csv")).map(|t| ks(&t)).unwrap_or_default();
+    let run = Run { report, exits, rows, samples: rrr_common::Config::load(&trio.config).map(|c| c.samples()).unwrap_or(0) };
+    let result = (s.check)(&run);
+    Verdict {
+        scenario: s.name.into(),
+        fault: s.fault.into(),
+        expected: s.expected.into(),
+        detected: detected(&run),
+        response: match &result {
+            Ok(r) => format!("{}; {r}", response(&run)),
+            Err(_) => response(&run),
+        },
+        max_abs_error_rad: run.max_e(),
+        s_inside_srs: run.inside(),
+        pass: match &result {
+            Ok(_) => true,
+            Err(e) => {
+                eprintln!("scenario {}: FAIL: {e}", s.name);
+                false
+            }
+        },
+    }
+}
+
+fn pick<'a>(role: &str, plant: &'a Proc, ctl: &'a Proc, sup: &'a Proc) -> &'a Proc {
+    match role {
+        "plant" => plant,
+        "controller" => ctl,
+        _ => sup,
+    }
+}
+
+/// A service `<prefix>/encoder` with a u64 payload: what an old or foreign
+/// build would leave behind.
+fn wrong_layout_publisher(prefix: &str) -> impl Drop {
+    use iceoryx2::prelude::*;
+    set_log_level(LogLevel::Error);
+    let node = NodeBuilder::new().create::<ipc::Service>().expect("node");
+    let name: ServiceName = format!("{prefix}/encoder").as_str().try_into().unwrap();
+    let service = node.service_builder(&name).publish_subscribe::<u64>().open_or_create().expect("foreign service");
+    let publisher = service.publisher_builder().create().expect("publisher");
+    struct Guard(#[allow(dead_code)] Box<dyn std::any::Any>);
+    impl Drop for Guard {
+        fn drop(&mut self) {}
+    }
+    Guard(Box::new((publisher, service, node)))
+}
+
+/// The table a person reads: one row per scenario.
+pub fn table(v: &[Verdict]) -> String {
+    let mut s = String::from("| scenario | fault | detected | response | max|e| [rad] | s in S^rs | result |\n|---|---|---|---|---|---|---|\n");
+    for x in v {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {:.2e} | {} | {} |\n",
+            x.scenario,
+            x.fault,
+            x.detected,
+            x.response,
+            x.max_abs_error_rad,
+            if x.s_inside_srs { "yes" } else { "no" },
+            if x.pass { "PASS" } else { "FAIL" }
+        ));
+    }
+    s
+}
