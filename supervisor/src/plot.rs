@@ -1,0 +1,983 @@
+//! `rrr-supervisor plot --run DIR`: the paper's figures (Figs. 4–6) and the
+//! latency percentiles of one run directory, each as PNG and SVG in DIR.
+//!
+//! Text is drawn with DejaVu Sans compiled into the binary (plotters'
+//! `ab_glyph` backend), so no system font is needed.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use rrr_common::config::ReferenceConfig;
+use rrr_common::{Config, Reference};
+
+use crate::spectrum;
+
+type Res = Result<(), Box<dyn std::error::Error>>;
+
+const FONT: &str = "sans-serif";
+/// Joint colours 1, 2, 3, then a second quantity and limits.
+const JOINT: [RGBColor; 3] = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44)];
+const SECOND: RGBColor = RGBColor(255, 127, 14);
+const LIMIT: RGBColor = RGBColor(214, 39, 40);
+/// Points per drawn line; longer lines keep each bucket's min and max.
+const MAX_POINTS: usize = 4000;
+/// Welch segments that cover an error record, for its CPS.
+const CPS_SEGMENTS: usize = 3;
+
+/// Every figure of a run, in the order written.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Figure {
+    Reference,
+    Errors,
+    Torques,
+    Sliding,
+    Latency,
+}
+
+impl Figure {
+    pub const ALL: [Figure; 5] = [Figure::Reference, Figure::Errors, Figure::Torques, Figure::Sliding, Figure::Latency];
+
+    /// File stem: `<stem>.png` and `<stem>.svg`.
+    pub fn stem(self) -> &'static str {
+        match self {
+            Figure::Reference => "reference",
+            Figure::Errors => "errors",
+            Figure::Torques => "torques",
+            Figure::Sliding => "sliding",
+            Figure::Latency => "latency",
+        }
+    }
+
+    /// Width × height \[px\].
+    pub fn size(self) -> (u32, u32) {
+        match self {
+            Figure::Errors => (1500, 1050),
+            Figure::Latency => (1400, 900),
+            _ => (1200, 900),
+        }
+    }
+
+    fn title(self) -> &'static str {
+        match self {
+            Figure::Reference => "Fig. 4: reference motion",
+            Figure::Errors => "Fig. 5: tracking errors and their cumulative power spectra",
+            Figure::Torques => "Fig. 6 (left): control torques, eq. (2)",
+            Figure::Sliding => "Fig. 6 (right): s_i(t) and Sʳˢ = {|s_i| < ε_i T_s}",
+            Figure::Latency => "Latency: round trip and tick lateness",
+        }
+    }
+}
+
+/// Write every figure of the run in `dir` as PNG and SVG into `dir`; the
+/// paths written, PNG then SVG per figure.
+pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>, String> {
+    let run = Run::load(dir)?;
+    register_fonts()?;
+    let mut written = Vec::new();
+    for fig in Figure::ALL {
+        let (w, h) = fig.size();
+        let png = dir.join(format!("{}.png", fig.stem()));
+        let svg = dir.join(format!("{}.svg", fig.stem()));
+        let err = |p: &Path, e: Box<dyn std::error::Error>| format!("cannot draw {}: {e}", p.display());
+        {
+            let root = BitMapBackend::new(&png, (w, h)).into_drawing_area();
+            draw(fig, &root, &run).and_then(|_| Ok(root.present()?)).map_err(|e| err(&png, e))?;
+        }
+        written.push(png);
+        {
+            let root = SVGBackend::new(&svg, (w, h)).into_drawing_area();
+            draw(fig, &root, &run).and_then(|_| Ok(root.present()?)).map_err(|e| err(&svg, e))?;
+        }
+        written.push(svg);
+    }
+    Ok(written)
+}
+
+fn register_fonts() -> Result<(), String> {
+    static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    DONE.get_or_init(|| {
+        let bad = |_| "the built-in DejaVu Sans font does not load".to_string();
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).map_err(bad)?;
+        plotters::style::register_font(FONT, FontStyle::Bold, dejavu::sans::bold()).map_err(bad)
+    })
+    .clone()
+}
+
+// ---------------------------------------------------------------- the run
+
+/// A CSV file, column-major.
+#[derive(Debug)]
+struct Table {
+    name: String,
+    index: HashMap<String, usize>,
+    cols: Vec<Vec<f64>>,
+}
+
+impl Table {
+    fn read(path: &Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    fn parse(text: &str, name: &str) -> Result<Self, String> {
+        let mut lines = text.lines();
+        let header = lines.next().ok_or_else(|| format!("{name} is empty"))?;
+        let names: Vec<&str> = header.split(',').map(str::trim).collect();
+        let mut cols = vec![Vec::new(); names.len()];
+        for (n, line) in lines.enumerate() {
+            if line.trim().is_empty() {
+                continue;
+            }
+            let fields: Vec<&str> = line.split(',').collect();
+            if fields.len() != names.len() {
+                return Err(format!("{name}:{}: {} fields, the header has {}", n + 2, fields.len(), names.len()));
+            }
+            for (col, f) in cols.iter_mut().zip(fields) {
+                let v = f.trim().parse::<f64>().map_err(|_| format!("{name}:{}: '{f}' is not a number", n + 2))?;
+                col.push(v);
+            }
+        }
+        let index = names.iter().enumerate().map(|(i, n)| (n.to_string(), i)).collect();
+        Ok(Self { name: name.to_string(), index, cols })
+    }
+
+    fn rows(&self) -> usize {
+        self.cols.first().map_or(0, Vec::len)
+    }
+
+    fn col(&self, name: &str) -> Result<&[f64], String> {
+        self.index.get(name).map(|&i| self.cols[i].as_slice()).ok_or_else(|| format!("{} has no column '{name}'", self.name))
+    }
+
+    /// Columns `<group>_1..3`.
+    fn joints(&self, group: &str) -> Result<[&[f64]; 3], String> {
+        Ok([self.col(&format!("{group}_1"))?, self.col(&format!("{group}_2"))?, self.col(&format!("{group}_3"))?])
+    }
+}
+
+/// What the figures need from the run's config.toml.
+struct Settings {
+    /// Ts \[s\]
+    ts: f64,
+    mode: String,
+    law: String,
+    /// \[s\]; None: not in the config.
+    command_deadline: Option<f64>,
+    /// \[Nm\]
+    torque_limit: [f64; 3],
+    reference: ReferenceConfig,
+}
+
+impl Settings {
+    /// From the full `Config`; failing that (a run recorded under another
+    /// config schema), from just the fields the figures read.
+    fn parse(text: &str, name: &str) -> Result<Self, String> {
+        let strict = match Config::from_toml_str(text) {
+            Ok(c) => {
+                return Ok(Self {
+                    ts: c.timing.ts,
+                    mode: c.timing.mode.name().into(),
+                    law: c.controller.law.name().into(),
+                    command_deadline: Some(c.timing.command_deadline),
+                    torque_limit: c.robot.torque_limit,
+                    reference: c.reference,
+                })
+            }
+            Err(e) => e.to_string(),
+        };
+        let fail = |what: &str| format!("{name}: {strict}; nor does it hold {what}");
+        let v: toml::Table = toml::from_str(text).map_err(|e| format!("{name}: {e}"))?;
+        let get = |path: &[&str]| path.iter().try_fold(None::<&toml::Value>, |at, k| match at {
+            None => v.get(*k).map(Some),
+            Some(t) => t.get(*k).map(Some),
+        }).flatten();
+        let num = |x: &toml::Value| x.as_float().or_else(|| x.as_integer().map(|i| i as f64));
+        let text_of = |path: &[&str]| get(path).and_then(|x| x.as_str()).unwrap_or("?").to_string();
+        let ts = get(&["timing", "ts"]).and_then(num).filter(|t| t.is_finite() && *t > 0.0).ok_or_else(|| fail("timing.ts > 0"))?;
+        let limits: Vec<f64> = get(&["robot", "torque_limit"])
+            .and_then(|x| x.as_array())
+            .map(|a| a.iter().filter_map(num).collect())
+            .unwrap_or_default();
+        let torque_limit: [f64; 3] = limits.try_into().map_err(|_| fail("robot.torque_limit = [3 numbers]"))?;
+        let reference: ReferenceConfig = get(&["reference"])
+            .cloned()
+            .and_then(|r| r.try_into().ok())
+            .ok_or_else(|| fail("a valid [reference]"))?;
+        Ok(Self {
+            ts,
+            mode: text_of(&["timing", "mode"]),
+            law: text_of(&["controller", "law"]),
+            command_deadline: get(&["timing", "command_deadline"]).and_then(num),
+            torque_limit,
+            reference,
+        })
+    }
+}
+
+struct Run {
+    /// "run NAME: mode, controller, date", in every title.
+    label: String,
+    cfg: Settings,
+    traj: Table,
+    timing: Table,
+}
+
+impl Run {
+    fn load(dir: &Path) -> Result<Self, String> {
+        let d = dir.display();
+        if !dir.is_dir() {
+            return Err(format!("{d} holds no run (no such directory)"));
+        }
+        if !dir.join("trajectory.csv").is_file() {
+            return Err(format!("{d} holds no run (no trajectory.csv)"));
+        }
+        let cfg_path = dir.join("config.toml");
+        let cfg_text = std::fs::read_to_string(&cfg_path).map_err(|e| format!("cannot read {}: {e}", cfg_path.display()))?;
+        let cfg = Settings::parse(&cfg_text, &cfg_path.display().to_string())?;
+        let traj = Table::read(&dir.join("trajectory.csv"))?;
+        if traj.rows() < 2 {
+            return Err(format!("{d}/trajectory.csv holds {} samples, too few to plot", traj.rows()));
+        }
+        let timing = Table::read(&dir.join("timing.csv"))?;
+
+        // Mode and controller from report.json, else from the config.
+        let report_path = dir.join("report.json");
+        let report: Option<serde_json::Value> =
+            std::fs::read_to_string(&report_path).ok().and_then(|t| serde_json::from_str(&t).ok());
+        let field = |key: &str, fallback: &str| {
+            report.as_ref().and_then(|r| r["run"][key].as_str()).map_or(fallback.to_string(), str::to_string)
+        };
+        let mode = field("mode", &cfg.mode);
+        let controller = field("controller", &cfg.law);
+        let when = std::fs::metadata(&report_path).and_then(|m| m.modified()).unwrap_or_else(|_| SystemTime::now());
+        let name = dir
+            .canonicalize()
+            .ok()
+            .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .unwrap_or_else(|| d.to_string());
+        let label = format!("run {name}: {mode}, {controller}, {}", utc_stamp(when));
+        Ok(Self { label, cfg, traj, timing })
+    }
+
+    fn fs(&self) -> f64 {
+        1.0 / self.cfg.ts
+    }
+}
+
+/// "YYYY-MM-DD HH:MM UTC".
+fn utc_stamp(t: SystemTime) -> String {
+    let secs = t.duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let (y, m, d) = civil_from_days((secs / 86_400) as i64);
+    let rem = secs % 86_400;
+    format!("{y:04}-{m:02}-{d:02} {:02}:{:02} UTC", rem / 3600, rem % 3600 / 60)
+}
+
+/// Gregorian date of a day count since 1970-01-01 (H. Hinnant's algorithm).
+fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    (yoe + era * 400 + i64::from(m <= 2), m as u32, d as u32)
+}
+
+// ---------------------------------------------------------------- panels
+
+/// Where a panel's legend goes: `Auto` takes the corner that hides the fewest data.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Legend {
+    Auto,
+    UpperRight,
+    UpperLeft,
+    LowerRight,
+    LowerLeft,
+}
+
+struct Line {
+    label: Option<String>,
+    /// Non-finite points break the line.
+    pts: Vec<(f64, f64)>,
+    color: RGBColor,
+    width: u32,
+    dashed: bool,
+}
+
+impl Line {
+    fn new(label: impl Into<String>, pts: Vec<(f64, f64)>, color: RGBColor, width: u32) -> Self {
+        Self { label: Some(label.into()), pts, color, width, dashed: false }
+    }
+    fn unlabelled(pts: Vec<(f64, f64)>, color: RGBColor, width: u32) -> Self {
+        Self { label: None, pts, color, width, dashed: false }
+    }
+    fn dashed(mut self) -> Self {
+        self.dashed = true;
+        self
+    }
+}
+
+/// Points (x, lo, hi) of a shaded band.
+type Band = Vec<(f64, f64, f64)>;
+
+/// One chart: lines and shaded bands (x, lo, hi) over a linear or log x axis.
+struct Panel {
+    caption: String,
+    x_desc: String,
+    y_desc: String,
+    x: (f64, f64),
+    log_x: bool,
+    x_fmt: fn(f64) -> String,
+    lines: Vec<Line>,
+    bands: Vec<(Band, RGBColor)>,
+    legend: Legend,
+    /// Let the y axis start at 0 (a CPS).
+    y_zero: bool,
+}
+
+impl Panel {
+    fn new(caption: impl Into<String>, x_desc: &str, y_desc: &str, x: (f64, f64)) -> Self {
+        Self {
+            caption: caption.into(),
+            x_desc: x_desc.into(),
+            y_desc: y_desc.into(),
+            x,
+            log_x: false,
+            x_fmt: plain_tick,
+            lines: Vec::new(),
+            bands: Vec::new(),
+            legend: Legend::Auto,
+            y_zero: false,
+        }
+    }
+
+    /// The corner whose legend box (`fw` × `fh` of the plot, as fractions)
+    /// covers the fewest line points; ties go to upper right, upper left, ...
+    fn legend_corner(&self, (x0, x1): (f64, f64), (y0, y1): (f64, f64), fw: f64, fh: f64) -> Legend {
+        let nx = |x: f64| if self.log_x { (x.ln() - x0.ln()) / (x1.ln() - x0.ln()) } else { (x - x0) / (x1 - x0) };
+        let ny = |y: f64| (y - y0) / (y1 - y0);
+        let mut counts = [0usize; 4]; // UR, UL, LR, LL
+        let mut count = |x: f64, y: f64| {
+            let (u, v) = (nx(x), ny(y));
+            if !(u.is_finite() && v.is_finite()) {
+                return;
+            }
+            let (right, left, top, bottom) = (u > 1.0 - fw, u < fw, v > 1.0 - fh, v < fh);
+            counts[0] += usize::from(right && top);
+            counts[1] += usize::from(left && top);
+            counts[2] += usize::from(right && bottom);
+            counts[3] += usize::from(left && bottom);
+        };
+        for l in &self.lines {
+            let step = (l.pts.len() / 3000).max(1);
+            for w in l.pts.windows(2).step_by(step) {
+                // Short lines (limits, markers) are sampled along their segments.
+                let sub = if l.pts.len() < 50 { 40 } else { 1 };
+                for j in 0..sub {
+                    let a = j as f64 / sub as f64;
+                    count(w[0].0 + a * (w[1].0 - w[0].0), w[0].1 + a * (w[1].1 - w[0].1));
+                }
+            }
+        }
+        let best = (0..4).min_by_key(|&c| counts[c]).unwrap_or(0);
+        [Legend::UpperRight, Legend::UpperLeft, Legend::LowerRight, Legend::LowerLeft][best]
+    }
+
+    /// Finite y extent of lines and bands, padded by 5 %.
+    fn y_range(&self) -> (f64, f64) {
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut take = |v: f64| {
+            if v.is_finite() {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        };
+        for l in &self.lines {
+            for &(x, y) in &l.pts {
+                if x.is_finite() {
+                    take(y);
+                }
+            }
+        }
+        for (b, _) in &self.bands {
+            for &(_, a, c) in b {
+                take(a);
+                take(c);
+            }
+        }
+        if self.y_zero {
+            lo = lo.min(0.0);
+            hi = hi.max(0.0);
+        }
+        pad_range(lo, hi)
+    }
+}
+
+fn pad_range(lo: f64, hi: f64) -> (f64, f64) {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return (-1.0, 1.0);
+    }
+    if hi - lo <= f64::EPSILON * hi.abs().max(lo.abs()).max(1e-300) {
+        let d = if lo == 0.0 { 1.0 } else { 0.1 * lo.abs() };
+        return (lo - d, hi + d);
+    }
+    let pad = 0.05 * (hi - lo);
+    if !pad.is_finite() {
+        return (lo, hi);
+    }
+    (lo - pad, hi + pad)
+}
+
+fn plain_tick(v: f64) -> String {
+    let s = format!("{v}");
+    if s.len() > 7 {
+        format!("{v:.3}").trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+/// Tick label for an axis spanning `lo..hi`: scientific notation for tiny or
+/// huge values, else as many decimals as the span needs.
+fn tick(v: f64, lo: f64, hi: f64) -> String {
+    let mag = lo.abs().max(hi.abs());
+    if v == 0.0 || v.abs() < 1e-12 * mag {
+        return "0".into();
+    }
+    let trim = |s: &str| if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s.to_string() };
+    if !(1e-2..1e5).contains(&mag) {
+        let s = format!("{v:.2e}");
+        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+        return format!("{}e{e}", trim(m));
+    }
+    let decimals = (2.0 - (hi - lo).log10().floor()).clamp(0.0, 8.0) as usize;
+    trim(&format!("{v:.decimals$}"))
+}
+
+/// x of a percentile curve, 1/(1 − p), as the percentile p.
+fn percentile_tick(x: f64) -> String {
+    let p = 100.0 * (1.0 - 1.0 / x);
+    let s = format!("{p:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if x < 1.5 {
+        format!("{s} %")
+    } else {
+        format!("{s} % (1 in {})", x.round())
+    }
+}
+
+/// Runs of consecutive finite points (x > 0 too on a log x axis).
+fn finite_runs(pts: &[(f64, f64)], log_x: bool) -> Vec<&[(f64, f64)]> {
+    let ok = |p: &(f64, f64)| p.0.is_finite() && p.1.is_finite() && (!log_x || p.0 > 0.0);
+    pts.split(|p| !ok(p)).filter(|r| !r.is_empty()).collect()
+}
+
+/// At most about `max` points: each bucket keeps its min and max, in order.
+fn decimate(run: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
+    if run.len() <= max {
+        return run.to_vec();
+    }
+    let bucket = run.len().div_ceil(max / 2);
+    let mut out = Vec::with_capacity(max + 2);
+    for chunk in run.chunks(bucket) {
+        let (mut imin, mut imax) = (0, 0);
+        for (i, p) in chunk.iter().enumerate() {
+            if p.1 < chunk[imin].1 {
+                imin = i;
+            }
+            if p.1 > chunk[imax].1 {
+                imax = i;
+            }
+        }
+        out.push(chunk[imin.min(imax)]);
+        if imin != imax {
+            out.push(chunk[imin.max(imax)]);
+        }
+    }
+    out
+}
+
+/// Draw a panel's bands, lines and legend onto an already built chart.
+macro_rules! draw_contents {
+    ($chart:ident, $p:ident, $legend:expr) => {{
+        for (band, color) in &$p.bands {
+            for run in band.split(|b| !(b.0.is_finite() && b.1.is_finite() && b.2.is_finite())).filter(|r| !r.is_empty()) {
+                let step = run.len().div_ceil(MAX_POINTS).max(1);
+                let upper = run.iter().step_by(step).map(|b| (b.0, b.2));
+                let lower = run.iter().rev().step_by(step).map(|b| (b.0, b.1));
+                let poly: Vec<(f64, f64)> = upper.chain(lower).collect();
+                $chart.draw_series(std::iter::once(Polygon::new(poly, color.mix(0.08).filled())))?;
+            }
+        }
+        let mut labelled = false;
+        for line in &$p.lines {
+            let style = ShapeStyle::from(&line.color).stroke_width(line.width);
+            let mut runs = finite_runs(&line.pts, $p.log_x);
+            if runs.is_empty() {
+                runs.push(&[]); // keeps the legend entry of a line without data
+            }
+            for (n, run) in runs.into_iter().enumerate() {
+                let pts = decimate(run, MAX_POINTS);
+                let anno = if line.dashed {
+                    $chart.draw_series(DashedLineSeries::new(pts, 10, 6, style))?
+                } else {
+                    $chart.draw_series(LineSeries::new(pts, style))?
+                };
+                if let (0, Some(label)) = (n, &line.label) {
+                    anno.label(label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], style));
+                    labelled = true;
+                }
+            }
+        }
+        if labelled {
+            let pos = match $legend {
+                Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
+                Legend::LowerRight => SeriesLabelPosition::LowerRight,
+                Legend::LowerLeft => SeriesLabelPosition::LowerLeft,
+                Legend::UpperRight | Legend::Auto => SeriesLabelPosition::UpperRight,
+            };
+            $chart
+                .configure_series_labels()
+                .position(pos)
+                .label_font((FONT, 13))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK.mix(0.5))
+                .draw()?;
+        }
+    }};
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Res
+where
+    DB::ErrorType: 'static,
+{
+    let (x0, x1) = if p.x.1 > p.x.0 { p.x } else { (p.x.0, p.x.0 + 1.0) };
+    let (y0, y1) = p.y_range();
+    let legend = match p.legend {
+        Legend::Auto => {
+            // Legend box in pixels: 13 px text, about 7.3 px a character.
+            let labels: Vec<&String> = p.lines.iter().filter_map(|l| l.label.as_ref()).collect();
+            let chars = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0) as f64;
+            let (w, h) = area.dim_in_pixel();
+            let (pw, ph) = ((w as f64 - 110.0).max(50.0), (h as f64 - 100.0).max(50.0));
+            let fw = ((chars * 7.3 + 50.0) / pw).min(0.95);
+            let fh = ((labels.len() as f64 * 19.0 + 16.0) / ph).min(0.95);
+            p.legend_corner((x0, x1), (y0, y1), fw, fh)
+        }
+        fixed => fixed,
+    };
+    let y_fmt = move |v: &f64| tick(*v, y0, y1);
+    let x_fmt = move |v: &f64| (p.x_fmt)(*v);
+    let mut builder = ChartBuilder::on(area);
+    builder.caption(&p.caption, (FONT, 16)).margin(10).margin_right(20).x_label_area_size(42).y_label_area_size(78);
+    if p.log_x {
+        let mut chart = builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1)?;
+        chart
+            .configure_mesh()
+            .x_desc(p.x_desc.as_str())
+            .y_desc(p.y_desc.as_str())
+            .x_labels(8)
+            .x_label_formatter(&x_fmt)
+            .y_label_formatter(&y_fmt)
+            .label_style((FONT, 12))
+            .axis_desc_style((FONT, 14))
+            .light_line_style(BLACK.mix(0.04))
+            .draw()?;
+        draw_contents!(chart, p, legend);
+    } else {
+        let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1)?;
+        chart
+            .configure_mesh()
+            .x_desc(p.x_desc.as_str())
+            .y_desc(p.y_desc.as_str())
+            .x_label_formatter(&x_fmt)
+            .y_label_formatter(&y_fmt)
+            .label_style((FONT, 12))
+            .axis_desc_style((FONT, 14))
+            .light_line_style(BLACK.mix(0.04))
+            .draw()?;
+        draw_contents!(chart, p, legend);
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------- figures
+
+fn draw<DB: DrawingBackend>(fig: Figure, root: &DrawingArea<DB, Shift>, run: &Run) -> Res
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let area = root.titled(&format!("{} ({})", fig.title(), run.label), (FONT, 20))?;
+    let panels = match fig {
+        Figure::Reference => reference_panels(run)?,
+        Figure::Errors => error_panels(run)?,
+        Figure::Torques => torque_panels(run)?,
+        Figure::Sliding => sliding_panels(run)?,
+        Figure::Latency => {
+            let (top, strip) = latency_panels(run)?;
+            let (_, h) = area.dim_in_pixel();
+            let (upper, lower) = area.split_vertically((h as f64 * 0.62) as i32);
+            draw_panel(&upper, &top)?;
+            draw_panel(&lower, &strip)?;
+            return Ok(());
+        }
+    };
+    let cols = if fig == Figure::Errors { 2 } else { 1 };
+    let areas = area.split_evenly((panels.len() / cols, cols));
+    for (a, p) in areas.iter().zip(&panels) {
+        draw_panel(a, p)?;
+    }
+    Ok(())
+}
+
+fn time_span(t: &[f64]) -> (f64, f64) {
+    let lo = t.iter().copied().filter(|v| v.is_finite()).fold(f64::INFINITY, f64::min);
+    let hi = t.iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+    if lo.is_finite() && hi > lo {
+        (lo, hi)
+    } else {
+        (0.0, 1.0)
+    }
+}
+
+fn zip(t: &[f64], y: impl IntoIterator<Item = f64>) -> Vec<(f64, f64)> {
+    t.iter().copied().zip(y).collect()
+}
+
+/// Fig. 4: q_r, q̇_r, q̈_r of every joint, exact from the configured profile.
+fn reference_panels(run: &Run) -> Result<Vec<Panel>, String> {
+    let t = run.traj.col("t")?;
+    let r = Reference::from_config(&run.cfg.reference);
+    let pts: Vec<_> = t.iter().map(|&t| r.at(t)).collect();
+    type Get = fn(&rrr_common::reference::RefPoint, usize) -> f64;
+    let quantities: [(&str, &str, Get); 3] = [
+        ("position q_r", "q_r [rad]", |p, i| p.q[i]),
+        ("speed dq_r/dt", "dq_r/dt [rad/s]", |p, i| p.qd[i]),
+        ("acceleration d²q_r/dt²", "d²q_r/dt² [rad/s²]", |p, i| p.qdd[i]),
+    ];
+    Ok(quantities
+        .iter()
+        .map(|(what, unit, get)| {
+            let mut p = Panel::new(format!("reference {what}"), "t [s]", unit, time_span(t));
+            for i in 0..3 {
+                // Thinner lines on top, so coinciding joints stay visible.
+                p.lines.push(Line::new(format!("joint {}", i + 1), zip(t, pts.iter().map(|q| get(q, i))), JOINT[i], 3 - i as u32));
+            }
+            p
+        })
+        .collect())
+}
+
+/// The longest stretch of finite samples (ē is NaN where the controller never answered).
+fn longest_finite(x: &[f64]) -> &[f64] {
+    x.split(|v| !v.is_finite()).max_by_key(|r| r.len()).unwrap_or(&[])
+}
+
+/// CPS line of one error signal on a log frequency axis (bin 0 left out).
+fn cps_line(name: &str, x: &[f64], fs: f64, color: RGBColor, width: u32) -> Line {
+    match spectrum::cps(x, fs, CPS_SEGMENTS) {
+        Ok((f, c)) => {
+            let total = c.last().copied().unwrap_or(0.0);
+            Line::new(format!("CPS of {name}, total {total:.2e} rad²"), f.into_iter().zip(c).skip(1).collect(), color, width)
+        }
+        Err(e) => Line::new(format!("no CPS of {name}: {e}"), Vec::new(), color, width),
+    }
+}
+
+/// Fig. 5: true e = q − q_r and reconstructed ē (eq. 13) per joint; right,
+/// their cumulative power spectra.
+fn error_panels(run: &Run) -> Result<Vec<Panel>, String> {
+    let t = run.traj.col("t")?;
+    let (q, q_r, e_bar) = (run.traj.joints("q")?, run.traj.joints("q_r")?, run.traj.joints("e_bar")?);
+    let fs = run.fs();
+    let mut panels = Vec::new();
+    for i in 0..3 {
+        let e: Vec<f64> = q[i].iter().zip(q_r[i]).map(|(q, r)| q - r).collect();
+        let mut left = Panel::new(format!("joint {}: position error", i + 1), "t [s]", "error [rad]", time_span(t));
+        left.lines.push(Line::new("e = q − q_r (true)", zip(t, e.iter().copied()), JOINT[0], 2));
+        left.lines.push(Line::new("ē (observer, eq. 13)", zip(t, e_bar[i].iter().copied()), SECOND, 1));
+        panels.push(left);
+
+        let len = e.len();
+        let df = fs / spectrum::covering_segment(len, CPS_SEGMENTS).max(1) as f64;
+        let mut right = Panel::new(format!("joint {}: cumulative power spectrum", i + 1), "f [Hz]", "CPS [rad²]", (df, fs / 2.0));
+        right.log_x = true;
+        right.y_zero = true;
+        right.lines.push(cps_line("e", &e, fs, JOINT[0], 2));
+        right.lines.push(cps_line("ē", longest_finite(e_bar[i]), fs, SECOND, 1));
+        panels.push(right);
+    }
+    Ok(panels)
+}
+
+/// Fig. 6 left: computed τ (eq. 2) and the τ the plant applied, with ±τ_max.
+fn torque_panels(run: &Run) -> Result<Vec<Panel>, String> {
+    let t = run.traj.col("t")?;
+    let (cmd, applied) = (run.traj.joints("tau_cmd")?, run.traj.joints("tau_applied")?);
+    let span = time_span(t);
+    Ok((0..3)
+        .map(|i| {
+            let lim = run.cfg.torque_limit[i];
+            let mut p = Panel::new(format!("joint {}: torque", i + 1), "t [s]", "τ [Nm]", span);
+            p.lines.push(Line::new("τ commanded", zip(t, cmd[i].iter().copied()), JOINT[0], 2));
+            p.lines.push(Line::new("τ applied", zip(t, applied[i].iter().copied()), SECOND, 1));
+            p.lines.push(Line::new(format!("±τ_max = {lim} Nm"), vec![(span.0, lim), (span.1, lim)], LIMIT, 1).dashed());
+            p.lines.push(Line::unlabelled(vec![(span.0, -lim), (span.1, -lim)], LIMIT, 1).dashed());
+            p
+        })
+        .collect())
+}
+
+/// Fig. 6 right: s_i(t) (eq. 15) inside the band S^rs = {|s| < ε_i T_s}.
+fn sliding_panels(run: &Run) -> Result<Vec<Panel>, String> {
+    let t = run.traj.col("t")?;
+    let (s, bound) = (run.traj.joints("s")?, run.traj.joints("s_bound")?);
+    Ok((0..3)
+        .map(|i| {
+            let pairs = s[i].iter().zip(bound[i]).filter(|(s, b)| s.is_finite() && b.is_finite());
+            let (inside, n) = pairs.fold((0usize, 0usize), |(a, n), (s, b)| (a + usize::from(s.abs() < *b), n + 1));
+            let share = if n > 0 {
+                format!("{:.2} % of {n} samples inside Sʳˢ", 100.0 * inside as f64 / n as f64)
+            } else {
+                "no s(k) recorded".into()
+            };
+            let mut p = Panel::new(format!("joint {}: s_{} ({share})", i + 1, i + 1), "t [s]", "s [rad/s]", time_span(t));
+            p.bands.push((t.iter().zip(bound[i]).map(|(&t, &b)| (t, -b, b)).collect(), LIMIT));
+            p.lines.push(Line::new(format!("s_{}", i + 1), zip(t, s[i].iter().copied()), JOINT[0], 1));
+            p.lines.push(Line::new("±ε T_s: bounds of Sʳˢ", zip(t, bound[i].iter().copied()), LIMIT, 1));
+            p.lines.push(Line::unlabelled(zip(t, bound[i].iter().map(|b| -b)), LIMIT, 1));
+            p
+        })
+        .collect())
+}
+
+/// Percentile curve of `v`: x = 1/(1 − p) = "1 in N" (HdrHistogram's
+/// plot), y the value at that percentile; about 600 log-spaced points.
+fn percentile_curve(v: &[f64]) -> Vec<(f64, f64)> {
+    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    let steps = 600;
+    let mut last = usize::MAX;
+    for j in 0..=steps {
+        let x = (n as f64).powf(j as f64 / steps as f64); // 1 ..= n
+        let i = ((n as f64 - n as f64 / x).floor() as usize).min(n - 1);
+        if i != last {
+            out.push((n as f64 / (n - i) as f64, s[i]));
+            last = i;
+        }
+    }
+    out
+}
+
+fn quantile(v: &[f64], p: f64) -> f64 {
+    let mut s: Vec<f64> = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    if s.is_empty() {
+        return f64::NAN;
+    }
+    s[((p * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1]
+}
+
+/// Percentile curves of round trip and tick lateness, and lateness over
+/// time with the deadline misses marked.
+fn latency_panels(run: &Run) -> Result<(Panel, Panel), String> {
+    let tm = &run.timing;
+    let k = tm.col("k")?;
+    let rtt: Vec<f64> = tm.col("rtt_ns")?.iter().filter(|v| **v >= 0.0).map(|v| v / 1e3).collect();
+    let late: Vec<f64> = tm.col("tick_lateness_ns")?.iter().map(|v| v / 1e3).collect();
+    let miss = tm.col("deadline_miss")?;
+    let ts = run.cfg.ts;
+
+    let n = rtt.len().max(late.len()).max(10) as f64;
+    let mut top = Panel::new(
+        "percentile distribution (x: 1 in N = 1/(1 − p), log)",
+        "percentile",
+        "latency [µs]",
+        (1.0, n),
+    );
+    top.log_x = true;
+    top.x_fmt = percentile_tick;
+    let stats = |v: &[f64]| {
+        format!("n = {}, p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs", v.len(), quantile(v, 0.5), quantile(v, 0.99), quantile(v, 1.0))
+    };
+    let missed = tm.col("rtt_ns")?.iter().filter(|v| **v < 0.0).count();
+    top.lines.push(Line::new(format!("round trip y(k) → τ(k) ({}, {missed} missed)", stats(&rtt)), percentile_curve(&rtt), JOINT[0], 2));
+    top.lines.push(Line::new(format!("tick lateness ({})", stats(&late)), percentile_curve(&late), SECOND, 2));
+    if let Some(d) = run.cfg.command_deadline.map(|d| d * 1e6).filter(|d| d.is_finite()) {
+        top.lines.push(Line::new(format!("command deadline {d:.0} µs"), vec![(1.0, d), (n, d)], LIMIT, 1).dashed());
+    }
+
+    let t: Vec<f64> = k.iter().map(|k| k * ts).collect();
+    let mut strip = Panel::new("tick lateness over time", "t [s]", "tick lateness [µs]", time_span(&t));
+    strip.lines.push(Line::new("tick lateness", zip(&t, late.iter().copied()), SECOND, 1));
+    let (lo, hi) = pad_range(
+        late.iter().copied().filter(|v| v.is_finite()).fold(f64::INFINITY, f64::min),
+        late.iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max),
+    );
+    let misses: Vec<f64> = t.iter().zip(miss).filter(|(_, m)| **m != 0.0).map(|(t, _)| *t).collect();
+    if misses.is_empty() {
+        strip.lines.push(Line::new("no deadline misses", Vec::new(), LIMIT, 1));
+    }
+    for (j, &tm) in misses.iter().enumerate() {
+        let pts = vec![(tm, lo), (tm, hi)];
+        strip.lines.push(if j == 0 {
+            Line::new(format!("deadline miss ({} of {})", misses.len(), t.len()), pts, LIMIT, 1)
+        } else {
+            Line::unlabelled(pts, LIMIT, 1)
+        });
+    }
+    Ok((top, strip))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dates() {
+        assert_eq!(civil_from_days(0), (1970, 1, 1));
+        assert_eq!(civil_from_days(11_017), (2000, 3, 1));
+        assert_eq!(civil_from_days(19_782), (2024, 2, 29));
+        assert_eq!(utc_stamp(UNIX_EPOCH + std::time::Duration::from_secs(86_400 + 3_723)), "1970-01-02 01:02 UTC");
+    }
+
+    #[test]
+    fn csv_parses_nan_and_rejects_garbage() {
+        let t = Table::parse("a,b\n1,NaN\n2,3.5\n", "x.csv").unwrap();
+        assert_eq!(t.rows(), 2);
+        assert!(t.col("b").unwrap()[0].is_nan());
+        assert_eq!(t.col("b").unwrap()[1], 3.5);
+        assert!(t.col("c").unwrap_err().contains("no column 'c'"));
+        assert!(Table::parse("a,b\n1\n", "x.csv").unwrap_err().contains("x.csv:2"));
+        assert!(Table::parse("a,b\n1,zz\n", "x.csv").unwrap_err().contains("'zz'"));
+        assert!(Table::parse("", "x.csv").is_err());
+    }
+
+    #[test]
+    fn percentile_curve_runs_from_min_to_max() {
+        let v: Vec<f64> = (1..=1000).map(f64::from).collect();
+        let c = percentile_curve(&v);
+        assert_eq!(c.first(), Some(&(1.0, 1.0)));
+        assert_eq!(c.last(), Some(&(1000.0, 1000.0)));
+        // x = 1/(1 − p): at x = 10 (p = 90 %) the value is the 90th percentile.
+        let near10 = c.iter().find(|p| p.0 >= 10.0).unwrap();
+        assert!((near10.1 - 901.0).abs() <= 2.0, "{near10:?}");
+        assert!(c.windows(2).all(|w| w[1].0 > w[0].0 && w[1].1 >= w[0].1));
+        assert!(percentile_curve(&[]).is_empty());
+        assert_eq!(percentile_tick(1.0), "0 %");
+        assert_eq!(percentile_tick(100.0), "99 % (1 in 100)");
+        assert_eq!(percentile_tick(1000.0), "99.9 % (1 in 1000)");
+    }
+
+    #[test]
+    fn decimation_keeps_the_extremes() {
+        let run: Vec<(f64, f64)> = (0..100_000).map(|i| (i as f64, ((i * 7919) % 1000) as f64)).collect();
+        let d = decimate(&run, 1000);
+        assert!(d.len() <= 1002);
+        assert_eq!(d.iter().map(|p| p.1).fold(f64::MIN, f64::max), 999.0);
+        assert_eq!(d.iter().map(|p| p.1).fold(f64::MAX, f64::min), 0.0);
+        assert!(d.windows(2).all(|w| w[1].0 > w[0].0));
+    }
+
+    #[test]
+    fn ticks_and_ranges() {
+        assert_eq!(tick(5e-4, -1e-3, 1e-3), "5e-4");
+        assert_eq!(tick(-4.5e-4, -1e-3, 1e-3), "-4.5e-4");
+        assert_eq!(tick(6.0, -0.5, 6.5), "6");
+        assert_eq!(tick(0.0025, 0.0, 0.021), "0.0025");
+        assert_eq!(tick(2.5, 0.0, 6.3), "2.5");
+        assert_eq!(tick(40.0, -60.0, 60.0), "40");
+        assert_eq!(pad_range(f64::INFINITY, f64::NEG_INFINITY), (-1.0, 1.0));
+        assert_eq!(pad_range(0.0, 0.0), (-1.0, 1.0));
+        let splits = finite_runs(&[(0.0, 1.0), (1.0, f64::NAN), (2.0, 1.0), (3.0, 2.0)], true);
+        assert_eq!(splits, vec![&[(2.0, 1.0), (3.0, 2.0)][..]]);
+    }
+
+    #[test]
+    fn a_dir_without_a_run_is_a_clear_error() {
+        let dir = std::env::temp_dir().join(format!("rrr-plot-unit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let e = plot_run(&dir).err().unwrap();
+        assert!(e.contains("holds no run (no trajectory.csv)") && e.contains(&dir.display().to_string()), "{e}");
+        let e = plot_run(&dir.join("absent")).err().unwrap();
+        assert!(e.contains("holds no run"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn degenerate_runs_plot_without_panicking() {
+        let dir = std::env::temp_dir().join(format!("rrr-plot-unit-tiny-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("config.toml"), default_toml()).unwrap();
+        // Three samples, the controller never answered, no timing rows, no report.json.
+        let mut traj = rrr_common::record::header();
+        for k in 0..3u64 {
+            let nan = [f64::NAN; 3];
+            let row = rrr_common::record::TrajectoryRow {
+                k,
+                t: k as f64 * 1e-3,
+                e_bar: nan,
+                s: nan,
+                s_bound: nan,
+                tau_cmd: [1e300, -1e300, f64::INFINITY],
+                ..Default::default()
+            };
+            row.write_csv(&mut traj);
+        }
+        std::fs::write(dir.join("trajectory.csv"), traj).unwrap();
+        std::fs::write(dir.join("timing.csv"), "k,tick_ns,tick_lateness_ns,rtt_ns,deadline_miss\n").unwrap();
+        let files = plot_run(&dir).unwrap();
+        assert_eq!(files.len(), 2 * Figure::ALL.len());
+        assert!(files.iter().all(|f| std::fs::metadata(f).is_ok_and(|m| m.len() > 0)));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    fn default_toml() -> String {
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/default.toml")).unwrap()
+    }
+
+    #[test]
+    fn settings_come_from_the_config_or_from_an_other_schema() {
+        let strict = Settings::parse(&default_toml(), "config.toml").unwrap();
+        assert_eq!(strict.torque_limit, [60.0, 30.0, 15.0]);
+        assert_eq!(strict.ts, 0.001);
+        // A run recorded under another config schema: the figures' fields suffice.
+        let other = default_toml() + "\n[section_of_another_version]\nx = 1\n";
+        assert!(Config::from_toml_str(&other).is_err());
+        let lenient = Settings::parse(&other, "config.toml").unwrap();
+        assert_eq!(lenient.torque_limit, strict.torque_limit);
+        assert_eq!(lenient.reference, strict.reference);
+        assert_eq!((lenient.ts, lenient.command_deadline), (strict.ts, strict.command_deadline));
+        assert_eq!((lenient.mode.as_str(), lenient.law.as_str()), (strict.mode.as_str(), strict.law.as_str()));
+        // Without what the figures need it is an error naming the file and the field.
+        let no_ref = other.replace("[reference]", "[reference_gone]");
+        let e = Settings::parse(&no_ref, "run/config.toml").err().unwrap();
+        assert!(e.contains("run/config.toml") && e.contains("[reference]"), "{e}");
+        assert!(Settings::parse("not toml = = 1", "c.toml").is_err());
+    }
+
+    #[test]
+    fn text_is_drawn_with_the_built_in_font() {
+        register_fonts().unwrap();
+        let (w, h) = (300u32, 60u32);
+        let mut buf = vec![255u8; (w * h * 3) as usize];
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            root.draw_text("Fig. 5 [rad]", &(FONT, 20).into_text_style(&root), (10, 10)).unwrap();
+            root.present().unwrap();
+        }
+        let dark = buf.chunks(3).filter(|p| p.iter().all(|&c| c < 100)).count();
+        assert!(dark > 100, "only {dark} dark pixels: the text was not drawn");
+    }
+}
