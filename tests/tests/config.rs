@@ -63,6 +63,20 @@ fn each_tuning_rule_is_named() {
         ("robot", "torque_limit", "torque_limit = [60.0, 0.0, 15.0]", "robot.torque_limit[1] must be > 0"),
         ("controller.calibration", "sigma_factor", "sigma_factor = 1.0", "controller.calibration.sigma_factor must be > 1"),
         ("plant.base", "frequency_hz", "frequency_hz = 0.0", "plant.base.frequency_hz must be > 0"),
+        ("plant.encoder", "counts_per_rev", "counts_per_rev = 0", "plant.encoder.counts_per_rev must be >= 1"),
+        ("controller.pd", "kappa_p", "kappa_p = [1000.0, nan, 1000.0]", "controller.pd.kappa_p[1] must be a finite number"),
+        ("timing", "command_deadline", "command_deadline = 0.002", "timing.command_deadline must be > 0 and < Ts"),
+        ("timing", "peer_timeout", "peer_timeout = 0.0", "timing.peer_timeout must be > 0"),
+        ("services", "prefix", "prefix = \"has space\"", "services.prefix must be 1-64 characters"),
+        ("services", "telemetry_buffer", "telemetry_buffer = 10", "services.telemetry_buffer must hold a 100 ms hiccup"),
+        ("rt.plant", "fifo_priority", "fifo_priority = 120", "rt.plant.fifo_priority must be 0 (normal scheduling) or 1..=99"),
+        ("rt.controller", "core", "core = -5", "rt.controller.core must be -1 (unpinned) or a core index"),
+        ("safety", "watchdog_misses", "watchdog_misses = 0", "safety.watchdog_misses must be >= 1"),
+        ("safety", "max_error", "max_error = -1.0", "safety.max_error must be > 0"),
+        ("safety", "brake_damping", "brake_damping = [1.0, -1.0, 1.0]", "safety.brake_damping[1] must be >= 0"),
+        ("faults", "drop_samples_rate", "drop_samples_rate = 1.5", "faults.drop_samples_rate must be in [0, 1]"),
+        ("faults", "extra_delay", "extra_delay = 15", "faults.extra_delay makes plant.delay_samples + extra_delay exceed 16"),
+        ("faults", "bad_torque", "bad_torque = \"zero\"", "unknown variant `zero`"),
     ];
     for (section, key, line, want) in cases {
         let e = err(&set(&t, section, key, line));

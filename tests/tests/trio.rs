@@ -296,3 +296,31 @@ fn calibrating_from_a_lockstep_pd_run_reproduces_the_default_mu() {
     let after = std::fs::read_to_string(&calibrated).unwrap();
     assert_eq!(before.lines().count(), after.lines().count());
 }
+
+#[test]
+fn after_sigkill_of_the_plant_or_a_hung_controller_the_next_run_works() {
+    let _g = serial();
+    for case in ["kill-plant", "hang-controller"] {
+        let t = Trio::new(case, &[]);
+        let dir = t.out("faulty");
+        let mut sup = t.spawn("supervisor", &["--mode", "realtime", "--out", dir.to_str().unwrap()]);
+        std::thread::sleep(Duration::from_millis(100));
+        let mut ctl = t.spawn("controller", &["--mode", "realtime"]);
+        let mut plant = t.spawn("plant", &["--mode", "realtime"]);
+        std::thread::sleep(Duration::from_millis(1000));
+        if case == "kill-plant" {
+            plant.signal(libc::SIGKILL);
+        } else {
+            ctl.signal(libc::SIGSTOP);
+            std::thread::sleep(Duration::from_millis(200));
+            ctl.signal(libc::SIGCONT);
+        }
+        for p in [&mut plant, &mut ctl, &mut sup] {
+            let _ = p.wait(LIMIT);
+        }
+        let again = t.out("again");
+        let res = t.run(&ORDER, Duration::from_millis(100), "lockstep", &again, LIMIT);
+        assert_all_ok(&res);
+        assert!(trajectory(&again) == in_process_csv(), "{case}: the next run differs");
+    }
+}
