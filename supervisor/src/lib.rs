@@ -2,11 +2,15 @@
 //! them into timing statistics, S^rs and tracking figures, the report and
 //! the recordings. No IO here, so it is testable in-process.
 
+pub mod plot;
+pub mod spectrum;
+
 use std::fmt::Write;
 
 use hdrhistogram::Histogram;
 use rrr_common::msg::*;
 use rrr_common::record::{self, TrajectoryRow};
+use rrr_common::config::SafetyConfig;
 use rrr_common::Config;
 use serde::Serialize;
 
@@ -112,7 +116,18 @@ pub struct Monitor {
     pub controller_allocations: u64,
     pub unsupervised_ticks: u64,
     pub dropped_samples: u64,
+    pub dropped_commands: u64,
+    pub rejected_commands: u64,
+    pub brake_k: Option<u64>,
+    pub controller_safe_stop_k: Option<u64>,
     pub safe_stop: Option<SafeStop>,
+    /// (k, "dead"/"hung", silence in ms) when the controller went quiet.
+    pub controller_detected: Option<(u64, String, f64)>,
+    safety: SafetyConfig,
+    miss_ks: std::collections::VecDeque<u64>,
+    outside_run: [u32; 3],
+    entered: [bool; 3],
+    saturated_run: u32,
 }
 
 impl Monitor {
@@ -143,7 +158,66 @@ impl Monitor {
             controller_allocations: 0,
             unsupervised_ticks: 0,
             dropped_samples: 0,
+            dropped_commands: 0,
+            rejected_commands: 0,
+            brake_k: None,
+            controller_safe_stop_k: None,
             safe_stop: None,
+            controller_detected: None,
+            safety: cfg.safety.clone(),
+            miss_ks: std::collections::VecDeque::new(),
+            outside_run: [0; 3],
+            entered: [false; 3],
+            saturated_run: 0,
+        }
+    }
+
+    /// Latch the first safe-stop reason (the policy of the fault issue).
+    pub fn trigger(&mut self, k: u64, reason: impl Into<String>, joint: Option<usize>) {
+        if self.safety.supervisor_policy && self.safe_stop.is_none() {
+            self.safe_stop = Some(SafeStop { k, reason: reason.into(), joint });
+        }
+    }
+
+    fn police_plant(&mut self, m: &PlantTelemetry) {
+        let sf = &self.safety;
+        let window = (sf.miss_window / self.ts).round() as u64;
+        if m.flags & FLAG_DEADLINE_MISS != 0 {
+            self.miss_ks.push_back(m.k);
+        }
+        while self.miss_ks.front().is_some_and(|k0| k0 + window <= m.k) {
+            self.miss_ks.pop_front();
+        }
+        let (limit, sat_limit, max_error) = (sf.miss_limit, (sf.saturation_time / self.ts).round() as u32, sf.max_error);
+        if self.miss_ks.len() as u32 > limit {
+            self.trigger(m.k, format!("more than {limit} deadline misses within {} samples", window), None);
+        }
+        self.saturated_run = if m.saturated.iter().any(|s| *s != 0) { self.saturated_run + 1 } else { 0 };
+        if self.saturated_run > sat_limit {
+            let j = m.saturated.iter().position(|s| *s != 0);
+            self.trigger(m.k, format!("torque saturated for more than {} samples", sat_limit), j);
+        }
+        let q_r = self.controller.get(m.k as usize).and_then(|c| c.map(|c| c.q_r)).unwrap_or(m.q_r);
+        for i in 0..3 {
+            if (m.q[i] - q_r[i]).abs() > max_error {
+                self.trigger(m.k, format!("|e| above {max_error} rad"), Some(i));
+            }
+        }
+    }
+
+    fn police_controller(&mut self, m: &ControllerTelemetry) {
+        if m.safe_stop_k >= 0 || self.law != "dsmc" {
+            // S^rs belongs to the DSMC; the stop profile is not the experiment.
+            return;
+        }
+        let limit = self.safety.srs_exit_samples;
+        for i in 0..3 {
+            let inside = m.s[i].abs() < m.s_bound[i];
+            self.entered[i] |= inside;
+            self.outside_run[i] = if self.entered[i] && !inside { self.outside_run[i] + 1 } else { 0 };
+            if self.outside_run[i] > limit {
+                self.trigger(m.k, format!("s outside S^rs for more than {limit} consecutive samples"), Some(i));
+            }
         }
     }
 
@@ -162,6 +236,12 @@ impl Monitor {
         self.lost_plant_telemetry += Self::gap(&mut self.last_plant_seq, m.seq);
         self.plant_allocations = self.plant_allocations.max(m.loop_allocations);
         self.late_commands = self.late_commands.max(m.late_commands);
+        self.dropped_samples = self.dropped_samples.max(m.dropped_samples);
+        self.dropped_commands = self.dropped_commands.max(m.dropped_commands);
+        self.rejected_commands = self.rejected_commands.max(m.rejected_commands);
+        if m.brake_k >= 0 && self.brake_k.is_none() {
+            self.brake_k = Some(m.brake_k as u64);
+        }
         if m.flags & FLAG_END_OF_RUN != 0 {
             self.end = Some(*m);
             return;
@@ -196,16 +276,20 @@ impl Monitor {
         if m.flags & FLAG_NO_SUPERVISOR != 0 {
             self.unsupervised_ticks += 1;
         }
+        self.police_plant(m);
     }
 
     pub fn ingest_controller(&mut self, m: &ControllerTelemetry) {
         self.lost_controller_telemetry += Self::gap(&mut self.last_controller_seq, m.seq);
         self.controller_allocations = self.controller_allocations.max(m.loop_allocations);
-        self.dropped_samples = self.dropped_samples.max(m.gaps);
+        if m.safe_stop_k >= 0 && self.controller_safe_stop_k.is_none() {
+            self.controller_safe_stop_k = Some(m.safe_stop_k as u64);
+        }
         let Some(slot) = self.controller.get_mut(m.k as usize) else { return };
         *slot = Some(*m);
         self.last_controller_k = Some(m.k);
         self.timing.wake_latency.record(m.wake_latency_ns as i64);
+        self.police_controller(m);
     }
 
     /// Rows for every k the plant reported, in order.
@@ -277,9 +361,11 @@ impl Monitor {
     /// (max |e|, rms e) per joint from the plant's truth.
     pub fn tracking(&self) -> ([f64; 3], [f64; 3]) {
         let (mut max, mut sq, mut n) = ([0.0f64; 3], [0.0f64; 3], 0usize);
-        for p in self.plant.iter().flatten() {
+        for (p, c) in self.plant.iter().zip(&self.controller) {
+            let Some(p) = p else { continue };
+            let q_r = c.map_or(p.q_r, |c| c.q_r);
             for i in 0..3 {
-                let e = p.q[i] - p.q_r[i];
+                let e = p.q[i] - q_r[i];
                 max[i] = max[i].max(e.abs());
                 sq[i] += e * e;
             }
@@ -331,11 +417,16 @@ impl Monitor {
             "observer": { "max_abs_reconstruction_error_rad": self.max_reconstruction() },
             "faults": {
                 "dropped_samples": self.dropped_samples,
+                "dropped_commands": self.dropped_commands,
+                "rejected_commands": self.rejected_commands,
+                "watchdog_brake_k": self.brake_k,
+                "controlled_stop_k": self.controller_safe_stop_k,
                 "lost_telemetry": self.lost_plant_telemetry + self.lost_controller_telemetry,
                 "lost_plant_telemetry": self.lost_plant_telemetry,
                 "lost_controller_telemetry": self.lost_controller_telemetry,
                 "unsupervised_ticks": self.unsupervised_ticks,
                 "safe_stop": self.safe_stop,
+                "controller_detected": self.controller_detected.as_ref().map(|(k, s, ms)| serde_json::json!({"k": k, "state": s, "silence_ms": ms})),
             },
             "processes": { "plant": plant, "controller": controller },
         })

@@ -32,6 +32,12 @@ enum Cmd {
         #[arg(long, default_value = "results/run")]
         out: PathBuf,
     },
+    /// Draw the figures of a run directory (PNG and SVG, written into it).
+    Plot {
+        /// A directory written by `run --out`.
+        #[arg(long)]
+        run: PathBuf,
+    },
 }
 
 /// A peer silent this long is looked up in iceoryx2's node list.
@@ -55,6 +61,17 @@ fn fail(msg: impl std::fmt::Display) -> ExitCode {
 fn main() -> ExitCode {
     match Cli::parse().cmd {
         Cmd::Run { overrides, out } => run(overrides, out),
+        Cmd::Plot { run } => plot(run),
+    }
+}
+
+fn plot(run: PathBuf) -> ExitCode {
+    match rrr_supervisor::plot::plot_run(&run) {
+        Ok(files) => {
+            files.iter().for_each(|f| println!("{}", f.display()));
+            ExitCode::SUCCESS
+        }
+        Err(e) => bad_input(PROGRAM, e),
     }
 }
 
@@ -102,6 +119,7 @@ fn run(overrides: Overrides, out: PathBuf) -> ExitCode {
     }
 
     let mut mon = Monitor::new(&cfg);
+    let silence_ns = (cfg.safety.controller_silence * 1e9) as u64;
     let mut seq = 0u64;
     let mut last_plant_ns = now_ns();
     let mut last_ctrl_ns = now_ns();
@@ -138,8 +156,8 @@ fn run(overrides: Overrides, out: PathBuf) -> ExitCode {
                 heartbeat_ns: now,
                 ack_plant_k: ack_plant,
                 ack_controller_k: mon.last_controller_k.map_or(-1, |k| k as i64),
-                command: COMMAND_RUN,
-                joint: u32::MAX,
+                command: if mon.safe_stop.is_some() { COMMAND_SAFE_STOP } else { COMMAND_RUN },
+                joint: mon.safe_stop.as_ref().and_then(|s| s.joint).map_or(u32::MAX, |j| j as u32),
             },
         );
         if let Some(e) = &mon.end {
@@ -153,12 +171,22 @@ fn run(overrides: Overrides, out: PathBuf) -> ExitCode {
         if now - last_plant_ns > SILENCE_NS && transport::liveness(&names, "plant") != Liveness::Alive {
             break End::PlantDead;
         }
-        if now - last_ctrl_ns > SILENCE_NS && mon.last_plant_k.is_some() {
-            controller_state = match transport::liveness(&names, "controller") {
+        // Dead or hung: the plant's ticks go on, the controller's telemetry does not.
+        let plant_running = now - last_plant_ns < SILENCE_NS / 2;
+        if plant_running && now - last_ctrl_ns > silence_ns && mon.last_plant_k.is_some() {
+            let state = match transport::liveness(&names, "controller") {
                 Liveness::Alive => "hung",
                 Liveness::Dead | Liveness::Absent => "dead",
             };
-        } else if mon.last_controller_k.is_some() {
+            if controller_state != state {
+                let k = mon.last_plant_k.unwrap_or(0);
+                let silent_ms = (now - last_ctrl_ns) as f64 / 1e6;
+                eprintln!("{PROGRAM}: controller {state} at k = {k}: no telemetry for {silent_ms:.1} ms");
+                mon.controller_detected = Some((k, state.to_string(), silent_ms));
+                mon.trigger(k, format!("controller {state}: no telemetry for {silent_ms:.1} ms"), None);
+            }
+            controller_state = state;
+        } else if mon.last_controller_k.is_some() && now - last_ctrl_ns < silence_ns {
             controller_state = "running";
         }
     };
