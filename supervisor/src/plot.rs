@@ -683,8 +683,13 @@ fn longest_finite(x: &[f64]) -> &[f64] {
 fn cps_line(name: &str, x: &[f64], fs: f64, color: RGBColor, width: u32) -> Line {
     match spectrum::cps(x, fs, CPS_SEGMENTS) {
         Ok((f, c)) => {
+            // Welch's Hann weighting makes the total differ from the variance
+            // of a non-stationary record: show both.
             let total = c.last().copied().unwrap_or(0.0);
-            Line::new(format!("CPS of {name}, total {total:.2e} rad²"), f.into_iter().zip(c).skip(1).collect(), color, width)
+            let mean = x.iter().sum::<f64>() / x.len() as f64;
+            let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / x.len() as f64;
+            let label = format!("CPS of {name}: total {total:.2e} rad² (variance {var:.2e} rad²)");
+            Line::new(label, f.into_iter().zip(c).skip(1).collect(), color, width)
         }
         Err(e) => Line::new(format!("no CPS of {name}: {e}"), Vec::new(), color, width),
     }
