@@ -344,6 +344,13 @@ impl PlantLoop {
         loop {
             let _ = self.torque_event.try_wait(|_| {});
             if let Some(m) = self.take_command(k) {
+                // Judged by the clock, not by when we got the CPU: on a shared
+                // core a stalled controller of higher priority keeps the plant
+                // off the CPU past its deadline.
+                if realtime && now_ns() > deadline {
+                    self.stats.late_commands += 1;
+                    return Ok(None);
+                }
                 return Ok(Some(m));
             }
             if realtime {

@@ -240,6 +240,9 @@ fn write_outputs(dir: &Path, mon: &Monitor, report: &serde_json::Value) -> Resul
     write("config.toml", &mon.config_toml)?;
     write("trajectory.csv", &mon.trajectory_csv())?;
     write("timing.csv", &mon.timing_csv())?;
+    rrr_supervisor::outputs::write_hgrms(dir, mon)?;
+    rrr_supervisor::outputs::write_mcap(&dir.join("run.mcap"), mon)?;
+    // The report goes last: its presence means every other file is complete.
     write("report.json", &(serde_json::to_string_pretty(report).unwrap_or_default() + "\n"))?;
     Ok(())
 }

@@ -1,0 +1,121 @@
+//! Recordings that robotics and latency tools open: an MCAP file (Foxglove,
+//! `mcap` CLI) and HdrHistogram `.hgrm` percentile distributions.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use hdrhistogram::Histogram;
+use serde_json::json;
+
+use crate::Monitor;
+
+const PLANT_SCHEMA: &str = r#"{"type":"object","title":"rrr.PlantTelemetry","properties":{
+"k":{"type":"integer"},"t":{"type":"number","description":"k*Ts [s]"},
+"q_r":{"type":"array","items":{"type":"number"},"description":"reference [rad]"},
+"y":{"type":"array","items":{"type":"number"},"description":"encoder output y(k) [rad]"},
+"q":{"type":"array","items":{"type":"number"},"description":"true joint position [rad]"},
+"qd":{"type":"array","items":{"type":"number"},"description":"true joint speed [rad/s]"},
+"e":{"type":"array","items":{"type":"number"},"description":"true error q - q_r [rad]"},
+"tau_cmd":{"type":"array","items":{"type":"number"},"description":"[Nm]"},
+"tau_applied":{"type":"array","items":{"type":"number"},"description":"after saturation [Nm]"},
+"tick_lateness_ns":{"type":"integer"},"rtt_ns":{"type":"integer"},
+"deadline_miss":{"type":"boolean"},"braking":{"type":"boolean"},"flags":{"type":"integer"}}}"#;
+
+const CONTROLLER_SCHEMA: &str = r#"{"type":"object","title":"rrr.ControllerTelemetry","properties":{
+"k":{"type":"integer"},"t":{"type":"number","description":"k*Ts [s]"},
+"e_bar":{"type":"array","items":{"type":"number"},"description":"reconstructed error [rad] (eq. 13)"},
+"ed_bar":{"type":"array","items":{"type":"number"},"description":"[rad/s]"},
+"v_bar":{"type":"array","items":{"type":"number"},"description":"[rad/s^2]"},
+"s":{"type":"array","items":{"type":"number"},"description":"switching function (eq. 15) [rad/s]"},
+"s_bound":{"type":"array","items":{"type":"number"},"description":"half-width of S^rs (eq. 19a) [rad/s]"},
+"u_star":{"type":"array","items":{"type":"number"},"description":"[rad/s^2] (eq. 17)"},
+"tau":{"type":"array","items":{"type":"number"},"description":"[Nm] (eq. 2)"},
+"reconstruction":{"type":"array","items":{"type":"number"},"description":"y(k) - qbar(k-p) [rad]"},
+"compute_ns":{"type":"integer"},"wake_latency_ns":{"type":"integer"},"safe_stop":{"type":"boolean"}}}"#;
+
+fn finite(v: [f64; 3]) -> serde_json::Value {
+    // JSON has no NaN: a missing value is null.
+    json!(v.map(|x| if x.is_finite() { Some(x) } else { None }))
+}
+
+/// `run.mcap`: channels `/rrr/plant` and `/rrr/controller`, JSON messages
+/// with JSON schemas, one message per sample k on each, log time = k·Ts.
+pub fn write_mcap(path: &Path, mon: &Monitor) -> Result<(), String> {
+    let err = |e: mcap::McapError| format!("cannot write {}: {e}", path.display());
+    let file = std::fs::File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+    let mut w = mcap::Writer::new(BufWriter::new(file)).map_err(err)?;
+    let plant_schema = w.add_schema("rrr.PlantTelemetry", "jsonschema", PLANT_SCHEMA.as_bytes()).map_err(err)?;
+    let ctrl_schema = w.add_schema("rrr.ControllerTelemetry", "jsonschema", CONTROLLER_SCHEMA.as_bytes()).map_err(err)?;
+    let meta = BTreeMap::new();
+    let plant_ch = w.add_channel(plant_schema, "/rrr/plant", "json", &meta).map_err(err)?;
+    let ctrl_ch = w.add_channel(ctrl_schema, "/rrr/controller", "json", &meta).map_err(err)?;
+    let ts_ns = (mon.ts * 1e9).round() as u64;
+    for (seq, p) in mon.plant.iter().flatten().enumerate() {
+        let e: [f64; 3] = core::array::from_fn(|i| p.q[i] - p.q_r[i]);
+        let rtt = if p.cmd_recv_ns != 0 { p.cmd_recv_ns as i64 - p.publish_ns as i64 } else { -1 };
+        let msg = json!({
+            "k": p.k, "t": p.k as f64 * mon.ts, "q_r": finite(p.q_r), "y": finite(p.y), "q": finite(p.q), "qd": finite(p.qd),
+            "e": finite(e), "tau_cmd": finite(p.tau_cmd), "tau_applied": finite(p.tau_applied),
+            "tick_lateness_ns": p.tick_lateness_ns, "rtt_ns": rtt,
+            "deadline_miss": p.flags & rrr_common::msg::FLAG_DEADLINE_MISS != 0,
+            "braking": p.flags & rrr_common::msg::FLAG_BRAKING != 0, "flags": p.flags,
+        });
+        let header = mcap::records::MessageHeader { channel_id: plant_ch, sequence: seq as u32, log_time: p.k * ts_ns, publish_time: p.publish_ns };
+        w.write_to_known_channel(&header, msg.to_string().as_bytes()).map_err(err)?;
+    }
+    for (seq, c) in mon.controller.iter().flatten().enumerate() {
+        let msg = json!({
+            "k": c.k, "t": c.k as f64 * mon.ts, "e_bar": finite(c.e_bar), "ed_bar": finite(c.ed_bar), "v_bar": finite(c.v_bar),
+            "s": finite(c.s), "s_bound": finite(c.s_bound), "u_star": finite(c.u_star), "tau": finite(c.tau),
+            "reconstruction": finite(c.reconstruction), "compute_ns": c.compute_ns, "wake_latency_ns": c.wake_latency_ns,
+            "safe_stop": c.safe_stop_k >= 0,
+        });
+        let header = mcap::records::MessageHeader { channel_id: ctrl_ch, sequence: seq as u32, log_time: c.k * ts_ns, publish_time: c.send_ns };
+        w.write_to_known_channel(&header, msg.to_string().as_bytes()).map_err(err)?;
+    }
+    w.finish().map_err(err)?;
+    Ok(())
+}
+
+/// A histogram in HdrHistogram's percentile-distribution format (the
+/// `.hgrm` that its plotter reads), values in microseconds.
+pub fn hgrm(h: &Histogram<u64>) -> String {
+    let mut out = String::from("       Value     Percentile TotalCount 1/(1-Percentile)\n\n");
+    if h.is_empty() {
+        return out;
+    }
+    let mut total = 0u64;
+    for v in h.iter_quantiles(2) {
+        total += v.count_since_last_iteration();
+        let (value, q) = (v.value_iterated_to() as f64 / 1000.0, v.quantile_iterated_to());
+        if q < 1.0 {
+            let _ = writeln!(out, "{value:12.3} {q:14.12} {total:10} {:14.2}", 1.0 / (1.0 - q));
+        } else {
+            let _ = writeln!(out, "{value:12.3} {q:14.12} {total:10}");
+        }
+    }
+    let _ = writeln!(out, "#[Mean    = {:12.3}, StdDeviation   = {:12.3}]", h.mean() / 1000.0, h.stdev() / 1000.0);
+    let _ = writeln!(out, "#[Max     = {:12.3}, Total count    = {:12}]", h.max() as f64 / 1000.0, h.len());
+    let _ = writeln!(out, "#[Buckets = {:12}, SubBuckets     = {:12}]", h.buckets(), h.distinct_values());
+    out
+}
+
+/// One `.hgrm` per latency: tick lateness, RTT, compute, both transport legs.
+pub fn write_hgrms(dir: &Path, mon: &Monitor) -> Result<Vec<PathBuf>, String> {
+    let t = &mon.timing;
+    let mut written = Vec::new();
+    for (name, h) in [
+        ("tick_lateness", &t.tick_lateness),
+        ("rtt", &t.rtt),
+        ("controller_compute", &t.compute),
+        ("plant_to_controller", &t.plant_to_controller),
+        ("controller_to_plant", &t.controller_to_plant),
+    ] {
+        let path = dir.join(format!("{name}.hgrm"));
+        std::fs::write(&path, hgrm(&h.0)).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        written.push(path);
+    }
+    Ok(written)
+}
