@@ -25,7 +25,7 @@ done
 [[ -f "$CONFIG" ]] || { echo "run-trio.sh: error: --config $CONFIG: no such file" >&2; exit 2; }
 [[ -n "$PREFIX" ]] && ARGS+=(--prefix "$PREFIX")
 
-cargo build --release --quiet --bin rrr-plant-sim --bin rrr-controller --bin rrr-supervisor
+cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor
 BIN=target/release
 mkdir -p "$OUT"
 
@@ -45,4 +45,8 @@ wait "$PLANT" || { echo "run-trio.sh: rrr-plant-sim failed (exit $?)" >&2; statu
 wait "$CTL" || { echo "run-trio.sh: rrr-controller failed (exit $?)" >&2; status=1; }
 wait "$SUP" || { echo "run-trio.sh: rrr-supervisor failed (exit $?)" >&2; status=1; }
 [[ -f "$OUT/report.json" ]] || { echo "run-trio.sh: no report in $OUT" >&2; status=1; }
+if [[ -f "$OUT/trajectory.csv" ]]; then
+    "$BIN/rrr-supervisor" plot --run "$OUT" >/dev/null || { echo "run-trio.sh: plotting failed" >&2; status=1; }
+    echo "figures: $OUT/{reference,errors,torques,sliding,latency}.png"
+fi
 exit $status

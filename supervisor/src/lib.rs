@@ -2,6 +2,7 @@
 //! them into timing statistics, S^rs and tracking figures, the report and
 //! the recordings. No IO here, so it is testable in-process.
 
+pub mod live;
 pub mod outputs;
 pub mod plot;
 pub mod spectrum;

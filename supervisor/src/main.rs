@@ -11,15 +11,32 @@ use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated};
 use rrr_common::transport::{self, Liveness, Names, Services};
 use rrr_common::Config;
+use rrr_supervisor::live::{LiveState, LiveView};
 use rrr_supervisor::{Monitor, ProcessReport};
 
 const PROGRAM: &str = "rrr-supervisor";
 
 #[derive(Parser)]
 #[command(name = PROGRAM, version, about = "Supervisor of the rrr trio: timing, S^rs, tracking, liveness; report and recordings")]
+#[command(args_conflicts_with_subcommands = true)]
 struct Cli {
     #[command(subcommand)]
-    cmd: Cmd,
+    cmd: Option<Cmd>,
+    /// Without a subcommand: `run` with these flags (e.g. `rrr-supervisor --live`).
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(clap::Args, Clone, Debug, Default)]
+struct RunArgs {
+    #[command(flatten)]
+    overrides: Overrides,
+    /// Where report.json, trajectory.csv, timing.csv, run.mcap and the .hgrm files go.
+    #[arg(long, default_value = "results/run")]
+    out: PathBuf,
+    /// Live view: a terminal dashboard at ~10 Hz, or a status line per second when stdout is no terminal.
+    #[arg(long)]
+    live: bool,
 }
 
 #[derive(Subcommand)]
@@ -27,10 +44,7 @@ enum Cmd {
     /// Watch one run and write its report and recordings.
     Run {
         #[command(flatten)]
-        overrides: Overrides,
-        /// Where report.json, trajectory.csv and timing.csv go.
-        #[arg(long, default_value = "results/run")]
-        out: PathBuf,
+        args: RunArgs,
     },
     /// Draw the figures of a run directory (PNG and SVG, written into it).
     Plot {
@@ -59,9 +73,11 @@ fn fail(msg: impl std::fmt::Display) -> ExitCode {
 }
 
 fn main() -> ExitCode {
-    match Cli::parse().cmd {
-        Cmd::Run { overrides, out } => run(overrides, out),
-        Cmd::Plot { run } => plot(run),
+    let cli = Cli::parse();
+    match cli.cmd {
+        Some(Cmd::Run { args }) => run(args),
+        Some(Cmd::Plot { run }) => plot(run),
+        None => run(cli.run),
     }
 }
 
@@ -75,7 +91,8 @@ fn plot(run: PathBuf) -> ExitCode {
     }
 }
 
-fn run(overrides: Overrides, out: PathBuf) -> ExitCode {
+fn run(args: RunArgs) -> ExitCode {
+    let RunArgs { overrides, out, live } = args;
     let cfg = match apply_overrides(&overrides) {
         Ok(c) => c,
         Err(e) => return bad_input(PROGRAM, e),
@@ -106,6 +123,9 @@ fn run(overrides: Overrides, out: PathBuf) -> ExitCode {
     };
     let _rt = rt::setup(PROGRAM, &cfg.rt.supervisor);
 
+    let mut mon = Monitor::new(&cfg);
+    let mut view = LiveView::new(live);
+    let mut state = LiveState { run: "waiting for peers".into(), plant: "waiting".into(), controller: "waiting".into() };
     // Wait for the plant, bounded.
     let start = now_ns();
     while services.telemetry_plant.dynamic_config().number_of_publishers() == 0 {
@@ -113,12 +133,13 @@ fn run(overrides: Overrides, out: PathBuf) -> ExitCode {
             return ExitCode::SUCCESS;
         }
         if now_ns() - start > (cfg.timing.peer_timeout * 1e9) as u64 {
+            view.finish();
             return fail(format!("no plant publishes on {} within {} s (timing.peer_timeout)", names.telemetry_plant(), cfg.timing.peer_timeout));
         }
+        view.update(&mon, &state, now_ns(), false);
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
-
-    let mut mon = Monitor::new(&cfg);
+    state.plant = "alive".into();
     let silence_ns = (cfg.safety.controller_silence * 1e9) as u64;
     let mut seq = 0u64;
     let mut last_plant_ns = now_ns();
@@ -160,6 +181,14 @@ fn run(overrides: Overrides, out: PathBuf) -> ExitCode {
                 joint: mon.safe_stop.as_ref().and_then(|s| s.joint).map_or(u32::MAX, |j| j as u32),
             },
         );
+        state.run = if mon.safe_stop.is_some() { "safe-stopped" } else { "running" }.into();
+        state.controller = match controller_state {
+            "running" => "alive",
+            "unknown" => "waiting",
+            s => s,
+        }
+        .into();
+        view.update(&mon, &state, now, false);
         if let Some(e) = &mon.end {
             let t = *end_seen_ns.get_or_insert(now);
             let caught_up = e.k == 0 || mon.last_controller_k.is_some_and(|k| k + 1 >= e.k);
@@ -218,6 +247,17 @@ fn run(overrides: Overrides, out: PathBuf) -> ExitCode {
         last_k: mon.last_controller_k,
         loop_allocations: mon.controller_allocations,
     };
+    state.run = match (end, mon.safe_stop.is_some()) {
+        (_, true) => "safe-stopped",
+        (End::Finished, _) => "finished",
+        (End::PlantDead, _) => "plant dead",
+        _ => "stopped",
+    }
+    .into();
+    state.plant = plant.exit.clone();
+    state.controller = controller.exit.clone();
+    view.update(&mon, &state, now_ns(), true);
+    view.finish();
     let report = mon.report(plant, controller);
     if let Err(e) = write_outputs(&out, &mon, &report) {
         return fail(e);

@@ -83,11 +83,8 @@ pub fn write_mcap(path: &Path, mon: &Monitor) -> Result<(), String> {
 /// `.hgrm` that its plotter reads), values in microseconds.
 pub fn hgrm(h: &Histogram<u64>) -> String {
     let mut out = String::from("       Value     Percentile TotalCount 1/(1-Percentile)\n\n");
-    if h.is_empty() {
-        return out;
-    }
     let mut total = 0u64;
-    for v in h.iter_quantiles(2) {
+    for v in h.iter_quantiles(2).filter(|_| !h.is_empty()) {
         total += v.count_since_last_iteration();
         let (value, q) = (v.value_iterated_to() as f64 / 1000.0, v.quantile_iterated_to());
         if q < 1.0 {
@@ -96,6 +93,7 @@ pub fn hgrm(h: &Histogram<u64>) -> String {
             let _ = writeln!(out, "{value:12.3} {q:14.12} {total:10}");
         }
     }
+    // An empty histogram (tick lateness in lockstep) keeps the footer, with zeros.
     let _ = writeln!(out, "#[Mean    = {:12.3}, StdDeviation   = {:12.3}]", h.mean() / 1000.0, h.stdev() / 1000.0);
     let _ = writeln!(out, "#[Max     = {:12.3}, Total count    = {:12}]", h.max() as f64 / 1000.0, h.len());
     let _ = writeln!(out, "#[Buckets = {:12}, SubBuckets     = {:12}]", h.buckets(), h.distinct_values());
