@@ -129,6 +129,12 @@ pub struct ReferenceConfig {
     pub dwell_before: f64,
     /// Rest after the move \[s\].
     pub dwell_after: f64,
+    /// Identification excitation (section III, Fig. 3): a Schroeder-phased
+    /// multisine of this RMS added to q_r on every joint \[rad\]; 0 = off.
+    pub excitation_rms: f64,
+    /// Its lines are at every multiple of `excitation_min_hz` up to `excitation_max_hz` \[Hz\].
+    pub excitation_min_hz: f64,
+    pub excitation_max_hz: f64,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -628,6 +634,17 @@ impl Config {
             rf.dwell_after.is_finite() && rf.dwell_after >= 0.0,
             "reference.dwell_after",
             "must be >= 0",
+        )?;
+        check(rf.excitation_rms.is_finite() && rf.excitation_rms >= 0.0, "reference.excitation_rms", "must be >= 0")?;
+        check(
+            rf.excitation_min_hz.is_finite() && rf.excitation_min_hz > 0.0 && rf.excitation_max_hz >= rf.excitation_min_hz,
+            "reference.excitation_min_hz",
+            "must be > 0 and <= excitation_max_hz",
+        )?;
+        check(
+            rf.excitation_max_hz < 0.5 / ts && (rf.excitation_max_hz / rf.excitation_min_hz) <= 10_000.0,
+            "reference.excitation_max_hz",
+            "must stay below the Nyquist frequency 1/(2Ts), with at most 10^4 lines",
         )?;
 
         let d = &self.controller.dsmc;

@@ -12,6 +12,36 @@ pub struct Reference {
     distance: Vector3<f64>,
     duration: f64,
     t_begin: f64,
+    excitation: Option<Multisine>,
+}
+
+/// Σ a·sin(2π f_i t + φ_i) with Schroeder phases φ_i = −π i(i−1)/N (low
+/// crest factor, no random generator), shifted per joint to decorrelate them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Multisine {
+    amplitude: f64,
+    f0: f64,
+    lines: usize,
+}
+
+impl Multisine {
+    #[inline]
+    fn at(&self, t: f64) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        let (mut q, mut qd, mut qdd) = (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
+        let n = self.lines as f64;
+        for i in 1..=self.lines {
+            let w = 2.0 * std::f64::consts::PI * self.f0 * i as f64;
+            for j in 0..3 {
+                let m = (i + 7 * j) as f64;
+                let phi = -std::f64::consts::PI * m * (m - 1.0) / n;
+                let (s, c) = (w * t + phi).sin_cos();
+                q[j] += self.amplitude * s;
+                qd[j] += self.amplitude * w * c;
+                qdd[j] -= self.amplitude * w * w * s;
+            }
+        }
+        (q, qd, qdd)
+    }
 }
 
 /// Reference position, speed and acceleration at one instant.
@@ -29,6 +59,10 @@ impl Reference {
             distance: Vector3::from(c.distance),
             duration: c.duration,
             t_begin: c.dwell_before,
+            excitation: (c.excitation_rms > 0.0).then(|| {
+                let lines = (c.excitation_max_hz / c.excitation_min_hz).floor().max(1.0) as usize;
+                Multisine { amplitude: c.excitation_rms * (2.0 / lines as f64).sqrt(), f0: c.excitation_min_hz, lines }
+            }),
         }
     }
 
@@ -47,7 +81,14 @@ impl Reference {
         } else {
             (0.0, 0.0)
         };
-        RefPoint { q: self.start + self.distance * s, qd: self.distance * ds, qdd: self.distance * dds }
+        let mut r = RefPoint { q: self.start + self.distance * s, qd: self.distance * ds, qdd: self.distance * dds };
+        if let Some(m) = &self.excitation {
+            let (q, qd, qdd) = m.at(t);
+            r.q += q;
+            r.qd += qd;
+            r.qdd += qdd;
+        }
+        r
     }
 
     /// At sample k (t = k·Ts); negative k is the rest before the experiment.
