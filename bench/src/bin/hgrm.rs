@@ -1,0 +1,49 @@
+//! `rrr-bench-hgrm`: one column of a trio run's `timing.csv` as an .hgrm
+//! percentile distribution, recorded exactly as the supervisor records it,
+//! so trio and baseline plots share one format.
+
+use std::path::PathBuf;
+
+use rrr_bench::{bad_input, histogram, record, summary, write_hgrm, Args};
+
+const PROGRAM: &str = "rrr-bench-hgrm";
+const USAGE: &str = "\
+rrr-bench-hgrm --csv timing.csv --column NAME --out FILE.hgrm
+Reads integer column NAME (e.g. tick_lateness_ns, rtt_ns) of a CSV with a header line,
+writes its distribution as .hgrm (values in us) and prints a JSON summary (ns).
+Negative values (-1: no command that tick) are skipped and counted.";
+
+fn main() {
+    let a = Args::parse(PROGRAM, &["--csv", "--column", "--out"], USAGE);
+    let csv = PathBuf::from(a.required("--csv"));
+    let column = a.required("--column").to_string();
+    let out = PathBuf::from(a.required("--out"));
+    let text = std::fs::read_to_string(&csv)
+        .unwrap_or_else(|e| bad_input(PROGRAM, format!("--csv {}: cannot read: {e}", csv.display())));
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or_default();
+    let Some(col) = header.split(',').position(|h| h.trim() == column) else {
+        bad_input(PROGRAM, format!("--column {column}: not in the header of {} ({header})", csv.display()))
+    };
+    let mut h = histogram();
+    let mut skipped = 0u64;
+    for (i, line) in lines.enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let field = line.split(',').nth(col).unwrap_or("").trim();
+        match field.parse::<i64>() {
+            Ok(v) if v < 0 => skipped += 1,
+            Ok(v) => record(&mut h, v),
+            Err(_) => bad_input(
+                PROGRAM,
+                format!("--csv {} line {}: column {column} = '{field}' is not an integer", csv.display(), i + 2),
+            ),
+        }
+    }
+    if let Err(e) = write_hgrm(&out, &h) {
+        bad_input(PROGRAM, format!("--out {}: {e}", out.display()));
+    }
+    let j = serde_json::json!({ "tool": PROGRAM, "column": column, "skipped_negative": skipped, "summary_ns": summary(&h) });
+    println!("{}", serde_json::to_string(&j).unwrap_or_default());
+}

@@ -1,0 +1,370 @@
+//! `rrr-bench-pingpong`: the raw iceoryx2 round trip the trio is built on,
+//! without the robot. The ping side is the plant's tick stripped of the
+//! simulation (absolute-deadline 1 kHz sleep, publish an `EncoderMsg`,
+//! notify, ppoll for the `TorqueMsg` until the command deadline); the pong
+//! side is the controller's wait stripped of the control law (WaitSet,
+//! ppoll or busy-poll, then answer at once). Same services, sizes, helpers
+//! and scheduling as the trio, so trio / baseline is the cost of the robot.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
+use iceoryx2::service::port_factory::PortFactory as _;
+use rrr_bench::{bad_input, check_writable, histogram, record, summary, write_hgrm, Args};
+use rrr_common::alloc;
+use rrr_common::config::RtConfig;
+use rrr_common::msg::{EncoderMsg, TorqueMsg, FLAG_END_OF_RUN};
+use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
+use rrr_common::transport::{self, Liveness, Names, Svc, CONTROL_BUFFER};
+
+#[global_allocator]
+static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
+
+const PROGRAM: &str = "rrr-bench-pingpong";
+const USAGE: &str = "\
+rrr-bench-pingpong --role ping|pong --prefix P [--seconds S] [--wake waitset|event|busy_poll]
+                   [--ping-core N] [--pong-core N] [--fifo-priority N] [--out FILE.hgrm]
+                   [--deadline-us D] [--peer-timeout S]
+Raw iceoryx2 ping-pong at 1 kHz between two processes, with the trio's payloads
+(EncoderMsg ping, TorqueMsg pong), services and wake mechanisms. Start both roles
+with the same flags, in any order. The ping side prints a JSON summary (ns) and
+writes the round-trip distribution to --out (.hgrm, values in us).
+  --seconds S        run length (default 10)
+  --wake W           how pong waits for a ping, as timing.controller_wake (default waitset)
+  --ping-core N      core of the ping process, -1 unpinned (default -1)
+  --pong-core N      core of the pong process, -1 unpinned (default -1)
+  --fifo-priority N  SCHED_FIFO priority of ping; pong runs at N+1 like the
+                     controller above the plant; 0 = normal scheduling (default 0)
+  --deadline-us D    a pong later than D us after the ping is a miss (default 500,
+                     timing.command_deadline)
+  --peer-timeout S   start-up wait for the other role (default 10)";
+
+const KNOWN: &[&str] = &[
+    "--role",
+    "--prefix",
+    "--seconds",
+    "--wake",
+    "--ping-core",
+    "--pong-core",
+    "--fifo-priority",
+    "--out",
+    "--deadline-us",
+    "--peer-timeout",
+];
+
+/// The trio's Ts.
+const TS_NS: u64 = 1_000_000;
+/// The pong side checks the ping's liveness after this much silence (the
+/// controller's watchdog).
+const WATCHDOG_NS: u64 = 50_000_000;
+/// Lead time before tick 0: the pong finishes its real-time set-up
+/// (mlockall prefaults the process) before the first ping.
+const LEAD_NS: u64 = 100_000_000;
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Wake {
+    Waitset,
+    Event,
+    BusyPoll,
+}
+
+struct Opts {
+    prefix: String,
+    seconds: f64,
+    wake: Wake,
+    wake_name: String,
+    ping_core: i32,
+    pong_core: i32,
+    fifo: i32,
+    out: Option<PathBuf>,
+    deadline_ns: u64,
+    peer_timeout_ns: u64,
+}
+
+fn main() {
+    let a = Args::parse(PROGRAM, KNOWN, USAGE);
+    let role = a.get("--role").unwrap_or_else(|| bad_input(PROGRAM, "--role: required (ping or pong)"));
+    if role != "ping" && role != "pong" {
+        bad_input(PROGRAM, format!("--role {role}: must be ping or pong"));
+    }
+    let prefix = a.required("--prefix").to_string();
+    let wake_name = a.choice("--wake", "waitset", &["waitset", "event", "busy_poll"]).to_string();
+    let o = Opts {
+        seconds: a.f64_in("--seconds", 10.0, 0.001, 86_400.0),
+        wake: match wake_name.as_str() {
+            "event" => Wake::Event,
+            "busy_poll" => Wake::BusyPoll,
+            _ => Wake::Waitset,
+        },
+        wake_name,
+        ping_core: a.i64_in("--ping-core", -1, -1, 1023) as i32,
+        pong_core: a.i64_in("--pong-core", -1, -1, 1023) as i32,
+        // 98 at most: pong takes one above.
+        fifo: a.i64_in("--fifo-priority", 0, 0, 98) as i32,
+        out: a.get("--out").map(PathBuf::from),
+        deadline_ns: (a.f64_in("--deadline-us", 500.0, 1.0, 999.0) * 1000.0) as u64,
+        peer_timeout_ns: (a.f64_in("--peer-timeout", 10.0, 0.1, 3600.0) * 1e9) as u64,
+        prefix,
+    };
+    // The prefix becomes iceoryx2 service names: the trio's rule.
+    if o.prefix.is_empty() || o.prefix.len() > 64 || !o.prefix.chars().all(|c| c.is_ascii_alphanumeric() || "-_./".contains(c)) {
+        bad_input(PROGRAM, format!("--prefix {}: must be 1-64 characters of [A-Za-z0-9-_./]", o.prefix));
+    }
+    if let Some(p) = &o.out {
+        check_writable(PROGRAM, "--out", p);
+    }
+    rt::install_termination_handler();
+    let r = if role == "ping" { ping(&o) } else { pong(&o) };
+    if let Err(e) = r {
+        eprintln!("{PROGRAM}: error: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn rt_config(core: i32, fifo: i32) -> RtConfig {
+    RtConfig { core, fifo_priority: fifo, mlockall: true }
+}
+
+fn wait_until(what: &str, timeout_ns: u64, mut ready: impl FnMut() -> bool) -> Result<(), String> {
+    let start = now_ns();
+    while !ready() {
+        if terminated() {
+            return Err(format!("terminated while waiting for {what}"));
+        }
+        if now_ns() - start > timeout_ns {
+            return Err(format!("no {what} within {} s (--peer-timeout)", timeout_ns as f64 / 1e9));
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    Ok(())
+}
+
+fn ping(o: &Opts) -> Result<(), String> {
+    let names = Names::new(&o.prefix);
+    let node = transport::node(&names, "ping")?;
+    let encoder = transport::pubsub::<EncoderMsg>(&node, &names.encoder(), CONTROL_BUFFER)?;
+    let encoder_event = transport::event(&node, &names.encoder_event())?;
+    let torque = transport::pubsub::<TorqueMsg>(&node, &names.torque(), CONTROL_BUFFER)?;
+    let torque_event = transport::event(&node, &names.torque_event())?;
+    let publisher = transport::publisher(&encoder, &names.encoder())?;
+    let notifier = transport::notifier(&encoder_event, &names.encoder_event())?;
+    let subscriber = transport::subscriber(&torque, &names.torque(), CONTROL_BUFFER)?;
+    let listener = transport::listener(&torque_event, &names.torque_event())?;
+    let fd = transport::listener_fd(&listener);
+    wait_until(&format!("pong connected to {}", names.torque()), o.peer_timeout_ns, || {
+        encoder.dynamic_config().number_of_subscribers() > 0 && torque.dynamic_config().number_of_publishers() > 0
+    })?;
+
+    let (mut rtt, mut lateness, mut there, mut back) = (histogram(), histogram(), histogram(), histogram());
+    let st = rt::setup(PROGRAM, &rt_config(o.ping_core, o.fifo));
+    let samples = (o.seconds * 1e9 / TS_NS as f64).round().max(1.0) as u64;
+    let (mut misses, mut late, mut answered) = (0u64, 0u64, 0u64);
+    let mut alloc_base = alloc::count();
+    let t0 = (now_ns() + LEAD_NS) / TS_NS * TS_NS;
+    let mut ran = 0u64;
+    for k in 0..samples {
+        let ideal = t0 + k * TS_NS;
+        if !sleep_until_ns(ideal) {
+            break;
+        }
+        let woke = now_ns();
+        record(&mut lateness, woke as i64 - ideal as i64);
+        let publish_ns = now_ns();
+        transport::send(&publisher, EncoderMsg { k, tick_ns: ideal, publish_ns, ..Default::default() });
+        let _ = notifier.notify();
+
+        // The plant's await_command: drain, else ppoll until the deadline,
+        // with one last look when it passes.
+        let deadline = ideal + o.deadline_ns;
+        let reply = loop {
+            let _ = listener.try_wait(|_| {});
+            if let Some(m) = take_reply(&subscriber, k, &mut late) {
+                break Some(m);
+            }
+            if !wait_readable_until(fd, deadline) {
+                let _ = listener.try_wait(|_| {});
+                break take_reply(&subscriber, k, &mut late);
+            }
+        };
+        match reply {
+            Some(m) => {
+                let recv_ns = now_ns();
+                answered += 1;
+                record(&mut rtt, recv_ns as i64 - publish_ns as i64);
+                record(&mut there, m.recv_ns as i64 - publish_ns as i64);
+                record(&mut back, recv_ns as i64 - m.send_ns as i64);
+            }
+            None => misses += 1,
+        }
+        ran = k + 1;
+        if k == 0 {
+            // As the plant: after the warm-up tick, count the loop's heap use.
+            alloc::arm();
+            alloc_base = alloc::count();
+        }
+        if terminated() {
+            break;
+        }
+    }
+    let loop_allocations = alloc::count() - alloc_base;
+    alloc::disarm();
+    transport::send(&publisher, EncoderMsg { k: ran, publish_ns: now_ns(), flags: FLAG_END_OF_RUN, ..Default::default() });
+    let _ = notifier.notify();
+
+    if let Some(p) = &o.out {
+        write_hgrm(p, &rtt)?;
+    }
+    let out = serde_json::json!({
+        "tool": PROGRAM,
+        "role": "ping",
+        "wake": o.wake_name,
+        "prefix": o.prefix,
+        "samples": ran,
+        "planned_samples": samples,
+        "answered": answered,
+        "deadline_misses": misses,
+        "late_replies": late,
+        "deadline_ns": o.deadline_ns,
+        "rtt_ns": summary(&rtt),
+        "tick_lateness_ns": summary(&lateness),
+        "ping_to_pong_ns": summary(&there),
+        "pong_to_ping_ns": summary(&back),
+        "loop_allocations": loop_allocations,
+        "rt": st,
+        "pong_core": o.pong_core,
+        "pong_fifo_priority": if o.fifo > 0 { o.fifo + 1 } else { 0 },
+    });
+    println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
+    if ran < samples {
+        return Err(format!("stopped by {} after {ran} of {samples} pings", rt::termination_signal().unwrap_or("signal")));
+    }
+    Ok(())
+}
+
+/// Drain the replies: Some(the answer to ping k); answers to earlier pings
+/// are late and counted (the plant's take_command).
+#[inline]
+fn take_reply(sub: &transport::Sub<TorqueMsg>, k: u64, late: &mut u64) -> Option<TorqueMsg> {
+    let mut found = None;
+    while let Ok(Some(s)) = sub.receive() {
+        let m = *s.payload();
+        if m.k == k {
+            found = Some(m);
+        } else if m.k < k {
+            *late += 1;
+        }
+    }
+    found
+}
+
+fn pong(o: &Opts) -> Result<(), String> {
+    let names = Names::new(&o.prefix);
+    let node = transport::node(&names, "pong")?;
+    let encoder = transport::pubsub::<EncoderMsg>(&node, &names.encoder(), CONTROL_BUFFER)?;
+    let encoder_event = transport::event(&node, &names.encoder_event())?;
+    let torque = transport::pubsub::<TorqueMsg>(&node, &names.torque(), CONTROL_BUFFER)?;
+    let torque_event = transport::event(&node, &names.torque_event())?;
+    let listener: Listener<Svc> = transport::listener(&encoder_event, &names.encoder_event())?;
+    let subscriber = transport::subscriber(&encoder, &names.encoder(), CONTROL_BUFFER)?;
+    let publisher = transport::publisher(&torque, &names.torque())?;
+    let notifier = transport::notifier(&torque_event, &names.torque_event())?;
+    wait_until(&format!("ping publishing on {}", names.encoder()), o.peer_timeout_ns, || {
+        encoder.dynamic_config().number_of_publishers() > 0
+    })?;
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(|e| format!("cannot create WaitSet: {e:?}"))?;
+    let guard = waitset
+        .attach_deadline(&listener, Duration::from_nanos(WATCHDOG_NS))
+        .map_err(|e| format!("cannot attach the listener to the WaitSet: {e:?}"))?;
+    let fd = transport::listener_fd(&listener);
+    let st = rt::setup(PROGRAM, &rt_config(o.pong_core, if o.fifo > 0 { o.fifo + 1 } else { 0 }));
+
+    let (mut answered, mut stale) = (0u64, 0u64);
+    let mut expected = 0u64;
+    let mut last_sample_ns = now_ns();
+    let mut armed = false;
+    let mut alloc_base = alloc::count();
+    // The controller's run loop, minus the control law and the telemetry.
+    let ended = loop {
+        let woke = match o.wake {
+            Wake::Waitset => {
+                let mut event = false;
+                let r = waitset.wait_and_process_once(|id| {
+                    event |= id.has_event_from(&guard);
+                    CallbackProgression::Continue
+                });
+                if event {
+                    let _ = listener.try_wait(|_| {});
+                }
+                r.is_ok() && event
+            }
+            Wake::Event => wait_readable_until(fd, now_ns() + WATCHDOG_NS),
+            Wake::BusyPoll => true,
+        };
+        if terminated() {
+            break false;
+        }
+        if woke {
+            let _ = listener.try_wait(|_| {});
+        }
+        let mut any = false;
+        let mut end = false;
+        while let Ok(Some(sample)) = subscriber.receive() {
+            let recv_ns = now_ns();
+            let m = *sample.payload();
+            drop(sample);
+            any = true;
+            if m.flags & FLAG_END_OF_RUN != 0 {
+                end = true;
+                break;
+            }
+            if m.k < expected {
+                stale += 1;
+                continue;
+            }
+            let send_ns = now_ns();
+            transport::send(
+                &publisher,
+                TorqueMsg { k: m.k, recv_ns, send_ns, sample_publish_ns: m.publish_ns, ..Default::default() },
+            );
+            let _ = notifier.notify();
+            expected = m.k + 1;
+            answered += 1;
+            if !armed {
+                armed = true;
+                alloc::arm();
+                alloc_base = alloc::count();
+            }
+        }
+        if end {
+            break true;
+        }
+        if any {
+            last_sample_ns = now_ns();
+        } else if now_ns() - last_sample_ns > WATCHDOG_NS {
+            last_sample_ns = now_ns();
+            if transport::liveness(&names, "ping") != Liveness::Alive {
+                alloc::disarm();
+                return Err(format!("the ping process is gone after {answered} answers"));
+            }
+        }
+    };
+    let loop_allocations = alloc::count() - alloc_base;
+    alloc::disarm();
+    let out = serde_json::json!({
+        "tool": PROGRAM,
+        "role": "pong",
+        "wake": o.wake_name,
+        "answered": answered,
+        "stale": stale,
+        "finished": ended,
+        "loop_allocations": loop_allocations,
+        "rt": st,
+    });
+    println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
+    Ok(())
+}

@@ -1,0 +1,216 @@
+//! Shared pieces of the latency baselines: a flag parser whose errors are
+//! one line naming the flag, the latency histogram (the supervisor's
+//! bounds and percentiles, so baseline and trio numbers compare 1:1), and
+//! the classic HdrHistogram percentile-distribution (.hgrm) writer.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use hdrhistogram::Histogram;
+
+/// Exit code for bad input, as in every rrr binary.
+pub const EXIT_BAD_INPUT: i32 = 2;
+
+/// Print `program: error: msg` on one line and exit 2.
+pub fn bad_input(program: &str, msg: impl std::fmt::Display) -> ! {
+    eprintln!("{program}: error: {msg}");
+    std::process::exit(EXIT_BAD_INPUT)
+}
+
+/// `--flag value` pairs, checked against the flags a program knows.
+pub struct Args {
+    program: &'static str,
+    pairs: Vec<(String, String)>,
+}
+
+impl Args {
+    /// Parse `std::env::args()`. `--help` prints `usage` and exits 0.
+    pub fn parse(program: &'static str, known: &[&str], usage: &str) -> Self {
+        Self::from_iter(program, known, usage, std::env::args().skip(1)).unwrap_or_else(|e| bad_input(program, e))
+    }
+
+    pub fn from_iter(
+        program: &'static str,
+        known: &[&str],
+        usage: &str,
+        args: impl IntoIterator<Item = String>,
+    ) -> Result<Self, String> {
+        let mut pairs = Vec::new();
+        let mut it = args.into_iter();
+        while let Some(a) = it.next() {
+            if a == "-h" || a == "--help" {
+                println!("{usage}");
+                std::process::exit(0);
+            }
+            let (flag, inline) = match a.split_once('=') {
+                Some((f, v)) if f.starts_with("--") => (f.to_string(), Some(v.to_string())),
+                _ => (a.clone(), None),
+            };
+            if !known.contains(&flag.as_str()) {
+                return Err(format!("unknown argument '{a}' (see --help)"));
+            }
+            let value = match inline.or_else(|| it.next()) {
+                Some(v) => v,
+                None => return Err(format!("{flag}: needs a value")),
+            };
+            pairs.push((flag, value));
+        }
+        Ok(Self { program, pairs })
+    }
+
+    /// The last value given for `flag`.
+    pub fn get(&self, flag: &str) -> Option<&str> {
+        self.pairs.iter().rev().find(|(f, _)| f == flag).map(|(_, v)| v.as_str())
+    }
+
+    pub fn required(&self, flag: &str) -> &str {
+        self.get(flag).unwrap_or_else(|| bad_input(self.program, format!("{flag}: required")))
+    }
+
+    /// A number in `[min, max]`, or `default` when absent.
+    pub fn f64_in(&self, flag: &str, default: f64, min: f64, max: f64) -> f64 {
+        match self.get(flag) {
+            None => default,
+            Some(v) => match v.parse::<f64>() {
+                Ok(x) if x.is_finite() && x >= min && x <= max => x,
+                _ => bad_input(self.program, format!("{flag} {v}: must be a number in [{min}, {max}]")),
+            },
+        }
+    }
+
+    /// An integer in `[min, max]`, or `default` when absent.
+    pub fn i64_in(&self, flag: &str, default: i64, min: i64, max: i64) -> i64 {
+        match self.get(flag) {
+            None => default,
+            Some(v) => match v.parse::<i64>() {
+                Ok(x) if x >= min && x <= max => x,
+                _ => bad_input(self.program, format!("{flag} {v}: must be an integer in [{min}, {max}]")),
+            },
+        }
+    }
+
+    /// One of `choices`, or `default` when absent.
+    pub fn choice<'a>(&'a self, flag: &str, default: &'a str, choices: &[&str]) -> &'a str {
+        match self.get(flag) {
+            None => default,
+            Some(v) if choices.contains(&v) => v,
+            Some(v) => bad_input(self.program, format!("{flag} {v}: must be one of {}", choices.join("|"))),
+        }
+    }
+}
+
+/// Highest value a histogram holds: 100 s in ns, as the supervisor's.
+pub const HIST_MAX_NS: u64 = 100_000_000_000;
+pub const HIST_SIGFIG: u8 = 3;
+
+/// A latency histogram in ns, 1 ns … 100 s, 3 significant digits: the
+/// supervisor's. Allocates once; recording never allocates.
+pub fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, HIST_MAX_NS, HIST_SIGFIG).expect("constant, valid histogram bounds")
+}
+
+/// Record one sample clamped into the histogram's range, exactly as the
+/// supervisor does (so a 0 or negative reading counts as 1 ns).
+#[inline]
+pub fn record(h: &mut Histogram<u64>, ns: i64) {
+    let _ = h.record((ns.max(1) as u64).min(HIST_MAX_NS));
+}
+
+/// {count, p50, p99, p999, max, mean} in ns: the supervisor's `Percentiles`.
+pub fn summary(h: &Histogram<u64>) -> serde_json::Value {
+    if h.is_empty() {
+        return serde_json::json!({ "count": 0, "p50": 0, "p99": 0, "p999": 0, "max": 0, "mean": 0.0 });
+    }
+    serde_json::json!({
+        "count": h.len(),
+        "p50": h.value_at_quantile(0.5),
+        "p99": h.value_at_quantile(0.99),
+        "p999": h.value_at_quantile(0.999),
+        "max": h.max(),
+        "mean": h.mean(),
+    })
+}
+
+/// Values in .hgrm files are microseconds (ns / 1000): the plotters'
+/// usual unit; 3 decimals keep full ns resolution.
+pub const HGRM_SCALE: f64 = 1000.0;
+pub const HGRM_UNIT: &str = "us";
+
+/// The classic percentile distribution that HdrHistogram's
+/// `outputPercentileDistribution` prints and its plotter reads:
+/// "Value Percentile TotalCount 1/(1-Percentile)", 5 ticks per half
+/// distance, then the Mean/Max/Buckets footer.
+pub fn hgrm_text(h: &Histogram<u64>) -> String {
+    let mut out = String::new();
+    let _ = writeln!(out, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)");
+    let mut total = 0u64;
+    if !h.is_empty() {
+        for v in h.iter_quantiles(5) {
+            total += v.count_since_last_iteration();
+            let value = v.value_iterated_to() as f64 / HGRM_SCALE;
+            let q = v.quantile_iterated_to();
+            if q < 1.0 {
+                let _ = writeln!(out, "{value:12.3} {q:2.12} {total:10} {:14.2}", 1.0 / (1.0 - q));
+            } else {
+                let _ = writeln!(out, "{value:12.3} {q:2.12} {total:10}");
+            }
+        }
+    }
+    let (mean, sd, max) = if h.is_empty() { (0.0, 0.0, 0.0) } else { (h.mean(), h.stdev(), h.max() as f64) };
+    let sub_buckets = (2 * 10u32.pow(u32::from(h.sigfig()))).next_power_of_two();
+    let _ = writeln!(out, "#[Mean    = {:12.3}, StdDeviation   = {:12.3}]", mean / HGRM_SCALE, sd / HGRM_SCALE);
+    let _ = writeln!(out, "#[Max     = {:12.3}, Total count    = {:12}]", max / HGRM_SCALE, h.len());
+    let _ = writeln!(out, "#[Buckets = {:12}, SubBuckets     = {:12}]", h.buckets(), sub_buckets);
+    out
+}
+
+pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> Result<(), String> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    }
+    std::fs::write(path, hgrm_text(h)).map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// Check up front that `--out` can be written, so a bad path fails before
+/// a long run rather than after it.
+pub fn check_writable(program: &str, flag: &str, path: &Path) {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if let Err(e) = std::fs::create_dir_all(dir) {
+        bad_input(program, format!("{flag} {}: cannot create directory: {e}", path.display()));
+    }
+    if let Err(e) = std::fs::OpenOptions::new().create(true).append(true).open(path) {
+        bad_input(program, format!("{flag} {}: cannot write: {e}", path.display()));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hgrm_has_header_rows_and_footer() {
+        let mut h = histogram();
+        for v in 1..=1000 {
+            record(&mut h, v * 1000);
+        }
+        let t = hgrm_text(&h);
+        let mut lines = t.lines();
+        assert!(lines.next().unwrap().contains("Value     Percentile TotalCount 1/(1-Percentile)"));
+        assert_eq!(lines.next(), Some(""));
+        let rows: Vec<&str> = t.lines().filter(|l| l.starts_with(' ') && !l.trim().is_empty()).skip(1).collect();
+        let last: Vec<&str> = rows.last().unwrap().split_whitespace().collect();
+        assert_eq!(last[1], "1.000000000000");
+        assert_eq!(last[2], "1000");
+        assert!((last[0].parse::<f64>().unwrap() - 1000.0).abs() < 1.0, "max is 1000 us");
+        assert!(t.contains("#[Max     ="));
+        assert!(t.contains("Total count    =         1000]"));
+    }
+
+    #[test]
+    fn bad_flags_are_errors_naming_the_flag() {
+        let a = |v: &[&str]| Args::from_iter("t", &["--seconds"], "", v.iter().map(|s| s.to_string()));
+        assert!(a(&["--bogus", "1"]).err().unwrap().contains("'--bogus'"));
+        assert!(a(&["--seconds"]).err().unwrap().contains("--seconds: needs a value"));
+        assert_eq!(a(&["--seconds=3"]).unwrap().get("--seconds"), Some("3"));
+    }
+}
