@@ -89,6 +89,13 @@ impl Friction {
     }
 }
 
+/// Joint frames of one configuration, shared by the RNEA passes of M and h.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frames {
+    pub rot: [Matrix3<f64>; 3],
+    pub offset: [Vector3<f64>; 3],
+}
+
 /// The RRR robot: standard Denavit–Hartenberg kinematics (Table I) and
 /// rigid-body dynamics M(q)q̈ + h(q, q̇) = τ (eq. 1).
 #[derive(Clone, Debug, PartialEq)]
@@ -169,14 +176,29 @@ impl Robot {
         Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)])
     }
 
+    /// The three joint frames at q: rotation R_i and offset O_{i−1}→O_i.
+    #[inline]
+    pub fn frames(&self, q: &Vector3<f64>) -> Frames {
+        let f0 = self.joint_frame(0, q[0]);
+        let f1 = self.joint_frame(1, q[1]);
+        let f2 = self.joint_frame(2, q[2]);
+        Frames { rot: [f0.0, f1.0, f2.0], offset: [f0.1, f1.1, f2.1] }
+    }
+
     /// Recursive Newton–Euler: the joint torques that produce `qdd` at
     /// (`q`, `qd`) under gravity `g` along −z0, without friction and without
     /// rotor inertia. Link quantities are expressed in their own frames.
     #[inline]
     pub fn rnea(&self, q: &Vector3<f64>, qd: &Vector3<f64>, qdd: &Vector3<f64>, g: f64) -> Vector3<f64> {
+        self.rnea_in(&self.frames(q), qd, qdd, g)
+    }
+
+    /// [`Robot::rnea`] on frames computed once (M(q) and h share them).
+    #[inline]
+    pub fn rnea_in(&self, frames: &Frames, qd: &Vector3<f64>, qdd: &Vector3<f64>, g: f64) -> Vector3<f64> {
         let z = Vector3::z();
-        let mut rot = [Matrix3::zeros(); 3];
-        let mut offset = [Vector3::zeros(); 3];
+        let rot = &frames.rot;
+        let offset = &frames.offset;
         let mut force = [Vector3::zeros(); 3];
         let mut moment = [Vector3::zeros(); 3];
 
@@ -186,7 +208,7 @@ impl Robot {
         let mut wd = Vector3::zeros();
         let mut a = Vector3::new(0.0, 0.0, g);
         for i in 0..3 {
-            let (r, p) = self.joint_frame(i, q[i]);
+            let (r, p) = (rot[i], offset[i]);
             let rt = r.transpose();
             let w_prev = w;
             w = rt * (w_prev + z * qd[i]);
@@ -196,10 +218,7 @@ impl Robot {
             let a_com = a + wd.cross(&link.com) + w.cross(&w.cross(&link.com));
             force[i] = a_com * link.mass;
             moment[i] = link.inertia * wd + w.cross(&(link.inertia * w));
-            rot[i] = r;
-            offset[i] = p;
         }
-
         // Backward pass: force f_i and moment n_i (about O_{i−1}) that link
         // i−1 exerts on link i, expressed in frame i.
         let mut tau = Vector3::zeros();
@@ -228,12 +247,18 @@ impl Robot {
     /// the RNEA torque of a unit acceleration of joint j at rest without gravity.
     #[inline]
     pub fn mass_matrix(&self, q: &Vector3<f64>) -> Matrix3<f64> {
+        self.mass_matrix_in(&self.frames(q))
+    }
+
+    /// [`Robot::mass_matrix`] on precomputed frames.
+    #[inline]
+    pub fn mass_matrix_in(&self, frames: &Frames) -> Matrix3<f64> {
         let zero = Vector3::zeros();
         let mut m = Matrix3::zeros();
         for j in 0..3 {
             let mut e = Vector3::zeros();
             e[j] = 1.0;
-            m.set_column(j, &self.rnea(q, &zero, &e, 0.0));
+            m.set_column(j, &self.rnea_in(frames, &zero, &e, 0.0));
         }
         // The three columns come from separate passes: symmetrise round-off.
         m = (m + m.transpose()) * 0.5;

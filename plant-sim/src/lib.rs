@@ -252,8 +252,9 @@ impl Plant {
         let phid = Vector3::new(x[3], x[4], x[5]);
         let qd_rel = Vector3::new(x[3] - x[7], x[4], x[5]);
         let tau_f = self.friction.torque(&qd_rel);
-        let m = self.robot.mass_matrix(&phi);
-        let rhs = tau - tau_f - self.robot.bias(&phi, &phid);
+        let frames = self.robot.frames(&phi);
+        let m = self.robot.mass_matrix_in(&frames);
+        let rhs = tau - tau_f - self.robot.rnea_in(&frames, &phid, &Vector3::zeros(), self.robot.gravity);
         let phidd = m.cholesky().map(|c| c.solve(&rhs)).unwrap_or_else(Vector3::zeros);
         let mut dx = State::zeros();
         dx.fixed_rows_mut::<3>(0).copy_from(&phid);
