@@ -1,0 +1,224 @@
+#!/usr/bin/env bash
+# Reproduce van der Zalm, Kostić, de Jager (CDC 2004) with the trio:
+#   scripts/reproduce-paper.sh [--out DIR] [--quick]
+# Steps: 1 PD run (eq. 24, realtime) and μ calibration; 2 DSMC run (realtime);
+# 3 Fig. 1; 4 Fig. 3 from a lockstep identification run; 5 the sensitivity;
+# 6 Figs. 4-6; 7 a β sweep of lockstep runs; 8 REPORT.md (paper vs measured).
+# Everything goes under DIR (default results/paper). --quick: a shortened
+# reference and fewer β values (for the test suite). Binaries come from
+# $RRR_BIN_DIR if set, else target/release (built if needed).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+OUT=results/paper
+QUICK=0
+while [[ $# -gt 0 ]]; do
+    case "$1" in
+        --out) [[ $# -ge 2 ]] || { echo "reproduce-paper.sh: error: --out needs a directory" >&2; exit 2; }; OUT="$2"; shift 2 ;;
+        --quick) QUICK=1; shift ;;
+        -h|--help) sed -n '2,9p' "$0"; exit 0 ;;
+        *) echo "reproduce-paper.sh: error: unknown argument '$1' (see --help)" >&2; exit 2 ;;
+    esac
+done
+
+if [[ -n "${RRR_BIN_DIR:-}" ]]; then
+    BIN="$RRR_BIN_DIR"
+else
+    BIN=target/release
+    cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor
+fi
+for b in rrr-plant-sim rrr-controller rrr-supervisor; do
+    [[ -x "$BIN/$b" ]] || { echo "reproduce-paper.sh: error: $BIN/$b is not built" >&2; exit 2; }
+done
+command -v python3 >/dev/null || { echo "reproduce-paper.sh: error: python3 is needed for the config edits" >&2; exit 2; }
+
+mkdir -p "$OUT/config" "$OUT/logs"
+OUT=$(cd "$OUT" && pwd)
+PREFIX="rrr-paper-$$"
+T0=$(date +%s.%N)
+TIMES=()
+PIDS=()
+
+# Every child is bounded in time, and killed when we exit for any reason.
+cleanup() {
+    local p
+    for p in "${PIDS[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+    for p in "${PIDS[@]}"; do wait "$p" 2>/dev/null || true; done
+}
+trap cleanup EXIT
+trap 'echo "reproduce-paper.sh: interrupted" >&2; exit 130' INT TERM
+
+elapsed() { py -c "import sys; print(f'{float(sys.argv[2]) - float(sys.argv[1]):.1f}')" "$T0" "$(date +%s.%N)"; }
+step() {
+    local e; e=$(elapsed)
+    TIMES+=("| $1 | $2 | $e |")
+    printf '[%6s s] step %s: %s\n' "$e" "$1" "$2"
+}
+die() { echo "reproduce-paper.sh: error: $*" >&2; exit 1; }
+# A tool call (not a trio process), bounded in time too.
+tool() { timeout -k 2 120 "$@"; }
+py() { timeout -k 2 30 python3 "$@"; }
+
+# run_trio CONFIG MODE LAW DIR NAME LIMIT: the three processes of one run.
+run_trio() {
+    local cfg=$1 mode=$2 law=$3 dir=$4 name=$5 limit=$6
+    local args=(--config "$cfg" --mode "$mode" --controller "$law" --prefix "$PREFIX-$name")
+    local log="$OUT/logs/$name"
+    mkdir -p "$dir"
+    rm -f "$dir/report.json"
+    timeout -k 2 "$limit" "$BIN/rrr-supervisor" run "${args[@]}" --out "$dir" >"$log.supervisor.log" 2>&1 & local sup=$!
+    PIDS+=("$sup")
+    timeout -k 2 "$limit" "$BIN/rrr-controller" run "${args[@]}" >"$log.controller.log" 2>&1 & local ctl=$!
+    PIDS+=("$ctl")
+    timeout -k 2 "$limit" "$BIN/rrr-plant-sim" run "${args[@]}" >"$log.plant.log" 2>&1 & local plant=$!
+    PIDS+=("$plant")
+    local status=0
+    wait "$plant" || { echo "reproduce-paper.sh: $name: rrr-plant-sim failed (exit $?), see $log.plant.log" >&2; status=1; }
+    wait "$ctl" || { echo "reproduce-paper.sh: $name: rrr-controller failed (exit $?), see $log.controller.log" >&2; status=1; }
+    wait "$sup" || { echo "reproduce-paper.sh: $name: rrr-supervisor failed (exit $?), see $log.supervisor.log" >&2; status=1; }
+    PIDS=()
+    [[ -f "$dir/report.json" ]] || die "$name: no report.json in $dir"
+    return $status
+}
+
+# edit FILE KEY=VALUE...: replace the value of each (unique) `KEY = ...` line, keeping its comment.
+edit() {
+    py - "$@" <<'EOF'
+import re, sys
+path, edits = sys.argv[1], sys.argv[2:]
+text = open(path).read()
+for e in edits:
+    key, value = e.split("=", 1)
+    pat = re.compile(r"^(" + re.escape(key) + r" = )([^#\n]*?)(\s*(#.*)?)$", re.M)
+    found = pat.findall(text)
+    if len(found) != 1:
+        sys.exit(f"reproduce-paper.sh: {path}: {len(found)} lines set '{key}', expected 1")
+    text = pat.sub(lambda m: m.group(1) + value + (m.group(3) if m.group(3).strip() else ""), text)
+open(path, "w").write(text)
+EOF
+}
+
+# sweep_config SRC DST BETA: λp = β, λd = 1, σ_i = factor·(0.5Ts·β + 1)·μ_i, supervisor only watches.
+sweep_config() {
+    cp "$1" "$2"
+    local vals
+    vals=$(py - "$1" "$3" <<'EOF'
+import sys, tomllib
+c = tomllib.load(open(sys.argv[1], "rb"))
+beta = float(sys.argv[2])
+ts = c["timing"]["ts"]
+mu = c["controller"]["dsmc"]["mu"]
+f = c["controller"]["calibration"]["sigma_factor"]
+sig = [f * (0.5 * ts * beta + 1.0) * m for m in mu]
+print(f"[{beta!r}, {beta!r}, {beta!r}]", "[" + ", ".join(repr(s) for s in sig) + "]", sep=";")
+EOF
+)
+    edit "$2" "lambda_p=${vals%%;*}" "lambda_d=[1.0, 1.0, 1.0]" "sigma=${vals##*;}" "supervisor_policy=false"
+}
+
+if [[ $QUICK == 1 ]]; then
+    RT_LIMIT=30; LS_LIMIT=30
+    BETAS=(0.5 5 50 10000); BISECT=1
+    ID_DISTANCE=6.283185307179586; ID_DURATION=6.0
+else
+    RT_LIMIT=60; LS_LIMIT=60
+    BETAS=(0.5 1 2 5 12 20 30 50 100 1000 10000); BISECT=3
+    ID_DISTANCE=6.283185307179586; ID_DURATION=60.0
+fi
+
+# The identification run (Fig. 3): a slow move, so that friction stays on one
+# branch, with a Schroeder multisine on q_r small enough to keep s_1 inside
+# S^rs (the loop stays the linear PD (21)).
+ID_RMS=1.0e-5
+
+# ------------------------------------------------------------ configs
+BASE="$OUT/config/base.toml"
+cp config/default.toml "$BASE"
+if [[ $QUICK == 1 ]]; then
+    edit "$BASE" "distance=[0.7853981633974483, 0.7853981633974483, 0.7853981633974483]" \
+        "duration=1.0" "dwell_before=0.2" "dwell_after=0.3"
+fi
+
+# ------------------------------------------------------------ 1. PD and calibration
+run_trio "$BASE" realtime pd "$OUT/pd" pd "$RT_LIMIT" || die "the PD run failed"
+DSMC_CFG="$OUT/config/dsmc.toml"
+tool "$BIN/rrr-controller" calibrate --run "$OUT/pd" --config "$BASE" --out "$DSMC_CFG" >"$OUT/logs/calibrate.log" 2>&1 \
+    || die "calibration failed, see $OUT/logs/calibrate.log"
+step 1 "PD experiment (eq. 24, realtime) in $OUT/pd; μ calibrated into $DSMC_CFG"
+
+# ------------------------------------------------------------ 2. DSMC
+run_trio "$DSMC_CFG" realtime dsmc "$OUT/dsmc" dsmc "$RT_LIMIT" || die "the DSMC run failed"
+tool "$BIN/rrr-supervisor" plot --run "$OUT/dsmc" >/dev/null || die "plotting the DSMC run failed"
+tool "$BIN/rrr-supervisor" plot --run "$OUT/pd" >/dev/null || die "plotting the PD run failed"
+step 2 "DSMC experiment (λp = 5, λd = 1, ρ = 0, realtime) in $OUT/dsmc"
+
+# ------------------------------------------------------------ 3. Fig. 1
+tool "$BIN/rrr-controller" gains --beta-sweep --json >"$OUT/fig1_gains.json"
+tool "$BIN/rrr-supervisor" paper fig1 --out "$OUT" --gains "$OUT/fig1_gains.json" >/dev/null
+step 3 "Fig. 1: fig1.png, fig1.csv (crossing κd = 2√κp at β = $(py -c "import json; print(round(json.load(open('$OUT/fig1.json'))['crossing_beta_from_table'], 2))"))"
+
+# ------------------------------------------------------------ 4. Fig. 3
+ID_CFG="$OUT/config/ident.toml"
+cp "$DSMC_CFG" "$ID_CFG"
+edit "$ID_CFG" "excitation_rms=$ID_RMS" "distance=[$ID_DISTANCE, $ID_DISTANCE, $ID_DISTANCE]" \
+    "duration=$ID_DURATION" "dwell_before=0.5" "dwell_after=0.5" "supervisor_policy=false"
+run_trio "$ID_CFG" lockstep dsmc "$OUT/ident" ident "$LS_LIMIT" || die "the identification run failed"
+tool "$BIN/rrr-controller" gains --config "$OUT/ident/config.toml" >"$OUT/ident/gains.json"
+tool "$BIN/rrr-supervisor" paper frf --run "$OUT/ident" --gains "$OUT/ident/gains.json" --out "$OUT" >/dev/null
+step 4 "Fig. 3: FRF of joint 1 from the identification run (lockstep, multisine $ID_RMS rad rms, $ID_DURATION s move) in $OUT/ident"
+
+# ------------------------------------------------------------ 5. sensitivity
+step 5 "sensitivity.png: $(py -c "
+import json
+s = json.load(open('$OUT/frf.json'))['sensitivity']
+print('; '.join(f\"{k} peak {v['value']:.2f} at {v['f_hz']:.0f} Hz\" for k, v in s.items() if v and k in ('S_obs', 'S_meas', 'S_pd')))")"
+
+# ------------------------------------------------------------ 6. Figs. 4-6
+cp "$OUT/dsmc/reference.png" "$OUT/fig4.png"
+cp "$OUT/dsmc/errors.png" "$OUT/fig5.png"
+tool "$BIN/rrr-supervisor" paper fig6 --run "$OUT/dsmc" --out "$OUT" >/dev/null
+step 6 "Figs. 4, 5, 6 of the DSMC run: fig4.png, fig5.png, fig6.png"
+
+# ------------------------------------------------------------ 7. β sweep
+rm -rf "$OUT/sweep"
+mkdir -p "$OUT/sweep"
+sweep_run() {
+    local beta=$1
+    local dir="$OUT/sweep/beta_$beta"
+    sweep_config "$DSMC_CFG" "$OUT/config/sweep_beta_$beta.toml" "$beta"
+    run_trio "$OUT/config/sweep_beta_$beta.toml" lockstep dsmc "$dir" "sweep-$beta" "$LS_LIMIT" || die "the sweep run β = $beta failed"
+}
+summarize() {
+    tool "$BIN/rrr-supervisor" paper sweep --runs "$OUT"/sweep/beta_* --out "$OUT" >/dev/null || die "summarizing the sweep failed"
+    cat "$OUT/beta_sweep.json"
+}
+for b in "${BETAS[@]}"; do sweep_run "$b"; done
+for ((n = 0; n < BISECT; n++)); do
+    next=$(summarize | py -c "
+import json, math, sys
+s = json.loads(sys.stdin.read())
+a, b = s['stable_max'], s['unstable_min']
+print(f'{math.sqrt(a * b):.4g}' if a and b else '')")
+    [[ -n "$next" && ! -d "$OUT/sweep/beta_$next" ]] || break
+    sweep_run "$next"
+done
+limit=$(summarize | py -c "import json, sys; s = json.loads(sys.stdin.read()); print(f\"inside S^rs up to β = {s['stable_max']}, first out at {s['unstable_min']}\")")
+step 7 "β sweep ($(ls -d "$OUT"/sweep/beta_* | wc -l) lockstep runs): $limit"
+
+# ------------------------------------------------------------ 8. report
+QFLAG=()
+[[ $QUICK == 1 ]] && QFLAG=(--quick)
+tool "$BIN/rrr-supervisor" paper report --pd "$OUT/pd" --dsmc "$OUT/dsmc" --out "$OUT" "${QFLAG[@]}" >/dev/null
+step 8 "REPORT.md: $(sed -n 's/^\([0-9]* of [0-9]* statements hold\)\.$/\1/p' "$OUT/REPORT.md")"
+
+{
+    echo
+    echo "## Steps and elapsed time"
+    echo
+    echo "| step | what | elapsed [s] |"
+    echo "|---|---|---|"
+    printf '%s\n' "${TIMES[@]}"
+    echo
+    echo "Total: $(elapsed) s on $(nproc) cores."
+} >>"$OUT/REPORT.md"
+echo "done in $(elapsed) s: $OUT/REPORT.md"

@@ -1,0 +1,381 @@
+//! Small plotting layer for the paper's figures: panels of lines and bands
+//! on linear or logarithmic axes, in a grid under a title, as PNG. Text is
+//! drawn with DejaVu Sans compiled into the binary (no system fonts).
+
+use std::path::Path;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+pub const FONT: &str = "sans-serif";
+pub const BLUE: RGBColor = RGBColor(31, 119, 180);
+pub const ORANGE: RGBColor = RGBColor(255, 127, 14);
+pub const GREEN: RGBColor = RGBColor(44, 160, 44);
+pub const RED: RGBColor = RGBColor(214, 39, 40);
+pub const PURPLE: RGBColor = RGBColor(148, 103, 189);
+pub const GREY: RGBColor = RGBColor(110, 110, 110);
+pub const JOINT: [RGBColor; 3] = [BLUE, ORANGE, GREEN];
+
+/// Points per drawn line; longer lines keep each bucket's min and max.
+const MAX_POINTS: usize = 4000;
+
+type Res = Result<(), Box<dyn std::error::Error>>;
+
+#[derive(Clone, Debug)]
+pub struct Line {
+    pub label: Option<String>,
+    pub pts: Vec<(f64, f64)>,
+    pub color: RGBColor,
+    pub width: u32,
+    pub dashed: bool,
+    /// Short dashes (a dotted line).
+    pub dotted: bool,
+    /// Draw a dot at each point as well.
+    pub dots: bool,
+}
+
+impl Line {
+    pub fn new(label: impl Into<String>, pts: Vec<(f64, f64)>, color: RGBColor, width: u32) -> Self {
+        Self { label: Some(label.into()), pts, color, width, dashed: false, dotted: false, dots: false }
+    }
+    pub fn unlabelled(pts: Vec<(f64, f64)>, color: RGBColor, width: u32) -> Self {
+        Self { label: None, pts, color, width, dashed: false, dotted: false, dots: false }
+    }
+    pub fn dashed(mut self) -> Self {
+        self.dashed = true;
+        self
+    }
+    pub fn dotted(mut self) -> Self {
+        self.dotted = true;
+        self
+    }
+    pub fn dots(mut self) -> Self {
+        self.dots = true;
+        self
+    }
+}
+
+/// Points (x, lo, hi) of a shaded band.
+pub type Band = Vec<(f64, f64, f64)>;
+
+/// One chart.
+#[derive(Clone, Debug)]
+pub struct Panel {
+    pub caption: String,
+    pub x_desc: String,
+    pub y_desc: String,
+    pub log_x: bool,
+    pub log_y: bool,
+    /// Axis ranges; None: the data's extent (padded on a linear axis).
+    pub x: Option<(f64, f64)>,
+    pub y: Option<(f64, f64)>,
+    pub lines: Vec<Line>,
+    /// Shaded bands (x, lo, hi).
+    pub bands: Vec<(Band, RGBColor)>,
+    pub legend: SeriesLabelPosition,
+}
+
+impl Panel {
+    pub fn new(caption: impl Into<String>, x_desc: &str, y_desc: &str) -> Self {
+        Self {
+            caption: caption.into(),
+            x_desc: x_desc.into(),
+            y_desc: y_desc.into(),
+            log_x: false,
+            log_y: false,
+            x: None,
+            y: None,
+            lines: Vec::new(),
+            bands: Vec::new(),
+            legend: SeriesLabelPosition::UpperRight,
+        }
+    }
+    pub fn log_x(mut self) -> Self {
+        self.log_x = true;
+        self
+    }
+    pub fn log_y(mut self) -> Self {
+        self.log_y = true;
+        self
+    }
+    pub fn x(mut self, lo: f64, hi: f64) -> Self {
+        self.x = Some((lo, hi));
+        self
+    }
+    pub fn y(mut self, lo: f64, hi: f64) -> Self {
+        self.y = Some((lo, hi));
+        self
+    }
+    pub fn legend(mut self, pos: SeriesLabelPosition) -> Self {
+        self.legend = pos;
+        self
+    }
+    pub fn line(mut self, l: Line) -> Self {
+        self.lines.push(l);
+        self
+    }
+
+    fn usable(&self, p: (f64, f64)) -> bool {
+        p.0.is_finite() && p.1.is_finite() && (!self.log_x || p.0 > 0.0) && (!self.log_y || p.1 > 0.0)
+    }
+
+    fn extent(&self) -> ((f64, f64), (f64, f64)) {
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        let mut take = |x: f64, y: f64| {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        };
+        for l in &self.lines {
+            for &p in &l.pts {
+                if self.usable(p) && self.x.is_none_or(|(a, b)| p.0 >= a && p.0 <= b) {
+                    take(p.0, p.1);
+                }
+            }
+        }
+        for (b, _) in &self.bands {
+            for &(x, lo, hi) in b {
+                if self.usable((x, lo)) && self.usable((x, hi)) {
+                    take(x, lo);
+                    take(x, hi);
+                }
+            }
+        }
+        let x = self.x.unwrap_or_else(|| pad(x0, x1, self.log_x, false));
+        let y = self.y.unwrap_or_else(|| pad(y0, y1, self.log_y, true));
+        (x, y)
+    }
+}
+
+/// A usable axis range from a data extent.
+fn pad(lo: f64, hi: f64, log: bool, margin: bool) -> (f64, f64) {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return if log { (0.1, 10.0) } else { (-1.0, 1.0) };
+    }
+    if log {
+        let (lo, hi) = if hi <= lo { (lo / 2.0, lo * 2.0) } else { (lo, hi) };
+        return if margin { (lo / 1.3, hi * 1.3) } else { (lo, hi) };
+    }
+    if hi - lo <= f64::EPSILON * hi.abs().max(lo.abs()).max(1e-300) {
+        let d = if lo == 0.0 { 1.0 } else { 0.1 * lo.abs() };
+        return (lo - d, hi + d);
+    }
+    let p = if margin { 0.05 * (hi - lo) } else { 0.0 };
+    (lo - p, hi + p)
+}
+
+/// Tick label: plain for moderate magnitudes, else scientific.
+pub fn tick(v: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    let trim = |s: String| if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s };
+    if !(1e-2..1e5).contains(&a) {
+        let s = format!("{v:.1e}");
+        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+        return format!("{}e{e}", trim(m.to_string()));
+    }
+    trim(format!("{v:.3}"))
+}
+
+/// At most about `max` points: each bucket keeps its min and max, in order.
+fn decimate(run: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
+    if run.len() <= max {
+        return run.to_vec();
+    }
+    let bucket = run.len().div_ceil(max / 2);
+    let mut out = Vec::with_capacity(max + 2);
+    for chunk in run.chunks(bucket) {
+        let (mut imin, mut imax) = (0, 0);
+        for (i, p) in chunk.iter().enumerate() {
+            if p.1 < chunk[imin].1 {
+                imin = i;
+            }
+            if p.1 > chunk[imax].1 {
+                imax = i;
+            }
+        }
+        out.push(chunk[imin.min(imax)]);
+        if imin != imax {
+            out.push(chunk[imin.max(imax)]);
+        }
+    }
+    out
+}
+
+pub fn register_fonts() -> Result<(), String> {
+    static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    DONE.get_or_init(|| {
+        let bad = |_| "the built-in DejaVu Sans font does not load".to_string();
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).map_err(bad)?;
+        plotters::style::register_font(FONT, FontStyle::Bold, dejavu::sans::bold()).map_err(bad)
+    })
+    .clone()
+}
+
+macro_rules! contents {
+    ($chart:ident, $p:ident, $x:expr, $y:expr) => {{
+        let (xr, yr) = ($x, $y);
+        let clip = |p: &(f64, f64)| (p.0, p.1.clamp(yr.0 - 10.0 * (yr.1 - yr.0).abs(), yr.1 + 10.0 * (yr.1 - yr.0).abs()));
+        for (band, color) in &$p.bands {
+            let ok: Vec<&(f64, f64, f64)> = band.iter().filter(|b| $p.usable((b.0, b.1)) && $p.usable((b.0, b.2))).collect();
+            if ok.len() >= 2 {
+                let step = ok.len().div_ceil(MAX_POINTS).max(1);
+                let upper = ok.iter().step_by(step).map(|b| (b.0, b.2));
+                let lower = ok.iter().rev().step_by(step).map(|b| (b.0, b.1));
+                let poly: Vec<(f64, f64)> = upper.chain(lower).collect();
+                $chart.draw_series(std::iter::once(Polygon::new(poly, color.mix(0.10).filled())))?;
+            }
+        }
+        let mut labelled = false;
+        for line in &$p.lines {
+            let style = ShapeStyle::from(&line.color).stroke_width(line.width);
+            let in_x = |p: &(f64, f64)| p.0 >= xr.0 && p.0 <= xr.1;
+            let mut runs: Vec<Vec<(f64, f64)>> = line
+                .pts
+                .split(|p| !$p.usable(*p))
+                .filter(|r| !r.is_empty())
+                .map(|r| r.iter().filter(|p| in_x(p)).map(clip).collect::<Vec<_>>())
+                .filter(|r| !r.is_empty())
+                .collect();
+            if runs.is_empty() {
+                runs.push(Vec::new());
+            }
+            for (n, run) in runs.into_iter().enumerate() {
+                let pts = decimate(&run, MAX_POINTS);
+                if line.dots {
+                    $chart.draw_series(pts.iter().map(|p| Circle::new(*p, 2, line.color.filled())))?;
+                }
+                let anno = if line.dotted {
+                    $chart.draw_series(DashedLineSeries::new(pts, 2, 5, style))?
+                } else if line.dashed {
+                    $chart.draw_series(DashedLineSeries::new(pts, 8, 5, style))?
+                } else {
+                    $chart.draw_series(LineSeries::new(pts, style))?
+                };
+                if let (0, Some(label)) = (n, &line.label) {
+                    anno.label(label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], style));
+                    labelled = true;
+                }
+            }
+        }
+        if labelled {
+            $chart
+                .configure_series_labels()
+                .position($p.legend.clone())
+                .label_font((FONT, 13))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK.mix(0.5))
+                .draw()?;
+        }
+    }};
+}
+
+macro_rules! mesh {
+    ($chart:ident, $p:ident) => {{
+        let fmt = |v: &f64| tick(*v);
+        $chart
+            .configure_mesh()
+            .x_desc($p.x_desc.as_str())
+            .y_desc($p.y_desc.as_str())
+            .x_label_formatter(&fmt)
+            .y_label_formatter(&fmt)
+            .label_style((FONT, 12))
+            .axis_desc_style((FONT, 14))
+            .light_line_style(BLACK.mix(0.05))
+            .draw()?;
+    }};
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Res
+where
+    DB::ErrorType: 'static,
+{
+    let ((x0, x1), (y0, y1)) = p.extent();
+    let mut b = ChartBuilder::on(area);
+    b.caption(&p.caption, (FONT, 16)).margin(10).margin_right(20).x_label_area_size(42).y_label_area_size(80);
+    match (p.log_x, p.log_y) {
+        (false, false) => {
+            let mut c = b.build_cartesian_2d(x0..x1, y0..y1)?;
+            mesh!(c, p);
+            contents!(c, p, (x0, x1), (y0, y1));
+        }
+        (true, false) => {
+            let mut c = b.build_cartesian_2d((x0..x1).log_scale(), y0..y1)?;
+            mesh!(c, p);
+            contents!(c, p, (x0, x1), (y0, y1));
+        }
+        (false, true) => {
+            let mut c = b.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?;
+            mesh!(c, p);
+            contents!(c, p, (x0, x1), (y0 / 1e6, y1 * 1e6));
+        }
+        (true, true) => {
+            let mut c = b.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())?;
+            mesh!(c, p);
+            contents!(c, p, (x0, x1), (y0 / 1e6, y1 * 1e6));
+        }
+    }
+    Ok(())
+}
+
+/// Draw `panels` row by row into a `rows` × `cols` grid under `title`, as a PNG.
+pub fn figure(path: &Path, size: (u32, u32), title: &str, rows: usize, cols: usize, panels: &[Panel]) -> Result<(), String> {
+    register_fonts()?;
+    let fail = |e: Box<dyn std::error::Error>| format!("cannot draw {}: {e}", path.display());
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    (|| -> Res {
+        root.fill(&WHITE)?;
+        let area = root.titled(title, (FONT, 20))?;
+        let areas = area.split_evenly((rows.max(1), cols.max(1)));
+        for (a, p) in areas.iter().zip(panels) {
+            draw_panel(a, p)?;
+        }
+        root.present()?;
+        Ok(())
+    })()
+    .map_err(fail)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks() {
+        assert_eq!(tick(0.0), "0");
+        assert_eq!(tick(1e-3), "1e-3");
+        assert_eq!(tick(414.2136), "414.214");
+        assert_eq!(tick(2.5), "2.5");
+        assert_eq!(tick(1e5), "1e5");
+    }
+
+    #[test]
+    fn ranges() {
+        assert_eq!(pad(f64::INFINITY, f64::NEG_INFINITY, false, true), (-1.0, 1.0));
+        assert_eq!(pad(1.0, 1.0, true, false), (0.5, 2.0));
+        let p = Panel::new("c", "x", "y").log_x().log_y().line(Line::new("a", vec![(0.0, 1.0), (1.0, -1.0), (10.0, 100.0)], BLUE, 1));
+        let ((x0, x1), (y0, y1)) = p.extent();
+        assert_eq!((x0, x1), (10.0 / 2.0, 20.0));
+        assert!(y0 < 100.0 && y1 > 100.0);
+    }
+
+    #[test]
+    fn draws_every_kind_of_axis_and_empty_panels() {
+        let dir = std::env::temp_dir().join(format!("rrr-paper-draw-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let pts: Vec<(f64, f64)> = (1..100).map(|i| (i as f64, (i * i) as f64)).collect();
+        let panels = vec![
+            Panel::new("lin", "x [s]", "y [rad]").line(Line::new("a", pts.clone(), BLUE, 2)),
+            Panel::new("logx", "x", "y").log_x().line(Line::new("b", pts.clone(), RED, 1).dashed()),
+            Panel::new("logy", "x", "y").log_y().line(Line::new("c", pts.clone(), GREEN, 1).dots()),
+            Panel::new("loglog", "x", "y").log_x().log_y().line(Line::new("d", vec![(f64::NAN, 1.0)], GREY, 1)),
+        ];
+        let png = dir.join("t.png");
+        figure(&png, (600, 400), "test", 2, 2, &panels).unwrap();
+        assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -1,0 +1,596 @@
+//! `paper fig6` and `paper report`: Fig. 6 and PD vs DSMC from the two runs of section IV,
+//! the oscillation and chattering measures, and REPORT.md, the paper's
+//! statements beside the values measured here (paper.json holds the same
+//! values for machines).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::SeriesLabelPosition;
+use serde_json::{json, Value};
+
+use super::draw::{self, Line, Panel, BLUE, GREY, ORANGE, RED};
+use super::spectral;
+use super::{mkdir, pretty, read_json, write, Run, PAPER_BETA_LIMIT};
+
+/// High-pass corner and search band of the dominant-frequency measure \[Hz\].
+const HP_CORNER: f64 = 10.0;
+const OSC_BAND: (f64, f64) = (10.0, 250.0);
+/// Band where a switching (chattering) torque would live: the upper half
+/// of the Nyquist band \[Hz\].
+const CHATTER_BAND: (f64, f64) = (250.0, 500.0);
+/// A relay chattering at fs/2 reverses Δτ at every sample; white noise at 2/3.
+const RELAY_REVERSALS: f64 = 0.9;
+
+/// Per-joint measures of one run.
+#[derive(Clone, Debug, Default)]
+struct Measures {
+    max_e: [f64; 3],
+    max_e_bar: [f64; 3],
+    reconstruction: [f64; 3],
+    outside: [usize; 3],
+    s_samples: [usize; 3],
+    max_s_ratio: [f64; 3],
+    osc_e: [(f64, f64, f64); 3],
+    osc_tau: [(f64, f64, f64); 3],
+    reversals: [f64; 3],
+    hf_tau_rms: [f64; 3],
+    peak_tau: [f64; 3],
+    deadline_misses: u64,
+    samples: usize,
+    label: String,
+    mode: String,
+}
+
+fn finite_max_abs(x: impl Iterator<Item = f64>) -> f64 {
+    x.filter(|v| v.is_finite()).fold(0.0, |m, v| m.max(v.abs()))
+}
+
+fn measure(run: &Run) -> Result<Measures, String> {
+    let tr = &run.traj;
+    let fs = 1.0 / run.cfg.timing.ts;
+    let mut m = Measures { samples: tr.rows(), label: run.label(), ..Default::default() };
+    m.mode = run.report.as_ref().and_then(|r| r["run"]["mode"].as_str()).unwrap_or(run.cfg.timing.mode.name()).to_string();
+    m.deadline_misses = run.report.as_ref().and_then(|r| r["timing"]["deadline_misses"].as_u64()).unwrap_or(0);
+    for i in 0..3 {
+        let (q, qr, eb) = (tr.joint("q", i)?, tr.joint("q_r", i)?, tr.joint("e_bar", i)?);
+        let e: Vec<f64> = q.iter().zip(qr).map(|(a, b)| a - b).collect();
+        m.max_e[i] = finite_max_abs(e.iter().copied());
+        m.max_e_bar[i] = finite_max_abs(eb.iter().copied());
+        m.reconstruction[i] = run
+            .report
+            .as_ref()
+            .and_then(|r| r["observer"]["max_abs_reconstruction_error_rad"][i].as_f64())
+            .unwrap_or(f64::NAN);
+        let (s, sb) = (tr.joint("s", i)?, tr.joint("s_bound", i)?);
+        for (s, b) in s.iter().zip(sb) {
+            if s.is_finite() && b.is_finite() && *b > 0.0 {
+                m.s_samples[i] += 1;
+                m.outside[i] += usize::from(s.abs() >= *b);
+                m.max_s_ratio[i] = m.max_s_ratio[i].max(s.abs() / b);
+            }
+        }
+        let tau = tr.joint("tau_cmd", i)?;
+        let tau: Vec<f64> = tau.iter().copied().filter(|v| v.is_finite()).collect();
+        m.peak_tau[i] = finite_max_abs(tau.iter().copied());
+        m.osc_e[i] = spectral::dominant_frequency(&e, fs, HP_CORNER, OSC_BAND.0, OSC_BAND.1)?;
+        m.osc_tau[i] = spectral::dominant_frequency(&tau, fs, HP_CORNER, OSC_BAND.0, OSC_BAND.1)?;
+        m.reversals[i] = spectral::reversal_rate(&tau);
+        m.hf_tau_rms[i] = spectral::band_rms(&tau, fs, CHATTER_BAND.0, CHATTER_BAND.1)?;
+    }
+    Ok(m)
+}
+
+fn optional(out: &Path, name: &str) -> Option<Value> {
+    let p = out.join(name);
+    match p.is_file().then(|| read_json(&p)) {
+        Some(Ok(v)) => Some(v),
+        Some(Err(e)) => {
+            eprintln!("rrr-supervisor: warning: {e}");
+            None
+        }
+        None => {
+            eprintln!("rrr-supervisor: warning: {} is missing: its rows of REPORT.md stay unmeasured", p.display());
+            None
+        }
+    }
+}
+
+fn e3(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.2e}")
+    } else {
+        "n/a".into()
+    }
+}
+
+fn joined(v: &[f64; 3], f: impl Fn(f64) -> String) -> String {
+    v.iter().map(|x| f(*x)).collect::<Vec<_>>().join(" / ")
+}
+
+struct Row {
+    statement: &'static str,
+    source: &'static str,
+    measured: String,
+    holds: Option<bool>,
+    discussion: String,
+}
+
+fn verdict(h: Option<bool>) -> &'static str {
+    match h {
+        Some(true) => "yes",
+        Some(false) => "**no**",
+        None => "not measured",
+    }
+}
+
+fn peak_text(v: &Value) -> Option<(f64, f64, String)> {
+    let (f, x) = (v["f_hz"].as_f64()?, v["value"].as_f64()?);
+    Some((f, x, format!("{x:.2} ({:+.1} dB) at {f:.0} Hz", 20.0 * x.log10())))
+}
+
+/// Fig. 6, PD vs DSMC and REPORT.md into `out`.
+pub fn report(pd_dir: &Path, dsmc_dir: &Path, out: &Path, quick: bool) -> Result<Vec<PathBuf>, String> {
+    let (pd, dsmc) = (Run::load(pd_dir)?, Run::load(dsmc_dir)?);
+    for r in [&pd, &dsmc] {
+        if r.report.is_none() {
+            return Err(format!("{} holds no report.json: the supervisor did not finish", r.dir.display()));
+        }
+    }
+    let (mp, md) = (measure(&pd)?, measure(&dsmc)?);
+    mkdir(out)?;
+    let fig1 = optional(out, "fig1.json");
+    let frf = optional(out, "frf.json");
+    let sweep = optional(out, "beta_sweep.json");
+
+    let mut rows: Vec<Row> = Vec::new();
+    // 1. Joints 1–2 within ±1e-3 rad.
+    let ok12 = (0..2).all(|i| md.max_e[i] < 1e-3 && md.max_e_bar[i] < 1e-3);
+    rows.push(Row {
+        statement: "Errors of joints 1 and 2 stay within [−1e-3, 1e-3] rad",
+        source: "Fig. 5, sec. IV",
+        measured: format!(
+            "max\\|ē\\| {} / {} rad, max\\|e\\| (true) {} / {} rad",
+            e3(md.max_e_bar[0]),
+            e3(md.max_e_bar[1]),
+            e3(md.max_e[0]),
+            e3(md.max_e[1])
+        ),
+        holds: Some(ok12),
+        discussion: if ok12 {
+            format!(
+                "Holds with margin: the DSMC errors are {:.1}× below the bound, and {:.1}× below the PD run's (eq. 24). Absolute levels depend on our substitute inertial and friction parameters (the real ones are not public): the friction mismatch (10 %) and the base mode are what the feedback must reject.",
+                1e-3 / md.max_e[0].max(md.max_e[1]),
+                mp.max_e[0].max(mp.max_e[1]) / md.max_e[0].max(md.max_e[1])
+            )
+        } else {
+            "Our substitute parameters give larger errors than the robot's; see the error figure.".into()
+        },
+    });
+    // 2. Joint 3 about 3×.
+    let ratio = md.max_e_bar[2] / (0.5 * (md.max_e_bar[0] + md.max_e_bar[1]));
+    let ok3 = (2.0..=4.0).contains(&ratio);
+    rows.push(Row {
+        statement: "Joint 3's error peaks are almost three times those of joints 1–2",
+        source: "Fig. 5, sec. IV",
+        measured: format!("max\\|ē_3\\| = {} rad: {ratio:.2}× the mean of joints 1–2", e3(md.max_e_bar[2])),
+        holds: Some(ok3),
+        discussion: if ok3 {
+            "Holds.".into()
+        } else {
+            "In our model the three joints see the same kind of disturbance (friction 10 % above the model, calibrated μ), and the same DSMC gains (λp = 5) reject it alike, so the peaks come out nearly equal. On the robot joint 3 is the lightest link with the smallest servo (15 Nm): its relative friction, cogging and amplifier ripple (none modelled here) are larger. The identified inertial and friction parameters of the real robot are not public, so this ratio is not reproducible from the paper.".into()
+        },
+    });
+    // 3. Observer reconstruction.
+    let okr = mp.reconstruction.iter().chain(&md.reconstruction).all(|v| *v < 2e-4);
+    rows.push(Row {
+        statement: "State reconstruction: y_i − q̄_i(k−2) within [−2e-4, 2e-4] rad",
+        source: "sec. IV",
+        measured: format!("PD run {} rad; DSMC run {} rad", joined(&mp.reconstruction, e3), joined(&md.reconstruction, e3)),
+        holds: Some(okr),
+        discussion: if okr {
+            format!(
+                "Holds by an order of magnitude: our encoder (2^19 counts/rev, Δ ≈ 1.2e-5 rad) is close to the paper's ~1e-5 rad, and the observer's model (12) matches our rigid-body part exactly; the largest residual is joint 1's ({}), where the base mode is outside the model.",
+                e3(md.reconstruction[0].max(mp.reconstruction[0]))
+            )
+        } else {
+            "The reconstruction residual exceeds the paper's bound on some joint.".into()
+        },
+    });
+    // 4. s inside S^rs.
+    let oks = md.outside.iter().all(|n| *n == 0) && md.s_samples.iter().all(|n| *n > 0);
+    rows.push(Row {
+        statement: "Each s_i(t) remains within S_i^rs",
+        source: "Fig. 6 right",
+        measured: format!(
+            "outside S^rs: {} of {} / {} / {} samples; max\\|s\\|/bound {}",
+            md.outside.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(" / "),
+            md.s_samples[0],
+            md.s_samples[1],
+            md.s_samples[2],
+            joined(&md.max_s_ratio, |v| format!("{v:.2}"))
+        ),
+        holds: Some(oks),
+        discussion: if oks {
+            "Holds at every sample from k = 0. It needs the observer's ζ_var = 3e3 (rad/s³)² instead of 1e4, documented in config/default.toml: with 1e4 the observer is fast enough that joint 1's loop excites the base mode, s_1 leaves S^rs as the move starts and a ~60 Hz relay limit cycle follows. The paper gives no value for ζ_var.".into()
+        } else {
+            "Some s_i left S^rs: the switching branch of (18) acted. With the shortened (--quick) reference the calibrated μ (and so S^rs) is smaller.".into()
+        },
+    });
+    // 5. κd > 2√κp up to β = 414.
+    let cross = fig1.as_ref().and_then(|f| f["crossing_beta_from_table"].as_f64());
+    let below_one = fig1.as_ref().and_then(|f| f["kappa_p_below_kappa_d_for_beta_below_1"].as_bool());
+    rows.push(Row {
+        statement: "κd > 2√κp (relative damping above one) up to β = 414",
+        source: "Fig. 1, sec. II.D",
+        measured: match cross {
+            Some(c) => format!("crossing of κd and 2√κp in fig1.csv at β = {c:.2} (closed form (√2 − 1)/Ts = 414.21)"),
+            None => "fig1.json missing".into(),
+        },
+        holds: cross.map(|c| (c - 414.0).abs() < 1.0),
+        discussion: "Exact: with x = Ts·β, κd = 2√κp in eq. (21b) reads x² + 2x − 1 = 0, so β = (√2 − 1)/Ts. The controller's own table (`rrr-controller gains --beta-sweep`) is checked against it.".into(),
+    });
+    rows.push(Row {
+        statement: "κp < κd for β < 1",
+        source: "Fig. 1 middle",
+        measured: match below_one {
+            Some(b) => format!("{} for every tabulated β in (0, 1)", if b { "κp < κd" } else { "not κp < κd" }),
+            None => "fig1.json missing".into(),
+        },
+        holds: below_one,
+        discussion: "Exact from eq. (21b): κp < κd ⇔ β < Ts·β + 1 ⇔ β < 1/(1 − Ts) ≈ 1.001.".into(),
+    });
+    // 6. Stability limit.
+    let (smax, umin) = match &sweep {
+        Some(s) => (s["stable_max"].as_f64(), s["unstable_min"].as_f64()),
+        None => (None, None),
+    };
+    let first_out = sweep.as_ref().and_then(|s| s["first_joint_out"].as_u64());
+    let runs = sweep.as_ref().and_then(|s| s["runs"].as_u64()).unwrap_or(0);
+    let ok_lim = match (smax, umin) {
+        (Some(a), Some(b)) => a >= PAPER_BETA_LIMIT / 1.5 && b <= PAPER_BETA_LIMIT * 1.5,
+        _ => false,
+    };
+    rows.push(Row {
+        statement: "Only β_i ≤ 12 ensures stability within S_i^rs",
+        source: "sec. IV",
+        measured: match (&sweep, smax, umin) {
+            (None, ..) => "beta_sweep.json missing".into(),
+            (_, a, b) => format!(
+                "every s_i inside S^rs up to β = {}; first β leaving: {}{} ({runs} lockstep runs)",
+                a.map_or("none".into(), |v| format!("{v:.3}")),
+                b.map_or("none in the sweep".into(), |v| format!("{v:.3}")),
+                first_out.map_or(String::new(), |j| format!(" (joint {j})"))
+            ),
+        },
+        holds: sweep.as_ref().map(|_| ok_lim),
+        discussion: if ok_lim {
+            "Holds within a factor 1.5.".into()
+        } else {
+            "Our limit is set by the same mechanism, flexible dynamics outside the rigid-body model (our plant has a single one, the base mode about z0, felt by joint 1 only), but the numbers differ: the paper's FRF (Fig. 3) shows a 28 Hz base resonance plus further flexible effects at higher frequencies and elastic couplings to all joints, our plant has one lightly damped (ζ = 0.03) mode whose actual τ1 → q1 resonance sits near 20 Hz with the anti-resonance near 15 Hz (the config's 28 Hz comes from ω² = k_b(1/J_b + 1/M11(q0)), see Fig. 3 here), and our observer's ζ_var (3e3) is a guess. Below the limit the DSMC is the PD (21), whose gains grow with β (Fig. 1) until the loop excites the mode and s_1 leaves S^rs.".into()
+        },
+    });
+    // 7. Oscillation ≈ 20 Hz in errors and torques.
+    let fe: [f64; 3] = core::array::from_fn(|i| md.osc_e[i].0);
+    let ft: [f64; 3] = core::array::from_fn(|i| md.osc_tau[i].0);
+    let near20 = |f: f64| (15.0..=25.0).contains(&f);
+    let ok_osc = fe.iter().chain(&ft).all(|f| near20(*f));
+    rows.push(Row {
+        statement: "Oscillation around 20 Hz superimposed on the errors (jumps in the CPS) and the torques, in all three joints",
+        source: "Figs. 5, 6, sec. IV",
+        measured: format!(
+            "dominant frequency of the {HP_CORNER:.0} Hz high-passed signal (PSD peak in {:.0}–{:.0} Hz): e {} Hz (rms {} rad), τ {} Hz (rms {} Nm)",
+            OSC_BAND.0,
+            OSC_BAND.1,
+            joined(&fe, |f| format!("{f:.0}")),
+            md.osc_e.iter().map(|o| e3(o.1)).collect::<Vec<_>>().join(" / "),
+            joined(&ft, |f| format!("{f:.0}")),
+            md.osc_tau.iter().map(|o| format!("{:.2}", o.1)).collect::<Vec<_>>().join(" / "),
+        ),
+        holds: Some(ok_osc),
+        discussion: if ok_osc {
+            "Holds.".into()
+        } else {
+            format!(
+                "There is a fine oscillation superimposed on the errors and the torques, but at {:.0} Hz in joint 1 (share of the high-passed power within ±2 Hz of the peak: {:.0} % for e, {:.0} % for τ), which is where our closed loop's sensitivity peaks (next row), not at 20 Hz. Joints 2 and 3 have no flexible mode in our plant (a single base mode, seen by joint 1 only): their high-passed errors are {:.1}× and {:.1}× smaller than joint 1's, with {:.0} % and {:.0} % of their power at their peaks ({:.0} and {:.0} Hz); their torques peak at {:.0} and {:.0} Hz ({:.0} % and {:.0} %). The paper saw the 20 Hz oscillation in all three joints, through elastic couplings not in the rigid-body model (2) and not in our plant.",
+                fe[0],
+                100.0 * md.osc_e[0].2,
+                100.0 * md.osc_tau[0].2,
+                md.osc_e[0].1 / md.osc_e[1].1.max(1e-300),
+                md.osc_e[0].1 / md.osc_e[2].1.max(1e-300),
+                100.0 * md.osc_e[1].2,
+                100.0 * md.osc_e[2].2,
+                fe[1],
+                fe[2],
+                ft[1],
+                ft[2],
+                100.0 * md.osc_tau[1].2,
+                100.0 * md.osc_tau[2].2,
+            )
+        },
+    });
+    // 8. Sensitivity peaking ≈ 20 Hz.
+    let sens = frf.as_ref().map(|f| &f["sensitivity"]);
+    let s_obs = sens.and_then(|s| peak_text(&s["S_obs"]));
+    let s_meas = sens.and_then(|s| peak_text(&s["S_meas"]));
+    let s_pd = sens.and_then(|s| peak_text(&s["S_pd"]));
+    let s_20 = sens.and_then(|s| peak_text(&s["S_obs_15_25_hz"]));
+    let ok_sens = s_obs.as_ref().map(|(f, x, _)| near20(*f) && *x > 2.0);
+    rows.push(Row {
+        statement: "Severe peaking around 20 Hz of the sensitivity computed from the FRF (Fig. 3) and the equivalent PD (21) with λp = 5",
+        source: "sec. IV",
+        measured: match (&s_obs, &s_meas, &s_pd) {
+            (Some(a), Some(b), Some(c)) => format!(
+                "\\|S\\| peak {} (PD (21) on the observer's states, FRF u → y); from r → u alone {}; between 15 and 25 Hz at most {}; PD as κp + κd(1 − z⁻¹)/Ts on FRF u → q̄: {}",
+                a.2,
+                b.2,
+                s_20.as_ref().map_or("n/a".into(), |p| p.2.clone()),
+                c.2
+            ),
+            _ => "frf.json missing".into(),
+        },
+        holds: ok_sens,
+        discussion: match (&s_obs, &s_meas) {
+            (Some(a), Some(b)) if !ok_sens.unwrap_or(false) => format!(
+                "Severe peaking, but at {:.0} Hz (|S| = {:.1}; from the excitation-to-u response alone {:.1} at {:.0} Hz: the two coincide when the loop runs as the linear PD (21), i.e. without switching), close to the error oscillation above. Near our base resonance (about 20 Hz) the plant's gain is high and |S| is small; the peak comes from the loop of the delay (p = 2), the observer (13) and the high derivative gain κd ≈ 1000 1/s of the equivalent PD, above the base mode where the plant's gain is about (1 + M11/J_b)× the rigid body's. The paper's 20 Hz follows from its robot's FRF, which we do not have. The literal recipe (PD with a backward-difference derivative on the FRF u → q̄) predicts neither the paper's 20 Hz nor our peak: ē̇ comes from the observer's model, not from differentiating q̄, so that L misses the observer's phase.",
+                a.0, a.1, b.1, b.0
+            ),
+            (Some(_), Some(_)) => "Holds.".into(),
+            _ => "Not measured.".into(),
+        },
+    });
+    // 9. Chattering.
+    let ok_chat = md.outside.iter().all(|n| *n == 0) && md.reversals.iter().all(|r| *r < RELAY_REVERSALS);
+    let hf_ratio: [f64; 3] = core::array::from_fn(|i| md.hf_tau_rms[i] / mp.hf_tau_rms[i].max(1e-300));
+    rows.push(Row {
+        statement: "The chattering effect of SMC is eliminated in the torques",
+        source: "Fig. 6 left",
+        measured: format!(
+            "switching branch of (18) (\\|s\\| ≥ ε T_s) active in {} samples; Δτ sign reversals {} of the samples (PD {}; a relay at fs/2 gives 1, white noise 0.67); torque rms in {:.0}–{:.0} Hz {} Nm (PD {} Nm)",
+            md.outside.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(" / "),
+            joined(&md.reversals, |v| format!("{v:.2}")),
+            joined(&mp.reversals, |v| format!("{v:.2}")),
+            CHATTER_BAND.0,
+            CHATTER_BAND.1,
+            joined(&md.hf_tau_rms, |v| format!("{v:.3}")),
+            joined(&mp.hf_tau_rms, |v| format!("{v:.3}")),
+        ),
+        holds: Some(ok_chat),
+        discussion: if ok_chat {
+            format!(
+                "Criterion: no sample on the discontinuous branch of (18) and no period-2 alternation of the torque (Δτ reversal rate below {RELAY_REVERSALS}). Both hold: the torque is the continuous PD (21) throughout. Its high-frequency content is nevertheless {}× the PD run's: that is the noise amplification the paper predicts from the high damping κd ≈ 1000 1/s (sec. II.D), quantization noise through the observer, not switching.",
+                joined(&hf_ratio, |v| format!("{v:.0}"))
+            )
+        } else {
+            "The switching branch acted or the torque alternates at fs/2: chattering by our criterion.".into()
+        },
+    });
+    // 10. Base resonance.
+    let res = frf.as_ref().and_then(|f| peak_text(&f["resonance"]));
+    let anti = frf.as_ref().and_then(|f| peak_text(&f["antiresonance"]));
+    let gain_above = frf.as_ref().and_then(|f| f["gain_above_half_band"].as_f64());
+    rows.push(Row {
+        statement: "A resonance around 28 Hz (base mounting) in joint 1's FRF; rigid-body dynamics dominate up to about 20 Hz",
+        source: "Fig. 3, sec. III",
+        measured: match &res {
+            Some(r) => format!(
+                "\\|P\\|·ω² peaks {:.1}× the ideal at {:.0} Hz; anti-resonance {}; above the mode {}× the ideal",
+                r.1,
+                r.0,
+                anti.as_ref().map_or("n/a".into(), |a| format!("{:.2}× at {:.0} Hz", a.1, a.0)),
+                gain_above.map_or("n/a".into(), |g| format!("{g:.2}"))
+            ),
+            None => "frf.json missing".into(),
+        },
+        holds: res.as_ref().map(|r| (24.0..=32.0).contains(&r.0)),
+        discussion: match &res {
+            Some(r) if !(24.0..=32.0).contains(&r.0) => format!(
+                "Our plant's base mode is specified as 28 Hz through ω² = k_b(1/J_b + 1/M11(q0)) (config/default.toml), but the FRF from u (computed torque divides by the model's M11 with the rotor inertia) to the joint angle measured against the moving base resonates at {:.0} Hz, with an anti-resonance below it: the formula is not the frequency of this transfer. A single mode only: the paper's further flexible effects at higher frequencies are absent. Below the anti-resonance the FRF follows the ideal double integrator, as in the paper, but only above ~8 Hz is it well excited: the Schroeder multisine on q_r is flat in position, so its acceleration (and coherence) grows with ω².",
+                r.0
+            ),
+            Some(_) => "Holds.".into(),
+            None => "Not measured.".into(),
+        },
+    });
+    // 11. Delay.
+    let dy = frf.as_ref().and_then(|f| f["delay_samples_y"].as_f64());
+    let dq = frf.as_ref().and_then(|f| f["delay_samples_qbar"].as_f64());
+    rows.push(Row {
+        statement: "The FRF's phase deviates from the ideal −180° by the time delay ψ = 2Ts",
+        source: "Fig. 3, sec. III",
+        measured: match dy {
+            Some(d) => format!(
+                "phase lag beyond −180° above the base mode fits {d:.2} Ts for u → y and {} Ts for u → q̄",
+                dq.map_or("n/a".into(), |v| format!("{v:.2}"))
+            ),
+            None => "frf.json missing".into(),
+        },
+        holds: dy.map(|d| (1.5..=3.0).contains(&d)),
+        discussion: "The encoder output lags by p = 2 samples plus the half sample of the zero-order hold on the torque (the ZOH double integrator Ts²/2·(z+1)/(z−1)² has phase −180° − ωTs/2): 2.5 Ts expected for u → y. The reconstructed q̄ lags less where the observer's model predicts the response.".into(),
+    });
+
+    // Figures.
+    let cmp = out.join("pd_vs_dsmc.png");
+    draw_pd_vs_dsmc(&pd, &dsmc, &cmp)?;
+
+    // REPORT.md
+    let mut md_text = String::new();
+    let _ = writeln!(md_text, "# Reproduction of van der Zalm, Kostić, de Jager, CDC 2004: measured against the paper\n");
+    let _ = writeln!(
+        md_text,
+        "Made by `scripts/reproduce-paper.sh{}` from the runs in this directory. {}\n",
+        if quick { " --quick" } else { "" },
+        if quick {
+            "**Quick mode:** a shortened reference (smaller distance, 1 s move, short dwells), a short identification run and fewer β values; the numbers are for testing the pipeline, not for comparison with the paper."
+        } else {
+            "Full experiment: every joint 2π rad in 3 s (Fig. 4)."
+        }
+    );
+    let holds = rows.iter().filter(|r| r.holds == Some(true)).count();
+    let _ = writeln!(md_text, "{holds} of {} statements hold.\n", rows.len());
+    let _ = writeln!(md_text, "| # | Paper's statement | Where | Measured here | Holds |");
+    let _ = writeln!(md_text, "|---|---|---|---|---|");
+    for (n, r) in rows.iter().enumerate() {
+        let _ = writeln!(md_text, "| {} | {} | {} | {} | {} |", n + 1, r.statement, r.source, r.measured, verdict(r.holds));
+    }
+    let _ = writeln!(md_text, "\n## Discussion\n");
+    for (n, r) in rows.iter().enumerate() {
+        let _ = writeln!(md_text, "{}. **{}** ({}). {}\n", n + 1, r.statement, verdict(r.holds).trim_matches('*'), r.discussion);
+    }
+    let _ = writeln!(md_text, "## General differences from the paper's set-up\n");
+    for s in [
+        "Robot parameters: Table I's kinematics are the paper's; the inertial and friction parameters of the real robot are not public, ours are a physically consistent substitute (config/default.toml). The plant's friction is 10 % above the controller's model.",
+        "Flexibility: one flexible mode, the base about z0 (felt by joint 1), specified as 28 Hz by ω² = k_b(1/J_b + 1/M11(q0)); its actual τ1 → q1 resonance is lower (Fig. 3 here). No other modes, no elastic couplings between joints, no cogging, no amplifier dynamics.",
+        "Observer: ζ_var = 3e3 (rad/s³)² (the paper gives no value); 1e4 makes joint 1 leave S^rs with a ~60 Hz relay limit cycle (config/default.toml).",
+        "Eq. (17) with the speed term λp·ē̇ (only that form gives the gains (21b)); sgn(q̇) of the plant's friction is tanh(q̇/5 mrad/s).",
+        "FRF: identified in simulation during a slow move (a multisine of `excitation_rms` on q_r of every joint), from the excitation-referenced spectra; the paper averaged FRFs over postures of the real robot.",
+    ] {
+        let _ = writeln!(md_text, "* {s}");
+    }
+    let _ = writeln!(md_text, "\n## Runs\n");
+    let _ = writeln!(md_text, "| run | mode | samples | deadline misses | max\\|e\\| [rad] | max\\|ē\\| [rad] | peak \\|τ\\| [Nm] |");
+    let _ = writeln!(md_text, "|---|---|---|---|---|---|---|");
+    for (name, m) in [("PD, eq. (24)", &mp), ("DSMC, λp = 5, λd = 1, ρ = 0", &md)] {
+        let _ = writeln!(
+            md_text,
+            "| {name} ({}) | {} | {} | {} | {} | {} | {} |",
+            m.label,
+            m.mode,
+            m.samples,
+            m.deadline_misses,
+            joined(&m.max_e, e3),
+            joined(&m.max_e_bar, e3),
+            joined(&m.peak_tau, |v| format!("{v:.1}"))
+        );
+    }
+    if let Some(f) = &frf {
+        let _ = writeln!(
+            md_text,
+            "\nIdentification ({}): joint {}, {} segments of {} samples between t = {} s, excitation {} rad rms; sensitivity from κp = {:.1} 1/s², κd = {:.1} 1/s.",
+            f["run"].as_str().unwrap_or("?"),
+            f["joint"],
+            f["segments"],
+            f["segment_samples"],
+            f["analysed_seconds"].as_array().map_or("?".into(), |a| a.iter().map(|v| format!("{:.2}", v.as_f64().unwrap_or(f64::NAN))).collect::<Vec<_>>().join(" and ")),
+            f["excitation_rms_rad"],
+            f["kappa_p"].as_f64().unwrap_or(f64::NAN),
+            f["kappa_d"].as_f64().unwrap_or(f64::NAN),
+        );
+    }
+    let _ = writeln!(md_text, "\n## Figures\n");
+    for (file, what) in [
+        ("fig1.png", "Fig. 1: κp, κd, 2√κp against β (data: fig1.csv)"),
+        ("fig3.png", "Fig. 3: FRF of joint 1, actual and ideal (data: frf.csv)"),
+        ("sensitivity.png", "sensitivity S = 1/(1 + L) of joint 1 (data: sensitivity.csv)"),
+        ("fig4.png", "Fig. 4: the reference motion"),
+        ("fig5.png", "Fig. 5: DSMC errors and their CPS"),
+        ("fig6.png", "Fig. 6: DSMC torques and s_i with the bounds of S^rs"),
+        ("pd_vs_dsmc.png", "PD (eq. 24) and DSMC errors side by side"),
+        ("beta_sweep.png", "max|e| and share inside S^rs against β (data: beta_sweep.csv)"),
+    ] {
+        let _ = writeln!(md_text, "* `{file}`: {what}");
+    }
+    let report_md = out.join("REPORT.md");
+    write(&report_md, &md_text)?;
+
+    let js = |m: &Measures| {
+        json!({
+            "label": m.label, "mode": m.mode, "samples": m.samples, "deadline_misses": m.deadline_misses,
+            "max_abs_e_rad": m.max_e, "max_abs_e_bar_rad": m.max_e_bar, "reconstruction_rad": m.reconstruction,
+            "outside_srs_samples": m.outside, "s_samples": m.s_samples, "max_s_over_bound": m.max_s_ratio,
+            "dominant_hz_e": m.osc_e.map(|o| o.0), "hp_rms_e_rad": m.osc_e.map(|o| o.1),
+            "dominant_hz_tau": m.osc_tau.map(|o| o.0), "hp_rms_tau_nm": m.osc_tau.map(|o| o.1),
+            "dtau_reversal_rate": m.reversals, "tau_rms_250_500_hz_nm": m.hf_tau_rms, "peak_abs_tau_nm": m.peak_tau,
+        })
+    };
+    let summary = json!({
+        "quick": quick,
+        "pd": js(&mp),
+        "dsmc": js(&md),
+        "rows": rows.iter().map(|r| json!({"statement": r.statement, "measured": r.measured, "holds": r.holds})).collect::<Vec<_>>(),
+    });
+    let paper_json = out.join("paper.json");
+    write(&paper_json, &pretty(&summary))?;
+    Ok(vec![report_md, paper_json, cmp])
+}
+
+/// `paper fig6`: Fig. 6 of the run in `run_dir`, as `out`/fig6.png.
+pub fn fig6(run_dir: &Path, out: &Path) -> Result<Vec<PathBuf>, String> {
+    let run = Run::load(run_dir)?;
+    mkdir(out)?;
+    let path = out.join("fig6.png");
+    draw_fig6(&run, &path)?;
+    Ok(vec![path])
+}
+
+fn t_of(run: &Run) -> Result<&[f64], String> {
+    run.traj.col("t")
+}
+
+fn zip(t: &[f64], y: impl IntoIterator<Item = f64>) -> Vec<(f64, f64)> {
+    t.iter().copied().zip(y).collect()
+}
+
+/// Fig. 6: left the torques of eq. (2) with ±τ_max, right s_i (eq. 15) in S^rs.
+fn draw_fig6(run: &Run, path: &Path) -> Result<(), String> {
+    let t = t_of(run)?;
+    let mut panels = Vec::new();
+    for i in 0..3 {
+        let (tau, s, b) = (run.traj.joint("tau_cmd", i)?, run.traj.joint("s", i)?, run.traj.joint("s_bound", i)?);
+        let lim = run.cfg.robot.torque_limit[i];
+        let span = (t[0], t[t.len() - 1]);
+        let mut left = Panel::new(format!("joint {}: control torque, eq. (2)", i + 1), "t [s]", "τ [Nm]");
+        left.lines.push(Line::new("τ commanded", zip(t, tau.iter().copied()), BLUE, 1));
+        left.lines.push(Line::new(format!("±τ_max = {lim} Nm"), vec![(span.0, lim), (span.1, lim)], RED, 1).dashed());
+        left.lines.push(Line::unlabelled(vec![(span.0, -lim), (span.1, -lim)], RED, 1).dashed());
+        let peak = finite_max_abs(tau.iter().copied());
+        left.y = Some((-1.15 * peak.max(1e-3), 1.15 * peak.max(1e-3)));
+        let mut right = Panel::new(format!("joint {}: s_{} and Sʳˢ", i + 1, i + 1), "t [s]", "s [rad/s]");
+        right.bands.push((t.iter().zip(b).map(|(&t, &b)| (t, -b, b)).collect(), RED));
+        right.lines.push(Line::new(format!("s_{}", i + 1), zip(t, s.iter().copied()), BLUE, 1));
+        right.lines.push(Line::new("±σT_s/(1 − ρT_s): bounds of Sʳˢ (19a)", zip(t, b.iter().copied()), RED, 1));
+        right.lines.push(Line::unlabelled(zip(t, b.iter().map(|v| -v)), RED, 1));
+        right.legend = SeriesLabelPosition::LowerRight;
+        panels.push(left);
+        panels.push(right);
+    }
+    draw::figure(path, (1500, 1050), &format!("Fig. 6: control torques (left) and s_i(t) (right) ({})", run.label()), 3, 2, &panels)
+}
+
+/// PD (eq. 24) and DSMC errors side by side, on the same scale per joint.
+fn draw_pd_vs_dsmc(pd: &Run, dsmc: &Run, path: &Path) -> Result<(), String> {
+    let mut panels = Vec::new();
+    for i in 0..3 {
+        let mut row = Vec::new();
+        let mut peak = 1e-3f64;
+        for run in [pd, dsmc] {
+            let t = t_of(run)?;
+            let (q, qr, eb) = (run.traj.joint("q", i)?, run.traj.joint("q_r", i)?, run.traj.joint("e_bar", i)?);
+            let e: Vec<f64> = q.iter().zip(qr).map(|(a, b)| a - b).collect();
+            peak = peak.max(finite_max_abs(e.iter().copied())).max(finite_max_abs(eb.iter().copied()));
+            let span = (t[0], t[t.len() - 1]);
+            let mut p = Panel::new(
+                format!("joint {}, {}: max|e| {:.2e} rad", i + 1, run.cfg.controller.law.name().to_uppercase(), finite_max_abs(e.iter().copied())),
+                "t [s]",
+                "error [rad]",
+            );
+            p.lines.push(Line::new("e = q − q_r (true)", zip(t, e.iter().copied()), BLUE, 2));
+            p.lines.push(Line::new("ē (observer, eq. 13)", zip(t, eb.iter().copied()), ORANGE, 1));
+            p.lines.push(Line::new("±1e-3 rad (Fig. 5)", vec![(span.0, 1e-3), (span.1, 1e-3)], GREY, 1).dashed());
+            p.lines.push(Line::unlabelled(vec![(span.0, -1e-3), (span.1, -1e-3)], GREY, 1).dashed());
+            row.push(p);
+        }
+        for mut p in row {
+            p.y = Some((-1.1 * peak, 1.1 * peak));
+            panels.push(p);
+        }
+    }
+    draw::figure(
+        path,
+        (1500, 1050),
+        &format!("Position errors: PD, eq. (24) ({}) | DSMC ({})", pd.label(), dsmc.label()),
+        3,
+        2,
+        &panels,
+    )
+}

@@ -1,0 +1,216 @@
+//! `scripts/reproduce-paper.sh --quick` end to end (issue 7): every file is
+//! written, REPORT.md holds a measured value for every statement of the
+//! paper, and Fig. 1's data cross at β = (√2 − 1)/Ts ≈ 414.21. Alone in its
+//! file, so no other trio runs in this binary while its realtime runs go.
+
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use rrr_tests::fixtures::repo_root;
+use rrr_tests::trio::{bin, bin_dir};
+
+/// The script's own bound is a few minutes of child timeouts; this one is the test's.
+const LIMIT: Duration = Duration::from_secs(600);
+
+fn script() -> PathBuf {
+    repo_root().join("scripts/reproduce-paper.sh")
+}
+
+/// Run the script in its own process group; on overrun kill the group and fail.
+fn run_script(args: &[&str]) -> Output {
+    for b in ["rrr-plant-sim", "rrr-controller", "rrr-supervisor"] {
+        bin(b);
+    }
+    let mut child = Command::new("bash")
+        .arg(script())
+        .args(args)
+        .env("RRR_BIN_DIR", bin_dir())
+        .current_dir(repo_root())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .process_group(0)
+        .spawn()
+        .expect("spawn bash scripts/reproduce-paper.sh");
+    let pid = child.id() as i32;
+    // Drain the pipes on threads so a chatty child cannot block.
+    let mut out = child.stdout.take().unwrap();
+    let mut err = child.stderr.take().unwrap();
+    let t_out = std::thread::spawn(move || {
+        let mut s = Vec::new();
+        std::io::Read::read_to_end(&mut out, &mut s).ok();
+        s
+    });
+    let t_err = std::thread::spawn(move || {
+        let mut s = Vec::new();
+        std::io::Read::read_to_end(&mut err, &mut s).ok();
+        s
+    });
+    let start = Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().expect("try_wait") {
+            break st;
+        }
+        if start.elapsed() > LIMIT {
+            // SAFETY: signals to our own child's process group.
+            unsafe { libc::kill(-pid, libc::SIGTERM) };
+            std::thread::sleep(Duration::from_secs(3));
+            unsafe { libc::kill(-pid, libc::SIGKILL) };
+            let _ = child.wait();
+            panic!("reproduce-paper.sh did not finish within {LIMIT:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    Output { status, stdout: t_out.join().unwrap_or_default(), stderr: t_err.join().unwrap_or_default() }
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The table row of REPORT.md whose statement contains `key`: its cells.
+fn row<'a>(report: &'a str, key: &str) -> Vec<&'a str> {
+    let line = report
+        .lines()
+        .find(|l| l.starts_with("| ") && l.contains(key))
+        .unwrap_or_else(|| panic!("REPORT.md has no row with '{key}':\n{report}"));
+    // Split on cell borders, not on the escaped \| inside cells.
+    let mut cells = Vec::new();
+    let (mut start, bytes) = (1usize, line.as_bytes());
+    for i in 1..bytes.len() {
+        if bytes[i] == b'|' && bytes[i - 1] != b'\\' {
+            cells.push(line[start..i].trim());
+            start = i + 1;
+        }
+    }
+    cells
+}
+
+#[test]
+fn quick_reproduction_writes_every_figure_and_a_measured_report() {
+    let out = std::env::temp_dir().join(format!("rrr-paper-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let res = run_script(&["--quick", "--out", out.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&res.stdout);
+    let stderr = String::from_utf8_lossy(&res.stderr);
+    assert!(res.status.success(), "reproduce-paper.sh failed: {:?}\nstdout:\n{stdout}\nstderr:\n{stderr}", res.status);
+
+    // One progress line per step, with the elapsed time.
+    for n in 1..=8 {
+        let prefix = format!("step {n}: ");
+        let line = stdout.lines().find(|l| l.contains(&prefix)).unwrap_or_else(|| panic!("no progress line for step {n}:\n{stdout}"));
+        assert!(line.starts_with('[') && line.contains(" s] "), "{line}");
+    }
+
+    // Every file.
+    for f in [
+        "REPORT.md",
+        "paper.json",
+        "fig1.png",
+        "fig1.csv",
+        "fig1.json",
+        "fig3.png",
+        "frf.csv",
+        "frf.json",
+        "sensitivity.png",
+        "sensitivity.csv",
+        "fig4.png",
+        "fig5.png",
+        "fig6.png",
+        "pd_vs_dsmc.png",
+        "beta_sweep.png",
+        "beta_sweep.csv",
+        "beta_sweep.json",
+        "pd/report.json",
+        "pd/trajectory.csv",
+        "dsmc/report.json",
+        "dsmc/trajectory.csv",
+        "ident/report.json",
+        "config/dsmc.toml",
+    ] {
+        let p = out.join(f);
+        let len = std::fs::metadata(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())).len();
+        assert!(len > 0, "{} is empty", p.display());
+        if f.ends_with(".png") {
+            let bytes = std::fs::read(&p).unwrap();
+            assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n") && len > 10_000, "{} is no drawn PNG ({len} bytes)", p.display());
+        }
+    }
+
+    // The runs are the paper's: PD realtime, DSMC realtime, complete.
+    for (dir, law) in [("pd", "pd"), ("dsmc", "dsmc")] {
+        let r: serde_json::Value = serde_json::from_str(&read(&out.join(dir).join("report.json"))).unwrap();
+        assert_eq!(r["run"]["mode"], "realtime", "{dir}");
+        assert_eq!(r["run"]["controller"], law, "{dir}");
+        assert_eq!(r["run"]["samples"], r["run"]["planned_samples"], "{dir}");
+    }
+
+    // REPORT.md: every statement with a measured value and a verdict.
+    let report = read(&out.join("REPORT.md"));
+    for key in [
+        "Errors of joints 1 and 2",
+        "Joint 3's error peaks",
+        "State reconstruction",
+        "remains within S_i^rs",
+        "κd > 2√κp",
+        "β_i ≤ 12",
+        "Oscillation around 20 Hz",
+        "peaking around 20 Hz of the sensitivity",
+        "chattering",
+    ] {
+        let cells = row(&report, key);
+        assert_eq!(cells.len(), 5, "row '{key}': {cells:?}");
+        let (measured, holds) = (cells[3], cells[4]);
+        assert!(measured.chars().any(|c| c.is_ascii_digit()), "row '{key}' has no measured value: {measured}");
+        assert!(!measured.contains("missing"), "row '{key}': {measured}");
+        assert!(holds == "yes" || holds == "**no**", "row '{key}' has no verdict: {holds}");
+    }
+    assert!(report.contains("## Discussion") && report.contains("Quick mode"), "{report}");
+    assert!(report.contains("## Steps and elapsed time"), "{report}");
+    // Statements that hold in any run of this model: exact algebra, and the DSMC's errors.
+    assert_eq!(row(&report, "κd > 2√κp")[4], "yes");
+    assert_eq!(row(&report, "Errors of joints 1 and 2")[4], "yes");
+
+    // Fig. 1's data: κd − 2√κp changes sign at β ≈ 414.21.
+    let csv = read(&out.join("fig1.csv"));
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("beta,kappa_p,kappa_d,two_sqrt_kappa_p"));
+    let rows: Vec<[f64; 4]> = lines
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            [v[0], v[1], v[2], v[3]]
+        })
+        .collect();
+    assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]), "β must increase");
+    let crossing = rows
+        .windows(2)
+        .find_map(|w| {
+            let (a, b) = (w[0][2] - w[0][3], w[1][2] - w[1][3]);
+            (a > 0.0 && b <= 0.0).then(|| w[0][0] + (w[1][0] - w[0][0]) * a / (a - b))
+        })
+        .expect("κd and 2√κp cross in fig1.csv");
+    assert!((crossing - 414.21).abs() < 0.5, "crossing at β = {crossing}");
+    assert!(rows.iter().filter(|r| r[0] < 400.0).all(|r| r[2] > r[3]), "κd > 2√κp below the crossing");
+    assert!(rows.iter().any(|r| r[0] <= 1.5) && rows.iter().any(|r| r[0] >= 1e4 * 0.999), "the three panels' ranges");
+
+    // The FRF found a resonance and the delay's phase lag; the sweep ran.
+    let frf: serde_json::Value = serde_json::from_str(&read(&out.join("frf.json"))).unwrap();
+    assert!(frf["resonance"]["f_hz"].as_f64().is_some(), "{frf}");
+    let d = frf["delay_samples_y"].as_f64().unwrap();
+    assert!(d > 1.5 && d < 3.5, "delay {d} samples");
+    let sweep: serde_json::Value = serde_json::from_str(&read(&out.join("beta_sweep.json"))).unwrap();
+    assert!(sweep["runs"].as_u64().unwrap() >= 4, "{sweep}");
+
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn bad_arguments_exit_2() {
+    let res = run_script(&["--bogus"]);
+    assert_eq!(res.status.code(), Some(2), "{}", String::from_utf8_lossy(&res.stderr));
+    assert!(String::from_utf8_lossy(&res.stderr).contains("unknown argument"));
+    let res = run_script(&["--out"]);
+    assert_eq!(res.status.code(), Some(2));
+}
