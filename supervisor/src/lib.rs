@@ -4,6 +4,7 @@
 
 pub mod live;
 pub mod outputs;
+pub mod paper;
 pub mod plot;
 pub mod spectrum;
 

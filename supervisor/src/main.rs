@@ -52,6 +52,11 @@ enum Cmd {
         #[arg(long)]
         run: PathBuf,
     },
+    /// The paper's figures and REPORT.md from run directories (scripts/reproduce-paper.sh).
+    Paper {
+        #[command(subcommand)]
+        cmd: rrr_supervisor::paper::PaperCmd,
+    },
 }
 
 /// A peer silent this long is looked up in iceoryx2's node list.
@@ -77,6 +82,7 @@ fn main() -> ExitCode {
     match cli.cmd {
         Some(Cmd::Run { args }) => run(args),
         Some(Cmd::Plot { run }) => plot(run),
+        Some(Cmd::Paper { cmd }) => rrr_supervisor::paper::main(cmd),
         None => run(cli.run),
     }
 }
