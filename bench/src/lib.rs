@@ -26,7 +26,8 @@ pub struct Args {
 impl Args {
     /// Parse `std::env::args()`. `--help` prints `usage` and exits 0.
     pub fn parse(program: &'static str, known: &[&str], usage: &str) -> Self {
-        Self::from_iter(program, known, usage, std::env::args().skip(1)).unwrap_or_else(|e| bad_input(program, e))
+        Self::from_iter(program, known, usage, std::env::args().skip(1))
+            .unwrap_or_else(|e| bad_input(program, e))
     }
 
     pub fn from_iter(
@@ -60,11 +61,16 @@ impl Args {
 
     /// The last value given for `flag`.
     pub fn get(&self, flag: &str) -> Option<&str> {
-        self.pairs.iter().rev().find(|(f, _)| f == flag).map(|(_, v)| v.as_str())
+        self.pairs
+            .iter()
+            .rev()
+            .find(|(f, _)| f == flag)
+            .map(|(_, v)| v.as_str())
     }
 
     pub fn required(&self, flag: &str) -> &str {
-        self.get(flag).unwrap_or_else(|| bad_input(self.program, format!("{flag}: required")))
+        self.get(flag)
+            .unwrap_or_else(|| bad_input(self.program, format!("{flag}: required")))
     }
 
     /// A number in `[min, max]`, or `default` when absent.
@@ -73,7 +79,10 @@ impl Args {
             None => default,
             Some(v) => match v.parse::<f64>() {
                 Ok(x) if x.is_finite() && x >= min && x <= max => x,
-                _ => bad_input(self.program, format!("{flag} {v}: must be a number in [{min}, {max}]")),
+                _ => bad_input(
+                    self.program,
+                    format!("{flag} {v}: must be a number in [{min}, {max}]"),
+                ),
             },
         }
     }
@@ -84,7 +93,10 @@ impl Args {
             None => default,
             Some(v) => match v.parse::<i64>() {
                 Ok(x) if x >= min && x <= max => x,
-                _ => bad_input(self.program, format!("{flag} {v}: must be an integer in [{min}, {max}]")),
+                _ => bad_input(
+                    self.program,
+                    format!("{flag} {v}: must be an integer in [{min}, {max}]"),
+                ),
             },
         }
     }
@@ -94,7 +106,10 @@ impl Args {
         match self.get(flag) {
             None => default,
             Some(v) if choices.contains(&v) => v,
-            Some(v) => bad_input(self.program, format!("{flag} {v}: must be one of {}", choices.join("|"))),
+            Some(v) => bad_input(
+                self.program,
+                format!("{flag} {v}: must be one of {}", choices.join("|")),
+            ),
         }
     }
 }
@@ -106,7 +121,8 @@ pub const HIST_SIGFIG: u8 = 3;
 /// A latency histogram in ns, 1 ns … 100 s, 3 significant digits: the
 /// supervisor's. Allocates once; recording never allocates.
 pub fn histogram() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, HIST_MAX_NS, HIST_SIGFIG).expect("constant, valid histogram bounds")
+    Histogram::new_with_bounds(1, HIST_MAX_NS, HIST_SIGFIG)
+        .expect("constant, valid histogram bounds")
 }
 
 /// Record one sample clamped into the histogram's range, exactly as the
@@ -142,7 +158,11 @@ pub const HGRM_UNIT: &str = "us";
 /// distance, then the Mean/Max/Buckets footer.
 pub fn hgrm_text(h: &Histogram<u64>) -> String {
     let mut out = String::new();
-    let _ = writeln!(out, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)");
+    let _ = writeln!(
+        out,
+        "{:>12} {:>14} {:>10} {:>14}\n",
+        "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
+    );
     let mut total = 0u64;
     if !h.is_empty() {
         for v in h.iter_quantiles(5) {
@@ -150,23 +170,47 @@ pub fn hgrm_text(h: &Histogram<u64>) -> String {
             let value = v.value_iterated_to() as f64 / HGRM_SCALE;
             let q = v.quantile_iterated_to();
             if q < 1.0 {
-                let _ = writeln!(out, "{value:12.3} {q:2.12} {total:10} {:14.2}", 1.0 / (1.0 - q));
+                let _ = writeln!(
+                    out,
+                    "{value:12.3} {q:2.12} {total:10} {:14.2}",
+                    1.0 / (1.0 - q)
+                );
             } else {
                 let _ = writeln!(out, "{value:12.3} {q:2.12} {total:10}");
             }
         }
     }
-    let (mean, sd, max) = if h.is_empty() { (0.0, 0.0, 0.0) } else { (h.mean(), h.stdev(), h.max() as f64) };
+    let (mean, sd, max) = if h.is_empty() {
+        (0.0, 0.0, 0.0)
+    } else {
+        (h.mean(), h.stdev(), h.max() as f64)
+    };
     let sub_buckets = (2 * 10u32.pow(u32::from(h.sigfig()))).next_power_of_two();
-    let _ = writeln!(out, "#[Mean    = {:12.3}, StdDeviation   = {:12.3}]", mean / HGRM_SCALE, sd / HGRM_SCALE);
-    let _ = writeln!(out, "#[Max     = {:12.3}, Total count    = {:12}]", max / HGRM_SCALE, h.len());
-    let _ = writeln!(out, "#[Buckets = {:12}, SubBuckets     = {:12}]", h.buckets(), sub_buckets);
+    let _ = writeln!(
+        out,
+        "#[Mean    = {:12.3}, StdDeviation   = {:12.3}]",
+        mean / HGRM_SCALE,
+        sd / HGRM_SCALE
+    );
+    let _ = writeln!(
+        out,
+        "#[Max     = {:12.3}, Total count    = {:12}]",
+        max / HGRM_SCALE,
+        h.len()
+    );
+    let _ = writeln!(
+        out,
+        "#[Buckets = {:12}, SubBuckets     = {:12}]",
+        h.buckets(),
+        sub_buckets
+    );
     out
 }
 
 pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> Result<(), String> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     }
     std::fs::write(path, hgrm_text(h)).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
@@ -174,12 +218,25 @@ pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> Result<(), String> {
 /// Check up front that `--out` can be written, so a bad path fails before
 /// a long run rather than after it.
 pub fn check_writable(program: &str, flag: &str, path: &Path) {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     if let Err(e) = std::fs::create_dir_all(dir) {
-        bad_input(program, format!("{flag} {}: cannot create directory: {e}", path.display()));
+        bad_input(
+            program,
+            format!("{flag} {}: cannot create directory: {e}", path.display()),
+        );
     }
-    if let Err(e) = std::fs::OpenOptions::new().create(true).append(true).open(path) {
-        bad_input(program, format!("{flag} {}: cannot write: {e}", path.display()));
+    if let Err(e) = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+    {
+        bad_input(
+            program,
+            format!("{flag} {}: cannot write: {e}", path.display()),
+        );
     }
 }
 
@@ -195,22 +252,36 @@ mod tests {
         }
         let t = hgrm_text(&h);
         let mut lines = t.lines();
-        assert!(lines.next().unwrap().contains("Value     Percentile TotalCount 1/(1-Percentile)"));
+        assert!(lines
+            .next()
+            .unwrap()
+            .contains("Value     Percentile TotalCount 1/(1-Percentile)"));
         assert_eq!(lines.next(), Some(""));
-        let rows: Vec<&str> = t.lines().filter(|l| l.starts_with(' ') && !l.trim().is_empty()).skip(1).collect();
+        let rows: Vec<&str> = t
+            .lines()
+            .filter(|l| l.starts_with(' ') && !l.trim().is_empty())
+            .skip(1)
+            .collect();
         let last: Vec<&str> = rows.last().unwrap().split_whitespace().collect();
         assert_eq!(last[1], "1.000000000000");
         assert_eq!(last[2], "1000");
-        assert!((last[0].parse::<f64>().unwrap() - 1000.0).abs() < 1.0, "max is 1000 us");
+        assert!(
+            (last[0].parse::<f64>().unwrap() - 1000.0).abs() < 1.0,
+            "max is 1000 us"
+        );
         assert!(t.contains("#[Max     ="));
         assert!(t.contains("Total count    =         1000]"));
     }
 
     #[test]
     fn bad_flags_are_errors_naming_the_flag() {
-        let a = |v: &[&str]| Args::from_iter("t", &["--seconds"], "", v.iter().map(|s| s.to_string()));
+        let a =
+            |v: &[&str]| Args::from_iter("t", &["--seconds"], "", v.iter().map(|s| s.to_string()));
         assert!(a(&["--bogus", "1"]).err().unwrap().contains("'--bogus'"));
-        assert!(a(&["--seconds"]).err().unwrap().contains("--seconds: needs a value"));
+        assert!(a(&["--seconds"])
+            .err()
+            .unwrap()
+            .contains("--seconds: needs a value"));
         assert_eq!(a(&["--seconds=3"]).unwrap().get("--seconds"), Some("3"));
     }
 }

@@ -17,9 +17,18 @@ fn dynamics(c: &mut Criterion) {
     let qd = Vector3::new(3.1, 2.9, -3.3);
     let qdd = Vector3::new(4.0, -3.5, 5.2);
     c.bench_function("robot_rnea", |b| {
-        b.iter(|| black_box(robot.rnea(black_box(&q), black_box(&qd), black_box(&qdd), black_box(robot.gravity))))
+        b.iter(|| {
+            black_box(robot.rnea(
+                black_box(&q),
+                black_box(&qd),
+                black_box(&qdd),
+                black_box(robot.gravity),
+            ))
+        })
     });
-    c.bench_function("robot_mass_matrix", |b| b.iter(|| black_box(robot.mass_matrix(black_box(&q)))));
+    c.bench_function("robot_mass_matrix", |b| {
+        b.iter(|| black_box(robot.mass_matrix(black_box(&q))))
+    });
 }
 
 criterion_group!(benches, dynamics);

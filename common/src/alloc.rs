@@ -55,7 +55,12 @@ fn pool_alloc() -> Option<*mut u8> {
         let mut cur = word.load(Ordering::Relaxed);
         while cur != u64::MAX {
             let bit = (!cur).trailing_zeros() as usize;
-            match word.compare_exchange_weak(cur, cur | (1 << bit), Ordering::Acquire, Ordering::Relaxed) {
+            match word.compare_exchange_weak(
+                cur,
+                cur | (1 << bit),
+                Ordering::Acquire,
+                Ordering::Relaxed,
+            ) {
                 Ok(_) => return Some((pool_base() + (w * 64 + bit) * BLOCK) as *mut u8),
                 Err(now) => cur = now,
             }
@@ -113,7 +118,12 @@ unsafe impl GlobalAlloc for CountingAllocator {
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         if in_pool(ptr) {
             // SAFETY: new layout is valid (same align, caller-checked size).
-            let new = unsafe { alloc_impl(Layout::from_size_align_unchecked(new_size, layout.align()), false) };
+            let new = unsafe {
+                alloc_impl(
+                    Layout::from_size_align_unchecked(new_size, layout.align()),
+                    false,
+                )
+            };
             if !new.is_null() {
                 unsafe { std::ptr::copy_nonoverlapping(ptr, new, layout.size().min(new_size)) };
                 pool_free(ptr);

@@ -12,11 +12,16 @@ pub const EXIT_BAD_INPUT: u8 = 2;
 pub fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     if parts.len() != 3 {
-        return Err(format!("expected 3 comma-separated numbers, got {}", parts.len()));
+        return Err(format!(
+            "expected 3 comma-separated numbers, got {}",
+            parts.len()
+        ));
     }
     let mut v = [0.0; 3];
     for (i, p) in parts.iter().enumerate() {
-        v[i] = p.parse::<f64>().map_err(|_| format!("'{p}' is not a number"))?;
+        v[i] = p
+            .parse::<f64>()
+            .map_err(|_| format!("'{p}' is not a number"))?;
         if !v[i].is_finite() {
             return Err(format!("'{p}' is not a finite number"));
         }

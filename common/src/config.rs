@@ -364,19 +364,34 @@ impl FaultConfig {
     pub fn active_plant(&self) -> Vec<String> {
         let mut v = Vec::new();
         if self.drop_samples_rate > 0.0 {
-            v.push(format!("dropping {:.1} % of encoder samples", 100.0 * self.drop_samples_rate));
+            v.push(format!(
+                "dropping {:.1} % of encoder samples",
+                100.0 * self.drop_samples_rate
+            ));
         }
         if self.drop_samples_burst > 0 {
-            v.push(format!("dropping {} encoder samples from k = {}", self.drop_samples_burst, self.drop_samples_at));
+            v.push(format!(
+                "dropping {} encoder samples from k = {}",
+                self.drop_samples_burst, self.drop_samples_at
+            ));
         }
         if self.drop_commands_rate > 0.0 {
-            v.push(format!("dropping {:.1} % of torque commands", 100.0 * self.drop_commands_rate));
+            v.push(format!(
+                "dropping {:.1} % of torque commands",
+                100.0 * self.drop_commands_rate
+            ));
         }
         if self.drop_commands_burst > 0 {
-            v.push(format!("dropping {} torque commands from k = {}", self.drop_commands_burst, self.drop_commands_at));
+            v.push(format!(
+                "dropping {} torque commands from k = {}",
+                self.drop_commands_burst, self.drop_commands_at
+            ));
         }
         if self.extra_delay > 0 {
-            v.push(format!("measurement delay +{} samples from k = {}", self.extra_delay, self.extra_delay_at));
+            v.push(format!(
+                "measurement delay +{} samples from k = {}",
+                self.extra_delay, self.extra_delay_at
+            ));
         }
         v
     }
@@ -384,13 +399,23 @@ impl FaultConfig {
     pub fn active_controller(&self) -> Vec<String> {
         let mut v = Vec::new();
         if self.stall > 0.0 && self.stall_fraction > 0.0 {
-            v.push(format!("stalling {:.0} us on {:.0} % of samples", self.stall * 1e6, 100.0 * self.stall_fraction));
+            v.push(format!(
+                "stalling {:.0} us on {:.0} % of samples",
+                self.stall * 1e6,
+                100.0 * self.stall_fraction
+            ));
         }
         if self.transport_delay > 0.0 {
-            v.push(format!("holding each command back {:.0} us", self.transport_delay * 1e6));
+            v.push(format!(
+                "holding each command back {:.0} us",
+                self.transport_delay * 1e6
+            ));
         }
         if self.bad_torque != BadTorque::None && self.bad_torque_count > 0 {
-            v.push(format!("sending {:?} torques on {} samples from k = {}", self.bad_torque, self.bad_torque_count, self.bad_torque_at));
+            v.push(format!(
+                "sending {:?} torques on {} samples from k = {}",
+                self.bad_torque, self.bad_torque_count, self.bad_torque_at
+            ));
         }
         v
     }
@@ -399,7 +424,8 @@ impl FaultConfig {
 /// Deterministic per-sample fault decisions: a hash of (seed, stream, k),
 /// so a fault run is reproducible and independent of scheduling.
 pub fn fault_draw(seed: u64, stream: u64, k: u64) -> f64 {
-    let mut z = seed ^ stream.wrapping_mul(0xA24B_AED4_963E_E407) ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    let mut z =
+        seed ^ stream.wrapping_mul(0xA24B_AED4_963E_E407) ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^= z >> 31;
@@ -415,7 +441,10 @@ pub struct ConfigError {
 
 impl ConfigError {
     pub fn new(field: impl Into<String>, rule: impl Into<String>) -> Self {
-        Self { field: field.into(), rule: rule.into() }
+        Self {
+            field: field.into(),
+            rule: rule.into(),
+        }
     }
 }
 
@@ -441,21 +470,33 @@ fn check(ok: bool, field: impl Into<String>, rule: &str) -> Result<(), ConfigErr
 
 fn finite3(v: &[f64; 3], field: &str) -> Result<(), ConfigError> {
     for (i, x) in v.iter().enumerate() {
-        check(x.is_finite(), format!("{field}[{i}]"), "must be a finite number")?;
+        check(
+            x.is_finite(),
+            format!("{field}[{i}]"),
+            "must be a finite number",
+        )?;
     }
     Ok(())
 }
 
 fn positive3(v: &[f64; 3], field: &str) -> Result<(), ConfigError> {
     for (i, x) in v.iter().enumerate() {
-        check(x.is_finite() && *x > 0.0, format!("{field}[{i}]"), "must be > 0")?;
+        check(
+            x.is_finite() && *x > 0.0,
+            format!("{field}[{i}]"),
+            "must be > 0",
+        )?;
     }
     Ok(())
 }
 
 fn nonneg3(v: &[f64; 3], field: &str) -> Result<(), ConfigError> {
     for (i, x) in v.iter().enumerate() {
-        check(x.is_finite() && *x >= 0.0, format!("{field}[{i}]"), "must be >= 0")?;
+        check(
+            x.is_finite() && *x >= 0.0,
+            format!("{field}[{i}]"),
+            "must be >= 0",
+        )?;
     }
     Ok(())
 }
@@ -488,11 +529,11 @@ impl Config {
 
     /// Read, parse and check a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ConfigError::new("", format!("cannot read config {}: {e}", path.display())))?;
-        Self::from_toml_str(&text).map_err(|e| {
-            ConfigError::new(e.field, format!("{} [in {}]", e.rule, path.display()))
-        })
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            ConfigError::new("", format!("cannot read config {}: {e}", path.display()))
+        })?;
+        Self::from_toml_str(&text)
+            .map_err(|e| ConfigError::new(e.field, format!("{} [in {}]", e.rule, path.display())))
     }
 
     pub fn to_toml_string(&self) -> String {
@@ -517,7 +558,11 @@ impl Config {
             "timing.command_deadline",
             "must be > 0 and < Ts (the plant integrates after it)",
         )?;
-        check(t.peer_timeout.is_finite() && t.peer_timeout > 0.0, "timing.peer_timeout", "must be > 0")?;
+        check(
+            t.peer_timeout.is_finite() && t.peer_timeout > 0.0,
+            "timing.peer_timeout",
+            "must be > 0",
+        )?;
         check(
             t.supervisor_wait.is_finite() && t.supervisor_wait >= 0.0,
             "timing.supervisor_wait",
@@ -527,7 +572,10 @@ impl Config {
         check(
             !sv.prefix.is_empty()
                 && sv.prefix.len() <= 64
-                && sv.prefix.chars().all(|c| c.is_ascii_alphanumeric() || "-_./".contains(c)),
+                && sv
+                    .prefix
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_./".contains(c)),
             "services.prefix",
             "must be 1-64 characters of [A-Za-z0-9-_./]",
         )?;
@@ -535,10 +583,21 @@ impl Config {
         check(
             sv.telemetry_buffer >= hiccup.max(16) && sv.telemetry_buffer <= 1 << 20,
             "services.telemetry_buffer",
-            &format!("must hold a 100 ms hiccup: >= {} samples (and <= 2^20)", hiccup.max(16)),
+            &format!(
+                "must hold a 100 ms hiccup: >= {} samples (and <= 2^20)",
+                hiccup.max(16)
+            ),
         )?;
-        for (name, r) in [("plant", &self.rt.plant), ("controller", &self.rt.controller), ("supervisor", &self.rt.supervisor)] {
-            check(r.core >= -1 && r.core < 1024, format!("rt.{name}.core"), "must be -1 (unpinned) or a core index")?;
+        for (name, r) in [
+            ("plant", &self.rt.plant),
+            ("controller", &self.rt.controller),
+            ("supervisor", &self.rt.supervisor),
+        ] {
+            check(
+                r.core >= -1 && r.core < 1024,
+                format!("rt.{name}.core"),
+                "must be -1 (unpinned) or a core index",
+            )?;
             check(
                 (0..=99).contains(&r.fifo_priority),
                 format!("rt.{name}.fifo_priority"),
@@ -550,12 +609,20 @@ impl Config {
         finite3(&r.dh_alpha, "robot.dh_alpha")?;
         finite3(&r.dh_a, "robot.dh_a")?;
         finite3(&r.dh_d, "robot.dh_d")?;
-        check(r.gravity.is_finite() && r.gravity >= 0.0, "robot.gravity", "must be >= 0")?;
+        check(
+            r.gravity.is_finite() && r.gravity >= 0.0,
+            "robot.gravity",
+            "must be >= 0",
+        )?;
         nonneg3(&r.rotor_inertia, "robot.rotor_inertia")?;
         positive3(&r.torque_limit, "robot.torque_limit")?;
         for (i, l) in r.link.iter().enumerate() {
             let f = format!("robot.link[{i}]");
-            check(l.mass.is_finite() && l.mass > 0.0, format!("{f}.mass"), "must be > 0")?;
+            check(
+                l.mass.is_finite() && l.mass > 0.0,
+                format!("{f}.mass"),
+                "must be > 0",
+            )?;
             finite3(&l.com, &format!("{f}.com"))?;
             let [ixx, iyy, izz, ixy, ixz, iyz] = l.inertia;
             let m = nalgebra::Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
@@ -581,7 +648,11 @@ impl Config {
         )?;
 
         let p = &self.plant;
-        check(p.substeps >= 1 && p.substeps <= 10_000, "plant.substeps", "must be in 1..=10000")?;
+        check(
+            p.substeps >= 1 && p.substeps <= 10_000,
+            "plant.substeps",
+            "must be in 1..=10000",
+        )?;
         check(
             p.friction_scale.is_finite() && p.friction_scale >= 0.0,
             "plant.friction_scale",
@@ -592,14 +663,22 @@ impl Config {
             "plant.delay_samples",
             &format!("= p must be <= {MAX_DELAY}"),
         )?;
-        check(p.encoder.counts_per_rev >= 1, "plant.encoder.counts_per_rev", "must be >= 1")?;
+        check(
+            p.encoder.counts_per_rev >= 1,
+            "plant.encoder.counts_per_rev",
+            "must be >= 1",
+        )?;
         check(
             p.encoder.noise_std.is_finite() && p.encoder.noise_std >= 0.0,
             "plant.encoder.noise_std",
             "must be >= 0",
         )?;
         let b = &p.base;
-        check(b.inertia.is_finite() && b.inertia > 0.0, "plant.base.inertia", "= J_b must be > 0")?;
+        check(
+            b.inertia.is_finite() && b.inertia > 0.0,
+            "plant.base.inertia",
+            "= J_b must be > 0",
+        )?;
         check(
             b.frequency_hz.is_finite() && b.frequency_hz > 0.0,
             "plant.base.frequency_hz",
@@ -624,7 +703,11 @@ impl Config {
         let rf = &self.reference;
         finite3(&rf.start, "reference.start")?;
         finite3(&rf.distance, "reference.distance")?;
-        check(rf.duration.is_finite() && rf.duration > 0.0, "reference.duration", "must be > 0")?;
+        check(
+            rf.duration.is_finite() && rf.duration > 0.0,
+            "reference.duration",
+            "must be > 0",
+        )?;
         check(
             rf.dwell_before.is_finite() && rf.dwell_before >= 0.0,
             "reference.dwell_before",
@@ -635,14 +718,21 @@ impl Config {
             "reference.dwell_after",
             "must be >= 0",
         )?;
-        check(rf.excitation_rms.is_finite() && rf.excitation_rms >= 0.0, "reference.excitation_rms", "must be >= 0")?;
         check(
-            rf.excitation_min_hz.is_finite() && rf.excitation_min_hz > 0.0 && rf.excitation_max_hz >= rf.excitation_min_hz,
+            rf.excitation_rms.is_finite() && rf.excitation_rms >= 0.0,
+            "reference.excitation_rms",
+            "must be >= 0",
+        )?;
+        check(
+            rf.excitation_min_hz.is_finite()
+                && rf.excitation_min_hz > 0.0
+                && rf.excitation_max_hz >= rf.excitation_min_hz,
             "reference.excitation_min_hz",
             "must be > 0 and <= excitation_max_hz",
         )?;
         check(
-            rf.excitation_max_hz < 0.5 / ts && (rf.excitation_max_hz / rf.excitation_min_hz) <= 10_000.0,
+            rf.excitation_max_hz < 0.5 / ts
+                && (rf.excitation_max_hz / rf.excitation_min_hz) <= 10_000.0,
             "reference.excitation_max_hz",
             "must stay below the Nyquist frequency 1/(2Ts), with at most 10^4 lines",
         )?;
@@ -686,7 +776,11 @@ impl Config {
         finite3(&pd.kappa_p, "controller.pd.kappa_p")?;
         finite3(&pd.kappa_d, "controller.pd.kappa_d")?;
         let c = &self.controller.calibration;
-        check(c.margin.is_finite() && c.margin > 0.0, "controller.calibration.margin", "must be > 0")?;
+        check(
+            c.margin.is_finite() && c.margin > 0.0,
+            "controller.calibration.margin",
+            "must be > 0",
+        )?;
         check(
             c.sigma_factor.is_finite() && c.sigma_factor > 1.0,
             "controller.calibration.sigma_factor",
@@ -694,19 +788,59 @@ impl Config {
         )?;
 
         let sf = &self.safety;
-        check(sf.watchdog_misses >= 1, "safety.watchdog_misses", "must be >= 1")?;
+        check(
+            sf.watchdog_misses >= 1,
+            "safety.watchdog_misses",
+            "must be >= 1",
+        )?;
         nonneg3(&sf.brake_damping, "safety.brake_damping")?;
-        check(sf.stop_deceleration.is_finite() && sf.stop_deceleration > 0.0, "safety.stop_deceleration", "must be > 0")?;
-        check(sf.controller_silence.is_finite() && sf.controller_silence > 0.0, "safety.controller_silence", "must be > 0")?;
-        check(sf.srs_exit_samples >= 1, "safety.srs_exit_samples", "must be >= 1")?;
-        check(sf.max_error.is_finite() && sf.max_error > 0.0, "safety.max_error", "must be > 0")?;
-        check(sf.miss_window.is_finite() && sf.miss_window >= ts, "safety.miss_window", "must be >= Ts")?;
-        check(sf.saturation_time.is_finite() && sf.saturation_time > 0.0, "safety.saturation_time", "must be > 0")?;
+        check(
+            sf.stop_deceleration.is_finite() && sf.stop_deceleration > 0.0,
+            "safety.stop_deceleration",
+            "must be > 0",
+        )?;
+        check(
+            sf.controller_silence.is_finite() && sf.controller_silence > 0.0,
+            "safety.controller_silence",
+            "must be > 0",
+        )?;
+        check(
+            sf.srs_exit_samples >= 1,
+            "safety.srs_exit_samples",
+            "must be >= 1",
+        )?;
+        check(
+            sf.max_error.is_finite() && sf.max_error > 0.0,
+            "safety.max_error",
+            "must be > 0",
+        )?;
+        check(
+            sf.miss_window.is_finite() && sf.miss_window >= ts,
+            "safety.miss_window",
+            "must be >= Ts",
+        )?;
+        check(
+            sf.saturation_time.is_finite() && sf.saturation_time > 0.0,
+            "safety.saturation_time",
+            "must be > 0",
+        )?;
         let f = &self.faults;
-        for (name, v) in [("drop_samples_rate", f.drop_samples_rate), ("drop_commands_rate", f.drop_commands_rate), ("stall_fraction", f.stall_fraction)] {
-            check(v.is_finite() && (0.0..=1.0).contains(&v), format!("faults.{name}"), "must be in [0, 1]")?;
+        for (name, v) in [
+            ("drop_samples_rate", f.drop_samples_rate),
+            ("drop_commands_rate", f.drop_commands_rate),
+            ("stall_fraction", f.stall_fraction),
+        ] {
+            check(
+                v.is_finite() && (0.0..=1.0).contains(&v),
+                format!("faults.{name}"),
+                "must be in [0, 1]",
+            )?;
         }
-        check(f.stall.is_finite() && (0.0..1.0).contains(&f.stall), "faults.stall", "must be in [0, 1) s")?;
+        check(
+            f.stall.is_finite() && (0.0..1.0).contains(&f.stall),
+            "faults.stall",
+            "must be in [0, 1) s",
+        )?;
         check(
             f.transport_delay.is_finite() && (0.0..1.0).contains(&f.transport_delay),
             "faults.transport_delay",
@@ -719,8 +853,16 @@ impl Config {
         )?;
 
         let o = &self.observer;
-        check(o.p <= MAX_DELAY, "observer.p", &format!("must be <= {MAX_DELAY}"))?;
-        check(o.zeta_var.is_finite() && o.zeta_var > 0.0, "observer.zeta_var", "must be > 0")?;
+        check(
+            o.p <= MAX_DELAY,
+            "observer.p",
+            &format!("must be <= {MAX_DELAY}"),
+        )?;
+        check(
+            o.zeta_var.is_finite() && o.zeta_var > 0.0,
+            "observer.zeta_var",
+            "must be > 0",
+        )?;
         Ok(())
     }
 
@@ -737,7 +879,11 @@ impl Config {
         let q0 = Vector3::from(self.reference.start);
         let m = robot.mass_matrix(&q0);
         let min_eig = m.symmetric_eigenvalues().min();
-        let lam_max_minv = if min_eig > 0.0 { 1.0 / min_eig } else { f64::INFINITY };
+        let lam_max_minv = if min_eig > 0.0 {
+            1.0 / min_eig
+        } else {
+            f64::INFINITY
+        };
         let h = self.timing.ts / self.plant.substeps as f64;
         let product = slope * lam_max_minv * h;
         check(

@@ -8,11 +8,11 @@ pub mod alloc;
 pub mod cli;
 pub mod config;
 pub mod msg;
-pub mod rt;
-pub mod transport;
 pub mod record;
 pub mod reference;
 pub mod robot;
+pub mod rt;
+pub mod transport;
 
 pub use config::{Config, ConfigError};
 pub use reference::Reference;

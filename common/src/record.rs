@@ -31,8 +31,22 @@ pub struct TrajectoryRow {
     pub measured: bool,
 }
 
-const GROUPS: [&str; 14] =
-    ["q_r", "y", "q", "qd", "e_bar", "ed_bar", "v_bar", "s", "s_bound", "u_star", "tau_cmd", "tau_applied", "", ""];
+const GROUPS: [&str; 14] = [
+    "q_r",
+    "y",
+    "q",
+    "qd",
+    "e_bar",
+    "ed_bar",
+    "v_bar",
+    "s",
+    "s_bound",
+    "u_star",
+    "tau_cmd",
+    "tau_applied",
+    "",
+    "",
+];
 
 /// The header row.
 pub fn header() -> String {
@@ -52,8 +66,18 @@ impl TrajectoryRow {
     pub fn write_csv(&self, out: &mut String) {
         let _ = write!(out, "{},{:?}", self.k, self.t);
         let groups = [
-            self.q_r, self.y, self.q, self.qd, self.e_bar, self.ed_bar, self.v_bar, self.s, self.s_bound, self.u_star,
-            self.tau_cmd, self.tau_applied,
+            self.q_r,
+            self.y,
+            self.q,
+            self.qd,
+            self.e_bar,
+            self.ed_bar,
+            self.v_bar,
+            self.s,
+            self.s_bound,
+            self.u_star,
+            self.tau_cmd,
+            self.tau_applied,
         ];
         for g in groups {
             for v in g {

@@ -61,7 +61,11 @@ impl Reference {
             t_begin: c.dwell_before,
             excitation: (c.excitation_rms > 0.0).then(|| {
                 let lines = (c.excitation_max_hz / c.excitation_min_hz).floor().max(1.0) as usize;
-                Multisine { amplitude: c.excitation_rms * (2.0 / lines as f64).sqrt(), f0: c.excitation_min_hz, lines }
+                Multisine {
+                    amplitude: c.excitation_rms * (2.0 / lines as f64).sqrt(),
+                    f0: c.excitation_min_hz,
+                    lines,
+                }
             }),
         }
     }
@@ -77,11 +81,18 @@ impl Reference {
         let s = t3 * (10.0 - 15.0 * tau + 6.0 * t2);
         let (ds, dds) = if inside {
             let d = self.duration;
-            (30.0 * t2 * (1.0 - tau) * (1.0 - tau) / d, 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (d * d))
+            (
+                30.0 * t2 * (1.0 - tau) * (1.0 - tau) / d,
+                60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (d * d),
+            )
         } else {
             (0.0, 0.0)
         };
-        let mut r = RefPoint { q: self.start + self.distance * s, qd: self.distance * ds, qdd: self.distance * dds };
+        let mut r = RefPoint {
+            q: self.start + self.distance * s,
+            qd: self.distance * ds,
+            qdd: self.distance * dds,
+        };
         if let Some(m) = &self.excitation {
             let (q, qd, qdd) = m.at(t);
             r.q += q;

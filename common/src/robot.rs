@@ -182,20 +182,35 @@ impl Robot {
         let f0 = self.joint_frame(0, q[0]);
         let f1 = self.joint_frame(1, q[1]);
         let f2 = self.joint_frame(2, q[2]);
-        Frames { rot: [f0.0, f1.0, f2.0], offset: [f0.1, f1.1, f2.1] }
+        Frames {
+            rot: [f0.0, f1.0, f2.0],
+            offset: [f0.1, f1.1, f2.1],
+        }
     }
 
     /// Recursive Newton–Euler: the joint torques that produce `qdd` at
     /// (`q`, `qd`) under gravity `g` along −z0, without friction and without
     /// rotor inertia. Link quantities are expressed in their own frames.
     #[inline]
-    pub fn rnea(&self, q: &Vector3<f64>, qd: &Vector3<f64>, qdd: &Vector3<f64>, g: f64) -> Vector3<f64> {
+    pub fn rnea(
+        &self,
+        q: &Vector3<f64>,
+        qd: &Vector3<f64>,
+        qdd: &Vector3<f64>,
+        g: f64,
+    ) -> Vector3<f64> {
         self.rnea_in(&self.frames(q), qd, qdd, g)
     }
 
     /// [`Robot::rnea`] on frames computed once (M(q) and h share them).
     #[inline]
-    pub fn rnea_in(&self, frames: &Frames, qd: &Vector3<f64>, qdd: &Vector3<f64>, g: f64) -> Vector3<f64> {
+    pub fn rnea_in(
+        &self,
+        frames: &Frames,
+        qd: &Vector3<f64>,
+        qdd: &Vector3<f64>,
+        g: f64,
+    ) -> Vector3<f64> {
         let z = Vector3::z();
         let rot = &frames.rot;
         let offset = &frames.offset;
@@ -281,12 +296,22 @@ impl Robot {
 
     /// h(q, q̇) of eq. (1): bias plus the friction at speeds `qd_friction`.
     #[inline]
-    pub fn h(&self, q: &Vector3<f64>, qd: &Vector3<f64>, qd_friction: &Vector3<f64>) -> Vector3<f64> {
+    pub fn h(
+        &self,
+        q: &Vector3<f64>,
+        qd: &Vector3<f64>,
+        qd_friction: &Vector3<f64>,
+    ) -> Vector3<f64> {
         self.bias(q, qd) + self.friction.torque(qd_friction)
     }
 
     /// Inverse dynamics τ = M(q)q̈ + h(q, q̇) with the nominal friction.
-    pub fn inverse_dynamics(&self, q: &Vector3<f64>, qd: &Vector3<f64>, qdd: &Vector3<f64>) -> Vector3<f64> {
+    pub fn inverse_dynamics(
+        &self,
+        q: &Vector3<f64>,
+        qd: &Vector3<f64>,
+        qdd: &Vector3<f64>,
+    ) -> Vector3<f64> {
         self.mass_matrix(q) * qdd + self.h(q, qd, qd)
     }
 

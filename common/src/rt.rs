@@ -9,14 +9,20 @@ use crate::config::RtConfig;
 /// CLOCK_MONOTONIC in nanoseconds.
 #[inline]
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: valid pointer to a timespec; CLOCK_MONOTONIC always exists.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 fn timespec(ns: u64) -> libc::timespec {
-    libc::timespec { tv_sec: (ns / 1_000_000_000) as libc::time_t, tv_nsec: (ns % 1_000_000_000) as libc::c_long }
+    libc::timespec {
+        tv_sec: (ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (ns % 1_000_000_000) as libc::c_long,
+    }
 }
 
 /// Sleep until the absolute CLOCK_MONOTONIC time `deadline_ns`
@@ -27,7 +33,14 @@ pub fn sleep_until_ns(deadline_ns: u64) -> bool {
     let ts = timespec(deadline_ns);
     loop {
         // SAFETY: valid timespec; a null remainder is allowed with TIMER_ABSTIME.
-        let rc = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+        let rc = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
         if terminated() {
             return false;
         }
@@ -41,7 +54,11 @@ pub fn sleep_until_ns(deadline_ns: u64) -> bool {
 /// (ppoll: nanosecond timeout, no allocation). True when readable.
 #[inline]
 pub fn wait_readable_until(fd: i32, deadline_ns: u64) -> bool {
-    let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+    let mut pfd = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
     loop {
         let now = now_ns();
         let left = deadline_ns.saturating_sub(now);
@@ -113,12 +130,15 @@ pub fn setup(program: &str, cfg: &RtConfig) -> RtStatus {
         let ids = core_affinity::get_core_ids().unwrap_or_default();
         match ids.into_iter().find(|c| c.id == core) {
             Some(id) if core_affinity::set_for_current(id) => st.pinned_core = Some(core),
-            _ => st.warnings.push(format!("cannot pin to core {core}: running unpinned")),
+            _ => st
+                .warnings
+                .push(format!("cannot pin to core {core}: running unpinned")),
         }
     }
     if cfg.fifo_priority > 0 {
         use thread_priority::unix::{
-            set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy, ThreadSchedulePolicy,
+            set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
+            ThreadSchedulePolicy,
         };
         use thread_priority::{ThreadPriority, ThreadPriorityValue};
         let prio = cfg.fifo_priority.clamp(1, 99) as u8;
@@ -134,7 +154,9 @@ pub fn setup(program: &str, cfg: &RtConfig) -> RtStatus {
             });
         match result {
             Ok(()) => st.fifo_priority = Some(prio),
-            Err(e) => st.warnings.push(format!("SCHED_FIFO {prio} not permitted ({e}): running with normal scheduling")),
+            Err(e) => st.warnings.push(format!(
+                "SCHED_FIFO {prio} not permitted ({e}): running with normal scheduling"
+            )),
         }
     }
     if cfg.mlockall {
@@ -145,7 +167,10 @@ pub fn setup(program: &str, cfg: &RtConfig) -> RtStatus {
             prefault_stack();
             crate::alloc::prefault_pool();
         } else {
-            st.warnings.push(format!("mlockall failed ({}): memory may page", std::io::Error::last_os_error()));
+            st.warnings.push(format!(
+                "mlockall failed ({}): memory may page",
+                std::io::Error::last_os_error()
+            ));
         }
     }
     for w in &st.warnings {

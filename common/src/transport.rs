@@ -4,11 +4,11 @@
 use std::fmt::Debug;
 use std::time::Duration;
 
+use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
@@ -31,7 +31,9 @@ pub struct Names {
 
 impl Names {
     pub fn new(prefix: &str) -> Self {
-        Self { prefix: prefix.to_string() }
+        Self {
+            prefix: prefix.to_string(),
+        }
     }
     pub fn encoder(&self) -> String {
         format!("{}/encoder", self.prefix)
@@ -64,7 +66,11 @@ impl Names {
 /// removes the resources of dead nodes left by a SIGKILL.
 pub fn node(names: &Names, role: &str) -> Result<Node<Svc>, String> {
     set_log_level(LogLevel::Error);
-    let name: NodeName = names.node(role).as_str().try_into().map_err(|e| format!("node name {:?}: {e:?}", names.node(role)))?;
+    let name: NodeName = names
+        .node(role)
+        .as_str()
+        .try_into()
+        .map_err(|e| format!("node name {:?}: {e:?}", names.node(role)))?;
     let node = NodeBuilder::new()
         .name(&name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -74,7 +80,8 @@ pub fn node(names: &Names, role: &str) -> Result<Node<Svc>, String> {
 }
 
 fn service_name(name: &str) -> Result<ServiceName, String> {
-    name.try_into().map_err(|e| format!("service name {name:?}: {e:?}"))
+    name.try_into()
+        .map_err(|e| format!("service name {name:?}: {e:?}"))
 }
 
 /// open_or_create races with a peer creating the same service: retry briefly.
@@ -87,11 +94,18 @@ fn retry<T, E: Debug>(what: &str, mut f: impl FnMut() -> Result<T, E>) -> Result
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    Err(format!("cannot open iceoryx2 service {what}: {:?}", last.unwrap()))
+    Err(format!(
+        "cannot open iceoryx2 service {what}: {:?}",
+        last.unwrap()
+    ))
 }
 
 /// A publish-subscribe service with `buffer` samples per subscriber.
-pub fn pubsub<T>(node: &Node<Svc>, name: &str, buffer: usize) -> Result<PubSubFactory<Svc, T, ()>, String>
+pub fn pubsub<T>(
+    node: &Node<Svc>,
+    name: &str,
+    buffer: usize,
+) -> Result<PubSubFactory<Svc, T, ()>, String>
 where
     T: Debug + ZeroCopySend + Copy + 'static,
 {
@@ -121,10 +135,20 @@ where
 
 pub fn event(node: &Node<Svc>, name: &str) -> Result<EventFactory<Svc>, String> {
     let sn = service_name(name)?;
-    retry(name, || node.service_builder(&sn).event().max_nodes(16).max_notifiers(4).max_listeners(4).open_or_create())
+    retry(name, || {
+        node.service_builder(&sn)
+            .event()
+            .max_nodes(16)
+            .max_notifiers(4)
+            .max_listeners(4)
+            .open_or_create()
+    })
 }
 
-pub fn publisher<T: Debug + ZeroCopySend + Copy + 'static>(f: &PubSubFactory<Svc, T, ()>, name: &str) -> Result<Pub<T>, String> {
+pub fn publisher<T: Debug + ZeroCopySend + Copy + 'static>(
+    f: &PubSubFactory<Svc, T, ()>,
+    name: &str,
+) -> Result<Pub<T>, String> {
     f.publisher_builder()
         .max_loaned_samples(2)
         .create()
@@ -143,11 +167,15 @@ pub fn subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
 }
 
 pub fn notifier(f: &EventFactory<Svc>, name: &str) -> Result<Notifier<Svc>, String> {
-    f.notifier_builder().create().map_err(|e| format!("cannot create notifier on {name}: {e:?}"))
+    f.notifier_builder()
+        .create()
+        .map_err(|e| format!("cannot create notifier on {name}: {e:?}"))
 }
 
 pub fn listener(f: &EventFactory<Svc>, name: &str) -> Result<Listener<Svc>, String> {
-    f.listener_builder().create().map_err(|e| format!("cannot create listener on {name}: {e:?}"))
+    f.listener_builder()
+        .create()
+        .map_err(|e| format!("cannot create listener on {name}: {e:?}"))
 }
 
 /// The raw fd a listener wakes on, for ppoll with a nanosecond deadline.
@@ -209,8 +237,14 @@ pub fn liveness(names: &Names, role: &str) -> Liveness {
     let mut state = Liveness::Absent;
     let _ = Node::<Svc>::list(Config::global_config(), |n| {
         let (name, s) = match &n {
-            NodeState::Alive(v) => (v.details().as_ref().map(|d| d.name().to_string()), Liveness::Alive),
-            NodeState::Dead(v) => (v.details().as_ref().map(|d| d.name().to_string()), Liveness::Dead),
+            NodeState::Alive(v) => (
+                v.details().as_ref().map(|d| d.name().to_string()),
+                Liveness::Alive,
+            ),
+            NodeState::Dead(v) => (
+                v.details().as_ref().map(|d| d.name().to_string()),
+                Liveness::Dead,
+            ),
             _ => (None, Liveness::Absent),
         };
         if name.as_deref() == Some(want.as_str()) && state != Liveness::Alive {

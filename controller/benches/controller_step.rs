@@ -20,7 +20,10 @@ fn controller_step(c: &mut Criterion) {
     let (ts, p) = (cfg.timing.ts, cfg.observer.p as i64);
     // Measurements y(k) = q_r(k − p) over the move (k = 500 … 3500), so the
     // quintic, the RNEA and the sliding-mode law all see mid-motion values.
-    let (k0, k1) = ((cfg.reference.dwell_before / ts) as u64, ((cfg.reference.dwell_before + cfg.reference.duration) / ts) as u64);
+    let (k0, k1) = (
+        (cfg.reference.dwell_before / ts) as u64,
+        ((cfg.reference.dwell_before + cfg.reference.duration) / ts) as u64,
+    );
     let ys: Vec<[f64; 3]> = (k0..k1)
         .map(|k| {
             let q = reference.at_sample(k as i64 - p, ts).q;

@@ -15,7 +15,13 @@ pub fn mu_from_vbar<'a>(v_bar: impl IntoIterator<Item = &'a [f64; 3]>, margin: f
 }
 
 /// σ_i = factor × (0.5Ts·λp + λd)·μ_i: condition (vi) with a margin.
-pub fn sigma_from_mu(mu: &[f64; 3], lambda_p: &[f64; 3], lambda_d: &[f64; 3], ts: f64, factor: f64) -> [f64; 3] {
+pub fn sigma_from_mu(
+    mu: &[f64; 3],
+    lambda_p: &[f64; 3],
+    lambda_d: &[f64; 3],
+    ts: f64,
+    factor: f64,
+) -> [f64; 3] {
     core::array::from_fn(|i| factor * (0.5 * ts * lambda_p[i] + lambda_d[i]).abs() * mu[i])
 }
 
@@ -29,5 +35,9 @@ pub fn calibrate<'a>(
 ) -> DsmcConfig {
     let mu = mu_from_vbar(v_bar, margin);
     let sigma = sigma_from_mu(&mu, &dsmc.lambda_p, &dsmc.lambda_d, ts, sigma_factor);
-    DsmcConfig { mu, sigma, ..dsmc.clone() }
+    DsmcConfig {
+        mu,
+        sigma,
+        ..dsmc.clone()
+    }
 }

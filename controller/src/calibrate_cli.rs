@@ -9,11 +9,19 @@ use crate::calibrate;
 
 /// v̄ per sample from a `trajectory.csv`.
 pub fn read_vbar(path: &Path) -> Result<Vec<[f64; 3]>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
     let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().ok_or_else(|| format!("{} is empty", path.display()))?.split(',').collect();
+    let header: Vec<&str> = lines
+        .next()
+        .ok_or_else(|| format!("{} is empty", path.display()))?
+        .split(',')
+        .collect();
     let col = |name: &str| {
-        header.iter().position(|h| *h == name).ok_or_else(|| format!("{}: no column {name}", path.display()))
+        header
+            .iter()
+            .position(|h| *h == name)
+            .ok_or_else(|| format!("{}: no column {name}", path.display()))
     };
     let idx = [col("v_bar_1")?, col("v_bar_2")?, col("v_bar_3")?];
     let mut out = Vec::new();
@@ -21,8 +29,17 @@ pub fn read_vbar(path: &Path) -> Result<Vec<[f64; 3]>, String> {
         let f: Vec<&str> = line.split(',').collect();
         let mut v = [0.0f64; 3];
         for i in 0..3 {
-            let s = f.get(idx[i]).ok_or_else(|| format!("{} line {}: too few columns", path.display(), n + 2))?;
-            v[i] = s.parse().map_err(|_| format!("{} line {}: v_bar_{} = {s:?} is not a number", path.display(), n + 2, i + 1))?;
+            let s = f
+                .get(idx[i])
+                .ok_or_else(|| format!("{} line {}: too few columns", path.display(), n + 2))?;
+            v[i] = s.parse().map_err(|_| {
+                format!(
+                    "{} line {}: v_bar_{} = {s:?} is not a number",
+                    path.display(),
+                    n + 2,
+                    i + 1
+                )
+            })?;
         }
         // A sample the controller never answered has NaN columns: skip it.
         if v.iter().all(|x| x.is_finite()) {
@@ -46,7 +63,10 @@ fn replace_in_section(text: &str, section: &str, key: &str, value: &str) -> Opti
             inside = t.trim_end() == format!("[{section}]");
         }
         if inside && !done && t.starts_with(key) && t[key.len()..].trim_start().starts_with('=') {
-            let comment = line.find('#').map(|i| format!("  {}", line[i..].trim_end())).unwrap_or_default();
+            let comment = line
+                .find('#')
+                .map(|i| format!("  {}", line[i..].trim_end()))
+                .unwrap_or_default();
             out.push_str(&format!("{key} = {value}{comment}\n"));
             done = true;
             continue;
@@ -57,9 +77,19 @@ fn replace_in_section(text: &str, section: &str, key: &str, value: &str) -> Opti
 }
 
 /// The calibrated config text: `config_text` with μ and σ replaced.
-pub fn calibrated_config(config_text: &str, cfg: &Config, v_bar: &[[f64; 3]]) -> Result<(String, [f64; 3], [f64; 3]), String> {
+pub fn calibrated_config(
+    config_text: &str,
+    cfg: &Config,
+    v_bar: &[[f64; 3]],
+) -> Result<(String, [f64; 3], [f64; 3]), String> {
     let c = &cfg.controller.calibration;
-    let d = calibrate::calibrate(&cfg.controller.dsmc, v_bar.iter(), cfg.timing.ts, c.margin, c.sigma_factor);
+    let d = calibrate::calibrate(
+        &cfg.controller.dsmc,
+        v_bar.iter(),
+        cfg.timing.ts,
+        c.margin,
+        c.sigma_factor,
+    );
     let fmt = |v: [f64; 3]| format!("[{:?}, {:?}, {:?}]", v[0], v[1], v[2]);
     let text = replace_in_section(config_text, "controller.dsmc", "mu", &fmt(d.mu))
         .and_then(|t| replace_in_section(&t, "controller.dsmc", "sigma", &fmt(d.sigma)));
@@ -71,6 +101,7 @@ pub fn calibrated_config(config_text: &str, cfg: &Config, v_bar: &[[f64; 3]]) ->
             new.to_toml_string()
         }
     };
-    let check = Config::from_toml_str(&text).map_err(|e| format!("calibrated config is invalid: {e}"))?;
+    let check =
+        Config::from_toml_str(&text).map_err(|e| format!("calibrated config is invalid: {e}"))?;
     Ok((text, check.controller.dsmc.mu, check.controller.dsmc.sigma))
 }

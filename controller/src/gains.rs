@@ -1,8 +1,8 @@
 //! The tuning numbers the `gains` command prints: eq. (19a), (21b) and the
 //! observer design.
 
-use serde::Serialize;
 use rrr_common::Config;
+use serde::Serialize;
 
 use crate::dsmc::{critical_damping_beta, equivalent_pd, Dsmc};
 use crate::observer::ObserverDesign;
@@ -36,11 +36,22 @@ pub struct Gains {
 
 pub fn gains(cfg: &Config) -> Result<Gains, String> {
     let ts = cfg.timing.ts;
-    let design = ObserverDesign::new(cfg.observer.p, ts, cfg.observer.zeta_var, crate::eta_var(cfg))?;
+    let design = ObserverDesign::new(
+        cfg.observer.p,
+        ts,
+        cfg.observer.zeta_var,
+        crate::eta_var(cfg),
+    )?;
     let d = &cfg.controller.dsmc;
     let joints = (0..3)
         .map(|i| {
-            let dsmc = Dsmc { lambda_p: d.lambda_p[i], lambda_d: d.lambda_d[i], sigma: d.sigma[i], rho: d.rho[i], ts };
+            let dsmc = Dsmc {
+                lambda_p: d.lambda_p[i],
+                lambda_d: d.lambda_d[i],
+                sigma: d.sigma[i],
+                rho: d.rho[i],
+                ts,
+            };
             let (kappa_p, kappa_d) = equivalent_pd(dsmc.beta(), ts);
             JointGains {
                 beta: dsmc.beta(),
@@ -61,7 +72,11 @@ pub fn gains(cfg: &Config) -> Result<Gains, String> {
             }
         })
         .collect();
-    Ok(Gains { ts, law: cfg.controller.law.name(), joints })
+    Ok(Gains {
+        ts,
+        law: cfg.controller.law.name(),
+        joints,
+    })
 }
 
 /// One row of Fig. 1.
@@ -96,7 +111,12 @@ pub fn beta_sweep(ts: f64) -> (Vec<SweepRow>, f64) {
         .into_iter()
         .map(|beta| {
             let (kappa_p, kappa_d) = equivalent_pd(beta, ts);
-            SweepRow { beta, kappa_p, kappa_d, two_sqrt_kappa_p: 2.0 * kappa_p.sqrt() }
+            SweepRow {
+                beta,
+                kappa_p,
+                kappa_d,
+                two_sqrt_kappa_p: 2.0 * kappa_p.sqrt(),
+            }
         })
         .collect();
     (rows, critical_damping_beta(ts))

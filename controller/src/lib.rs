@@ -12,7 +12,7 @@ pub mod observer;
 pub mod process;
 
 use nalgebra::Vector3;
-use rrr_common::config::{ControlLaw, Config, FrictionVelocity};
+use rrr_common::config::{Config, ControlLaw, FrictionVelocity};
 use rrr_common::reference::RefPoint;
 use rrr_common::{Reference, Robot};
 
@@ -59,7 +59,11 @@ impl StopProfile {
     /// (q_r, q̇_r, q̈_r) at t seconds after k0.
     #[inline]
     pub fn at(&self, t: f64) -> RefPoint {
-        let mut r = RefPoint { q: self.q0, qd: Vector3::zeros(), qdd: Vector3::zeros() };
+        let mut r = RefPoint {
+            q: self.q0,
+            qd: Vector3::zeros(),
+            qdd: Vector3::zeros(),
+        };
         for i in 0..3 {
             let v0 = self.qd0[i];
             let a = -v0.signum() * self.deceleration;
@@ -121,7 +125,10 @@ impl Controller {
                 rho: d.rho[i],
                 ts,
             }),
-            pd: core::array::from_fn(|i| Pd { kappa_p: pd.kappa_p[i], kappa_d: pd.kappa_d[i] }),
+            pd: core::array::from_fn(|i| Pd {
+                kappa_p: pd.kappa_p[i],
+                kappa_d: pd.kappa_d[i],
+            }),
             last_u_star: [0.0; 3],
             stop: None,
             stop_deceleration: cfg.safety.stop_deceleration,
@@ -142,7 +149,12 @@ impl Controller {
     pub fn begin_safe_stop(&mut self, k: u64) {
         if self.stop.is_none() {
             let r = self.reference_at(k as i64);
-            self.stop = Some(StopProfile { k0: k, q0: r.q, qd0: r.qd, deceleration: self.stop_deceleration });
+            self.stop = Some(StopProfile {
+                k0: k,
+                q0: r.q,
+                qd0: r.qd,
+                deceleration: self.stop_deceleration,
+            });
         }
     }
 
@@ -195,7 +207,12 @@ impl Controller {
     #[inline]
     fn control(&mut self, k: u64, measured: bool) -> ControlOutput {
         let r = self.reference_at(k as i64);
-        let mut out = ControlOutput { k, measured, q_r: [r.q[0], r.q[1], r.q[2]], ..Default::default() };
+        let mut out = ControlOutput {
+            k,
+            measured,
+            q_r: [r.q[0], r.q[1], r.q[2]],
+            ..Default::default()
+        };
         let mut u_star = Vector3::zeros();
         for i in 0..3 {
             let obs = &self.observers[i];
@@ -218,7 +235,8 @@ impl Controller {
             FrictionVelocity::Reference => r.qd,
             FrictionVelocity::Estimate => qd_bar,
         };
-        let tau = self.robot.mass_matrix(&q_bar) * (r.qdd + u_star) + self.robot.h(&q_bar, &qd_bar, &qd_friction);
+        let tau = self.robot.mass_matrix(&q_bar) * (r.qdd + u_star)
+            + self.robot.h(&q_bar, &qd_bar, &qd_friction);
         for i in 0..3 {
             out.u_star[i] = u_star[i];
             out.tau[i] = tau[i];

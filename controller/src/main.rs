@@ -6,8 +6,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use rrr_common::cli::{apply_overrides, bad_input, load_config, Overrides};
 use rrr_common::{rt, transport};
-use rrr_controller::{calibrate_cli, gains};
 use rrr_controller::process::{ControllerLoop, Outcome};
+use rrr_controller::{calibrate_cli, gains};
 
 #[global_allocator]
 static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
@@ -101,10 +101,16 @@ fn run(overrides: Overrides) -> ExitCode {
             ExitCode::SUCCESS
         }
         Outcome::Terminated => {
-            eprintln!("{PROGRAM}: stopped by {}", rt::termination_signal().unwrap_or("signal"));
+            eprintln!(
+                "{PROGRAM}: stopped by {}",
+                rt::termination_signal().unwrap_or("signal")
+            );
             ExitCode::SUCCESS
         }
-        Outcome::PlantLost => fail(format!("the plant is gone (last sample k = {:?})", s.last_k)),
+        Outcome::PlantLost => fail(format!(
+            "the plant is gone (last sample k = {:?})",
+            s.last_k
+        )),
     }
 }
 
@@ -113,11 +119,19 @@ fn main() -> ExitCode {
     match cli.cmd {
         Cmd::Run { overrides } => run(overrides),
         Cmd::Calibrate { run, config, out } => calibrate_cmd(&run, &config, &out),
-        Cmd::Gains { config, beta_sweep, json } => gains_cmd(config, beta_sweep, json),
+        Cmd::Gains {
+            config,
+            beta_sweep,
+            json,
+        } => gains_cmd(config, beta_sweep, json),
     }
 }
 
-fn calibrate_cmd(run: &std::path::Path, config: &std::path::Path, out: &std::path::Path) -> ExitCode {
+fn calibrate_cmd(
+    run: &std::path::Path,
+    config: &std::path::Path,
+    out: &std::path::Path,
+) -> ExitCode {
     let cfg = match load_config(config) {
         Ok(c) => c,
         Err(e) => return bad_input(PROGRAM, e),
@@ -137,7 +151,10 @@ fn calibrate_cmd(run: &std::path::Path, config: &std::path::Path, out: &std::pat
     if let Err(e) = std::fs::write(out, new_text) {
         return fail(format!("cannot write {}: {e}", out.display()));
     }
-    println!("{}", serde_json::json!({ "samples": v_bar.len(), "margin": cfg.controller.calibration.margin, "mu": mu, "sigma": sigma, "out": out }));
+    println!(
+        "{}",
+        serde_json::json!({ "samples": v_bar.len(), "margin": cfg.controller.calibration.margin, "mu": mu, "sigma": sigma, "out": out })
+    );
     ExitCode::SUCCESS
 }
 
@@ -155,9 +172,15 @@ fn gains_cmd(config: PathBuf, beta_sweep: bool, json: bool) -> ExitCode {
                     println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
                 } else {
                     println!("# Fig. 1 at Ts = {} s: eq. (21b)", cfg.timing.ts);
-                    println!("{:>12} {:>16} {:>16} {:>16}", "beta", "kappa_p", "kappa_d", "2*sqrt(kappa_p)");
+                    println!(
+                        "{:>12} {:>16} {:>16} {:>16}",
+                        "beta", "kappa_p", "kappa_d", "2*sqrt(kappa_p)"
+                    );
                     for r in &rows {
-                        println!("{:>12.4} {:>16.6} {:>16.6} {:>16.6}", r.beta, r.kappa_p, r.kappa_d, r.two_sqrt_kappa_p);
+                        println!(
+                            "{:>12.4} {:>16.6} {:>16.6} {:>16.6}",
+                            r.beta, r.kappa_p, r.kappa_d, r.two_sqrt_kappa_p
+                        );
                     }
                     println!("# kappa_d = 2*sqrt(kappa_p) at beta = {crossing:.4}");
                 }

@@ -94,13 +94,26 @@ impl ObserverDesign {
             ikc[(j, 0)] -= gain[j];
         }
         let closed = &ikc * &e;
-        let spectral_radius = closed.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max);
+        let spectral_radius = closed
+            .complex_eigenvalues()
+            .iter()
+            .map(|z| z.norm())
+            .fold(0.0, f64::max);
         if !dare_residual.is_finite() || dare_residual > 1e-9 {
             return Err(format!(
                 "observer DARE did not converge (relative residual {dare_residual:.3e} after {iterations} iterations)"
             ));
         }
-        Ok(Self { p, ts, zeta_var, eta_var, gain, dare_residual, spectral_radius, iterations })
+        Ok(Self {
+            p,
+            ts,
+            zeta_var,
+            eta_var,
+            gain,
+            dare_residual,
+            spectral_radius,
+            iterations,
+        })
     }
 
     pub fn states(&self) -> usize {

@@ -69,12 +69,23 @@ impl ControllerLoop {
         Ok(Self {
             controller: Controller::new(cfg)?,
             wake: cfg.timing.controller_wake,
-            encoder: transport::subscriber(&services.encoder, &names.encoder(), transport::CONTROL_BUFFER)?,
+            encoder: transport::subscriber(
+                &services.encoder,
+                &names.encoder(),
+                transport::CONTROL_BUFFER,
+            )?,
             encoder_event: Some(encoder_event),
             torque: transport::publisher(&services.torque, &names.torque())?,
             torque_event: transport::notifier(&services.torque_event, &names.torque_event())?,
-            telemetry: transport::publisher(&services.telemetry_controller, &names.telemetry_controller())?,
-            supervisor: transport::subscriber(&services.supervisor, &names.supervisor(), transport::CONTROL_BUFFER)?,
+            telemetry: transport::publisher(
+                &services.telemetry_controller,
+                &names.telemetry_controller(),
+            )?,
+            supervisor: transport::subscriber(
+                &services.supervisor,
+                &names.supervisor(),
+                transport::CONTROL_BUFFER,
+            )?,
             faults: cfg.faults.clone(),
             torque_limit: cfg.robot.torque_limit,
             names,
@@ -91,12 +102,21 @@ impl ControllerLoop {
     /// Wait until a plant publishes samples.
     pub fn wait_for_plant(&self, timeout: f64) -> Result<(), String> {
         let start = now_ns();
-        while self.services.encoder.dynamic_config().number_of_publishers() == 0 {
+        while self
+            .services
+            .encoder
+            .dynamic_config()
+            .number_of_publishers()
+            == 0
+        {
             if terminated() {
                 return Err("terminated while waiting for the plant".into());
             }
             if now_ns() - start > (timeout * 1e9) as u64 {
-                return Err(format!("no plant publishes on {} within {timeout} s (timing.peer_timeout)", self.names.encoder()));
+                return Err(format!(
+                    "no plant publishes on {} within {timeout} s (timing.peer_timeout)",
+                    self.names.encoder()
+                ));
             }
             std::thread::sleep(std::time::Duration::from_millis(2));
         }
@@ -113,7 +133,10 @@ impl ControllerLoop {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
             .map_err(|e| format!("cannot create WaitSet: {e:?}"))?;
-        let listener = self.encoder_event.take().ok_or("the controller loop runs once")?;
+        let listener = self
+            .encoder_event
+            .take()
+            .ok_or("the controller loop runs once")?;
         let guard = waitset
             .attach_deadline(&listener, Duration::from_nanos(WATCHDOG_NS))
             .map_err(|e| format!("cannot attach the encoder listener to the WaitSet: {e:?}"))?;
@@ -150,7 +173,11 @@ impl ControllerLoop {
                 drop(sample);
                 any = true;
                 if m.flags & FLAG_END_OF_RUN != 0 {
-                    end = Some(if m.flags & FLAG_ABORTED != 0 { Outcome::PlantAborted } else { Outcome::Finished });
+                    end = Some(if m.flags & FLAG_ABORTED != 0 {
+                        Outcome::PlantAborted
+                    } else {
+                        Outcome::Finished
+                    });
                     break;
                 }
                 self.handle(&m, recv_ns);
@@ -198,10 +225,14 @@ impl ControllerLoop {
         self.read_supervisor(m.k);
         let mut out = self.controller.step(m.k, &m.y);
         let f = &self.faults;
-        if f.stall > 0.0 && f.stall_fraction > 0.0 && fault_draw(f.seed, 3, m.k) < f.stall_fraction {
+        if f.stall > 0.0 && f.stall_fraction > 0.0 && fault_draw(f.seed, 3, m.k) < f.stall_fraction
+        {
             spin_until(recv_ns + (f.stall * 1e9) as u64);
         }
-        if f.bad_torque != BadTorque::None && m.k >= f.bad_torque_at && m.k < f.bad_torque_at + f.bad_torque_count {
+        if f.bad_torque != BadTorque::None
+            && m.k >= f.bad_torque_at
+            && m.k < f.bad_torque_at + f.bad_torque_count
+        {
             out.tau = match f.bad_torque {
                 BadTorque::Nan => [f64::NAN; 3],
                 BadTorque::Inf => [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY],

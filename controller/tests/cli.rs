@@ -8,12 +8,18 @@ fn default_config() -> PathBuf {
 }
 
 fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rrr-controller")).args(args).output().expect("spawn rrr-controller")
+    Command::new(env!("CARGO_BIN_EXE_rrr-controller"))
+        .args(args)
+        .output()
+        .expect("spawn rrr-controller")
 }
 
 fn temp_config(name: &str, edit: impl Fn(String) -> String) -> PathBuf {
     let text = std::fs::read_to_string(default_config()).unwrap();
-    let path = std::env::temp_dir().join(format!("rrr-controller-cli-{}-{name}.toml", std::process::id()));
+    let path = std::env::temp_dir().join(format!(
+        "rrr-controller-cli-{}-{name}.toml",
+        std::process::id()
+    ));
     std::fs::write(&path, edit(text)).unwrap();
     path
 }
@@ -22,15 +28,31 @@ fn temp_config(name: &str, edit: impl Fn(String) -> String) -> PathBuf {
 fn gains_prints_every_field_per_joint() {
     let cfg = default_config();
     let out = run(&["gains", "--config", cfg.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["Ts"], 0.001);
     let joints = v["joints"].as_array().unwrap();
     assert_eq!(joints.len(), 3);
     for j in joints {
         for key in [
-            "beta", "kappa_p", "kappa_d", "lambda_p", "lambda_d", "sigma", "rho", "mu", "s_bound", "p", "zeta_var",
-            "eta_var", "observer_gain", "observer_spectral_radius",
+            "beta",
+            "kappa_p",
+            "kappa_d",
+            "lambda_p",
+            "lambda_d",
+            "sigma",
+            "rho",
+            "mu",
+            "s_bound",
+            "p",
+            "zeta_var",
+            "eta_var",
+            "observer_gain",
+            "observer_spectral_radius",
         ] {
             assert!(!j[key].is_null(), "missing {key}");
         }
@@ -64,15 +86,30 @@ fn beta_sweep_prints_fig1_with_the_crossing_at_414() {
     assert_eq!(signs.windows(2).filter(|w| w[0] != w[1]).count(), 1);
     let text = run(&["gains", "--config", cfg, "--beta-sweep"]);
     let text = String::from_utf8(text.stdout).unwrap();
-    assert!(text.contains("kappa_d = 2*sqrt(kappa_p) at beta = 414.2136"), "{text}");
+    assert!(
+        text.contains("kappa_d = 2*sqrt(kappa_p) at beta = 414.2136"),
+        "{text}"
+    );
 }
 
 #[test]
 fn bad_config_gives_one_line_and_exit_code_2() {
     let cases: [(&str, fn(String) -> String, &str); 3] = [
-        ("beta", |t| t.replace("lambda_p = [5.0, 5.0, 5.0]", "lambda_p = [5.0, -5.0, 5.0]"), "beta must be > 0 (eq. 23)"),
-        ("sigma", |t| t.replace("rho = [0.0, 0.0, 0.0]", "rho = [0.0, 0.0, 1e6]"), "rho*Ts < 1"),
-        ("unknown", |t| t.replace("[observer]", "[observer]\ngain = 3"), "unknown field `gain`"),
+        (
+            "beta",
+            |t| t.replace("lambda_p = [5.0, 5.0, 5.0]", "lambda_p = [5.0, -5.0, 5.0]"),
+            "beta must be > 0 (eq. 23)",
+        ),
+        (
+            "sigma",
+            |t| t.replace("rho = [0.0, 0.0, 0.0]", "rho = [0.0, 0.0, 1e6]"),
+            "rho*Ts < 1",
+        ),
+        (
+            "unknown",
+            |t| t.replace("[observer]", "[observer]\ngain = 3"),
+            "unknown field `gain`",
+        ),
     ];
     for (name, edit, want) in cases {
         let path = temp_config(name, edit);

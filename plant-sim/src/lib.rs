@@ -33,7 +33,11 @@ impl BaseFlex {
     pub fn from_mode(inertia: f64, m11: f64, frequency_hz: f64, zeta: f64) -> Self {
         let omega = 2.0 * std::f64::consts::PI * frequency_hz;
         let j_eff = inertia * m11 / (inertia + m11);
-        Self { inertia, stiffness: omega * omega * j_eff, damping: 2.0 * zeta * omega * j_eff }
+        Self {
+            inertia,
+            stiffness: omega * omega * j_eff,
+            damping: 2.0 * zeta * omega * j_eff,
+        }
     }
 }
 
@@ -112,7 +116,12 @@ impl Plant {
         let q0 = Vector3::from(cfg.reference.start);
         let b = &cfg.plant.base;
         let base = b.enabled.then(|| {
-            BaseFlex::from_mode(b.inertia, robot.mass_matrix(&q0)[(0, 0)], b.frequency_hz, b.damping_ratio)
+            BaseFlex::from_mode(
+                b.inertia,
+                robot.mass_matrix(&q0)[(0, 0)],
+                b.frequency_hz,
+                b.damping_ratio,
+            )
         });
         let mut x = State::zeros();
         x.fixed_rows_mut::<3>(0).copy_from(&q0);
@@ -128,7 +137,9 @@ impl Plant {
             quantize: cfg.plant.encoder.quantize,
             resolution: 2.0 * std::f64::consts::PI / cfg.plant.encoder.counts_per_rev as f64,
             noise_std: cfg.plant.encoder.noise_std,
-            noise: Noise { state: cfg.plant.encoder.seed },
+            noise: Noise {
+                state: cfg.plant.encoder.seed,
+            },
             history: [Measurement::default(); HISTORY],
         };
         let c0 = plant.measure();
@@ -192,7 +203,8 @@ impl Plant {
         let phid = Vector3::new(self.x[3], self.x[4], self.x[5]);
         let mut e = self.robot.kinetic_energy(&phi, &phid) + self.robot.potential_energy(&phi);
         if let Some(b) = self.base {
-            e += 0.5 * b.inertia * self.x[7] * self.x[7] + 0.5 * b.stiffness * self.x[6] * self.x[6];
+            e +=
+                0.5 * b.inertia * self.x[7] * self.x[7] + 0.5 * b.stiffness * self.x[6] * self.x[6];
         }
         e
     }
@@ -208,7 +220,11 @@ impl Plant {
                 qi += self.noise_std * self.noise.gaussian();
             }
             m.counts[i] = (qi / self.resolution).round() as i64;
-            m.y[i] = if self.quantize { m.counts[i] as f64 * self.resolution } else { qi };
+            m.y[i] = if self.quantize {
+                m.counts[i] as f64 * self.resolution
+            } else {
+                qi
+            };
         }
         m
     }
@@ -217,7 +233,12 @@ impl Plant {
     pub fn output(&self) -> EncoderSample {
         let j = self.k.saturating_sub(self.delay as u64);
         let m = self.history[(j % HISTORY as u64) as usize];
-        EncoderSample { k: self.k, y: m.y, counts: m.counts, resolution: self.resolution }
+        EncoderSample {
+            k: self.k,
+            y: m.y,
+            counts: m.counts,
+            resolution: self.resolution,
+        }
     }
 
     /// Saturate τ(k), integrate [k, k+1] with RK4 and advance to k + 1.
@@ -226,7 +247,11 @@ impl Plant {
         let mut saturated = [false; 3];
         for i in 0..3 {
             let lim = self.robot.torque_limit[i];
-            let t = if tau_cmd[i].is_finite() { tau_cmd[i] } else { 0.0 };
+            let t = if tau_cmd[i].is_finite() {
+                tau_cmd[i]
+            } else {
+                0.0
+            };
             tau[i] = t.clamp(-lim, lim);
             saturated[i] = t.abs() > lim || !tau_cmd[i].is_finite();
         }
@@ -242,7 +267,10 @@ impl Plant {
         self.k += 1;
         let c = self.measure();
         self.history[(self.k % HISTORY as u64) as usize] = c;
-        Applied { tau: [tau[0], tau[1], tau[2]], saturated }
+        Applied {
+            tau: [tau[0], tau[1], tau[2]],
+            saturated,
+        }
     }
 
     /// ẋ of the robot on its flexible base, eq. (1) in absolute coordinates.
@@ -254,8 +282,15 @@ impl Plant {
         let tau_f = self.friction.torque(&qd_rel);
         let frames = self.robot.frames(&phi);
         let m = self.robot.mass_matrix_in(&frames);
-        let rhs = tau - tau_f - self.robot.rnea_in(&frames, &phid, &Vector3::zeros(), self.robot.gravity);
-        let phidd = m.cholesky().map(|c| c.solve(&rhs)).unwrap_or_else(Vector3::zeros);
+        let rhs = tau
+            - tau_f
+            - self
+                .robot
+                .rnea_in(&frames, &phid, &Vector3::zeros(), self.robot.gravity);
+        let phidd = m
+            .cholesky()
+            .map(|c| c.solve(&rhs))
+            .unwrap_or_else(Vector3::zeros);
         let mut dx = State::zeros();
         dx.fixed_rows_mut::<3>(0).copy_from(&phid);
         dx.fixed_rows_mut::<3>(3).copy_from(&phidd);

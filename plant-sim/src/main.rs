@@ -123,18 +123,31 @@ fn run(overrides: Overrides) -> ExitCode {
         );
     }
     if let Some(k) = s.brake_k {
-        eprintln!("{PROGRAM}: watchdog: dynamic braking from k = {k} ({} consecutive missing commands)", cfg.safety.watchdog_misses);
+        eprintln!(
+            "{PROGRAM}: watchdog: dynamic braking from k = {k} ({} consecutive missing commands)",
+            cfg.safety.watchdog_misses
+        );
     }
     if s.unsupervised_ticks > 0 {
-        eprintln!("{PROGRAM}: note: {} ticks ran without a supervisor", s.unsupervised_ticks);
+        eprintln!(
+            "{PROGRAM}: note: {} ticks ran without a supervisor",
+            s.unsupervised_ticks
+        );
     }
     match outcome {
         Outcome::Finished => ExitCode::SUCCESS,
         Outcome::Terminated => {
-            eprintln!("{PROGRAM}: stopped by {} at k = {}", rt::termination_signal().unwrap_or("signal"), s.ticks);
+            eprintln!(
+                "{PROGRAM}: stopped by {} at k = {}",
+                rt::termination_signal().unwrap_or("signal"),
+                s.ticks
+            );
             ExitCode::SUCCESS
         }
-        Outcome::ControllerLost => fail(format!("the controller stopped answering at k = {} and its node is gone", s.ticks)),
+        Outcome::ControllerLost => fail(format!(
+            "the controller stopped answering at k = {} and its node is gone",
+            s.ticks
+        )),
     }
 }
 

@@ -5,14 +5,14 @@
 
 use std::time::Duration;
 
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::service::port_factory::PortFactory as _;
 use rrr_common::config::{fault_draw, ClockMode, Config, FaultConfig};
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
 use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
 use rrr_common::{alloc, Reference};
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::service::port_factory::PortFactory as _;
 
 use crate::Plant;
 
@@ -94,11 +94,19 @@ impl PlantLoop {
             telemetry_buffer: cfg.services.telemetry_buffer as u64,
             encoder: transport::publisher(&services.encoder, &names.encoder())?,
             encoder_event: transport::notifier(&services.encoder_event, &names.encoder_event())?,
-            torque: transport::subscriber(&services.torque, &names.torque(), transport::CONTROL_BUFFER)?,
+            torque: transport::subscriber(
+                &services.torque,
+                &names.torque(),
+                transport::CONTROL_BUFFER,
+            )?,
             torque_fd: transport::listener_fd(&torque_event),
             torque_event,
             telemetry: transport::publisher(&services.telemetry_plant, &names.telemetry_plant())?,
-            supervisor: transport::subscriber(&services.supervisor, &names.supervisor(), transport::CONTROL_BUFFER)?,
+            supervisor: transport::subscriber(
+                &services.supervisor,
+                &names.supervisor(),
+                transport::CONTROL_BUFFER,
+            )?,
             names,
             services,
             last_tau: [0.0; 3],
@@ -112,13 +120,22 @@ impl PlantLoop {
 
     fn controller_connected(&self) -> bool {
         self.services.torque.dynamic_config().number_of_publishers() > 0
-            && self.services.encoder.dynamic_config().number_of_subscribers() > 0
+            && self
+                .services
+                .encoder
+                .dynamic_config()
+                .number_of_subscribers()
+                > 0
     }
 
     /// A subscriber is there, and (once running) its heartbeat is fresh: a
     /// SIGKILLed supervisor leaves its port behind until someone cleans up.
     fn supervisor_connected(&self) -> bool {
-        self.services.telemetry_plant.dynamic_config().number_of_subscribers() > 0
+        self.services
+            .telemetry_plant
+            .dynamic_config()
+            .number_of_subscribers()
+            > 0
             && (self.last_heartbeat_ns == 0 || now_ns() - self.last_heartbeat_ns < 100_000_000)
     }
 
@@ -190,9 +207,13 @@ impl PlantLoop {
         if f.extra_delay > 0 && k == f.extra_delay_at {
             self.plant.set_delay(self.p + f.extra_delay);
         }
-        let drop_sample = (f.drop_samples_burst > 0 && k >= f.drop_samples_at && k < f.drop_samples_at + f.drop_samples_burst)
+        let drop_sample = (f.drop_samples_burst > 0
+            && k >= f.drop_samples_at
+            && k < f.drop_samples_at + f.drop_samples_burst)
             || (f.drop_samples_rate > 0.0 && fault_draw(f.seed, 1, k) < f.drop_samples_rate);
-        let drop_command = (f.drop_commands_burst > 0 && k >= f.drop_commands_at && k < f.drop_commands_at + f.drop_commands_burst)
+        let drop_command = (f.drop_commands_burst > 0
+            && k >= f.drop_commands_at
+            && k < f.drop_commands_at + f.drop_commands_burst)
             || (f.drop_commands_rate > 0.0 && fault_draw(f.seed, 2, k) < f.drop_commands_rate);
 
         let y = self.plant.output();
@@ -258,7 +279,9 @@ impl PlantLoop {
         }
         let tau = if self.stats.brake_k.is_some() {
             flags |= FLAG_BRAKING;
-            core::array::from_fn(|i| (-self.brake_damping[i] * qd[i]).clamp(-self.torque_limit[i], self.torque_limit[i]))
+            core::array::from_fn(|i| {
+                (-self.brake_damping[i] * qd[i]).clamp(-self.torque_limit[i], self.torque_limit[i])
+            })
         } else {
             tau
         };
@@ -338,7 +361,11 @@ impl PlantLoop {
     }
 
     #[inline]
-    fn await_command(&mut self, k: u64, window_start_ns: u64) -> Result<Option<TorqueMsg>, Outcome> {
+    fn await_command(
+        &mut self,
+        k: u64,
+        window_start_ns: u64,
+    ) -> Result<Option<TorqueMsg>, Outcome> {
         let realtime = self.mode == ClockMode::Realtime;
         let deadline = window_start_ns + self.deadline_ns;
         loop {
@@ -407,9 +434,22 @@ impl PlantLoop {
     /// Tell the controller and the supervisor that the run is over, then
     /// give the supervisor up to `linger` to take the last telemetry.
     pub fn finish(&mut self, outcome: Outcome, linger: Duration) {
-        let flags = FLAG_END_OF_RUN | if outcome == Outcome::Finished { 0 } else { FLAG_ABORTED };
+        let flags = FLAG_END_OF_RUN
+            | if outcome == Outcome::Finished {
+                0
+            } else {
+                FLAG_ABORTED
+            };
         let k = self.stats.ticks;
-        transport::send(&self.encoder, EncoderMsg { k, publish_ns: now_ns(), flags, ..Default::default() });
+        transport::send(
+            &self.encoder,
+            EncoderMsg {
+                k,
+                publish_ns: now_ns(),
+                flags,
+                ..Default::default()
+            },
+        );
         let _ = self.encoder_event.notify();
         self.seq += 1;
         transport::send(
@@ -429,7 +469,10 @@ impl PlantLoop {
             },
         );
         let start = now_ns();
-        while self.supervisor_connected() && self.ack_plant_k < k as i64 && now_ns() - start < linger.as_nanos() as u64 {
+        while self.supervisor_connected()
+            && self.ack_plant_k < k as i64
+            && now_ns() - start < linger.as_nanos() as u64
+        {
             std::thread::sleep(Duration::from_millis(1));
             self.read_supervisor();
         }

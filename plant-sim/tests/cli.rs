@@ -11,7 +11,10 @@ fn default_config() -> PathBuf {
 }
 
 fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rrr-plant-sim")).args(args).output().expect("spawn rrr-plant-sim")
+    Command::new(env!("CARGO_BIN_EXE_rrr-plant-sim"))
+        .args(args)
+        .output()
+        .expect("spawn rrr-plant-sim")
 }
 
 fn vec3(v: &serde_json::Value) -> Vector3<f64> {
@@ -21,8 +24,22 @@ fn vec3(v: &serde_json::Value) -> Vector3<f64> {
 #[test]
 fn model_prints_m_bias_friction_and_tau() {
     let cfg = default_config();
-    let out = run(&["model", "--config", cfg.to_str().unwrap(), "--q", "0.1,-0.4,1.2", "--qd", "-1,0.5,2", "--qdd", "3,-2,1"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = run(&[
+        "model",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--q",
+        "0.1,-0.4,1.2",
+        "--qd",
+        "-1,0.5,2",
+        "--qdd",
+        "3,-2,1",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let m = Matrix3::from_fn(|i, j| v["M"][i][j].as_f64().unwrap());
     let (bias, friction, tau) = (vec3(&v["bias"]), vec3(&v["friction"]), vec3(&v["tau"]));
@@ -35,7 +52,9 @@ fn model_prints_m_bias_friction_and_tau() {
     let q = Vector3::new(0.1, -0.4, 1.2);
     let qd = Vector3::new(-1.0, 0.5, 2.0);
     assert!((robot.mass_matrix(&q) - m).norm() < 1e-12);
-    let rnea = robot.rnea(&q, &qd, &qdd, 9.81) + robot.rotor_inertia.component_mul(&qdd) + robot.friction.torque(&qd);
+    let rnea = robot.rnea(&q, &qd, &qdd, 9.81)
+        + robot.rotor_inertia.component_mul(&qdd)
+        + robot.friction.torque(&qd);
     assert!((rnea - tau).norm() < 1e-9, "{rnea} vs {tau}");
     // Friction at q̇ is the nominal model's: Coulomb + viscous far from rest.
     assert!((friction[2] - (1.2 + 0.2 * 2.0)).abs() < 1e-6);

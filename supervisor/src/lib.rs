@@ -11,9 +11,9 @@ pub mod spectrum;
 use std::fmt::Write;
 
 use hdrhistogram::Histogram;
+use rrr_common::config::SafetyConfig;
 use rrr_common::msg::*;
 use rrr_common::record::{self, TrajectoryRow};
-use rrr_common::config::SafetyConfig;
 use rrr_common::Config;
 use serde::Serialize;
 
@@ -178,7 +178,11 @@ impl Monitor {
     /// Latch the first safe-stop reason (the policy of the fault issue).
     pub fn trigger(&mut self, k: u64, reason: impl Into<String>, joint: Option<usize>) {
         if self.safety.supervisor_policy && self.safe_stop.is_none() {
-            self.safe_stop = Some(SafeStop { k, reason: reason.into(), joint });
+            self.safe_stop = Some(SafeStop {
+                k,
+                reason: reason.into(),
+                joint,
+            });
         }
     }
 
@@ -191,16 +195,39 @@ impl Monitor {
         while self.miss_ks.front().is_some_and(|k0| k0 + window <= m.k) {
             self.miss_ks.pop_front();
         }
-        let (limit, sat_limit, max_error) = (sf.miss_limit, (sf.saturation_time / self.ts).round() as u32, sf.max_error);
+        let (limit, sat_limit, max_error) = (
+            sf.miss_limit,
+            (sf.saturation_time / self.ts).round() as u32,
+            sf.max_error,
+        );
         if self.miss_ks.len() as u32 > limit {
-            self.trigger(m.k, format!("more than {limit} deadline misses within {} samples", window), None);
+            self.trigger(
+                m.k,
+                format!(
+                    "more than {limit} deadline misses within {} samples",
+                    window
+                ),
+                None,
+            );
         }
-        self.saturated_run = if m.saturated.iter().any(|s| *s != 0) { self.saturated_run + 1 } else { 0 };
+        self.saturated_run = if m.saturated.iter().any(|s| *s != 0) {
+            self.saturated_run + 1
+        } else {
+            0
+        };
         if self.saturated_run > sat_limit {
             let j = m.saturated.iter().position(|s| *s != 0);
-            self.trigger(m.k, format!("torque saturated for more than {} samples", sat_limit), j);
+            self.trigger(
+                m.k,
+                format!("torque saturated for more than {} samples", sat_limit),
+                j,
+            );
         }
-        let q_r = self.controller.get(m.k as usize).and_then(|c| c.map(|c| c.q_r)).unwrap_or(m.q_r);
+        let q_r = self
+            .controller
+            .get(m.k as usize)
+            .and_then(|c| c.map(|c| c.q_r))
+            .unwrap_or(m.q_r);
         for i in 0..3 {
             if (m.q[i] - q_r[i]).abs() > max_error {
                 self.trigger(m.k, format!("|e| above {max_error} rad"), Some(i));
@@ -217,9 +244,17 @@ impl Monitor {
         for i in 0..3 {
             let inside = m.s[i].abs() < m.s_bound[i];
             self.entered[i] |= inside;
-            self.outside_run[i] = if self.entered[i] && !inside { self.outside_run[i] + 1 } else { 0 };
+            self.outside_run[i] = if self.entered[i] && !inside {
+                self.outside_run[i] + 1
+            } else {
+                0
+            };
             if self.outside_run[i] > limit {
-                self.trigger(m.k, format!("s outside S^rs for more than {limit} consecutive samples"), Some(i));
+                self.trigger(
+                    m.k,
+                    format!("s outside S^rs for more than {limit} consecutive samples"),
+                    Some(i),
+                );
             }
         }
     }
@@ -249,7 +284,9 @@ impl Monitor {
             self.end = Some(*m);
             return;
         }
-        let Some(slot) = self.plant.get_mut(m.k as usize) else { return };
+        let Some(slot) = self.plant.get_mut(m.k as usize) else {
+            return;
+        };
         *slot = Some(*m);
         self.last_plant_k = Some(m.k);
         let t = &mut self.timing;
@@ -266,8 +303,10 @@ impl Monitor {
         if m.cmd_recv_ns != 0 {
             t.rtt.record(m.cmd_recv_ns as i64 - m.publish_ns as i64);
             t.compute.record(m.ctrl_compute_ns as i64);
-            t.plant_to_controller.record(m.ctrl_recv_ns as i64 - m.publish_ns as i64);
-            t.controller_to_plant.record(m.cmd_recv_ns as i64 - m.ctrl_send_ns as i64);
+            t.plant_to_controller
+                .record(m.ctrl_recv_ns as i64 - m.publish_ns as i64);
+            t.controller_to_plant
+                .record(m.cmd_recv_ns as i64 - m.ctrl_send_ns as i64);
         }
         if m.flags & FLAG_DEADLINE_MISS != 0 {
             self.deadline_misses += 1;
@@ -288,7 +327,9 @@ impl Monitor {
         if m.safe_stop_k >= 0 && self.controller_safe_stop_k.is_none() {
             self.controller_safe_stop_k = Some(m.safe_stop_k as u64);
         }
-        let Some(slot) = self.controller.get_mut(m.k as usize) else { return };
+        let Some(slot) = self.controller.get_mut(m.k as usize) else {
+            return;
+        };
         *slot = Some(*m);
         self.last_controller_k = Some(m.k);
         self.timing.wake_latency.record(m.wake_latency_ns as i64);
@@ -300,7 +341,10 @@ impl Monitor {
         self.plant
             .iter()
             .zip(&self.controller)
-            .filter_map(|(p, c)| p.as_ref().map(|p| TrajectoryRow::from_telemetry(p, c.as_ref(), self.ts)))
+            .filter_map(|(p, c)| {
+                p.as_ref()
+                    .map(|p| TrajectoryRow::from_telemetry(p, c.as_ref(), self.ts))
+            })
     }
 
     pub fn trajectory_csv(&self) -> String {
@@ -317,7 +361,11 @@ impl Monitor {
         );
         for (p, c) in self.plant.iter().zip(&self.controller) {
             let Some(p) = p else { continue };
-            let rtt = if p.cmd_recv_ns != 0 { p.cmd_recv_ns as i64 - p.publish_ns as i64 } else { -1 };
+            let rtt = if p.cmd_recv_ns != 0 {
+                p.cmd_recv_ns as i64 - p.publish_ns as i64
+            } else {
+                -1
+            };
             let wake = c.map_or(-1, |c| c.wake_latency_ns as i64);
             let _ = writeln!(
                 out,
@@ -355,7 +403,11 @@ impl Monitor {
                         j.max_abs_s_over_bound = j.max_abs_s_over_bound.max(ratio);
                     }
                 }
-                j.inside_fraction = if after > 0 { inside as f64 / after as f64 } else { 0.0 };
+                j.inside_fraction = if after > 0 {
+                    inside as f64 / after as f64
+                } else {
+                    0.0
+                };
                 j
             })
             .collect()

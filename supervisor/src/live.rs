@@ -32,8 +32,12 @@ struct JointNow {
 }
 
 fn joints(mon: &Monitor) -> [JointNow; 3] {
-    let p = mon.last_plant_k.and_then(|k| mon.plant.get(k as usize).copied().flatten());
-    let c = mon.last_controller_k.and_then(|k| mon.controller.get(k as usize).copied().flatten());
+    let p = mon
+        .last_plant_k
+        .and_then(|k| mon.plant.get(k as usize).copied().flatten());
+    let c = mon
+        .last_controller_k
+        .and_then(|k| mon.controller.get(k as usize).copied().flatten());
     core::array::from_fn(|i| JointNow {
         e: p.map_or(f64::NAN, |p| p.q[i] - c.map_or(p.q_r[i], |c| c.q_r[i])),
         e_bar: c.map_or(f64::NAN, |c| c.e_bar[i]),
@@ -68,7 +72,12 @@ impl LiveView {
                 terminal = Terminal::new(CrosstermBackend::new(std::io::stdout())).ok();
             }
         }
-        Self { terminal, enabled, last_ns: 0, lines: 0 }
+        Self {
+            terminal,
+            enabled,
+            last_ns: 0,
+            lines: 0,
+        }
     }
 
     /// Redraw if due: every 100 ms on a terminal, every second as a line.
@@ -76,7 +85,11 @@ impl LiveView {
         if !self.enabled {
             return;
         }
-        let period = if self.terminal.is_some() { 100_000_000 } else { 1_000_000_000 };
+        let period = if self.terminal.is_some() {
+            100_000_000
+        } else {
+            1_000_000_000
+        };
         if !force && self.lines > 0 && now_ns.saturating_sub(self.last_ns) < period {
             return;
         }
@@ -97,7 +110,11 @@ impl LiveView {
     /// Give the terminal back.
     pub fn finish(&mut self) {
         if self.terminal.take().is_some() {
-            let _ = execute!(std::io::stdout(), cursor::Show, terminal::LeaveAlternateScreen);
+            let _ = execute!(
+                std::io::stdout(),
+                cursor::Show,
+                terminal::LeaveAlternateScreen
+            );
         }
     }
 }
@@ -153,12 +170,38 @@ fn state_color(s: &str) -> Color {
 
 fn draw(f: &mut ratatui::Frame, mon: &Monitor, st: &LiveState) {
     let area = f.area();
-    let rows = Layout::vertical([Constraint::Length(3), Constraint::Length(6), Constraint::Length(5), Constraint::Length(5), Constraint::Min(0)]).split(area);
+    let rows = Layout::vertical([
+        Constraint::Length(3),
+        Constraint::Length(6),
+        Constraint::Length(5),
+        Constraint::Length(5),
+        Constraint::Min(0),
+    ])
+    .split(area);
     let header = Line::from(vec![
-        Span::styled(format!(" {} ", st.run), Style::default().fg(state_color(&st.run)).add_modifier(Modifier::BOLD)),
-        Span::raw(format!("  {} {}  k {}/{}  Ts {} s", mon.mode, mon.law, mon.last_plant_k.map_or(0, |k| k + 1), mon.samples, mon.ts)),
+        Span::styled(
+            format!(" {} ", st.run),
+            Style::default()
+                .fg(state_color(&st.run))
+                .add_modifier(Modifier::BOLD),
+        ),
+        Span::raw(format!(
+            "  {} {}  k {}/{}  Ts {} s",
+            mon.mode,
+            mon.law,
+            mon.last_plant_k.map_or(0, |k| k + 1),
+            mon.samples,
+            mon.ts
+        )),
     ]);
-    f.render_widget(Paragraph::new(header).block(Block::default().borders(Borders::ALL).title(" rrr supervisor ")), rows[0]);
+    f.render_widget(
+        Paragraph::new(header).block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title(" rrr supervisor "),
+        ),
+        rows[0],
+    );
 
     let js = joints(mon);
     let table_rows = js.iter().enumerate().map(|(i, j)| {
@@ -169,17 +212,47 @@ fn draw(f: &mut ratatui::Frame, mon: &Monitor, st: &LiveState) {
             format!("{:+8.3}", j.tau),
             format!("{:.3}", j.s_ratio),
         ])
-        .style(Style::default().fg(if j.s_ratio >= 1.0 { Color::Red } else { Color::Reset }))
+        .style(Style::default().fg(if j.s_ratio >= 1.0 {
+            Color::Red
+        } else {
+            Color::Reset
+        }))
     });
-    let table = Table::new(table_rows, [Constraint::Length(8), Constraint::Length(12), Constraint::Length(12), Constraint::Length(10), Constraint::Length(12)])
-        .header(Row::new(vec!["", "e [rad]", "ē [rad]", "τ [Nm]", "|s|/s_bound"]).style(Style::default().add_modifier(Modifier::BOLD)))
-        .block(Block::default().borders(Borders::ALL).title(" joints "));
+    let table = Table::new(
+        table_rows,
+        [
+            Constraint::Length(8),
+            Constraint::Length(12),
+            Constraint::Length(12),
+            Constraint::Length(10),
+            Constraint::Length(12),
+        ],
+    )
+    .header(
+        Row::new(vec!["", "e [rad]", "ē [rad]", "τ [Nm]", "|s|/s_bound"])
+            .style(Style::default().add_modifier(Modifier::BOLD)),
+    )
+    .block(Block::default().borders(Borders::ALL).title(" joints "));
     f.render_widget(table, rows[1]);
 
-    let gauges = Layout::vertical([Constraint::Length(1); 3]).split(Block::default().borders(Borders::ALL).title(" S^rs ").inner(rows[2]));
-    f.render_widget(Block::default().borders(Borders::ALL).title(" |s_i| / s_bound (red: outside S^rs) "), rows[2]);
+    let gauges = Layout::vertical([Constraint::Length(1); 3]).split(
+        Block::default()
+            .borders(Borders::ALL)
+            .title(" S^rs ")
+            .inner(rows[2]),
+    );
+    f.render_widget(
+        Block::default()
+            .borders(Borders::ALL)
+            .title(" |s_i| / s_bound (red: outside S^rs) "),
+        rows[2],
+    );
     for (i, j) in js.iter().enumerate() {
-        let r = if j.s_ratio.is_finite() { j.s_ratio } else { 0.0 };
+        let r = if j.s_ratio.is_finite() {
+            j.s_ratio
+        } else {
+            0.0
+        };
         let g = Gauge::default()
             .gauge_style(Style::default().fg(if r >= 1.0 { Color::Red } else { Color::Green }))
             .ratio(r.clamp(0.0, 1.0))
@@ -195,20 +268,46 @@ fn draw(f: &mut ratatui::Frame, mon: &Monitor, st: &LiveState) {
             us(&t.tick_lateness, 0.99),
             us(&t.tick_lateness, 1.0)
         )),
-        Line::from(format!("round trip    p50 {:.1} us  p99 {:.1} us  max {:.1} us", us(&t.rtt, 0.5), us(&t.rtt, 0.99), us(&t.rtt, 1.0))),
-        Line::from(format!("deadline misses {}  late {}  lost telemetry {}", mon.deadline_misses, mon.late_commands, mon.lost_plant_telemetry + mon.lost_controller_telemetry)),
+        Line::from(format!(
+            "round trip    p50 {:.1} us  p99 {:.1} us  max {:.1} us",
+            us(&t.rtt, 0.5),
+            us(&t.rtt, 0.99),
+            us(&t.rtt, 1.0)
+        )),
+        Line::from(format!(
+            "deadline misses {}  late {}  lost telemetry {}",
+            mon.deadline_misses,
+            mon.late_commands,
+            mon.lost_plant_telemetry + mon.lost_controller_telemetry
+        )),
     ];
-    f.render_widget(Paragraph::new(timing).block(Block::default().borders(Borders::ALL).title(" timing so far ")), rows[3]);
+    f.render_widget(
+        Paragraph::new(timing).block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title(" timing so far "),
+        ),
+        rows[3],
+    );
 
     let procs = Line::from(vec![
         Span::raw(" plant: "),
-        Span::styled(st.plant.clone(), Style::default().fg(state_color(&st.plant))),
+        Span::styled(
+            st.plant.clone(),
+            Style::default().fg(state_color(&st.plant)),
+        ),
         Span::raw("   controller: "),
-        Span::styled(st.controller.clone(), Style::default().fg(state_color(&st.controller))),
+        Span::styled(
+            st.controller.clone(),
+            Style::default().fg(state_color(&st.controller)),
+        ),
         Span::raw(match &mon.safe_stop {
             Some(s) => format!("   SAFE STOP at k {}: {}", s.k, s.reason),
             None => String::new(),
         }),
     ]);
-    f.render_widget(Paragraph::new(procs).block(Block::default().borders(Borders::ALL).title(" processes ")), rows[4]);
+    f.render_widget(
+        Paragraph::new(procs).block(Block::default().borders(Borders::ALL).title(" processes ")),
+        rows[4],
+    );
 }

@@ -98,13 +98,20 @@ fn plot(run: PathBuf) -> ExitCode {
 }
 
 fn run(args: RunArgs) -> ExitCode {
-    let RunArgs { overrides, out, live } = args;
+    let RunArgs {
+        overrides,
+        out,
+        live,
+    } = args;
     let cfg = match apply_overrides(&overrides) {
         Ok(c) => c,
         Err(e) => return bad_input(PROGRAM, e),
     };
     if let Err(e) = std::fs::create_dir_all(&out) {
-        return bad_input(PROGRAM, format!("--out {}: cannot create directory: {e}", out.display()));
+        return bad_input(
+            PROGRAM,
+            format!("--out {}: cannot create directory: {e}", out.display()),
+        );
     }
     rt::install_termination_handler();
     let names = Names::new(&cfg.services.prefix);
@@ -118,8 +125,16 @@ fn run(args: RunArgs) -> ExitCode {
     };
     let ports = (|| -> Result<_, String> {
         Ok((
-            transport::subscriber(&services.telemetry_plant, &names.telemetry_plant(), cfg.services.telemetry_buffer)?,
-            transport::subscriber(&services.telemetry_controller, &names.telemetry_controller(), cfg.services.telemetry_buffer)?,
+            transport::subscriber(
+                &services.telemetry_plant,
+                &names.telemetry_plant(),
+                cfg.services.telemetry_buffer,
+            )?,
+            transport::subscriber(
+                &services.telemetry_controller,
+                &names.telemetry_controller(),
+                cfg.services.telemetry_buffer,
+            )?,
             transport::publisher(&services.supervisor, &names.supervisor())?,
         ))
     })();
@@ -131,16 +146,29 @@ fn run(args: RunArgs) -> ExitCode {
 
     let mut mon = Monitor::new(&cfg);
     let mut view = LiveView::new(live);
-    let mut state = LiveState { run: "waiting for peers".into(), plant: "waiting".into(), controller: "waiting".into() };
+    let mut state = LiveState {
+        run: "waiting for peers".into(),
+        plant: "waiting".into(),
+        controller: "waiting".into(),
+    };
     // Wait for the plant, bounded.
     let start = now_ns();
-    while services.telemetry_plant.dynamic_config().number_of_publishers() == 0 {
+    while services
+        .telemetry_plant
+        .dynamic_config()
+        .number_of_publishers()
+        == 0
+    {
         if terminated() {
             return ExitCode::SUCCESS;
         }
         if now_ns() - start > (cfg.timing.peer_timeout * 1e9) as u64 {
             view.finish();
-            return fail(format!("no plant publishes on {} within {} s (timing.peer_timeout)", names.telemetry_plant(), cfg.timing.peer_timeout));
+            return fail(format!(
+                "no plant publishes on {} within {} s (timing.peer_timeout)",
+                names.telemetry_plant(),
+                cfg.timing.peer_timeout
+            ));
         }
         view.update(&mon, &state, now_ns(), false);
         std::thread::sleep(std::time::Duration::from_millis(2));
@@ -183,11 +211,24 @@ fn run(args: RunArgs) -> ExitCode {
                 heartbeat_ns: now,
                 ack_plant_k: ack_plant,
                 ack_controller_k: mon.last_controller_k.map_or(-1, |k| k as i64),
-                command: if mon.safe_stop.is_some() { COMMAND_SAFE_STOP } else { COMMAND_RUN },
-                joint: mon.safe_stop.as_ref().and_then(|s| s.joint).map_or(u32::MAX, |j| j as u32),
+                command: if mon.safe_stop.is_some() {
+                    COMMAND_SAFE_STOP
+                } else {
+                    COMMAND_RUN
+                },
+                joint: mon
+                    .safe_stop
+                    .as_ref()
+                    .and_then(|s| s.joint)
+                    .map_or(u32::MAX, |j| j as u32),
             },
         );
-        state.run = if mon.safe_stop.is_some() { "safe-stopped" } else { "running" }.into();
+        state.run = if mon.safe_stop.is_some() {
+            "safe-stopped"
+        } else {
+            "running"
+        }
+        .into();
         state.controller = match controller_state {
             "running" => "alive",
             "unknown" => "waiting",
@@ -199,11 +240,17 @@ fn run(args: RunArgs) -> ExitCode {
             let t = *end_seen_ns.get_or_insert(now);
             let caught_up = e.k == 0 || mon.last_controller_k.is_some_and(|k| k + 1 >= e.k);
             if caught_up || now - t > DRAIN_NS {
-                break if e.flags & FLAG_ABORTED != 0 { End::PlantAborted } else { End::Finished };
+                break if e.flags & FLAG_ABORTED != 0 {
+                    End::PlantAborted
+                } else {
+                    End::Finished
+                };
             }
             continue;
         }
-        if now - last_plant_ns > SILENCE_NS && transport::liveness(&names, "plant") != Liveness::Alive {
+        if now - last_plant_ns > SILENCE_NS
+            && transport::liveness(&names, "plant") != Liveness::Alive
+        {
             break End::PlantDead;
         }
         // Dead or hung: the plant's ticks go on, the controller's telemetry does not.
@@ -216,9 +263,15 @@ fn run(args: RunArgs) -> ExitCode {
             if controller_state != state {
                 let k = mon.last_plant_k.unwrap_or(0);
                 let silent_ms = (now - last_ctrl_ns) as f64 / 1e6;
-                eprintln!("{PROGRAM}: controller {state} at k = {k}: no telemetry for {silent_ms:.1} ms");
+                eprintln!(
+                    "{PROGRAM}: controller {state} at k = {k}: no telemetry for {silent_ms:.1} ms"
+                );
                 mon.controller_detected = Some((k, state.to_string(), silent_ms));
-                mon.trigger(k, format!("controller {state}: no telemetry for {silent_ms:.1} ms"), None);
+                mon.trigger(
+                    k,
+                    format!("controller {state}: no telemetry for {silent_ms:.1} ms"),
+                    None,
+                );
             }
             controller_state = state;
         } else if mon.last_controller_k.is_some() && now - last_ctrl_ns < silence_ns {
@@ -271,7 +324,10 @@ fn run(args: RunArgs) -> ExitCode {
     print_summary(&cfg, &mon, &report, &out);
     match end {
         End::Finished | End::PlantAborted | End::Terminated => ExitCode::SUCCESS,
-        End::PlantDead => fail(format!("the plant died at k = {:?}; recordings are complete up to it", mon.last_plant_k)),
+        End::PlantDead => fail(format!(
+            "the plant died at k = {:?}; recordings are complete up to it",
+            mon.last_plant_k
+        )),
     }
 }
 
@@ -289,7 +345,10 @@ fn write_outputs(dir: &Path, mon: &Monitor, report: &serde_json::Value) -> Resul
     rrr_supervisor::outputs::write_hgrms(dir, mon)?;
     rrr_supervisor::outputs::write_mcap(&dir.join("run.mcap"), mon)?;
     // The report goes last: its presence means every other file is complete.
-    write("report.json", &(serde_json::to_string_pretty(report).unwrap_or_default() + "\n"))?;
+    write(
+        "report.json",
+        &(serde_json::to_string_pretty(report).unwrap_or_default() + "\n"),
+    )?;
     Ok(())
 }
 
@@ -299,7 +358,14 @@ fn us(v: &serde_json::Value) -> String {
 
 fn print_summary(cfg: &Config, mon: &Monitor, r: &serde_json::Value, out: &Path) {
     let t = &r["timing"];
-    println!("rrr run: {} {} , {} of {} samples, Ts = {} s", cfg.timing.mode.name(), cfg.controller.law.name(), mon.recorded(), mon.samples, cfg.timing.ts);
+    println!(
+        "rrr run: {} {} , {} of {} samples, Ts = {} s",
+        cfg.timing.mode.name(),
+        cfg.controller.law.name(),
+        mon.recorded(),
+        mon.samples,
+        cfg.timing.ts
+    );
     for (name, key) in [
         ("tick lateness", "tick_lateness_ns"),
         ("round trip", "rtt_ns"),
@@ -308,10 +374,27 @@ fn print_summary(cfg: &Config, mon: &Monitor, r: &serde_json::Value, out: &Path)
         ("controller -> plant", "controller_to_plant_ns"),
     ] {
         let h = &t[key];
-        println!("  {name:<20} p50 {:>8} us  p99 {:>8} us  p999 {:>8} us  max {:>8} us", us(&h["p50"]), us(&h["p99"]), us(&h["p999"]), us(&h["max"]));
+        println!(
+            "  {name:<20} p50 {:>8} us  p99 {:>8} us  p999 {:>8} us  max {:>8} us",
+            us(&h["p50"]),
+            us(&h["p99"]),
+            us(&h["p999"]),
+            us(&h["max"])
+        );
     }
-    println!("  deadline misses {} (longest run {}), late commands {}, lost telemetry {}", t["deadline_misses"], t["longest_miss_run"], t["late_commands"], r["faults"]["lost_telemetry"]);
-    for (i, j) in r["sliding"]["joints"].as_array().into_iter().flatten().enumerate() {
+    println!(
+        "  deadline misses {} (longest run {}), late commands {}, lost telemetry {}",
+        t["deadline_misses"],
+        t["longest_miss_run"],
+        t["late_commands"],
+        r["faults"]["lost_telemetry"]
+    );
+    for (i, j) in r["sliding"]["joints"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .enumerate()
+    {
         println!(
             "  joint {}: max|e| {:.3e} rad, s inside S^rs {:.2} %, max|s|/s_bound {:.3}, max|y - qbar(k-p)| {:.2e} rad",
             i + 1,
@@ -321,5 +404,10 @@ fn print_summary(cfg: &Config, mon: &Monitor, r: &serde_json::Value, out: &Path)
             r["observer"]["max_abs_reconstruction_error_rad"][i].as_f64().unwrap_or(f64::NAN),
         );
     }
-    println!("  plant: {}, controller: {}; files in {}", r["processes"]["plant"]["exit"], r["processes"]["controller"]["exit"], out.display());
+    println!(
+        "  plant: {}, controller: {}; files in {}",
+        r["processes"]["plant"]["exit"],
+        r["processes"]["controller"]["exit"],
+        out.display()
+    );
 }

@@ -44,17 +44,34 @@ fn finite(v: [f64; 3]) -> serde_json::Value {
 /// with JSON schemas, one message per sample k on each, log time = k·Ts.
 pub fn write_mcap(path: &Path, mon: &Monitor) -> Result<(), String> {
     let err = |e: mcap::McapError| format!("cannot write {}: {e}", path.display());
-    let file = std::fs::File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+    let file = std::fs::File::create(path)
+        .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
     let mut w = mcap::Writer::new(BufWriter::new(file)).map_err(err)?;
-    let plant_schema = w.add_schema("rrr.PlantTelemetry", "jsonschema", PLANT_SCHEMA.as_bytes()).map_err(err)?;
-    let ctrl_schema = w.add_schema("rrr.ControllerTelemetry", "jsonschema", CONTROLLER_SCHEMA.as_bytes()).map_err(err)?;
+    let plant_schema = w
+        .add_schema("rrr.PlantTelemetry", "jsonschema", PLANT_SCHEMA.as_bytes())
+        .map_err(err)?;
+    let ctrl_schema = w
+        .add_schema(
+            "rrr.ControllerTelemetry",
+            "jsonschema",
+            CONTROLLER_SCHEMA.as_bytes(),
+        )
+        .map_err(err)?;
     let meta = BTreeMap::new();
-    let plant_ch = w.add_channel(plant_schema, "/rrr/plant", "json", &meta).map_err(err)?;
-    let ctrl_ch = w.add_channel(ctrl_schema, "/rrr/controller", "json", &meta).map_err(err)?;
+    let plant_ch = w
+        .add_channel(plant_schema, "/rrr/plant", "json", &meta)
+        .map_err(err)?;
+    let ctrl_ch = w
+        .add_channel(ctrl_schema, "/rrr/controller", "json", &meta)
+        .map_err(err)?;
     let ts_ns = (mon.ts * 1e9).round() as u64;
     for (seq, p) in mon.plant.iter().flatten().enumerate() {
         let e: [f64; 3] = core::array::from_fn(|i| p.q[i] - p.q_r[i]);
-        let rtt = if p.cmd_recv_ns != 0 { p.cmd_recv_ns as i64 - p.publish_ns as i64 } else { -1 };
+        let rtt = if p.cmd_recv_ns != 0 {
+            p.cmd_recv_ns as i64 - p.publish_ns as i64
+        } else {
+            -1
+        };
         let msg = json!({
             "k": p.k, "t": p.k as f64 * mon.ts, "q_r": finite(p.q_r), "y": finite(p.y), "q": finite(p.q), "qd": finite(p.qd),
             "e": finite(e), "tau_cmd": finite(p.tau_cmd), "tau_applied": finite(p.tau_applied),
@@ -62,8 +79,14 @@ pub fn write_mcap(path: &Path, mon: &Monitor) -> Result<(), String> {
             "deadline_miss": p.flags & rrr_common::msg::FLAG_DEADLINE_MISS != 0,
             "braking": p.flags & rrr_common::msg::FLAG_BRAKING != 0, "flags": p.flags,
         });
-        let header = mcap::records::MessageHeader { channel_id: plant_ch, sequence: seq as u32, log_time: p.k * ts_ns, publish_time: p.publish_ns };
-        w.write_to_known_channel(&header, msg.to_string().as_bytes()).map_err(err)?;
+        let header = mcap::records::MessageHeader {
+            channel_id: plant_ch,
+            sequence: seq as u32,
+            log_time: p.k * ts_ns,
+            publish_time: p.publish_ns,
+        };
+        w.write_to_known_channel(&header, msg.to_string().as_bytes())
+            .map_err(err)?;
     }
     for (seq, c) in mon.controller.iter().flatten().enumerate() {
         let msg = json!({
@@ -72,8 +95,14 @@ pub fn write_mcap(path: &Path, mon: &Monitor) -> Result<(), String> {
             "reconstruction": finite(c.reconstruction), "compute_ns": c.compute_ns, "wake_latency_ns": c.wake_latency_ns,
             "safe_stop": c.safe_stop_k >= 0,
         });
-        let header = mcap::records::MessageHeader { channel_id: ctrl_ch, sequence: seq as u32, log_time: c.k * ts_ns, publish_time: c.send_ns };
-        w.write_to_known_channel(&header, msg.to_string().as_bytes()).map_err(err)?;
+        let header = mcap::records::MessageHeader {
+            channel_id: ctrl_ch,
+            sequence: seq as u32,
+            log_time: c.k * ts_ns,
+            publish_time: c.send_ns,
+        };
+        w.write_to_known_channel(&header, msg.to_string().as_bytes())
+            .map_err(err)?;
     }
     w.finish().map_err(err)?;
     Ok(())
@@ -86,17 +115,39 @@ pub fn hgrm(h: &Histogram<u64>) -> String {
     let mut total = 0u64;
     for v in h.iter_quantiles(2).filter(|_| !h.is_empty()) {
         total += v.count_since_last_iteration();
-        let (value, q) = (v.value_iterated_to() as f64 / 1000.0, v.quantile_iterated_to());
+        let (value, q) = (
+            v.value_iterated_to() as f64 / 1000.0,
+            v.quantile_iterated_to(),
+        );
         if q < 1.0 {
-            let _ = writeln!(out, "{value:12.3} {q:14.12} {total:10} {:14.2}", 1.0 / (1.0 - q));
+            let _ = writeln!(
+                out,
+                "{value:12.3} {q:14.12} {total:10} {:14.2}",
+                1.0 / (1.0 - q)
+            );
         } else {
             let _ = writeln!(out, "{value:12.3} {q:14.12} {total:10}");
         }
     }
     // An empty histogram (tick lateness in lockstep) keeps the footer, with zeros.
-    let _ = writeln!(out, "#[Mean    = {:12.3}, StdDeviation   = {:12.3}]", h.mean() / 1000.0, h.stdev() / 1000.0);
-    let _ = writeln!(out, "#[Max     = {:12.3}, Total count    = {:12}]", h.max() as f64 / 1000.0, h.len());
-    let _ = writeln!(out, "#[Buckets = {:12}, SubBuckets     = {:12}]", h.buckets(), h.distinct_values());
+    let _ = writeln!(
+        out,
+        "#[Mean    = {:12.3}, StdDeviation   = {:12.3}]",
+        h.mean() / 1000.0,
+        h.stdev() / 1000.0
+    );
+    let _ = writeln!(
+        out,
+        "#[Max     = {:12.3}, Total count    = {:12}]",
+        h.max() as f64 / 1000.0,
+        h.len()
+    );
+    let _ = writeln!(
+        out,
+        "#[Buckets = {:12}, SubBuckets     = {:12}]",
+        h.buckets(),
+        h.distinct_values()
+    );
     out
 }
 
@@ -112,7 +163,8 @@ pub fn write_hgrms(dir: &Path, mon: &Monitor) -> Result<Vec<PathBuf>, String> {
         ("controller_to_plant", &t.controller_to_plant),
     ] {
         let path = dir.join(format!("{name}.hgrm"));
-        std::fs::write(&path, hgrm(&h.0)).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        std::fs::write(&path, hgrm(&h.0))
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
         written.push(path);
     }
     Ok(written)

@@ -110,10 +110,21 @@ pub enum PaperCmd {
 pub fn main(cmd: PaperCmd) -> ExitCode {
     let res = match cmd {
         PaperCmd::Fig1 { out, gains, ts } => fig1(&out, gains.as_deref(), ts),
-        PaperCmd::Frf { run, gains, out, joint, min_speed } => frf(&run, &gains, &out, joint, min_speed),
+        PaperCmd::Frf {
+            run,
+            gains,
+            out,
+            joint,
+            min_speed,
+        } => frf(&run, &gains, &out, joint, min_speed),
         PaperCmd::Sweep { runs, out } => sweep(&runs, &out),
         PaperCmd::Fig6 { run, out } => report::fig6(&run, &out),
-        PaperCmd::Report { pd, dsmc, out, quick } => report::report(&pd, &dsmc, &out, quick),
+        PaperCmd::Report {
+            pd,
+            dsmc,
+            out,
+            quick,
+        } => report::report(&pd, &dsmc, &out, quick),
     };
     match res {
         Ok(files) => {
@@ -143,11 +154,13 @@ pub(crate) fn write(path: &Path, text: &str) -> Result<(), String> {
 }
 
 pub(crate) fn mkdir(dir: &Path) -> Result<(), String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("--out {}: cannot create directory: {e}", dir.display()))
+    std::fs::create_dir_all(dir)
+        .map_err(|e| format!("--out {}: cannot create directory: {e}", dir.display()))
 }
 
 pub(crate) fn read_json(path: &Path) -> Result<Value, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
     serde_json::from_str(&text).map_err(|e| format!("{}: not JSON: {e}", path.display()))
 }
 
@@ -165,7 +178,8 @@ pub(crate) struct Csv {
 
 impl Csv {
     pub(crate) fn read(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
         Self::parse(&text, &path.display().to_string())
     }
 
@@ -180,14 +194,31 @@ impl Csv {
             }
             let fields: Vec<&str> = line.split(',').collect();
             if fields.len() != names.len() {
-                return Err(format!("{name}:{}: {} fields, the header has {}", n + 2, fields.len(), names.len()));
+                return Err(format!(
+                    "{name}:{}: {} fields, the header has {}",
+                    n + 2,
+                    fields.len(),
+                    names.len()
+                ));
             }
             for (col, f) in cols.iter_mut().zip(fields) {
-                col.push(f.trim().parse::<f64>().map_err(|_| format!("{name}:{}: '{f}' is not a number", n + 2))?);
+                col.push(
+                    f.trim()
+                        .parse::<f64>()
+                        .map_err(|_| format!("{name}:{}: '{f}' is not a number", n + 2))?,
+                );
             }
         }
-        let index = names.iter().enumerate().map(|(i, n)| (n.to_string(), i)).collect();
-        Ok(Self { name: name.into(), index, cols })
+        let index = names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (n.to_string(), i))
+            .collect();
+        Ok(Self {
+            name: name.into(),
+            index,
+            cols,
+        })
     }
 
     pub(crate) fn rows(&self) -> usize {
@@ -195,7 +226,10 @@ impl Csv {
     }
 
     pub(crate) fn col(&self, name: &str) -> Result<&[f64], String> {
-        self.index.get(name).map(|&i| self.cols[i].as_slice()).ok_or_else(|| format!("{} has no column '{name}'", self.name))
+        self.index
+            .get(name)
+            .map(|&i| self.cols[i].as_slice())
+            .ok_or_else(|| format!("{} has no column '{name}'", self.name))
     }
 
     /// Column `<group>_<joint+1>`.
@@ -220,27 +254,50 @@ impl Run {
         if !dir.join("trajectory.csv").is_file() {
             return Err(format!("{d} holds no run (no trajectory.csv)"));
         }
-        let text = std::fs::read_to_string(dir.join("config.toml")).map_err(|e| format!("cannot read {d}/config.toml: {e}"))?;
+        let text = std::fs::read_to_string(dir.join("config.toml"))
+            .map_err(|e| format!("cannot read {d}/config.toml: {e}"))?;
         let cfg = Config::from_toml_str(&text).map_err(|e| format!("{d}/config.toml: {e}"))?;
         let traj = Csv::read(&dir.join("trajectory.csv"))?;
         if traj.rows() < 2 {
-            return Err(format!("{d}/trajectory.csv holds {} samples, too few", traj.rows()));
+            return Err(format!(
+                "{d}/trajectory.csv holds {} samples, too few",
+                traj.rows()
+            ));
         }
-        let report = dir.join("report.json").is_file().then(|| read_json(&dir.join("report.json"))).transpose()?;
+        let report = dir
+            .join("report.json")
+            .is_file()
+            .then(|| read_json(&dir.join("report.json")))
+            .transpose()?;
         let name = dir
             .canonicalize()
             .ok()
             .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
             .unwrap_or_else(|| d.to_string());
-        Ok(Self { dir: dir.to_path_buf(), name, cfg, traj, report })
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            name,
+            cfg,
+            traj,
+            report,
+        })
     }
 
     /// "run NAME: mode, law".
     pub(crate) fn label(&self) -> String {
         let field = |k: &str, fallback: &str| {
-            self.report.as_ref().and_then(|r| r["run"][k].as_str()).unwrap_or(fallback).to_string()
+            self.report
+                .as_ref()
+                .and_then(|r| r["run"][k].as_str())
+                .unwrap_or(fallback)
+                .to_string()
         };
-        format!("run {}: {}, {}", self.name, field("mode", self.cfg.timing.mode.name()), field("controller", self.cfg.controller.law.name()))
+        format!(
+            "run {}: {}, {}",
+            self.name,
+            field("mode", self.cfg.timing.mode.name()),
+            field("controller", self.cfg.controller.law.name())
+        )
     }
 }
 
@@ -263,19 +320,34 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
     let mut controller_crossing = None;
     if let Some(path) = gains {
         let g = read_json(path)?;
-        let rows = g["rows"].as_array().ok_or_else(|| format!("{}: no \"rows\" array", path.display()))?;
+        let rows = g["rows"]
+            .as_array()
+            .ok_or_else(|| format!("{}: no \"rows\" array", path.display()))?;
         for (n, r) in rows.iter().enumerate() {
-            let get = |k: &str| r[k].as_f64().ok_or_else(|| format!("{}: rows[{n}].{k} is not a number", path.display()));
+            let get = |k: &str| {
+                r[k].as_f64()
+                    .ok_or_else(|| format!("{}: rows[{n}].{k} is not a number", path.display()))
+            };
             let (beta, kp, kd) = (get("beta")?, get("kappa_p")?, get("kappa_d")?);
             let (ep, ed) = equivalent_pd(beta, ts);
-            if (kp - ep).abs() > 1e-9 * ep.abs().max(1.0) || (kd - ed).abs() > 1e-9 * ed.abs().max(1.0) {
-                return Err(format!("{}: rows[{n}] (β = {beta}) differs from eq. (21b) at Ts = {ts} s", path.display()));
+            if (kp - ep).abs() > 1e-9 * ep.abs().max(1.0)
+                || (kd - ed).abs() > 1e-9 * ed.abs().max(1.0)
+            {
+                return Err(format!(
+                    "{}: rows[{n}] (β = {beta}) differs from eq. (21b) at Ts = {ts} s",
+                    path.display()
+                ));
             }
             betas.push(beta);
         }
-        let c = g["crossing_beta"].as_f64().ok_or_else(|| format!("{}: no crossing_beta", path.display()))?;
+        let c = g["crossing_beta"]
+            .as_f64()
+            .ok_or_else(|| format!("{}: no crossing_beta", path.display()))?;
         if (c - cross).abs() > 1e-6 * cross {
-            return Err(format!("{}: crossing_beta {c} differs from (√2 − 1)/Ts = {cross}", path.display()));
+            return Err(format!(
+                "{}: crossing_beta {c} differs from (√2 − 1)/Ts = {cross}",
+                path.display()
+            ));
         }
         controller_crossing = Some(c);
     }
@@ -298,7 +370,10 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
         let (d0, d1) = (w[0].2 - w[0].3, w[1].2 - w[1].3);
         (d0 > 0.0 && d1 <= 0.0).then(|| w[0].0 + (w[1].0 - w[0].0) * d0 / (d0 - d1))
     });
-    let below_one = rows.iter().filter(|r| r.0 > 0.0 && r.0 < 1.0).all(|r| r.1 < r.2);
+    let below_one = rows
+        .iter()
+        .filter(|r| r.0 > 0.0 && r.0 < 1.0)
+        .all(|r| r.1 < r.2);
     let summary = json!({
         "Ts": ts,
         "crossing_beta": cross,
@@ -308,13 +383,21 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
         "kappa_d_above_two_sqrt_kappa_p_below_crossing": rows.iter().filter(|r| r.0 < cross * 0.999).all(|r| r.2 > r.3),
         "rows": rows.len(),
     });
-    let (csv_path, json_path, png) = (out.join("fig1.csv"), out.join("fig1.json"), out.join("fig1.png"));
+    let (csv_path, json_path, png) = (
+        out.join("fig1.csv"),
+        out.join("fig1.json"),
+        out.join("fig1.png"),
+    );
     write(&csv_path, &csv)?;
     write(&json_path, &pretty(&summary))?;
 
     let series = |lo: f64, hi: f64| -> [Vec<(f64, f64)>; 3] {
         let sel: Vec<_> = rows.iter().filter(|r| r.0 >= lo && r.0 <= hi).collect();
-        [sel.iter().map(|r| (r.0, r.1)).collect(), sel.iter().map(|r| (r.0, r.2)).collect(), sel.iter().map(|r| (r.0, r.3)).collect()]
+        [
+            sel.iter().map(|r| (r.0, r.1)).collect(),
+            sel.iter().map(|r| (r.0, r.2)).collect(),
+            sel.iter().map(|r| (r.0, r.3)).collect(),
+        ]
     };
     let lines = |s: [Vec<(f64, f64)>; 3]| {
         let [p, d, c] = s;
@@ -324,12 +407,25 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
             Line::new("2√κp (dotted: relative damping 1)", c, GREEN, 2).dotted(),
         ]
     };
-    let mut top = Panel::new("whole range (log axes)", "β = λp/λd [1/s]", "gain [1/s², 1/s]").log_x().log_y().x(1e-2, 1e4);
+    let mut top = Panel::new(
+        "whole range (log axes)",
+        "β = λp/λd [1/s]",
+        "gain [1/s², 1/s]",
+    )
+    .log_x()
+    .log_y()
+    .x(1e-2, 1e4);
     top.lines = lines(series(1e-2, 1e4));
     top.legend = SeriesLabelPosition::UpperLeft;
-    let mut mid = Panel::new("zoom: 0 ≤ β ≤ 1.5 (κp < κd for β < 1)", "β = λp/λd [1/s]", "gain [1/s², 1/s]").x(0.0, 1.5);
+    let mut mid = Panel::new(
+        "zoom: 0 ≤ β ≤ 1.5 (κp < κd for β < 1)",
+        "β = λp/λd [1/s]",
+        "gain [1/s², 1/s]",
+    )
+    .x(0.0, 1.5);
     mid.lines = lines(series(0.0, 1.5));
-    mid.lines.push(Line::unlabelled(vec![(1.0, 0.0), (1.0, 1600.0)], GREY, 1).dashed());
+    mid.lines
+        .push(Line::unlabelled(vec![(1.0, 0.0), (1.0, 1600.0)], GREY, 1).dashed());
     mid.legend = SeriesLabelPosition::UpperLeft;
     let (lo, hi) = (cross * 0.7, cross * 1.3);
     let mut bottom = Panel::new(
@@ -339,14 +435,25 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
     )
     .x(lo, hi);
     let [_, d, c] = series(lo, hi);
-    bottom.lines = vec![Line::new("κd (dashed)", d, RED, 2).dashed(), Line::new("2√κp (dotted)", c, GREEN, 2).dotted()];
+    bottom.lines = vec![
+        Line::new("κd (dashed)", d, RED, 2).dashed(),
+        Line::new("2√κp (dotted)", c, GREEN, 2).dotted(),
+    ];
     let (_, kd_x) = equivalent_pd(cross, ts);
-    bottom.lines.push(Line::new(format!("crossing β = {cross:.2}, κd = {kd_x:.1} 1/s"), vec![(cross, kd_x * 0.97), (cross, kd_x * 1.03)], GREY, 2));
+    bottom.lines.push(Line::new(
+        format!("crossing β = {cross:.2}, κd = {kd_x:.1} 1/s"),
+        vec![(cross, kd_x * 0.97), (cross, kd_x * 1.03)],
+        GREY,
+        2,
+    ));
     bottom.legend = SeriesLabelPosition::UpperLeft;
     draw::figure(
         &png,
         (1100, 1300),
-        &format!("Fig. 1: equivalent PD gains of the DSMC, eq. (21b), Ts = {} ms", ts * 1e3),
+        &format!(
+            "Fig. 1: equivalent PD gains of the DSMC, eq. (21b), Ts = {} ms",
+            ts * 1e3
+        ),
         3,
         1,
         &[top, mid, bottom],
@@ -369,7 +476,9 @@ fn peak_of(freq: &[f64], v: &[f64], lo: f64, hi: f64, max: bool) -> Option<Peak>
         if f < lo || f > hi || !x.is_finite() {
             continue;
         }
-        let better = best.as_ref().is_none_or(|b| if max { x > b.value } else { x < b.value });
+        let better = best
+            .as_ref()
+            .is_none_or(|b| if max { x > b.value } else { x < b.value });
         if better {
             best = Some(Peak { f, value: x });
         }
@@ -408,7 +517,13 @@ fn peak_json(p: &Option<Peak>, unit: &str) -> Value {
 /// * S_pd: L = C(e^{jωTs})·P_q̄ with C = κp + κd(1 − e^{−jωTs})/Ts, the
 ///   paper's recipe taken literally (PD on q̄, backward-difference ē̇), which
 ///   ignores that ē̇ comes from the observer's model, not from q̄.
-pub fn frf(run_dir: &Path, gains: &Path, out: &Path, joint: usize, min_speed: f64) -> Result<Vec<PathBuf>, String> {
+pub fn frf(
+    run_dir: &Path,
+    gains: &Path,
+    out: &Path,
+    joint: usize,
+    min_speed: f64,
+) -> Result<Vec<PathBuf>, String> {
     if !(1..=3).contains(&joint) {
         return Err(format!("--joint {joint}: must be 1, 2 or 3"));
     }
@@ -422,46 +537,74 @@ pub fn frf(run_dir: &Path, gains: &Path, out: &Path, joint: usize, min_speed: f6
     let fs = 1.0 / ts;
     let rc = &cfg.reference;
     if rc.excitation_rms <= 0.0 {
-        return Err(format!("{}: reference.excitation_rms = 0: the run has no identification excitation", run_dir.display()));
+        return Err(format!(
+            "{}: reference.excitation_rms = 0: the run has no identification excitation",
+            run_dir.display()
+        ));
     }
     let period_f = fs / rc.excitation_min_hz;
     let period = period_f.round() as usize;
     if (period_f - period as f64).abs() > 1e-6 * period_f || period < 8 {
         return Err(format!("reference.excitation_min_hz = {} Hz: fs/f0 = {period_f} is not a whole number of samples >= 8", rc.excitation_min_hz));
     }
-    let lines = ((rc.excitation_max_hz / rc.excitation_min_hz).floor() as usize).min((period - 1) / 2);
+    let lines =
+        ((rc.excitation_max_hz / rc.excitation_min_hz).floor() as usize).min((period - 1) / 2);
     if lines == 0 {
         return Err("the excitation has no line below fs/2".into());
     }
     // The gains of this run's controller.
     let g = read_json(gains)?;
     let gj = &g["joints"][i];
-    let num = |k: &str| gj[k].as_f64().ok_or_else(|| format!("{}: joints[{i}].{k} is not a number", gains.display()));
+    let num = |k: &str| {
+        gj[k]
+            .as_f64()
+            .ok_or_else(|| format!("{}: joints[{i}].{k} is not a number", gains.display()))
+    };
     let (kappa_p, kappa_d, beta) = (num("kappa_p")?, num("kappa_d")?, num("beta")?);
-    let p_obs = gj["p"].as_u64().ok_or_else(|| format!("{}: joints[{i}].p is missing", gains.display()))? as usize;
+    let p_obs = gj["p"]
+        .as_u64()
+        .ok_or_else(|| format!("{}: joints[{i}].p is missing", gains.display()))?
+        as usize;
     let gain: Vec<f64> = gj["observer_gain"]
         .as_array()
         .ok_or_else(|| format!("{}: joints[{i}].observer_gain is missing", gains.display()))?
         .iter()
-        .map(|v| v.as_f64().ok_or_else(|| format!("{}: observer_gain holds a non-number", gains.display())))
+        .map(|v| {
+            v.as_f64()
+                .ok_or_else(|| format!("{}: observer_gain holds a non-number", gains.display()))
+        })
         .collect::<Result<_, _>>()?;
     let ts_gains = g["Ts"].as_f64().unwrap_or(ts);
     if (ts_gains - ts).abs() > 1e-12 {
-        return Err(format!("{}: Ts = {ts_gains} s, the run's is {ts} s", gains.display()));
+        return Err(format!(
+            "{}: Ts = {ts_gains} s, the run's is {ts} s",
+            gains.display()
+        ));
     }
     let law = ObserverPd::new(p_obs, ts, gain, kappa_p, kappa_d)?;
 
     // Signals around the trajectory.
     let full = Reference::from_config(rc);
-    let motion = Reference::from_config(&ReferenceConfig { excitation_rms: 0.0, ..rc.clone() });
+    let motion = Reference::from_config(&ReferenceConfig {
+        excitation_rms: 0.0,
+        ..rc.clone()
+    });
     let p_plant = cfg.plant.delay_samples as f64;
-    let (t, q_r, u_star, e_bar, y) =
-        (run.traj.col("t")?, run.traj.joint("q_r", i)?, run.traj.joint("u_star", i)?, run.traj.joint("e_bar", i)?, run.traj.joint("y", i)?);
+    let (t, q_r, u_star, e_bar, y) = (
+        run.traj.col("t")?,
+        run.traj.joint("q_r", i)?,
+        run.traj.joint("u_star", i)?,
+        run.traj.joint("e_bar", i)?,
+        run.traj.joint("y", i)?,
+    );
     let n = t.len();
     let speeds: Vec<f64> = t.iter().map(|&t| motion.at(t).qd[i].abs()).collect();
     let vmax = speeds.iter().copied().fold(0.0, f64::max);
     let usable = |k: usize| -> bool {
-        [q_r[k], u_star[k], e_bar[k], y[k]].iter().all(|v| v.is_finite()) && (vmax == 0.0 || speeds[k] >= min_speed * vmax)
+        [q_r[k], u_star[k], e_bar[k], y[k]]
+            .iter()
+            .all(|v| v.is_finite())
+            && (vmax == 0.0 || speeds[k] >= min_speed * vmax)
     };
     // The longest usable stretch; without motion, all but the first period (transient).
     let (mut best, mut cur) = ((0usize, 0usize), None::<usize>);
@@ -501,9 +644,22 @@ pub fn frf(run_dir: &Path, gains: &Path, out: &Path, joint: usize, min_speed: f6
         return Err(format!("{}: the recorded q_r differs from the config's reference by {worst_ref:.2e} rad (a controlled stop?)", run_dir.display()));
     }
     let spec = Spectra::new(&[&r, &u, &qbar, &ym], fs, period, period, Window::Rect)?;
-    let (p_q, p_y, h1) = (spec.referenced(0, 1, 2), spec.referenced(0, 1, 3), spec.h1(1, 2));
-    let (coh_ru, coh_rq, coh_uq) = (spec.coherence(0, 1), spec.coherence(0, 2), spec.coherence(1, 2));
-    let g_ru: Vec<C64> = spec.cross(0, 1).iter().zip(spec.auto(0)).map(|(ru, rr)| ru / rr).collect();
+    let (p_q, p_y, h1) = (
+        spec.referenced(0, 1, 2),
+        spec.referenced(0, 1, 3),
+        spec.h1(1, 2),
+    );
+    let (coh_ru, coh_rq, coh_uq) = (
+        spec.coherence(0, 1),
+        spec.coherence(0, 2),
+        spec.coherence(1, 2),
+    );
+    let g_ru: Vec<C64> = spec
+        .cross(0, 1)
+        .iter()
+        .zip(spec.auto(0))
+        .map(|(ru, rr)| ru / rr)
+        .collect();
     let bins: Vec<usize> = (1..=lines).collect();
     let f: Vec<f64> = bins.iter().map(|&m| spec.freq[m]).collect();
     let at = |v: &[C64]| -> Vec<C64> { bins.iter().map(|&m| v[m]).collect() };
@@ -519,29 +675,62 @@ pub fn frf(run_dir: &Path, gains: &Path, out: &Path, joint: usize, min_speed: f6
         let k = law.k_eff(fj)?;
         let w = 2.0 * PI * fj;
         s_obs.push((one / (one + k * py[j])).norm());
-        s_meas.push((g_ru[j] / (C64::new(-w * w, 0.0) + k * C64::from_polar(1.0, -w * p_obs as f64 * ts))).norm());
+        s_meas.push(
+            (g_ru[j] / (C64::new(-w * w, 0.0) + k * C64::from_polar(1.0, -w * p_obs as f64 * ts)))
+                .norm(),
+        );
         s_pd.push((one / (one + spectral::pd_backward(kappa_p, kappa_d, ts, fj) * pq[j])).norm());
     }
     // Relative to the ideal 1/(jω)².
-    let rel = |v: &[C64]| -> Vec<f64> { v.iter().zip(&f).map(|(h, &fj)| h.norm() / spectral::double_integrator(fj).norm()).collect() };
+    let rel = |v: &[C64]| -> Vec<f64> {
+        v.iter()
+            .zip(&f)
+            .map(|(h, &fj)| h.norm() / spectral::double_integrator(fj).norm())
+            .collect()
+    };
     // Lines where the excitation reached the loop: enough coherence from r
     // to u, or to q̄ (at the resonance u itself is small). The others are
     // kept in frf.csv but neither drawn nor searched.
-    let reliable: Vec<bool> = (0..f.len()).map(|j| coh_ru[j] >= RELIABLE_R_U || coh_rq[j] >= RELIABLE_R_Q).collect();
-    let mask = |v: Vec<f64>| -> Vec<f64> { v.into_iter().zip(&reliable).map(|(x, &ok)| if ok { x } else { f64::NAN }).collect() };
+    let reliable: Vec<bool> = (0..f.len())
+        .map(|j| coh_ru[j] >= RELIABLE_R_U || coh_rq[j] >= RELIABLE_R_Q)
+        .collect();
+    let mask = |v: Vec<f64>| -> Vec<f64> {
+        v.into_iter()
+            .zip(&reliable)
+            .map(|(x, &ok)| if ok { x } else { f64::NAN })
+            .collect()
+    };
     let (rel_q, rel_y) = (mask(rel(&pq)), mask(rel(&py)));
-    let (s_obs_m, s_meas_m, s_pd_m) = (mask(s_obs.clone()), mask(s_meas.clone()), mask(s_pd.clone()));
+    let (s_obs_m, s_meas_m, s_pd_m) = (
+        mask(s_obs.clone()),
+        mask(s_meas.clone()),
+        mask(s_pd.clone()),
+    );
     let f_max = f.last().copied().unwrap_or(0.0);
     let resonance = peak_of(&f, &rel_q, 5.0, 60.0_f64.min(f_max), true);
-    let antiresonance = resonance.as_ref().and_then(|res| peak_of(&f, &rel_q, 5.0, res.f, false));
-    let hi_band: Vec<usize> = (0..f.len()).filter(|&j| f[j] >= 0.5 * f_max && reliable[j]).collect();
-    let pick = |v: &[C64]| -> (Vec<f64>, Vec<C64>) { (hi_band.iter().map(|&j| f[j]).collect(), hi_band.iter().map(|&j| v[j]).collect()) };
+    let antiresonance = resonance
+        .as_ref()
+        .and_then(|res| peak_of(&f, &rel_q, 5.0, res.f, false));
+    let hi_band: Vec<usize> = (0..f.len())
+        .filter(|&j| f[j] >= 0.5 * f_max && reliable[j])
+        .collect();
+    let pick = |v: &[C64]| -> (Vec<f64>, Vec<C64>) {
+        (
+            hi_band.iter().map(|&j| f[j]).collect(),
+            hi_band.iter().map(|&j| v[j]).collect(),
+        )
+    };
     let (fy, hy) = pick(&py);
     let (fq, hq) = pick(&pq);
     let delay_y = spectral::delay_samples(&fy, &hy, ts);
     let delay_q = spectral::delay_samples(&fq, &hq, ts);
     let gain_above = hi_band.iter().map(|&j| rel_y[j]).sum::<f64>() / hi_band.len().max(1) as f64;
-    let peaks = [("S_obs", &s_obs_m), ("S_meas", &s_meas_m), ("S_pd", &s_pd_m)].map(|(k, v)| (k, peak_of(&f, v, 0.0, f64::INFINITY, true)));
+    let peaks = [
+        ("S_obs", &s_obs_m),
+        ("S_meas", &s_meas_m),
+        ("S_pd", &s_pd_m),
+    ]
+    .map(|(k, v)| (k, peak_of(&f, v, 0.0, f64::INFINITY, true)));
     let s20 = |v: &[f64]| peak_of(&f, v, 15.0, 25.0, true);
     let reliable_lines = reliable.iter().filter(|r| **r).count();
 
@@ -571,7 +760,11 @@ pub fn frf(run_dir: &Path, gains: &Path, out: &Path, joint: usize, min_speed: f6
     }
     let mut scsv = String::from("f_hz,abs_S_obs,abs_S_meas,abs_S_pd\n");
     for j in 0..f.len() {
-        let _ = writeln!(scsv, "{:?},{:?},{:?},{:?}", f[j], s_obs[j], s_meas[j], s_pd[j]);
+        let _ = writeln!(
+            scsv,
+            "{:?},{:?},{:?},{:?}",
+            f[j], s_obs[j], s_meas[j], s_pd[j]
+        );
     }
     let summary = json!({
         "run": run.label(),
@@ -602,7 +795,13 @@ pub fn frf(run_dir: &Path, gains: &Path, out: &Path, joint: usize, min_speed: f6
         "median_coherence_r_u": median(&coh_ru),
         "median_coherence_u_qbar": median(&coh_uq),
     });
-    let paths = [out.join("frf.csv"), out.join("sensitivity.csv"), out.join("frf.json"), out.join("fig3.png"), out.join("sensitivity.png")];
+    let paths = [
+        out.join("frf.csv"),
+        out.join("sensitivity.csv"),
+        out.join("frf.json"),
+        out.join("fig3.png"),
+        out.join("sensitivity.png"),
+    ];
     write(&paths[0], &csv)?;
     write(&paths[1], &scsv)?;
     write(&paths[2], &pretty(&summary))?;
@@ -613,21 +812,55 @@ pub fn frf(run_dir: &Path, gains: &Path, out: &Path, joint: usize, min_speed: f6
     let phases = |v: &[C64]| -> Vec<f64> { mask(v.iter().map(|h| ph(*h)).collect()) };
     let raw_mags = |v: &[C64]| -> Vec<f64> { v.iter().map(|h| h.norm()).collect() };
     let raw_phases = |v: &[C64]| -> Vec<f64> { v.iter().map(|h| ph(*h)).collect() };
-    let ideal: Vec<f64> = f.iter().map(|&x| spectral::double_integrator(x).norm()).collect();
-    let res_txt = resonance.as_ref().map_or("no resonance found".into(), |r| format!("resonance {:.0} Hz", r.f));
-    let anti_txt = antiresonance.as_ref().map_or(String::new(), |a| format!(", anti-resonance {:.0} Hz", a.f));
+    let ideal: Vec<f64> = f
+        .iter()
+        .map(|&x| spectral::double_integrator(x).norm())
+        .collect();
+    let res_txt = resonance.as_ref().map_or("no resonance found".into(), |r| {
+        format!("resonance {:.0} Hz", r.f)
+    });
+    let anti_txt = antiresonance
+        .as_ref()
+        .map_or(String::new(), |a| format!(", anti-resonance {:.0} Hz", a.f));
     let mut mag = Panel::new(
-        format!("magnitude: {res_txt}{anti_txt}; above {:.0} Hz {:.2}× the ideal", 0.5 * f_max, gain_above),
+        format!(
+            "magnitude: {res_txt}{anti_txt}; above {:.0} Hz {:.2}× the ideal",
+            0.5 * f_max,
+            gain_above
+        ),
         "f [Hz]",
         "|P| [rad/(rad/s²)]",
     )
     .log_x()
     .log_y()
     .legend(SeriesLabelPosition::LowerLeft);
-    mag.lines.push(Line::new("u → q̄ (eq. 13), referenced to the excitation (actual, thick)", pts(&mags(&pq)), BLUE, 3));
-    mag.lines.push(Line::new("u → y (encoder, p samples late), referenced", pts(&mags(&py)), ORANGE, 1));
-    mag.lines.push(Line::new("u → q̄, H1 = S_uq̄/S_uu (biased by the feedback)", pts(&raw_mags(&h1)), GREY, 1).dashed());
-    mag.lines.push(Line::new("ideal double integrator 1/(jω)² (thin)", pts(&ideal), RED, 1));
+    mag.lines.push(Line::new(
+        "u → q̄ (eq. 13), referenced to the excitation (actual, thick)",
+        pts(&mags(&pq)),
+        BLUE,
+        3,
+    ));
+    mag.lines.push(Line::new(
+        "u → y (encoder, p samples late), referenced",
+        pts(&mags(&py)),
+        ORANGE,
+        1,
+    ));
+    mag.lines.push(
+        Line::new(
+            "u → q̄, H1 = S_uq̄/S_uu (biased by the feedback)",
+            pts(&raw_mags(&h1)),
+            GREY,
+            1,
+        )
+        .dashed(),
+    );
+    mag.lines.push(Line::new(
+        "ideal double integrator 1/(jω)² (thin)",
+        pts(&ideal),
+        RED,
+        1,
+    ));
     let dtxt = |d: Option<f64>| d.map_or("n/a".into(), |d| format!("{d:.2}"));
     let mut phase = Panel::new(
         format!(
@@ -642,12 +875,34 @@ pub fn frf(run_dir: &Path, gains: &Path, out: &Path, joint: usize, min_speed: f6
     .log_x()
     .y(-330.0, 60.0)
     .legend(SeriesLabelPosition::LowerLeft);
-    phase.lines.push(Line::new("u → q̄, referenced", pts(&phases(&pq)), BLUE, 3));
-    phase.lines.push(Line::new("u → y, referenced", pts(&phases(&py)), ORANGE, 1));
-    phase.lines.push(Line::new("u → q̄, H1", pts(&raw_phases(&h1)), GREY, 1).dashed());
-    phase.lines.push(Line::new("ideal: −180°", vec![(f[0], -180.0), (f_max, -180.0)], RED, 1));
-    let d_exp: Vec<f64> = f.iter().map(|&x| -180.0 - 360.0 * x * ts * (cfg.plant.delay_samples as f64 + 0.5)).collect();
-    phase.lines.push(Line::new(format!("−180° − ω(p + ½)Ts, p = {}", cfg.plant.delay_samples), pts(&d_exp), PURPLE, 1).dashed());
+    phase
+        .lines
+        .push(Line::new("u → q̄, referenced", pts(&phases(&pq)), BLUE, 3));
+    phase
+        .lines
+        .push(Line::new("u → y, referenced", pts(&phases(&py)), ORANGE, 1));
+    phase
+        .lines
+        .push(Line::new("u → q̄, H1", pts(&raw_phases(&h1)), GREY, 1).dashed());
+    phase.lines.push(Line::new(
+        "ideal: −180°",
+        vec![(f[0], -180.0), (f_max, -180.0)],
+        RED,
+        1,
+    ));
+    let d_exp: Vec<f64> = f
+        .iter()
+        .map(|&x| -180.0 - 360.0 * x * ts * (cfg.plant.delay_samples as f64 + 0.5))
+        .collect();
+    phase.lines.push(
+        Line::new(
+            format!("−180° − ω(p + ½)Ts, p = {}", cfg.plant.delay_samples),
+            pts(&d_exp),
+            PURPLE,
+            1,
+        )
+        .dashed(),
+    );
     let mut coh = Panel::new(
         format!(
             "coherence ({segments} periods of {period} samples averaged); {reliable_lines} of {lines} lines drawn above (γ² r→u ≥ {RELIABLE_R_U} or r→q̄ ≥ {RELIABLE_R_Q})"
@@ -658,21 +913,44 @@ pub fn frf(run_dir: &Path, gains: &Path, out: &Path, joint: usize, min_speed: f6
         .log_x()
         .y(0.0, 1.05)
         .legend(SeriesLabelPosition::LowerRight);
-    coh.lines.push(Line::new("r → u (excitation to feedback action)", pts(&coh_ru), BLUE, 2));
+    coh.lines.push(Line::new(
+        "r → u (excitation to feedback action)",
+        pts(&coh_ru),
+        BLUE,
+        2,
+    ));
     coh.lines.push(Line::new("r → q̄", pts(&coh_rq), ORANGE, 1));
-    coh.lines.push(Line::new("u → q̄ (of H1)", pts(&coh_uq), GREY, 1).dashed());
+    coh.lines
+        .push(Line::new("u → q̄ (of H1)", pts(&coh_uq), GREY, 1).dashed());
     draw::figure(
         &paths[3],
         (1200, 1300),
-        &format!("Fig. 3: FRF of joint {joint}, actual and ideal dynamics ({})", run.label()),
+        &format!(
+            "Fig. 3: FRF of joint {joint}, actual and ideal dynamics ({})",
+            run.label()
+        ),
         3,
         1,
         &[mag, phase, coh],
     )?;
 
     // Sensitivity
-    let db = |v: &[f64]| -> Vec<(f64, f64)> { f.iter().zip(v).map(|(&x, &s)| (x, 20.0 * s.log10())).collect() };
-    let ptxt = |p: &Option<Peak>| p.as_ref().map_or("n/a".into(), |p| format!("peak {:.2} ({:+.1} dB) at {:.0} Hz", p.value, 20.0 * p.value.log10(), p.f));
+    let db = |v: &[f64]| -> Vec<(f64, f64)> {
+        f.iter()
+            .zip(v)
+            .map(|(&x, &s)| (x, 20.0 * s.log10()))
+            .collect()
+    };
+    let ptxt = |p: &Option<Peak>| {
+        p.as_ref().map_or("n/a".into(), |p| {
+            format!(
+                "peak {:.2} ({:+.1} dB) at {:.0} Hz",
+                p.value,
+                20.0 * p.value.log10(),
+                p.f
+            )
+        })
+    };
     let mut sp = Panel::new(
         format!("S = 1/(1 + L), equivalent PD (21) at β = {beta}: κp = {kappa_p:.1} 1/s², κd = {kappa_d:.1} 1/s"),
         "f [Hz]",
@@ -680,11 +958,52 @@ pub fn frf(run_dir: &Path, gains: &Path, out: &Path, joint: usize, min_speed: f6
     )
     .log_x()
     .legend(SeriesLabelPosition::LowerRight);
-    sp.lines.push(Line::new(format!("S_obs: PD (21) on the observer's (13) states, FRF u → y; {}", ptxt(&peaks[0].1)), db(&s_obs_m), BLUE, 3));
-    sp.lines.push(Line::new(format!("S measured in closed loop, G_ru/(−ω² + K z^−p); {}", ptxt(&peaks[1].1)), db(&s_meas_m), ORANGE, 1).dots());
-    sp.lines.push(Line::new(format!("S_pd: C = κp + κd(1 − z⁻¹)/Ts on the FRF u → q̄ (Fig. 3); {}", ptxt(&peaks[2].1)), db(&s_pd_m), GREY, 1).dashed());
-    sp.lines.push(Line::new("0 dB", vec![(f[0], 0.0), (f_max, 0.0)], RED, 1));
-    draw::figure(&paths[4], (1200, 700), &format!("Sensitivity of joint {joint} (section IV) ({})", run.label()), 1, 1, &[sp])?;
+    sp.lines.push(Line::new(
+        format!(
+            "S_obs: PD (21) on the observer's (13) states, FRF u → y; {}",
+            ptxt(&peaks[0].1)
+        ),
+        db(&s_obs_m),
+        BLUE,
+        3,
+    ));
+    sp.lines.push(
+        Line::new(
+            format!(
+                "S measured in closed loop, G_ru/(−ω² + K z^−p); {}",
+                ptxt(&peaks[1].1)
+            ),
+            db(&s_meas_m),
+            ORANGE,
+            1,
+        )
+        .dots(),
+    );
+    sp.lines.push(
+        Line::new(
+            format!(
+                "S_pd: C = κp + κd(1 − z⁻¹)/Ts on the FRF u → q̄ (Fig. 3); {}",
+                ptxt(&peaks[2].1)
+            ),
+            db(&s_pd_m),
+            GREY,
+            1,
+        )
+        .dashed(),
+    );
+    sp.lines
+        .push(Line::new("0 dB", vec![(f[0], 0.0), (f_max, 0.0)], RED, 1));
+    draw::figure(
+        &paths[4],
+        (1200, 700),
+        &format!(
+            "Sensitivity of joint {joint} (section IV) ({})",
+            run.label()
+        ),
+        1,
+        1,
+        &[sp],
+    )?;
     Ok(paths.to_vec())
 }
 
@@ -724,22 +1043,33 @@ pub fn sweep(runs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, String> {
     let mut pts = Vec::new();
     for dir in runs {
         let d = dir.display();
-        let text = std::fs::read_to_string(dir.join("config.toml")).map_err(|e| format!("cannot read {d}/config.toml: {e}"))?;
+        let text = std::fs::read_to_string(dir.join("config.toml"))
+            .map_err(|e| format!("cannot read {d}/config.toml: {e}"))?;
         let cfg = Config::from_toml_str(&text).map_err(|e| format!("{d}/config.toml: {e}"))?;
         let dsmc = &cfg.controller.dsmc;
         let beta = dsmc.lambda_p[0] / dsmc.lambda_d[0];
-        if (0..3).any(|i| (dsmc.lambda_p[i] / dsmc.lambda_d[i] - beta).abs() > 1e-9 * beta.abs().max(1.0)) {
-            return Err(format!("{d}/config.toml: the joints have different β = λp/λd"));
+        if (0..3).any(|i| {
+            (dsmc.lambda_p[i] / dsmc.lambda_d[i] - beta).abs() > 1e-9 * beta.abs().max(1.0)
+        }) {
+            return Err(format!(
+                "{d}/config.toml: the joints have different β = λp/λd"
+            ));
         }
         let rep = read_json(&dir.join("report.json"))?;
-        let arr = |v: &Value| -> [f64; 3] { core::array::from_fn(|i| v[i].as_f64().unwrap_or(f64::NAN)) };
+        let arr =
+            |v: &Value| -> [f64; 3] { core::array::from_fn(|i| v[i].as_f64().unwrap_or(f64::NAN)) };
         let joints = &rep["sliding"]["joints"];
-        let complete = rep["run"]["samples"].as_u64().is_some() && rep["run"]["samples"] == rep["run"]["planned_samples"];
+        let complete = rep["run"]["samples"].as_u64().is_some()
+            && rep["run"]["samples"] == rep["run"]["planned_samples"];
         pts.push(SweepPoint {
             beta,
             max_e: arr(&rep["tracking"]["max_abs_error_rad"]),
             inside: core::array::from_fn(|i| joints[i]["inside_fraction"].as_f64().unwrap_or(0.0)),
-            max_s_ratio: core::array::from_fn(|i| joints[i]["max_abs_s_over_bound"].as_f64().unwrap_or(f64::NAN)),
+            max_s_ratio: core::array::from_fn(|i| {
+                joints[i]["max_abs_s_over_bound"]
+                    .as_f64()
+                    .unwrap_or(f64::NAN)
+            }),
             complete,
             dir: d.to_string(),
         });
@@ -747,7 +1077,10 @@ pub fn sweep(runs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, String> {
     pts.sort_by(|a, b| a.beta.total_cmp(&b.beta));
     let stable_max = pts.iter().take_while(|p| p.stable()).last().map(|p| p.beta);
     let unstable_min = pts.iter().find(|p| !p.stable()).map(|p| p.beta);
-    let first_joint_out = pts.iter().find(|p| !p.stable()).and_then(|p| p.inside.iter().position(|f| *f < 1.0).map(|j| j + 1));
+    let first_joint_out = pts
+        .iter()
+        .find(|p| !p.stable())
+        .and_then(|p| p.inside.iter().position(|f| *f < 1.0).map(|j| j + 1));
     mkdir(out)?;
     let mut csv = String::from(
         "beta,max_abs_e_1,max_abs_e_2,max_abs_e_3,inside_srs_1,inside_srs_2,inside_srs_3,max_s_over_bound_1,max_s_over_bound_2,max_s_over_bound_3,complete,run\n",
@@ -756,7 +1089,18 @@ pub fn sweep(runs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, String> {
         let _ = writeln!(
             csv,
             "{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{}",
-            p.beta, p.max_e[0], p.max_e[1], p.max_e[2], p.inside[0], p.inside[1], p.inside[2], p.max_s_ratio[0], p.max_s_ratio[1], p.max_s_ratio[2], p.complete as u8, p.dir
+            p.beta,
+            p.max_e[0],
+            p.max_e[1],
+            p.max_e[2],
+            p.inside[0],
+            p.inside[1],
+            p.inside[2],
+            p.max_s_ratio[0],
+            p.max_s_ratio[1],
+            p.max_s_ratio[2],
+            p.complete as u8,
+            p.dir
         );
     }
     let summary = json!({
@@ -767,33 +1111,106 @@ pub fn sweep(runs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, String> {
         "paper_limit": PAPER_BETA_LIMIT,
         "runs": pts.len(),
     });
-    let paths = [out.join("beta_sweep.csv"), out.join("beta_sweep.json"), out.join("beta_sweep.png")];
+    let paths = [
+        out.join("beta_sweep.csv"),
+        out.join("beta_sweep.json"),
+        out.join("beta_sweep.png"),
+    ];
     write(&paths[0], &csv)?;
     write(&paths[1], &pretty(&summary))?;
-    let (lo, hi) = (pts.first().map_or(0.1, |p| p.beta) / 1.5, pts.last().map_or(10.0, |p| p.beta) * 1.5);
-    let mut top = Panel::new("max |e_i| (true e = q − q_r)", "β = λp/λd [1/s]", "max |e| [rad]").log_x().log_y().x(lo, hi);
-    let mut bottom = Panel::new("share of samples inside Sʳˢ after first entry", "β = λp/λd [1/s]", "inside Sʳˢ [-]")
-        .log_x()
-        .x(lo, hi)
-        .y(-0.02, 1.05)
-        .legend(SeriesLabelPosition::LowerLeft);
+    let (lo, hi) = (
+        pts.first().map_or(0.1, |p| p.beta) / 1.5,
+        pts.last().map_or(10.0, |p| p.beta) * 1.5,
+    );
+    let mut top = Panel::new(
+        "max |e_i| (true e = q − q_r)",
+        "β = λp/λd [1/s]",
+        "max |e| [rad]",
+    )
+    .log_x()
+    .log_y()
+    .x(lo, hi);
+    let mut bottom = Panel::new(
+        "share of samples inside Sʳˢ after first entry",
+        "β = λp/λd [1/s]",
+        "inside Sʳˢ [-]",
+    )
+    .log_x()
+    .x(lo, hi)
+    .y(-0.02, 1.05)
+    .legend(SeriesLabelPosition::LowerLeft);
     for i in 0..3 {
-        top.lines.push(Line::new(format!("joint {}", i + 1), pts.iter().map(|p| (p.beta, p.max_e[i])).collect(), JOINT[i], 2).dots());
-        bottom.lines.push(Line::new(format!("joint {}", i + 1), pts.iter().map(|p| (p.beta, p.inside[i])).collect(), JOINT[i], 3 - i as u32).dots());
+        top.lines.push(
+            Line::new(
+                format!("joint {}", i + 1),
+                pts.iter().map(|p| (p.beta, p.max_e[i])).collect(),
+                JOINT[i],
+                2,
+            )
+            .dots(),
+        );
+        bottom.lines.push(
+            Line::new(
+                format!("joint {}", i + 1),
+                pts.iter().map(|p| (p.beta, p.inside[i])).collect(),
+                JOINT[i],
+                3 - i as u32,
+            )
+            .dots(),
+        );
     }
-    let emax = pts.iter().flat_map(|p| p.max_e).filter(|v| v.is_finite() && *v > 0.0).fold(1e-3, f64::max) * 2.0;
-    let emin = pts.iter().flat_map(|p| p.max_e).filter(|v| v.is_finite() && *v > 0.0).fold(1e-3, f64::min) / 2.0;
-    top.lines.push(Line::new(format!("paper's limit β = {PAPER_BETA_LIMIT}"), vec![(PAPER_BETA_LIMIT, emin), (PAPER_BETA_LIMIT, emax)], RED, 1).dashed());
-    bottom.lines.push(Line::new(format!("paper's limit β = {PAPER_BETA_LIMIT}"), vec![(PAPER_BETA_LIMIT, 0.0), (PAPER_BETA_LIMIT, 1.0)], RED, 1).dashed());
+    let emax = pts
+        .iter()
+        .flat_map(|p| p.max_e)
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold(1e-3, f64::max)
+        * 2.0;
+    let emin = pts
+        .iter()
+        .flat_map(|p| p.max_e)
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold(1e-3, f64::min)
+        / 2.0;
+    top.lines.push(
+        Line::new(
+            format!("paper's limit β = {PAPER_BETA_LIMIT}"),
+            vec![(PAPER_BETA_LIMIT, emin), (PAPER_BETA_LIMIT, emax)],
+            RED,
+            1,
+        )
+        .dashed(),
+    );
+    bottom.lines.push(
+        Line::new(
+            format!("paper's limit β = {PAPER_BETA_LIMIT}"),
+            vec![(PAPER_BETA_LIMIT, 0.0), (PAPER_BETA_LIMIT, 1.0)],
+            RED,
+            1,
+        )
+        .dashed(),
+    );
     if let Some(b) = stable_max {
-        let label = format!("measured: inside Sʳˢ up to β = {b:.3}{}", unstable_min.map_or(String::new(), |u| format!(", out at {u:.3}")));
-        top.lines.push(Line::new(label.clone(), vec![(b, emin), (b, emax)], GREY, 2));
-        bottom.lines.push(Line::new(label, vec![(b, 0.0), (b, 1.0)], GREY, 2));
+        let label = format!(
+            "measured: inside Sʳˢ up to β = {b:.3}{}",
+            unstable_min.map_or(String::new(), |u| format!(", out at {u:.3}"))
+        );
+        top.lines.push(Line::new(
+            label.clone(),
+            vec![(b, emin), (b, emax)],
+            GREY,
+            2,
+        ));
+        bottom
+            .lines
+            .push(Line::new(label, vec![(b, 0.0), (b, 1.0)], GREY, 2));
     }
     draw::figure(
         &paths[2],
         (1100, 900),
-        &format!("β sweep: lockstep trio runs, λd = 1, λp = β, σ = 1.01·(0.5Ts·β + 1)·μ ({} runs)", pts.len()),
+        &format!(
+            "β sweep: lockstep trio runs, λd = 1, λp = β, σ = 1.01·(0.5Ts·β + 1)·μ ({} runs)",
+            pts.len()
+        ),
         2,
         1,
         &[top, bottom],
@@ -841,7 +1258,9 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let e = frf(&dir, &dir.join("g.json"), &dir, 1, 0.3).unwrap_err();
         assert!(e.contains("no trajectory.csv"), "{e}");
-        assert!(frf(&dir, &dir.join("g.json"), &dir, 4, 0.3).unwrap_err().contains("--joint"));
+        assert!(frf(&dir, &dir.join("g.json"), &dir, 4, 0.3)
+            .unwrap_err()
+            .contains("--joint"));
         assert!(sweep(std::slice::from_ref(&dir), &dir).is_err());
         let _ = std::fs::remove_dir_all(&dir);
     }

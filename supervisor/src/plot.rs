@@ -19,7 +19,11 @@ type Res = Result<(), Box<dyn std::error::Error>>;
 
 const FONT: &str = "sans-serif";
 /// Joint colours 1, 2, 3, then a second quantity and limits.
-const JOINT: [RGBColor; 3] = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44)];
+const JOINT: [RGBColor; 3] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+];
 const SECOND: RGBColor = RGBColor(255, 127, 14);
 const LIMIT: RGBColor = RGBColor(214, 39, 40);
 /// Points per drawn line; longer lines keep each bucket's min and max.
@@ -38,7 +42,13 @@ pub enum Figure {
 }
 
 impl Figure {
-    pub const ALL: [Figure; 5] = [Figure::Reference, Figure::Errors, Figure::Torques, Figure::Sliding, Figure::Latency];
+    pub const ALL: [Figure; 5] = [
+        Figure::Reference,
+        Figure::Errors,
+        Figure::Torques,
+        Figure::Sliding,
+        Figure::Latency,
+    ];
 
     /// File stem: `<stem>.png` and `<stem>.svg`.
     pub fn stem(self) -> &'static str {
@@ -81,15 +91,20 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>, String> {
         let (w, h) = fig.size();
         let png = dir.join(format!("{}.png", fig.stem()));
         let svg = dir.join(format!("{}.svg", fig.stem()));
-        let err = |p: &Path, e: Box<dyn std::error::Error>| format!("cannot draw {}: {e}", p.display());
+        let err =
+            |p: &Path, e: Box<dyn std::error::Error>| format!("cannot draw {}: {e}", p.display());
         {
             let root = BitMapBackend::new(&png, (w, h)).into_drawing_area();
-            draw(fig, &root, &run).and_then(|_| Ok(root.present()?)).map_err(|e| err(&png, e))?;
+            draw(fig, &root, &run)
+                .and_then(|_| Ok(root.present()?))
+                .map_err(|e| err(&png, e))?;
         }
         written.push(png);
         {
             let root = SVGBackend::new(&svg, (w, h)).into_drawing_area();
-            draw(fig, &root, &run).and_then(|_| Ok(root.present()?)).map_err(|e| err(&svg, e))?;
+            draw(fig, &root, &run)
+                .and_then(|_| Ok(root.present()?))
+                .map_err(|e| err(&svg, e))?;
         }
         written.push(svg);
     }
@@ -100,7 +115,8 @@ fn register_fonts() -> Result<(), String> {
     static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     DONE.get_or_init(|| {
         let bad = |_| "the built-in DejaVu Sans font does not load".to_string();
-        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).map_err(bad)?;
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular())
+            .map_err(bad)?;
         plotters::style::register_font(FONT, FontStyle::Bold, dejavu::sans::bold()).map_err(bad)
     })
     .clone()
@@ -118,7 +134,8 @@ struct Table {
 
 impl Table {
     fn read(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
         Self::parse(&text, &path.display().to_string())
     }
 
@@ -133,15 +150,31 @@ impl Table {
             }
             let fields: Vec<&str> = line.split(',').collect();
             if fields.len() != names.len() {
-                return Err(format!("{name}:{}: {} fields, the header has {}", n + 2, fields.len(), names.len()));
+                return Err(format!(
+                    "{name}:{}: {} fields, the header has {}",
+                    n + 2,
+                    fields.len(),
+                    names.len()
+                ));
             }
             for (col, f) in cols.iter_mut().zip(fields) {
-                let v = f.trim().parse::<f64>().map_err(|_| format!("{name}:{}: '{f}' is not a number", n + 2))?;
+                let v = f
+                    .trim()
+                    .parse::<f64>()
+                    .map_err(|_| format!("{name}:{}: '{f}' is not a number", n + 2))?;
                 col.push(v);
             }
         }
-        let index = names.iter().enumerate().map(|(i, n)| (n.to_string(), i)).collect();
-        Ok(Self { name: name.to_string(), index, cols })
+        let index = names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (n.to_string(), i))
+            .collect();
+        Ok(Self {
+            name: name.to_string(),
+            index,
+            cols,
+        })
     }
 
     fn rows(&self) -> usize {
@@ -149,12 +182,19 @@ impl Table {
     }
 
     fn col(&self, name: &str) -> Result<&[f64], String> {
-        self.index.get(name).map(|&i| self.cols[i].as_slice()).ok_or_else(|| format!("{} has no column '{name}'", self.name))
+        self.index
+            .get(name)
+            .map(|&i| self.cols[i].as_slice())
+            .ok_or_else(|| format!("{} has no column '{name}'", self.name))
     }
 
     /// Columns `<group>_1..3`.
     fn joints(&self, group: &str) -> Result<[&[f64]; 3], String> {
-        Ok([self.col(&format!("{group}_1"))?, self.col(&format!("{group}_2"))?, self.col(&format!("{group}_3"))?])
+        Ok([
+            self.col(&format!("{group}_1"))?,
+            self.col(&format!("{group}_2"))?,
+            self.col(&format!("{group}_3"))?,
+        ])
     }
 }
 
@@ -190,18 +230,32 @@ impl Settings {
         };
         let fail = |what: &str| format!("{name}: {strict}; nor does it hold {what}");
         let v: toml::Table = toml::from_str(text).map_err(|e| format!("{name}: {e}"))?;
-        let get = |path: &[&str]| path.iter().try_fold(None::<&toml::Value>, |at, k| match at {
-            None => v.get(*k).map(Some),
-            Some(t) => t.get(*k).map(Some),
-        }).flatten();
+        let get = |path: &[&str]| {
+            path.iter()
+                .try_fold(None::<&toml::Value>, |at, k| match at {
+                    None => v.get(*k).map(Some),
+                    Some(t) => t.get(*k).map(Some),
+                })
+                .flatten()
+        };
         let num = |x: &toml::Value| x.as_float().or_else(|| x.as_integer().map(|i| i as f64));
-        let text_of = |path: &[&str]| get(path).and_then(|x| x.as_str()).unwrap_or("?").to_string();
-        let ts = get(&["timing", "ts"]).and_then(num).filter(|t| t.is_finite() && *t > 0.0).ok_or_else(|| fail("timing.ts > 0"))?;
+        let text_of = |path: &[&str]| {
+            get(path)
+                .and_then(|x| x.as_str())
+                .unwrap_or("?")
+                .to_string()
+        };
+        let ts = get(&["timing", "ts"])
+            .and_then(num)
+            .filter(|t| t.is_finite() && *t > 0.0)
+            .ok_or_else(|| fail("timing.ts > 0"))?;
         let limits: Vec<f64> = get(&["robot", "torque_limit"])
             .and_then(|x| x.as_array())
             .map(|a| a.iter().filter_map(num).collect())
             .unwrap_or_default();
-        let torque_limit: [f64; 3] = limits.try_into().map_err(|_| fail("robot.torque_limit = [3 numbers]"))?;
+        let torque_limit: [f64; 3] = limits
+            .try_into()
+            .map_err(|_| fail("robot.torque_limit = [3 numbers]"))?;
         let reference: ReferenceConfig = get(&["reference"])
             .cloned()
             .and_then(|r| r.try_into().ok())
@@ -235,31 +289,46 @@ impl Run {
             return Err(format!("{d} holds no run (no trajectory.csv)"));
         }
         let cfg_path = dir.join("config.toml");
-        let cfg_text = std::fs::read_to_string(&cfg_path).map_err(|e| format!("cannot read {}: {e}", cfg_path.display()))?;
+        let cfg_text = std::fs::read_to_string(&cfg_path)
+            .map_err(|e| format!("cannot read {}: {e}", cfg_path.display()))?;
         let cfg = Settings::parse(&cfg_text, &cfg_path.display().to_string())?;
         let traj = Table::read(&dir.join("trajectory.csv"))?;
         if traj.rows() < 2 {
-            return Err(format!("{d}/trajectory.csv holds {} samples, too few to plot", traj.rows()));
+            return Err(format!(
+                "{d}/trajectory.csv holds {} samples, too few to plot",
+                traj.rows()
+            ));
         }
         let timing = Table::read(&dir.join("timing.csv"))?;
 
         // Mode and controller from report.json, else from the config.
         let report_path = dir.join("report.json");
-        let report: Option<serde_json::Value> =
-            std::fs::read_to_string(&report_path).ok().and_then(|t| serde_json::from_str(&t).ok());
+        let report: Option<serde_json::Value> = std::fs::read_to_string(&report_path)
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
         let field = |key: &str, fallback: &str| {
-            report.as_ref().and_then(|r| r["run"][key].as_str()).map_or(fallback.to_string(), str::to_string)
+            report
+                .as_ref()
+                .and_then(|r| r["run"][key].as_str())
+                .map_or(fallback.to_string(), str::to_string)
         };
         let mode = field("mode", &cfg.mode);
         let controller = field("controller", &cfg.law);
-        let when = std::fs::metadata(&report_path).and_then(|m| m.modified()).unwrap_or_else(|_| SystemTime::now());
+        let when = std::fs::metadata(&report_path)
+            .and_then(|m| m.modified())
+            .unwrap_or_else(|_| SystemTime::now());
         let name = dir
             .canonicalize()
             .ok()
             .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
             .unwrap_or_else(|| d.to_string());
         let label = format!("run {name}: {mode}, {controller}, {}", utc_stamp(when));
-        Ok(Self { label, cfg, traj, timing })
+        Ok(Self {
+            label,
+            cfg,
+            traj,
+            timing,
+        })
     }
 
     fn fs(&self) -> f64 {
@@ -272,7 +341,11 @@ fn utc_stamp(t: SystemTime) -> String {
     let secs = t.duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs());
     let (y, m, d) = civil_from_days((secs / 86_400) as i64);
     let rem = secs % 86_400;
-    format!("{y:04}-{m:02}-{d:02} {:02}:{:02} UTC", rem / 3600, rem % 3600 / 60)
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02} UTC",
+        rem / 3600,
+        rem % 3600 / 60
+    )
 }
 
 /// Gregorian date of a day count since 1970-01-01 (H. Hinnant's algorithm).
@@ -311,10 +384,22 @@ struct Line {
 
 impl Line {
     fn new(label: impl Into<String>, pts: Vec<(f64, f64)>, color: RGBColor, width: u32) -> Self {
-        Self { label: Some(label.into()), pts, color, width, dashed: false }
+        Self {
+            label: Some(label.into()),
+            pts,
+            color,
+            width,
+            dashed: false,
+        }
     }
     fn unlabelled(pts: Vec<(f64, f64)>, color: RGBColor, width: u32) -> Self {
-        Self { label: None, pts, color, width, dashed: false }
+        Self {
+            label: None,
+            pts,
+            color,
+            width,
+            dashed: false,
+        }
     }
     fn dashed(mut self) -> Self {
         self.dashed = true;
@@ -358,8 +443,20 @@ impl Panel {
 
     /// The corner whose legend box (`fw` × `fh` of the plot, as fractions)
     /// covers the fewest line points; ties go to upper right, upper left, ...
-    fn legend_corner(&self, (x0, x1): (f64, f64), (y0, y1): (f64, f64), fw: f64, fh: f64) -> Legend {
-        let nx = |x: f64| if self.log_x { (x.ln() - x0.ln()) / (x1.ln() - x0.ln()) } else { (x - x0) / (x1 - x0) };
+    fn legend_corner(
+        &self,
+        (x0, x1): (f64, f64),
+        (y0, y1): (f64, f64),
+        fw: f64,
+        fh: f64,
+    ) -> Legend {
+        let nx = |x: f64| {
+            if self.log_x {
+                (x.ln() - x0.ln()) / (x1.ln() - x0.ln())
+            } else {
+                (x - x0) / (x1 - x0)
+            }
+        };
         let ny = |y: f64| (y - y0) / (y1 - y0);
         let mut counts = [0usize; 4]; // UR, UL, LR, LL
         let mut count = |x: f64, y: f64| {
@@ -380,12 +477,20 @@ impl Panel {
                 let sub = if l.pts.len() < 50 { 40 } else { 1 };
                 for j in 0..sub {
                     let a = j as f64 / sub as f64;
-                    count(w[0].0 + a * (w[1].0 - w[0].0), w[0].1 + a * (w[1].1 - w[0].1));
+                    count(
+                        w[0].0 + a * (w[1].0 - w[0].0),
+                        w[0].1 + a * (w[1].1 - w[0].1),
+                    );
                 }
             }
         }
         let best = (0..4).min_by_key(|&c| counts[c]).unwrap_or(0);
-        [Legend::UpperRight, Legend::UpperLeft, Legend::LowerRight, Legend::LowerLeft][best]
+        [
+            Legend::UpperRight,
+            Legend::UpperLeft,
+            Legend::LowerRight,
+            Legend::LowerLeft,
+        ][best]
     }
 
     /// Finite y extent of lines and bands, padded by 5 %.
@@ -436,7 +541,10 @@ fn pad_range(lo: f64, hi: f64) -> (f64, f64) {
 fn plain_tick(v: f64) -> String {
     let s = format!("{v}");
     if s.len() > 7 {
-        format!("{v:.3}").trim_end_matches('0').trim_end_matches('.').to_string()
+        format!("{v:.3}")
+            .trim_end_matches('0')
+            .trim_end_matches('.')
+            .to_string()
     } else {
         s
     }
@@ -449,7 +557,13 @@ fn tick(v: f64, lo: f64, hi: f64) -> String {
     if v == 0.0 || v.abs() < 1e-12 * mag {
         return "0".into();
     }
-    let trim = |s: &str| if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s.to_string() };
+    let trim = |s: &str| {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s.to_string()
+        }
+    };
     if !(1e-2..1e5).contains(&mag) {
         let s = format!("{v:.2e}");
         let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
@@ -506,12 +620,18 @@ fn decimate(run: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
 macro_rules! draw_contents {
     ($chart:ident, $p:ident, $legend:expr) => {{
         for (band, color) in &$p.bands {
-            for run in band.split(|b| !(b.0.is_finite() && b.1.is_finite() && b.2.is_finite())).filter(|r| !r.is_empty()) {
+            for run in band
+                .split(|b| !(b.0.is_finite() && b.1.is_finite() && b.2.is_finite()))
+                .filter(|r| !r.is_empty())
+            {
                 let step = run.len().div_ceil(MAX_POINTS).max(1);
                 let upper = run.iter().step_by(step).map(|b| (b.0, b.2));
                 let lower = run.iter().rev().step_by(step).map(|b| (b.0, b.1));
                 let poly: Vec<(f64, f64)> = upper.chain(lower).collect();
-                $chart.draw_series(std::iter::once(Polygon::new(poly, color.mix(0.08).filled())))?;
+                $chart.draw_series(std::iter::once(Polygon::new(
+                    poly,
+                    color.mix(0.08).filled(),
+                )))?;
             }
         }
         let mut labelled = false;
@@ -529,7 +649,8 @@ macro_rules! draw_contents {
                     $chart.draw_series(LineSeries::new(pts, style))?
                 };
                 if let (0, Some(label)) = (n, &line.label) {
-                    anno.label(label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], style));
+                    anno.label(label.as_str())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], style));
                     labelled = true;
                 }
             }
@@ -556,7 +677,11 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
 where
     DB::ErrorType: 'static,
 {
-    let (x0, x1) = if p.x.1 > p.x.0 { p.x } else { (p.x.0, p.x.0 + 1.0) };
+    let (x0, x1) = if p.x.1 > p.x.0 {
+        p.x
+    } else {
+        (p.x.0, p.x.0 + 1.0)
+    };
     let (y0, y1) = p.y_range();
     let legend = match p.legend {
         Legend::Auto => {
@@ -574,7 +699,12 @@ where
     let y_fmt = move |v: &f64| tick(*v, y0, y1);
     let x_fmt = move |v: &f64| (p.x_fmt)(*v);
     let mut builder = ChartBuilder::on(area);
-    builder.caption(&p.caption, (FONT, 16)).margin(10).margin_right(20).x_label_area_size(42).y_label_area_size(78);
+    builder
+        .caption(&p.caption, (FONT, 16))
+        .margin(10)
+        .margin_right(20)
+        .x_label_area_size(42)
+        .y_label_area_size(78);
     if p.log_x {
         let mut chart = builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1)?;
         chart
@@ -637,8 +767,16 @@ where
 }
 
 fn time_span(t: &[f64]) -> (f64, f64) {
-    let lo = t.iter().copied().filter(|v| v.is_finite()).fold(f64::INFINITY, f64::min);
-    let hi = t.iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+    let lo = t
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(f64::INFINITY, f64::min);
+    let hi = t
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(f64::NEG_INFINITY, f64::max);
     if lo.is_finite() && hi > lo {
         (lo, hi)
     } else {
@@ -659,7 +797,11 @@ fn reference_panels(run: &Run) -> Result<Vec<Panel>, String> {
     let quantities: [(&str, &str, Get); 3] = [
         ("position q_r", "q_r [rad]", |p, i| p.q[i]),
         ("speed dq_r/dt", "dq_r/dt [rad/s]", |p, i| p.qd[i]),
-        ("acceleration d²q_r/dt²", "d²q_r/dt² [rad/s²]", |p, i| p.qdd[i]),
+        (
+            "acceleration d²q_r/dt²",
+            "d²q_r/dt² [rad/s²]",
+            |p, i| p.qdd[i],
+        ),
     ];
     Ok(quantities
         .iter()
@@ -667,7 +809,12 @@ fn reference_panels(run: &Run) -> Result<Vec<Panel>, String> {
             let mut p = Panel::new(format!("reference {what}"), "t [s]", unit, time_span(t));
             for i in 0..3 {
                 // Thinner lines on top, so coinciding joints stay visible.
-                p.lines.push(Line::new(format!("joint {}", i + 1), zip(t, pts.iter().map(|q| get(q, i))), JOINT[i], 3 - i as u32));
+                p.lines.push(Line::new(
+                    format!("joint {}", i + 1),
+                    zip(t, pts.iter().map(|q| get(q, i))),
+                    JOINT[i],
+                    3 - i as u32,
+                ));
             }
             p
         })
@@ -676,7 +823,9 @@ fn reference_panels(run: &Run) -> Result<Vec<Panel>, String> {
 
 /// The longest stretch of finite samples (ē is NaN where the controller never answered).
 fn longest_finite(x: &[f64]) -> &[f64] {
-    x.split(|v| !v.is_finite()).max_by_key(|r| r.len()).unwrap_or(&[])
+    x.split(|v| !v.is_finite())
+        .max_by_key(|r| r.len())
+        .unwrap_or(&[])
 }
 
 /// CPS line of one error signal on a log frequency axis (bin 0 left out).
@@ -699,23 +848,49 @@ fn cps_line(name: &str, x: &[f64], fs: f64, color: RGBColor, width: u32) -> Line
 /// their cumulative power spectra.
 fn error_panels(run: &Run) -> Result<Vec<Panel>, String> {
     let t = run.traj.col("t")?;
-    let (q, q_r, e_bar) = (run.traj.joints("q")?, run.traj.joints("q_r")?, run.traj.joints("e_bar")?);
+    let (q, q_r, e_bar) = (
+        run.traj.joints("q")?,
+        run.traj.joints("q_r")?,
+        run.traj.joints("e_bar")?,
+    );
     let fs = run.fs();
     let mut panels = Vec::new();
     for i in 0..3 {
         let e: Vec<f64> = q[i].iter().zip(q_r[i]).map(|(q, r)| q - r).collect();
-        let mut left = Panel::new(format!("joint {}: position error", i + 1), "t [s]", "error [rad]", time_span(t));
-        left.lines.push(Line::new("e = q − q_r (true)", zip(t, e.iter().copied()), JOINT[0], 2));
-        left.lines.push(Line::new("ē (observer, eq. 13)", zip(t, e_bar[i].iter().copied()), SECOND, 1));
+        let mut left = Panel::new(
+            format!("joint {}: position error", i + 1),
+            "t [s]",
+            "error [rad]",
+            time_span(t),
+        );
+        left.lines.push(Line::new(
+            "e = q − q_r (true)",
+            zip(t, e.iter().copied()),
+            JOINT[0],
+            2,
+        ));
+        left.lines.push(Line::new(
+            "ē (observer, eq. 13)",
+            zip(t, e_bar[i].iter().copied()),
+            SECOND,
+            1,
+        ));
         panels.push(left);
 
         let len = e.len();
         let df = fs / spectrum::covering_segment(len, CPS_SEGMENTS).max(1) as f64;
-        let mut right = Panel::new(format!("joint {}: cumulative power spectrum", i + 1), "f [Hz]", "CPS [rad²]", (df, fs / 2.0));
+        let mut right = Panel::new(
+            format!("joint {}: cumulative power spectrum", i + 1),
+            "f [Hz]",
+            "CPS [rad²]",
+            (df, fs / 2.0),
+        );
         right.log_x = true;
         right.y_zero = true;
         right.lines.push(cps_line("e", &e, fs, JOINT[0], 2));
-        right.lines.push(cps_line("ē", longest_finite(e_bar[i]), fs, SECOND, 1));
+        right
+            .lines
+            .push(cps_line("ē", longest_finite(e_bar[i]), fs, SECOND, 1));
         panels.push(right);
     }
     Ok(panels)
@@ -730,10 +905,29 @@ fn torque_panels(run: &Run) -> Result<Vec<Panel>, String> {
         .map(|i| {
             let lim = run.cfg.torque_limit[i];
             let mut p = Panel::new(format!("joint {}: torque", i + 1), "t [s]", "τ [Nm]", span);
-            p.lines.push(Line::new("τ commanded", zip(t, cmd[i].iter().copied()), JOINT[0], 2));
-            p.lines.push(Line::new("τ applied", zip(t, applied[i].iter().copied()), SECOND, 1));
-            p.lines.push(Line::new(format!("±τ_max = {lim} Nm"), vec![(span.0, lim), (span.1, lim)], LIMIT, 1).dashed());
-            p.lines.push(Line::unlabelled(vec![(span.0, -lim), (span.1, -lim)], LIMIT, 1).dashed());
+            p.lines.push(Line::new(
+                "τ commanded",
+                zip(t, cmd[i].iter().copied()),
+                JOINT[0],
+                2,
+            ));
+            p.lines.push(Line::new(
+                "τ applied",
+                zip(t, applied[i].iter().copied()),
+                SECOND,
+                1,
+            ));
+            p.lines.push(
+                Line::new(
+                    format!("±τ_max = {lim} Nm"),
+                    vec![(span.0, lim), (span.1, lim)],
+                    LIMIT,
+                    1,
+                )
+                .dashed(),
+            );
+            p.lines
+                .push(Line::unlabelled(vec![(span.0, -lim), (span.1, -lim)], LIMIT, 1).dashed());
             p
         })
         .collect())
@@ -745,18 +939,48 @@ fn sliding_panels(run: &Run) -> Result<Vec<Panel>, String> {
     let (s, bound) = (run.traj.joints("s")?, run.traj.joints("s_bound")?);
     Ok((0..3)
         .map(|i| {
-            let pairs = s[i].iter().zip(bound[i]).filter(|(s, b)| s.is_finite() && b.is_finite());
-            let (inside, n) = pairs.fold((0usize, 0usize), |(a, n), (s, b)| (a + usize::from(s.abs() < *b), n + 1));
+            let pairs = s[i]
+                .iter()
+                .zip(bound[i])
+                .filter(|(s, b)| s.is_finite() && b.is_finite());
+            let (inside, n) = pairs.fold((0usize, 0usize), |(a, n), (s, b)| {
+                (a + usize::from(s.abs() < *b), n + 1)
+            });
             let share = if n > 0 {
-                format!("{:.2} % of {n} samples inside Sʳˢ", 100.0 * inside as f64 / n as f64)
+                format!(
+                    "{:.2} % of {n} samples inside Sʳˢ",
+                    100.0 * inside as f64 / n as f64
+                )
             } else {
                 "no s(k) recorded".into()
             };
-            let mut p = Panel::new(format!("joint {}: s_{} ({share})", i + 1, i + 1), "t [s]", "s [rad/s]", time_span(t));
-            p.bands.push((t.iter().zip(bound[i]).map(|(&t, &b)| (t, -b, b)).collect(), LIMIT));
-            p.lines.push(Line::new(format!("s_{}", i + 1), zip(t, s[i].iter().copied()), JOINT[0], 1));
-            p.lines.push(Line::new("±ε T_s: bounds of Sʳˢ", zip(t, bound[i].iter().copied()), LIMIT, 1));
-            p.lines.push(Line::unlabelled(zip(t, bound[i].iter().map(|b| -b)), LIMIT, 1));
+            let mut p = Panel::new(
+                format!("joint {}: s_{} ({share})", i + 1, i + 1),
+                "t [s]",
+                "s [rad/s]",
+                time_span(t),
+            );
+            p.bands.push((
+                t.iter().zip(bound[i]).map(|(&t, &b)| (t, -b, b)).collect(),
+                LIMIT,
+            ));
+            p.lines.push(Line::new(
+                format!("s_{}", i + 1),
+                zip(t, s[i].iter().copied()),
+                JOINT[0],
+                1,
+            ));
+            p.lines.push(Line::new(
+                "±ε T_s: bounds of Sʳˢ",
+                zip(t, bound[i].iter().copied()),
+                LIMIT,
+                1,
+            ));
+            p.lines.push(Line::unlabelled(
+                zip(t, bound[i].iter().map(|b| -b)),
+                LIMIT,
+                1,
+            ));
             p
         })
         .collect())
@@ -799,8 +1023,17 @@ fn quantile(v: &[f64], p: f64) -> f64 {
 fn latency_panels(run: &Run) -> Result<(Panel, Panel), String> {
     let tm = &run.timing;
     let k = tm.col("k")?;
-    let rtt: Vec<f64> = tm.col("rtt_ns")?.iter().filter(|v| **v >= 0.0).map(|v| v / 1e3).collect();
-    let late: Vec<f64> = tm.col("tick_lateness_ns")?.iter().map(|v| v / 1e3).collect();
+    let rtt: Vec<f64> = tm
+        .col("rtt_ns")?
+        .iter()
+        .filter(|v| **v >= 0.0)
+        .map(|v| v / 1e3)
+        .collect();
+    let late: Vec<f64> = tm
+        .col("tick_lateness_ns")?
+        .iter()
+        .map(|v| v / 1e3)
+        .collect();
     let miss = tm.col("deadline_miss")?;
     let ts = run.cfg.ts;
 
@@ -814,30 +1047,87 @@ fn latency_panels(run: &Run) -> Result<(Panel, Panel), String> {
     top.log_x = true;
     top.x_fmt = percentile_tick;
     let stats = |v: &[f64]| {
-        format!("n = {}, p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs", v.len(), quantile(v, 0.5), quantile(v, 0.99), quantile(v, 1.0))
+        format!(
+            "n = {}, p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+            v.len(),
+            quantile(v, 0.5),
+            quantile(v, 0.99),
+            quantile(v, 1.0)
+        )
     };
     let missed = tm.col("rtt_ns")?.iter().filter(|v| **v < 0.0).count();
-    top.lines.push(Line::new(format!("round trip y(k) → τ(k) ({}, {missed} missed)", stats(&rtt)), percentile_curve(&rtt), JOINT[0], 2));
-    top.lines.push(Line::new(format!("tick lateness ({})", stats(&late)), percentile_curve(&late), SECOND, 2));
-    if let Some(d) = run.cfg.command_deadline.map(|d| d * 1e6).filter(|d| d.is_finite()) {
-        top.lines.push(Line::new(format!("command deadline {d:.0} µs"), vec![(1.0, d), (n, d)], LIMIT, 1).dashed());
+    top.lines.push(Line::new(
+        format!("round trip y(k) → τ(k) ({}, {missed} missed)", stats(&rtt)),
+        percentile_curve(&rtt),
+        JOINT[0],
+        2,
+    ));
+    top.lines.push(Line::new(
+        format!("tick lateness ({})", stats(&late)),
+        percentile_curve(&late),
+        SECOND,
+        2,
+    ));
+    if let Some(d) = run
+        .cfg
+        .command_deadline
+        .map(|d| d * 1e6)
+        .filter(|d| d.is_finite())
+    {
+        top.lines.push(
+            Line::new(
+                format!("command deadline {d:.0} µs"),
+                vec![(1.0, d), (n, d)],
+                LIMIT,
+                1,
+            )
+            .dashed(),
+        );
     }
 
     let t: Vec<f64> = k.iter().map(|k| k * ts).collect();
-    let mut strip = Panel::new("tick lateness over time", "t [s]", "tick lateness [µs]", time_span(&t));
-    strip.lines.push(Line::new("tick lateness", zip(&t, late.iter().copied()), SECOND, 1));
-    let (lo, hi) = pad_range(
-        late.iter().copied().filter(|v| v.is_finite()).fold(f64::INFINITY, f64::min),
-        late.iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max),
+    let mut strip = Panel::new(
+        "tick lateness over time",
+        "t [s]",
+        "tick lateness [µs]",
+        time_span(&t),
     );
-    let misses: Vec<f64> = t.iter().zip(miss).filter(|(_, m)| **m != 0.0).map(|(t, _)| *t).collect();
+    strip.lines.push(Line::new(
+        "tick lateness",
+        zip(&t, late.iter().copied()),
+        SECOND,
+        1,
+    ));
+    let (lo, hi) = pad_range(
+        late.iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(f64::INFINITY, f64::min),
+        late.iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(f64::NEG_INFINITY, f64::max),
+    );
+    let misses: Vec<f64> = t
+        .iter()
+        .zip(miss)
+        .filter(|(_, m)| **m != 0.0)
+        .map(|(t, _)| *t)
+        .collect();
     if misses.is_empty() {
-        strip.lines.push(Line::new("no deadline misses", Vec::new(), LIMIT, 1));
+        strip
+            .lines
+            .push(Line::new("no deadline misses", Vec::new(), LIMIT, 1));
     }
     for (j, &tm) in misses.iter().enumerate() {
         let pts = vec![(tm, lo), (tm, hi)];
         strip.lines.push(if j == 0 {
-            Line::new(format!("deadline miss ({} of {})", misses.len(), t.len()), pts, LIMIT, 1)
+            Line::new(
+                format!("deadline miss ({} of {})", misses.len(), t.len()),
+                pts,
+                LIMIT,
+                1,
+            )
         } else {
             Line::unlabelled(pts, LIMIT, 1)
         });
@@ -854,7 +1144,10 @@ mod tests {
         assert_eq!(civil_from_days(0), (1970, 1, 1));
         assert_eq!(civil_from_days(11_017), (2000, 3, 1));
         assert_eq!(civil_from_days(19_782), (2024, 2, 29));
-        assert_eq!(utc_stamp(UNIX_EPOCH + std::time::Duration::from_secs(86_400 + 3_723)), "1970-01-02 01:02 UTC");
+        assert_eq!(
+            utc_stamp(UNIX_EPOCH + std::time::Duration::from_secs(86_400 + 3_723)),
+            "1970-01-02 01:02 UTC"
+        );
     }
 
     #[test]
@@ -864,8 +1157,12 @@ mod tests {
         assert!(t.col("b").unwrap()[0].is_nan());
         assert_eq!(t.col("b").unwrap()[1], 3.5);
         assert!(t.col("c").unwrap_err().contains("no column 'c'"));
-        assert!(Table::parse("a,b\n1\n", "x.csv").unwrap_err().contains("x.csv:2"));
-        assert!(Table::parse("a,b\n1,zz\n", "x.csv").unwrap_err().contains("'zz'"));
+        assert!(Table::parse("a,b\n1\n", "x.csv")
+            .unwrap_err()
+            .contains("x.csv:2"));
+        assert!(Table::parse("a,b\n1,zz\n", "x.csv")
+            .unwrap_err()
+            .contains("'zz'"));
         assert!(Table::parse("", "x.csv").is_err());
     }
 
@@ -887,7 +1184,9 @@ mod tests {
 
     #[test]
     fn decimation_keeps_the_extremes() {
-        let run: Vec<(f64, f64)> = (0..100_000).map(|i| (i as f64, ((i * 7919) % 1000) as f64)).collect();
+        let run: Vec<(f64, f64)> = (0..100_000)
+            .map(|i| (i as f64, ((i * 7919) % 1000) as f64))
+            .collect();
         let d = decimate(&run, 1000);
         assert!(d.len() <= 1002);
         assert_eq!(d.iter().map(|p| p.1).fold(f64::MIN, f64::max), 999.0);
@@ -914,7 +1213,11 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("rrr-plot-unit-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let e = plot_run(&dir).err().unwrap();
-        assert!(e.contains("holds no run (no trajectory.csv)") && e.contains(&dir.display().to_string()), "{e}");
+        assert!(
+            e.contains("holds no run (no trajectory.csv)")
+                && e.contains(&dir.display().to_string()),
+            "{e}"
+        );
         let e = plot_run(&dir.join("absent")).err().unwrap();
         assert!(e.contains("holds no run"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
@@ -941,15 +1244,25 @@ mod tests {
             row.write_csv(&mut traj);
         }
         std::fs::write(dir.join("trajectory.csv"), traj).unwrap();
-        std::fs::write(dir.join("timing.csv"), "k,tick_ns,tick_lateness_ns,rtt_ns,deadline_miss\n").unwrap();
+        std::fs::write(
+            dir.join("timing.csv"),
+            "k,tick_ns,tick_lateness_ns,rtt_ns,deadline_miss\n",
+        )
+        .unwrap();
         let files = plot_run(&dir).unwrap();
         assert_eq!(files.len(), 2 * Figure::ALL.len());
-        assert!(files.iter().all(|f| std::fs::metadata(f).is_ok_and(|m| m.len() > 0)));
+        assert!(files
+            .iter()
+            .all(|f| std::fs::metadata(f).is_ok_and(|m| m.len() > 0)));
         let _ = std::fs::remove_dir_all(&dir);
     }
 
     fn default_toml() -> String {
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/default.toml")).unwrap()
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/default.toml"
+        ))
+        .unwrap()
     }
 
     #[test]
@@ -963,12 +1276,21 @@ mod tests {
         let lenient = Settings::parse(&other, "config.toml").unwrap();
         assert_eq!(lenient.torque_limit, strict.torque_limit);
         assert_eq!(lenient.reference, strict.reference);
-        assert_eq!((lenient.ts, lenient.command_deadline), (strict.ts, strict.command_deadline));
-        assert_eq!((lenient.mode.as_str(), lenient.law.as_str()), (strict.mode.as_str(), strict.law.as_str()));
+        assert_eq!(
+            (lenient.ts, lenient.command_deadline),
+            (strict.ts, strict.command_deadline)
+        );
+        assert_eq!(
+            (lenient.mode.as_str(), lenient.law.as_str()),
+            (strict.mode.as_str(), strict.law.as_str())
+        );
         // Without what the figures need it is an error naming the file and the field.
         let no_ref = other.replace("[reference]", "[reference_gone]");
         let e = Settings::parse(&no_ref, "run/config.toml").err().unwrap();
-        assert!(e.contains("run/config.toml") && e.contains("[reference]"), "{e}");
+        assert!(
+            e.contains("run/config.toml") && e.contains("[reference]"),
+            "{e}"
+        );
         assert!(Settings::parse("not toml = = 1", "c.toml").is_err());
     }
 
@@ -979,10 +1301,14 @@ mod tests {
         let mut buf = vec![255u8; (w * h * 3) as usize];
         {
             let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-            root.draw_text("Fig. 5 [rad]", &(FONT, 20).into_text_style(&root), (10, 10)).unwrap();
+            root.draw_text("Fig. 5 [rad]", &(FONT, 20).into_text_style(&root), (10, 10))
+                .unwrap();
             root.present().unwrap();
         }
         let dark = buf.chunks(3).filter(|p| p.iter().all(|&c| c < 100)).count();
-        assert!(dark > 100, "only {dark} dark pixels: the text was not drawn");
+        assert!(
+            dark > 100,
+            "only {dark} dark pixels: the text was not drawn"
+        );
     }
 }

@@ -29,17 +29,23 @@ pub fn welch(x: &[f64], fs: f64, nperseg: usize) -> Result<Psd, String> {
         return Err(format!("sampling frequency {fs} Hz is not positive"));
     }
     if nperseg < 4 {
-        return Err(format!("segment of {nperseg} samples is too short (needs 4)"));
+        return Err(format!(
+            "segment of {nperseg} samples is too short (needs 4)"
+        ));
     }
     if x.len() < nperseg {
-        return Err(format!("{} samples are fewer than one segment of {nperseg}", x.len()));
+        return Err(format!(
+            "{} samples are fewer than one segment of {nperseg}",
+            x.len()
+        ));
     }
     if let Some(i) = x.iter().position(|v| !v.is_finite()) {
         return Err(format!("sample {i} is not finite ({})", x[i]));
     }
     let mean = x.iter().sum::<f64>() / x.len() as f64;
-    let window: Vec<f64> =
-        (0..nperseg).map(|n| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * n as f64 / nperseg as f64).cos()).collect();
+    let window: Vec<f64> = (0..nperseg)
+        .map(|n| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * n as f64 / nperseg as f64).cos())
+        .collect();
     let w2: f64 = window.iter().map(|w| w * w).sum();
     let fft = RealFftPlanner::<f64>::new().plan_fft_forward(nperseg);
     let mut input = fft.make_input_vec();
@@ -54,7 +60,8 @@ pub fn welch(x: &[f64], fs: f64, nperseg: usize) -> Result<Psd, String> {
         for (n, v) in input.iter_mut().enumerate() {
             *v = (x[start + n] - mean) * window[n];
         }
-        fft.process_with_scratch(&mut input, &mut spectrum, &mut scratch).map_err(|e| format!("FFT: {e}"))?;
+        fft.process_with_scratch(&mut input, &mut spectrum, &mut scratch)
+            .map_err(|e| format!("FFT: {e}"))?;
         for (a, c) in acc.iter_mut().zip(&spectrum) {
             *a += c.norm_sqr();
         }
@@ -66,12 +73,21 @@ pub fn welch(x: &[f64], fs: f64, nperseg: usize) -> Result<Psd, String> {
         .iter()
         .enumerate()
         .map(|(j, a)| {
-            let one_sided = if j == 0 || (nperseg % 2 == 0 && j == bins - 1) { 1.0 } else { 2.0 };
+            let one_sided = if j == 0 || (nperseg % 2 == 0 && j == bins - 1) {
+                1.0
+            } else {
+                2.0
+            };
             a * scale * one_sided
         })
         .collect();
     let df = fs / nperseg as f64;
-    Ok(Psd { freq: (0..bins).map(|j| j as f64 * df).collect(), density, df, segments })
+    Ok(Psd {
+        freq: (0..bins).map(|j| j as f64 * df).collect(),
+        density,
+        df,
+        segments,
+    })
 }
 
 /// Fig. 5: cumulative power spectrum, CPS(f_j) = Σ_{i ≤ j} PSD(f_i)·Δf
@@ -124,20 +140,36 @@ mod tests {
         let x = signal(8192, fs, f0, a, noise);
         let var = variance(&x);
         // a²/2 + noise²/12
-        assert!((var - (a * a / 2.0 + noise * noise / 12.0)).abs() / var < 0.05, "variance {var}");
+        assert!(
+            (var - (a * a / 2.0 + noise * noise / 12.0)).abs() / var < 0.05,
+            "variance {var}"
+        );
         for segments in [1, 3, 7] {
             let (f, c) = cps(&x, fs, segments).unwrap();
             let last = *c.last().unwrap();
-            assert!((last - var).abs() / var < 0.03, "{segments} segments: CPS ends at {last}, variance {var}");
+            assert!(
+                (last - var).abs() / var < 0.03,
+                "{segments} segments: CPS ends at {last}, variance {var}"
+            );
             // The biggest step of the CPS sits at f0 (within a bin or two).
-            let (j, _) =
-                c.windows(2).enumerate().map(|(j, w)| (j + 1, w[1] - w[0])).fold((0, 0.0), |b, s| if s.1 > b.1 { s } else { b });
+            let (j, _) = c
+                .windows(2)
+                .enumerate()
+                .map(|(j, w)| (j + 1, w[1] - w[0]))
+                .fold((0, 0.0), |b, s| if s.1 > b.1 { s } else { b });
             let df = f[1] - f[0];
-            assert!((f[j] - f0).abs() <= 2.0 * df, "{segments} segments: jump at {} Hz, expected {f0} Hz", f[j]);
+            assert!(
+                (f[j] - f0).abs() <= 2.0 * df,
+                "{segments} segments: jump at {} Hz, expected {f0} Hz",
+                f[j]
+            );
             // Below f0 the CPS holds only noise; past it, the sine's a²/2.
             let below = c[f.iter().position(|&v| v > f0 - 5.0).unwrap()];
             let above = c[f.iter().position(|&v| v > f0 + 5.0).unwrap()];
-            assert!(below < 0.1 * var && above - below > 0.9 * a * a / 2.0, "below {below}, above {above}");
+            assert!(
+                below < 0.1 * var && above - below > 0.9 * a * a / 2.0,
+                "below {below}, above {above}"
+            );
             assert!(c.windows(2).all(|w| w[1] >= w[0]), "CPS must not decrease");
         }
     }
@@ -153,7 +185,10 @@ mod tests {
         let level = 2.0 * noise * noise / 12.0 / fs;
         let inner = &psd.density[2..psd.density.len() - 1];
         let mean = inner.iter().sum::<f64>() / inner.len() as f64;
-        assert!((mean - level).abs() / level < 0.03, "mean density {mean}, expected {level}");
+        assert!(
+            (mean - level).abs() / level < 0.03,
+            "mean density {mean}, expected {level}"
+        );
     }
 
     #[test]

@@ -12,7 +12,18 @@ fn cfg() -> Config {
 }
 
 fn plant(seq: u64, k: u64, flags: u32) -> PlantTelemetry {
-    PlantTelemetry { seq, k, publish_ns: 1000, cmd_recv_ns: 21_000, ctrl_recv_ns: 6000, ctrl_send_ns: 8000, ctrl_compute_ns: 2000, tick_lateness_ns: 5000, flags, ..Default::default() }
+    PlantTelemetry {
+        seq,
+        k,
+        publish_ns: 1000,
+        cmd_recv_ns: 21_000,
+        ctrl_recv_ns: 6000,
+        ctrl_send_ns: 8000,
+        ctrl_compute_ns: 2000,
+        tick_lateness_ns: 5000,
+        flags,
+        ..Default::default()
+    }
 }
 
 #[test]
@@ -26,13 +37,28 @@ fn gaps_in_sequence_numbers_count_as_lost_telemetry() {
     let r = m.report(Default::default(), Default::default());
     assert_eq!(r["faults"]["lost_telemetry"], 2);
     assert_eq!(r["timing"]["rtt_ns"]["p50"].as_u64().unwrap() / 100, 200);
-    assert_eq!(r["timing"]["plant_to_controller_ns"]["max"].as_u64().unwrap() / 10, 500);
+    assert_eq!(
+        r["timing"]["plant_to_controller_ns"]["max"]
+            .as_u64()
+            .unwrap()
+            / 10,
+        500
+    );
 }
 
 #[test]
 fn deadline_misses_and_their_longest_run_are_counted() {
     let mut m = Monitor::new(&cfg());
-    let flags = [0, FLAG_DEADLINE_MISS, FLAG_DEADLINE_MISS, 0, FLAG_DEADLINE_MISS, FLAG_DEADLINE_MISS, FLAG_DEADLINE_MISS, 0];
+    let flags = [
+        0,
+        FLAG_DEADLINE_MISS,
+        FLAG_DEADLINE_MISS,
+        0,
+        FLAG_DEADLINE_MISS,
+        FLAG_DEADLINE_MISS,
+        FLAG_DEADLINE_MISS,
+        0,
+    ];
     for (k, f) in flags.iter().enumerate() {
         m.ingest_plant(&plant(k as u64 + 1, k as u64, *f));
     }
@@ -45,7 +71,13 @@ fn sliding_fraction_counts_from_the_first_entry() {
     let mut m = Monitor::new(&cfg());
     let s = [2.0, 0.5, 0.5, 1.5, 0.5];
     for (k, v) in s.iter().enumerate() {
-        m.ingest_controller(&ControllerTelemetry { seq: k as u64 + 1, k: k as u64, s: [*v; 3], s_bound: [1.0; 3], ..Default::default() });
+        m.ingest_controller(&ControllerTelemetry {
+            seq: k as u64 + 1,
+            k: k as u64,
+            s: [*v; 3],
+            s_bound: [1.0; 3],
+            ..Default::default()
+        });
     }
     let j = &m.sliding()[0];
     assert_eq!(j.first_entry_k, Some(1));
@@ -61,5 +93,8 @@ fn bad_input_exits_2() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("cannot read config /nonexistent.toml") && !err.contains("panicked"), "{err}");
+    assert!(
+        err.contains("cannot read config /nonexistent.toml") && !err.contains("panicked"),
+        "{err}"
+    );
 }

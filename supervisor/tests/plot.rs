@@ -26,7 +26,11 @@ fn temp_dir(tag: &str) -> PathBuf {
 /// a few samples the controller never answered, deadline misses and one
 /// missed command.
 fn synthesize_run(dir: &Path) {
-    let toml = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/default.toml")).unwrap();
+    let toml = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../config/default.toml"
+    ))
+    .unwrap();
     let cfg = Config::from_toml_str(&toml).unwrap();
     std::fs::write(dir.join("config.toml"), &toml).unwrap();
     let r = Reference::from_config(&cfg.reference);
@@ -38,9 +42,15 @@ fn synthesize_run(dir: &Path) {
     for k in 0..n {
         let t = k as f64 * ts;
         let p = r.at(t);
-        let mut row = TrajectoryRow { k, t, measured: true, ..Default::default() };
+        let mut row = TrajectoryRow {
+            k,
+            t,
+            measured: true,
+            ..Default::default()
+        };
         for i in 0..3 {
-            let e = 3e-4 * (1.3 * t + i as f64).sin() + 2e-5 * (2.0 * std::f64::consts::PI * 20.0 * t).sin();
+            let e = 3e-4 * (1.3 * t + i as f64).sin()
+                + 2e-5 * (2.0 * std::f64::consts::PI * 20.0 * t).sin();
             row.q_r[i] = p.q[i];
             row.q[i] = p.q[i] + e;
             row.y[i] = row.q[i];
@@ -62,7 +72,11 @@ fn synthesize_run(dir: &Path) {
         row.write_csv(&mut traj);
         let tick = 1_000_000_000 + k * 1_000_000;
         let late = 20_000 + (k * 7919) % 30_000 + if miss { 600_000 } else { 0 };
-        let rtt: i64 = if k == 1400 { -1 } else { 30_000 + ((k * 104_729) % 50_000) as i64 };
+        let rtt: i64 = if k == 1400 {
+            -1
+        } else {
+            30_000 + ((k * 104_729) % 50_000) as i64
+        };
         timing.push_str(&format!(
             "{k},{tick},{late},{},{},{},{},{rtt},900,5000,{}\n",
             tick + late,
@@ -74,7 +88,11 @@ fn synthesize_run(dir: &Path) {
     }
     std::fs::write(dir.join("trajectory.csv"), traj).unwrap();
     std::fs::write(dir.join("timing.csv"), timing).unwrap();
-    std::fs::write(dir.join("report.json"), r#"{"run": {"mode": "realtime", "controller": "dsmc", "Ts": 0.001}}"#).unwrap();
+    std::fs::write(
+        dir.join("report.json"),
+        r#"{"run": {"mode": "realtime", "controller": "dsmc", "Ts": 0.001}}"#,
+    )
+    .unwrap();
 }
 
 fn supervisor() -> Command {
@@ -83,7 +101,10 @@ fn supervisor() -> Command {
 
 /// Width and height from the PNG's IHDR chunk (bytes 16..24).
 fn png_size(bytes: &[u8]) -> (u32, u32) {
-    assert!(bytes.len() > 24 && bytes.starts_with(b"\x89PNG\r\n\x1a\n") && &bytes[12..16] == b"IHDR", "not a PNG");
+    assert!(
+        bytes.len() > 24 && bytes.starts_with(b"\x89PNG\r\n\x1a\n") && &bytes[12..16] == b"IHDR",
+        "not a PNG"
+    );
     let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
     (be(&bytes[16..20]), be(&bytes[20..24]))
 }
@@ -107,33 +128,63 @@ fn plot_writes_every_figure_without_system_fonts() {
     let dir = temp_dir("run");
     synthesize_run(&dir);
     // An empty fontconfig: text must come from the font built into the binary.
-    let out = supervisor().args(["plot", "--run"]).arg(&dir).env("FONTCONFIG_FILE", "/dev/null").output().unwrap();
+    let out = supervisor()
+        .args(["plot", "--run"])
+        .arg(&dir)
+        .env("FONTCONFIG_FILE", "/dev/null")
+        .output()
+        .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "plot failed: {}{}", stdout, String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "plot failed: {}{}",
+        stdout,
+        String::from_utf8_lossy(&out.stderr)
+    );
     for (stem, (w, h)) in FIGURES {
         let png = dir.join(format!("{stem}.png"));
         let svg = dir.join(format!("{stem}.svg"));
-        assert!(stdout.contains(&png.display().to_string()) && stdout.contains(&svg.display().to_string()), "{stem} not listed:\n{stdout}");
+        assert!(
+            stdout.contains(&png.display().to_string())
+                && stdout.contains(&svg.display().to_string()),
+            "{stem} not listed:\n{stdout}"
+        );
         let bytes = std::fs::read(&png).unwrap();
         assert_eq!(png_size(&bytes), (w, h), "{stem}.png");
         // The title (top 30 rows) holds text, drawn with the built-in font.
         let title = dark_pixels(&png, 0, 30);
-        assert!(title > 300, "{stem}.png: {title} dark pixels in the title band: no text");
+        assert!(
+            title > 300,
+            "{stem}.png: {title} dark pixels in the title band: no text"
+        );
         let text = std::fs::read_to_string(&svg).unwrap();
-        assert!(text.starts_with("<svg") && text.contains("realtime, dsmc"), "{stem}.svg lacks the run in its title");
-        assert!(text.contains("[s]") || text.contains("[Hz]") || text.contains("percentile"), "{stem}.svg: no axis units");
+        assert!(
+            text.starts_with("<svg") && text.contains("realtime, dsmc"),
+            "{stem}.svg lacks the run in its title"
+        );
+        assert!(
+            text.contains("[s]") || text.contains("[Hz]") || text.contains("percentile"),
+            "{stem}.svg: no axis units"
+        );
     }
     let svg = |stem: &str| std::fs::read_to_string(dir.join(format!("{stem}.svg"))).unwrap();
     assert!(svg("errors").contains("CPS [rad²]") && svg("errors").contains("f [Hz]"));
     assert!(svg("torques").contains("±τ_max = 60 Nm") && svg("torques").contains("τ [Nm]"));
     assert!(svg("sliding").contains("s [rad/s]"));
     let lat = svg("latency");
-    assert!(lat.contains("deadline miss (4 of 2500)"), "misses not marked");
+    assert!(
+        lat.contains("deadline miss (4 of 2500)"),
+        "misses not marked"
+    );
     assert!(lat.contains("1 missed") && lat.contains("latency [µs]") && lat.contains("1 in 100"));
     // The built-in font is the only one: the binary links no font library.
     let bin = std::fs::read(env!("CARGO_BIN_EXE_rrr-supervisor")).unwrap();
     for lib in [&b"libfontconfig"[..], b"libfreetype"] {
-        assert!(!bin.windows(lib.len()).any(|w| w == lib), "the binary links {}", String::from_utf8_lossy(lib));
+        assert!(
+            !bin.windows(lib.len()).any(|w| w == lib),
+            "the binary links {}",
+            String::from_utf8_lossy(lib)
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -141,19 +192,41 @@ fn plot_writes_every_figure_without_system_fonts() {
 #[test]
 fn a_dir_without_a_run_fails_with_exit_2() {
     let dir = temp_dir("empty");
-    let out = supervisor().args(["plot", "--run"]).arg(&dir).output().unwrap();
+    let out = supervisor()
+        .args(["plot", "--run"])
+        .arg(&dir)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.starts_with("rrr-supervisor: error: "), "{err}");
-    assert!(err.contains(&dir.display().to_string()) && err.contains("holds no run (no trajectory.csv)"), "{err}");
-    assert!(std::fs::read_dir(&dir).unwrap().next().is_none(), "nothing may be written into a dir without a run");
+    assert!(
+        err.contains(&dir.display().to_string())
+            && err.contains("holds no run (no trajectory.csv)"),
+        "{err}"
+    );
+    assert!(
+        std::fs::read_dir(&dir).unwrap().next().is_none(),
+        "nothing may be written into a dir without a run"
+    );
 
     // A broken recording is bad input too, named by file and line.
     std::fs::write(dir.join("trajectory.csv"), "k,t\n0,0.0\n1,zz\n").unwrap();
-    std::fs::copy(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/default.toml"), dir.join("config.toml")).unwrap();
-    let out = supervisor().args(["plot", "--run"]).arg(&dir).output().unwrap();
+    std::fs::copy(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../config/default.toml"),
+        dir.join("config.toml"),
+    )
+    .unwrap();
+    let out = supervisor()
+        .args(["plot", "--run"])
+        .arg(&dir)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("trajectory.csv:3") && err.contains("'zz'"), "{err}");
+    assert!(
+        err.contains("trajectory.csv:3") && err.contains("'zz'"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -14,9 +14,17 @@ use crate::trio::{ks, Proc, Trio};
 pub enum Action {
     None,
     /// Signal `role` `after` the plant started.
-    Signal { role: &'static str, after_ms: u64, signal: i32 },
+    Signal {
+        role: &'static str,
+        after_ms: u64,
+        signal: i32,
+    },
     /// SIGSTOP `role`, SIGCONT it `for_ms` later.
-    Hang { role: &'static str, after_ms: u64, for_ms: u64 },
+    Hang {
+        role: &'static str,
+        after_ms: u64,
+        for_ms: u64,
+    },
     /// Publish another payload type on `<prefix>/encoder` before the controller starts.
     WrongLayout,
 }
@@ -45,28 +53,45 @@ impl Run {
         self.exits.iter().find(|e| e.0 == name).and_then(|e| e.1)
     }
     pub fn stderr(&self, name: &str) -> &str {
-        self.exits.iter().find(|e| e.0 == name).map_or("", |e| e.2.as_str())
+        self.exits
+            .iter()
+            .find(|e| e.0 == name)
+            .map_or("", |e| e.2.as_str())
     }
     pub fn faults(&self) -> &Value {
         &self.report["faults"]
     }
     pub fn max_e(&self) -> f64 {
-        (0..3).map(|i| self.report["tracking"]["max_abs_error_rad"][i].as_f64().unwrap_or(f64::NAN)).fold(0.0, f64::max)
+        (0..3)
+            .map(|i| {
+                self.report["tracking"]["max_abs_error_rad"][i]
+                    .as_f64()
+                    .unwrap_or(f64::NAN)
+            })
+            .fold(0.0, f64::max)
     }
     pub fn inside(&self) -> bool {
         (0..3).all(|i| self.report["sliding"]["joints"][i]["inside_fraction"].as_f64() == Some(1.0))
     }
     pub fn safe_stop(&self) -> Option<(u64, String)> {
         let s = &self.faults()["safe_stop"];
-        s["k"].as_u64().map(|k| (k, s["reason"].as_str().unwrap_or("").to_string()))
+        s["k"]
+            .as_u64()
+            .map(|k| (k, s["reason"].as_str().unwrap_or("").to_string()))
     }
     pub fn count(&self, key: &str) -> u64 {
-        self.faults()[key].as_u64().or_else(|| self.report["timing"][key].as_u64()).unwrap_or(0)
+        self.faults()[key]
+            .as_u64()
+            .or_else(|| self.report["timing"][key].as_u64())
+            .unwrap_or(0)
     }
     fn all_ok(&self) -> Result<(), String> {
         for (n, c, e) in &self.exits {
             if *c != Some(0) {
-                return Err(format!("{n} exited {c:?}: {}", e.lines().last().unwrap_or("")));
+                return Err(format!(
+                    "{n} exited {c:?}: {}",
+                    e.lines().last().unwrap_or("")
+                ));
             }
         }
         Ok(())
@@ -102,10 +127,18 @@ fn detected(r: &Run) -> String {
     }
     let misses = r.report["timing"]["deadline_misses"].as_u64().unwrap_or(0);
     if misses > 0 {
-        d.push(format!("deadline misses {misses}, late {}", r.report["timing"]["late_commands"]));
+        d.push(format!(
+            "deadline misses {misses}, late {}",
+            r.report["timing"]["late_commands"]
+        ));
     }
     if let Some(c) = f["controller_detected"].as_object() {
-        d.push(format!("controller {} at k {} ({:.1} ms silent)", c["state"].as_str().unwrap_or("?"), c["k"], c["silence_ms"].as_f64().unwrap_or(0.0)));
+        d.push(format!(
+            "controller {} at k {} ({:.1} ms silent)",
+            c["state"].as_str().unwrap_or("?"),
+            c["k"],
+            c["silence_ms"].as_f64().unwrap_or(0.0)
+        ));
     }
     if d.is_empty() {
         d.push("nothing".into());
@@ -438,7 +471,11 @@ pub fn scenarios() -> Vec<Scenario> {
 fn check_bad_torque(r: &Run) -> Result<String, String> {
     r.all_ok()?;
     if r.count("rejected_commands") != 5 || !r.faults()["watchdog_brake_k"].is_null() {
-        return Err(format!("rejected {}, brake {}", r.count("rejected_commands"), r.faults()["watchdog_brake_k"]));
+        return Err(format!(
+            "rejected {}, brake {}",
+            r.count("rejected_commands"),
+            r.faults()["watchdog_brake_k"]
+        ));
     }
     Ok("5 commands rejected".into())
 }
@@ -452,17 +489,29 @@ pub fn run_scenario(s: &Scenario, tag: &str, out: &std::path::Path) -> Verdict {
     let _ = std::fs::remove_dir_all(&dir);
     let d = dir.to_str().unwrap().to_string();
     let mode = ["--mode", s.mode];
-    let _layout_guard = if let Action::WrongLayout = s.action { Some(wrong_layout_publisher(&trio.prefix)) } else { None };
+    let _layout_guard = if let Action::WrongLayout = s.action {
+        Some(wrong_layout_publisher(&trio.prefix))
+    } else {
+        None
+    };
     let mut sup = trio.spawn("supervisor", &[mode[0], mode[1], "--out", &d]);
     std::thread::sleep(Duration::from_millis(100));
     let mut ctl = trio.spawn("controller", &mode);
     let mut plant = trio.spawn("plant", &mode);
     match s.action {
-        Action::Signal { role, after_ms, signal } => {
+        Action::Signal {
+            role,
+            after_ms,
+            signal,
+        } => {
             std::thread::sleep(Duration::from_millis(after_ms));
             pick(role, &plant, &ctl, &sup).signal(signal);
         }
-        Action::Hang { role, after_ms, for_ms } => {
+        Action::Hang {
+            role,
+            after_ms,
+            for_ms,
+        } => {
             std::thread::sleep(Duration::from_millis(after_ms));
             pick(role, &plant, &ctl, &sup).signal(libc::SIGSTOP);
             std::thread::sleep(Duration::from_millis(for_ms));
@@ -483,9 +532,21 @@ pub fn run_scenario(s: &Scenario, tag: &str, out: &std::path::Path) -> Verdict {
         let st = p.wait(LIMIT);
         exits.push((p.name.clone(), st.code(), p.stderr_text()));
     }
-    let report = std::fs::read_to_string(dir.join("report.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or(Value::Null);
-    let rows = std::fs::read_to_string(dir.join("trajectory.csv")).map(|t| ks(&t)).unwrap_or_default();
-    let run = Run { report, exits, rows, samples: rrr_common::Config::load(&trio.config).map(|c| c.samples()).unwrap_or(0) };
+    let report = std::fs::read_to_string(dir.join("report.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null);
+    let rows = std::fs::read_to_string(dir.join("trajectory.csv"))
+        .map(|t| ks(&t))
+        .unwrap_or_default();
+    let run = Run {
+        report,
+        exits,
+        rows,
+        samples: rrr_common::Config::load(&trio.config)
+            .map(|c| c.samples())
+            .unwrap_or(0),
+    };
     let result = (s.check)(&run);
     Verdict {
         scenario: s.name.into(),
@@ -523,7 +584,11 @@ fn wrong_layout_publisher(prefix: &str) -> impl Drop {
     set_log_level(LogLevel::Error);
     let node = NodeBuilder::new().create::<ipc::Service>().expect("node");
     let name: ServiceName = format!("{prefix}/encoder").as_str().try_into().unwrap();
-    let service = node.service_builder(&name).publish_subscribe::<u64>().open_or_create().expect("foreign service");
+    let service = node
+        .service_builder(&name)
+        .publish_subscribe::<u64>()
+        .open_or_create()
+        .expect("foreign service");
     let publisher = service.publisher_builder().create().expect("publisher");
     struct Guard(#[allow(dead_code)] Box<dyn std::any::Any>);
     impl Drop for Guard {

@@ -114,7 +114,17 @@ impl ClosedLoop {
         let ctrl = self.controller.step(k, &y.y);
         let Applied { tau, saturated } = self.plant.step(&ctrl.tau);
         let r = self.reference.at_sample(k as i64, self.ts);
-        Sample { k, t: k as f64 * self.ts, q_r: r.q.into(), y: y.y, q, qd, ctrl, applied: tau, saturated }
+        Sample {
+            k,
+            t: k as f64 * self.ts,
+            q_r: r.q.into(),
+            y: y.y,
+            q,
+            qd,
+            ctrl,
+            applied: tau,
+            saturated,
+        }
     }
 
     /// Run the whole experiment, stopping early on divergence.
@@ -137,7 +147,11 @@ pub fn run(cfg: &Config) -> Result<Vec<Sample>, String> {
 }
 
 pub fn summarize(cfg: &Config, run: &[Sample]) -> Summary {
-    let mut s = Summary { law: cfg.controller.law.name().into(), samples: run.len(), ..Default::default() };
+    let mut s = Summary {
+        law: cfg.controller.law.name().into(),
+        samples: run.len(),
+        ..Default::default()
+    };
     s.diverged = (run.len() as u64) < cfg.samples();
     let mut sq = [0.0; 3];
     let mut after = [0usize; 3];
@@ -147,8 +161,10 @@ pub fn summarize(cfg: &Config, run: &[Sample]) -> Summary {
         for i in 0..3 {
             s.max_abs_error_rad[i] = s.max_abs_error_rad[i].max(e[i].abs());
             sq[i] += e[i] * e[i];
-            s.max_abs_reconstruction_rad[i] = s.max_abs_reconstruction_rad[i].max(x.ctrl.reconstruction[i].abs());
-            s.max_abs_estimation_error_rad[i] = s.max_abs_estimation_error_rad[i].max((x.ctrl.e_bar[i] - e[i]).abs());
+            s.max_abs_reconstruction_rad[i] =
+                s.max_abs_reconstruction_rad[i].max(x.ctrl.reconstruction[i].abs());
+            s.max_abs_estimation_error_rad[i] =
+                s.max_abs_estimation_error_rad[i].max((x.ctrl.e_bar[i] - e[i]).abs());
             s.max_abs_vbar[i] = s.max_abs_vbar[i].max(x.ctrl.v_bar[i].abs());
             s.max_abs_tau_nm[i] = s.max_abs_tau_nm[i].max(x.applied[i].abs());
             s.saturated_samples[i] += x.saturated[i] as usize;
@@ -166,7 +182,11 @@ pub fn summarize(cfg: &Config, run: &[Sample]) -> Summary {
     }
     for i in 0..3 {
         s.rms_error_rad[i] = (sq[i] / run.len().max(1) as f64).sqrt();
-        s.inside_fraction[i] = if after[i] > 0 { inside[i] as f64 / after[i] as f64 } else { 0.0 };
+        s.inside_fraction[i] = if after[i] > 0 {
+            inside[i] as f64 / after[i] as f64
+        } else {
+            0.0
+        };
     }
     s
 }
@@ -231,11 +251,18 @@ pub fn beta_sweep(cfg: &Config, betas: &[f64]) -> Result<Vec<BetaPoint>, String>
         let d = &mut c.controller.dsmc;
         d.lambda_p = [beta; 3];
         d.lambda_d = [1.0; 3];
-        d.sigma = calibrate::sigma_from_mu(&d.mu, &d.lambda_p, &d.lambda_d, c.timing.ts, c.controller.calibration.sigma_factor);
+        d.sigma = calibrate::sigma_from_mu(
+            &d.mu,
+            &d.lambda_p,
+            &d.lambda_d,
+            c.timing.ts,
+            c.controller.calibration.sigma_factor,
+        );
         c.validate().map_err(|e| e.to_string())?;
         let r = run(&c)?;
         let s = summarize(&c, &r);
-        let inside = s.first_entry_k.iter().all(Option::is_some) && s.inside_fraction.iter().all(|f| *f == 1.0);
+        let inside = s.first_entry_k.iter().all(Option::is_some)
+            && s.inside_fraction.iter().all(|f| *f == 1.0);
         points.push(BetaPoint {
             beta,
             bounded: !s.diverged,

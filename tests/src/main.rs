@@ -9,7 +9,10 @@ use rrr_common::config::ControlLaw;
 use rrr_common::Config;
 
 #[derive(Parser)]
-#[command(name = "rrr-inprocess", about = "Run the RRR experiment in one process (plant + controller libraries)")]
+#[command(
+    name = "rrr-inprocess",
+    about = "Run the RRR experiment in one process (plant + controller libraries)"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -50,7 +53,11 @@ fn fail(msg: impl std::fmt::Display) -> ExitCode {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Run { config, controller, csv } => {
+        Cmd::Run {
+            config,
+            controller,
+            csv,
+        } => {
             let mut cfg = match Config::load(&config) {
                 Ok(c) => c,
                 Err(e) => return fail(e),
@@ -83,7 +90,10 @@ fn main() -> ExitCode {
                 Err(e) => return fail(e),
             };
             let s = rrr_tests::summarize(&cfg, &pd);
-            eprintln!("PD run: max|e| = {:?} rad, max|vbar| = {:?} rad/s^2", s.max_abs_error_rad, s.max_abs_vbar);
+            eprintln!(
+                "PD run: max|e| = {:?} rad, max|vbar| = {:?} rad/s^2",
+                s.max_abs_error_rad, s.max_abs_vbar
+            );
             let d = &cal.controller.dsmc;
             println!("mu = {:?}\nsigma = {:?}", d.mu, d.sigma);
         }
@@ -92,10 +102,26 @@ fn main() -> ExitCode {
                 Ok(c) => c,
                 Err(e) => return fail(e),
             };
-            let betas = betas.unwrap_or_else(|| vec![0.5, 1.0, 2.0, 5.0, 10.0, 12.0, 20.0, 50.0, 100.0, 200.0, 414.0, 1000.0, 2000.0, 5000.0, 10000.0]);
+            let betas = betas.unwrap_or_else(|| {
+                vec![
+                    0.5, 1.0, 2.0, 5.0, 10.0, 12.0, 20.0, 50.0, 100.0, 200.0, 414.0, 1000.0,
+                    2000.0, 5000.0, 10000.0,
+                ]
+            });
             match rrr_tests::beta_sweep(&cfg, &betas) {
                 Ok(points) => {
-                    println!("{:>10} {:>8} {:>7} {:>12} {:>12} {:>12} {:>8} {:>8} {:>8}", "beta", "bounded", "stable", "max|e1|", "max|e2|", "max|e3|", "in1", "in2", "in3");
+                    println!(
+                        "{:>10} {:>8} {:>7} {:>12} {:>12} {:>12} {:>8} {:>8} {:>8}",
+                        "beta",
+                        "bounded",
+                        "stable",
+                        "max|e1|",
+                        "max|e2|",
+                        "max|e3|",
+                        "in1",
+                        "in2",
+                        "in3"
+                    );
                     for p in &points {
                         println!(
                             "{:>10.3} {:>8} {:>7} {:>12.3e} {:>12.3e} {:>12.3e} {:>8.4} {:>8.4} {:>8.4}",

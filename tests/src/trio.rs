@@ -13,12 +13,20 @@ pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("current_exe");
     let dir = exe.parent().expect("the executable's directory");
     // Tests live in target/<profile>/deps, binaries one level up.
-    if dir.file_name().is_some_and(|n| n == "deps") { dir.parent().unwrap_or(dir).to_path_buf() } else { dir.to_path_buf() }
+    if dir.file_name().is_some_and(|n| n == "deps") {
+        dir.parent().unwrap_or(dir).to_path_buf()
+    } else {
+        dir.to_path_buf()
+    }
 }
 
 pub fn bin(name: &str) -> PathBuf {
     let p = bin_dir().join(name);
-    assert!(p.exists(), "{} is not built: run `cargo test --release --workspace`", p.display());
+    assert!(
+        p.exists(),
+        "{} is not built: run `cargo test --release --workspace`",
+        p.display()
+    );
     p
 }
 
@@ -90,7 +98,11 @@ impl Trio {
         }
         let config = dir.join("config.toml");
         std::fs::write(&config, text).unwrap();
-        Self { prefix, dir, config }
+        Self {
+            prefix,
+            dir,
+            config,
+        }
     }
 
     pub fn out(&self, run: &str) -> PathBuf {
@@ -106,13 +118,30 @@ impl Trio {
             other => panic!("unknown role {other}"),
         };
         let mut cmd = Command::new(bin(exe));
-        cmd.arg("run").arg("--config").arg(&self.config).arg("--prefix").arg(&self.prefix).args(extra);
-        cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
-        Proc { name: exe.to_string(), child: cmd.spawn().unwrap_or_else(|e| panic!("spawn {exe}: {e}")) }
+        cmd.arg("run")
+            .arg("--config")
+            .arg(&self.config)
+            .arg("--prefix")
+            .arg(&self.prefix)
+            .args(extra);
+        cmd.stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        Proc {
+            name: exe.to_string(),
+            child: cmd.spawn().unwrap_or_else(|e| panic!("spawn {exe}: {e}")),
+        }
     }
 
     /// Start the three in `order`, `gap` apart, and wait for all.
-    pub fn run(&self, order: &[&str], gap: Duration, mode: &str, out: &Path, limit: Duration) -> [(String, ExitStatus, String); 3] {
+    pub fn run(
+        &self,
+        order: &[&str],
+        gap: Duration,
+        mode: &str,
+        out: &Path,
+        limit: Duration,
+    ) -> [(String, ExitStatus, String); 3] {
         let out_s = out.to_str().unwrap().to_string();
         let mut procs: Vec<Proc> = Vec::new();
         for (i, role) in order.iter().enumerate() {
@@ -136,7 +165,8 @@ impl Trio {
 
 /// The report of a run directory.
 pub fn report(dir: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(dir.join("report.json")).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    let text = std::fs::read_to_string(dir.join("report.json"))
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
     serde_json::from_str(&text).unwrap()
 }
 
@@ -146,5 +176,8 @@ pub fn trajectory(dir: &Path) -> String {
 
 /// The k column of a trajectory.csv.
 pub fn ks(csv: &str) -> Vec<u64> {
-    csv.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect()
+    csv.lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect()
 }

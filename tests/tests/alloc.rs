@@ -50,7 +50,12 @@ fn plant_and_controller_steps_allocate_nothing() {
     let (heap, pooled) = (alloc::count() - heap, alloc::pooled() - pooled);
     alloc::disarm();
     assert!(checksum.is_finite());
-    assert_eq!(heap, 0, "{heap} heap allocations in {} cycles", cfg.samples() - 1);
+    assert_eq!(
+        heap,
+        0,
+        "{heap} heap allocations in {} cycles",
+        cfg.samples() - 1
+    );
     assert_eq!(pooled, 0, "the pure computation needs no pool either");
 }
 
@@ -67,7 +72,13 @@ fn iceoryx2_send_notify_and_receive_touch_no_heap() {
     let notifier = transport::notifier(&s.encoder_event, "event").unwrap();
     let listener = transport::listener(&s.encoder_event, "event").unwrap();
     let cycle = |k: u64| {
-        assert!(transport::send(&publisher, EncoderMsg { k, ..Default::default() }));
+        assert!(transport::send(
+            &publisher,
+            EncoderMsg {
+                k,
+                ..Default::default()
+            }
+        ));
         notifier.notify().unwrap();
         let _ = listener.try_wait(|_| {});
         let mut got = 0;
@@ -75,7 +86,13 @@ fn iceoryx2_send_notify_and_receive_touch_no_heap() {
             assert_eq!(m.payload().k, k);
             got += 1;
         }
-        assert!(transport::send(&tel_pub, PlantTelemetry { k, ..Default::default() }));
+        assert!(transport::send(
+            &tel_pub,
+            PlantTelemetry {
+                k,
+                ..Default::default()
+            }
+        ));
         while let Ok(Some(_)) = tel_sub.receive() {}
         assert_eq!(s.encoder.dynamic_config().number_of_subscribers(), 1);
         got

@@ -14,8 +14,17 @@ fn nominal_dsmc_tracks_within_1e_3_and_stays_inside_srs() {
     let s = summarize(&cfg, &r);
     eprintln!("DSMC: {s:#?}");
     for i in 0..3 {
-        assert!(s.max_abs_error_rad[i] <= 1e-3, "joint {}: max|e| = {:e}", i + 1, s.max_abs_error_rad[i]);
-        assert!(s.first_entry_k[i].is_some(), "joint {} never entered S^rs", i + 1);
+        assert!(
+            s.max_abs_error_rad[i] <= 1e-3,
+            "joint {}: max|e| = {:e}",
+            i + 1,
+            s.max_abs_error_rad[i]
+        );
+        assert!(
+            s.first_entry_k[i].is_some(),
+            "joint {} never entered S^rs",
+            i + 1
+        );
         assert_eq!(s.inside_fraction[i], 1.0, "joint {} left S^rs", i + 1);
         assert_eq!(s.saturated_samples[i], 0, "joint {} saturated", i + 1);
         assert!(s.max_abs_tau_nm[i] < cfg.robot.torque_limit[i]);
@@ -24,7 +33,12 @@ fn nominal_dsmc_tracks_within_1e_3_and_stays_inside_srs() {
     for x in &r {
         for i in 0..3 {
             if x.k >= s.first_entry_k[i].unwrap() {
-                assert!(x.ctrl.s[i].abs() < x.ctrl.s_bound[i], "k {} joint {}", x.k, i + 1);
+                assert!(
+                    x.ctrl.s[i].abs() < x.ctrl.s_bound[i],
+                    "k {} joint {}",
+                    x.k,
+                    i + 1
+                );
             }
         }
     }
@@ -41,8 +55,18 @@ fn observer_reconstruction_is_within_2e_4_as_in_section_iv() {
         let cfg = with_law(&default_config(), law);
         let s = summarize(&cfg, &run(&cfg).unwrap());
         for i in 0..3 {
-            assert!(s.max_abs_reconstruction_rad[i] <= 2e-4, "{law:?} joint {}: {:e}", i + 1, s.max_abs_reconstruction_rad[i]);
-            assert!(s.max_abs_estimation_error_rad[i] <= 2e-4, "{law:?} joint {}: {:e}", i + 1, s.max_abs_estimation_error_rad[i]);
+            assert!(
+                s.max_abs_reconstruction_rad[i] <= 2e-4,
+                "{law:?} joint {}: {:e}",
+                i + 1,
+                s.max_abs_reconstruction_rad[i]
+            );
+            assert!(
+                s.max_abs_estimation_error_rad[i] <= 2e-4,
+                "{law:?} joint {}: {:e}",
+                i + 1,
+                s.max_abs_estimation_error_rad[i]
+            );
         }
     }
 }
@@ -57,7 +81,12 @@ fn pd_baseline_tracks_and_dsmc_beats_it() {
     eprintln!("max|e| DSMC = {:?} rad", dsmc.max_abs_error_rad);
     for i in 0..3 {
         assert!(!pd.diverged);
-        assert!(pd.max_abs_error_rad[i] < 1e-2, "PD joint {}: {:e}", i + 1, pd.max_abs_error_rad[i]);
+        assert!(
+            pd.max_abs_error_rad[i] < 1e-2,
+            "PD joint {}: {:e}",
+            i + 1,
+            pd.max_abs_error_rad[i]
+        );
         assert!(dsmc.max_abs_error_rad[i] < pd.max_abs_error_rad[i]);
         assert_eq!(pd.saturated_samples[i], 0);
     }
@@ -70,11 +99,18 @@ fn mu_calibration_reproduces_the_default_config() {
     assert_eq!(pd.len() as u64, cfg.samples());
     for i in 0..3 {
         let (got, want) = (cal.controller.dsmc.mu[i], cfg.controller.dsmc.mu[i]);
-        assert!((got - want).abs() <= 1e-12 * want, "mu[{i}]: calibrated {got}, config/default.toml {want}");
+        assert!(
+            (got - want).abs() <= 1e-12 * want,
+            "mu[{i}]: calibrated {got}, config/default.toml {want}"
+        );
         let (got, want) = (cal.controller.dsmc.sigma[i], cfg.controller.dsmc.sigma[i]);
-        assert!((got - want).abs() <= 1e-12 * want, "sigma[{i}]: calibrated {got}, config {want}");
+        assert!(
+            (got - want).abs() <= 1e-12 * want,
+            "sigma[{i}]: calibrated {got}, config {want}"
+        );
         // Condition (vi) holds by construction.
-        let lb = 0.5 * cfg.timing.ts * cfg.controller.dsmc.lambda_p[i] + cfg.controller.dsmc.lambda_d[i];
+        let lb =
+            0.5 * cfg.timing.ts * cfg.controller.dsmc.lambda_p[i] + cfg.controller.dsmc.lambda_d[i];
         assert!(cal.controller.dsmc.sigma[i] > lb * cal.controller.dsmc.mu[i]);
     }
     cal.validate().unwrap();
@@ -104,7 +140,11 @@ fn lost_samples_get_prediction_only_steps_and_tracking_degrades_gracefully() {
     for _ in 0..cfg.samples() {
         let k = lp.plant.k();
         let y = lp.plant.output();
-        let ctrl = if k % 20 == 7 { lp.controller.step_without_sample(k) } else { lp.controller.step(k, &y.y) };
+        let ctrl = if k % 20 == 7 {
+            lp.controller.step_without_sample(k)
+        } else {
+            lp.controller.step(k, &y.y)
+        };
         assert_eq!(ctrl.measured, k % 20 != 7);
         let q = lp.plant.q();
         let r = lp.reference.at_sample(k as i64, cfg.timing.ts);
@@ -133,5 +173,8 @@ fn beta_sweep_finds_beta_5_stable_and_catches_a_destabilized_loop() {
     late.plant.delay_samples = 8;
     let p = &beta_sweep(&late, &[5.0]).unwrap()[0];
     eprintln!("plant delay 8, observer p 2: {p:?}");
-    assert!(!p.stable, "a loop with 6 unmodelled samples of delay was classified stable");
+    assert!(
+        !p.stable,
+        "a loop with 6 unmodelled samples of delay was classified stable"
+    );
 }

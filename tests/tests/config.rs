@@ -46,47 +46,199 @@ fn the_default_config_is_valid() {
 fn each_tuning_rule_is_named() {
     let t = default_text();
     let cases = [
-        ("controller.dsmc", "lambda_p", "lambda_p = [-5.0, 5.0, 5.0]", "controller.dsmc.lambda_p[0] / lambda_d[0] = beta must be > 0 (eq. 23)"),
-        ("controller.dsmc", "lambda_d", "lambda_d = [1.0, 0.0, 1.0]", "lambda_d[1] = beta must be > 0 (eq. 23)"),
-        ("controller.dsmc", "rho", "rho = [0.0, 0.0, 1000.0]", "controller.dsmc.rho[2] must satisfy 0 <= rho*Ts < 1"),
-        ("controller.dsmc", "rho", "rho = [-1.0, 0.0, 0.0]", "controller.dsmc.rho[0] must satisfy 0 <= rho*Ts < 1"),
-        ("controller.dsmc", "sigma", "sigma = [10.0, 10.4, 16.9]", "controller.dsmc.sigma[0] = 10 must be > (0.5*Ts*lambda_p + lambda_d)*mu"),
-        ("controller.dsmc", "mu", "mu = [10.0, -1.0, 16.0]", "controller.dsmc.mu[1] must be >= 0"),
+        (
+            "controller.dsmc",
+            "lambda_p",
+            "lambda_p = [-5.0, 5.0, 5.0]",
+            "controller.dsmc.lambda_p[0] / lambda_d[0] = beta must be > 0 (eq. 23)",
+        ),
+        (
+            "controller.dsmc",
+            "lambda_d",
+            "lambda_d = [1.0, 0.0, 1.0]",
+            "lambda_d[1] = beta must be > 0 (eq. 23)",
+        ),
+        (
+            "controller.dsmc",
+            "rho",
+            "rho = [0.0, 0.0, 1000.0]",
+            "controller.dsmc.rho[2] must satisfy 0 <= rho*Ts < 1",
+        ),
+        (
+            "controller.dsmc",
+            "rho",
+            "rho = [-1.0, 0.0, 0.0]",
+            "controller.dsmc.rho[0] must satisfy 0 <= rho*Ts < 1",
+        ),
+        (
+            "controller.dsmc",
+            "sigma",
+            "sigma = [10.0, 10.4, 16.9]",
+            "controller.dsmc.sigma[0] = 10 must be > (0.5*Ts*lambda_p + lambda_d)*mu",
+        ),
+        (
+            "controller.dsmc",
+            "mu",
+            "mu = [10.0, -1.0, 16.0]",
+            "controller.dsmc.mu[1] must be >= 0",
+        ),
         ("timing", "ts", "ts = 0.0", "timing.ts = Ts must be > 0"),
         ("observer", "p", "p = 99", "observer.p must be <= 16"),
-        ("observer", "zeta_var", "zeta_var = 0.0", "observer.zeta_var must be > 0"),
-        ("plant", "delay_samples", "delay_samples = 40", "plant.delay_samples = p must be <= 16"),
-        ("plant", "substeps", "substeps = 0", "plant.substeps must be in 1..=10000"),
-        ("robot.friction", "sgn_eps", "sgn_eps = 0.0001", "robot.friction.sgn_eps makes the plant's friction ODE too stiff for RK4"),
-        ("robot.friction", "stribeck_velocity", "stribeck_velocity = 0.0", "robot.friction.stribeck_velocity = vs must be > 0"),
-        ("reference", "duration", "duration = -3.0", "reference.duration must be > 0"),
-        ("robot", "torque_limit", "torque_limit = [60.0, 0.0, 15.0]", "robot.torque_limit[1] must be > 0"),
-        ("controller.calibration", "sigma_factor", "sigma_factor = 1.0", "controller.calibration.sigma_factor must be > 1"),
-        ("plant.base", "frequency_hz", "frequency_hz = 0.0", "plant.base.frequency_hz must be > 0"),
-        ("plant.encoder", "counts_per_rev", "counts_per_rev = 0", "plant.encoder.counts_per_rev must be >= 1"),
-        ("controller.pd", "kappa_p", "kappa_p = [1000.0, nan, 1000.0]", "controller.pd.kappa_p[1] must be a finite number"),
-        ("timing", "command_deadline", "command_deadline = 0.002", "timing.command_deadline must be > 0 and < Ts"),
-        ("timing", "peer_timeout", "peer_timeout = 0.0", "timing.peer_timeout must be > 0"),
-        ("services", "prefix", "prefix = \"has space\"", "services.prefix must be 1-64 characters"),
-        ("services", "telemetry_buffer", "telemetry_buffer = 10", "services.telemetry_buffer must hold a 100 ms hiccup"),
-        ("rt.plant", "fifo_priority", "fifo_priority = 120", "rt.plant.fifo_priority must be 0 (normal scheduling) or 1..=99"),
-        ("rt.controller", "core", "core = -5", "rt.controller.core must be -1 (unpinned) or a core index"),
-        ("safety", "watchdog_misses", "watchdog_misses = 0", "safety.watchdog_misses must be >= 1"),
-        ("safety", "max_error", "max_error = -1.0", "safety.max_error must be > 0"),
-        ("safety", "brake_damping", "brake_damping = [1.0, -1.0, 1.0]", "safety.brake_damping[1] must be >= 0"),
-        ("faults", "drop_samples_rate", "drop_samples_rate = 1.5", "faults.drop_samples_rate must be in [0, 1]"),
-        ("faults", "extra_delay", "extra_delay = 15", "faults.extra_delay makes plant.delay_samples + extra_delay exceed 16"),
-        ("faults", "bad_torque", "bad_torque = \"zero\"", "unknown variant `zero`"),
+        (
+            "observer",
+            "zeta_var",
+            "zeta_var = 0.0",
+            "observer.zeta_var must be > 0",
+        ),
+        (
+            "plant",
+            "delay_samples",
+            "delay_samples = 40",
+            "plant.delay_samples = p must be <= 16",
+        ),
+        (
+            "plant",
+            "substeps",
+            "substeps = 0",
+            "plant.substeps must be in 1..=10000",
+        ),
+        (
+            "robot.friction",
+            "sgn_eps",
+            "sgn_eps = 0.0001",
+            "robot.friction.sgn_eps makes the plant's friction ODE too stiff for RK4",
+        ),
+        (
+            "robot.friction",
+            "stribeck_velocity",
+            "stribeck_velocity = 0.0",
+            "robot.friction.stribeck_velocity = vs must be > 0",
+        ),
+        (
+            "reference",
+            "duration",
+            "duration = -3.0",
+            "reference.duration must be > 0",
+        ),
+        (
+            "robot",
+            "torque_limit",
+            "torque_limit = [60.0, 0.0, 15.0]",
+            "robot.torque_limit[1] must be > 0",
+        ),
+        (
+            "controller.calibration",
+            "sigma_factor",
+            "sigma_factor = 1.0",
+            "controller.calibration.sigma_factor must be > 1",
+        ),
+        (
+            "plant.base",
+            "frequency_hz",
+            "frequency_hz = 0.0",
+            "plant.base.frequency_hz must be > 0",
+        ),
+        (
+            "plant.encoder",
+            "counts_per_rev",
+            "counts_per_rev = 0",
+            "plant.encoder.counts_per_rev must be >= 1",
+        ),
+        (
+            "controller.pd",
+            "kappa_p",
+            "kappa_p = [1000.0, nan, 1000.0]",
+            "controller.pd.kappa_p[1] must be a finite number",
+        ),
+        (
+            "timing",
+            "command_deadline",
+            "command_deadline = 0.002",
+            "timing.command_deadline must be > 0 and < Ts",
+        ),
+        (
+            "timing",
+            "peer_timeout",
+            "peer_timeout = 0.0",
+            "timing.peer_timeout must be > 0",
+        ),
+        (
+            "services",
+            "prefix",
+            "prefix = \"has space\"",
+            "services.prefix must be 1-64 characters",
+        ),
+        (
+            "services",
+            "telemetry_buffer",
+            "telemetry_buffer = 10",
+            "services.telemetry_buffer must hold a 100 ms hiccup",
+        ),
+        (
+            "rt.plant",
+            "fifo_priority",
+            "fifo_priority = 120",
+            "rt.plant.fifo_priority must be 0 (normal scheduling) or 1..=99",
+        ),
+        (
+            "rt.controller",
+            "core",
+            "core = -5",
+            "rt.controller.core must be -1 (unpinned) or a core index",
+        ),
+        (
+            "safety",
+            "watchdog_misses",
+            "watchdog_misses = 0",
+            "safety.watchdog_misses must be >= 1",
+        ),
+        (
+            "safety",
+            "max_error",
+            "max_error = -1.0",
+            "safety.max_error must be > 0",
+        ),
+        (
+            "safety",
+            "brake_damping",
+            "brake_damping = [1.0, -1.0, 1.0]",
+            "safety.brake_damping[1] must be >= 0",
+        ),
+        (
+            "faults",
+            "drop_samples_rate",
+            "drop_samples_rate = 1.5",
+            "faults.drop_samples_rate must be in [0, 1]",
+        ),
+        (
+            "faults",
+            "extra_delay",
+            "extra_delay = 15",
+            "faults.extra_delay makes plant.delay_samples + extra_delay exceed 16",
+        ),
+        (
+            "faults",
+            "bad_torque",
+            "bad_torque = \"zero\"",
+            "unknown variant `zero`",
+        ),
     ];
     for (section, key, line, want) in cases {
         let e = err(&set(&t, section, key, line));
-        assert!(e.contains(want), "{section}.{key}: got '{e}', want '{want}'");
+        assert!(
+            e.contains(want),
+            "{section}.{key}: got '{e}', want '{want}'"
+        );
     }
 }
 
 #[test]
 fn a_link_inertia_must_be_positive_definite() {
-    let t = default_text().replacen("inertia = [0.20, 0.045, 0.20, 0.0, 0.0, 0.0]", "inertia = [0.20, -0.045, 0.20, 0.0, 0.0, 0.0]", 1);
+    let t = default_text().replacen(
+        "inertia = [0.20, 0.045, 0.20, 0.0, 0.0, 0.0]",
+        "inertia = [0.20, -0.045, 0.20, 0.0, 0.0, 0.0]",
+        1,
+    );
     assert!(err(&t).contains("robot.link[0].inertia must be a positive definite inertia tensor"));
 }
 
@@ -109,6 +261,11 @@ fn missing_unknown_and_mistyped_fields_are_named() {
 
 #[test]
 fn an_unreadable_file_is_named() {
-    let e = Config::load(std::path::Path::new("/nonexistent/rrr.toml")).unwrap_err().to_string();
-    assert!(e.contains("cannot read config /nonexistent/rrr.toml"), "{e}");
+    let e = Config::load(std::path::Path::new("/nonexistent/rrr.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("cannot read config /nonexistent/rrr.toml"),
+        "{e}"
+    );
 }

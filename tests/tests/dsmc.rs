@@ -7,7 +7,13 @@ use rrr_tests::fixtures::Lcg;
 const TS: f64 = 1e-3;
 
 fn paper_dsmc() -> Dsmc {
-    Dsmc { lambda_p: 5.0, lambda_d: 1.0, sigma: 10.0, rho: 0.0, ts: TS }
+    Dsmc {
+        lambda_p: 5.0,
+        lambda_d: 1.0,
+        sigma: 10.0,
+        rho: 0.0,
+        ts: TS,
+    }
 }
 
 /// The discrete double integrator of eq. (9): x(k+1) = E x(k) + f (u + v).
@@ -58,7 +64,11 @@ fn inside_srs_eq17_equals_the_pd_law_21() {
             continue;
         }
         let pd = -kp * e - kd * ed;
-        assert!((out.u_star - pd).abs() < 1e-9 * (1.0 + pd.abs()), "{} vs {pd}", out.u_star);
+        assert!(
+            (out.u_star - pd).abs() < 1e-9 * (1.0 + pd.abs()),
+            "{} vs {pd}",
+            out.u_star
+        );
         checked += 1;
     }
 }
@@ -86,7 +96,10 @@ fn dead_beat_s_is_zero_one_step_after_entering_srs() {
 #[test]
 fn reaching_s_decreases_every_step_and_enters_srs_in_finite_time() {
     for rho in [0.0, 50.0, 500.0] {
-        let d = Dsmc { rho, ..paper_dsmc() };
+        let d = Dsmc {
+            rho,
+            ..paper_dsmc()
+        };
         let mut rng = Lcg(13);
         for _ in 0..100 {
             let mut e = rng.uniform(-0.05, 0.05);
@@ -103,7 +116,10 @@ fn reaching_s_decreases_every_step_and_enters_srs_in_finite_time() {
                 let v = mu * (steps as f64 * 0.37).sin();
                 (e, ed) = plant_step(e, ed, out.u_star, v);
                 let s_next = d.s(e, ed);
-                assert!(s_next.abs() < s.abs(), "rho {rho}: |s| grew from {s} to {s_next}");
+                assert!(
+                    s_next.abs() < s.abs(),
+                    "rho {rho}: |s| grew from {s} to {s_next}"
+                );
                 s = s_next;
                 steps += 1;
                 assert!(steps < 1_000_000, "did not reach S^rs");
@@ -121,7 +137,10 @@ fn reaching_s_decreases_every_step_and_enters_srs_in_finite_time() {
 
 #[test]
 fn s_bound_follows_eq_19a() {
-    let d = Dsmc { rho: 200.0, ..paper_dsmc() };
+    let d = Dsmc {
+        rho: 200.0,
+        ..paper_dsmc()
+    };
     assert!((d.s_bound() - 10.0 * TS / (1.0 - 0.2)).abs() < 1e-15);
     assert!((d.lambda_b() - (0.5 * TS * 5.0 + 1.0)).abs() < 1e-15);
 }

@@ -11,11 +11,18 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 fn check(name: &str) {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let all = scenarios();
-    let s = all.iter().find(|s| s.name == name).expect("scenario exists");
+    let s = all
+        .iter()
+        .find(|s| s.name == name)
+        .expect("scenario exists");
     let out = std::env::temp_dir().join(format!("rrr-faults-{}", std::process::id()));
     let v = run_scenario(s, &format!("ft{}", std::process::id()), &out);
     eprint!("{}", table(std::slice::from_ref(&v)));
-    assert!(v.pass, "{name}: expected {}; detected {}; response {}", v.expected, v.detected, v.response);
+    assert!(
+        v.pass,
+        "{name}: expected {}; detected {}; response {}",
+        v.expected, v.detected, v.response
+    );
 }
 
 #[test]
@@ -23,7 +30,10 @@ fn every_scenario_has_a_test() {
     let names: Vec<&str> = scenarios().iter().map(|s| s.name).collect();
     let here = include_str!("faults.rs");
     for n in names {
-        assert!(here.contains(&format!("check(\"{n}\")")), "no test for scenario {n}");
+        assert!(
+            here.contains(&format!("check(\"{n}\")")),
+            "no test for scenario {n}"
+        );
     }
 }
 

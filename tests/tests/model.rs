@@ -18,10 +18,16 @@ fn forward_kinematics_follows_table_i() {
     assert!((f[0][(2, 1)] - 1.0).abs() < 1e-12);
     // At q = 0 the arm stretches along x0: a2 + a3 out, d2 + d3 sideways.
     let p = r.tool_point(&Vector3::zeros());
-    assert!((p - Vector3::new(0.615, -0.259, 0.560)).norm() < 1e-12, "{p}");
+    assert!(
+        (p - Vector3::new(0.615, -0.259, 0.560)).norm() < 1e-12,
+        "{p}"
+    );
     // q2 = π/2 points link 2 straight up.
     let p = r.tool_point(&Vector3::new(0.0, std::f64::consts::FRAC_PI_2, 0.0));
-    assert!((p - Vector3::new(0.0, -0.259, 0.560 + 0.615)).norm() < 1e-12, "{p}");
+    assert!(
+        (p - Vector3::new(0.0, -0.259, 0.560 + 0.615)).norm() < 1e-12,
+        "{p}"
+    );
 }
 
 #[test]
@@ -29,7 +35,11 @@ fn mass_matrix_is_symmetric_positive_definite() {
     let r = robot();
     let mut rng = Lcg(7);
     for _ in 0..1000 {
-        let q = Vector3::new(rng.uniform(-7.0, 7.0), rng.uniform(-7.0, 7.0), rng.uniform(-7.0, 7.0));
+        let q = Vector3::new(
+            rng.uniform(-7.0, 7.0),
+            rng.uniform(-7.0, 7.0),
+            rng.uniform(-7.0, 7.0),
+        );
         let m = r.mass_matrix(&q);
         assert!((m - m.transpose()).norm() < 1e-12);
         let eig = m.symmetric_eigenvalues();
@@ -46,7 +56,9 @@ fn inverse_dynamics_equals_m_qdd_plus_h() {
     let r = robot();
     let mut rng = Lcg(11);
     for _ in 0..100 {
-        let v = |rng: &mut Lcg, a: f64| Vector3::new(rng.uniform(-a, a), rng.uniform(-a, a), rng.uniform(-a, a));
+        let v = |rng: &mut Lcg, a: f64| {
+            Vector3::new(rng.uniform(-a, a), rng.uniform(-a, a), rng.uniform(-a, a))
+        };
         let (q, qd, qdd) = (v(&mut rng, 4.0), v(&mut rng, 3.0), v(&mut rng, 10.0));
         let direct = r.rnea(&q, &qd, &qdd, r.gravity) + r.rotor_inertia.component_mul(&qdd);
         let split = r.mass_matrix(&q) * qdd + r.bias(&q, &qd);
@@ -59,7 +71,11 @@ fn gravity_bias_is_the_gradient_of_potential_energy() {
     let r = robot();
     let mut rng = Lcg(3);
     for _ in 0..50 {
-        let q = Vector3::new(rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0));
+        let q = Vector3::new(
+            rng.uniform(-3.0, 3.0),
+            rng.uniform(-3.0, 3.0),
+            rng.uniform(-3.0, 3.0),
+        );
         let g = r.bias(&q, &Vector3::zeros());
         let h = 1e-6;
         for i in 0..3 {
@@ -68,7 +84,11 @@ fn gravity_bias_is_the_gradient_of_potential_energy() {
             qp[i] += h;
             qm[i] -= h;
             let fd = (r.potential_energy(&qp) - r.potential_energy(&qm)) / (2.0 * h);
-            assert!((g[i] - fd).abs() < 1e-6 * (1.0 + fd.abs()), "joint {i}: bias {} vs dV/dq {fd}", g[i]);
+            assert!(
+                (g[i] - fd).abs() < 1e-6 * (1.0 + fd.abs()),
+                "joint {i}: bias {} vs dV/dq {fd}",
+                g[i]
+            );
         }
     }
 }

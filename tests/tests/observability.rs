@@ -22,7 +22,16 @@ fn live_view_without_a_terminal_prints_status_lines_with_joints_and_processes() 
     let _g = serial();
     let t = Trio::new("live-plain", &[]);
     let dir = t.out("run");
-    let mut sup = t.spawn("supervisor", &["--mode", "lockstep", "--out", dir.to_str().unwrap(), "--live"]);
+    let mut sup = t.spawn(
+        "supervisor",
+        &[
+            "--mode",
+            "lockstep",
+            "--out",
+            dir.to_str().unwrap(),
+            "--live",
+        ],
+    );
     std::thread::sleep(Duration::from_millis(100));
     let mut ctl = t.spawn("controller", &["--mode", "lockstep"]);
     let mut plant = t.spawn("plant", &["--mode", "lockstep"]);
@@ -32,12 +41,26 @@ fn live_view_without_a_terminal_prints_status_lines_with_joints_and_processes() 
     assert!(sup.wait(LIMIT).success());
     let mut stdout = String::new();
     use std::io::Read;
-    sup.child.stdout.as_mut().unwrap().read_to_string(&mut stdout).unwrap();
+    sup.child
+        .stdout
+        .as_mut()
+        .unwrap()
+        .read_to_string(&mut stdout)
+        .unwrap();
     let lines: Vec<&str> = stdout.lines().filter(|l| l.starts_with("[live]")).collect();
     assert!(lines.len() >= 2, "{stdout}");
     assert!(lines[0].contains("waiting for peers"), "{}", lines[0]);
     let last = lines.last().unwrap();
-    for want in ["finished", "joint 1 e", "joint 2 e", "joint 3 e", "|s|/s_bound", "plant end_of_run", "controller finished", "rtt p50"] {
+    for want in [
+        "finished",
+        "joint 1 e",
+        "joint 2 e",
+        "joint 3 e",
+        "|s|/s_bound",
+        "plant end_of_run",
+        "controller finished",
+        "rtt p50",
+    ] {
         assert!(last.contains(want), "no '{want}' in: {last}");
     }
     let n = default_config().samples();
@@ -57,19 +80,50 @@ fn live_dashboard_in_a_terminal_shows_joints_and_process_states() {
         t.prefix,
         dir.display()
     );
-    let tmux = |args: &[&str]| Command::new("tmux").args(args).output().expect("tmux is installed by .ci/run");
-    assert!(tmux(&["new-session", "-d", "-s", &session, "-x", "120", "-y", "32", &sup]).status.success());
+    let tmux = |args: &[&str]| {
+        Command::new("tmux")
+            .args(args)
+            .output()
+            .expect("tmux is installed by .ci/run")
+    };
+    assert!(tmux(&[
+        "new-session",
+        "-d",
+        "-s",
+        &session,
+        "-x",
+        "120",
+        "-y",
+        "32",
+        &sup
+    ])
+    .status
+    .success());
     std::thread::sleep(Duration::from_millis(300));
     let mut ctl = t.spawn("controller", &["--mode", "realtime"]);
     let mut plant = t.spawn("plant", &["--mode", "realtime"]);
     std::thread::sleep(Duration::from_millis(2000));
-    let screen = String::from_utf8_lossy(&tmux(&["capture-pane", "-p", "-t", &session]).stdout).to_string();
+    let screen =
+        String::from_utf8_lossy(&tmux(&["capture-pane", "-p", "-t", &session]).stdout).to_string();
     let ok_ctl = ctl.wait(LIMIT).success();
     let ok_plant = plant.wait(LIMIT).success();
     let _ = tmux(&["kill-session", "-t", &session]);
     assert!(ok_ctl && ok_plant);
-    for want in ["rrr supervisor", "running", "joint 1", "joint 2", "joint 3", "|s|/s_bound", "tick lateness", "plant: alive", "controller: alive"] {
-        assert!(screen.contains(want), "no '{want}' on the screen:\n{screen}");
+    for want in [
+        "rrr supervisor",
+        "running",
+        "joint 1",
+        "joint 2",
+        "joint 3",
+        "|s|/s_bound",
+        "tick lateness",
+        "plant: alive",
+        "controller: alive",
+    ] {
+        assert!(
+            screen.contains(want),
+            "no '{want}' on the screen:\n{screen}"
+        );
     }
 }
 
@@ -78,7 +132,13 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
     let _g = serial();
     let t = Trio::new("recordings", &[]);
     let dir = t.out("run");
-    let res = t.run(&["supervisor", "controller", "plant"], Duration::from_millis(100), "lockstep", &dir, LIMIT);
+    let res = t.run(
+        &["supervisor", "controller", "plant"],
+        Duration::from_millis(100),
+        "lockstep",
+        &dir,
+        LIMIT,
+    );
     for (n, st, e) in &res {
         assert!(st.success(), "{n}: {e}");
     }
@@ -101,27 +161,50 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
     assert_eq!(per_channel["/rrr/controller"], n);
 
     // .hgrm: HdrHistogram's percentile format, one per latency.
-    for name in ["tick_lateness", "rtt", "controller_compute", "plant_to_controller", "controller_to_plant"] {
+    for name in [
+        "tick_lateness",
+        "rtt",
+        "controller_compute",
+        "plant_to_controller",
+        "controller_to_plant",
+    ] {
         let text = std::fs::read_to_string(dir.join(format!("{name}.hgrm"))).unwrap();
-        assert!(text.starts_with("       Value     Percentile TotalCount 1/(1-Percentile)"), "{name}");
+        assert!(
+            text.starts_with("       Value     Percentile TotalCount 1/(1-Percentile)"),
+            "{name}"
+        );
         assert!(text.contains("#[Max     ="), "{name}");
     }
     let rtt = std::fs::read_to_string(dir.join("rtt.hgrm")).unwrap();
     assert!(rtt.contains(&format!("Total count    = {n:>12}")), "{rtt}");
 
     // Figures from the recorded run.
-    let out = Command::new(bin("rrr-supervisor")).args(["plot", "--run", dir.to_str().unwrap()]).env("FONTCONFIG_FILE", "/dev/null").output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(bin("rrr-supervisor"))
+        .args(["plot", "--run", dir.to_str().unwrap()])
+        .env("FONTCONFIG_FILE", "/dev/null")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     for fig in ["reference", "errors", "torques", "sliding", "latency"] {
         let png = std::fs::read(dir.join(format!("{fig}.png"))).unwrap();
         assert!(png.len() > 10_000 && &png[1..4] == b"PNG", "{fig}.png");
-        let (w, h) = (u32::from_be_bytes(png[16..20].try_into().unwrap()), u32::from_be_bytes(png[20..24].try_into().unwrap()));
+        let (w, h) = (
+            u32::from_be_bytes(png[16..20].try_into().unwrap()),
+            u32::from_be_bytes(png[20..24].try_into().unwrap()),
+        );
         assert!(w >= 1000 && h >= 800, "{fig}.png is {w}x{h}");
         assert!(dir.join(format!("{fig}.svg")).exists());
     }
     let empty = t.out("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    let out = Command::new(bin("rrr-supervisor")).args(["plot", "--run", empty.to_str().unwrap()]).output().unwrap();
+    let out = Command::new(bin("rrr-supervisor"))
+        .args(["plot", "--run", empty.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("holds no run"));
 }
@@ -131,7 +214,10 @@ fn sigint_to_the_supervisor_leaves_complete_recordings() {
     let _g = serial();
     let t = Trio::new("sigint", &[]);
     let dir = t.out("run");
-    let mut sup = t.spawn("supervisor", &["--mode", "realtime", "--out", dir.to_str().unwrap()]);
+    let mut sup = t.spawn(
+        "supervisor",
+        &["--mode", "realtime", "--out", dir.to_str().unwrap()],
+    );
     std::thread::sleep(Duration::from_millis(100));
     let mut ctl = t.spawn("controller", &["--mode", "realtime"]);
     let mut plant = t.spawn("plant", &["--mode", "realtime"]);
@@ -142,9 +228,19 @@ fn sigint_to_the_supervisor_leaves_complete_recordings() {
         assert!(p.wait(LIMIT).success());
     }
     let k = ks(&trajectory(&dir));
-    assert!(k.len() > 1000 && k[0] == 0 && k.windows(2).all(|w| w[1] == w[0] + 1), "{} rows", k.len());
-    assert_eq!(report(&dir)["run"]["samples"].as_u64().unwrap(), k.len() as u64);
+    assert!(
+        k.len() > 1000 && k[0] == 0 && k.windows(2).all(|w| w[1] == w[0] + 1),
+        "{} rows",
+        k.len()
+    );
+    assert_eq!(
+        report(&dir)["run"]["samples"].as_u64().unwrap(),
+        k.len() as u64
+    );
     let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
-    let plant_msgs = mcap::MessageStream::new(&bytes).unwrap().filter(|m| m.as_ref().unwrap().channel.topic == "/rrr/plant").count();
+    let plant_msgs = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .filter(|m| m.as_ref().unwrap().channel.topic == "/rrr/plant")
+        .count();
     assert_eq!(plant_msgs, k.len());
 }

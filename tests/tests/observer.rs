@@ -10,8 +10,16 @@ fn dare_converges_with_small_residual_and_stable_error_dynamics() {
     for p in 0..=6 {
         for zeta_var in [1e2, 3e3, 1e4, 1e6] {
             let d = ObserverDesign::new(p, TS, zeta_var, DELTA * DELTA / 12.0).unwrap();
-            assert!(d.dare_residual < 1e-9, "p {p} zeta {zeta_var}: residual {:e}", d.dare_residual);
-            assert!(d.spectral_radius < 1.0, "p {p} zeta {zeta_var}: rho {}", d.spectral_radius);
+            assert!(
+                d.dare_residual < 1e-9,
+                "p {p} zeta {zeta_var}: residual {:e}",
+                d.dare_residual
+            );
+            assert!(
+                d.spectral_radius < 1.0,
+                "p {p} zeta {zeta_var}: rho {}",
+                d.spectral_radius
+            );
             assert!(d.gain[..d.states()].iter().all(|g| g.is_finite()));
             assert!(d.gain[d.states()..].iter().all(|g| *g == 0.0));
         }

@@ -63,7 +63,11 @@ fn run_script(args: &[&str]) -> Output {
         }
         std::thread::sleep(Duration::from_millis(50));
     };
-    Output { status, stdout: t_out.join().unwrap_or_default(), stderr: t_err.join().unwrap_or_default() }
+    Output {
+        status,
+        stdout: t_out.join().unwrap_or_default(),
+        stderr: t_err.join().unwrap_or_default(),
+    }
 }
 
 fn read(path: &Path) -> String {
@@ -95,12 +99,19 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
     let res = run_script(&["--quick", "--out", out.to_str().unwrap()]);
     let stdout = String::from_utf8_lossy(&res.stdout);
     let stderr = String::from_utf8_lossy(&res.stderr);
-    assert!(res.status.success(), "reproduce-paper.sh failed: {:?}\nstdout:\n{stdout}\nstderr:\n{stderr}", res.status);
+    assert!(
+        res.status.success(),
+        "reproduce-paper.sh failed: {:?}\nstdout:\n{stdout}\nstderr:\n{stderr}",
+        res.status
+    );
 
     // One progress line per step, with the elapsed time.
     for n in 1..=8 {
         let prefix = format!("step {n}: ");
-        let line = stdout.lines().find(|l| l.contains(&prefix)).unwrap_or_else(|| panic!("no progress line for step {n}:\n{stdout}"));
+        let line = stdout
+            .lines()
+            .find(|l| l.contains(&prefix))
+            .unwrap_or_else(|| panic!("no progress line for step {n}:\n{stdout}"));
         assert!(line.starts_with('[') && line.contains(" s] "), "{line}");
     }
 
@@ -131,17 +142,24 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         "config/dsmc.toml",
     ] {
         let p = out.join(f);
-        let len = std::fs::metadata(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())).len();
+        let len = std::fs::metadata(&p)
+            .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+            .len();
         assert!(len > 0, "{} is empty", p.display());
         if f.ends_with(".png") {
             let bytes = std::fs::read(&p).unwrap();
-            assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n") && len > 10_000, "{} is no drawn PNG ({len} bytes)", p.display());
+            assert!(
+                bytes.starts_with(b"\x89PNG\r\n\x1a\n") && len > 10_000,
+                "{} is no drawn PNG ({len} bytes)",
+                p.display()
+            );
         }
     }
 
     // The runs are the paper's: PD realtime, DSMC realtime, complete.
     for (dir, law) in [("pd", "pd"), ("dsmc", "dsmc")] {
-        let r: serde_json::Value = serde_json::from_str(&read(&out.join(dir).join("report.json"))).unwrap();
+        let r: serde_json::Value =
+            serde_json::from_str(&read(&out.join(dir).join("report.json"))).unwrap();
         assert_eq!(r["run"]["mode"], "realtime", "{dir}");
         assert_eq!(r["run"]["controller"], law, "{dir}");
         assert_eq!(r["run"]["samples"], r["run"]["planned_samples"], "{dir}");
@@ -163,11 +181,20 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         let cells = row(&report, key);
         assert_eq!(cells.len(), 5, "row '{key}': {cells:?}");
         let (measured, holds) = (cells[3], cells[4]);
-        assert!(measured.chars().any(|c| c.is_ascii_digit()), "row '{key}' has no measured value: {measured}");
+        assert!(
+            measured.chars().any(|c| c.is_ascii_digit()),
+            "row '{key}' has no measured value: {measured}"
+        );
         assert!(!measured.contains("missing"), "row '{key}': {measured}");
-        assert!(holds == "yes" || holds == "**no**", "row '{key}' has no verdict: {holds}");
+        assert!(
+            holds == "yes" || holds == "**no**",
+            "row '{key}' has no verdict: {holds}"
+        );
     }
-    assert!(report.contains("## Discussion") && report.contains("Quick mode"), "{report}");
+    assert!(
+        report.contains("## Discussion") && report.contains("Quick mode"),
+        "{report}"
+    );
     assert!(report.contains("## Steps and elapsed time"), "{report}");
     // Statements that hold in any run of this model: exact algebra, and the DSMC's errors.
     assert_eq!(row(&report, "κd > 2√κp")[4], "yes");
@@ -183,7 +210,10 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
             [v[0], v[1], v[2], v[3]]
         })
         .collect();
-    assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]), "β must increase");
+    assert!(
+        rows.windows(2).all(|w| w[1][0] > w[0][0]),
+        "β must increase"
+    );
     let crossing = rows
         .windows(2)
         .find_map(|w| {
@@ -191,16 +221,26 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
             (a > 0.0 && b <= 0.0).then(|| w[0][0] + (w[1][0] - w[0][0]) * a / (a - b))
         })
         .expect("κd and 2√κp cross in fig1.csv");
-    assert!((crossing - 414.21).abs() < 0.5, "crossing at β = {crossing}");
-    assert!(rows.iter().filter(|r| r[0] < 400.0).all(|r| r[2] > r[3]), "κd > 2√κp below the crossing");
-    assert!(rows.iter().any(|r| r[0] <= 1.5) && rows.iter().any(|r| r[0] >= 1e4 * 0.999), "the three panels' ranges");
+    assert!(
+        (crossing - 414.21).abs() < 0.5,
+        "crossing at β = {crossing}"
+    );
+    assert!(
+        rows.iter().filter(|r| r[0] < 400.0).all(|r| r[2] > r[3]),
+        "κd > 2√κp below the crossing"
+    );
+    assert!(
+        rows.iter().any(|r| r[0] <= 1.5) && rows.iter().any(|r| r[0] >= 1e4 * 0.999),
+        "the three panels' ranges"
+    );
 
     // The FRF found a resonance and the delay's phase lag; the sweep ran.
     let frf: serde_json::Value = serde_json::from_str(&read(&out.join("frf.json"))).unwrap();
     assert!(frf["resonance"]["f_hz"].as_f64().is_some(), "{frf}");
     let d = frf["delay_samples_y"].as_f64().unwrap();
     assert!(d > 1.5 && d < 3.5, "delay {d} samples");
-    let sweep: serde_json::Value = serde_json::from_str(&read(&out.join("beta_sweep.json"))).unwrap();
+    let sweep: serde_json::Value =
+        serde_json::from_str(&read(&out.join("beta_sweep.json"))).unwrap();
     assert!(sweep["runs"].as_u64().unwrap() >= 4, "{sweep}");
 
     let _ = std::fs::remove_dir_all(&out);
@@ -209,7 +249,12 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
 #[test]
 fn bad_arguments_exit_2() {
     let res = run_script(&["--bogus"]);
-    assert_eq!(res.status.code(), Some(2), "{}", String::from_utf8_lossy(&res.stderr));
+    assert_eq!(
+        res.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&res.stderr)
+    );
     assert!(String::from_utf8_lossy(&res.stderr).contains("unknown argument"));
     let res = run_script(&["--out"]);
     assert_eq!(res.status.code(), Some(2));

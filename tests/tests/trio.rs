@@ -35,12 +35,17 @@ fn in_process_csv() -> String {
 fn compare_until_first_miss(realtime: &str, reference: &str) -> (usize, Option<u64>) {
     let header_and_rows: Vec<&str> = realtime.lines().collect();
     let reference: Vec<&str> = reference.lines().collect();
-    let miss_col = header_and_rows[0].split(',').position(|c| c == "deadline_miss").unwrap();
+    let miss_col = header_and_rows[0]
+        .split(',')
+        .position(|c| c == "deadline_miss")
+        .unwrap();
     let mut compared = 0;
     for (i, line) in header_and_rows.iter().enumerate() {
         if i > 0 && line.split(',').nth(miss_col) == Some("1") {
             let k = ks(&format!("h\n{line}"))[0];
-            eprintln!("realtime run missed a deadline at k = {k}: compared {compared} rows before it");
+            eprintln!(
+                "realtime run missed a deadline at k = {k}: compared {compared} rows before it"
+            );
             return (compared, Some(k));
         }
         assert_eq!(Some(line), reference.get(i), "row {i} differs");
@@ -55,26 +60,54 @@ fn realtime_run_meets_the_paper_and_matches_lockstep_and_in_process_bit_for_bit(
     let _g = serial();
     let t = Trio::new("rt", &[]);
     let rt_dir = t.out("realtime");
-    let res = t.run(&ORDER, Duration::from_millis(100), "realtime", &rt_dir, LIMIT);
+    let res = t.run(
+        &ORDER,
+        Duration::from_millis(100),
+        "realtime",
+        &rt_dir,
+        LIMIT,
+    );
     assert_all_ok(&res);
     let r = report(&rt_dir);
-    eprintln!("realtime timing: {}", serde_json::to_string_pretty(&r["timing"]).unwrap());
+    eprintln!(
+        "realtime timing: {}",
+        serde_json::to_string_pretty(&r["timing"]).unwrap()
+    );
     let n = default_config().samples();
     assert_eq!(r["run"]["samples"], n);
     assert_eq!(r["run"]["mode"], "realtime");
     for i in 0..3 {
         let e = r["tracking"]["max_abs_error_rad"][i].as_f64().unwrap();
         assert!(e <= 1e-3, "joint {}: max|e| {e}", i + 1);
-        assert_eq!(r["sliding"]["joints"][i]["inside_fraction"], 1.0, "joint {} left S^rs", i + 1);
+        assert_eq!(
+            r["sliding"]["joints"][i]["inside_fraction"],
+            1.0,
+            "joint {} left S^rs",
+            i + 1
+        );
     }
-    let misses = r["timing"]["deadline_misses"].as_u64().expect("deadline_misses reported");
-    assert!((misses as f64) < 0.01 * n as f64, "{misses} deadline misses");
+    let misses = r["timing"]["deadline_misses"]
+        .as_u64()
+        .expect("deadline_misses reported");
+    assert!(
+        (misses as f64) < 0.01 * n as f64,
+        "{misses} deadline misses"
+    );
     assert_eq!(r["faults"]["lost_telemetry"], 0);
     for p in ["plant", "controller"] {
-        assert_eq!(r["processes"][p]["loop_allocations"], 0, "{p} allocated on the heap in its loop");
+        assert_eq!(
+            r["processes"][p]["loop_allocations"], 0,
+            "{p} allocated on the heap in its loop"
+        );
     }
     assert_eq!(r["processes"]["plant"]["exit"], "end_of_run");
-    for key in ["tick_lateness_ns", "rtt_ns", "controller_compute_ns", "plant_to_controller_ns", "controller_to_plant_ns"] {
+    for key in [
+        "tick_lateness_ns",
+        "rtt_ns",
+        "controller_compute_ns",
+        "plant_to_controller_ns",
+        "controller_to_plant_ns",
+    ] {
         for q in ["p50", "p99", "p999", "max"] {
             assert!(r["timing"][key][q].as_u64().is_some(), "timing.{key}.{q}");
         }
@@ -84,11 +117,20 @@ fn realtime_run_meets_the_paper_and_matches_lockstep_and_in_process_bit_for_bit(
     assert_eq!(timing.lines().count() as u64, n + 1);
 
     let ls_dir = t.out("lockstep");
-    let res = t.run(&ORDER, Duration::from_millis(100), "lockstep", &ls_dir, LIMIT);
+    let res = t.run(
+        &ORDER,
+        Duration::from_millis(100),
+        "lockstep",
+        &ls_dir,
+        LIMIT,
+    );
     assert_all_ok(&res);
     let lockstep = trajectory(&ls_dir);
     let reference = in_process_csv();
-    assert!(lockstep == reference, "lockstep trio and in-process loop differ");
+    assert!(
+        lockstep == reference,
+        "lockstep trio and in-process loop differ"
+    );
     assert_eq!(report(&ls_dir)["faults"]["lost_telemetry"], 0);
     let (compared, miss) = compare_until_first_miss(&trajectory(&rt_dir), &reference);
     assert!(compared > 1);
@@ -114,20 +156,33 @@ fn any_start_order_works() {
         let dir = t.out(&format!("order{i}"));
         let res = t.run(order, Duration::from_millis(300), "lockstep", &dir, LIMIT);
         assert_all_ok(&res);
-        assert!(trajectory(&dir) == reference, "order {order:?}: trajectory differs from the in-process loop");
-        assert_eq!(report(&dir)["faults"]["lost_telemetry"], 0, "order {order:?}");
+        assert!(
+            trajectory(&dir) == reference,
+            "order {order:?}: trajectory differs from the in-process loop"
+        );
+        assert_eq!(
+            report(&dir)["faults"]["lost_telemetry"],
+            0,
+            "order {order:?}"
+        );
     }
 }
 
 #[test]
 fn the_loop_runs_without_a_supervisor_and_one_can_join_late() {
     let _g = serial();
-    let t = Trio::new("late", &[("supervisor_wait = 3.0", "supervisor_wait = 0.0")]);
+    let t = Trio::new(
+        "late",
+        &[("supervisor_wait = 3.0", "supervisor_wait = 0.0")],
+    );
     let mut ctl = t.spawn("controller", &["--mode", "realtime"]);
     let mut plant = t.spawn("plant", &["--mode", "realtime"]);
     std::thread::sleep(Duration::from_millis(1500));
     let dir = t.out("late");
-    let mut sup = t.spawn("supervisor", &["--mode", "realtime", "--out", dir.to_str().unwrap()]);
+    let mut sup = t.spawn(
+        "supervisor",
+        &["--mode", "realtime", "--out", dir.to_str().unwrap()],
+    );
     for p in [&mut plant, &mut ctl, &mut sup] {
         let st = p.wait(LIMIT);
         let err = p.stderr_text();
@@ -137,7 +192,10 @@ fn the_loop_runs_without_a_supervisor_and_one_can_join_late() {
     assert!(r["faults"]["safe_stop"].is_null(), "{}", r["faults"]);
     let n = default_config().samples();
     let got = r["run"]["samples"].as_u64().unwrap();
-    assert!(got > 1000 && got < n, "late supervisor recorded {got} samples");
+    assert!(
+        got > 1000 && got < n,
+        "late supervisor recorded {got} samples"
+    );
     assert_eq!(r["faults"]["lost_telemetry"], 0);
     // It records a contiguous tail, to the last sample.
     let k = ks(&trajectory(&dir));
@@ -148,7 +206,9 @@ fn the_loop_runs_without_a_supervisor_and_one_can_join_late() {
     let tail = trajectory(&dir);
     // The first row where both streams were already subscribed.
     let first = tail.lines().skip(1).find(|l| !l.contains("NaN")).unwrap();
-    let start = reference.find(first).expect("late rows are rows of the reference run");
+    let start = reference
+        .find(first)
+        .expect("late rows are rows of the reference run");
     if r["timing"]["deadline_misses"] == 0 {
         assert!(reference[start..] == tail[tail.find(first).unwrap()..]);
     }
@@ -161,7 +221,10 @@ fn sigterm_gives_each_process_a_clean_exit_and_complete_files() {
     for victim in ["plant", "controller", "supervisor"] {
         let t = Trio::new(&format!("term-{victim}"), &[]);
         let dir = t.out("run");
-        let mut sup = t.spawn("supervisor", &["--mode", "realtime", "--out", dir.to_str().unwrap()]);
+        let mut sup = t.spawn(
+            "supervisor",
+            &["--mode", "realtime", "--out", dir.to_str().unwrap()],
+        );
         std::thread::sleep(Duration::from_millis(100));
         let mut ctl = t.spawn("controller", &["--mode", "realtime"]);
         let mut plant = t.spawn("plant", &["--mode", "realtime"]);
@@ -175,13 +238,20 @@ fn sigterm_gives_each_process_a_clean_exit_and_complete_files() {
         for p in [&mut plant, &mut ctl, &mut sup] {
             let st = p.wait(LIMIT);
             let err = p.stderr_text();
-            assert!(st.success(), "SIGTERM to {victim}: {} exited {st}: {err}", p.name);
+            assert!(
+                st.success(),
+                "SIGTERM to {victim}: {} exited {st}: {err}",
+                p.name
+            );
             assert!(!err.contains("panicked"), "{err}");
         }
         // The record is complete: every k from 0 to the last one, once.
         let k = ks(&trajectory(&dir));
         assert_eq!(k[0], 0, "SIGTERM to {victim}");
-        assert!(k.windows(2).all(|w| w[1] == w[0] + 1), "SIGTERM to {victim}: gaps in trajectory.csv");
+        assert!(
+            k.windows(2).all(|w| w[1] == w[0] + 1),
+            "SIGTERM to {victim}: gaps in trajectory.csv"
+        );
         let r = report(&dir);
         assert_eq!(r["run"]["samples"].as_u64().unwrap(), k.len() as u64);
         match victim {
@@ -193,7 +263,11 @@ fn sigterm_gives_each_process_a_clean_exit_and_complete_files() {
             _ => assert_eq!(k.len() as u64, n),
         }
         // Clean exits leave no iceoryx2 node behind.
-        assert_eq!(nodes_with_prefix(&t.prefix), 0, "SIGTERM to {victim}: iceoryx2 nodes left");
+        assert_eq!(
+            nodes_with_prefix(&t.prefix),
+            0,
+            "SIGTERM to {victim}: iceoryx2 nodes left"
+        );
     }
 }
 
@@ -221,7 +295,10 @@ fn after_sigkill_of_the_controller_a_restart_needs_no_cleanup() {
     let _g = serial();
     let t = Trio::new("kill", &[]);
     let dir = t.out("killed");
-    let mut sup = t.spawn("supervisor", &["--mode", "realtime", "--out", dir.to_str().unwrap()]);
+    let mut sup = t.spawn(
+        "supervisor",
+        &["--mode", "realtime", "--out", dir.to_str().unwrap()],
+    );
     std::thread::sleep(Duration::from_millis(100));
     let mut ctl = t.spawn("controller", &["--mode", "realtime"]);
     let mut plant = t.spawn("plant", &["--mode", "realtime"]);
@@ -232,12 +309,21 @@ fn after_sigkill_of_the_controller_a_restart_needs_no_cleanup() {
     assert!(st.success(), "plant: {}", plant.stderr_text());
     let _ = sup.wait(LIMIT);
     let r = report(&dir);
-    assert!(r["timing"]["deadline_misses"].as_u64().unwrap() > 1000, "the plant kept its clock without the controller");
+    assert!(
+        r["timing"]["deadline_misses"].as_u64().unwrap() > 1000,
+        "the plant kept its clock without the controller"
+    );
     assert_eq!(r["processes"]["controller"]["exit"], "dead");
 
     // The same prefix again: stale resources of the dead node are cleaned up.
     let again = t.out("again");
-    let res = t.run(&ORDER, Duration::from_millis(100), "lockstep", &again, LIMIT);
+    let res = t.run(
+        &ORDER,
+        Duration::from_millis(100),
+        "lockstep",
+        &again,
+        LIMIT,
+    );
     assert_all_ok(&res);
     assert!(trajectory(&again) == in_process_csv());
 }
@@ -247,9 +333,21 @@ fn bad_flags_exit_2_with_one_clear_line() {
     let _g = serial();
     let t = Trio::new("flags", &[]);
     for (role, args, want) in [
-        ("plant", vec!["--mode", "fast"], "--mode fast: must be realtime or lockstep"),
-        ("controller", vec!["--controller", "lqr"], "--controller lqr: must be dsmc or pd"),
-        ("supervisor", vec!["--out", "/proc/rrr-forbidden/run"], "--out /proc/rrr-forbidden/run: cannot create directory"),
+        (
+            "plant",
+            vec!["--mode", "fast"],
+            "--mode fast: must be realtime or lockstep",
+        ),
+        (
+            "controller",
+            vec!["--controller", "lqr"],
+            "--controller lqr: must be dsmc or pd",
+        ),
+        (
+            "supervisor",
+            vec!["--out", "/proc/rrr-forbidden/run"],
+            "--out /proc/rrr-forbidden/run: cannot create directory",
+        ),
     ] {
         let mut p = t.spawn(role, &args);
         let st = p.wait(Duration::from_secs(10));
@@ -283,10 +381,22 @@ fn calibrating_from_a_lockstep_pd_run_reproduces_the_default_mu() {
     assert_eq!(report(&dir)["run"]["controller"], "pd");
     let calibrated = t.dir.join("calibrated.toml");
     let st = std::process::Command::new(rrr_tests::trio::bin("rrr-controller"))
-        .args(["calibrate", "--run", &out, "--config", t.config.to_str().unwrap(), "--out", calibrated.to_str().unwrap()])
+        .args([
+            "calibrate",
+            "--run",
+            &out,
+            "--config",
+            t.config.to_str().unwrap(),
+            "--out",
+            calibrated.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let cal = rrr_common::Config::load(&calibrated).unwrap();
     let def = default_config();
     assert_eq!(cal.controller.dsmc.mu, def.controller.dsmc.mu);
@@ -303,7 +413,10 @@ fn after_sigkill_of_the_plant_or_a_hung_controller_the_next_run_works() {
     for case in ["kill-plant", "hang-controller"] {
         let t = Trio::new(case, &[]);
         let dir = t.out("faulty");
-        let mut sup = t.spawn("supervisor", &["--mode", "realtime", "--out", dir.to_str().unwrap()]);
+        let mut sup = t.spawn(
+            "supervisor",
+            &["--mode", "realtime", "--out", dir.to_str().unwrap()],
+        );
         std::thread::sleep(Duration::from_millis(100));
         let mut ctl = t.spawn("controller", &["--mode", "realtime"]);
         let mut plant = t.spawn("plant", &["--mode", "realtime"]);
@@ -319,8 +432,17 @@ fn after_sigkill_of_the_plant_or_a_hung_controller_the_next_run_works() {
             let _ = p.wait(LIMIT);
         }
         let again = t.out("again");
-        let res = t.run(&ORDER, Duration::from_millis(100), "lockstep", &again, LIMIT);
+        let res = t.run(
+            &ORDER,
+            Duration::from_millis(100),
+            "lockstep",
+            &again,
+            LIMIT,
+        );
         assert_all_ok(&res);
-        assert!(trajectory(&again) == in_process_csv(), "{case}: the next run differs");
+        assert!(
+            trajectory(&again) == in_process_csv(),
+            "{case}: the next run differs"
+        );
     }
 }

@@ -18,12 +18,22 @@ fn main() {
     let csv = PathBuf::from(a.required("--csv"));
     let column = a.required("--column").to_string();
     let out = PathBuf::from(a.required("--out"));
-    let text = std::fs::read_to_string(&csv)
-        .unwrap_or_else(|e| bad_input(PROGRAM, format!("--csv {}: cannot read: {e}", csv.display())));
+    let text = std::fs::read_to_string(&csv).unwrap_or_else(|e| {
+        bad_input(
+            PROGRAM,
+            format!("--csv {}: cannot read: {e}", csv.display()),
+        )
+    });
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
     let Some(col) = header.split(',').position(|h| h.trim() == column) else {
-        bad_input(PROGRAM, format!("--column {column}: not in the header of {} ({header})", csv.display()))
+        bad_input(
+            PROGRAM,
+            format!(
+                "--column {column}: not in the header of {} ({header})",
+                csv.display()
+            ),
+        )
     };
     let mut h = histogram();
     let mut skipped = 0u64;
@@ -37,7 +47,11 @@ fn main() {
             Ok(v) => record(&mut h, v),
             Err(_) => bad_input(
                 PROGRAM,
-                format!("--csv {} line {}: column {column} = '{field}' is not an integer", csv.display(), i + 2),
+                format!(
+                    "--csv {} line {}: column {column} = '{field}' is not an integer",
+                    csv.display(),
+                    i + 2
+                ),
             ),
         }
     }

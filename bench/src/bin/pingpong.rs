@@ -85,12 +85,16 @@ struct Opts {
 
 fn main() {
     let a = Args::parse(PROGRAM, KNOWN, USAGE);
-    let role = a.get("--role").unwrap_or_else(|| bad_input(PROGRAM, "--role: required (ping or pong)"));
+    let role = a
+        .get("--role")
+        .unwrap_or_else(|| bad_input(PROGRAM, "--role: required (ping or pong)"));
     if role != "ping" && role != "pong" {
         bad_input(PROGRAM, format!("--role {role}: must be ping or pong"));
     }
     let prefix = a.required("--prefix").to_string();
-    let wake_name = a.choice("--wake", "waitset", &["waitset", "event", "busy_poll"]).to_string();
+    let wake_name = a
+        .choice("--wake", "waitset", &["waitset", "event", "busy_poll"])
+        .to_string();
     let o = Opts {
         seconds: a.f64_in("--seconds", 10.0, 0.001, 86_400.0),
         wake: match wake_name.as_str() {
@@ -109,8 +113,20 @@ fn main() {
         prefix,
     };
     // The prefix becomes iceoryx2 service names: the trio's rule.
-    if o.prefix.is_empty() || o.prefix.len() > 64 || !o.prefix.chars().all(|c| c.is_ascii_alphanumeric() || "-_./".contains(c)) {
-        bad_input(PROGRAM, format!("--prefix {}: must be 1-64 characters of [A-Za-z0-9-_./]", o.prefix));
+    if o.prefix.is_empty()
+        || o.prefix.len() > 64
+        || !o
+            .prefix
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./".contains(c))
+    {
+        bad_input(
+            PROGRAM,
+            format!(
+                "--prefix {}: must be 1-64 characters of [A-Za-z0-9-_./]",
+                o.prefix
+            ),
+        );
     }
     if let Some(p) = &o.out {
         check_writable(PROGRAM, "--out", p);
@@ -124,7 +140,11 @@ fn main() {
 }
 
 fn rt_config(core: i32, fifo: i32) -> RtConfig {
-    RtConfig { core, fifo_priority: fifo, mlockall: true }
+    RtConfig {
+        core,
+        fifo_priority: fifo,
+        mlockall: true,
+    }
 }
 
 fn wait_until(what: &str, timeout_ns: u64, mut ready: impl FnMut() -> bool) -> Result<(), String> {
@@ -134,7 +154,10 @@ fn wait_until(what: &str, timeout_ns: u64, mut ready: impl FnMut() -> bool) -> R
             return Err(format!("terminated while waiting for {what}"));
         }
         if now_ns() - start > timeout_ns {
-            return Err(format!("no {what} within {} s (--peer-timeout)", timeout_ns as f64 / 1e9));
+            return Err(format!(
+                "no {what} within {} s (--peer-timeout)",
+                timeout_ns as f64 / 1e9
+            ));
         }
         std::thread::sleep(Duration::from_millis(2));
     }
@@ -153,11 +176,17 @@ fn ping(o: &Opts) -> Result<(), String> {
     let subscriber = transport::subscriber(&torque, &names.torque(), CONTROL_BUFFER)?;
     let listener = transport::listener(&torque_event, &names.torque_event())?;
     let fd = transport::listener_fd(&listener);
-    wait_until(&format!("pong connected to {}", names.torque()), o.peer_timeout_ns, || {
-        encoder.dynamic_config().number_of_subscribers() > 0 && torque.dynamic_config().number_of_publishers() > 0
-    })?;
+    wait_until(
+        &format!("pong connected to {}", names.torque()),
+        o.peer_timeout_ns,
+        || {
+            encoder.dynamic_config().number_of_subscribers() > 0
+                && torque.dynamic_config().number_of_publishers() > 0
+        },
+    )?;
 
-    let (mut rtt, mut lateness, mut there, mut back) = (histogram(), histogram(), histogram(), histogram());
+    let (mut rtt, mut lateness, mut there, mut back) =
+        (histogram(), histogram(), histogram(), histogram());
     let st = rt::setup(PROGRAM, &rt_config(o.ping_core, o.fifo));
     let samples = (o.seconds * 1e9 / TS_NS as f64).round().max(1.0) as u64;
     let (mut misses, mut late, mut answered) = (0u64, 0u64, 0u64);
@@ -172,7 +201,15 @@ fn ping(o: &Opts) -> Result<(), String> {
         let woke = now_ns();
         record(&mut lateness, woke as i64 - ideal as i64);
         let publish_ns = now_ns();
-        transport::send(&publisher, EncoderMsg { k, tick_ns: ideal, publish_ns, ..Default::default() });
+        transport::send(
+            &publisher,
+            EncoderMsg {
+                k,
+                tick_ns: ideal,
+                publish_ns,
+                ..Default::default()
+            },
+        );
         let _ = notifier.notify();
 
         // The plant's await_command: drain, else ppoll until the deadline,
@@ -210,7 +247,15 @@ fn ping(o: &Opts) -> Result<(), String> {
     }
     let loop_allocations = alloc::count() - alloc_base;
     alloc::disarm();
-    transport::send(&publisher, EncoderMsg { k: ran, publish_ns: now_ns(), flags: FLAG_END_OF_RUN, ..Default::default() });
+    transport::send(
+        &publisher,
+        EncoderMsg {
+            k: ran,
+            publish_ns: now_ns(),
+            flags: FLAG_END_OF_RUN,
+            ..Default::default()
+        },
+    );
     let _ = notifier.notify();
 
     if let Some(p) = &o.out {
@@ -238,7 +283,10 @@ fn ping(o: &Opts) -> Result<(), String> {
     });
     println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
     if ran < samples {
-        return Err(format!("stopped by {} after {ran} of {samples} pings", rt::termination_signal().unwrap_or("signal")));
+        return Err(format!(
+            "stopped by {} after {ran} of {samples} pings",
+            rt::termination_signal().unwrap_or("signal")
+        ));
     }
     Ok(())
 }
@@ -270,9 +318,11 @@ fn pong(o: &Opts) -> Result<(), String> {
     let subscriber = transport::subscriber(&encoder, &names.encoder(), CONTROL_BUFFER)?;
     let publisher = transport::publisher(&torque, &names.torque())?;
     let notifier = transport::notifier(&torque_event, &names.torque_event())?;
-    wait_until(&format!("ping publishing on {}", names.encoder()), o.peer_timeout_ns, || {
-        encoder.dynamic_config().number_of_publishers() > 0
-    })?;
+    wait_until(
+        &format!("ping publishing on {}", names.encoder()),
+        o.peer_timeout_ns,
+        || encoder.dynamic_config().number_of_publishers() > 0,
+    )?;
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Svc>()
@@ -281,7 +331,10 @@ fn pong(o: &Opts) -> Result<(), String> {
         .attach_deadline(&listener, Duration::from_nanos(WATCHDOG_NS))
         .map_err(|e| format!("cannot attach the listener to the WaitSet: {e:?}"))?;
     let fd = transport::listener_fd(&listener);
-    let st = rt::setup(PROGRAM, &rt_config(o.pong_core, if o.fifo > 0 { o.fifo + 1 } else { 0 }));
+    let st = rt::setup(
+        PROGRAM,
+        &rt_config(o.pong_core, if o.fifo > 0 { o.fifo + 1 } else { 0 }),
+    );
 
     let (mut answered, mut stale) = (0u64, 0u64);
     let mut expected = 0u64;
@@ -329,7 +382,13 @@ fn pong(o: &Opts) -> Result<(), String> {
             let send_ns = now_ns();
             transport::send(
                 &publisher,
-                TorqueMsg { k: m.k, recv_ns, send_ns, sample_publish_ns: m.publish_ns, ..Default::default() },
+                TorqueMsg {
+                    k: m.k,
+                    recv_ns,
+                    send_ns,
+                    sample_publish_ns: m.publish_ns,
+                    ..Default::default()
+                },
             );
             let _ = notifier.notify();
             expected = m.k + 1;

@@ -20,7 +20,11 @@ tick lateness (ns) and writes its distribution to --out (.hgrm, values in us).
 const TS_NS: u64 = 1_000_000;
 
 fn main() {
-    let a = Args::parse(PROGRAM, &["--seconds", "--core", "--fifo-priority", "--out"], USAGE);
+    let a = Args::parse(
+        PROGRAM,
+        &["--seconds", "--core", "--fifo-priority", "--out"],
+        USAGE,
+    );
     let seconds = a.f64_in("--seconds", 10.0, 0.001, 86_400.0);
     let core = a.i64_in("--core", -1, -1, 1023) as i32;
     let fifo = a.i64_in("--fifo-priority", 0, 0, 99) as i32;
@@ -30,7 +34,14 @@ fn main() {
     }
     rt::install_termination_handler();
     let mut lateness = histogram();
-    let st = rt::setup(PROGRAM, &RtConfig { core, fifo_priority: fifo, mlockall: true });
+    let st = rt::setup(
+        PROGRAM,
+        &RtConfig {
+            core,
+            fifo_priority: fifo,
+            mlockall: true,
+        },
+    );
     let samples = (seconds * 1e9 / TS_NS as f64).round().max(1.0) as u64;
     // The plant's start: 20 ticks ahead, on a whole millisecond.
     let t0 = (now_ns() / TS_NS + 20) * TS_NS;
@@ -58,7 +69,10 @@ fn main() {
     });
     println!("{}", serde_json::to_string_pretty(&j).unwrap_or_default());
     if ran < samples {
-        eprintln!("{PROGRAM}: stopped by {} after {ran} of {samples} ticks", rt::termination_signal().unwrap_or("signal"));
+        eprintln!(
+            "{PROGRAM}: stopped by {} after {ran} of {samples} ticks",
+            rt::termination_signal().unwrap_or("signal")
+        );
         std::process::exit(1);
     }
 }

@@ -35,11 +35,32 @@ pub struct Line {
 }
 
 impl Line {
-    pub fn new(label: impl Into<String>, pts: Vec<(f64, f64)>, color: RGBColor, width: u32) -> Self {
-        Self { label: Some(label.into()), pts, color, width, dashed: false, dotted: false, dots: false }
+    pub fn new(
+        label: impl Into<String>,
+        pts: Vec<(f64, f64)>,
+        color: RGBColor,
+        width: u32,
+    ) -> Self {
+        Self {
+            label: Some(label.into()),
+            pts,
+            color,
+            width,
+            dashed: false,
+            dotted: false,
+            dots: false,
+        }
     }
     pub fn unlabelled(pts: Vec<(f64, f64)>, color: RGBColor, width: u32) -> Self {
-        Self { label: None, pts, color, width, dashed: false, dotted: false, dots: false }
+        Self {
+            label: None,
+            pts,
+            color,
+            width,
+            dashed: false,
+            dotted: false,
+            dots: false,
+        }
     }
     pub fn dashed(mut self) -> Self {
         self.dashed = true;
@@ -116,11 +137,19 @@ impl Panel {
     }
 
     fn usable(&self, p: (f64, f64)) -> bool {
-        p.0.is_finite() && p.1.is_finite() && (!self.log_x || p.0 > 0.0) && (!self.log_y || p.1 > 0.0)
+        p.0.is_finite()
+            && p.1.is_finite()
+            && (!self.log_x || p.0 > 0.0)
+            && (!self.log_y || p.1 > 0.0)
     }
 
     fn extent(&self) -> ((f64, f64), (f64, f64)) {
-        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        let (mut x0, mut x1, mut y0, mut y1) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
         let mut take = |x: f64, y: f64| {
             x0 = x0.min(x);
             x1 = x1.max(x);
@@ -154,8 +183,16 @@ fn pad(lo: f64, hi: f64, log: bool, margin: bool) -> (f64, f64) {
         return if log { (0.1, 10.0) } else { (-1.0, 1.0) };
     }
     if log {
-        let (lo, hi) = if hi <= lo { (lo / 2.0, lo * 2.0) } else { (lo, hi) };
-        return if margin { (lo / 1.3, hi * 1.3) } else { (lo, hi) };
+        let (lo, hi) = if hi <= lo {
+            (lo / 2.0, lo * 2.0)
+        } else {
+            (lo, hi)
+        };
+        return if margin {
+            (lo / 1.3, hi * 1.3)
+        } else {
+            (lo, hi)
+        };
     }
     if hi - lo <= f64::EPSILON * hi.abs().max(lo.abs()).max(1e-300) {
         let d = if lo == 0.0 { 1.0 } else { 0.1 * lo.abs() };
@@ -171,7 +208,13 @@ pub fn tick(v: f64) -> String {
         return "0".into();
     }
     let a = v.abs();
-    let trim = |s: String| if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s };
+    let trim = |s: String| {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
     if !(1e-2..1e5).contains(&a) {
         let s = format!("{v:.1e}");
         let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
@@ -209,7 +252,8 @@ pub fn register_fonts() -> Result<(), String> {
     static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     DONE.get_or_init(|| {
         let bad = |_| "the built-in DejaVu Sans font does not load".to_string();
-        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).map_err(bad)?;
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular())
+            .map_err(bad)?;
         plotters::style::register_font(FONT, FontStyle::Bold, dejavu::sans::bold()).map_err(bad)
     })
     .clone()
@@ -218,15 +262,29 @@ pub fn register_fonts() -> Result<(), String> {
 macro_rules! contents {
     ($chart:ident, $p:ident, $x:expr, $y:expr) => {{
         let (xr, yr) = ($x, $y);
-        let clip = |p: &(f64, f64)| (p.0, p.1.clamp(yr.0 - 10.0 * (yr.1 - yr.0).abs(), yr.1 + 10.0 * (yr.1 - yr.0).abs()));
+        let clip = |p: &(f64, f64)| {
+            (
+                p.0,
+                p.1.clamp(
+                    yr.0 - 10.0 * (yr.1 - yr.0).abs(),
+                    yr.1 + 10.0 * (yr.1 - yr.0).abs(),
+                ),
+            )
+        };
         for (band, color) in &$p.bands {
-            let ok: Vec<&(f64, f64, f64)> = band.iter().filter(|b| $p.usable((b.0, b.1)) && $p.usable((b.0, b.2))).collect();
+            let ok: Vec<&(f64, f64, f64)> = band
+                .iter()
+                .filter(|b| $p.usable((b.0, b.1)) && $p.usable((b.0, b.2)))
+                .collect();
             if ok.len() >= 2 {
                 let step = ok.len().div_ceil(MAX_POINTS).max(1);
                 let upper = ok.iter().step_by(step).map(|b| (b.0, b.2));
                 let lower = ok.iter().rev().step_by(step).map(|b| (b.0, b.1));
                 let poly: Vec<(f64, f64)> = upper.chain(lower).collect();
-                $chart.draw_series(std::iter::once(Polygon::new(poly, color.mix(0.10).filled())))?;
+                $chart.draw_series(std::iter::once(Polygon::new(
+                    poly,
+                    color.mix(0.10).filled(),
+                )))?;
             }
         }
         let mut labelled = false;
@@ -246,7 +304,8 @@ macro_rules! contents {
             for (n, run) in runs.into_iter().enumerate() {
                 let pts = decimate(&run, MAX_POINTS);
                 if line.dots {
-                    $chart.draw_series(pts.iter().map(|p| Circle::new(*p, 2, line.color.filled())))?;
+                    $chart
+                        .draw_series(pts.iter().map(|p| Circle::new(*p, 2, line.color.filled())))?;
                 }
                 let anno = if line.dotted {
                     $chart.draw_series(DashedLineSeries::new(pts, 2, 5, style))?
@@ -256,7 +315,8 @@ macro_rules! contents {
                     $chart.draw_series(LineSeries::new(pts, style))?
                 };
                 if let (0, Some(label)) = (n, &line.label) {
-                    anno.label(label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], style));
+                    anno.label(label.as_str())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], style));
                     labelled = true;
                 }
             }
@@ -295,7 +355,11 @@ where
 {
     let ((x0, x1), (y0, y1)) = p.extent();
     let mut b = ChartBuilder::on(area);
-    b.caption(&p.caption, (FONT, 16)).margin(10).margin_right(20).x_label_area_size(42).y_label_area_size(80);
+    b.caption(&p.caption, (FONT, 16))
+        .margin(10)
+        .margin_right(20)
+        .x_label_area_size(42)
+        .y_label_area_size(80);
     match (p.log_x, p.log_y) {
         (false, false) => {
             let mut c = b.build_cartesian_2d(x0..x1, y0..y1)?;
@@ -322,7 +386,14 @@ where
 }
 
 /// Draw `panels` row by row into a `rows` × `cols` grid under `title`, as a PNG.
-pub fn figure(path: &Path, size: (u32, u32), title: &str, rows: usize, cols: usize, panels: &[Panel]) -> Result<(), String> {
+pub fn figure(
+    path: &Path,
+    size: (u32, u32),
+    title: &str,
+    rows: usize,
+    cols: usize,
+    panels: &[Panel],
+) -> Result<(), String> {
     register_fonts()?;
     let fail = |e: Box<dyn std::error::Error>| format!("cannot draw {}: {e}", path.display());
     let root = BitMapBackend::new(path, size).into_drawing_area();
@@ -354,9 +425,17 @@ mod tests {
 
     #[test]
     fn ranges() {
-        assert_eq!(pad(f64::INFINITY, f64::NEG_INFINITY, false, true), (-1.0, 1.0));
+        assert_eq!(
+            pad(f64::INFINITY, f64::NEG_INFINITY, false, true),
+            (-1.0, 1.0)
+        );
         assert_eq!(pad(1.0, 1.0, true, false), (0.5, 2.0));
-        let p = Panel::new("c", "x", "y").log_x().log_y().line(Line::new("a", vec![(0.0, 1.0), (1.0, -1.0), (10.0, 100.0)], BLUE, 1));
+        let p = Panel::new("c", "x", "y").log_x().log_y().line(Line::new(
+            "a",
+            vec![(0.0, 1.0), (1.0, -1.0), (10.0, 100.0)],
+            BLUE,
+            1,
+        ));
         let ((x0, x1), (y0, y1)) = p.extent();
         assert_eq!((x0, x1), (10.0 / 2.0, 20.0));
         assert!(y0 < 100.0 && y1 > 100.0);
@@ -369,9 +448,16 @@ mod tests {
         let pts: Vec<(f64, f64)> = (1..100).map(|i| (i as f64, (i * i) as f64)).collect();
         let panels = vec![
             Panel::new("lin", "x [s]", "y [rad]").line(Line::new("a", pts.clone(), BLUE, 2)),
-            Panel::new("logx", "x", "y").log_x().line(Line::new("b", pts.clone(), RED, 1).dashed()),
-            Panel::new("logy", "x", "y").log_y().line(Line::new("c", pts.clone(), GREEN, 1).dots()),
-            Panel::new("loglog", "x", "y").log_x().log_y().line(Line::new("d", vec![(f64::NAN, 1.0)], GREY, 1)),
+            Panel::new("logx", "x", "y")
+                .log_x()
+                .line(Line::new("b", pts.clone(), RED, 1).dashed()),
+            Panel::new("logy", "x", "y")
+                .log_y()
+                .line(Line::new("c", pts.clone(), GREEN, 1).dots()),
+            Panel::new("loglog", "x", "y")
+                .log_x()
+                .log_y()
+                .line(Line::new("d", vec![(f64::NAN, 1.0)], GREY, 1)),
         ];
         let png = dir.join("t.png");
         figure(&png, (600, 400), "test", 2, 2, &panels).unwrap();

@@ -49,11 +49,28 @@ fn finite_max_abs(x: impl Iterator<Item = f64>) -> f64 {
 fn measure(run: &Run) -> Result<Measures, String> {
     let tr = &run.traj;
     let fs = 1.0 / run.cfg.timing.ts;
-    let mut m = Measures { samples: tr.rows(), label: run.label(), ..Default::default() };
-    m.mode = run.report.as_ref().and_then(|r| r["run"]["mode"].as_str()).unwrap_or(run.cfg.timing.mode.name()).to_string();
-    m.deadline_misses = run.report.as_ref().and_then(|r| r["timing"]["deadline_misses"].as_u64()).unwrap_or(0);
+    let mut m = Measures {
+        samples: tr.rows(),
+        label: run.label(),
+        ..Default::default()
+    };
+    m.mode = run
+        .report
+        .as_ref()
+        .and_then(|r| r["run"]["mode"].as_str())
+        .unwrap_or(run.cfg.timing.mode.name())
+        .to_string();
+    m.deadline_misses = run
+        .report
+        .as_ref()
+        .and_then(|r| r["timing"]["deadline_misses"].as_u64())
+        .unwrap_or(0);
     for i in 0..3 {
-        let (q, qr, eb) = (tr.joint("q", i)?, tr.joint("q_r", i)?, tr.joint("e_bar", i)?);
+        let (q, qr, eb) = (
+            tr.joint("q", i)?,
+            tr.joint("q_r", i)?,
+            tr.joint("e_bar", i)?,
+        );
         let e: Vec<f64> = q.iter().zip(qr).map(|(a, b)| a - b).collect();
         m.max_e[i] = finite_max_abs(e.iter().copied());
         m.max_e_bar[i] = finite_max_abs(eb.iter().copied());
@@ -90,7 +107,10 @@ fn optional(out: &Path, name: &str) -> Option<Value> {
             None
         }
         None => {
-            eprintln!("rrr-supervisor: warning: {} is missing: its rows of REPORT.md stay unmeasured", p.display());
+            eprintln!(
+                "rrr-supervisor: warning: {} is missing: its rows of REPORT.md stay unmeasured",
+                p.display()
+            );
             None
         }
     }
@@ -126,15 +146,27 @@ fn verdict(h: Option<bool>) -> &'static str {
 
 fn peak_text(v: &Value) -> Option<(f64, f64, String)> {
     let (f, x) = (v["f_hz"].as_f64()?, v["value"].as_f64()?);
-    Some((f, x, format!("{x:.2} ({:+.1} dB) at {f:.0} Hz", 20.0 * x.log10())))
+    Some((
+        f,
+        x,
+        format!("{x:.2} ({:+.1} dB) at {f:.0} Hz", 20.0 * x.log10()),
+    ))
 }
 
 /// Fig. 6, PD vs DSMC and REPORT.md into `out`.
-pub fn report(pd_dir: &Path, dsmc_dir: &Path, out: &Path, quick: bool) -> Result<Vec<PathBuf>, String> {
+pub fn report(
+    pd_dir: &Path,
+    dsmc_dir: &Path,
+    out: &Path,
+    quick: bool,
+) -> Result<Vec<PathBuf>, String> {
     let (pd, dsmc) = (Run::load(pd_dir)?, Run::load(dsmc_dir)?);
     for r in [&pd, &dsmc] {
         if r.report.is_none() {
-            return Err(format!("{} holds no report.json: the supervisor did not finish", r.dir.display()));
+            return Err(format!(
+                "{} holds no report.json: the supervisor did not finish",
+                r.dir.display()
+            ));
         }
     }
     let (mp, md) = (measure(&pd)?, measure(&dsmc)?);
@@ -182,7 +214,11 @@ pub fn report(pd_dir: &Path, dsmc_dir: &Path, out: &Path, quick: bool) -> Result
         },
     });
     // 3. Observer reconstruction.
-    let okr = mp.reconstruction.iter().chain(&md.reconstruction).all(|v| *v < 2e-4);
+    let okr = mp
+        .reconstruction
+        .iter()
+        .chain(&md.reconstruction)
+        .all(|v| *v < 2e-4);
     rows.push(Row {
         statement: "State reconstruction: y_i − q̄_i(k−2) within [−2e-4, 2e-4] rad",
         source: "sec. IV",
@@ -218,8 +254,12 @@ pub fn report(pd_dir: &Path, dsmc_dir: &Path, out: &Path, quick: bool) -> Result
         },
     });
     // 5. κd > 2√κp up to β = 414.
-    let cross = fig1.as_ref().and_then(|f| f["crossing_beta_from_table"].as_f64());
-    let below_one = fig1.as_ref().and_then(|f| f["kappa_p_below_kappa_d_for_beta_below_1"].as_bool());
+    let cross = fig1
+        .as_ref()
+        .and_then(|f| f["crossing_beta_from_table"].as_f64());
+    let below_one = fig1
+        .as_ref()
+        .and_then(|f| f["kappa_p_below_kappa_d_for_beta_below_1"].as_bool());
     rows.push(Row {
         statement: "κd > 2√κp (relative damping above one) up to β = 414",
         source: "Fig. 1, sec. II.D",
@@ -234,7 +274,10 @@ pub fn report(pd_dir: &Path, dsmc_dir: &Path, out: &Path, quick: bool) -> Result
         statement: "κp < κd for β < 1",
         source: "Fig. 1 middle",
         measured: match below_one {
-            Some(b) => format!("{} for every tabulated β in (0, 1)", if b { "κp < κd" } else { "not κp < κd" }),
+            Some(b) => format!(
+                "{} for every tabulated β in (0, 1)",
+                if b { "κp < κd" } else { "not κp < κd" }
+            ),
             None => "fig1.json missing".into(),
         },
         holds: below_one,
@@ -340,8 +383,10 @@ pub fn report(pd_dir: &Path, dsmc_dir: &Path, out: &Path, quick: bool) -> Result
         },
     });
     // 9. Chattering.
-    let ok_chat = md.outside.iter().all(|n| *n == 0) && md.reversals.iter().all(|r| *r < RELAY_REVERSALS);
-    let hf_ratio: [f64; 3] = core::array::from_fn(|i| md.hf_tau_rms[i] / mp.hf_tau_rms[i].max(1e-300));
+    let ok_chat =
+        md.outside.iter().all(|n| *n == 0) && md.reversals.iter().all(|r| *r < RELAY_REVERSALS);
+    let hf_ratio: [f64; 3] =
+        core::array::from_fn(|i| md.hf_tau_rms[i] / mp.hf_tau_rms[i].max(1e-300));
     rows.push(Row {
         statement: "The chattering effect of SMC is eliminated in the torques",
         source: "Fig. 6 left",
@@ -368,7 +413,9 @@ pub fn report(pd_dir: &Path, dsmc_dir: &Path, out: &Path, quick: bool) -> Result
     // 10. Base resonance.
     let res = frf.as_ref().and_then(|f| peak_text(&f["resonance"]));
     let anti = frf.as_ref().and_then(|f| peak_text(&f["antiresonance"]));
-    let gain_above = frf.as_ref().and_then(|f| f["gain_above_half_band"].as_f64());
+    let gain_above = frf
+        .as_ref()
+        .and_then(|f| f["gain_above_half_band"].as_f64());
     rows.push(Row {
         statement: "A resonance around 28 Hz (base mounting) in joint 1's FRF; rigid-body dynamics dominate up to about 20 Hz",
         source: "Fig. 3, sec. III",
@@ -415,7 +462,10 @@ pub fn report(pd_dir: &Path, dsmc_dir: &Path, out: &Path, quick: bool) -> Result
 
     // REPORT.md
     let mut md_text = String::new();
-    let _ = writeln!(md_text, "# Reproduction of van der Zalm, Kostić, de Jager, CDC 2004: measured against the paper\n");
+    let _ = writeln!(
+        md_text,
+        "# Reproduction of van der Zalm, Kostić, de Jager, CDC 2004: measured against the paper\n"
+    );
     let _ = writeln!(
         md_text,
         "Made by `scripts/reproduce-paper.sh{}` from the runs in this directory. {}\n",
@@ -428,14 +478,32 @@ pub fn report(pd_dir: &Path, dsmc_dir: &Path, out: &Path, quick: bool) -> Result
     );
     let holds = rows.iter().filter(|r| r.holds == Some(true)).count();
     let _ = writeln!(md_text, "{holds} of {} statements hold.\n", rows.len());
-    let _ = writeln!(md_text, "| # | Paper's statement | Where | Measured here | Holds |");
+    let _ = writeln!(
+        md_text,
+        "| # | Paper's statement | Where | Measured here | Holds |"
+    );
     let _ = writeln!(md_text, "|---|---|---|---|---|");
     for (n, r) in rows.iter().enumerate() {
-        let _ = writeln!(md_text, "| {} | {} | {} | {} | {} |", n + 1, r.statement, r.source, r.measured, verdict(r.holds));
+        let _ = writeln!(
+            md_text,
+            "| {} | {} | {} | {} | {} |",
+            n + 1,
+            r.statement,
+            r.source,
+            r.measured,
+            verdict(r.holds)
+        );
     }
     let _ = writeln!(md_text, "\n## Discussion\n");
     for (n, r) in rows.iter().enumerate() {
-        let _ = writeln!(md_text, "{}. **{}** ({}). {}\n", n + 1, r.statement, verdict(r.holds).trim_matches('*'), r.discussion);
+        let _ = writeln!(
+            md_text,
+            "{}. **{}** ({}). {}\n",
+            n + 1,
+            r.statement,
+            verdict(r.holds).trim_matches('*'),
+            r.discussion
+        );
     }
     let _ = writeln!(md_text, "## General differences from the paper's set-up\n");
     for s in [
@@ -479,14 +547,29 @@ pub fn report(pd_dir: &Path, dsmc_dir: &Path, out: &Path, quick: bool) -> Result
     }
     let _ = writeln!(md_text, "\n## Figures\n");
     for (file, what) in [
-        ("fig1.png", "Fig. 1: κp, κd, 2√κp against β (data: fig1.csv)"),
-        ("fig3.png", "Fig. 3: FRF of joint 1, actual and ideal (data: frf.csv)"),
-        ("sensitivity.png", "sensitivity S = 1/(1 + L) of joint 1 (data: sensitivity.csv)"),
+        (
+            "fig1.png",
+            "Fig. 1: κp, κd, 2√κp against β (data: fig1.csv)",
+        ),
+        (
+            "fig3.png",
+            "Fig. 3: FRF of joint 1, actual and ideal (data: frf.csv)",
+        ),
+        (
+            "sensitivity.png",
+            "sensitivity S = 1/(1 + L) of joint 1 (data: sensitivity.csv)",
+        ),
         ("fig4.png", "Fig. 4: the reference motion"),
         ("fig5.png", "Fig. 5: DSMC errors and their CPS"),
-        ("fig6.png", "Fig. 6: DSMC torques and s_i with the bounds of S^rs"),
+        (
+            "fig6.png",
+            "Fig. 6: DSMC torques and s_i with the bounds of S^rs",
+        ),
         ("pd_vs_dsmc.png", "PD (eq. 24) and DSMC errors side by side"),
-        ("beta_sweep.png", "max|e| and share inside S^rs against β (data: beta_sweep.csv)"),
+        (
+            "beta_sweep.png",
+            "max|e| and share inside S^rs against β (data: beta_sweep.csv)",
+        ),
     ] {
         let _ = writeln!(md_text, "* `{file}`: {what}");
     }
@@ -536,25 +619,75 @@ fn draw_fig6(run: &Run, path: &Path) -> Result<(), String> {
     let t = t_of(run)?;
     let mut panels = Vec::new();
     for i in 0..3 {
-        let (tau, s, b) = (run.traj.joint("tau_cmd", i)?, run.traj.joint("s", i)?, run.traj.joint("s_bound", i)?);
+        let (tau, s, b) = (
+            run.traj.joint("tau_cmd", i)?,
+            run.traj.joint("s", i)?,
+            run.traj.joint("s_bound", i)?,
+        );
         let lim = run.cfg.robot.torque_limit[i];
         let span = (t[0], t[t.len() - 1]);
-        let mut left = Panel::new(format!("joint {}: control torque, eq. (2)", i + 1), "t [s]", "τ [Nm]");
-        left.lines.push(Line::new("τ commanded", zip(t, tau.iter().copied()), BLUE, 1));
-        left.lines.push(Line::new(format!("±τ_max = {lim} Nm"), vec![(span.0, lim), (span.1, lim)], RED, 1).dashed());
-        left.lines.push(Line::unlabelled(vec![(span.0, -lim), (span.1, -lim)], RED, 1).dashed());
+        let mut left = Panel::new(
+            format!("joint {}: control torque, eq. (2)", i + 1),
+            "t [s]",
+            "τ [Nm]",
+        );
+        left.lines.push(Line::new(
+            "τ commanded",
+            zip(t, tau.iter().copied()),
+            BLUE,
+            1,
+        ));
+        left.lines.push(
+            Line::new(
+                format!("±τ_max = {lim} Nm"),
+                vec![(span.0, lim), (span.1, lim)],
+                RED,
+                1,
+            )
+            .dashed(),
+        );
+        left.lines
+            .push(Line::unlabelled(vec![(span.0, -lim), (span.1, -lim)], RED, 1).dashed());
         let peak = finite_max_abs(tau.iter().copied());
         left.y = Some((-1.15 * peak.max(1e-3), 1.15 * peak.max(1e-3)));
-        let mut right = Panel::new(format!("joint {}: s_{} and Sʳˢ", i + 1, i + 1), "t [s]", "s [rad/s]");
-        right.bands.push((t.iter().zip(b).map(|(&t, &b)| (t, -b, b)).collect(), RED));
-        right.lines.push(Line::new(format!("s_{}", i + 1), zip(t, s.iter().copied()), BLUE, 1));
-        right.lines.push(Line::new("±σT_s/(1 − ρT_s): bounds of Sʳˢ (19a)", zip(t, b.iter().copied()), RED, 1));
-        right.lines.push(Line::unlabelled(zip(t, b.iter().map(|v| -v)), RED, 1));
+        let mut right = Panel::new(
+            format!("joint {}: s_{} and Sʳˢ", i + 1, i + 1),
+            "t [s]",
+            "s [rad/s]",
+        );
+        right
+            .bands
+            .push((t.iter().zip(b).map(|(&t, &b)| (t, -b, b)).collect(), RED));
+        right.lines.push(Line::new(
+            format!("s_{}", i + 1),
+            zip(t, s.iter().copied()),
+            BLUE,
+            1,
+        ));
+        right.lines.push(Line::new(
+            "±σT_s/(1 − ρT_s): bounds of Sʳˢ (19a)",
+            zip(t, b.iter().copied()),
+            RED,
+            1,
+        ));
+        right
+            .lines
+            .push(Line::unlabelled(zip(t, b.iter().map(|v| -v)), RED, 1));
         right.legend = SeriesLabelPosition::LowerRight;
         panels.push(left);
         panels.push(right);
     }
-    draw::figure(path, (1500, 1050), &format!("Fig. 6: control torques (left) and s_i(t) (right) ({})", run.label()), 3, 2, &panels)
+    draw::figure(
+        path,
+        (1500, 1050),
+        &format!(
+            "Fig. 6: control torques (left) and s_i(t) (right) ({})",
+            run.label()
+        ),
+        3,
+        2,
+        &panels,
+    )
 }
 
 /// PD (eq. 24) and DSMC errors side by side, on the same scale per joint.
@@ -565,19 +698,49 @@ fn draw_pd_vs_dsmc(pd: &Run, dsmc: &Run, path: &Path) -> Result<(), String> {
         let mut peak = 1e-3f64;
         for run in [pd, dsmc] {
             let t = t_of(run)?;
-            let (q, qr, eb) = (run.traj.joint("q", i)?, run.traj.joint("q_r", i)?, run.traj.joint("e_bar", i)?);
+            let (q, qr, eb) = (
+                run.traj.joint("q", i)?,
+                run.traj.joint("q_r", i)?,
+                run.traj.joint("e_bar", i)?,
+            );
             let e: Vec<f64> = q.iter().zip(qr).map(|(a, b)| a - b).collect();
-            peak = peak.max(finite_max_abs(e.iter().copied())).max(finite_max_abs(eb.iter().copied()));
+            peak = peak
+                .max(finite_max_abs(e.iter().copied()))
+                .max(finite_max_abs(eb.iter().copied()));
             let span = (t[0], t[t.len() - 1]);
             let mut p = Panel::new(
-                format!("joint {}, {}: max|e| {:.2e} rad", i + 1, run.cfg.controller.law.name().to_uppercase(), finite_max_abs(e.iter().copied())),
+                format!(
+                    "joint {}, {}: max|e| {:.2e} rad",
+                    i + 1,
+                    run.cfg.controller.law.name().to_uppercase(),
+                    finite_max_abs(e.iter().copied())
+                ),
                 "t [s]",
                 "error [rad]",
             );
-            p.lines.push(Line::new("e = q − q_r (true)", zip(t, e.iter().copied()), BLUE, 2));
-            p.lines.push(Line::new("ē (observer, eq. 13)", zip(t, eb.iter().copied()), ORANGE, 1));
-            p.lines.push(Line::new("±1e-3 rad (Fig. 5)", vec![(span.0, 1e-3), (span.1, 1e-3)], GREY, 1).dashed());
-            p.lines.push(Line::unlabelled(vec![(span.0, -1e-3), (span.1, -1e-3)], GREY, 1).dashed());
+            p.lines.push(Line::new(
+                "e = q − q_r (true)",
+                zip(t, e.iter().copied()),
+                BLUE,
+                2,
+            ));
+            p.lines.push(Line::new(
+                "ē (observer, eq. 13)",
+                zip(t, eb.iter().copied()),
+                ORANGE,
+                1,
+            ));
+            p.lines.push(
+                Line::new(
+                    "±1e-3 rad (Fig. 5)",
+                    vec![(span.0, 1e-3), (span.1, 1e-3)],
+                    GREY,
+                    1,
+                )
+                .dashed(),
+            );
+            p.lines
+                .push(Line::unlabelled(vec![(span.0, -1e-3), (span.1, -1e-3)], GREY, 1).dashed());
             row.push(p);
         }
         for mut p in row {
@@ -588,7 +751,11 @@ fn draw_pd_vs_dsmc(pd: &Run, dsmc: &Run, path: &Path) -> Result<(), String> {
     draw::figure(
         path,
         (1500, 1050),
-        &format!("Position errors: PD, eq. (24) ({}) | DSMC ({})", pd.label(), dsmc.label()),
+        &format!(
+            "Position errors: PD, eq. (24) ({}) | DSMC ({})",
+            pd.label(),
+            dsmc.label()
+        ),
         3,
         2,
         &panels,

@@ -41,7 +41,13 @@ impl Spectra {
     /// Segments of `nperseg` samples every `step` samples, each with its mean
     /// removed and `window` applied. Every signal must be finite and as long
     /// as the first.
-    pub fn new(signals: &[&[f64]], fs: f64, nperseg: usize, step: usize, window: Window) -> Result<Self, String> {
+    pub fn new(
+        signals: &[&[f64]],
+        fs: f64,
+        nperseg: usize,
+        step: usize,
+        window: Window,
+    ) -> Result<Self, String> {
         if !(fs.is_finite() && fs > 0.0) {
             return Err(format!("sampling frequency {fs} Hz is not positive"));
         }
@@ -54,18 +60,25 @@ impl Spectra {
         let len = signals[0].len();
         for (a, x) in signals.iter().enumerate() {
             if x.len() != len {
-                return Err(format!("signal {a} holds {} samples, signal 0 holds {len}", x.len()));
+                return Err(format!(
+                    "signal {a} holds {} samples, signal 0 holds {len}",
+                    x.len()
+                ));
             }
             if let Some(i) = x.iter().position(|v| !v.is_finite()) {
                 return Err(format!("signal {a}: sample {i} is not finite ({})", x[i]));
             }
         }
         if len < nperseg {
-            return Err(format!("{len} samples are fewer than one segment of {nperseg}"));
+            return Err(format!(
+                "{len} samples are fewer than one segment of {nperseg}"
+            ));
         }
         let w: Vec<f64> = match window {
             Window::Rect => vec![1.0; nperseg],
-            Window::Hann => (0..nperseg).map(|k| 0.5 - 0.5 * (2.0 * PI * k as f64 / nperseg as f64).cos()).collect(),
+            Window::Hann => (0..nperseg)
+                .map(|k| 0.5 - 0.5 * (2.0 * PI * k as f64 / nperseg as f64).cos())
+                .collect(),
         };
         let w2: f64 = w.iter().map(|v| v * v).sum();
         let fft = RealFftPlanner::<f64>::new().plan_fft_forward(nperseg);
@@ -84,11 +97,13 @@ impl Spectra {
                 for (v, (xi, wi)) in input.iter_mut().zip(seg.iter().zip(&w)) {
                     *v = (xi - mean) * wi;
                 }
-                fft.process_with_scratch(&mut input, out, &mut scratch).map_err(|e| format!("FFT: {e}"))?;
+                fft.process_with_scratch(&mut input, out, &mut scratch)
+                    .map_err(|e| format!("FFT: {e}"))?;
             }
             for a in 0..n {
                 for b in 0..n {
-                    for ((acc, xa), xb) in s[a * n + b].iter_mut().zip(&spectra[a]).zip(&spectra[b]) {
+                    for ((acc, xa), xb) in s[a * n + b].iter_mut().zip(&spectra[a]).zip(&spectra[b])
+                    {
                         *acc += xa.conj() * xb;
                     }
                 }
@@ -103,7 +118,13 @@ impl Spectra {
             }
         }
         let df = fs / nperseg as f64;
-        Ok(Self { freq: (0..bins).map(|j| j as f64 * df).collect(), df, segments, n, s })
+        Ok(Self {
+            freq: (0..bins).map(|j| j as f64 * df).collect(),
+            df,
+            segments,
+            n,
+            s,
+        })
     }
 
     /// S_ab(f) = E[conj(X_a)·X_b].
@@ -118,7 +139,11 @@ impl Spectra {
 
     /// H1 estimate of the FRF from signal `x` to signal `z`: S_xz / S_xx.
     pub fn h1(&self, x: usize, z: usize) -> Vec<C64> {
-        self.cross(x, z).iter().zip(self.cross(x, x)).map(|(xz, xx)| xz / xx.re).collect()
+        self.cross(x, z)
+            .iter()
+            .zip(self.cross(x, x))
+            .map(|(xz, xx)| xz / xx.re)
+            .collect()
     }
 
     /// Closed-loop FRF from `x` to `z` referenced to an external excitation
@@ -126,7 +151,11 @@ impl Spectra {
     /// ratio of the two H1 estimates r → z and r → x). Unbiased by the
     /// feedback, unlike `h1(x, z)`.
     pub fn referenced(&self, r: usize, x: usize, z: usize) -> Vec<C64> {
-        self.cross(r, z).iter().zip(self.cross(r, x)).map(|(rz, rx)| rz / rx).collect()
+        self.cross(r, z)
+            .iter()
+            .zip(self.cross(r, x))
+            .map(|(rz, rx)| rz / rx)
+            .collect()
     }
 
     /// Magnitude-squared coherence |S_ab|² / (S_aa·S_bb), in [0, 1].
@@ -171,7 +200,12 @@ pub fn delay_samples(freq: &[f64], h: &[C64], ts: f64) -> Option<f64> {
         .iter()
         .zip(h)
         .filter(|(f, h)| **f > 0.0 && h.norm() > 0.0 && h.re.is_finite() && h.im.is_finite())
-        .map(|(f, h)| (2.0 * PI * f * ts, (h.arg() - PI).rem_euclid(2.0 * PI) - 2.0 * PI))
+        .map(|(f, h)| {
+            (
+                2.0 * PI * f * ts,
+                (h.arg() - PI).rem_euclid(2.0 * PI) - 2.0 * PI,
+            )
+        })
         .collect();
     if pts.len() < 2 {
         return None;
@@ -190,7 +224,9 @@ pub fn delay_samples(freq: &[f64], h: &[C64], ts: f64) -> Option<f64> {
         p.1 = v;
         prev = v;
     }
-    let (sxy, sxx) = pts.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x * y, b + x * x));
+    let (sxy, sxx) = pts
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x * y, b + x * x));
     Some(-sxy / sxx)
 }
 
@@ -210,14 +246,36 @@ pub struct ObserverPd {
 }
 
 impl ObserverPd {
-    pub fn new(p: usize, ts: f64, gain: Vec<f64>, kappa_p: f64, kappa_d: f64) -> Result<Self, String> {
+    pub fn new(
+        p: usize,
+        ts: f64,
+        gain: Vec<f64>,
+        kappa_p: f64,
+        kappa_d: f64,
+    ) -> Result<Self, String> {
         if gain.len() != p + 3 {
-            return Err(format!("observer gain has {} entries, p = {p} needs {}", gain.len(), p + 3));
+            return Err(format!(
+                "observer gain has {} entries, p = {p} needs {}",
+                gain.len(),
+                p + 3
+            ));
         }
-        if !(ts.is_finite() && ts > 0.0 && [kappa_p, kappa_d].iter().chain(&gain).all(|v| v.is_finite())) {
+        if !(ts.is_finite()
+            && ts > 0.0
+            && [kappa_p, kappa_d]
+                .iter()
+                .chain(&gain)
+                .all(|v| v.is_finite()))
+        {
             return Err("observer gain, Ts, κp and κd must be finite (Ts > 0)".into());
         }
-        Ok(Self { p, ts, gain, kappa_p, kappa_d })
+        Ok(Self {
+            p,
+            ts,
+            gain,
+            kappa_p,
+            kappa_d,
+        })
     }
 
     /// The closed observer-controller matrix A = (I − k cᵀ)(E − f gᵀ), with
@@ -242,9 +300,13 @@ impl ObserverPd {
         g[p] = self.kappa_p;
         g[p + 1] = self.kappa_d;
         // B = E − f gᵀ
-        let b: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| e[i][j] - f[i] * g[j]).collect()).collect();
+        let b: Vec<Vec<f64>> = (0..n)
+            .map(|i| (0..n).map(|j| e[i][j] - f[i] * g[j]).collect())
+            .collect();
         // A = (I − k cᵀ) B, c = e_0: row i of A = B_i − k_i·B_0
-        (0..n).map(|i| (0..n).map(|j| b[i][j] - self.gain[i] * b[0][j]).collect()).collect()
+        (0..n)
+            .map(|i| (0..n).map(|j| b[i][j] - self.gain[i] * b[0][j]).collect())
+            .collect()
     }
 
     /// K(e^{jωTs}) with u*(k) = −K·y'(k): K = gᵀ (zI − A)⁻¹ k z.
@@ -252,10 +314,22 @@ impl ObserverPd {
         let n = self.p + 3;
         let a = self.matrix();
         let z = C64::from_polar(1.0, 2.0 * PI * f_hz * self.ts);
-        let mut m: Vec<Vec<C64>> =
-            (0..n).map(|i| (0..n).map(|j| if i == j { z - a[i][j] } else { C64::new(-a[i][j], 0.0) }).collect()).collect();
+        let mut m: Vec<Vec<C64>> = (0..n)
+            .map(|i| {
+                (0..n)
+                    .map(|j| {
+                        if i == j {
+                            z - a[i][j]
+                        } else {
+                            C64::new(-a[i][j], 0.0)
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
         let mut rhs: Vec<C64> = self.gain.iter().map(|k| z * k).collect();
-        let x = solve(&mut m, &mut rhs).ok_or_else(|| format!("zI − A is singular at {f_hz} Hz"))?;
+        let x =
+            solve(&mut m, &mut rhs).ok_or_else(|| format!("zI − A is singular at {f_hz} Hz"))?;
         Ok(x[self.p] * self.kappa_p + x[self.p + 1] * self.kappa_d)
     }
 }
@@ -319,7 +393,10 @@ fn biquad_highpass(x: &mut [f64], fs: f64, fc: f64, q: f64) {
 /// and backward (8th-order magnitude, no phase), after removing x\[0\].
 pub fn highpass(x: &[f64], fs: f64, fc: f64) -> Result<Vec<f64>, String> {
     if !(fc > 0.0 && fc < 0.5 * fs) {
-        return Err(format!("high-pass corner {fc} Hz is outside (0, fs/2 = {} Hz)", 0.5 * fs));
+        return Err(format!(
+            "high-pass corner {fc} Hz is outside (0, fs/2 = {} Hz)",
+            0.5 * fs
+        ));
     }
     if let Some(i) = x.iter().position(|v| !v.is_finite()) {
         return Err(format!("sample {i} is not finite ({})", x[i]));
@@ -327,7 +404,10 @@ pub fn highpass(x: &[f64], fs: f64, fc: f64) -> Result<Vec<f64>, String> {
     let x0 = x.first().copied().unwrap_or(0.0);
     let mut y: Vec<f64> = x.iter().map(|v| v - x0).collect();
     // Butterworth 4th order: two sections, Q = 1/(2 cos(π/8)) and 1/(2 cos(3π/8)).
-    let qs = [1.0 / (2.0 * (PI / 8.0).cos()), 1.0 / (2.0 * (3.0 * PI / 8.0).cos())];
+    let qs = [
+        1.0 / (2.0 * (PI / 8.0).cos()),
+        1.0 / (2.0 * (3.0 * PI / 8.0).cos()),
+    ];
     for q in qs {
         biquad_highpass(&mut y, fs, fc, q);
     }
@@ -343,9 +423,17 @@ pub fn highpass(x: &[f64], fs: f64, fc: f64) -> Result<Vec<f64>, String> {
 /// resolution where the record allows) of the zero-phase high-passed
 /// signal within [f_lo, f_hi]. Returns (frequency \[Hz\], rms of the
 /// high-passed signal, share of its power within ±2 Hz of the peak).
-pub fn dominant_frequency(x: &[f64], fs: f64, fc: f64, f_lo: f64, f_hi: f64) -> Result<(f64, f64, f64), String> {
+pub fn dominant_frequency(
+    x: &[f64],
+    fs: f64,
+    fc: f64,
+    f_lo: f64,
+    f_hi: f64,
+) -> Result<(f64, f64, f64), String> {
     let y = highpass(x, fs, fc)?;
-    let nperseg = (fs.round() as usize).min(spectrum::covering_segment(y.len(), 3)).max(8);
+    let nperseg = (fs.round() as usize)
+        .min(spectrum::covering_segment(y.len(), 3))
+        .max(8);
     let psd = spectrum::welch(&y, fs, nperseg)?;
     let (mut best, mut best_p) = (None, f64::NEG_INFINITY);
     for (f, p) in psd.freq.iter().zip(&psd.density) {
@@ -356,7 +444,13 @@ pub fn dominant_frequency(x: &[f64], fs: f64, fc: f64, f_lo: f64, f_hi: f64) -> 
     }
     let f0 = best.ok_or_else(|| format!("no PSD bin within [{f_lo}, {f_hi}] Hz"))?;
     let total: f64 = psd.density.iter().sum();
-    let near: f64 = psd.freq.iter().zip(&psd.density).filter(|(f, _)| (**f - f0).abs() <= 2.0).map(|(_, p)| p).sum();
+    let near: f64 = psd
+        .freq
+        .iter()
+        .zip(&psd.density)
+        .filter(|(f, _)| (**f - f0).abs() <= 2.0)
+        .map(|(_, p)| p)
+        .sum();
     let rms = (y.iter().map(|v| v * v).sum::<f64>() / y.len().max(1) as f64).sqrt();
     Ok((f0, rms, if total > 0.0 { near / total } else { 0.0 }))
 }
@@ -365,7 +459,11 @@ pub fn dominant_frequency(x: &[f64], fs: f64, fc: f64, f_lo: f64, f_hi: f64) -> 
 /// sign of Δτ(k−1): a relay chattering at fs/2 gives 1, white noise 2/3, a
 /// smooth signal near 0.
 pub fn reversal_rate(x: &[f64]) -> f64 {
-    let d: Vec<f64> = x.windows(2).map(|w| w[1] - w[0]).filter(|v| v.is_finite()).collect();
+    let d: Vec<f64> = x
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|v| v.is_finite())
+        .collect();
     if d.len() < 2 {
         return 0.0;
     }
@@ -375,10 +473,17 @@ pub fn reversal_rate(x: &[f64]) -> f64 {
 
 /// RMS of `x` within [f_lo, f_hi] \[unit\], from its Welch PSD.
 pub fn band_rms(x: &[f64], fs: f64, f_lo: f64, f_hi: f64) -> Result<f64, String> {
-    let nperseg = (fs.round() as usize).min(spectrum::covering_segment(x.len(), 3)).max(8);
+    let nperseg = (fs.round() as usize)
+        .min(spectrum::covering_segment(x.len(), 3))
+        .max(8);
     let psd = spectrum::welch(x, fs, nperseg)?;
-    let power: f64 =
-        psd.freq.iter().zip(&psd.density).filter(|(f, _)| **f >= f_lo && **f <= f_hi).map(|(_, p)| p * psd.df).sum();
+    let power: f64 = psd
+        .freq
+        .iter()
+        .zip(&psd.density)
+        .filter(|(f, _)| **f >= f_lo && **f <= f_hi)
+        .map(|(_, p)| p * psd.df)
+        .sum();
     Ok(power.sqrt())
 }
 
@@ -436,16 +541,27 @@ mod tests {
         let coh = s.coherence(0, 1);
         for j in (20..=400).step_by(10) {
             let (f, exact) = (s.freq[j], zoh_double_integrator(s.freq[j], ts, p));
-            assert!((h[j].norm() / exact.norm() - 1.0).abs() < 0.05, "{f} Hz: |H| {} vs {}", h[j].norm(), exact.norm());
+            assert!(
+                (h[j].norm() / exact.norm() - 1.0).abs() < 0.05,
+                "{f} Hz: |H| {} vs {}",
+                h[j].norm(),
+                exact.norm()
+            );
             // The phase: −180° − ω(p + ½)Ts (p samples of delay, half a sample of hold).
             let expected = -180.0 - 360.0 * f * ts * (p as f64 + 0.5);
-            assert!(phase_relative(h[j], expected).abs() < 2.0, "{f} Hz: phase {}°, expected {expected}°", h[j].arg().to_degrees());
+            assert!(
+                phase_relative(h[j], expected).abs() < 2.0,
+                "{f} Hz: phase {}°, expected {expected}°",
+                h[j].arg().to_degrees()
+            );
             assert!(coh[j] > 0.95, "{f} Hz: coherence {}", coh[j]);
         }
         // −40 dB/decade between 20 and 100 Hz, as the ideal 1/(jω)².
         let slope = 20.0 * (h[100].norm() / h[20].norm()).log10() / 5f64.log10();
         assert!((slope + 40.0).abs() < 0.5, "slope {slope} dB/decade");
-        let ideal = 20.0 * (double_integrator(100.0).norm() / double_integrator(20.0).norm()).log10() / 5f64.log10();
+        let ideal = 20.0
+            * (double_integrator(100.0).norm() / double_integrator(20.0).norm()).log10()
+            / 5f64.log10();
         assert!((ideal + 40.0).abs() < 1e-9);
         // The delay fit recovers p + ½.
         let d = delay_samples(&s.freq[20..300], &h[20..300], ts).unwrap();
@@ -461,13 +577,25 @@ mod tests {
         let u1: Vec<f64> = (0..period)
             .map(|k| {
                 (1..period / 2)
-                    .map(|m| (2.0 * PI * (m * k) as f64 / period as f64 - PI * (m * (m - 1)) as f64 / (period / 2) as f64).sin())
+                    .map(|m| {
+                        (2.0 * PI * (m * k) as f64 / period as f64
+                            - PI * (m * (m - 1)) as f64 / (period / 2) as f64)
+                            .sin()
+                    })
                     .sum()
             })
             .collect();
         // Speeds over one period from rest; the start speed that makes their mean 0.
         let mut v = 0.0;
-        let mean_v = u1.iter().map(|u| { let v0 = v; v += ts * u; v0 }).sum::<f64>() / period as f64;
+        let mean_v = u1
+            .iter()
+            .map(|u| {
+                let v0 = v;
+                v += ts * u;
+                v0
+            })
+            .sum::<f64>()
+            / period as f64;
         let u: Vec<f64> = u1.iter().cycle().take(period * 6).copied().collect();
         let (mut q, mut qd) = (0.0, -mean_v);
         let mut hist = vec![0.0; p + 1];
@@ -481,14 +609,28 @@ mod tests {
                 hist[p]
             })
             .collect();
-        let s = Spectra::new(&[&u[period..], &y[period..]], fs, period, period, Window::Rect).unwrap();
+        let s = Spectra::new(
+            &[&u[period..], &y[period..]],
+            fs,
+            period,
+            period,
+            Window::Rect,
+        )
+        .unwrap();
         assert_eq!(s.segments, 5);
         let h = s.h1(0, 1);
         for m in 1..period / 2 {
             let exact = zoh_double_integrator(s.freq[m], ts, p);
-            assert!((h[m] / exact - 1.0).norm() < 1e-6, "{} Hz: {} vs {exact}", s.freq[m], h[m]);
+            assert!(
+                (h[m] / exact - 1.0).norm() < 1e-6,
+                "{} Hz: {} vs {exact}",
+                s.freq[m],
+                h[m]
+            );
         }
-        assert!(s.coherence(0, 1)[1..period / 2].iter().all(|c| *c > 1.0 - 1e-9));
+        assert!(s.coherence(0, 1)[1..period / 2]
+            .iter()
+            .all(|c| *c > 1.0 - 1e-9));
     }
 
     /// Closed loop: the plant of the tests above under PD feedback on its
@@ -541,18 +683,28 @@ mod tests {
         let m_avg = s.segments as f64;
         for &m in &lines {
             let exact = zoh_double_integrator(s.freq[m], ts, p);
-            let (er, eh) = ((referenced[m] / exact - 1.0).norm(), (h1[m] / exact - 1.0).norm());
+            let (er, eh) = (
+                (referenced[m] / exact - 1.0).norm(),
+                (h1[m] / exact - 1.0).norm(),
+            );
             // Random error of the estimate: sqrt((1 − γ²)/(2Mγ²)) (Bendat & Piersol); allow 4 of it.
             let g = coh[m];
             let bound = 4.0 * ((1.0 - g) / (2.0 * m_avg * g)).sqrt() + 0.01;
             if g >= 0.2 {
-                assert!(er < bound, "{} Hz (γ² = {g:.2}): referenced estimate off by {er:.3} (bound {bound:.3})", s.freq[m]);
+                assert!(
+                    er < bound,
+                    "{} Hz (γ² = {g:.2}): referenced estimate off by {er:.3} (bound {bound:.3})",
+                    s.freq[m]
+                );
                 biased += usize::from(eh > 0.3 && er < eh / 3.0);
             }
             coherent += usize::from(g >= 0.9);
         }
         assert!(coherent >= 90, "only {coherent} lines with γ² >= 0.9");
-        assert!(biased >= 1, "H1 should be visibly biased by the feedback where the disturbance dominates u");
+        assert!(
+            biased >= 1,
+            "H1 should be visibly biased by the feedback where the disturbance dominates u"
+        );
     }
 
     /// The frequency response of the observer-based PD equals the time-domain
@@ -560,7 +712,13 @@ mod tests {
     #[test]
     fn observer_pd_matches_its_recursion() {
         // Gain of the default config's observer (p = 2, ζ_var = 3e3, Δ²/12).
-        let gain = vec![0.394670417859669, 0.49937068760574654, 0.6163888736514601, 123.17714419553154, 12317.916299636037];
+        let gain = vec![
+            0.394670417859669,
+            0.49937068760574654,
+            0.6163888736514601,
+            123.17714419553154,
+            12317.916299636037,
+        ];
         let ts = 1e-3;
         let (kp, kd) = crate::paper::equivalent_pd(5.0, ts);
         let c = ObserverPd::new(2, ts, gain.clone(), kp, kd).unwrap();
@@ -584,7 +742,8 @@ mod tests {
                 let mut next = vec![0.0; n];
                 next[0] = xbar[1];
                 next[1] = xbar[2];
-                next[p] = xbar[p] + ts * xbar[p + 1] + 0.5 * ts * ts * xbar[p + 2] + 0.5 * ts * ts * u;
+                next[p] =
+                    xbar[p] + ts * xbar[p + 1] + 0.5 * ts * ts * xbar[p + 2] + 0.5 * ts * ts * u;
                 next[p + 1] = xbar[p + 1] + ts * xbar[p + 2] + ts * u;
                 next[p + 2] = xbar[p + 2];
                 xhat = next;
@@ -593,7 +752,10 @@ mod tests {
             // u ≈ Re(U e^{jwk}) with U = 2(acc_c − j acc_s)/m = −K.
             let u_phasor = C64::new(2.0 * acc_c / m, -2.0 * acc_s / m);
             let k = c.k_eff(f).unwrap();
-            assert!((u_phasor + k).norm() / k.norm() < 0.01, "{f} Hz: recursion {u_phasor}, K {k}");
+            assert!(
+                (u_phasor + k).norm() / k.norm() < 0.01,
+                "{f} Hz: recursion {u_phasor}, K {k}"
+            );
         }
         assert!(ObserverPd::new(2, ts, vec![1.0; 4], kp, kd).is_err());
     }
@@ -613,7 +775,9 @@ mod tests {
         let x: Vec<f64> = (0..4500)
             .map(|k| {
                 let t = k as f64 / fs;
-                1e-3 * (2.0 * PI * 0.3 * t).sin() + 2e-4 * t * t + 5e-6 * (2.0 * PI * 66.0 * t).sin()
+                1e-3 * (2.0 * PI * 0.3 * t).sin()
+                    + 2e-4 * t * t
+                    + 5e-6 * (2.0 * PI * 66.0 * t).sin()
             })
             .collect();
         let (f, rms, share) = dominant_frequency(&x, fs, 10.0, 10.0, 250.0).unwrap();
@@ -626,7 +790,9 @@ mod tests {
 
     #[test]
     fn reversal_rate_tells_relay_from_smooth() {
-        let relay: Vec<f64> = (0..1000).map(|k| if k % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        let relay: Vec<f64> = (0..1000)
+            .map(|k| if k % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
         assert_eq!(reversal_rate(&relay), 1.0);
         let smooth: Vec<f64> = (0..1000).map(|k| (k as f64 * 0.01).sin()).collect();
         assert!(reversal_rate(&smooth) < 0.01);

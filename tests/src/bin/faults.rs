@@ -36,7 +36,10 @@ fn main() -> ExitCode {
         }
         return ExitCode::SUCCESS;
     }
-    let chosen: Vec<_> = all.iter().filter(|s| which == "all" || s.name == which).collect();
+    let chosen: Vec<_> = all
+        .iter()
+        .filter(|s| which == "all" || s.name == which)
+        .collect();
     if chosen.is_empty() {
         eprintln!("rrr-faults: error: no scenario '{which}' (see 'rrr-faults list')");
         return ExitCode::from(2);
@@ -56,5 +59,9 @@ fn main() -> ExitCode {
         return ExitCode::from(1);
     }
     print!("{}", table(&verdicts));
-    if verdicts.iter().all(|v| v.pass) { ExitCode::SUCCESS } else { ExitCode::from(1) }
+    if verdicts.iter().all(|v| v.pass) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
 }
