@@ -3,7 +3,6 @@
 //! bounds and percentiles, so baseline and trio numbers compare 1:1), and
 //! the classic HdrHistogram percentile-distribution (.hgrm) writer.
 
-use std::fmt::Write as _;
 use std::path::Path;
 
 use hdrhistogram::Histogram;
@@ -147,65 +146,7 @@ pub fn summary(h: &Histogram<u64>) -> serde_json::Value {
     })
 }
 
-/// Values in .hgrm files are microseconds (ns / 1000): the plotters'
-/// usual unit; 3 decimals keep full ns resolution.
-pub const HGRM_SCALE: f64 = 1000.0;
-pub const HGRM_UNIT: &str = "us";
-
-/// The classic percentile distribution that HdrHistogram's
-/// `outputPercentileDistribution` prints and its plotter reads:
-/// "Value Percentile TotalCount 1/(1-Percentile)", 5 ticks per half
-/// distance, then the Mean/Max/Buckets footer.
-pub fn hgrm_text(h: &Histogram<u64>) -> String {
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "{:>12} {:>14} {:>10} {:>14}\n",
-        "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
-    );
-    let mut total = 0u64;
-    if !h.is_empty() {
-        for v in h.iter_quantiles(5) {
-            total += v.count_since_last_iteration();
-            let value = v.value_iterated_to() as f64 / HGRM_SCALE;
-            let q = v.quantile_iterated_to();
-            if q < 1.0 {
-                let _ = writeln!(
-                    out,
-                    "{value:12.3} {q:2.12} {total:10} {:14.2}",
-                    1.0 / (1.0 - q)
-                );
-            } else {
-                let _ = writeln!(out, "{value:12.3} {q:2.12} {total:10}");
-            }
-        }
-    }
-    let (mean, sd, max) = if h.is_empty() {
-        (0.0, 0.0, 0.0)
-    } else {
-        (h.mean(), h.stdev(), h.max() as f64)
-    };
-    let sub_buckets = (2 * 10u32.pow(u32::from(h.sigfig()))).next_power_of_two();
-    let _ = writeln!(
-        out,
-        "#[Mean    = {:12.3}, StdDeviation   = {:12.3}]",
-        mean / HGRM_SCALE,
-        sd / HGRM_SCALE
-    );
-    let _ = writeln!(
-        out,
-        "#[Max     = {:12.3}, Total count    = {:12}]",
-        max / HGRM_SCALE,
-        h.len()
-    );
-    let _ = writeln!(
-        out,
-        "#[Buckets = {:12}, SubBuckets     = {:12}]",
-        h.buckets(),
-        sub_buckets
-    );
-    out
-}
+pub use rrr_common::hgrm::{hgrm_text, HGRM_SCALE, HGRM_UNIT};
 
 pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> Result<(), String> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {

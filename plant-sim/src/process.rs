@@ -184,6 +184,25 @@ impl PlantLoop {
         outcome
     }
 
+    /// The telemetry fields every plant message carries: sequence number,
+    /// k, flags and the running counters.
+    #[inline]
+    fn telemetry_counters(&self, k: u64, flags: u32) -> PlantTelemetry {
+        PlantTelemetry {
+            seq: self.seq,
+            k,
+            deadline_misses: self.stats.deadline_misses,
+            late_commands: self.stats.late_commands,
+            dropped_samples: self.stats.dropped_samples,
+            dropped_commands: self.stats.dropped_commands,
+            rejected_commands: self.stats.rejected_commands,
+            brake_k: self.stats.brake_k.map_or(-1, |b| b as i64),
+            loop_allocations: self.loop_allocations(),
+            flags,
+            ..Default::default()
+        }
+    }
+
     pub fn loop_allocations(&self) -> u64 {
         alloc::count() - self.alloc_base
     }
@@ -301,8 +320,6 @@ impl PlantLoop {
         transport::send(
             &self.telemetry,
             PlantTelemetry {
-                seq: self.seq,
-                k,
                 tick_ns: ideal_ns,
                 tick_lateness_ns: lateness,
                 publish_ns,
@@ -318,15 +335,7 @@ impl PlantLoop {
                 tau_applied: applied.tau,
                 saturated: applied.saturated.map(|s| s as u8),
                 _pad0: [0; 5],
-                deadline_misses: self.stats.deadline_misses,
-                late_commands: self.stats.late_commands,
-                dropped_samples: self.stats.dropped_samples,
-                dropped_commands: self.stats.dropped_commands,
-                rejected_commands: self.stats.rejected_commands,
-                brake_k: self.stats.brake_k.map_or(-1, |b| b as i64),
-                loop_allocations: alloc::count() - self.alloc_base,
-                flags,
-                _pad1: 0,
+                ..self.telemetry_counters(k, flags)
             },
         );
         self.stats.ticks = k + 1;
@@ -455,17 +464,7 @@ impl PlantLoop {
         transport::send(
             &self.telemetry,
             PlantTelemetry {
-                seq: self.seq,
-                k,
-                deadline_misses: self.stats.deadline_misses,
-                late_commands: self.stats.late_commands,
-                dropped_samples: self.stats.dropped_samples,
-                dropped_commands: self.stats.dropped_commands,
-                rejected_commands: self.stats.rejected_commands,
-                brake_k: self.stats.brake_k.map_or(-1, |b| b as i64),
-                loop_allocations: self.loop_allocations(),
-                flags,
-                ..Default::default()
+                ..self.telemetry_counters(k, flags)
             },
         );
         let start = now_ns();

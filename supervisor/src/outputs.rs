@@ -2,11 +2,9 @@
 //! `mcap` CLI) and HdrHistogram `.hgrm` percentile distributions.
 
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use hdrhistogram::Histogram;
 use serde_json::json;
 
 use crate::Monitor;
@@ -108,49 +106,6 @@ pub fn write_mcap(path: &Path, mon: &Monitor) -> Result<(), String> {
     Ok(())
 }
 
-/// A histogram in HdrHistogram's percentile-distribution format (the
-/// `.hgrm` that its plotter reads), values in microseconds.
-pub fn hgrm(h: &Histogram<u64>) -> String {
-    let mut out = String::from("       Value     Percentile TotalCount 1/(1-Percentile)\n\n");
-    let mut total = 0u64;
-    for v in h.iter_quantiles(2).filter(|_| !h.is_empty()) {
-        total += v.count_since_last_iteration();
-        let (value, q) = (
-            v.value_iterated_to() as f64 / 1000.0,
-            v.quantile_iterated_to(),
-        );
-        if q < 1.0 {
-            let _ = writeln!(
-                out,
-                "{value:12.3} {q:14.12} {total:10} {:14.2}",
-                1.0 / (1.0 - q)
-            );
-        } else {
-            let _ = writeln!(out, "{value:12.3} {q:14.12} {total:10}");
-        }
-    }
-    // An empty histogram (tick lateness in lockstep) keeps the footer, with zeros.
-    let _ = writeln!(
-        out,
-        "#[Mean    = {:12.3}, StdDeviation   = {:12.3}]",
-        h.mean() / 1000.0,
-        h.stdev() / 1000.0
-    );
-    let _ = writeln!(
-        out,
-        "#[Max     = {:12.3}, Total count    = {:12}]",
-        h.max() as f64 / 1000.0,
-        h.len()
-    );
-    let _ = writeln!(
-        out,
-        "#[Buckets = {:12}, SubBuckets     = {:12}]",
-        h.buckets(),
-        h.distinct_values()
-    );
-    out
-}
-
 /// One `.hgrm` per latency: tick lateness, RTT, compute, both transport legs.
 pub fn write_hgrms(dir: &Path, mon: &Monitor) -> Result<Vec<PathBuf>, String> {
     let t = &mon.timing;
@@ -163,7 +118,7 @@ pub fn write_hgrms(dir: &Path, mon: &Monitor) -> Result<Vec<PathBuf>, String> {
         ("controller_to_plant", &t.controller_to_plant),
     ] {
         let path = dir.join(format!("{name}.hgrm"));
-        std::fs::write(&path, hgrm(&h.0))
+        std::fs::write(&path, rrr_common::hgrm::hgrm_text(&h.0))
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
         written.push(path);
     }
