@@ -25,9 +25,9 @@ if [[ -n "${RRR_BIN_DIR:-}" ]]; then
     BIN="$RRR_BIN_DIR"
 else
     BIN=target/release
-    cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor
+    cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor -p rrr-lab
 fi
-for b in rrr-plant-sim rrr-controller rrr-supervisor; do
+for b in rrr-plant-sim rrr-controller rrr-supervisor rrr-lab; do
     [[ -x "$BIN/$b" ]] || { echo "reproduce-paper.sh: error: $BIN/$b is not built" >&2; exit 2; }
 done
 command -v python3 >/dev/null || { echo "reproduce-paper.sh: error: python3 is needed for the config edits" >&2; exit 2; }
@@ -148,13 +148,13 @@ step 1 "PD experiment (eq. 24, realtime) in $OUT/pd; μ calibrated into $DSMC_CF
 
 # ------------------------------------------------------------ 2. DSMC
 run_trio "$DSMC_CFG" realtime dsmc "$OUT/dsmc" dsmc "$RT_LIMIT" || die "the DSMC run failed"
-tool "$BIN/rrr-supervisor" plot --run "$OUT/dsmc" >/dev/null || die "plotting the DSMC run failed"
-tool "$BIN/rrr-supervisor" plot --run "$OUT/pd" >/dev/null || die "plotting the PD run failed"
+tool "$BIN/rrr-lab" plot --run "$OUT/dsmc" >/dev/null || die "plotting the DSMC run failed"
+tool "$BIN/rrr-lab" plot --run "$OUT/pd" >/dev/null || die "plotting the PD run failed"
 step 2 "DSMC experiment (λp = 5, λd = 1, ρ = 0, realtime) in $OUT/dsmc"
 
 # ------------------------------------------------------------ 3. Fig. 1
 tool "$BIN/rrr-controller" gains --beta-sweep --json >"$OUT/fig1_gains.json"
-tool "$BIN/rrr-supervisor" paper fig1 --out "$OUT" --gains "$OUT/fig1_gains.json" >/dev/null
+tool "$BIN/rrr-lab" paper fig1 --out "$OUT" --gains "$OUT/fig1_gains.json" >/dev/null
 step 3 "Fig. 1: fig1.png, fig1.csv (crossing κd = 2√κp at β = $(py -c "import json; print(round(json.load(open('$OUT/fig1.json'))['crossing_beta_from_table'], 2))"))"
 
 # ------------------------------------------------------------ 4. Fig. 3
@@ -164,7 +164,7 @@ edit "$ID_CFG" "excitation_rms=$ID_RMS" "distance=[$ID_DISTANCE, $ID_DISTANCE, $
     "duration=$ID_DURATION" "dwell_before=0.5" "dwell_after=0.5" "supervisor_policy=false"
 run_trio "$ID_CFG" lockstep dsmc "$OUT/ident" ident "$LS_LIMIT" || die "the identification run failed"
 tool "$BIN/rrr-controller" gains --config "$OUT/ident/config.toml" >"$OUT/ident/gains.json"
-tool "$BIN/rrr-supervisor" paper frf --run "$OUT/ident" --gains "$OUT/ident/gains.json" --out "$OUT" >/dev/null
+tool "$BIN/rrr-lab" paper frf --run "$OUT/ident" --gains "$OUT/ident/gains.json" --out "$OUT" >/dev/null
 step 4 "Fig. 3: FRF of joint 1 from the identification run (lockstep, multisine $ID_RMS rad rms, $ID_DURATION s move) in $OUT/ident"
 
 # ------------------------------------------------------------ 5. sensitivity
@@ -176,7 +176,7 @@ print('; '.join(f\"{k} peak {v['value']:.2f} at {v['f_hz']:.0f} Hz\" for k, v in
 # ------------------------------------------------------------ 6. Figs. 4-6
 cp "$OUT/dsmc/reference.png" "$OUT/fig4.png"
 cp "$OUT/dsmc/errors.png" "$OUT/fig5.png"
-tool "$BIN/rrr-supervisor" paper fig6 --run "$OUT/dsmc" --out "$OUT" >/dev/null
+tool "$BIN/rrr-lab" paper fig6 --run "$OUT/dsmc" --out "$OUT" >/dev/null
 step 6 "Figs. 4, 5, 6 of the DSMC run: fig4.png, fig5.png, fig6.png"
 
 # ------------------------------------------------------------ 7. β sweep
@@ -189,7 +189,7 @@ sweep_run() {
     run_trio "$OUT/config/sweep_beta_$beta.toml" lockstep dsmc "$dir" "sweep-$beta" "$LS_LIMIT" || die "the sweep run β = $beta failed"
 }
 summarize() {
-    tool "$BIN/rrr-supervisor" paper sweep --runs "$OUT"/sweep/beta_* --out "$OUT" >/dev/null || die "summarizing the sweep failed"
+    tool "$BIN/rrr-lab" paper sweep --runs "$OUT"/sweep/beta_* --out "$OUT" >/dev/null || die "summarizing the sweep failed"
     cat "$OUT/beta_sweep.json"
 }
 for b in "${BETAS[@]}"; do sweep_run "$b"; done
@@ -208,7 +208,7 @@ step 7 "β sweep ($(ls -d "$OUT"/sweep/beta_* | wc -l) lockstep runs): $limit"
 # ------------------------------------------------------------ 8. report
 QFLAG=()
 [[ $QUICK == 1 ]] && QFLAG=(--quick)
-tool "$BIN/rrr-supervisor" paper report --pd "$OUT/pd" --dsmc "$OUT/dsmc" --out "$OUT" "${QFLAG[@]}" >/dev/null
+tool "$BIN/rrr-lab" paper report --pd "$OUT/pd" --dsmc "$OUT/dsmc" --out "$OUT" "${QFLAG[@]}" >/dev/null
 step 8 "REPORT.md: $(sed -n 's/^\([0-9]* of [0-9]* statements hold\)\.$/\1/p' "$OUT/REPORT.md")"
 
 {

@@ -25,7 +25,7 @@ done
 [[ -f "$CONFIG" ]] || { echo "run-trio.sh: error: --config $CONFIG: no such file" >&2; exit 2; }
 [[ -n "$PREFIX" ]] && ARGS+=(--prefix "$PREFIX")
 
-cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor
+cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor -p rrr-lab
 BIN=target/release
 mkdir -p "$OUT"
 
@@ -46,7 +46,7 @@ wait "$CTL" || { echo "run-trio.sh: rrr-controller failed (exit $?)" >&2; status
 wait "$SUP" || { echo "run-trio.sh: rrr-supervisor failed (exit $?)" >&2; status=1; }
 [[ -f "$OUT/report.json" ]] || { echo "run-trio.sh: no report in $OUT" >&2; status=1; }
 if [[ -f "$OUT/trajectory.csv" ]]; then
-    "$BIN/rrr-supervisor" plot --run "$OUT" >/dev/null || { echo "run-trio.sh: plotting failed" >&2; status=1; }
+    "$BIN/rrr-lab" plot --run "$OUT" >/dev/null || { echo "run-trio.sh: plotting failed" >&2; status=1; }
     echo "figures: $OUT/{reference,errors,torques,sliding,latency}.png"
 fi
 exit $status

@@ -44,8 +44,7 @@ fn wait_bounded(child: &mut Child, what: &str, limit: Duration) -> ExitStatus {
             return st;
         }
         if start.elapsed() > limit {
-            // SAFETY: kill(2) on our own child.
-            unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+            rrr_common::rt::send_signal(child.id() as i32, libc::SIGTERM);
             std::thread::sleep(Duration::from_secs(10));
             let _ = child.kill();
             let _ = child.wait();

@@ -8,6 +8,7 @@ pub mod alloc;
 pub mod cli;
 pub mod config;
 pub mod hgrm;
+pub mod lcg;
 pub mod msg;
 pub mod record;
 pub mod reference;

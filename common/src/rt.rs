@@ -112,6 +112,14 @@ pub fn termination_signal() -> Option<&'static str> {
     }
 }
 
+/// Send `sig` to process `pid` (a negative pid: its process group), as
+/// kill(2); false if the kernel refused. Tests and the lab use it on their
+/// own children, so that no other crate needs `unsafe`.
+pub fn send_signal(pid: i32, sig: i32) -> bool {
+    // SAFETY: kill(2) takes plain integers and touches no memory of ours.
+    unsafe { libc::kill(pid, sig) == 0 }
+}
+
 /// What real-time set-up achieved; the warnings were printed once.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct RtStatus {

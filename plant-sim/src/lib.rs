@@ -301,3 +301,50 @@ impl Plant {
         dx
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn default_config() -> rrr_common::Config {
+        rrr_common::Config::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/default.toml"
+        )))
+        .expect("config/default.toml must load")
+    }
+
+    #[test]
+    fn free_motion_conserves_energy_without_friction_and_base() {
+        let mut cfg = default_config();
+        cfg.plant.friction_scale = 0.0;
+        cfg.plant.base.enabled = false;
+        let mut plant = Plant::new(&cfg);
+        plant.set_state(&[0.2, 0.4, -0.9], &[1.5, -2.0, 3.0]);
+        let e0 = plant.energy();
+        let mut worst: f64 = 0.0;
+        for _ in 0..1000 {
+            plant.step(&[0.0; 3]);
+            worst = worst.max(((plant.energy() - e0) / e0).abs());
+        }
+        assert!(worst < 1e-6, "relative energy drift {worst:e} over 1 s");
+        // And the robot really moved.
+        assert!((plant.q()[2] + 0.9).abs() > 0.5);
+    }
+
+    #[test]
+    fn base_and_link_exchange_energy_without_loss_when_undamped() {
+        let mut cfg = default_config();
+        cfg.plant.friction_scale = 0.0;
+        cfg.plant.base.damping_ratio = 0.0;
+        let mut plant = Plant::new(&cfg);
+        plant.set_state(&[0.0, 0.3, -0.5], &[2.0, 0.0, 0.0]);
+        let e0 = plant.energy();
+        for _ in 0..1000 {
+            // A constant motor torque is internal between base and link 1: it
+            // does work, so energy is checked with τ = 0 only.
+            plant.step(&[0.0; 3]);
+        }
+        assert!(((plant.energy() - e0) / e0).abs() < 1e-6);
+    }
+}

@@ -4,9 +4,6 @@
 
 pub mod live;
 pub mod outputs;
-pub mod paper;
-pub mod plot;
-pub mod spectrum;
 
 use std::fmt::Write;
 

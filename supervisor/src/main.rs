@@ -46,17 +46,6 @@ enum Cmd {
         #[command(flatten)]
         args: RunArgs,
     },
-    /// Draw the figures of a run directory (PNG and SVG, written into it).
-    Plot {
-        /// A directory written by `run --out`.
-        #[arg(long)]
-        run: PathBuf,
-    },
-    /// The paper's figures and REPORT.md from run directories (scripts/reproduce-paper.sh).
-    Paper {
-        #[command(subcommand)]
-        cmd: rrr_supervisor::paper::PaperCmd,
-    },
 }
 
 /// A peer silent this long is looked up in iceoryx2's node list.
@@ -81,19 +70,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.cmd {
         Some(Cmd::Run { args }) => run(args),
-        Some(Cmd::Plot { run }) => plot(run),
-        Some(Cmd::Paper { cmd }) => rrr_supervisor::paper::main(cmd),
         None => run(cli.run),
-    }
-}
-
-fn plot(run: PathBuf) -> ExitCode {
-    match rrr_supervisor::plot::plot_run(&run) {
-        Ok(files) => {
-            files.iter().for_each(|f| println!("{}", f.display()));
-            ExitCode::SUCCESS
-        }
-        Err(e) => bad_input(PROGRAM, e),
     }
 }
 

@@ -2,7 +2,7 @@
 //! rule, never a panic.
 
 use rrr_common::Config;
-use rrr_tests::fixtures::default_config_path;
+use rrr_lab::fixtures::default_config_path;
 
 fn default_text() -> String {
     std::fs::read_to_string(default_config_path()).unwrap()

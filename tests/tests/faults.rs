@@ -4,7 +4,7 @@
 
 use std::sync::Mutex;
 
-use rrr_tests::faults::{run_scenario, scenarios, table};
+use rrr_lab::faults::{run_scenario, scenarios, table};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 

@@ -7,8 +7,8 @@ use std::process::Command;
 use std::sync::Mutex;
 use std::time::Duration;
 
-use rrr_tests::fixtures::default_config;
-use rrr_tests::trio::{bin, ks, report, trajectory, Trio};
+use rrr_lab::fixtures::default_config;
+use rrr_lab::trio::{bin, ks, report, trajectory, Trio};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 const LIMIT: Duration = Duration::from_secs(60);
@@ -179,7 +179,7 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
     assert!(rtt.contains(&format!("Total count    = {n:>12}")), "{rtt}");
 
     // Figures from the recorded run.
-    let out = Command::new(bin("rrr-supervisor"))
+    let out = Command::new(bin("rrr-lab"))
         .args(["plot", "--run", dir.to_str().unwrap()])
         .env("FONTCONFIG_FILE", "/dev/null")
         .output()
@@ -201,7 +201,7 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
     }
     let empty = t.out("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    let out = Command::new(bin("rrr-supervisor"))
+    let out = Command::new(bin("rrr-lab"))
         .args(["plot", "--run", empty.to_str().unwrap()])
         .output()
         .unwrap();

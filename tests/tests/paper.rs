@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use rrr_tests::fixtures::repo_root;
-use rrr_tests::trio::{bin, bin_dir};
+use rrr_lab::fixtures::repo_root;
+use rrr_lab::trio::{bin, bin_dir};
 
 /// The script's own bound is a few minutes of child timeouts; this one is the test's.
 const LIMIT: Duration = Duration::from_secs(600);
@@ -54,10 +54,10 @@ fn run_script(args: &[&str]) -> Output {
             break st;
         }
         if start.elapsed() > LIMIT {
-            // SAFETY: signals to our own child's process group.
-            unsafe { libc::kill(-pid, libc::SIGTERM) };
+            // Our own child's process group.
+            rrr_common::rt::send_signal(-pid, libc::SIGTERM);
             std::thread::sleep(Duration::from_secs(3));
-            unsafe { libc::kill(-pid, libc::SIGKILL) };
+            rrr_common::rt::send_signal(-pid, libc::SIGKILL);
             let _ = child.wait();
             panic!("reproduce-paper.sh did not finish within {LIMIT:?}");
         }

@@ -6,9 +6,9 @@
 use std::sync::Mutex;
 use std::time::Duration;
 
-use rrr_tests::fixtures::default_config;
-use rrr_tests::trio::{ks, report, trajectory, Trio};
-use rrr_tests::{run, to_csv};
+use rrr_lab::fixtures::default_config;
+use rrr_lab::trio::{ks, report, trajectory, Trio};
+use rrr_lab::{run, to_csv};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
@@ -380,7 +380,7 @@ fn calibrating_from_a_lockstep_pd_run_reproduces_the_default_mu() {
     }
     assert_eq!(report(&dir)["run"]["controller"], "pd");
     let calibrated = t.dir.join("calibrated.toml");
-    let st = std::process::Command::new(rrr_tests::trio::bin("rrr-controller"))
+    let st = std::process::Command::new(rrr_lab::trio::bin("rrr-controller"))
         .args([
             "calibrate",
             "--run",

@@ -54,8 +54,7 @@ impl Proc {
     }
 
     pub fn signal(&self, sig: i32) {
-        // SAFETY: plain kill(2) on our own child.
-        unsafe { libc::kill(self.child.id() as i32, sig) };
+        rrr_common::rt::send_signal(self.child.id() as i32, sig);
     }
 
     pub fn stderr_text(&mut self) -> String {

@@ -1,4 +1,4 @@
-//! `rrr-supervisor paper …`: the figures and the report of the paper's
+//! `rrr-lab paper …`: the figures and the report of the paper's
 //! reproduction (issue 7), from run directories the trio wrote.
 //! `scripts/reproduce-paper.sh` runs the experiments and calls these:
 //!
@@ -34,7 +34,7 @@ use serde_json::{json, Value};
 use draw::{Line, Panel, BLUE, GREEN, GREY, JOINT, ORANGE, PURPLE, RED};
 use spectral::{ObserverPd, Spectra, Window};
 
-const PROGRAM: &str = "rrr-supervisor";
+const PROGRAM: &str = "rrr-lab";
 
 /// An FRF line is used where the coherence from the excitation r to u, or
 /// to q̄, reaches these (below, the loop's own disturbances swamp it).
@@ -137,17 +137,7 @@ pub fn main(cmd: PaperCmd) -> ExitCode {
 
 // ---------------------------------------------------------------- helpers
 
-/// κp, κd of eq. (21b) for β = λp/λd and sampling period ts.
-pub fn equivalent_pd(beta: f64, ts: f64) -> (f64, f64) {
-    let den = ts * (0.5 * ts * beta + 1.0);
-    (beta / den, (ts * beta + 1.0) / den)
-}
-
-/// κd = 2√κp (relative damping one) at β = (√2 − 1)/Ts: with x = Ts·β,
-/// eq. (21b) gives (x + 1)² = 2x² + 4x, i.e. x² + 2x − 1 = 0.
-pub fn crossing_beta(ts: f64) -> f64 {
-    (2f64.sqrt() - 1.0) / ts
-}
+use rrr_controller::dsmc::{critical_damping_beta, equivalent_pd};
 
 pub(crate) fn write(path: &Path, text: &str) -> Result<(), String> {
     std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
@@ -311,7 +301,7 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
         return Err(format!("--ts {ts}: must be a positive number of seconds"));
     }
     mkdir(out)?;
-    let cross = crossing_beta(ts);
+    let cross = critical_damping_beta(ts);
     let mut betas: Vec<f64> = (0..=150).map(|i| i as f64 * 0.01).collect();
     betas.extend((0..=400).map(|j| 10f64.powf(-2.0 + 6.0 * j as f64 / 400.0)));
     betas.extend((0..=250).map(|j| cross * (0.7 + 0.6 * j as f64 / 250.0)));
@@ -1221,20 +1211,6 @@ pub fn sweep(runs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn fig1_crossing_and_gains() {
-        assert!((crossing_beta(1e-3) - 414.213_562_373_095).abs() < 1e-9);
-        let (kp, kd) = equivalent_pd(crossing_beta(1e-3), 1e-3);
-        assert!((kd - 2.0 * kp.sqrt()).abs() < 1e-9 * kd);
-        // κp < κd exactly for β < 1 (eq. 21b: β < Tsβ + 1 ⇔ β(1 − Ts) < 1).
-        let (kp, kd) = equivalent_pd(0.99, 1e-3);
-        assert!(kp < kd);
-        let (kp, kd) = equivalent_pd(1.01, 1e-3);
-        assert!(kp > kd);
-        let (kp, kd) = equivalent_pd(5.0, 1e-3);
-        assert!((kp - 4_987.531_172_069_8).abs() < 1e-6 && (kd - 1_002.493_765_586).abs() < 1e-6);
-    }
 
     #[test]
     fn fig1_writes_its_files_and_finds_the_crossing() {

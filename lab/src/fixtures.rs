@@ -18,15 +18,4 @@ pub fn default_config() -> Config {
     Config::load(&default_config_path()).expect("config/default.toml must load")
 }
 
-/// Deterministic uniform numbers in [lo, hi) for property tests.
-pub struct Lcg(pub u64);
-
-impl Lcg {
-    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
-    }
-}
+pub use rrr_common::lcg::Lcg;

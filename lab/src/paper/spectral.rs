@@ -281,27 +281,14 @@ impl ObserverPd {
     /// The closed observer-controller matrix A = (I − k cᵀ)(E − f gᵀ), with
     /// g = κp at ē and κd at ē̇: x̄(k+1) = A x̄(k) + k y'(k+1).
     fn matrix(&self) -> Vec<Vec<f64>> {
-        let (p, ts) = (self.p, self.ts);
-        let n = p + 3;
-        let mut e = vec![vec![0.0; n]; n];
-        for (j, row) in e.iter_mut().enumerate().take(p) {
-            row[j + 1] = 1.0;
-        }
-        e[p][p] = 1.0;
-        e[p][p + 1] = ts;
-        e[p][p + 2] = 0.5 * ts * ts;
-        e[p + 1][p + 1] = 1.0;
-        e[p + 1][p + 2] = ts;
-        e[p + 2][p + 2] = 1.0;
-        let mut f = vec![0.0; n];
-        f[p] = 0.5 * ts * ts;
-        f[p + 1] = ts;
+        let n = self.p + 3;
+        let (e, f, _gamma, _c) = rrr_controller::observer::model_matrices(self.p, self.ts);
         let mut g = vec![0.0; n];
-        g[p] = self.kappa_p;
-        g[p + 1] = self.kappa_d;
+        g[self.p] = self.kappa_p;
+        g[self.p + 1] = self.kappa_d;
         // B = E − f gᵀ
         let b: Vec<Vec<f64>> = (0..n)
-            .map(|i| (0..n).map(|j| e[i][j] - f[i] * g[j]).collect())
+            .map(|i| (0..n).map(|j| e[(i, j)] - f[i] * g[j]).collect())
             .collect();
         // A = (I − k cᵀ) B, c = e_0: row i of A = B_i − k_i·B_0
         (0..n)
@@ -720,7 +707,7 @@ mod tests {
             12317.916299636037,
         ];
         let ts = 1e-3;
-        let (kp, kd) = crate::paper::equivalent_pd(5.0, ts);
+        let (kp, kd) = rrr_controller::dsmc::equivalent_pd(5.0, ts);
         let c = ObserverPd::new(2, ts, gain.clone(), kp, kd).unwrap();
         for f in [3.0, 20.0, 66.0, 200.0] {
             let w = 2.0 * PI * f * ts;

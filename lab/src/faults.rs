@@ -1,10 +1,10 @@
 //! Fault scenarios through the real binaries: each injects one fault,
 //! runs the trio, and checks the defined behaviour against the report.
-//! `rrr-faults` and `scripts/fault-inject.sh` run them; so do the tests.
+//! `rrr-lab faults` and `scripts/fault-inject.sh` run them; so do the tests.
 
 use std::time::Duration;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use crate::trio::{ks, Proc, Trio};
@@ -105,7 +105,8 @@ impl Run {
 }
 
 /// One line of the scenario table.
-#[derive(Clone, Debug, Serialize)]
+/// One row of `faults.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Verdict {
     pub scenario: String,
     pub fault: String,
@@ -613,4 +614,47 @@ pub fn table(v: &[Verdict]) -> String {
         ));
     }
     s
+}
+
+/// `rrr-lab faults SCENARIO|all|list [--out DIR]`: run the chosen
+/// scenarios, print the table, write `faults.json`; exit 1 if any fails.
+pub fn main(which: &str, out: &std::path::Path) -> std::process::ExitCode {
+    use std::process::ExitCode;
+    const PROGRAM: &str = "rrr-lab faults";
+    let all = scenarios();
+    if which == "list" {
+        for s in &all {
+            println!("{:<24} {:<9} {}", s.name, s.mode, s.fault);
+        }
+        return ExitCode::SUCCESS;
+    }
+    let chosen: Vec<_> = all
+        .iter()
+        .filter(|s| which == "all" || s.name == which)
+        .collect();
+    if chosen.is_empty() {
+        return rrr_common::cli::bad_input(
+            PROGRAM,
+            format!("no scenario '{which}' (see 'rrr-lab faults list')"),
+        );
+    }
+    if let Err(e) = std::fs::create_dir_all(out) {
+        return rrr_common::cli::bad_input(PROGRAM, format!("--out {}: {e}", out.display()));
+    }
+    let mut verdicts = Vec::new();
+    for s in chosen {
+        eprintln!("{PROGRAM}: {} ({}) ...", s.name, s.mode);
+        verdicts.push(run_scenario(s, &format!("f{}", std::process::id()), out));
+    }
+    let json = serde_json::to_string_pretty(&verdicts).unwrap_or_default();
+    if let Err(e) = std::fs::write(out.join("faults.json"), json + "\n") {
+        eprintln!("{PROGRAM}: error: cannot write faults.json: {e}");
+        return ExitCode::from(1);
+    }
+    print!("{}", table(&verdicts));
+    if verdicts.iter().all(|v| v.pass) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
 }

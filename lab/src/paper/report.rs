@@ -103,12 +103,12 @@ fn optional(out: &Path, name: &str) -> Option<Value> {
     match p.is_file().then(|| read_json(&p)) {
         Some(Ok(v)) => Some(v),
         Some(Err(e)) => {
-            eprintln!("rrr-supervisor: warning: {e}");
+            eprintln!("rrr-lab: warning: {e}");
             None
         }
         None => {
             eprintln!(
-                "rrr-supervisor: warning: {} is missing: its rows of REPORT.md stay unmeasured",
+                "rrr-lab: warning: {} is missing: its rows of REPORT.md stay unmeasured",
                 p.display()
             );
             None

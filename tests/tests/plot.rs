@@ -1,4 +1,4 @@
-//! `rrr-supervisor plot --run DIR` through the real binary, on a run
+//! `rrr-lab plot --run DIR` through the real binary, on a run
 //! directory synthesised here in the recorded formats.
 
 use std::path::{Path, PathBuf};
@@ -95,8 +95,8 @@ fn synthesize_run(dir: &Path) {
     .unwrap();
 }
 
-fn supervisor() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_rrr-supervisor"))
+fn lab() -> Command {
+    Command::new(rrr_lab::trio::bin("rrr-lab"))
 }
 
 /// Width and height from the PNG's IHDR chunk (bytes 16..24).
@@ -128,7 +128,7 @@ fn plot_writes_every_figure_without_system_fonts() {
     let dir = temp_dir("run");
     synthesize_run(&dir);
     // An empty fontconfig: text must come from the font built into the binary.
-    let out = supervisor()
+    let out = lab()
         .args(["plot", "--run"])
         .arg(&dir)
         .env("FONTCONFIG_FILE", "/dev/null")
@@ -178,7 +178,7 @@ fn plot_writes_every_figure_without_system_fonts() {
     );
     assert!(lat.contains("1 missed") && lat.contains("latency [µs]") && lat.contains("1 in 100"));
     // The built-in font is the only one: the binary links no font library.
-    let bin = std::fs::read(env!("CARGO_BIN_EXE_rrr-supervisor")).unwrap();
+    let bin = std::fs::read(rrr_lab::trio::bin("rrr-lab")).unwrap();
     for lib in [&b"libfontconfig"[..], b"libfreetype"] {
         assert!(
             !bin.windows(lib.len()).any(|w| w == lib),
@@ -192,14 +192,10 @@ fn plot_writes_every_figure_without_system_fonts() {
 #[test]
 fn a_dir_without_a_run_fails_with_exit_2() {
     let dir = temp_dir("empty");
-    let out = supervisor()
-        .args(["plot", "--run"])
-        .arg(&dir)
-        .output()
-        .unwrap();
+    let out = lab().args(["plot", "--run"]).arg(&dir).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.starts_with("rrr-supervisor: error: "), "{err}");
+    assert!(err.starts_with("rrr-lab: error: "), "{err}");
     assert!(
         err.contains(&dir.display().to_string())
             && err.contains("holds no run (no trajectory.csv)"),
@@ -217,11 +213,7 @@ fn a_dir_without_a_run_fails_with_exit_2() {
         dir.join("config.toml"),
     )
     .unwrap();
-    let out = supervisor()
-        .args(["plot", "--run"])
-        .arg(&dir)
-        .output()
-        .unwrap();
+    let out = lab().args(["plot", "--run"]).arg(&dir).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(

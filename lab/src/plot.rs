@@ -1,4 +1,4 @@
-//! `rrr-supervisor plot --run DIR`: the paper's figures (Figs. 4–6) and the
+//! `rrr-lab plot --run DIR`: the paper's figures (Figs. 4–6) and the
 //! latency percentiles of one run directory, each as PNG and SVG in DIR.
 //!
 //! Text is drawn with DejaVu Sans compiled into the binary (plotters'

@@ -1,0 +1,18 @@
+//! Offline work on the rrr system, for the experimenter: the in-process
+//! closed loop (plant and controller libraries stepped in one process),
+//! calibration and β sweeps, the figures of a run, the paper's
+//! reproduction, the fault campaign, and the small trio launcher that the
+//! campaign and the integration tests share.
+//!
+//! It calls the plant's and the controller's own functions (eq. 21b, the
+//! observer model, the plant) rather than copying them.
+
+pub mod closed_loop;
+pub mod faults;
+pub mod fixtures;
+pub mod paper;
+pub mod plot;
+pub mod spectrum;
+pub mod trio;
+
+pub use closed_loop::*;

@@ -1,0 +1,170 @@
+//! `rrr-lab`: the experimenter's offline bench. The in-process closed
+//! loop, section IV's calibration, the β sweep, the figures of a run, the
+//! paper's reproduction and the fault campaign.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use rrr_common::cli::{bad_input, load_config};
+use rrr_common::config::ControlLaw;
+use rrr_lab::faults;
+
+const PROGRAM: &str = "rrr-lab";
+
+#[derive(Parser)]
+#[command(name = PROGRAM, version, about = "Offline work on the rrr system: in-process runs, calibration, sweeps, figures, the paper, fault campaigns")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// The whole experiment in one process (plant and controller libraries); JSON summary.
+    Run {
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// Override controller.law: dsmc or pd.
+        #[arg(long)]
+        controller: Option<String>,
+        /// Also write every sample as trajectory.csv rows.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+    },
+    /// Section IV: the PD run (eq. 24), then μ and σ; prints the calibrated values.
+    Calibrate {
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+    },
+    /// Closed-loop DSMC runs over β = λp/λd: bounded, stable within S^rs, max|e|.
+    BetaSweep {
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        #[arg(long, value_delimiter = ',')]
+        betas: Option<Vec<f64>>,
+    },
+    /// Draw the figures of a run directory (PNG and SVG, written into it).
+    Plot {
+        /// A directory written by `rrr-supervisor run --out`.
+        #[arg(long)]
+        run: PathBuf,
+    },
+    /// The paper's figures and REPORT.md from run directories (scripts/reproduce-paper.sh).
+    Paper {
+        #[command(subcommand)]
+        cmd: rrr_lab::paper::PaperCmd,
+    },
+    /// Inject named faults into the real trio and judge the response; writes faults.json.
+    Faults {
+        /// A scenario name, `all` or `list`.
+        scenario: String,
+        #[arg(long, default_value = "results/faults")]
+        out: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    match Cli::parse().cmd {
+        Cmd::Run {
+            config,
+            controller,
+            csv,
+        } => run(config, controller, csv),
+        Cmd::Calibrate { config } => calibrate(config),
+        Cmd::BetaSweep { config, betas } => beta_sweep(config, betas),
+        Cmd::Plot { run } => match rrr_lab::plot::plot_run(&run) {
+            Ok(files) => {
+                files.iter().for_each(|f| println!("{}", f.display()));
+                ExitCode::SUCCESS
+            }
+            Err(e) => bad_input(PROGRAM, e),
+        },
+        Cmd::Paper { cmd } => rrr_lab::paper::main(cmd),
+        Cmd::Faults { scenario, out } => faults::main(&scenario, &out),
+    }
+}
+
+fn run(config: PathBuf, controller: Option<String>, csv: Option<PathBuf>) -> ExitCode {
+    let mut cfg = match load_config(&config) {
+        Ok(c) => c,
+        Err(e) => return bad_input(PROGRAM, e),
+    };
+    match controller.as_deref() {
+        None => {}
+        Some("dsmc") => cfg.controller.law = ControlLaw::Dsmc,
+        Some("pd") => cfg.controller.law = ControlLaw::Pd,
+        Some(other) => {
+            return bad_input(PROGRAM, format!("--controller {other}: must be dsmc or pd"))
+        }
+    }
+    let run = match rrr_lab::run(&cfg) {
+        Ok(r) => r,
+        Err(e) => return bad_input(PROGRAM, e),
+    };
+    let s = rrr_lab::summarize(&cfg, &run);
+    if let Some(path) = csv {
+        if let Err(e) = std::fs::write(&path, rrr_lab::to_csv(&run)) {
+            return fail(format!("cannot write {}: {e}", path.display()));
+        }
+    }
+    println!("{}", serde_json::to_string_pretty(&s).unwrap_or_default());
+    ExitCode::SUCCESS
+}
+
+fn calibrate(config: PathBuf) -> ExitCode {
+    let cfg = match load_config(&config) {
+        Ok(c) => c,
+        Err(e) => return bad_input(PROGRAM, e),
+    };
+    let (cal, pd) = match rrr_lab::calibrate_in_process(&cfg) {
+        Ok(r) => r,
+        Err(e) => return bad_input(PROGRAM, e),
+    };
+    let s = rrr_lab::summarize(&cfg, &pd);
+    eprintln!(
+        "PD run: max|e| = {:?} rad, max|vbar| = {:?} rad/s^2",
+        s.max_abs_error_rad, s.max_abs_vbar
+    );
+    let d = &cal.controller.dsmc;
+    println!("mu = {:?}\nsigma = {:?}", d.mu, d.sigma);
+    ExitCode::SUCCESS
+}
+
+fn beta_sweep(config: PathBuf, betas: Option<Vec<f64>>) -> ExitCode {
+    let cfg = match load_config(&config) {
+        Ok(c) => c,
+        Err(e) => return bad_input(PROGRAM, e),
+    };
+    let betas = betas.unwrap_or_else(|| {
+        vec![
+            0.5, 1.0, 2.0, 5.0, 10.0, 12.0, 20.0, 50.0, 100.0, 200.0, 414.0, 1000.0, 2000.0,
+            5000.0, 10000.0,
+        ]
+    });
+    let points = match rrr_lab::beta_sweep(&cfg, &betas) {
+        Ok(p) => p,
+        Err(e) => return bad_input(PROGRAM, e),
+    };
+    println!(
+        "{:>10} {:>8} {:>7} {:>12} {:>12} {:>12} {:>8} {:>8} {:>8}",
+        "beta", "bounded", "stable", "max|e1|", "max|e2|", "max|e3|", "in1", "in2", "in3"
+    );
+    for p in &points {
+        let (e, f) = (p.max_abs_error_rad, p.inside_fraction);
+        println!(
+            "{:>10.3} {:>8} {:>7} {:>12.3e} {:>12.3e} {:>12.3e} {:>8.4} {:>8.4} {:>8.4}",
+            p.beta, p.bounded, p.stable, e[0], e[1], e[2], f[0], f[1], f[2]
+        );
+    }
+    match rrr_lab::beta_limit(&points) {
+        Some(b) => println!("# stable within S^rs up to beta = {b}"),
+        None => println!("# not stable within S^rs at the smallest beta"),
+    }
+    ExitCode::SUCCESS
+}
+
+fn fail(msg: impl std::fmt::Display) -> ExitCode {
+    eprintln!("{PROGRAM}: error: {msg}");
+    ExitCode::from(1)
+}
