@@ -1,15 +1,35 @@
 //! Every message of the trio, defined once. Plain `#[repr(C)]` payloads
-//! for zero-copy iceoryx2 services; the `type_name` carries a layout
-//! version so that a mismatched peer fails with a clear error instead of
-//! reading garbage.
+//! for zero-copy iceoryx2 services (made sendable in [`crate::transport`]);
+//! each one's iceoryx2 type name carries the layout version, so that a
+//! mismatched peer fails with a clear error instead of reading garbage.
+//! Size and alignment of every message are checked at compile time, so the
+//! hand-written padding cannot drift.
 //!
 //! Times are CLOCK_MONOTONIC nanoseconds, shared by all processes on the
 //! host. Simulation time is k·Ts and never comes from these clocks.
 
-use iceoryx2::prelude::ZeroCopySend;
+/// Bumped whenever any payload's layout changes. A macro, because the
+/// type names are built from it by `concat!`, which takes only literals.
+macro_rules! layout_version {
+    () => {
+        2
+    };
+}
 
-/// Bumped whenever any payload's layout changes.
-pub const LAYOUT_VERSION: u32 = 2;
+pub const LAYOUT_VERSION: u32 = layout_version!();
+
+/// Size, alignment and iceoryx2 type name (`rrr::<Type>/v<LAYOUT_VERSION>`)
+/// of one message.
+macro_rules! layout {
+    ($t:ident, size $size:expr, align $align:expr) => {
+        const _: () = assert!(core::mem::size_of::<$t>() == $size);
+        const _: () = assert!(core::mem::align_of::<$t>() == $align);
+        impl $t {
+            pub const TYPE_NAME: &'static str =
+                concat!("rrr::", stringify!($t), "/v", layout_version!());
+        }
+    };
+}
 
 /// `EncoderMsg::flags` and `PlantTelemetry::flags`: the experiment is over;
 /// `k` is the number of samples that ran.
@@ -44,8 +64,7 @@ pub const COMMAND_RUN: u32 = 0;
 pub const COMMAND_SAFE_STOP: u32 = 1;
 
 /// `<prefix>/encoder`: y(k) from the plant to the controller.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("rrr::EncoderMsg/v2")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 #[repr(C)]
 pub struct EncoderMsg {
     pub k: u64,
@@ -63,8 +82,7 @@ pub struct EncoderMsg {
 }
 
 /// `<prefix>/torque`: τ(k) from the controller to the plant.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("rrr::TorqueMsg/v2")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 #[repr(C)]
 pub struct TorqueMsg {
     /// The k of the sample this command answers.
@@ -83,8 +101,7 @@ pub struct TorqueMsg {
 }
 
 /// `<prefix>/telemetry/plant`: the truth, and what the plant did at tick k.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("rrr::PlantTelemetry/v2")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 #[repr(C)]
 pub struct PlantTelemetry {
     /// Per-stream sequence number: gaps count lost telemetry.
@@ -128,8 +145,7 @@ pub struct PlantTelemetry {
 }
 
 /// `<prefix>/telemetry/controller`: the controller's view at sample k.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("rrr::ControllerTelemetry/v2")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 #[repr(C)]
 pub struct ControllerTelemetry {
     pub seq: u64,
@@ -160,8 +176,7 @@ pub struct ControllerTelemetry {
 }
 
 /// `<prefix>/supervisor`: command and heartbeat to plant and controller.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("rrr::SupervisorMsg/v2")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 #[repr(C)]
 pub struct SupervisorMsg {
     pub seq: u64,
@@ -174,4 +189,28 @@ pub struct SupervisorMsg {
     pub command: u32,
     /// Joint that triggered a safe stop (or u32::MAX).
     pub joint: u32,
+}
+
+layout!(EncoderMsg, size 88, align 8);
+layout!(TorqueMsg, size 72, align 8);
+layout!(PlantTelemetry, size 288, align 8);
+layout!(ControllerTelemetry, size 296, align 8);
+layout!(SupervisorMsg, size 40, align 8);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn type_names_carry_the_layout_version() {
+        for (name, t) in [
+            (EncoderMsg::TYPE_NAME, "EncoderMsg"),
+            (TorqueMsg::TYPE_NAME, "TorqueMsg"),
+            (PlantTelemetry::TYPE_NAME, "PlantTelemetry"),
+            (ControllerTelemetry::TYPE_NAME, "ControllerTelemetry"),
+            (SupervisorMsg::TYPE_NAME, "SupervisorMsg"),
+        ] {
+            assert_eq!(name, format!("rrr::{t}/v{LAYOUT_VERSION}"));
+        }
+    }
 }

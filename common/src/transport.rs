@@ -19,6 +19,30 @@ pub type Svc = ipc::Service;
 pub type Pub<T> = Publisher<Svc, T, ()>;
 pub type Sub<T> = Subscriber<Svc, T, ()>;
 
+/// iceoryx2 tells payload types apart by their type name: each message's is
+/// its versioned `TYPE_NAME` from [`crate::msg`], so a peer built with
+/// another layout is refused when it opens the service.
+macro_rules! zero_copy_send {
+    ($($t:ident),*) => {$(
+        // SAFETY: a #[repr(C)] struct of integers and floats only (no
+        // pointers, references or handles), size and alignment asserted in
+        // msg.rs; the name changes with the layout version.
+        unsafe impl ZeroCopySend for $t {
+            unsafe fn type_name() -> &'static str {
+                $t::TYPE_NAME
+            }
+        }
+    )*};
+}
+
+zero_copy_send!(
+    EncoderMsg,
+    TorqueMsg,
+    PlantTelemetry,
+    ControllerTelemetry,
+    SupervisorMsg
+);
+
 /// Samples an encoder or torque subscriber queues: a stalled reader loses
 /// the oldest (safe overflow) and sees the gap in k.
 pub const CONTROL_BUFFER: usize = 16;
@@ -253,4 +277,33 @@ pub fn liveness(names: &Names, role: &str) -> Liveness {
         CallbackProgression::Continue
     });
     state
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn iceoryx2_sees_the_versioned_type_names() {
+        // SAFETY: type_name only returns a static string.
+        let names = unsafe {
+            [
+                <EncoderMsg as ZeroCopySend>::type_name(),
+                <TorqueMsg as ZeroCopySend>::type_name(),
+                <PlantTelemetry as ZeroCopySend>::type_name(),
+                <ControllerTelemetry as ZeroCopySend>::type_name(),
+                <SupervisorMsg as ZeroCopySend>::type_name(),
+            ]
+        };
+        assert_eq!(
+            names,
+            [
+                EncoderMsg::TYPE_NAME,
+                TorqueMsg::TYPE_NAME,
+                PlantTelemetry::TYPE_NAME,
+                ControllerTelemetry::TYPE_NAME,
+                SupervisorMsg::TYPE_NAME,
+            ]
+        );
+    }
 }
