@@ -11,6 +11,7 @@ use std::path::Path;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+pub use crate::faults::{BadTorque, FaultConfig};
 use crate::robot::Robot;
 
 /// Largest measurement delay p the plant and the observer support.
@@ -319,119 +320,6 @@ pub struct SafetyConfig {
     pub saturation_time: f64,
 }
 
-/// Injectable faults: every one off by default, seeded, and announced
-/// loudly by the process that applies it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FaultConfig {
-    /// Seed of the fault generator (independent of the encoder noise).
-    pub seed: u64,
-    /// Plant: fraction of encoder samples not published.
-    pub drop_samples_rate: f64,
-    /// Plant: `drop_samples_burst` consecutive samples not published from k = `drop_samples_at`.
-    pub drop_samples_burst: u64,
-    pub drop_samples_at: u64,
-    /// Plant: fraction of torque commands lost on arrival.
-    pub drop_commands_rate: f64,
-    pub drop_commands_burst: u64,
-    pub drop_commands_at: u64,
-    /// Plant: measurement delay rises from p to p + `extra_delay` at k = `extra_delay_at`.
-    pub extra_delay: usize,
-    pub extra_delay_at: u64,
-    /// Controller: extra compute time on a fraction of the samples \[s\].
-    pub stall: f64,
-    pub stall_fraction: f64,
-    /// Controller: the command is held back this long before it is sent \[s\].
-    pub transport_delay: f64,
-    /// Controller: "none", "nan", "inf" or "huge" (20× the limits) torques ...
-    pub bad_torque: BadTorque,
-    /// ... on `bad_torque_count` samples from k = `bad_torque_at`.
-    pub bad_torque_at: u64,
-    pub bad_torque_count: u64,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum BadTorque {
-    None,
-    Nan,
-    Inf,
-    Huge,
-}
-
-impl FaultConfig {
-    /// The faults this process applies, for the loud announcement.
-    pub fn active_plant(&self) -> Vec<String> {
-        let mut v = Vec::new();
-        if self.drop_samples_rate > 0.0 {
-            v.push(format!(
-                "dropping {:.1} % of encoder samples",
-                100.0 * self.drop_samples_rate
-            ));
-        }
-        if self.drop_samples_burst > 0 {
-            v.push(format!(
-                "dropping {} encoder samples from k = {}",
-                self.drop_samples_burst, self.drop_samples_at
-            ));
-        }
-        if self.drop_commands_rate > 0.0 {
-            v.push(format!(
-                "dropping {:.1} % of torque commands",
-                100.0 * self.drop_commands_rate
-            ));
-        }
-        if self.drop_commands_burst > 0 {
-            v.push(format!(
-                "dropping {} torque commands from k = {}",
-                self.drop_commands_burst, self.drop_commands_at
-            ));
-        }
-        if self.extra_delay > 0 {
-            v.push(format!(
-                "measurement delay +{} samples from k = {}",
-                self.extra_delay, self.extra_delay_at
-            ));
-        }
-        v
-    }
-
-    pub fn active_controller(&self) -> Vec<String> {
-        let mut v = Vec::new();
-        if self.stall > 0.0 && self.stall_fraction > 0.0 {
-            v.push(format!(
-                "stalling {:.0} us on {:.0} % of samples",
-                self.stall * 1e6,
-                100.0 * self.stall_fraction
-            ));
-        }
-        if self.transport_delay > 0.0 {
-            v.push(format!(
-                "holding each command back {:.0} us",
-                self.transport_delay * 1e6
-            ));
-        }
-        if self.bad_torque != BadTorque::None && self.bad_torque_count > 0 {
-            v.push(format!(
-                "sending {:?} torques on {} samples from k = {}",
-                self.bad_torque, self.bad_torque_count, self.bad_torque_at
-            ));
-        }
-        v
-    }
-}
-
-/// Deterministic per-sample fault decisions: a hash of (seed, stream, k),
-/// so a fault run is reproducible and independent of scheduling.
-pub fn fault_draw(seed: u64, stream: u64, k: u64) -> f64 {
-    let mut z =
-        seed ^ stream.wrapping_mul(0xA24B_AED4_963E_E407) ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (z >> 11) as f64 / (1u64 << 53) as f64
-}
-
 /// A config that cannot run: the field, and the rule it breaks.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ConfigError {
@@ -460,7 +348,7 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
-fn check(ok: bool, field: impl Into<String>, rule: &str) -> Result<(), ConfigError> {
+pub(crate) fn check(ok: bool, field: impl Into<String>, rule: &str) -> Result<(), ConfigError> {
     if ok {
         Ok(())
     } else {
@@ -824,33 +712,7 @@ impl Config {
             "safety.saturation_time",
             "must be > 0",
         )?;
-        let f = &self.faults;
-        for (name, v) in [
-            ("drop_samples_rate", f.drop_samples_rate),
-            ("drop_commands_rate", f.drop_commands_rate),
-            ("stall_fraction", f.stall_fraction),
-        ] {
-            check(
-                v.is_finite() && (0.0..=1.0).contains(&v),
-                format!("faults.{name}"),
-                "must be in [0, 1]",
-            )?;
-        }
-        check(
-            f.stall.is_finite() && (0.0..1.0).contains(&f.stall),
-            "faults.stall",
-            "must be in [0, 1) s",
-        )?;
-        check(
-            f.transport_delay.is_finite() && (0.0..1.0).contains(&f.transport_delay),
-            "faults.transport_delay",
-            "must be in [0, 1) s",
-        )?;
-        check(
-            self.plant.delay_samples + f.extra_delay <= MAX_DELAY,
-            "faults.extra_delay",
-            &format!("makes plant.delay_samples + extra_delay exceed {MAX_DELAY}"),
-        )?;
+        self.faults.validate(self.plant.delay_samples)?;
 
         let o = &self.observer;
         check(

@@ -7,6 +7,7 @@
 pub mod alloc;
 pub mod cli;
 pub mod config;
+pub mod faults;
 pub mod hgrm;
 pub mod msg;
 pub mod record;

@@ -10,7 +10,8 @@ use std::time::Duration;
 
 use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
 use rrr_common::alloc;
-use rrr_common::config::{fault_draw, BadTorque, Config, FaultConfig, WakeMode};
+use rrr_common::config::{Config, WakeMode};
+use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
 use rrr_common::rt::{now_ns, terminated, wait_readable_until};
 use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
@@ -48,8 +49,7 @@ pub struct ControllerLoop {
     torque_event: Notifier<Svc>,
     telemetry: Pub<ControllerTelemetry>,
     supervisor: Sub<SupervisorMsg>,
-    faults: FaultConfig,
-    torque_limit: [f64; 3],
+    faults: FaultPlan,
     expected_k: u64,
     seq: u64,
     mode: u32,
@@ -86,8 +86,7 @@ impl ControllerLoop {
                 &names.supervisor(),
                 transport::CONTROL_BUFFER,
             )?,
-            faults: cfg.faults.clone(),
-            torque_limit: cfg.robot.torque_limit,
+            faults: FaultPlan::new(cfg),
             names,
             services,
             expected_k: 0,
@@ -224,24 +223,15 @@ impl ControllerLoop {
         }
         self.read_supervisor(m.k);
         let mut out = self.controller.step(m.k, &m.y);
-        let f = &self.faults;
-        if f.stall > 0.0 && f.stall_fraction > 0.0 && fault_draw(f.seed, 3, m.k) < f.stall_fraction
-        {
-            spin_until(recv_ns + (f.stall * 1e9) as u64);
+        if let Some(stall_ns) = self.faults.stall_ns(m.k) {
+            spin_until(recv_ns + stall_ns);
         }
-        if f.bad_torque != BadTorque::None
-            && m.k >= f.bad_torque_at
-            && m.k < f.bad_torque_at + f.bad_torque_count
-        {
-            out.tau = match f.bad_torque {
-                BadTorque::Nan => [f64::NAN; 3],
-                BadTorque::Inf => [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY],
-                _ => self.torque_limit.map(|l| 20.0 * l),
-            };
+        if let Some(tau) = self.faults.bad_torque(m.k) {
+            out.tau = tau;
         }
         let compute_ns = now_ns() - recv_ns;
-        if f.transport_delay > 0.0 {
-            spin_until(now_ns() + (f.transport_delay * 1e9) as u64);
+        if let Some(delay_ns) = self.faults.transport_delay_ns() {
+            spin_until(now_ns() + delay_ns);
         }
         let send_ns = now_ns();
         transport::send(

@@ -8,7 +8,8 @@ use std::time::Duration;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::service::port_factory::PortFactory as _;
-use rrr_common::config::{fault_draw, ClockMode, Config, FaultConfig};
+use rrr_common::config::{ClockMode, Config};
+use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
 use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
@@ -43,8 +44,7 @@ pub struct Stats {
 
 pub struct PlantLoop {
     plant: Plant,
-    faults: FaultConfig,
-    p: usize,
+    faults: FaultPlan,
     watchdog_misses: u32,
     brake_damping: [f64; 3],
     torque_limit: [f64; 3],
@@ -80,8 +80,7 @@ impl PlantLoop {
         let torque_event = transport::listener(&services.torque_event, &names.torque_event())?;
         Ok(Self {
             plant: Plant::new(cfg),
-            faults: cfg.faults.clone(),
-            p: cfg.plant.delay_samples,
+            faults: FaultPlan::new(cfg),
             watchdog_misses: cfg.safety.watchdog_misses,
             brake_damping: cfg.safety.brake_damping,
             torque_limit: cfg.robot.torque_limit,
@@ -222,18 +221,11 @@ impl PlantLoop {
         if terminated() {
             return Err(Outcome::Terminated);
         }
-        let f = &self.faults;
-        if f.extra_delay > 0 && k == f.extra_delay_at {
-            self.plant.set_delay(self.p + f.extra_delay);
+        if let Some(p) = self.faults.delay_change(k) {
+            self.plant.set_delay(p);
         }
-        let drop_sample = (f.drop_samples_burst > 0
-            && k >= f.drop_samples_at
-            && k < f.drop_samples_at + f.drop_samples_burst)
-            || (f.drop_samples_rate > 0.0 && fault_draw(f.seed, 1, k) < f.drop_samples_rate);
-        let drop_command = (f.drop_commands_burst > 0
-            && k >= f.drop_commands_at
-            && k < f.drop_commands_at + f.drop_commands_burst)
-            || (f.drop_commands_rate > 0.0 && fault_draw(f.seed, 2, k) < f.drop_commands_rate);
+        let drop_sample = self.faults.drop_sample(k);
+        let drop_command = self.faults.drop_command(k);
 
         let y = self.plant.output();
         let publish_ns = now_ns();

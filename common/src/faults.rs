@@ -1,0 +1,368 @@
+//! Fault injection: the `[faults]` config section, and the [`FaultPlan`]
+//! that answers for each sample k which fault strikes. The loops ask the
+//! plan around their critical step; none of them decides a fault itself.
+//!
+//! Every decision is a function of (seed, k), so a fault run is
+//! reproducible and independent of scheduling.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{check, Config, ConfigError, MAX_DELAY};
+
+/// Injectable faults: every one off by default, seeded, and announced
+/// loudly by the process that applies it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultConfig {
+    /// Seed of the fault generator (independent of the encoder noise).
+    pub seed: u64,
+    /// Plant: fraction of encoder samples not published.
+    pub drop_samples_rate: f64,
+    /// Plant: `drop_samples_burst` consecutive samples not published from k = `drop_samples_at`.
+    pub drop_samples_burst: u64,
+    pub drop_samples_at: u64,
+    /// Plant: fraction of torque commands lost on arrival.
+    pub drop_commands_rate: f64,
+    pub drop_commands_burst: u64,
+    pub drop_commands_at: u64,
+    /// Plant: measurement delay rises from p to p + `extra_delay` at k = `extra_delay_at`.
+    pub extra_delay: usize,
+    pub extra_delay_at: u64,
+    /// Controller: extra compute time on a fraction of the samples \[s\].
+    pub stall: f64,
+    pub stall_fraction: f64,
+    /// Controller: the command is held back this long before it is sent \[s\].
+    pub transport_delay: f64,
+    /// Controller: "none", "nan", "inf" or "huge" (20× the limits) torques ...
+    pub bad_torque: BadTorque,
+    /// ... on `bad_torque_count` samples from k = `bad_torque_at`.
+    pub bad_torque_at: u64,
+    pub bad_torque_count: u64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BadTorque {
+    None,
+    Nan,
+    Inf,
+    Huge,
+}
+
+impl FaultConfig {
+    /// The faults this process applies, for the loud announcement.
+    pub fn active_plant(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if self.drop_samples_rate > 0.0 {
+            v.push(format!(
+                "dropping {:.1} % of encoder samples",
+                100.0 * self.drop_samples_rate
+            ));
+        }
+        if self.drop_samples_burst > 0 {
+            v.push(format!(
+                "dropping {} encoder samples from k = {}",
+                self.drop_samples_burst, self.drop_samples_at
+            ));
+        }
+        if self.drop_commands_rate > 0.0 {
+            v.push(format!(
+                "dropping {:.1} % of torque commands",
+                100.0 * self.drop_commands_rate
+            ));
+        }
+        if self.drop_commands_burst > 0 {
+            v.push(format!(
+                "dropping {} torque commands from k = {}",
+                self.drop_commands_burst, self.drop_commands_at
+            ));
+        }
+        if self.extra_delay > 0 {
+            v.push(format!(
+                "measurement delay +{} samples from k = {}",
+                self.extra_delay, self.extra_delay_at
+            ));
+        }
+        v
+    }
+
+    pub fn active_controller(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if self.stall > 0.0 && self.stall_fraction > 0.0 {
+            v.push(format!(
+                "stalling {:.0} us on {:.0} % of samples",
+                self.stall * 1e6,
+                100.0 * self.stall_fraction
+            ));
+        }
+        if self.transport_delay > 0.0 {
+            v.push(format!(
+                "holding each command back {:.0} us",
+                self.transport_delay * 1e6
+            ));
+        }
+        if self.bad_torque != BadTorque::None && self.bad_torque_count > 0 {
+            v.push(format!(
+                "sending {:?} torques on {} samples from k = {}",
+                self.bad_torque, self.bad_torque_count, self.bad_torque_at
+            ));
+        }
+        v
+    }
+
+    /// The rules of the `[faults]` section; `delay_samples` is the plant's p.
+    pub fn validate(&self, delay_samples: usize) -> Result<(), ConfigError> {
+        for (name, v) in [
+            ("drop_samples_rate", self.drop_samples_rate),
+            ("drop_commands_rate", self.drop_commands_rate),
+            ("stall_fraction", self.stall_fraction),
+        ] {
+            check(
+                v.is_finite() && (0.0..=1.0).contains(&v),
+                format!("faults.{name}"),
+                "must be in [0, 1]",
+            )?;
+        }
+        check(
+            self.stall.is_finite() && (0.0..1.0).contains(&self.stall),
+            "faults.stall",
+            "must be in [0, 1) s",
+        )?;
+        check(
+            self.transport_delay.is_finite() && (0.0..1.0).contains(&self.transport_delay),
+            "faults.transport_delay",
+            "must be in [0, 1) s",
+        )?;
+        check(
+            delay_samples + self.extra_delay <= MAX_DELAY,
+            "faults.extra_delay",
+            &format!("makes plant.delay_samples + extra_delay exceed {MAX_DELAY}"),
+        )
+    }
+}
+
+/// Deterministic per-sample fault decisions: a hash of (seed, stream, k),
+/// so a fault run is reproducible and independent of scheduling.
+pub fn fault_draw(seed: u64, stream: u64, k: u64) -> f64 {
+    let mut z =
+        seed ^ stream.wrapping_mul(0xA24B_AED4_963E_E407) ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// `fault_draw` streams: one per decision, so the decisions are independent.
+const STREAM_DROP_SAMPLE: u64 = 1;
+const STREAM_DROP_COMMAND: u64 = 2;
+const STREAM_STALL: u64 = 3;
+
+/// The faults of one run, answered per sample k. Pure and allocation-free.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FaultPlan {
+    f: FaultConfig,
+    /// The plant's measurement delay p without faults.
+    p: usize,
+    torque_limit: [f64; 3],
+    stall_ns: u64,
+    transport_delay_ns: u64,
+}
+
+impl FaultPlan {
+    pub fn new(cfg: &Config) -> Self {
+        let f = cfg.faults.clone();
+        Self {
+            p: cfg.plant.delay_samples,
+            torque_limit: cfg.robot.torque_limit,
+            stall_ns: (f.stall * 1e9) as u64,
+            transport_delay_ns: (f.transport_delay * 1e9) as u64,
+            f,
+        }
+    }
+
+    /// Plant: y(k) is not published.
+    #[inline]
+    pub fn drop_sample(&self, k: u64) -> bool {
+        let f = &self.f;
+        in_burst(k, f.drop_samples_at, f.drop_samples_burst)
+            || (f.drop_samples_rate > 0.0
+                && fault_draw(f.seed, STREAM_DROP_SAMPLE, k) < f.drop_samples_rate)
+    }
+
+    /// Plant: τ(k) is lost on arrival.
+    #[inline]
+    pub fn drop_command(&self, k: u64) -> bool {
+        let f = &self.f;
+        in_burst(k, f.drop_commands_at, f.drop_commands_burst)
+            || (f.drop_commands_rate > 0.0
+                && fault_draw(f.seed, STREAM_DROP_COMMAND, k) < f.drop_commands_rate)
+    }
+
+    /// Plant: the measurement delay that takes effect at k (p + extra_delay
+    /// from `extra_delay_at` on), if it changes now.
+    #[inline]
+    pub fn delay_change(&self, k: u64) -> Option<usize> {
+        let f = &self.f;
+        (f.extra_delay > 0 && k == f.extra_delay_at).then_some(self.p + f.extra_delay)
+    }
+
+    /// Controller: the extra compute time of sample k \[ns\], counted from
+    /// the receipt of y(k).
+    #[inline]
+    pub fn stall_ns(&self, k: u64) -> Option<u64> {
+        let f = &self.f;
+        (f.stall > 0.0
+            && f.stall_fraction > 0.0
+            && fault_draw(f.seed, STREAM_STALL, k) < f.stall_fraction)
+            .then_some(self.stall_ns)
+    }
+
+    /// Controller: the torque sent instead of τ(k).
+    #[inline]
+    pub fn bad_torque(&self, k: u64) -> Option<[f64; 3]> {
+        let f = &self.f;
+        if f.bad_torque == BadTorque::None || !in_burst(k, f.bad_torque_at, f.bad_torque_count) {
+            return None;
+        }
+        Some(match f.bad_torque {
+            BadTorque::Nan => [f64::NAN; 3],
+            BadTorque::Inf => [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY],
+            _ => self.torque_limit.map(|l| 20.0 * l),
+        })
+    }
+
+    /// Controller: how long every command is held back before it is sent \[ns\].
+    #[inline]
+    pub fn transport_delay_ns(&self) -> Option<u64> {
+        (self.f.transport_delay > 0.0).then_some(self.transport_delay_ns)
+    }
+}
+
+/// k in [at, at + len).
+#[inline]
+fn in_burst(k: u64, at: u64, len: u64) -> bool {
+    len > 0 && k >= at && k < at + len
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config() -> Config {
+        let text = include_str!("../../config/default.toml");
+        Config::from_toml_str(text).expect("config/default.toml")
+    }
+
+    #[test]
+    fn the_default_config_injects_nothing() {
+        let cfg = config();
+        let plan = FaultPlan::new(&cfg);
+        for k in 0..cfg.samples() {
+            assert!(!plan.drop_sample(k) && !plan.drop_command(k), "k = {k}");
+            assert_eq!(plan.delay_change(k), None);
+            assert_eq!(plan.stall_ns(k), None);
+            assert_eq!(plan.bad_torque(k), None);
+        }
+        assert_eq!(plan.transport_delay_ns(), None);
+        assert!(cfg.faults.active_plant().is_empty() && cfg.faults.active_controller().is_empty());
+    }
+
+    #[test]
+    fn bursts_cover_exactly_their_samples() {
+        let mut cfg = config();
+        cfg.faults.drop_samples_burst = 8;
+        cfg.faults.drop_samples_at = 1500;
+        cfg.faults.drop_commands_burst = 3;
+        cfg.faults.drop_commands_at = 10;
+        let plan = FaultPlan::new(&cfg);
+        let samples: Vec<u64> = (0..4000).filter(|&k| plan.drop_sample(k)).collect();
+        assert_eq!(samples, (1500..1508).collect::<Vec<_>>());
+        let commands: Vec<u64> = (0..4000).filter(|&k| plan.drop_command(k)).collect();
+        assert_eq!(commands, vec![10, 11, 12]);
+    }
+
+    #[test]
+    fn rates_are_seeded_and_streams_independent() {
+        let mut cfg = config();
+        cfg.faults.drop_samples_rate = 0.2;
+        cfg.faults.drop_commands_rate = 0.2;
+        let plan = FaultPlan::new(&cfg);
+        let n = 20_000;
+        let samples: Vec<bool> = (0..n).map(|k| plan.drop_sample(k)).collect();
+        let commands: Vec<bool> = (0..n).map(|k| plan.drop_command(k)).collect();
+        let rate = samples.iter().filter(|d| **d).count() as f64 / n as f64;
+        assert!((rate - 0.2).abs() < 0.01, "drop rate {rate}");
+        assert_ne!(
+            samples, commands,
+            "two streams must not drop the same samples"
+        );
+        let again: Vec<bool> = (0..n)
+            .map(|k| FaultPlan::new(&cfg).drop_sample(k))
+            .collect();
+        assert_eq!(samples, again);
+        cfg.faults.seed += 1;
+        let other: Vec<bool> = (0..n)
+            .map(|k| FaultPlan::new(&cfg).drop_sample(k))
+            .collect();
+        assert_ne!(samples, other);
+    }
+
+    #[test]
+    fn delay_changes_once_at_its_sample() {
+        let mut cfg = config();
+        cfg.faults.extra_delay = 8;
+        cfg.faults.extra_delay_at = 500;
+        let plan = FaultPlan::new(&cfg);
+        let changes: Vec<(u64, usize)> = (0..2000)
+            .filter_map(|k| plan.delay_change(k).map(|d| (k, d)))
+            .collect();
+        assert_eq!(changes, vec![(500, cfg.plant.delay_samples + 8)]);
+    }
+
+    #[test]
+    fn controller_faults() {
+        let mut cfg = config();
+        cfg.faults.stall = 700e-6;
+        cfg.faults.stall_fraction = 0.03;
+        cfg.faults.transport_delay = 300e-6;
+        cfg.faults.bad_torque = BadTorque::Huge;
+        cfg.faults.bad_torque_at = 1000;
+        cfg.faults.bad_torque_count = 5;
+        let plan = FaultPlan::new(&cfg);
+        let stalls: Vec<u64> = (0..10_000).filter_map(|k| plan.stall_ns(k)).collect();
+        assert!(
+            (200..400).contains(&stalls.len()),
+            "{} stalls",
+            stalls.len()
+        );
+        assert!(stalls.iter().all(|&s| s == 700_000));
+        assert_eq!(plan.transport_delay_ns(), Some(300_000));
+        let limit = cfg.robot.torque_limit;
+        assert_eq!(plan.bad_torque(999), None);
+        assert_eq!(plan.bad_torque(1000), Some(limit.map(|l| 20.0 * l)));
+        assert_eq!(plan.bad_torque(1004), Some(limit.map(|l| 20.0 * l)));
+        assert_eq!(plan.bad_torque(1005), None);
+        cfg.faults.bad_torque = BadTorque::Nan;
+        assert!(FaultPlan::new(&cfg)
+            .bad_torque(1000)
+            .unwrap()
+            .iter()
+            .all(|t| t.is_nan()));
+        cfg.faults.bad_torque = BadTorque::Inf;
+        let inf = FaultPlan::new(&cfg).bad_torque(1000).unwrap();
+        assert!(inf.iter().all(|t| t.is_infinite()));
+        assert_eq!(cfg.faults.active_controller().len(), 3);
+    }
+
+    #[test]
+    fn the_section_names_the_field_it_breaks() {
+        let mut f = config().faults;
+        f.stall_fraction = 1.5;
+        let e = f.validate(2).unwrap_err();
+        assert_eq!(e.to_string(), "faults.stall_fraction must be in [0, 1]");
+        f.stall_fraction = 0.0;
+        f.extra_delay = MAX_DELAY;
+        let e = f.validate(2).unwrap_err();
+        assert_eq!(e.field, "faults.extra_delay");
+    }
+}
