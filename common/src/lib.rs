@@ -6,6 +6,7 @@
 
 pub mod alloc;
 pub mod cli;
+pub mod clock;
 pub mod config;
 pub mod faults;
 pub mod hgrm;

@@ -6,6 +6,7 @@
 //! [`Plant::step`] is deterministic and allocation-free: the same config and
 //! the same torques give bit-identical samples.
 
+pub mod gate;
 pub mod process;
 
 use nalgebra::{SVector, Vector3};

@@ -105,24 +105,24 @@ fn run(overrides: Overrides) -> ExitCode {
     let outcome = lp.run();
 
     lp.finish(outcome, Duration::from_secs(2));
-    let s = lp.stats;
+    let s = lp.stats();
     eprintln!(
         "{PROGRAM}: {} of {} samples ({}), {} deadline misses, {} late commands, {} loop allocations, max tick lateness {} us",
         s.ticks,
         lp.samples(),
         cfg.timing.mode.name(),
-        s.deadline_misses,
-        s.late_commands,
+        s.commands.deadline_misses,
+        s.commands.late_commands,
         lp.loop_allocations(),
         s.max_lateness_ns / 1000
     );
-    if s.dropped_samples + s.dropped_commands + s.rejected_commands > 0 {
+    if s.dropped_samples + s.commands.dropped_commands + s.commands.rejected_commands > 0 {
         eprintln!(
             "{PROGRAM}: faults: {} samples dropped, {} commands dropped, {} commands rejected",
-            s.dropped_samples, s.dropped_commands, s.rejected_commands
+            s.dropped_samples, s.commands.dropped_commands, s.commands.rejected_commands
         );
     }
-    if let Some(k) = s.brake_k {
+    if let Some(k) = s.commands.brake_k {
         eprintln!(
             "{PROGRAM}: watchdog: dynamic braking from k = {k} ({} consecutive missing commands)",
             cfg.safety.watchdog_misses

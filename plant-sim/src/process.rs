@@ -8,6 +8,7 @@ use std::time::Duration;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::service::port_factory::PortFactory as _;
+use rrr_common::clock::Monotonic;
 use rrr_common::config::{ClockMode, Config};
 use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
@@ -15,6 +16,7 @@ use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_unt
 use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
 use rrr_common::{alloc, Reference};
 
+use crate::gate::{self, CommandGate, Verdict};
 use crate::Plant;
 
 /// How a run ended.
@@ -31,28 +33,21 @@ pub enum Outcome {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Stats {
     pub ticks: u64,
-    pub deadline_misses: u64,
-    pub late_commands: u64,
     pub max_lateness_ns: i64,
     pub supervisor_waits: u64,
     pub dropped_samples: u64,
-    pub dropped_commands: u64,
-    pub rejected_commands: u64,
-    pub brake_k: Option<u64>,
     pub unsupervised_ticks: u64,
+    /// The command gate's: misses, late, dropped, rejected, braking.
+    pub commands: gate::Counters,
 }
 
 pub struct PlantLoop {
     plant: Plant,
     faults: FaultPlan,
-    watchdog_misses: u32,
-    brake_damping: [f64; 3],
-    torque_limit: [f64; 3],
-    consecutive_missing: u32,
+    gate: CommandGate<Monotonic>,
     reference: Reference,
     mode: ClockMode,
     ts_ns: u64,
-    deadline_ns: u64,
     samples: u64,
     telemetry_buffer: u64,
     names: Names,
@@ -64,12 +59,11 @@ pub struct PlantLoop {
     telemetry: Pub<PlantTelemetry>,
     supervisor: Sub<SupervisorMsg>,
     services: Services,
-    last_tau: [f64; 3],
     seq: u64,
     ack_plant_k: i64,
     last_heartbeat_ns: u64,
     alloc_base: u64,
-    pub stats: Stats,
+    stats: Stats,
 }
 
 impl PlantLoop {
@@ -81,14 +75,10 @@ impl PlantLoop {
         Ok(Self {
             plant: Plant::new(cfg),
             faults: FaultPlan::new(cfg),
-            watchdog_misses: cfg.safety.watchdog_misses,
-            brake_damping: cfg.safety.brake_damping,
-            torque_limit: cfg.robot.torque_limit,
-            consecutive_missing: 0,
+            gate: CommandGate::new(cfg, Monotonic),
             reference: Reference::from_config(&cfg.reference),
             mode: cfg.timing.mode,
             ts_ns: (cfg.timing.ts * 1e9).round() as u64,
-            deadline_ns: (cfg.timing.command_deadline * 1e9).round() as u64,
             samples: cfg.samples(),
             telemetry_buffer: cfg.services.telemetry_buffer as u64,
             encoder: transport::publisher(&services.encoder, &names.encoder())?,
@@ -108,7 +98,6 @@ impl PlantLoop {
             )?,
             names,
             services,
-            last_tau: [0.0; 3],
             seq: 0,
             ack_plant_k: -1,
             last_heartbeat_ns: 0,
@@ -187,15 +176,16 @@ impl PlantLoop {
     /// k, flags and the running counters.
     #[inline]
     fn telemetry_counters(&self, k: u64, flags: u32) -> PlantTelemetry {
+        let c = self.gate.counters();
         PlantTelemetry {
             seq: self.seq,
             k,
-            deadline_misses: self.stats.deadline_misses,
-            late_commands: self.stats.late_commands,
+            deadline_misses: c.deadline_misses,
+            late_commands: c.late_commands,
             dropped_samples: self.stats.dropped_samples,
-            dropped_commands: self.stats.dropped_commands,
-            rejected_commands: self.stats.rejected_commands,
-            brake_k: self.stats.brake_k.map_or(-1, |b| b as i64),
+            dropped_commands: c.dropped_commands,
+            rejected_commands: c.rejected_commands,
+            brake_k: c.brake_k.map_or(-1, |b| b as i64),
             loop_allocations: self.loop_allocations(),
             flags,
             ..Default::default()
@@ -204,6 +194,13 @@ impl PlantLoop {
 
     pub fn loop_allocations(&self) -> u64 {
         alloc::count() - self.alloc_base
+    }
+
+    pub fn stats(&self) -> Stats {
+        Stats {
+            commands: *self.gate.counters(),
+            ..self.stats
+        }
     }
 
     /// Tick k: publish y(k), wait for τ(k) until the command deadline,
@@ -225,16 +222,15 @@ impl PlantLoop {
             self.plant.set_delay(p);
         }
         let drop_sample = self.faults.drop_sample(k);
-        let drop_command = self.faults.drop_command(k);
 
         let y = self.plant.output();
         let publish_ns = now_ns();
         let mut flags = 0;
-        let cmd = if drop_sample {
+        let (cmd, deadline_ns) = if drop_sample {
             // Not published: the controller never sees y(k), so no τ(k) comes.
             self.stats.dropped_samples += 1;
             flags |= FLAG_SAMPLE_DROPPED;
-            None
+            (None, None)
         } else {
             transport::send(
                 &self.encoder,
@@ -250,53 +246,21 @@ impl PlantLoop {
                 },
             );
             let _ = self.encoder_event.notify();
-            // A tick that woke late (VM pause, preemption) still gives the
-            // controller the full command window: it runs from the later of
-            // the ideal tick time and the actual publish.
-            self.await_command(k, ideal_ns.max(publish_ns))?
-        };
-        let cmd_recv_ns = if cmd.is_some() { now_ns() } else { 0 };
-        let valid = match cmd {
-            Some(_) if drop_command => {
-                self.stats.dropped_commands += 1;
-                flags |= FLAG_COMMAND_DROPPED;
-                None
-            }
-            Some(c) if !self.acceptable(&c.tau) => {
-                // Never integrate a NaN, an infinity or an absurd torque.
-                self.stats.rejected_commands += 1;
-                flags |= FLAG_COMMAND_REJECTED;
-                None
-            }
-            other => other,
+            let deadline_ns = (self.mode == ClockMode::Realtime)
+                .then(|| self.gate.deadline_ns(ideal_ns, publish_ns));
+            (self.await_command(k, deadline_ns)?, deadline_ns)
         };
         let (q, qd) = (self.plant.q(), self.plant.qd());
-        let tau = match valid {
-            Some(c) => {
-                self.consecutive_missing = 0;
-                c.tau
-            }
-            None => {
-                self.consecutive_missing += 1;
-                if !drop_sample {
-                    self.stats.deadline_misses += 1;
-                    flags |= FLAG_DEADLINE_MISS;
-                }
-                self.last_tau
-            }
-        };
-        if self.stats.brake_k.is_none() && self.consecutive_missing >= self.watchdog_misses {
-            self.stats.brake_k = Some(k);
-        }
-        let tau = if self.stats.brake_k.is_some() {
-            flags |= FLAG_BRAKING;
-            core::array::from_fn(|i| {
-                (-self.brake_damping[i] * qd[i]).clamp(-self.torque_limit[i], self.torque_limit[i])
-            })
-        } else {
-            tau
-        };
-        self.last_tau = tau;
+        let gated = self.gate.step(&gate::Input {
+            k,
+            command: cmd.map(|(_, a)| a),
+            deadline_ns,
+            sample_dropped: drop_sample,
+            drop_command: self.faults.drop_command(k),
+            qd,
+        });
+        flags |= gated.flags;
+        let tau = gated.tau;
         let applied = self.plant.step(&tau);
         if applied.saturated.iter().any(|s| *s) {
             flags |= FLAG_SATURATED;
@@ -307,7 +271,11 @@ impl PlantLoop {
             self.stats.unsupervised_ticks += 1;
         }
         let r = self.reference.at_sample(k as i64, self.plant.ts());
-        let c = cmd.unwrap_or_default();
+        // A late command is reported as none.
+        let (c, cmd_recv_ns) = match cmd {
+            Some((m, a)) if gated.verdict != Verdict::Late => (m, a.at_ns),
+            _ => (TorqueMsg::default(), 0),
+        };
         self.seq += 1;
         transport::send(
             &self.telemetry,
@@ -339,49 +307,36 @@ impl PlantLoop {
         Ok(())
     }
 
-    /// A command the plant may integrate: finite and within 10× the limits.
+    /// Drain the torque subscriber: τ(k), stamped on arrival, once it is
+    /// there. Answers to earlier samples are late: discarded and counted.
     #[inline]
-    fn acceptable(&self, tau: &[f64; 3]) -> bool {
-        (0..3).all(|i| tau[i].is_finite() && tau[i].abs() <= 10.0 * self.torque_limit[i])
-    }
-
-    /// Drain the torque subscriber: Some(τ(k)) once it is there. Answers to
-    /// earlier samples are late: discarded and counted.
-    #[inline]
-    fn take_command(&mut self, k: u64) -> Option<TorqueMsg> {
+    fn take_command(&mut self, k: u64) -> Option<(TorqueMsg, gate::Arrival)> {
         let mut found = None;
         while let Ok(Some(s)) = self.torque.receive() {
             let m = *s.payload();
             if m.k == k {
-                found = Some(m);
+                found = Some((m, self.gate.arrive(m.tau)));
             } else if m.k < k {
-                self.stats.late_commands += 1;
+                self.gate.stale();
             }
         }
         found
     }
 
+    /// Wait for τ(k) until `deadline_ns` (realtime), or for as long as it
+    /// takes (lockstep: None). Whether it came in time the gate judges.
     #[inline]
     fn await_command(
         &mut self,
         k: u64,
-        window_start_ns: u64,
-    ) -> Result<Option<TorqueMsg>, Outcome> {
-        let realtime = self.mode == ClockMode::Realtime;
-        let deadline = window_start_ns + self.deadline_ns;
+        deadline_ns: Option<u64>,
+    ) -> Result<Option<(TorqueMsg, gate::Arrival)>, Outcome> {
         loop {
             let _ = self.torque_event.try_wait(|_| {});
-            if let Some(m) = self.take_command(k) {
-                // Judged by the clock, not by when we got the CPU: on a shared
-                // core a stalled controller of higher priority keeps the plant
-                // off the CPU past its deadline.
-                if realtime && now_ns() > deadline {
-                    self.stats.late_commands += 1;
-                    return Ok(None);
-                }
-                return Ok(Some(m));
+            if let Some(found) = self.take_command(k) {
+                return Ok(Some(found));
             }
-            if realtime {
+            if let Some(deadline) = deadline_ns {
                 if now_ns() >= deadline || !wait_readable_until(self.torque_fd, deadline) {
                     // One last look: the answer may have landed with the deadline.
                     let _ = self.torque_event.try_wait(|_| {});

@@ -6,11 +6,14 @@ pub mod faults;
 pub mod fixtures;
 pub mod trio;
 
+use rrr_common::clock::SimClock;
 use rrr_common::config::ControlLaw;
+use rrr_common::msg::FLAG_DEADLINE_MISS;
 use rrr_common::record::{self, TrajectoryRow};
 use rrr_common::{Config, Reference};
 use rrr_controller::calibrate;
 use rrr_controller::{ControlOutput, Controller};
+use rrr_plant_sim::gate::{self, CommandGate};
 use rrr_plant_sim::{Applied, Plant};
 
 /// One sample of a closed-loop run: simulation quantities only.
@@ -24,6 +27,9 @@ pub struct Sample {
     pub q: [f64; 3],
     pub qd: [f64; 3],
     pub ctrl: ControlOutput,
+    /// τ the plant's command gate passed on (τ(k−1) held, or braking).
+    pub tau_cmd: [f64; 3],
+    pub deadline_miss: bool,
     pub applied: [f64; 3],
     pub saturated: [bool; 3],
 }
@@ -45,10 +51,10 @@ impl Sample {
             s: c.s,
             s_bound: c.s_bound,
             u_star: c.u_star,
-            tau_cmd: c.tau,
+            tau_cmd: self.tau_cmd,
             tau_applied: self.applied,
             saturated: self.saturated,
-            deadline_miss: false,
+            deadline_miss: self.deadline_miss,
             measured: c.measured,
         }
     }
@@ -89,8 +95,12 @@ pub const DIVERGENCE_RAD: f64 = 1.0;
 pub struct ClosedLoop {
     pub plant: Plant,
     pub controller: Controller,
+    /// The plant process's safety path on simulated time: τ(k) arrives at
+    /// tick k, always in time.
+    pub gate: CommandGate<SimClock>,
     pub reference: Reference,
     pub ts: f64,
+    ts_ns: u64,
     pub samples: u64,
 }
 
@@ -99,20 +109,32 @@ impl ClosedLoop {
         Ok(Self {
             plant: Plant::new(cfg),
             controller: Controller::new(cfg)?,
+            gate: CommandGate::new(cfg, SimClock::default()),
             reference: Reference::from_config(&cfg.reference),
             ts: cfg.timing.ts,
+            ts_ns: (cfg.timing.ts * 1e9).round() as u64,
             samples: cfg.samples(),
         })
     }
 
-    /// One tick k: y(k) → τ(k) → integrate [k, k+1].
+    /// One tick k: y(k) → τ(k) → the command gate → integrate [k, k+1].
     #[inline]
     pub fn tick(&mut self) -> Sample {
         let k = self.plant.k();
         let y = self.plant.output();
         let (q, qd) = (self.plant.q(), self.plant.qd());
         let ctrl = self.controller.step(k, &y.y);
-        let Applied { tau, saturated } = self.plant.step(&ctrl.tau);
+        let tick_ns = k * self.ts_ns;
+        self.gate.clock().set(tick_ns);
+        let gated = self.gate.step(&gate::Input {
+            k,
+            command: Some(self.gate.arrive(ctrl.tau)),
+            deadline_ns: Some(self.gate.deadline_ns(tick_ns, tick_ns)),
+            sample_dropped: false,
+            drop_command: false,
+            qd,
+        });
+        let Applied { tau, saturated } = self.plant.step(&gated.tau);
         let r = self.reference.at_sample(k as i64, self.ts);
         Sample {
             k,
@@ -122,6 +144,8 @@ impl ClosedLoop {
             q,
             qd,
             ctrl,
+            tau_cmd: gated.tau,
+            deadline_miss: gated.flags & FLAG_DEADLINE_MISS != 0,
             applied: tau,
             saturated,
         }
