@@ -6,7 +6,9 @@
 
 pub mod alloc;
 pub mod cli;
+pub mod clock;
 pub mod config;
+pub mod faults;
 pub mod hgrm;
 pub mod lcg;
 pub mod msg;
