@@ -3,6 +3,8 @@
 //! bounds and percentiles, so baseline and trio numbers compare 1:1), and
 //! the classic HdrHistogram percentile-distribution (.hgrm) writer.
 
+#![forbid(unsafe_code)]
+
 use std::path::Path;
 
 use hdrhistogram::Histogram;

@@ -3,7 +3,12 @@
 //!
 //! Everything here is pure computation without IO, so that the plant, the
 //! controller and the in-process loop run exactly the same arithmetic.
+//! Unsafe code lives only in `rt`, `alloc` and `transport`, each block with
+//! its SAFETY comment.
 
+#![deny(unsafe_code)]
+
+#[allow(unsafe_code)]
 pub mod alloc;
 pub mod cli;
 pub mod clock;
@@ -15,7 +20,9 @@ pub mod msg;
 pub mod record;
 pub mod reference;
 pub mod robot;
+#[allow(unsafe_code)]
 pub mod rt;
+#[allow(unsafe_code)]
 pub mod transport;
 
 pub use config::{Config, ConfigError};

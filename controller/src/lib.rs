@@ -4,6 +4,8 @@
 //! [`Controller::step`] is the per-sample critical path: allocation-free,
 //! lock-free and without IO.
 
+#![forbid(unsafe_code)]
+
 pub mod calibrate;
 pub mod calibrate_cli;
 pub mod dsmc;

@@ -1,5 +1,7 @@
 //! `rrr-controller`: observer + DSMC/PD + computed torque.
 
+#![forbid(unsafe_code)]
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 

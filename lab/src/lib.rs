@@ -7,6 +7,8 @@
 //! It calls the plant's and the controller's own functions (eq. 21b, the
 //! observer model, the plant) rather than copying them.
 
+#![forbid(unsafe_code)]
+
 pub mod closed_loop;
 pub mod faults;
 pub mod fixtures;

@@ -2,6 +2,8 @@
 //! loop, section IV's calibration, the β sweep, the figures of a run, the
 //! paper's reproduction and the fault campaign.
 
+#![forbid(unsafe_code)]
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 

@@ -6,6 +6,8 @@
 //! [`Plant::step`] is deterministic and allocation-free: the same config and
 //! the same torques give bit-identical samples.
 
+#![forbid(unsafe_code)]
+
 pub mod gate;
 pub mod process;
 

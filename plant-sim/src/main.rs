@@ -1,6 +1,8 @@
 //! `rrr-plant-sim`: the simulated RRR robot. It owns the 1 kHz clock,
 //! publishes encoder samples and applies torque commands.
 
+#![forbid(unsafe_code)]
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;

@@ -2,6 +2,8 @@
 //! them into timing statistics, S^rs and tracking figures, the report and
 //! the recordings. No IO here, so it is testable in-process.
 
+#![forbid(unsafe_code)]
+
 pub mod live;
 pub mod outputs;
 

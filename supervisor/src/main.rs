@@ -1,6 +1,8 @@
 //! `rrr-supervisor`: watches the trio from outside the control path, then
 //! writes `report.json`, `trajectory.csv` and `timing.csv`.
 
+#![forbid(unsafe_code)]
+
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 

@@ -2,6 +2,8 @@
 //! percentile distribution, recorded exactly as the supervisor records it,
 //! so trio and baseline plots share one format.
 
+#![forbid(unsafe_code)]
+
 use std::path::PathBuf;
 
 use rrr_bench::{bad_input, histogram, record, summary, write_hgrm, Args};

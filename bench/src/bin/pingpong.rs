@@ -6,6 +6,8 @@
 //! ppoll or busy-poll, then answer at once). Same services, sizes, helpers
 //! and scheduling as the trio, so trio / baseline is the cost of the robot.
 
+#![forbid(unsafe_code)]
+
 use std::path::PathBuf;
 use std::time::Duration;
 

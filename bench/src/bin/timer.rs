@@ -3,6 +3,8 @@
 //! the plant's core, SCHED_FIFO priority and mlockall; records how late
 //! each tick wakes. The floor under the trio's tick lateness.
 
+#![forbid(unsafe_code)]
+
 use std::path::PathBuf;
 
 use rrr_bench::{check_writable, histogram, record, summary, write_hgrm, Args};
