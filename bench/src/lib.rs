@@ -6,15 +6,7 @@
 use std::path::Path;
 
 use hdrhistogram::Histogram;
-
-/// Exit code for bad input, as in every rrr binary.
-pub const EXIT_BAD_INPUT: i32 = 2;
-
-/// Print `program: error: msg` on one line and exit 2.
-pub fn bad_input(program: &str, msg: impl std::fmt::Display) -> ! {
-    eprintln!("{program}: error: {msg}");
-    std::process::exit(EXIT_BAD_INPUT)
-}
+use rrr_common::cli::Exit;
 
 /// `--flag value` pairs, checked against the flags a program knows.
 pub struct Args {
@@ -26,7 +18,7 @@ impl Args {
     /// Parse `std::env::args()`. `--help` prints `usage` and exits 0.
     pub fn parse(program: &'static str, known: &[&str], usage: &str) -> Self {
         Self::from_iter(program, known, usage, std::env::args().skip(1))
-            .unwrap_or_else(|e| bad_input(program, e))
+            .unwrap_or_else(|e| Exit::BadInput.exit(program, e))
     }
 
     pub fn from_iter(
@@ -40,7 +32,7 @@ impl Args {
         while let Some(a) = it.next() {
             if a == "-h" || a == "--help" {
                 println!("{usage}");
-                std::process::exit(0);
+                std::process::exit(Exit::Success.code().into());
             }
             let (flag, inline) = match a.split_once('=') {
                 Some((f, v)) if f.starts_with("--") => (f.to_string(), Some(v.to_string())),
@@ -69,7 +61,7 @@ impl Args {
 
     pub fn required(&self, flag: &str) -> &str {
         self.get(flag)
-            .unwrap_or_else(|| bad_input(self.program, format!("{flag}: required")))
+            .unwrap_or_else(|| Exit::BadInput.exit(self.program, format!("{flag}: required")))
     }
 
     /// A number in `[min, max]`, or `default` when absent.
@@ -78,7 +70,7 @@ impl Args {
             None => default,
             Some(v) => match v.parse::<f64>() {
                 Ok(x) if x.is_finite() && x >= min && x <= max => x,
-                _ => bad_input(
+                _ => Exit::BadInput.exit(
                     self.program,
                     format!("{flag} {v}: must be a number in [{min}, {max}]"),
                 ),
@@ -92,7 +84,7 @@ impl Args {
             None => default,
             Some(v) => match v.parse::<i64>() {
                 Ok(x) if x >= min && x <= max => x,
-                _ => bad_input(
+                _ => Exit::BadInput.exit(
                     self.program,
                     format!("{flag} {v}: must be an integer in [{min}, {max}]"),
                 ),
@@ -105,7 +97,7 @@ impl Args {
         match self.get(flag) {
             None => default,
             Some(v) if choices.contains(&v) => v,
-            Some(v) => bad_input(
+            Some(v) => Exit::BadInput.exit(
                 self.program,
                 format!("{flag} {v}: must be one of {}", choices.join("|")),
             ),
@@ -164,7 +156,7 @@ pub fn check_writable(program: &str, flag: &str, path: &Path) {
         .filter(|d| !d.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     if let Err(e) = std::fs::create_dir_all(dir) {
-        bad_input(
+        Exit::BadInput.exit(
             program,
             format!("{flag} {}: cannot create directory: {e}", path.display()),
         );
@@ -174,7 +166,7 @@ pub fn check_writable(program: &str, flag: &str, path: &Path) {
         .append(true)
         .open(path)
     {
-        bad_input(
+        Exit::BadInput.exit(
             program,
             format!("{flag} {}: cannot write: {e}", path.display()),
         );

@@ -1,12 +1,64 @@
-//! Small helpers shared by the command-line shells of every binary.
+//! Small helpers shared by the command-line shells of every binary: exit
+//! codes, and the one way to override a config (`--set`, applied to the
+//! config text so that comments survive, then checked by
+//! [`Config::from_toml_str`]).
 
-use std::path::Path;
+use std::fmt::Display;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use toml_edit::{DocumentMut, ImDocument, Item, Value};
+
+use crate::config::ConfigError;
 use crate::Config;
 
-/// Exit code for bad input: config, CLI or message.
-pub const EXIT_BAD_INPUT: u8 = 2;
+/// How a binary ends. Every rrr binary and script uses these three codes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Exit {
+    Success,
+    /// Something failed at run time: a peer, a file system, a signal.
+    Runtime,
+    /// Bad input: config, command line or message.
+    BadInput,
+}
+
+impl Exit {
+    pub const fn code(self) -> u8 {
+        match self {
+            Exit::Success => 0,
+            Exit::Runtime => 1,
+            Exit::BadInput => 2,
+        }
+    }
+
+    /// Print `program: error: msg` once and give the exit code to return from `main`.
+    pub fn fail(self, program: &str, msg: impl Display) -> ExitCode {
+        eprintln!("{program}: error: {msg}");
+        self.into()
+    }
+
+    /// As [`Exit::fail`], and end the process now (for helpers deep in a parser).
+    pub fn exit(self, program: &str, msg: impl Display) -> ! {
+        eprintln!("{program}: error: {msg}");
+        std::process::exit(self.code().into())
+    }
+}
+
+impl From<Exit> for ExitCode {
+    fn from(e: Exit) -> Self {
+        ExitCode::from(e.code())
+    }
+}
+
+/// One error line for `program`, exit code 2.
+pub fn bad_input(program: &str, msg: impl Display) -> ExitCode {
+    Exit::BadInput.fail(program, msg)
+}
+
+/// One error line for `program`, exit code 1.
+pub fn runtime_failure(program: &str, msg: impl Display) -> ExitCode {
+    Exit::Runtime.fail(program, msg)
+}
 
 /// Parse "a,b,c" into three finite numbers (a clap `value_parser`).
 pub fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
@@ -29,53 +81,573 @@ pub fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
     Ok(v)
 }
 
-/// Print one clear error line for `program` and return exit code 2.
-pub fn bad_input(program: &str, msg: impl std::fmt::Display) -> ExitCode {
-    eprintln!("{program}: error: {msg}");
-    ExitCode::from(EXIT_BAD_INPUT)
+/// The config file and the `--set` edits every command that reads a config takes.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ConfigArgs {
+    /// The experiment config.
+    #[arg(long, default_value = "config/default.toml")]
+    pub config: PathBuf,
+    /// Override one config value (repeatable): a key the file has, and a TOML
+    /// value, e.g. timing.ts=0.001, timing.mode="lockstep", rt.plant.core=1,
+    /// controller.dsmc.lambda_p=[5,5,5], robot.link.0.mass=8.
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub set: Vec<String>,
 }
 
-/// Load and validate a config, or the error line to print.
-pub fn load_config(path: &Path) -> Result<Config, String> {
-    Config::load(path).map_err(|e| e.to_string())
+impl ConfigArgs {
+    /// The config text with every edit applied, and the checked config.
+    pub fn load(&self) -> Result<(String, Config), String> {
+        self.load_with(self.edits()?, Check::Rules)
+    }
+
+    /// As [`ConfigArgs::load`], but the config need only parse: for a
+    /// command that sets values the rules depend on and checks its result
+    /// (calibrate replaces the σ of condition (vi)).
+    pub fn load_unchecked(&self) -> Result<(String, Config), String> {
+        self.load_with(self.edits()?, Check::Types)
+    }
+
+    fn edits(&self) -> Result<Vec<Edit>, String> {
+        self.set.iter().map(|s| Edit::parse(s)).collect()
+    }
+
+    fn load_with(&self, edits: Vec<Edit>, check: Check) -> Result<(String, Config), String> {
+        let path = &self.config;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read config {}: {e}", path.display()))?;
+        edit_and_check(&text, &edits, check).map_err(|e| match e {
+            EditError::Edit(msg) => msg,
+            EditError::Config(e) if edits.is_empty() => format!("{e} [in {}]", path.display()),
+            EditError::Config(e) => {
+                let with: Vec<&str> = edits.iter().map(|e| e.origin.as_str()).collect();
+                format!("{e} [in {} with {}]", path.display(), with.join(", "))
+            }
+        })
+    }
 }
 
 /// Flags every process of the trio takes on top of its config file.
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct Overrides {
-    /// The experiment config.
-    #[arg(long, default_value = "config/default.toml")]
-    pub config: std::path::PathBuf,
-    /// Override timing.mode: realtime or lockstep.
+    #[command(flatten)]
+    pub file: ConfigArgs,
+    /// Override timing.mode: realtime or lockstep (= --set timing.mode="…").
     #[arg(long)]
     pub mode: Option<String>,
-    /// Override controller.law: dsmc or pd.
+    /// Override controller.law: dsmc or pd (= --set controller.law="…").
     #[arg(long)]
     pub controller: Option<String>,
-    /// Override services.prefix (each test uses its own).
+    /// Override services.prefix, each test uses its own (= --set services.prefix="…").
     #[arg(long)]
     pub prefix: Option<String>,
 }
 
-/// Load the config and apply the command-line overrides, then re-check it.
-pub fn apply_overrides(o: &Overrides) -> Result<Config, String> {
-    use crate::config::{ClockMode, ControlLaw};
-    let mut cfg = load_config(&o.config)?;
-    match o.mode.as_deref() {
-        None => {}
-        Some("realtime") => cfg.timing.mode = ClockMode::Realtime,
-        Some("lockstep") => cfg.timing.mode = ClockMode::Lockstep,
-        Some(m) => return Err(format!("--mode {m}: must be realtime or lockstep")),
+impl Overrides {
+    /// The config with the convenience flags, then every `--set`, applied and checked.
+    pub fn load(&self) -> Result<Config, String> {
+        let mut edits = Vec::new();
+        for (flag, key, v) in [
+            ("--mode", "timing.mode", &self.mode),
+            ("--controller", "controller.law", &self.controller),
+            ("--prefix", "services.prefix", &self.prefix),
+        ] {
+            if let Some(v) = v {
+                edits.push(Edit {
+                    path: key.split('.').map(String::from).collect(),
+                    value: Value::from(v.as_str()),
+                    origin: format!("{flag} {v}"),
+                });
+            }
+        }
+        for s in &self.file.set {
+            edits.push(Edit::parse(s)?);
+        }
+        self.file.load_with(edits, Check::Rules).map(|(_, cfg)| cfg)
     }
-    match o.controller.as_deref() {
-        None => {}
-        Some("dsmc") => cfg.controller.law = ControlLaw::Dsmc,
-        Some("pd") => cfg.controller.law = ControlLaw::Pd,
-        Some(c) => return Err(format!("--controller {c}: must be dsmc or pd")),
+}
+
+/// `text` with each `SECTION.KEY=VALUE` of `sets` applied in order (comments
+/// and layout kept), checked as a whole by [`Config::from_toml_str`]. The
+/// error is one line naming the key, or the field and the rule it breaks.
+pub fn edit_config_text(text: &str, sets: &[String]) -> Result<String, String> {
+    let edits = sets
+        .iter()
+        .map(|s| Edit::parse(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    edit_and_check(text, &edits, Check::Rules)
+        .map(|(t, _)| t)
+        .map_err(|e| e.to_string())
+}
+
+/// The values of `keys` in `text`, in TOML syntax, one per key.
+pub fn config_values(text: &str, keys: &[String]) -> Result<Vec<String>, String> {
+    let doc = ImDocument::parse(text).map_err(|e| first_line(&e.to_string()))?;
+    keys.iter()
+        .map(|k| {
+            let path: Vec<String> = k.split('.').map(|s| s.trim().to_string()).collect();
+            let item = lookup(doc.as_item(), &path).map_err(|e| format!("--get {k}: {e}"))?;
+            Ok(item
+                .as_value()
+                .map(|v| v.clone().decorated("", "").to_string())
+                .unwrap_or_else(|| item.to_string().trim().to_string()))
+        })
+        .collect()
+}
+
+/// `config`: the config with every `--set` applied and checked, written to
+/// `--out` (comments kept), or some of its values printed.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ConfigCmd {
+    #[command(flatten)]
+    pub file: ConfigArgs,
+    /// Write the edited config to this file instead of stdout.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print the value of this key (TOML syntax) instead, one line per --get,
+    /// in order (repeatable). With --out, the file is written too.
+    #[arg(long, value_name = "SECTION.KEY")]
+    pub get: Vec<String>,
+}
+
+/// Run [`ConfigCmd`] for `program`.
+pub fn config_command(program: &str, c: &ConfigCmd) -> ExitCode {
+    let text = match c.file.load() {
+        Ok((t, _)) => t,
+        Err(e) => return bad_input(program, e),
+    };
+    let values = match config_values(&text, &c.get) {
+        Ok(v) => v,
+        Err(e) => return bad_input(program, e),
+    };
+    if let Some(out) = &c.out {
+        if let Err(e) = write_file(out, &text) {
+            return runtime_failure(program, e);
+        }
+    } else if c.get.is_empty() {
+        print!("{text}");
     }
-    if let Some(p) = &o.prefix {
-        cfg.services.prefix = p.clone();
+    values.iter().for_each(|v| println!("{v}"));
+    ExitCode::SUCCESS
+}
+
+/// Write `text` to `path`, or the error line naming it.
+pub fn write_file(path: &Path, text: &str) -> Result<(), String> {
+    std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// One override: the key's path, the new value, and how the user wrote it.
+struct Edit {
+    path: Vec<String>,
+    value: Value,
+    origin: String,
+}
+
+impl Edit {
+    fn parse(s: &str) -> Result<Self, String> {
+        let origin = format!("--set {s}");
+        let (key, value) = s
+            .split_once('=')
+            .ok_or_else(|| format!("{origin}: must be SECTION.KEY=VALUE"))?;
+        let (key, value) = (key.trim(), value.trim());
+        let path: Vec<String> = key.split('.').map(|p| p.trim().to_string()).collect();
+        if path.iter().any(String::is_empty) {
+            return Err(format!("{origin}: '{key}' is not a SECTION.KEY path"));
+        }
+        let value = value.parse::<Value>().map_err(|_| {
+            format!("{origin}: '{value}' is not a TOML value (a string needs quotes: {key}=\"{value}\")")
+        })?;
+        Ok(Self {
+            path,
+            value,
+            origin,
+        })
     }
-    cfg.validate().map_err(|e| e.to_string())?;
-    Ok(cfg)
+}
+
+enum EditError {
+    /// An edit that cannot apply, or whose value the config rejects: names the edit.
+    Edit(String),
+    /// The edited config breaks a rule: names the field.
+    Config(ConfigError),
+}
+
+impl Display for EditError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            EditError::Edit(m) => write!(f, "{m}"),
+            EditError::Config(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+fn first_line(s: &str) -> String {
+    s.lines().next().unwrap_or_default().trim().to_string()
+}
+
+/// How much of the config check an edited text must pass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Check {
+    /// Every rule of [`Config::validate`].
+    Rules,
+    /// Only the types: for a command that computes values the rules depend on.
+    Types,
+}
+
+fn edit_and_check(text: &str, edits: &[Edit], check: Check) -> Result<(String, Config), EditError> {
+    let out = if edits.is_empty() {
+        text.to_string()
+    } else {
+        // A file toml_edit cannot read is no config either: say it as the config check does.
+        let mut doc = text.parse::<DocumentMut>().map_err(|e| {
+            EditError::Config(
+                Config::from_toml_str(text)
+                    .err()
+                    .unwrap_or_else(|| ConfigError::new("", first_line(&e.to_string()))),
+            )
+        })?;
+        for e in edits {
+            set(doc.as_item_mut(), e).map_err(|m| EditError::Edit(format!("{}: {m}", e.origin)))?;
+        }
+        doc.to_string()
+    };
+    let parsed = match check {
+        Check::Rules => Config::from_toml_str(&out),
+        Check::Types => toml::from_str::<Config>(&out).map_err(|_| {
+            // The same parse fails again, worded as the config check words it.
+            Config::from_toml_str(&out)
+                .err()
+                .unwrap_or_else(|| ConfigError::new("", "invalid config"))
+        }),
+    };
+    match parsed {
+        Ok(cfg) => Ok((out, cfg)),
+        Err(err) => Err(blame(&out, edits).unwrap_or(EditError::Config(err))),
+    }
+}
+
+/// The edit whose value the parser rejected, if it was one of ours.
+fn blame(text: &str, edits: &[Edit]) -> Option<EditError> {
+    let err = toml::from_str::<Config>(text).err()?;
+    let at = err.span()?;
+    let doc = ImDocument::parse(text).ok()?;
+    let e = edits.iter().rev().find(|e| {
+        lookup(doc.as_item(), &e.path)
+            .ok()
+            .and_then(Item::span)
+            .is_some_and(|s| s.start <= at.start && at.start < s.end.max(s.start + 1))
+    })?;
+    Some(EditError::Edit(format!(
+        "{}: {}",
+        e.origin,
+        reword(err.message())
+    )))
+}
+
+/// serde's "unknown variant `x`, expected `a` or `b`" as "must be a or b".
+fn reword(msg: &str) -> String {
+    let msg = msg.trim();
+    match msg.split_once(", expected ") {
+        Some((head, choices)) if head.starts_with("unknown variant") => {
+            format!("must be {}", choices.replace('`', ""))
+        }
+        _ => msg.to_string(),
+    }
+}
+
+/// The item at `path`, or what is wrong with the path.
+fn lookup<'a>(root: &'a Item, path: &[String]) -> Result<&'a Item, String> {
+    let mut item = root;
+    for (i, seg) in path.iter().enumerate() {
+        let here = path[..i].join(".");
+        let next = match item {
+            Item::ArrayOfTables(a) => match seg.parse::<usize>() {
+                Ok(n) if n < a.len() => item.get(n),
+                _ => {
+                    return Err(format!(
+                        "{here} is a list of {} tables: use {here}.0 … {here}.{}",
+                        a.len(),
+                        a.len().saturating_sub(1)
+                    ))
+                }
+            },
+            Item::Value(Value::Array(a)) => match seg.parse::<usize>() {
+                Ok(n) if n < a.len() => item.get(n),
+                _ => {
+                    return Err(format!(
+                        "{here} is an array of {}: index it with 0 … {}",
+                        a.len(),
+                        a.len().saturating_sub(1)
+                    ))
+                }
+            },
+            _ if item.is_table_like() => item.get(seg.as_str()),
+            _ => return Err(format!("{here} is a value, not a table")),
+        };
+        item = match next {
+            Some(n) if !n.is_none() => n,
+            _ => {
+                let keys = item
+                    .as_table_like()
+                    .map(|t| t.iter().map(|(k, _)| k).collect::<Vec<_>>().join(", "))
+                    .unwrap_or_default();
+                let key = path[..=i].join(".");
+                return Err(if here.is_empty() {
+                    format!("the config has no [{key}] (it has {keys})")
+                } else {
+                    format!("the config has no {key} ([{here}] has {keys})")
+                });
+            }
+        };
+    }
+    Ok(item)
+}
+
+/// Replace the value at `e.path`, keeping the old value's surrounding
+/// whitespace and comment.
+fn set(root: &mut Item, e: &Edit) -> Result<(), String> {
+    let key = e.path.join(".");
+    match lookup(root, &e.path)? {
+        Item::Value(_) => {}
+        _ => return Err(format!("{key} is a table: set one of its keys")),
+    }
+    let mut item = root;
+    for seg in &e.path {
+        // Every segment exists (looked up above), so indexing inserts nothing.
+        item = match seg.parse::<usize>() {
+            Ok(n) if item.is_array_of_tables() || item.is_array() => item.get_mut(n),
+            _ => item.get_mut(seg.as_str()),
+        }
+        .ok_or_else(|| format!("{key}: not found"))?;
+    }
+    let mut value = e.value.clone();
+    if let Item::Value(old) = item {
+        *value.decor_mut() = old.decor().clone();
+    }
+    *item = Item::Value(value);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn default_text() -> String {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/default.toml");
+        std::fs::read_to_string(path).unwrap()
+    }
+
+    fn sets(s: &[&str]) -> Vec<String> {
+        s.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn an_edit_changes_only_its_value_and_keeps_every_comment() {
+        let text = default_text();
+        let out = edit_config_text(
+            &text,
+            &sets(&[
+                "timing.mode=\"lockstep\"",
+                "rt.plant.core=1",
+                "controller.dsmc.lambda_p=[7,7,7]",
+            ]),
+        )
+        .unwrap();
+        let cfg = Config::from_toml_str(&out).unwrap();
+        assert_eq!(cfg.timing.mode, crate::config::ClockMode::Lockstep);
+        assert_eq!(cfg.rt.plant.core, 1);
+        assert_eq!(cfg.controller.dsmc.lambda_p, [7.0; 3]);
+        assert!(out.contains(
+            "mode = \"lockstep\"                 # \"realtime\" (1 kHz wall clock) or \"lockstep\""
+        ));
+        assert!(out.contains("lambda_p = [7,7,7]        # section IV\n"));
+        // Every other line is untouched.
+        let changed: Vec<(&str, &str)> = text
+            .lines()
+            .zip(out.lines())
+            .filter(|(a, b)| a != b)
+            .collect();
+        assert_eq!(changed.len(), 3, "{changed:?}");
+        assert_eq!(text.lines().count(), out.lines().count());
+    }
+
+    #[test]
+    fn no_edit_is_the_identity() {
+        let text = default_text();
+        assert_eq!(edit_config_text(&text, &[]).unwrap(), text);
+    }
+
+    #[test]
+    fn later_edits_win_and_tables_of_arrays_and_arrays_are_indexed() {
+        let out = edit_config_text(
+            &default_text(),
+            &sets(&[
+                "timing.ts=0.002",
+                "timing.ts=0.001",
+                "robot.link.1.mass=6.5",
+                "controller.dsmc.rho.2=0.5",
+            ]),
+        )
+        .unwrap();
+        let cfg = Config::from_toml_str(&out).unwrap();
+        assert_eq!(cfg.timing.ts, 0.001);
+        assert_eq!(cfg.robot.link[1].mass, 6.5);
+        assert_eq!(cfg.robot.link[0].mass, 8.0);
+        assert_eq!(cfg.controller.dsmc.rho, [0.0, 0.0, 0.5]);
+    }
+
+    #[test]
+    fn a_key_the_file_lacks_is_named() {
+        let text = default_text();
+        for (set, want) in [
+            (
+                "timing.tss=0.001",
+                "--set timing.tss=0.001: the config has no timing.tss ([timing] has ts, mode,",
+            ),
+            (
+                "timin.ts=0.001",
+                "--set timin.ts=0.001: the config has no [timin] (it has timing,",
+            ),
+            (
+                "rt.plant.cores=1",
+                "the config has no rt.plant.cores ([rt.plant] has core, fifo_priority, mlockall)",
+            ),
+            ("timing.ts.x=1", "timing.ts is a value, not a table"),
+            (
+                "timing=1",
+                "--set timing=1: timing is a table: set one of its keys",
+            ),
+            (
+                "robot.link.3.mass=1",
+                "robot.link is a list of 3 tables: use robot.link.0 … robot.link.2",
+            ),
+            ("robot.link.mass=1", "robot.link is a list of 3 tables"),
+            ("timing.ts", "--set timing.ts: must be SECTION.KEY=VALUE"),
+            ("timing..ts=1", "'timing..ts' is not a SECTION.KEY path"),
+        ] {
+            let e = edit_config_text(&text, &sets(&[set])).unwrap_err();
+            assert!(e.contains(want), "{set}: {e}");
+            assert_eq!(e.lines().count(), 1, "{e}");
+        }
+    }
+
+    #[test]
+    fn a_value_of_the_wrong_type_or_syntax_is_named() {
+        let text = default_text();
+        for (set, want) in [
+            ("timing.ts=\"fast\"", "--set timing.ts=\"fast\": invalid type: string \"fast\""),
+            ("timing.ts=abc", "--set timing.ts=abc: 'abc' is not a TOML value (a string needs quotes: timing.ts=\"abc\")"),
+            ("timing.mode=lockstep", "'lockstep' is not a TOML value"),
+            ("timing.mode=\"fast\"", "--set timing.mode=\"fast\": must be realtime or lockstep"),
+            ("controller.dsmc.lambda_p=[5,5]", "--set controller.dsmc.lambda_p=[5,5]: invalid length 2"),
+            ("controller.dsmc.lambda_p=[5,\"a\",5]", "--set controller.dsmc.lambda_p=[5,\"a\",5]: invalid type"),
+            ("plant.substeps=2.5", "--set plant.substeps=2.5: invalid type: floating point"),
+        ] {
+            let e = edit_config_text(&text, &sets(&[set])).unwrap_err();
+            assert!(e.contains(want), "{set}: {e}");
+            assert_eq!(e.lines().count(), 1, "{e}");
+        }
+    }
+
+    #[test]
+    fn the_edited_config_is_checked_again_by_every_rule() {
+        let e = edit_config_text(&default_text(), &sets(&["timing.command_deadline=0.002"]))
+            .unwrap_err();
+        assert!(
+            e.starts_with("timing.command_deadline must be > 0 and < Ts"),
+            "{e}"
+        );
+        let e = edit_config_text(
+            &default_text(),
+            &sets(&["controller.dsmc.lambda_p=[5,-5,5]"]),
+        )
+        .unwrap_err();
+        assert!(e.contains("beta must be > 0 (eq. 23)"), "{e}");
+    }
+
+    #[test]
+    fn the_convenience_flags_are_edits_of_the_same_file() {
+        let dir = std::env::temp_dir().join(format!("rrr-cli-unit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("c.toml");
+        std::fs::write(&path, default_text()).unwrap();
+        let o = |mode: Option<&str>, set: &[&str]| Overrides {
+            file: ConfigArgs {
+                config: path.clone(),
+                set: sets(set),
+            },
+            mode: mode.map(String::from),
+            controller: Some("pd".into()),
+            prefix: Some("rrr-x\"y".into()),
+        };
+        let e = o(Some("fast"), &[]).load().unwrap_err();
+        assert_eq!(e, "--mode fast: must be realtime or lockstep");
+        // The quote is a TOML string's, not the file's; the prefix rule then names the field.
+        let e = o(Some("lockstep"), &[]).load().unwrap_err();
+        assert!(e.starts_with("services.prefix must be"), "{e}");
+        assert!(
+            e.ends_with(&format!(
+                "[in {} with --mode lockstep, --controller pd, --prefix rrr-x\"y]",
+                path.display()
+            )),
+            "{e}"
+        );
+        let cfg = o(
+            Some("lockstep"),
+            &["services.prefix=\"rrr-unit\"", "timing.mode=\"realtime\""],
+        )
+        .load()
+        .unwrap();
+        assert_eq!(cfg.timing.mode, crate::config::ClockMode::Realtime);
+        assert_eq!(cfg.controller.law, crate::config::ControlLaw::Pd);
+        assert_eq!(cfg.services.prefix, "rrr-unit");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn unchecked_loading_checks_types_but_no_rule() {
+        let dir = std::env::temp_dir().join(format!("rrr-cli-unit-u{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("c.toml");
+        std::fs::write(&path, default_text()).unwrap();
+        let args = |set: &str| ConfigArgs {
+            config: path.clone(),
+            set: sets(&[set]),
+        };
+        // λp = 50 with the old σ breaks condition (vi): only the checked load says so.
+        let big = args("controller.dsmc.lambda_p=[50,50,50]");
+        assert!(big.load().unwrap_err().contains("condition vi"));
+        let (text, cfg) = big.load_unchecked().unwrap();
+        assert_eq!(cfg.controller.dsmc.lambda_p, [50.0; 3]);
+        assert!(text.contains("lambda_p = [50,50,50]        # section IV"));
+        let e = args("controller.dsmc.lambda_p=[50,50]")
+            .load_unchecked()
+            .unwrap_err();
+        assert!(
+            e.starts_with("--set controller.dsmc.lambda_p=[50,50]: invalid length 2"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn values_are_read_back_in_toml_syntax() {
+        let out =
+            edit_config_text(&default_text(), &sets(&["reference.dwell_after=16.5"])).unwrap();
+        let v = config_values(
+            &out,
+            &sets(&[
+                "rt.plant.fifo_priority",
+                "reference.dwell_after",
+                "timing.mode",
+                "controller.dsmc.lambda_d",
+            ]),
+        )
+        .unwrap();
+        assert_eq!(v, ["80", "16.5", "\"realtime\"", "[1.0, 1.0, 1.0]"]);
+        let e = config_values(&out, &sets(&["reference.nope"])).unwrap_err();
+        assert!(
+            e.starts_with("--get reference.nope: the config has no reference.nope"),
+            "{e}"
+        );
+    }
 }

@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use rrr_common::cli::edit_config_text;
 use rrr_common::Config;
 
 use crate::calibrate;
@@ -52,31 +53,8 @@ pub fn read_vbar(path: &Path) -> Result<Vec<[f64; 3]>, String> {
     Ok(out)
 }
 
-/// Replace `key = …` inside `[section]` of a TOML text, keeping comments.
-fn replace_in_section(text: &str, section: &str, key: &str, value: &str) -> Option<String> {
-    let mut out = String::with_capacity(text.len());
-    let mut inside = false;
-    let mut done = false;
-    for line in text.split_inclusive('\n') {
-        let t = line.trim_start();
-        if t.starts_with('[') {
-            inside = t.trim_end() == format!("[{section}]");
-        }
-        if inside && !done && t.starts_with(key) && t[key.len()..].trim_start().starts_with('=') {
-            let comment = line
-                .find('#')
-                .map(|i| format!("  {}", line[i..].trim_end()))
-                .unwrap_or_default();
-            out.push_str(&format!("{key} = {value}{comment}\n"));
-            done = true;
-            continue;
-        }
-        out.push_str(line);
-    }
-    done.then_some(out)
-}
-
-/// The calibrated config text: `config_text` with μ and σ replaced.
+/// The calibrated config text: `config_text` with μ and σ replaced
+/// (comments kept), checked again.
 pub fn calibrated_config(
     config_text: &str,
     cfg: &Config,
@@ -90,17 +68,16 @@ pub fn calibrated_config(
         c.margin,
         c.sigma_factor,
     );
+    // {:?} prints the shortest text that reads back to the same f64.
     let fmt = |v: [f64; 3]| format!("[{:?}, {:?}, {:?}]", v[0], v[1], v[2]);
-    let text = replace_in_section(config_text, "controller.dsmc", "mu", &fmt(d.mu))
-        .and_then(|t| replace_in_section(&t, "controller.dsmc", "sigma", &fmt(d.sigma)));
-    let text = match text {
-        Some(t) => t,
-        None => {
-            let mut new = cfg.clone();
-            new.controller.dsmc = d.clone();
-            new.to_toml_string()
-        }
-    };
+    let text = edit_config_text(
+        config_text,
+        &[
+            format!("controller.dsmc.mu={}", fmt(d.mu)),
+            format!("controller.dsmc.sigma={}", fmt(d.sigma)),
+        ],
+    )
+    .map_err(|e| format!("calibrated config is invalid: {e}"))?;
     let check =
         Config::from_toml_str(&text).map_err(|e| format!("calibrated config is invalid: {e}"))?;
     Ok((text, check.controller.dsmc.mu, check.controller.dsmc.sigma))

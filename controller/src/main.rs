@@ -4,7 +4,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use rrr_common::cli::{apply_overrides, bad_input, load_config, Overrides};
+use rrr_common::cli::{
+    bad_input, config_command, runtime_failure, ConfigArgs, ConfigCmd, Overrides,
+};
 use rrr_common::{rt, transport};
 use rrr_controller::process::{ControllerLoop, Outcome};
 use rrr_controller::{calibrate_cli, gains};
@@ -34,8 +36,8 @@ enum Cmd {
         /// Directory of the PD run (holds trajectory.csv).
         #[arg(long)]
         run: PathBuf,
-        #[arg(long, default_value = "config/default.toml")]
-        config: PathBuf,
+        #[command(flatten)]
+        config: ConfigArgs,
         /// The calibrated config to write.
         #[arg(long)]
         out: PathBuf,
@@ -43,23 +45,21 @@ enum Cmd {
     /// Print the controller and observer gains as JSON, or with --beta-sweep
     /// the table of Fig. 1 (kappa_p, kappa_d and 2 sqrt(kappa_p) against beta).
     Gains {
-        #[arg(long, default_value = "config/default.toml")]
-        config: PathBuf,
+        #[command(flatten)]
+        config: ConfigArgs,
         #[arg(long)]
         beta_sweep: bool,
         /// With --beta-sweep: JSON instead of a text table.
         #[arg(long)]
         json: bool,
     },
-}
-
-fn fail(msg: impl std::fmt::Display) -> ExitCode {
-    eprintln!("{PROGRAM}: error: {msg}");
-    ExitCode::from(1)
+    /// The config with every --set applied and checked: written to --out
+    /// with its comments, or printed; --get prints single values.
+    Config(ConfigCmd),
 }
 
 fn run(overrides: Overrides) -> ExitCode {
-    let cfg = match apply_overrides(&overrides) {
+    let cfg = match overrides.load() {
         Ok(c) => c,
         Err(e) => return bad_input(PROGRAM, e),
     };
@@ -69,20 +69,20 @@ fn run(overrides: Overrides) -> ExitCode {
     rt::install_termination_handler();
     let node = match transport::node(&transport::Names::new(&cfg.services.prefix), "controller") {
         Ok(n) => n,
-        Err(e) => return fail(e),
+        Err(e) => return runtime_failure(PROGRAM, e),
     };
     let mut lp = match ControllerLoop::new(&cfg, &node) {
         Ok(l) => l,
-        Err(e) => return fail(e),
+        Err(e) => return runtime_failure(PROGRAM, e),
     };
     if let Err(e) = lp.wait_for_plant(cfg.timing.peer_timeout) {
-        return fail(e);
+        return runtime_failure(PROGRAM, e);
     }
     let _rt = rt::setup(PROGRAM, &cfg.rt.controller);
 
     let outcome = match lp.run() {
         Ok(o) => o,
-        Err(e) => return fail(e),
+        Err(e) => return runtime_failure(PROGRAM, e),
     };
 
     let s = lp.stats;
@@ -107,10 +107,10 @@ fn run(overrides: Overrides) -> ExitCode {
             );
             ExitCode::SUCCESS
         }
-        Outcome::PlantLost => fail(format!(
-            "the plant is gone (last sample k = {:?})",
-            s.last_k
-        )),
+        Outcome::PlantLost => runtime_failure(
+            PROGRAM,
+            format!("the plant is gone (last sample k = {:?})", s.last_k),
+        ),
     }
 }
 
@@ -124,32 +124,27 @@ fn main() -> ExitCode {
             beta_sweep,
             json,
         } => gains_cmd(config, beta_sweep, json),
+        Cmd::Config(c) => config_command(PROGRAM, &c),
     }
 }
 
-fn calibrate_cmd(
-    run: &std::path::Path,
-    config: &std::path::Path,
-    out: &std::path::Path,
-) -> ExitCode {
-    let cfg = match load_config(config) {
-        Ok(c) => c,
+fn calibrate_cmd(run: &std::path::Path, config: &ConfigArgs, out: &std::path::Path) -> ExitCode {
+    // σ is recomputed, so the rules are checked on the calibrated config only.
+    let (text, cfg) = match config.load_unchecked() {
+        Ok(r) => r,
         Err(e) => return bad_input(PROGRAM, e),
-    };
-    let text = match std::fs::read_to_string(config) {
-        Ok(t) => t,
-        Err(e) => return bad_input(PROGRAM, format!("cannot read {}: {e}", config.display())),
     };
     let v_bar = match calibrate_cli::read_vbar(&run.join("trajectory.csv")) {
         Ok(v) => v,
         Err(e) => return bad_input(PROGRAM, format!("--run: {e}")),
     };
+    // μ and σ meet condition (vi) by construction: any rule broken is the input's.
     let (new_text, mu, sigma) = match calibrate_cli::calibrated_config(&text, &cfg, &v_bar) {
         Ok(r) => r,
-        Err(e) => return fail(e),
+        Err(e) => return bad_input(PROGRAM, e),
     };
-    if let Err(e) = std::fs::write(out, new_text) {
-        return fail(format!("cannot write {}: {e}", out.display()));
+    if let Err(e) = rrr_common::cli::write_file(out, &new_text) {
+        return runtime_failure(PROGRAM, e);
     }
     println!(
         "{}",
@@ -158,38 +153,35 @@ fn calibrate_cmd(
     ExitCode::SUCCESS
 }
 
-fn gains_cmd(config: PathBuf, beta_sweep: bool, json: bool) -> ExitCode {
-    {
-        {
-            let cfg = match load_config(&config) {
-                Ok(c) => c,
-                Err(e) => return bad_input(PROGRAM, e),
-            };
-            if beta_sweep {
-                let (rows, crossing) = gains::beta_sweep(cfg.timing.ts);
-                if json {
-                    let out = serde_json::json!({ "Ts": cfg.timing.ts, "rows": rows, "crossing_beta": crossing });
-                    println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
-                } else {
-                    println!("# Fig. 1 at Ts = {} s: eq. (21b)", cfg.timing.ts);
-                    println!(
-                        "{:>12} {:>16} {:>16} {:>16}",
-                        "beta", "kappa_p", "kappa_d", "2*sqrt(kappa_p)"
-                    );
-                    for r in &rows {
-                        println!(
-                            "{:>12.4} {:>16.6} {:>16.6} {:>16.6}",
-                            r.beta, r.kappa_p, r.kappa_d, r.two_sqrt_kappa_p
-                        );
-                    }
-                    println!("# kappa_d = 2*sqrt(kappa_p) at beta = {crossing:.4}");
-                }
-            } else {
-                match gains::gains(&cfg) {
-                    Ok(g) => println!("{}", serde_json::to_string_pretty(&g).unwrap_or_default()),
-                    Err(e) => return bad_input(PROGRAM, e),
-                }
+fn gains_cmd(config: ConfigArgs, beta_sweep: bool, json: bool) -> ExitCode {
+    let cfg = match config.load() {
+        Ok((_, c)) => c,
+        Err(e) => return bad_input(PROGRAM, e),
+    };
+    if beta_sweep {
+        let (rows, crossing) = gains::beta_sweep(cfg.timing.ts);
+        if json {
+            let out =
+                serde_json::json!({ "Ts": cfg.timing.ts, "rows": rows, "crossing_beta": crossing });
+            println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
+        } else {
+            println!("# Fig. 1 at Ts = {} s: eq. (21b)", cfg.timing.ts);
+            println!(
+                "{:>12} {:>16} {:>16} {:>16}",
+                "beta", "kappa_p", "kappa_d", "2*sqrt(kappa_p)"
+            );
+            for r in &rows {
+                println!(
+                    "{:>12.4} {:>16.6} {:>16.6} {:>16.6}",
+                    r.beta, r.kappa_p, r.kappa_d, r.two_sqrt_kappa_p
+                );
             }
+            println!("# kappa_d = 2*sqrt(kappa_p) at beta = {crossing:.4}");
+        }
+    } else {
+        match gains::gains(&cfg) {
+            Ok(g) => println!("{}", serde_json::to_string_pretty(&g).unwrap_or_default()),
+            Err(e) => return bad_input(PROGRAM, e),
         }
     }
     ExitCode::SUCCESS

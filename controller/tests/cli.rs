@@ -126,3 +126,220 @@ fn bad_config_gives_one_line_and_exit_code_2() {
     let out = run(&["gains", "--no-such-flag"]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// One error line, exit code 2, naming `want`.
+fn assert_bad_input(args: &[&str], want: &str) {
+    let out = run(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert!(err.contains(want), "{args:?}: want {want:?} in {err}");
+    assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+}
+
+#[test]
+fn set_changes_the_gains_and_a_bad_set_exits_2_naming_it() {
+    let cfg = default_config();
+    let cfg = cfg.to_str().unwrap();
+    let out = run(&[
+        "gains",
+        "--config",
+        cfg,
+        "--set",
+        "controller.dsmc.lambda_p=[7,7,7]",
+        "--set",
+        "controller.dsmc.lambda_d=[1.0, 1.0, 1.0]",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for j in v["joints"].as_array().unwrap() {
+        assert_eq!(j["beta"], 7.0);
+        assert_eq!(j["lambda_p"], 7.0);
+    }
+    let out = run(&[
+        "gains",
+        "--config",
+        cfg,
+        "--set",
+        "timing.ts=0.0008",
+        "--beta-sweep",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["Ts"], 0.0008);
+
+    assert_bad_input(
+        &[
+            "gains",
+            "--config",
+            cfg,
+            "--set",
+            "controller.dsmc.lambdap=[7,7,7]",
+        ],
+        "--set controller.dsmc.lambdap=[7,7,7]: the config has no controller.dsmc.lambdap",
+    );
+    assert_bad_input(
+        &[
+            "gains",
+            "--config",
+            cfg,
+            "--set",
+            "controller.dsmc.lambda_p=\"fast\"",
+        ],
+        "--set controller.dsmc.lambda_p=\"fast\": invalid type: string \"fast\"",
+    );
+    assert_bad_input(
+        &[
+            "gains",
+            "--config",
+            cfg,
+            "--set",
+            "controller.dsmc.lambda_p=[7,7",
+        ],
+        "'[7,7' is not a TOML value",
+    );
+    assert_bad_input(
+        &[
+            "calibrate",
+            "--run",
+            "/nonexistent",
+            "--out",
+            "/tmp/x.toml",
+            "--config",
+            cfg,
+            "--set",
+            "observer.q=1",
+        ],
+        "--set observer.q=1: the config has no observer.q",
+    );
+    // A valid TOML edit that breaks a rule names the field, the file and the edit.
+    assert_bad_input(
+        &[
+            "gains",
+            "--config",
+            cfg,
+            "--set",
+            "controller.dsmc.lambda_p=[5,-5,5]",
+        ],
+        "beta must be > 0 (eq. 23)",
+    );
+    assert_bad_input(
+        &[
+            "gains",
+            "--config",
+            cfg,
+            "--set",
+            "controller.dsmc.lambda_p=[5,-5,5]",
+        ],
+        "with --set controller.dsmc.lambda_p=[5,-5,5]]",
+    );
+}
+
+#[test]
+fn config_writes_the_edited_file_with_its_comments_and_prints_values() {
+    let cfg = default_config();
+    let cfg = cfg.to_str().unwrap();
+    let path = std::env::temp_dir().join(format!(
+        "rrr-controller-cli-{}-config.toml",
+        std::process::id()
+    ));
+    let out = run(&[
+        "config",
+        "--config",
+        cfg,
+        "--set",
+        "timing.mode=\"lockstep\"",
+        "--set",
+        "rt.controller.core=1",
+        "--out",
+        path.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&path).unwrap();
+    let original = std::fs::read_to_string(default_config()).unwrap();
+    assert!(
+        text.contains("# Plant and controller share core 0"),
+        "{text}"
+    );
+    assert_eq!(text.lines().count(), original.lines().count());
+    let c = rrr_common::Config::from_toml_str(&text).unwrap();
+    assert_eq!(c.timing.mode, rrr_common::config::ClockMode::Lockstep);
+    assert_eq!(c.rt.controller.core, 1);
+
+    let out = run(&[
+        "config",
+        "--config",
+        path.to_str().unwrap(),
+        "--set",
+        "reference.dwell_after=16.5",
+        "--get",
+        "reference.dwell_after",
+        "--get",
+        "rt.controller.core",
+        "--get",
+        "timing.mode",
+    ]);
+    let _ = std::fs::remove_file(&path);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        String::from_utf8_lossy(&out.stdout),
+        "16.5\n1\n\"lockstep\"\n"
+    );
+    assert_bad_input(
+        &["config", "--config", cfg, "--get", "reference.nope"],
+        "--get reference.nope: the config has no reference.nope",
+    );
+}
+
+#[test]
+fn calibrate_takes_set_and_sets_sigma_by_condition_vi_for_the_edited_lambda() {
+    let dir = std::env::temp_dir().join(format!("rrr-controller-cli-{}-cal", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("trajectory.csv"),
+        "k,v_bar_1,v_bar_2,v_bar_3\n0,NaN,NaN,NaN\n1,1.0,-2.0,0.5\n2,-1.5,1.0,0.25\n",
+    )
+    .unwrap();
+    let out_cfg = dir.join("cal.toml");
+    let out = run(&[
+        "calibrate",
+        "--run",
+        dir.to_str().unwrap(),
+        "--config",
+        default_config().to_str().unwrap(),
+        "--set",
+        "controller.dsmc.lambda_p=[50, 50, 50]",
+        "--out",
+        out_cfg.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&out_cfg).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(
+        text.contains("lambda_p = [50, 50, 50]        # section IV"),
+        "{text}"
+    );
+    assert!(text.contains("mu = [4.5, 6.0, 1.5]\n"), "{text}");
+    let c = rrr_common::Config::from_toml_str(&text).unwrap();
+    let d = &c.controller.dsmc;
+    // margin 3, factor 1.01, Ts = 1 ms.
+    assert_eq!(d.mu, [4.5, 6.0, 1.5]);
+    for i in 0..3 {
+        assert_eq!(d.sigma[i], 1.01 * (0.5 * 0.001 * 50.0 + 1.0) * d.mu[i]);
+    }
+}

@@ -1,13 +1,12 @@
 //! `rrr-plant-sim`: the simulated RRR robot. It owns the 1 kHz clock,
 //! publishes encoder samples and applies torque commands.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::{Parser, Subcommand};
 use nalgebra::Vector3;
-use rrr_common::cli::{apply_overrides, bad_input, load_config, parse_vec3, Overrides};
+use rrr_common::cli::{bad_input, parse_vec3, runtime_failure, ConfigArgs, Overrides};
 use rrr_common::{rt, transport, Robot};
 use rrr_plant_sim::process::{self, Outcome, PlantLoop};
 use serde_json::json;
@@ -33,8 +32,8 @@ enum Cmd {
     },
     /// Print the nominal model at one state as JSON: M, bias, friction, tau (eq. 1).
     Model {
-        #[arg(long, default_value = "config/default.toml")]
-        config: PathBuf,
+        #[command(flatten)]
+        config: ConfigArgs,
         /// Joint positions q1,q2,q3 [rad].
         #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
         q: [f64; 3],
@@ -51,9 +50,9 @@ fn rows(m: &nalgebra::Matrix3<f64>) -> [[f64; 3]; 3] {
     core::array::from_fn(|i| core::array::from_fn(|j| m[(i, j)]))
 }
 
-fn model(config: PathBuf, q: [f64; 3], qd: [f64; 3], qdd: [f64; 3]) -> ExitCode {
-    let cfg = match load_config(&config) {
-        Ok(c) => c,
+fn model(config: ConfigArgs, q: [f64; 3], qd: [f64; 3], qdd: [f64; 3]) -> ExitCode {
+    let cfg = match config.load() {
+        Ok((_, c)) => c,
         Err(e) => return bad_input(PROGRAM, e),
     };
     let robot = Robot::from_config(&cfg.robot);
@@ -77,7 +76,7 @@ fn model(config: PathBuf, q: [f64; 3], qd: [f64; 3], qdd: [f64; 3]) -> ExitCode 
 }
 
 fn run(overrides: Overrides) -> ExitCode {
-    let cfg = match apply_overrides(&overrides) {
+    let cfg = match overrides.load() {
         Ok(c) => c,
         Err(e) => return bad_input(PROGRAM, e),
     };
@@ -87,15 +86,15 @@ fn run(overrides: Overrides) -> ExitCode {
     rt::install_termination_handler();
     let node = match transport::node(&transport::Names::new(&cfg.services.prefix), "plant") {
         Ok(n) => n,
-        Err(e) => return fail(e),
+        Err(e) => return runtime_failure(PROGRAM, e),
     };
     let mut lp = match PlantLoop::new(&cfg, &node) {
         Ok(l) => l,
-        Err(e) => return fail(e),
+        Err(e) => return runtime_failure(PROGRAM, e),
     };
     let supervised = match lp.wait_for_peers(cfg.timing.peer_timeout, cfg.timing.supervisor_wait) {
         Ok(s) => s,
-        Err(e) => return fail(e),
+        Err(e) => return runtime_failure(PROGRAM, e),
     };
     if !supervised {
         eprintln!("{PROGRAM}: note: no supervisor connected; running unsupervised");
@@ -144,16 +143,14 @@ fn run(overrides: Overrides) -> ExitCode {
             );
             ExitCode::SUCCESS
         }
-        Outcome::ControllerLost => fail(format!(
-            "the controller stopped answering at k = {} and its node is gone",
-            s.ticks
-        )),
+        Outcome::ControllerLost => runtime_failure(
+            PROGRAM,
+            format!(
+                "the controller stopped answering at k = {} and its node is gone",
+                s.ticks
+            ),
+        ),
     }
-}
-
-fn fail(msg: impl std::fmt::Display) -> ExitCode {
-    eprintln!("{PROGRAM}: error: {msg}");
-    ExitCode::from(1)
 }
 
 fn main() -> ExitCode {

@@ -75,3 +75,59 @@ fn bad_vectors_and_configs_exit_2_without_panicking() {
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn set_edits_the_model_and_bad_sets_exit_2_with_one_line() {
+    let cfg = default_config();
+    let cfg = cfg.to_str().unwrap();
+    let m11 = |extra: &[&str]| {
+        let mut args = vec!["model", "--config", cfg, "--q", "0,0,0"];
+        args.extend_from_slice(extra);
+        let out = run(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        v["M"][0][0].as_f64().unwrap()
+    };
+    let heavier = m11(&["--set", "robot.rotor_inertia=[0.5, 0.02, 0.008]"]);
+    assert!((heavier - m11(&[]) - 0.42).abs() < 1e-12, "{heavier}");
+    for (args, want) in [
+        (
+            vec!["run", "--config", cfg, "--set", "rt.plant.cpu=1"],
+            "--set rt.plant.cpu=1: the config has no rt.plant.cpu ([rt.plant] has core,",
+        ),
+        (
+            vec!["run", "--config", cfg, "--set", "rt.plant.core=\"zero\""],
+            "--set rt.plant.core=\"zero\": invalid type: string \"zero\"",
+        ),
+        (
+            vec!["run", "--config", cfg, "--set", "timing.mode=\"fast\""],
+            "--set timing.mode=\"fast\": must be realtime or lockstep",
+        ),
+        (
+            vec!["run", "--config", cfg, "--mode", "fast"],
+            "--mode fast: must be realtime or lockstep",
+        ),
+        (
+            vec![
+                "model",
+                "--config",
+                cfg,
+                "--q",
+                "0,0,0",
+                "--set",
+                "robot.link.3.mass=1",
+            ],
+            "robot.link is a list of 3 tables",
+        ),
+    ] {
+        let out = run(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: want {want:?} in {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+    }
+}

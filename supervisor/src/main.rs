@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use iceoryx2::service::port_factory::PortFactory as _;
-use rrr_common::cli::{apply_overrides, bad_input, Overrides};
+use rrr_common::cli::{bad_input, runtime_failure, Overrides};
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated};
 use rrr_common::transport::{self, Liveness, Names, Services};
@@ -72,11 +72,6 @@ enum End {
     Terminated,
 }
 
-fn fail(msg: impl std::fmt::Display) -> ExitCode {
-    eprintln!("{PROGRAM}: error: {msg}");
-    ExitCode::from(1)
-}
-
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.cmd {
@@ -103,7 +98,7 @@ fn run(args: RunArgs) -> ExitCode {
         out,
         live,
     } = args;
-    let cfg = match apply_overrides(&overrides) {
+    let cfg = match overrides.load() {
         Ok(c) => c,
         Err(e) => return bad_input(PROGRAM, e),
     };
@@ -117,11 +112,11 @@ fn run(args: RunArgs) -> ExitCode {
     let names = Names::new(&cfg.services.prefix);
     let node = match transport::node(&names, "supervisor") {
         Ok(n) => n,
-        Err(e) => return fail(e),
+        Err(e) => return runtime_failure(PROGRAM, e),
     };
     let services = match Services::open(&node, &names, cfg.services.telemetry_buffer) {
         Ok(s) => s,
-        Err(e) => return fail(e),
+        Err(e) => return runtime_failure(PROGRAM, e),
     };
     let ports = (|| -> Result<_, String> {
         Ok((
@@ -140,7 +135,7 @@ fn run(args: RunArgs) -> ExitCode {
     })();
     let (plant_sub, ctrl_sub, heartbeat) = match ports {
         Ok(p) => p,
-        Err(e) => return fail(e),
+        Err(e) => return runtime_failure(PROGRAM, e),
     };
     let _rt = rt::setup(PROGRAM, &cfg.rt.supervisor);
 
@@ -164,11 +159,14 @@ fn run(args: RunArgs) -> ExitCode {
         }
         if now_ns() - start > (cfg.timing.peer_timeout * 1e9) as u64 {
             view.finish();
-            return fail(format!(
-                "no plant publishes on {} within {} s (timing.peer_timeout)",
-                names.telemetry_plant(),
-                cfg.timing.peer_timeout
-            ));
+            return runtime_failure(
+                PROGRAM,
+                format!(
+                    "no plant publishes on {} within {} s (timing.peer_timeout)",
+                    names.telemetry_plant(),
+                    cfg.timing.peer_timeout
+                ),
+            );
         }
         view.update(&mon, &state, now_ns(), false);
         std::thread::sleep(std::time::Duration::from_millis(2));
@@ -319,15 +317,18 @@ fn run(args: RunArgs) -> ExitCode {
     view.finish();
     let report = mon.report(plant, controller);
     if let Err(e) = write_outputs(&out, &mon, &report) {
-        return fail(e);
+        return runtime_failure(PROGRAM, e);
     }
     print_summary(&cfg, &mon, &report, &out);
     match end {
         End::Finished | End::PlantAborted | End::Terminated => ExitCode::SUCCESS,
-        End::PlantDead => fail(format!(
-            "the plant died at k = {:?}; recordings are complete up to it",
-            mon.last_plant_k
-        )),
+        End::PlantDead => runtime_failure(
+            PROGRAM,
+            format!(
+                "the plant died at k = {:?}; recordings are complete up to it",
+                mon.last_plant_k
+            ),
+        ),
     }
 }
 

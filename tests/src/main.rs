@@ -5,12 +5,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use rrr_common::config::ControlLaw;
-use rrr_common::Config;
+use rrr_common::cli::{bad_input, runtime_failure, ConfigArgs, Overrides};
+
+const PROGRAM: &str = "rrr-inprocess";
 
 #[derive(Parser)]
 #[command(
-    name = "rrr-inprocess",
+    name = PROGRAM,
     about = "Run the RRR experiment in one process (plant + controller libraries)"
 )]
 struct Cli {
@@ -22,72 +23,57 @@ struct Cli {
 enum Cmd {
     /// Run the experiment and print a JSON summary.
     Run {
-        #[arg(long, default_value = "config/default.toml")]
-        config: PathBuf,
-        /// Override controller.law.
-        #[arg(long)]
-        controller: Option<String>,
+        #[command(flatten)]
+        overrides: Overrides,
         /// Also write every sample as CSV.
         #[arg(long)]
         csv: Option<PathBuf>,
     },
     /// Section IV: PD run, then mu and sigma; prints the calibrated [controller.dsmc].
     Calibrate {
-        #[arg(long, default_value = "config/default.toml")]
-        config: PathBuf,
+        #[command(flatten)]
+        config: ConfigArgs,
     },
     /// Closed-loop DSMC runs over beta = lambda_p / lambda_d.
     BetaSweep {
-        #[arg(long, default_value = "config/default.toml")]
-        config: PathBuf,
+        #[command(flatten)]
+        config: ConfigArgs,
         #[arg(long, value_delimiter = ',')]
         betas: Option<Vec<f64>>,
     },
 }
 
-fn fail(msg: impl std::fmt::Display) -> ExitCode {
-    eprintln!("rrr-inprocess: error: {msg}");
-    ExitCode::from(2)
-}
-
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Run {
-            config,
-            controller,
-            csv,
-        } => {
-            let mut cfg = match Config::load(&config) {
+        Cmd::Run { overrides, csv } => {
+            let cfg = match overrides.load() {
                 Ok(c) => c,
-                Err(e) => return fail(e),
+                Err(e) => return bad_input(PROGRAM, e),
             };
-            match controller.as_deref() {
-                None => {}
-                Some("dsmc") => cfg.controller.law = ControlLaw::Dsmc,
-                Some("pd") => cfg.controller.law = ControlLaw::Pd,
-                Some(other) => return fail(format!("--controller {other}: must be dsmc or pd")),
-            }
             let run = match rrr_tests::run(&cfg) {
                 Ok(r) => r,
-                Err(e) => return fail(e),
+                Err(e) => return bad_input(PROGRAM, e),
             };
             let s = rrr_tests::summarize(&cfg, &run);
             if let Some(path) = csv {
                 if let Err(e) = std::fs::write(&path, rrr_tests::to_csv(&run)) {
-                    return fail(format!("cannot write {}: {e}", path.display()));
+                    return runtime_failure(
+                        PROGRAM,
+                        format!("cannot write {}: {e}", path.display()),
+                    );
                 }
             }
             println!("{}", serde_json::to_string_pretty(&s).unwrap_or_default());
         }
         Cmd::Calibrate { config } => {
-            let cfg = match Config::load(&config) {
-                Ok(c) => c,
-                Err(e) => return fail(e),
+            let cfg = match config.load() {
+                Ok((_, c)) => c,
+                Err(e) => return bad_input(PROGRAM, e),
             };
             let (cal, pd) = match rrr_tests::calibrate_in_process(&cfg) {
                 Ok(r) => r,
-                Err(e) => return fail(e),
+                Err(e) => return bad_input(PROGRAM, e),
             };
             let s = rrr_tests::summarize(&cfg, &pd);
             eprintln!(
@@ -98,9 +84,9 @@ fn main() -> ExitCode {
             println!("mu = {:?}\nsigma = {:?}", d.mu, d.sigma);
         }
         Cmd::BetaSweep { config, betas } => {
-            let cfg = match Config::load(&config) {
-                Ok(c) => c,
-                Err(e) => return fail(e),
+            let cfg = match config.load() {
+                Ok((_, c)) => c,
+                Err(e) => return bad_input(PROGRAM, e),
             };
             let betas = betas.unwrap_or_else(|| {
                 vec![
@@ -134,7 +120,7 @@ fn main() -> ExitCode {
                         None => println!("# not stable within S^rs at the smallest beta"),
                     }
                 }
-                Err(e) => return fail(e),
+                Err(e) => return bad_input(PROGRAM, e),
             }
         }
     }

@@ -4,7 +4,8 @@
 
 use std::path::PathBuf;
 
-use rrr_bench::{bad_input, histogram, record, summary, write_hgrm, Args};
+use rrr_bench::{histogram, record, summary, write_hgrm, Args};
+use rrr_common::cli::Exit;
 
 const PROGRAM: &str = "rrr-bench-hgrm";
 const USAGE: &str = "\
@@ -19,7 +20,7 @@ fn main() {
     let column = a.required("--column").to_string();
     let out = PathBuf::from(a.required("--out"));
     let text = std::fs::read_to_string(&csv).unwrap_or_else(|e| {
-        bad_input(
+        Exit::BadInput.exit(
             PROGRAM,
             format!("--csv {}: cannot read: {e}", csv.display()),
         )
@@ -27,7 +28,7 @@ fn main() {
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
     let Some(col) = header.split(',').position(|h| h.trim() == column) else {
-        bad_input(
+        Exit::BadInput.exit(
             PROGRAM,
             format!(
                 "--column {column}: not in the header of {} ({header})",
@@ -45,7 +46,7 @@ fn main() {
         match field.parse::<i64>() {
             Ok(v) if v < 0 => skipped += 1,
             Ok(v) => record(&mut h, v),
-            Err(_) => bad_input(
+            Err(_) => Exit::BadInput.exit(
                 PROGRAM,
                 format!(
                     "--csv {} line {}: column {column} = '{field}' is not an integer",
@@ -56,7 +57,7 @@ fn main() {
         }
     }
     if let Err(e) = write_hgrm(&out, &h) {
-        bad_input(PROGRAM, format!("--out {}: {e}", out.display()));
+        Exit::BadInput.exit(PROGRAM, format!("--out {}: {e}", out.display()));
     }
     let j = serde_json::json!({ "tool": PROGRAM, "column": column, "skipped_negative": skipped, "summary_ns": summary(&h) });
     println!("{}", serde_json::to_string(&j).unwrap_or_default());

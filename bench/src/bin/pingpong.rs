@@ -12,8 +12,9 @@ use std::time::Duration;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
 use iceoryx2::service::port_factory::PortFactory as _;
-use rrr_bench::{bad_input, check_writable, histogram, record, summary, write_hgrm, Args};
+use rrr_bench::{check_writable, histogram, record, summary, write_hgrm, Args};
 use rrr_common::alloc;
+use rrr_common::cli::Exit;
 use rrr_common::config::RtConfig;
 use rrr_common::msg::{EncoderMsg, TorqueMsg, FLAG_END_OF_RUN};
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
@@ -87,9 +88,9 @@ fn main() {
     let a = Args::parse(PROGRAM, KNOWN, USAGE);
     let role = a
         .get("--role")
-        .unwrap_or_else(|| bad_input(PROGRAM, "--role: required (ping or pong)"));
+        .unwrap_or_else(|| Exit::BadInput.exit(PROGRAM, "--role: required (ping or pong)"));
     if role != "ping" && role != "pong" {
-        bad_input(PROGRAM, format!("--role {role}: must be ping or pong"));
+        Exit::BadInput.exit(PROGRAM, format!("--role {role}: must be ping or pong"));
     }
     let prefix = a.required("--prefix").to_string();
     let wake_name = a
@@ -120,7 +121,7 @@ fn main() {
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || "-_./".contains(c))
     {
-        bad_input(
+        Exit::BadInput.exit(
             PROGRAM,
             format!(
                 "--prefix {}: must be 1-64 characters of [A-Za-z0-9-_./]",
@@ -134,8 +135,7 @@ fn main() {
     rt::install_termination_handler();
     let r = if role == "ping" { ping(&o) } else { pong(&o) };
     if let Err(e) = r {
-        eprintln!("{PROGRAM}: error: {e}");
-        std::process::exit(1);
+        Exit::Runtime.exit(PROGRAM, e);
     }
 }
 

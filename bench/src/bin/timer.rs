@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 
 use rrr_bench::{check_writable, histogram, record, summary, write_hgrm, Args};
+use rrr_common::cli::Exit;
 use rrr_common::config::RtConfig;
 use rrr_common::rt::{self, now_ns, sleep_until_ns};
 
@@ -56,8 +57,7 @@ fn main() {
     }
     if let Some(p) = &out {
         if let Err(e) = write_hgrm(p, &lateness) {
-            eprintln!("{PROGRAM}: error: {e}");
-            std::process::exit(1);
+            Exit::Runtime.exit(PROGRAM, e);
         }
     }
     let j = serde_json::json!({
@@ -73,6 +73,6 @@ fn main() {
             "{PROGRAM}: stopped by {} after {ran} of {samples} ticks",
             rt::termination_signal().unwrap_or("signal")
         );
-        std::process::exit(1);
+        std::process::exit(Exit::Runtime.code().into());
     }
 }

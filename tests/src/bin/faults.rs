@@ -4,7 +4,10 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use rrr_common::cli::{bad_input, runtime_failure, Exit};
 use rrr_tests::faults::{run_scenario, scenarios, table};
+
+const PROGRAM: &str = "rrr-faults";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -19,16 +22,17 @@ fn main() -> ExitCode {
             }
             a if !a.starts_with('-') && which.is_none() => which = Some(a.to_string()),
             a => {
-                eprintln!("rrr-faults: error: unexpected argument '{a}' (usage: rrr-faults SCENARIO|all|list [--out DIR])");
-                return ExitCode::from(2);
+                return bad_input(
+                    PROGRAM,
+                    format!("unexpected argument '{a}' (usage: rrr-faults SCENARIO|all|list [--out DIR])"),
+                );
             }
         }
         i += 1;
     }
     let all = scenarios();
     let Some(which) = which else {
-        eprintln!("rrr-faults: error: name a scenario, 'all' or 'list'");
-        return ExitCode::from(2);
+        return bad_input(PROGRAM, "name a scenario, 'all' or 'list'");
     };
     if which == "list" {
         for s in &all {
@@ -41,12 +45,13 @@ fn main() -> ExitCode {
         .filter(|s| which == "all" || s.name == which)
         .collect();
     if chosen.is_empty() {
-        eprintln!("rrr-faults: error: no scenario '{which}' (see 'rrr-faults list')");
-        return ExitCode::from(2);
+        return bad_input(
+            PROGRAM,
+            format!("no scenario '{which}' (see 'rrr-faults list')"),
+        );
     }
     if let Err(e) = std::fs::create_dir_all(&out) {
-        eprintln!("rrr-faults: error: --out {}: {e}", out.display());
-        return ExitCode::from(2);
+        return bad_input(PROGRAM, format!("--out {}: {e}", out.display()));
     }
     let mut verdicts = Vec::new();
     for s in chosen {
@@ -55,13 +60,13 @@ fn main() -> ExitCode {
     }
     let json = serde_json::to_string_pretty(&verdicts).unwrap_or_default();
     if let Err(e) = std::fs::write(out.join("faults.json"), json + "\n") {
-        eprintln!("rrr-faults: error: cannot write faults.json: {e}");
-        return ExitCode::from(1);
+        return runtime_failure(PROGRAM, format!("cannot write faults.json: {e}"));
     }
     print!("{}", table(&verdicts));
     if verdicts.iter().all(|v| v.pass) {
         ExitCode::SUCCESS
     } else {
-        ExitCode::from(1)
+        // The table says which scenario failed.
+        Exit::Runtime.into()
     }
 }
