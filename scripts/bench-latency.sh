@@ -15,8 +15,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PROGRAM=bench-latency.sh
-
-bad() { echo "$PROGRAM: error: $*" >&2; exit 2; }
+source scripts/lib.sh
 
 RUN_S=20
 OUT=results/bench
@@ -26,7 +25,6 @@ PLACEMENT=same
 ALL=0
 PREFIX="rrr-bench-$$"
 CONFIG=config/default.toml
-need() { [[ $# -ge 2 && -n "$2" ]] || bad "$1: needs a value"; }
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --seconds) need "$@"; RUN_S="$2"; shift 2 ;;
@@ -37,30 +35,31 @@ while [[ $# -gt 0 ]]; do
         --prefix) need "$@"; PREFIX="$2"; shift 2 ;;
         --all) ALL=1; shift ;;
         -h|--help) sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-        *) bad "unknown argument '$1' (see --help)" ;;
+        *) die_usage "unknown argument '$1' (see --help)" ;;
     esac
 done
 [[ "$RUN_S" =~ ^[0-9]+([.][0-9]+)?$ ]] && awk "BEGIN{exit !($RUN_S >= 1 && $RUN_S <= 3600)}" \
-    || bad "--seconds $RUN_S: must be a number in [1, 3600]"
-case "$LOAD" in idle|stress) ;; *) bad "--load $LOAD: must be idle or stress" ;; esac
-case "$WAKE" in waitset|event|busy_poll) ;; *) bad "--wake $WAKE: must be waitset, event or busy_poll" ;; esac
-case "$PLACEMENT" in same|cross) ;; *) bad "--placement $PLACEMENT: must be same or cross" ;; esac
-[[ "$PREFIX" =~ ^[A-Za-z0-9._/-]{1,36}$ ]] || bad "--prefix $PREFIX: must be 1-36 characters of [A-Za-z0-9-_./]"
+    || die_usage "--seconds $RUN_S: must be a number in [1, 3600]"
+case "$LOAD" in idle|stress) ;; *) die_usage "--load $LOAD: must be idle or stress" ;; esac
+case "$WAKE" in waitset|event|busy_poll) ;; *) die_usage "--wake $WAKE: must be waitset, event or busy_poll" ;; esac
+case "$PLACEMENT" in same|cross) ;; *) die_usage "--placement $PLACEMENT: must be same or cross" ;; esac
+[[ "$PREFIX" =~ ^[A-Za-z0-9._/-]{1,36}$ ]] || die_usage "--prefix $PREFIX: must be 1-36 characters of [A-Za-z0-9-_./]"
 # A spinning SCHED_FIFO thread never yields: on a shared core the plant would never run.
 [[ $ALL == 1 || "$WAKE-$PLACEMENT" != busy_poll-same ]] \
-    || bad "--wake busy_poll needs --placement cross (a spinning FIFO controller starves a shared core)"
-mkdir -p "$OUT" 2>/dev/null && [[ -w "$OUT" ]] || bad "--out $OUT: cannot create or write directory"
-command -v python3 >/dev/null || { echo "$PROGRAM: error: python3 is needed to assemble bench.json" >&2; exit 1; }
-command -v taskset >/dev/null || { echo "$PROGRAM: error: taskset (util-linux) is needed" >&2; exit 1; }
+    || die_usage "--wake busy_poll needs --placement cross (a spinning FIFO controller starves a shared core)"
+mkdir -p "$OUT" 2>/dev/null && [[ -w "$OUT" ]] || die_usage "--out $OUT: cannot create or write directory"
+command -v python3 >/dev/null || die "python3 is needed to assemble bench.json"
+command -v taskset >/dev/null || die "taskset (util-linux) is needed"
 
 if [[ -n "${RRR_BENCH_BIN:-}" ]]; then
     BIN="$RRR_BENCH_BIN"
 else
-    cargo build --release --quiet -p rrr-bench -p rrr-plant-sim -p rrr-controller -p rrr-supervisor
+    cargo build --release --quiet -p rrr-bench -p rrr-plant-sim -p rrr-controller -p rrr-supervisor \
+        || die "cargo build failed"
     BIN="${CARGO_TARGET_DIR:-target}/release"
 fi
 for b in rrr-bench-pingpong rrr-bench-timer rrr-bench-hgrm rrr-plant-sim rrr-controller rrr-supervisor; do
-    [[ -x "$BIN/$b" ]] || { echo "$PROGRAM: error: $BIN/$b is not built" >&2; exit 1; }
+    [[ -x "$BIN/$b" ]] || die "$BIN/$b is not built"
 done
 
 TMP=$(mktemp -d "${TMPDIR:-/tmp}/rrr-bench.XXXXXX")
@@ -76,15 +75,10 @@ trap 'exit 130' INT
 trap 'exit 143' TERM
 
 # The defaults every variant starts from.
-read -r PLANT_PRIO CTL_PRIO DWELL_BEFORE MOVE DWELL_AFTER < <(python3 - "$CONFIG" <<'EOF'
-import sys, tomllib
-c = tomllib.load(open(sys.argv[1], "rb"))
-r = c["reference"]
-print(c["rt"]["plant"]["fifo_priority"], c["rt"]["controller"]["fifo_priority"],
-      r["dwell_before"], r["duration"], r["dwell_after"])
-EOF
-)
-[[ -n "${DWELL_AFTER:-}" ]] || { echo "$PROGRAM: error: cannot read $CONFIG" >&2; exit 1; }
+DEFAULTS=$("$BIN/rrr-controller" config --config "$CONFIG" --get rt.plant.fifo_priority \
+    --get rt.controller.fifo_priority --get reference.dwell_before --get reference.duration \
+    --get reference.dwell_after) || die "cannot read $CONFIG"
+{ read -r PLANT_PRIO; read -r CTL_PRIO; read -r DWELL_BEFORE; read -r MOVE; read -r DWELL_AFTER; } <<<"$DEFAULTS"
 # The trio runs S seconds, but never shorter than the paper's motion.
 TRIO_DWELL_AFTER=$(awk "BEGIN{d=$RUN_S-$DWELL_BEFORE-$MOVE; if (d<$DWELL_AFTER) d=$DWELL_AFTER; print d}")
 TRIO_S=$(awk "BEGIN{print $DWELL_BEFORE+$MOVE+$TRIO_DWELL_AFTER}")
@@ -138,41 +132,16 @@ STATUS="$TMP/status.tsv"
 : >"$STATUS"
 run_variant() { # wake placement load
     local wake=$1 placement=$2 load=$3 v="$1-$2-$3"
-    local bdir="$OUT/baseline-$v" tdir="$OUT/trio-$v" cfg="$TMP/$v.toml"
+    local bdir="$OUT/baseline-$v" tdir="$OUT/trio-$v"
     read -r pc cc sc < <(cores "$wake" "$placement")
     rm -rf "$bdir" "$tdir"
     mkdir -p "$bdir" "$tdir"
     echo "$PROGRAM: $v: baseline ping-pong, timer, then the trio (${RUN_S} s, ${TRIO_S} s)" >&2
-    python3 - "$CONFIG" "$cfg" "$PREFIX-$v" "$wake" "$pc" "$cc" "$sc" "$TRIO_DWELL_AFTER" <<'EOF'
-# Edit the default config line by line (comments and unknown-to-us fields
-# kept), then check the result parses to what we asked for.
-import re, sys, tomllib
-src, dst, prefix, wake, pc, cc, sc, dwell = sys.argv[1:]
-edits = {
-    ("timing", "controller_wake"): f'"{wake}"',
-    ("timing", "mode"): '"realtime"',
-    ("services", "prefix"): f'"{prefix}"',
-    ("rt.plant", "core"): pc, ("rt.controller", "core"): cc, ("rt.supervisor", "core"): sc,
-    ("reference", "dwell_after"): dwell,
-}
-table, out, done = "", [], set()
-for line in open(src):
-    m = re.match(r"\s*\[\[?([^\]]+)\]\]?", line)
-    if m:
-        table = m.group(1).strip()
-    m = re.match(r"(\s*)([A-Za-z_]+)(\s*=\s*)([^#\n]*?)(\s*(#.*)?)$", line.rstrip("\n"))
-    if m and (table, m.group(2)) in edits:
-        key = (table, m.group(2))
-        line = f"{m.group(1)}{m.group(2)}{m.group(3)}{edits[key]}{m.group(5)}\n"
-        done.add(key)
-    out.append(line)
-missing = set(edits) - done
-if missing:
-    sys.exit(f"bench-latency.sh: error: {src} lacks {sorted(missing)}")
-open(dst, "w").write("".join(out))
-c = tomllib.load(open(dst, "rb"))
-assert c["services"]["prefix"] == prefix and c["timing"]["controller_wake"] == wake
-EOF
+    # The variant: the default config with these values (the binaries check them).
+    local trio=(--config "$CONFIG" --mode realtime --prefix "$PREFIX-$v"
+        --set "timing.controller_wake=\"$wake\"" --set "rt.plant.core=$pc"
+        --set "rt.controller.core=$cc" --set "rt.supervisor.core=$sc"
+        --set "reference.dwell_after=$TRIO_DWELL_AFTER")
     local hog_s
     hog_s=$(awk "BEGIN{print int(2*$RUN_S + $TRIO_S + 60)}")
     [[ $load == stress ]] && start_hogs "$hog_s"
@@ -191,9 +160,9 @@ EOF
     # The trio, as run-trio.sh starts it: supervisor first, any order works.
     lim=$(awk "BEGIN{print int($TRIO_S + 60)}")
     local sup ctl plant
-    spawn "$lim" "$tdir/supervisor.out" "$tdir/supervisor.log" "$BIN/rrr-supervisor" run --config "$cfg" --mode realtime --out "$tdir"; sup=$LAST
-    spawn "$lim" "$tdir/controller.out" "$tdir/controller.log" "$BIN/rrr-controller" run --config "$cfg" --mode realtime; ctl=$LAST
-    spawn "$lim" "$tdir/plant.out" "$tdir/plant.log" "$BIN/rrr-plant-sim" run --config "$cfg" --mode realtime; plant=$LAST
+    spawn "$lim" "$tdir/supervisor.out" "$tdir/supervisor.log" "$BIN/rrr-supervisor" run "${trio[@]}" --out "$tdir"; sup=$LAST
+    spawn "$lim" "$tdir/controller.out" "$tdir/controller.log" "$BIN/rrr-controller" run "${trio[@]}"; ctl=$LAST
+    spawn "$lim" "$tdir/plant.out" "$tdir/plant.log" "$BIN/rrr-plant-sim" run "${trio[@]}"; plant=$LAST
     wait_rc "$plant" rc_plant; wait_rc "$ctl" rc_ctl; wait_rc "$sup" rc_sup
     [[ $load == stress ]] && stop_hogs
     PIDS=()

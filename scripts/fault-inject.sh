@@ -2,7 +2,11 @@
 # Inject one named fault into the trio, or all of them, and judge what the
 # system did:  scripts/fault-inject.sh SCENARIO|all|list [--out DIR]
 # Prints one row per scenario and writes DIR/faults.json (default results/faults).
+# Exit 2 on a bad argument, 1 if a scenario failed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --quiet --bin rrr-plant-sim --bin rrr-controller --bin rrr-supervisor --bin rrr-faults
+PROGRAM=fault-inject.sh
+source scripts/lib.sh
+cargo build --release --quiet --bin rrr-plant-sim --bin rrr-controller --bin rrr-supervisor --bin rrr-faults \
+    || die "cargo build failed"
 exec target/release/rrr-faults "$@"

@@ -9,15 +9,17 @@
 # $RRR_BIN_DIR if set, else target/release (built if needed).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+PROGRAM=reproduce-paper.sh
+source scripts/lib.sh
 
 OUT=results/paper
 QUICK=0
 while [[ $# -gt 0 ]]; do
     case "$1" in
-        --out) [[ $# -ge 2 ]] || { echo "reproduce-paper.sh: error: --out needs a directory" >&2; exit 2; }; OUT="$2"; shift 2 ;;
+        --out) need "$@"; OUT="$2"; shift 2 ;;
         --quick) QUICK=1; shift ;;
         -h|--help) sed -n '2,9p' "$0"; exit 0 ;;
-        *) echo "reproduce-paper.sh: error: unknown argument '$1' (see --help)" >&2; exit 2 ;;
+        *) die_usage "unknown argument '$1' (see --help)" ;;
     esac
 done
 
@@ -25,12 +27,13 @@ if [[ -n "${RRR_BIN_DIR:-}" ]]; then
     BIN="$RRR_BIN_DIR"
 else
     BIN=target/release
-    cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor
+    cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor \
+        || die "cargo build failed"
 fi
 for b in rrr-plant-sim rrr-controller rrr-supervisor; do
-    [[ -x "$BIN/$b" ]] || { echo "reproduce-paper.sh: error: $BIN/$b is not built" >&2; exit 2; }
+    [[ -x "$BIN/$b" ]] || die "$BIN/$b is not built"
 done
-command -v python3 >/dev/null || { echo "reproduce-paper.sh: error: python3 is needed for the config edits" >&2; exit 2; }
+command -v python3 >/dev/null || die "python3 is needed to read the JSON results"
 
 mkdir -p "$OUT/config" "$OUT/logs"
 OUT=$(cd "$OUT" && pwd)
@@ -54,7 +57,6 @@ step() {
     TIMES+=("| $1 | $2 | $e |")
     printf '[%6s s] step %s: %s\n' "$e" "$1" "$2"
 }
-die() { echo "reproduce-paper.sh: error: $*" >&2; exit 1; }
 # A tool call (not a trio process), bounded in time too.
 tool() { timeout -k 2 120 "$@"; }
 py() { timeout -k 2 30 python3 "$@"; }
@@ -81,39 +83,22 @@ run_trio() {
     return $status
 }
 
-# edit FILE KEY=VALUE...: replace the value of each (unique) `KEY = ...` line, keeping its comment.
-edit() {
-    py - "$@" <<'EOF'
-import re, sys
-path, edits = sys.argv[1], sys.argv[2:]
-text = open(path).read()
-for e in edits:
-    key, value = e.split("=", 1)
-    pat = re.compile(r"^(" + re.escape(key) + r" = )([^#\n]*?)(\s*(#.*)?)$", re.M)
-    found = pat.findall(text)
-    if len(found) != 1:
-        sys.exit(f"reproduce-paper.sh: {path}: {len(found)} lines set '{key}', expected 1")
-    text = pat.sub(lambda m: m.group(1) + value + (m.group(3) if m.group(3).strip() else ""), text)
-open(path, "w").write(text)
-EOF
+# config SRC DST SECTION.KEY=VALUE...: DST = SRC with these values (comments kept), checked.
+config() {
+    local src=$1 dst=$2 kv sets=()
+    shift 2
+    for kv in "$@"; do sets+=(--set "$kv"); done
+    tool "$BIN/rrr-controller" config --config "$src" "${sets[@]}" --out "$dst" || die "cannot write $dst"
 }
 
-# sweep_config SRC DST BETA: λp = β, λd = 1, σ_i = factor·(0.5Ts·β + 1)·μ_i, supervisor only watches.
+# sweep_config SRC DST BETA: λp = β, λd = 1, supervisor only watches; μ from
+# the PD run again (the same μ as SRC's) and σ_i = factor·(0.5Ts·β + 1)·μ_i
+# by condition (vi): the calibration of step 1 for these λ.
 sweep_config() {
-    cp "$1" "$2"
-    local vals
-    vals=$(py - "$1" "$3" <<'EOF'
-import sys, tomllib
-c = tomllib.load(open(sys.argv[1], "rb"))
-beta = float(sys.argv[2])
-ts = c["timing"]["ts"]
-mu = c["controller"]["dsmc"]["mu"]
-f = c["controller"]["calibration"]["sigma_factor"]
-sig = [f * (0.5 * ts * beta + 1.0) * m for m in mu]
-print(f"[{beta!r}, {beta!r}, {beta!r}]", "[" + ", ".join(repr(s) for s in sig) + "]", sep=";")
-EOF
-)
-    edit "$2" "lambda_p=${vals%%;*}" "lambda_d=[1.0, 1.0, 1.0]" "sigma=${vals##*;}" "supervisor_policy=false"
+    tool "$BIN/rrr-controller" calibrate --run "$OUT/pd" --config "$1" --out "$2" \
+        --set "controller.dsmc.lambda_p=[$3, $3, $3]" --set "controller.dsmc.lambda_d=[1.0, 1.0, 1.0]" \
+        --set "safety.supervisor_policy=false" >>"$OUT/logs/sweep_config.log" 2>&1 \
+        || die "cannot write $2, see $OUT/logs/sweep_config.log"
 }
 
 if [[ $QUICK == 1 ]]; then
@@ -133,10 +118,12 @@ ID_RMS=1.0e-5
 
 # ------------------------------------------------------------ configs
 BASE="$OUT/config/base.toml"
-cp config/default.toml "$BASE"
 if [[ $QUICK == 1 ]]; then
-    edit "$BASE" "distance=[0.7853981633974483, 0.7853981633974483, 0.7853981633974483]" \
-        "duration=1.0" "dwell_before=0.2" "dwell_after=0.3"
+    config config/default.toml "$BASE" \
+        "reference.distance=[0.7853981633974483, 0.7853981633974483, 0.7853981633974483]" \
+        "reference.duration=1.0" "reference.dwell_before=0.2" "reference.dwell_after=0.3"
+else
+    cp config/default.toml "$BASE"
 fi
 
 # ------------------------------------------------------------ 1. PD and calibration
@@ -159,9 +146,9 @@ step 3 "Fig. 1: fig1.png, fig1.csv (crossing κd = 2√κp at β = $(py -c "impo
 
 # ------------------------------------------------------------ 4. Fig. 3
 ID_CFG="$OUT/config/ident.toml"
-cp "$DSMC_CFG" "$ID_CFG"
-edit "$ID_CFG" "excitation_rms=$ID_RMS" "distance=[$ID_DISTANCE, $ID_DISTANCE, $ID_DISTANCE]" \
-    "duration=$ID_DURATION" "dwell_before=0.5" "dwell_after=0.5" "supervisor_policy=false"
+config "$DSMC_CFG" "$ID_CFG" "reference.excitation_rms=$ID_RMS" \
+    "reference.distance=[$ID_DISTANCE, $ID_DISTANCE, $ID_DISTANCE]" "reference.duration=$ID_DURATION" \
+    "reference.dwell_before=0.5" "reference.dwell_after=0.5" "safety.supervisor_policy=false"
 run_trio "$ID_CFG" lockstep dsmc "$OUT/ident" ident "$LS_LIMIT" || die "the identification run failed"
 tool "$BIN/rrr-controller" gains --config "$OUT/ident/config.toml" >"$OUT/ident/gains.json"
 tool "$BIN/rrr-supervisor" paper frf --run "$OUT/ident" --gains "$OUT/ident/gains.json" --out "$OUT" >/dev/null

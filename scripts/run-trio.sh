@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Run the paper's experiment as three processes over iceoryx2:
 #   scripts/run-trio.sh [--config F] [--mode realtime|lockstep] [--controller dsmc|pd]
-#                       [--out DIR] [--prefix P]
-# Leaves report.json, trajectory.csv and timing.csv in DIR (default results/run)
-# and exits non-zero if any process failed.
+#                       [--out DIR] [--prefix P] [--set SECTION.KEY=VALUE]...
+# Leaves report.json, trajectory.csv and timing.csv in DIR (default results/run).
+# Exit 2 on bad flags or config, 1 if a process failed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+PROGRAM=run-trio.sh
+source scripts/lib.sh
 
 CONFIG=config/default.toml
 OUT=results/run
@@ -13,20 +15,21 @@ ARGS=()
 PREFIX=""
 while [[ $# -gt 0 ]]; do
     case "$1" in
-        --config) CONFIG="$2"; shift 2 ;;
-        --mode) ARGS+=(--mode "$2"); shift 2 ;;
-        --controller) ARGS+=(--controller "$2"); shift 2 ;;
-        --out) OUT="$2"; shift 2 ;;
-        --prefix) PREFIX="$2"; shift 2 ;;
-        -h|--help) sed -n '2,6p' "$0"; exit 0 ;;
-        *) echo "run-trio.sh: error: unknown argument '$1' (see --help)" >&2; exit 2 ;;
+        --config) need "$@"; CONFIG="$2"; shift 2 ;;
+        --mode|--controller|--set) need "$@"; ARGS+=("$1" "$2"); shift 2 ;;
+        --out) need "$@"; OUT="$2"; shift 2 ;;
+        --prefix) need "$@"; PREFIX="$2"; shift 2 ;;
+        -h|--help) sed -n '2,7p' "$0"; exit 0 ;;
+        *) die_usage "unknown argument '$1' (see --help)" ;;
     esac
 done
-[[ -f "$CONFIG" ]] || { echo "run-trio.sh: error: --config $CONFIG: no such file" >&2; exit 2; }
+[[ -f "$CONFIG" ]] || die_usage "--config $CONFIG: no such file"
 [[ -n "$PREFIX" ]] && ARGS+=(--prefix "$PREFIX")
 
-cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor
+cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor || die "cargo build failed"
 BIN=target/release
+# A bad flag or config: one line from the binary, before any process starts.
+"$BIN/rrr-controller" config --config "$CONFIG" "${ARGS[@]}" --get timing.ts >/dev/null || exit $?
 mkdir -p "$OUT"
 
 # Every process is bounded in time: the experiment plus start-up margin.
@@ -49,4 +52,4 @@ if [[ -f "$OUT/trajectory.csv" ]]; then
     "$BIN/rrr-supervisor" plot --run "$OUT" >/dev/null || { echo "run-trio.sh: plotting failed" >&2; status=1; }
     echo "figures: $OUT/{reference,errors,torques,sliding,latency}.png"
 fi
-exit $status
+[[ $status == 0 ]] || die "the run failed (see above)"

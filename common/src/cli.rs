@@ -145,6 +145,11 @@ pub struct Overrides {
 impl Overrides {
     /// The config with the convenience flags, then every `--set`, applied and checked.
     pub fn load(&self) -> Result<Config, String> {
+        self.load_text().map(|(_, cfg)| cfg)
+    }
+
+    /// As [`Overrides::load`], with the edited text (comments kept).
+    pub fn load_text(&self) -> Result<(String, Config), String> {
         let mut edits = Vec::new();
         for (flag, key, v) in [
             ("--mode", "timing.mode", &self.mode),
@@ -162,7 +167,7 @@ impl Overrides {
         for s in &self.file.set {
             edits.push(Edit::parse(s)?);
         }
-        self.file.load_with(edits, Check::Rules).map(|(_, cfg)| cfg)
+        self.file.load_with(edits, Check::Rules)
     }
 }
 
@@ -199,7 +204,7 @@ pub fn config_values(text: &str, keys: &[String]) -> Result<Vec<String>, String>
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct ConfigCmd {
     #[command(flatten)]
-    pub file: ConfigArgs,
+    pub overrides: Overrides,
     /// Write the edited config to this file instead of stdout.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -211,7 +216,7 @@ pub struct ConfigCmd {
 
 /// Run [`ConfigCmd`] for `program`.
 pub fn config_command(program: &str, c: &ConfigCmd) -> ExitCode {
-    let text = match c.file.load() {
+    let text = match c.overrides.load_text() {
         Ok((t, _)) => t,
         Err(e) => return bad_input(program, e),
     };
