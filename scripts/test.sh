@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Every test, on a fresh machine:  scripts/test.sh
+# Installs what the tests need and the machine lacks (tmux, for the live-view
+# test, through apt-get), checks the formatting, runs every test of the
+# workspace, and checks that the criterion benches compile.
+# Exit 1 if anything fails.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PROGRAM=test.sh
+source scripts/lib.sh
+
+if ! command -v tmux >/dev/null 2>&1; then
+    command -v apt-get >/dev/null 2>&1 || die "tmux is missing (the live-view test needs it) and there is no apt-get"
+    SUDO=()
+    [[ $(id -u) == 0 ]] || SUDO=(sudo)
+    echo "$PROGRAM: installing tmux for the live-view test" >&2
+    { "${SUDO[@]}" apt-get update -qq && "${SUDO[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq tmux; } >/dev/null \
+        || die "cannot install tmux"
+fi
+cargo fmt --all -- --check || die "formatting differs from cargo fmt (run cargo fmt --all)"
+cargo test --release --workspace || die "cargo test failed"
+# The criterion benches must compile (issue 6); running them is a benchmark, not a test.
+cargo bench --no-run -p rrr-controller -p rrr-plant-sim -p rrr-common --bench controller_step --bench plant_step --bench dynamics \
+    || die "the benches do not compile"
