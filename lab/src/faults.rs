@@ -648,13 +648,13 @@ pub fn main(which: &str, out: &std::path::Path) -> std::process::ExitCode {
     }
     let json = serde_json::to_string_pretty(&verdicts).unwrap_or_default();
     if let Err(e) = std::fs::write(out.join("faults.json"), json + "\n") {
-        eprintln!("{PROGRAM}: error: cannot write faults.json: {e}");
-        return ExitCode::from(1);
+        return rrr_common::cli::runtime_failure(PROGRAM, format!("cannot write faults.json: {e}"));
     }
     print!("{}", table(&verdicts));
     if verdicts.iter().all(|v| v.pass) {
         ExitCode::SUCCESS
     } else {
-        ExitCode::from(1)
+        // The table says which scenario failed.
+        rrr_common::cli::Exit::Runtime.into()
     }
 }

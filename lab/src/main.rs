@@ -8,8 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use rrr_common::cli::{bad_input, load_config};
-use rrr_common::config::ControlLaw;
+use rrr_common::cli::{bad_input, config_command, runtime_failure, ConfigArgs, ConfigCmd, Overrides};
 use rrr_lab::faults;
 
 const PROGRAM: &str = "rrr-lab";
@@ -25,24 +24,21 @@ struct Cli {
 enum Cmd {
     /// The whole experiment in one process (plant and controller libraries); JSON summary.
     Run {
-        #[arg(long, default_value = "config/default.toml")]
-        config: PathBuf,
-        /// Override controller.law: dsmc or pd.
-        #[arg(long)]
-        controller: Option<String>,
+        #[command(flatten)]
+        overrides: Overrides,
         /// Also write every sample as trajectory.csv rows.
         #[arg(long)]
         csv: Option<PathBuf>,
     },
     /// Section IV: the PD run (eq. 24), then μ and σ; prints the calibrated values.
     Calibrate {
-        #[arg(long, default_value = "config/default.toml")]
-        config: PathBuf,
+        #[command(flatten)]
+        config: ConfigArgs,
     },
     /// Closed-loop DSMC runs over β = λp/λd: bounded, stable within S^rs, max|e|.
     BetaSweep {
-        #[arg(long, default_value = "config/default.toml")]
-        config: PathBuf,
+        #[command(flatten)]
+        config: ConfigArgs,
         #[arg(long, value_delimiter = ',')]
         betas: Option<Vec<f64>>,
     },
@@ -57,6 +53,9 @@ enum Cmd {
         #[command(subcommand)]
         cmd: rrr_lab::paper::PaperCmd,
     },
+    /// The config with every --set applied and checked (comments kept): written
+    /// to --out, printed, or some values shown with --get.
+    Config(ConfigCmd),
     /// Inject named faults into the real trio and judge the response; writes faults.json.
     Faults {
         /// A scenario name, `all` or `list`.
@@ -68,11 +67,7 @@ enum Cmd {
 
 fn main() -> ExitCode {
     match Cli::parse().cmd {
-        Cmd::Run {
-            config,
-            controller,
-            csv,
-        } => run(config, controller, csv),
+        Cmd::Run { overrides, csv } => run(&overrides, csv),
         Cmd::Calibrate { config } => calibrate(config),
         Cmd::BetaSweep { config, betas } => beta_sweep(config, betas),
         Cmd::Plot { run } => match rrr_lab::plot::plot_run(&run) {
@@ -83,6 +78,7 @@ fn main() -> ExitCode {
             Err(e) => bad_input(PROGRAM, e),
         },
         Cmd::Paper { cmd } => rrr_lab::paper::main(cmd),
+        Cmd::Config(c) => config_command(PROGRAM, &c),
         Cmd::Faults { scenario, out } => faults::main(&scenario, &out),
     }
 }
@@ -107,16 +103,16 @@ fn run(config: PathBuf, controller: Option<String>, csv: Option<PathBuf>) -> Exi
     let s = rrr_lab::summarize(&cfg, &run);
     if let Some(path) = csv {
         if let Err(e) = std::fs::write(&path, rrr_lab::to_csv(&run)) {
-            return fail(format!("cannot write {}: {e}", path.display()));
+            return runtime_failure(PROGRAM, format!("cannot write {}: {e}", path.display()));
         }
     }
     println!("{}", serde_json::to_string_pretty(&s).unwrap_or_default());
     ExitCode::SUCCESS
 }
 
-fn calibrate(config: PathBuf) -> ExitCode {
-    let cfg = match load_config(&config) {
-        Ok(c) => c,
+fn calibrate(config: ConfigArgs) -> ExitCode {
+    let cfg = match config.load() {
+        Ok((_, c)) => c,
         Err(e) => return bad_input(PROGRAM, e),
     };
     let (cal, pd) = match rrr_lab::calibrate_in_process(&cfg) {
@@ -133,9 +129,9 @@ fn calibrate(config: PathBuf) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-fn beta_sweep(config: PathBuf, betas: Option<Vec<f64>>) -> ExitCode {
-    let cfg = match load_config(&config) {
-        Ok(c) => c,
+fn beta_sweep(config: ConfigArgs, betas: Option<Vec<f64>>) -> ExitCode {
+    let cfg = match config.load() {
+        Ok((_, c)) => c,
         Err(e) => return bad_input(PROGRAM, e),
     };
     let betas = betas.unwrap_or_else(|| {
@@ -164,9 +160,4 @@ fn beta_sweep(config: PathBuf, betas: Option<Vec<f64>>) -> ExitCode {
         None => println!("# not stable within S^rs at the smallest beta"),
     }
     ExitCode::SUCCESS
-}
-
-fn fail(msg: impl std::fmt::Display) -> ExitCode {
-    eprintln!("{PROGRAM}: error: {msg}");
-    ExitCode::from(1)
 }

@@ -269,3 +269,85 @@ fn an_unreadable_file_is_named() {
         "{e}"
     );
 }
+
+/// `rrr-lab` with `args`, through the real binary.
+fn lab(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(rrr_lab::trio::bin("rrr-lab"))
+        .args(args)
+        .output()
+        .expect("spawn rrr-lab")
+}
+
+/// One error line, exit code 2, naming `want`.
+fn assert_lab_bad_input(args: &[&str], want: &str) {
+    let out = lab(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert!(err.contains(want), "{args:?}: want {want:?} in {err}");
+    assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+}
+
+#[test]
+fn lab_config_writes_the_edited_file_with_its_comments_and_prints_values() {
+    let cfg = default_config_path();
+    let cfg = cfg.to_str().unwrap();
+    let path = std::env::temp_dir().join(format!(
+        "rrr-lab-config-{}.toml",
+        std::process::id()
+    ));
+    let out = lab(&[
+        "config",
+        "--config",
+        cfg,
+        "--set",
+        "timing.mode=\"lockstep\"",
+        "--set",
+        "rt.controller.core=1",
+        "--out",
+        path.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&path).unwrap();
+    let original = std::fs::read_to_string(default_config_path()).unwrap();
+    assert!(
+        text.contains("# Plant and controller share core 0"),
+        "{text}"
+    );
+    assert_eq!(text.lines().count(), original.lines().count());
+    let c = rrr_common::Config::from_toml_str(&text).unwrap();
+    assert_eq!(c.timing.mode, rrr_common::config::ClockMode::Lockstep);
+    assert_eq!(c.rt.controller.core, 1);
+
+    let out = lab(&[
+        "config",
+        "--config",
+        path.to_str().unwrap(),
+        "--set",
+        "reference.dwell_after=16.5",
+        "--get",
+        "reference.dwell_after",
+        "--get",
+        "rt.controller.core",
+        "--get",
+        "timing.mode",
+    ]);
+    let _ = std::fs::remove_file(&path);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        String::from_utf8_lossy(&out.stdout),
+        "16.5\n1\n\"lockstep\"\n"
+    );
+    assert_lab_bad_input(
+        &["config", "--config", cfg, "--get", "reference.nope"],
+        "--get reference.nope: the config has no reference.nope",
+    );
+}
+
