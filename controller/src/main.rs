@@ -6,9 +6,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use rrr_common::cli::{
-    bad_input, runtime_failure, ConfigArgs, Overrides,
-};
+use rrr_common::cli::{bad_input, runtime_failure, ConfigArgs, Overrides};
 use rrr_common::{rt, transport};
 use rrr_controller::process::{ControllerLoop, Outcome};
 use rrr_controller::{calibrate_cli, gains};

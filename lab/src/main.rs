@@ -8,7 +8,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use rrr_common::cli::{bad_input, config_command, runtime_failure, ConfigArgs, ConfigCmd, Overrides};
+use rrr_common::cli::{
+    bad_input, config_command, runtime_failure, ConfigArgs, ConfigCmd, Overrides,
+};
 use rrr_lab::faults;
 
 const PROGRAM: &str = "rrr-lab";
@@ -83,19 +85,11 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(config: PathBuf, controller: Option<String>, csv: Option<PathBuf>) -> ExitCode {
-    let mut cfg = match load_config(&config) {
+fn run(overrides: &Overrides, csv: Option<PathBuf>) -> ExitCode {
+    let cfg = match overrides.load() {
         Ok(c) => c,
         Err(e) => return bad_input(PROGRAM, e),
     };
-    match controller.as_deref() {
-        None => {}
-        Some("dsmc") => cfg.controller.law = ControlLaw::Dsmc,
-        Some("pd") => cfg.controller.law = ControlLaw::Pd,
-        Some(other) => {
-            return bad_input(PROGRAM, format!("--controller {other}: must be dsmc or pd"))
-        }
-    }
     let run = match rrr_lab::run(&cfg) {
         Ok(r) => r,
         Err(e) => return bad_input(PROGRAM, e),

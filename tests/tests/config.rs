@@ -291,10 +291,7 @@ fn assert_lab_bad_input(args: &[&str], want: &str) {
 fn lab_config_writes_the_edited_file_with_its_comments_and_prints_values() {
     let cfg = default_config_path();
     let cfg = cfg.to_str().unwrap();
-    let path = std::env::temp_dir().join(format!(
-        "rrr-lab-config-{}.toml",
-        std::process::id()
-    ));
+    let path = std::env::temp_dir().join(format!("rrr-lab-config-{}.toml", std::process::id()));
     let out = lab(&[
         "config",
         "--config",
@@ -350,4 +347,3 @@ fn lab_config_writes_the_edited_file_with_its_comments_and_prints_values() {
         "--get reference.nope: the config has no reference.nope",
     );
 }
-
