@@ -1,9 +1,28 @@
-//! HdrHistogram's percentile-distribution text (`.hgrm`), shared by the
-//! supervisor's recordings and the benchmark baselines.
+//! Latency histograms and HdrHistogram's percentile-distribution text
+//! (`.hgrm`), shared by the supervisor's recordings and the benchmark
+//! baselines, so their numbers compare 1:1.
 
 use std::fmt::Write as _;
 
 use hdrhistogram::Histogram;
+
+/// Highest value a latency histogram holds: 100 s in ns.
+pub const HIST_MAX_NS: u64 = 100_000_000_000;
+pub const HIST_SIGFIG: u8 = 3;
+
+/// A latency histogram in ns, 1 ns … 100 s, 3 significant digits.
+/// Allocates once; recording never allocates.
+pub fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, HIST_MAX_NS, HIST_SIGFIG)
+        .expect("constant, valid histogram bounds")
+}
+
+/// Record one sample clamped into the histogram's range: a 0 or negative
+/// reading counts as 1 ns.
+#[inline]
+pub fn record(h: &mut Histogram<u64>, ns: i64) {
+    let _ = h.record((ns.max(1) as u64).min(HIST_MAX_NS));
+}
 
 /// Values in .hgrm files are microseconds (ns / 1000): the plotters'
 /// usual unit; 3 decimals keep full ns resolution.

@@ -11,6 +11,7 @@ pub mod hgrm;
 pub mod msg;
 pub mod record;
 pub mod reference;
+pub mod report;
 pub mod robot;
 pub mod rt;
 pub mod transport;

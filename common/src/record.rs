@@ -6,12 +6,20 @@ use std::fmt::Write;
 
 use crate::msg::{ControllerTelemetry, PlantTelemetry, FLAG_DEADLINE_MISS, FLAG_MEASURED};
 
+/// Tracking error e = q − q_r (eq. 6).
+#[inline]
+pub fn tracking_error(q: &[f64; 3], q_r: &[f64; 3]) -> [f64; 3] {
+    core::array::from_fn(|i| q[i] - q_r[i])
+}
+
 /// One row of `trajectory.csv`. Units: rad, rad/s, rad/s², Nm, s.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct TrajectoryRow {
     pub k: u64,
     /// t = k·Ts \[s\]
     pub t: f64,
+    /// The reference in effect: the controller's (the stop profile after a
+    /// safe stop) when it answered k, else the plant's copy.
     pub q_r: [f64; 3],
     pub y: [f64; 3],
     /// True q(k) and q̇(k) at tick k.
@@ -61,6 +69,12 @@ pub fn header() -> String {
 }
 
 impl TrajectoryRow {
+    /// e(k) = q(k) − q_r(k) (eq. 6) against the reference in effect: the one
+    /// tracking error of the report, the recordings and the live view.
+    pub fn e(&self) -> [f64; 3] {
+        tracking_error(&self.q, &self.q_r)
+    }
+
     /// Append this row; f64 in shortest round-trip form, so equal rows are
     /// equal bytes.
     pub fn write_csv(&self, out: &mut String) {
@@ -113,5 +127,31 @@ impl TrajectoryRow {
             deadline_miss: p.flags & FLAG_DEADLINE_MISS != 0,
             measured: c.is_some_and(|c| c.flags & FLAG_MEASURED != 0),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn e_is_taken_against_the_controllers_reference_when_it_answered() {
+        let p = PlantTelemetry {
+            k: 7,
+            q: [1.0, 2.0, 3.0],
+            q_r: [0.5, 0.5, 0.5],
+            ..Default::default()
+        };
+        let c = ControllerTelemetry {
+            k: 7,
+            q_r: [1.0, 1.5, 3.5],
+            ..Default::default()
+        };
+        let joined = TrajectoryRow::from_telemetry(&p, Some(&c), 1e-3);
+        assert_eq!(joined.q_r, c.q_r);
+        assert_eq!(joined.e(), [0.0, 0.5, -0.5]);
+        let alone = TrajectoryRow::from_telemetry(&p, None, 1e-3);
+        assert_eq!(alone.e(), [0.5, 1.5, 2.5]);
+        assert!(alone.e_bar[0].is_nan());
     }
 }

@@ -113,7 +113,7 @@ pub fn termination_signal() -> Option<&'static str> {
 }
 
 /// What real-time set-up achieved; the warnings were printed once.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RtStatus {
     pub pinned_core: Option<usize>,
     pub fifo_priority: Option<u8>,

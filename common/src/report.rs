@@ -1,0 +1,323 @@
+//! `report.json`, the result of one trio run: the supervisor writes it and
+//! every tool and test reads it back as this type. The JSON field names
+//! are the ones README documents.
+
+use std::fmt;
+use std::path::Path;
+
+use hdrhistogram::Histogram;
+use serde::{Deserialize, Deserializer, Serialize};
+
+use crate::config::{ClockMode, ControlLaw};
+use crate::N_JOINTS;
+
+/// Percentiles of one latency distribution \[ns\].
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Percentiles {
+    pub count: u64,
+    pub p50: u64,
+    pub p99: u64,
+    pub p999: u64,
+    pub max: u64,
+    pub mean: f64,
+}
+
+impl Percentiles {
+    /// The percentiles of `h` (quantiles as hdrhistogram's
+    /// `value_at_quantile`); all zero when it is empty.
+    pub fn of(h: &Histogram<u64>) -> Self {
+        if h.is_empty() {
+            return Self::default();
+        }
+        Self {
+            count: h.len(),
+            p50: h.value_at_quantile(0.5),
+            p99: h.value_at_quantile(0.99),
+            p999: h.value_at_quantile(0.999),
+            max: h.max(),
+            mean: h.mean(),
+        }
+    }
+}
+
+/// What the supervisor knows of a peer process: live while it watches, the
+/// exit in the report. Serialized in snake_case ("end_of_run", …).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PeerState {
+    /// Not seen yet.
+    #[default]
+    Waiting,
+    /// Its telemetry arrives.
+    Alive,
+    /// Silent, but its iceoryx2 node is alive (stopped, or stuck).
+    Hung,
+    /// Silent and its node is gone.
+    Dead,
+    /// The controller saw the run to its end.
+    Finished,
+    /// The plant ran every sample.
+    EndOfRun,
+    /// The plant stopped early (SIGINT/SIGTERM).
+    Aborted,
+    /// The supervisor stopped watching before the run ended.
+    Unknown,
+}
+
+impl PeerState {
+    pub fn name(self) -> &'static str {
+        match self {
+            PeerState::Waiting => "waiting",
+            PeerState::Alive => "alive",
+            PeerState::Hung => "hung",
+            PeerState::Dead => "dead",
+            PeerState::Finished => "finished",
+            PeerState::EndOfRun => "end_of_run",
+            PeerState::Aborted => "aborted",
+            PeerState::Unknown => "unknown",
+        }
+    }
+}
+
+impl fmt::Display for PeerState {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The whole of `report.json`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub run: RunInfo,
+    pub timing: TimingReport,
+    pub sliding: SlidingReport,
+    pub tracking: TrackingReport,
+    pub observer: ObserverReport,
+    pub faults: FaultsReport,
+    pub processes: Processes,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    pub mode: ClockMode,
+    pub controller: ControlLaw,
+    /// Samples recorded.
+    pub samples: u64,
+    /// Samples the experiment has.
+    pub planned_samples: u64,
+    #[serde(rename = "Ts")]
+    pub ts: f64,
+}
+
+impl Default for RunInfo {
+    fn default() -> Self {
+        Self {
+            mode: ClockMode::Lockstep,
+            controller: ControlLaw::Dsmc,
+            samples: 0,
+            planned_samples: 0,
+            ts: 0.0,
+        }
+    }
+}
+
+impl RunInfo {
+    /// Every planned sample was recorded.
+    pub fn complete(&self) -> bool {
+        self.samples == self.planned_samples
+    }
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TimingReport {
+    pub tick_lateness_ns: Percentiles,
+    pub period_ns: Percentiles,
+    pub rtt_ns: Percentiles,
+    pub controller_compute_ns: Percentiles,
+    pub plant_to_controller_ns: Percentiles,
+    pub controller_to_plant_ns: Percentiles,
+    pub controller_wake_latency_ns: Percentiles,
+    pub deadline_misses: u64,
+    pub deadline_misses_per_million: f64,
+    pub longest_miss_run: u64,
+    pub late_commands: u64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SlidingReport {
+    pub joints: [JointSliding; N_JOINTS],
+}
+
+impl SlidingReport {
+    /// Every s_i stayed inside S^rs from its first entry on.
+    pub fn all_inside(&self) -> bool {
+        self.joints.iter().all(|j| j.inside_fraction == 1.0)
+    }
+}
+
+/// S^rs (eq. 19a) of one joint.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointSliding {
+    /// Fraction of the samples from the first entry on with |s| < s_bound.
+    pub inside_fraction: f64,
+    pub first_entry_k: Option<u64>,
+    pub max_abs_s_over_bound: f64,
+}
+
+/// e = q − q_r (eq. 6) of the true q against the reference in effect.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrackingReport {
+    #[serde(deserialize_with = "nan_for_null")]
+    pub max_abs_error_rad: [f64; N_JOINTS],
+    #[serde(deserialize_with = "nan_for_null")]
+    pub rms_error_rad: [f64; N_JOINTS],
+}
+
+impl TrackingReport {
+    /// max |e_i| over the joints.
+    pub fn max_abs_error(&self) -> f64 {
+        self.max_abs_error_rad.iter().copied().fold(0.0, f64::max)
+    }
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ObserverReport {
+    /// max |y(k) − q̄(k−p)| (section IV).
+    #[serde(deserialize_with = "nan_for_null")]
+    pub max_abs_reconstruction_error_rad: [f64; N_JOINTS],
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FaultsReport {
+    pub dropped_samples: u64,
+    pub dropped_commands: u64,
+    pub rejected_commands: u64,
+    /// First k of the plant's watchdog braking.
+    pub watchdog_brake_k: Option<u64>,
+    /// First k of the controller's controlled stop.
+    pub controlled_stop_k: Option<u64>,
+    /// Plant and controller telemetry lost together.
+    pub lost_telemetry: u64,
+    pub lost_plant_telemetry: u64,
+    pub lost_controller_telemetry: u64,
+    pub unsupervised_ticks: u64,
+    pub safe_stop: Option<SafeStop>,
+    pub controller_detected: Option<ControllerDetected>,
+}
+
+/// The supervisor's safe-stop command: the first reason, latched.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SafeStop {
+    pub k: u64,
+    pub reason: String,
+    /// 0-based joint that broke the rule, if one did.
+    pub joint: Option<usize>,
+}
+
+/// When the controller went quiet while the plant ticked.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ControllerDetected {
+    pub k: u64,
+    /// Hung or Dead.
+    pub state: PeerState,
+    pub silence_ms: f64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Processes {
+    pub plant: ProcessReport,
+    pub controller: ProcessReport,
+}
+
+/// What the supervisor knows of one process at the end.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProcessReport {
+    pub exit: PeerState,
+    pub last_k: Option<u64>,
+    /// Heap allocations of its loop after start-up (must be 0).
+    pub loop_allocations: u64,
+}
+
+impl Report {
+    /// `report.json` of a run directory. Errors name the file.
+    pub fn read(dir: &Path) -> Result<Self, String> {
+        let path = dir.join("report.json");
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        Self::from_json(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    pub fn from_json(text: &str) -> Result<Self, String> {
+        serde_json::from_str(text).map_err(|e| format!("not a report: {e}"))
+    }
+
+    /// Pretty JSON with a final newline, as the supervisor writes it.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default() + "\n"
+    }
+}
+
+/// JSON has no NaN: serde_json writes it as null, and null reads back as NaN.
+fn nan_for_null<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; N_JOINTS], D::Error> {
+    let v = <[Option<f64>; N_JOINTS]>::deserialize(d)?;
+    Ok(v.map(|x| x.unwrap_or(f64::NAN)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn peer_states_serialize_as_their_display_names() {
+        for s in [
+            PeerState::Waiting,
+            PeerState::Alive,
+            PeerState::Hung,
+            PeerState::Dead,
+            PeerState::Finished,
+            PeerState::EndOfRun,
+            PeerState::Aborted,
+            PeerState::Unknown,
+        ] {
+            let json = serde_json::to_string(&s).unwrap();
+            assert_eq!(json, format!("\"{s}\""));
+            assert_eq!(serde_json::from_str::<PeerState>(&json).unwrap(), s);
+        }
+    }
+
+    #[test]
+    fn a_report_survives_json_with_nan_as_null() {
+        let mut r = Report::default();
+        r.tracking.rms_error_rad = [f64::NAN, 1e-4, 0.1 + 0.2];
+        r.faults.safe_stop = Some(SafeStop {
+            k: 706,
+            reason: "|e| above 0.0001 rad".into(),
+            joint: Some(2),
+        });
+        r.faults.controller_detected = Some(ControllerDetected {
+            k: 1500,
+            state: PeerState::Hung,
+            silence_ms: 20.5,
+        });
+        r.processes.plant.exit = PeerState::EndOfRun;
+        let text = r.to_json();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert!(v["tracking"]["rms_error_rad"][0].is_null());
+        assert_eq!(v["run"]["Ts"], 0.0);
+        assert_eq!(v["processes"]["plant"]["exit"], "end_of_run");
+        let back = Report::from_json(&text).unwrap();
+        assert!(back.tracking.rms_error_rad[0].is_nan());
+        assert_eq!(
+            back.tracking.rms_error_rad[1..],
+            r.tracking.rms_error_rad[1..]
+        );
+        assert_eq!(back.faults, r.faults);
+        assert_eq!(back.processes, r.processes);
+    }
+
+    #[test]
+    fn percentiles_of_an_empty_histogram_are_zero() {
+        let h = crate::hgrm::histogram();
+        assert_eq!(Percentiles::of(&h), Percentiles::default());
+    }
+}
