@@ -6,54 +6,36 @@ pub mod live;
 pub mod outputs;
 pub mod paper;
 pub mod plot;
+pub mod process;
 pub mod spectrum;
 
 use std::fmt::Write;
 
 use hdrhistogram::Histogram;
-use rrr_common::config::SafetyConfig;
+use rrr_common::config::{ClockMode, ControlLaw, SafetyConfig};
 use rrr_common::msg::*;
 use rrr_common::record::{self, TrajectoryRow};
-use rrr_common::Config;
-use serde::Serialize;
+use rrr_common::report::{
+    ControllerDetected, FaultsReport, JointSliding, ObserverReport, Percentiles, ProcessReport,
+    Processes, Report, RunInfo, SafeStop, SlidingReport, TimingReport, TrackingReport,
+};
+use rrr_common::{hgrm, Config};
 
-/// Percentiles of one latency distribution \[ns\].
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct Percentiles {
-    pub count: u64,
-    pub p50: u64,
-    pub p99: u64,
-    pub p999: u64,
-    pub max: u64,
-    pub mean: f64,
-}
-
-/// A latency histogram in nanoseconds, 1 ns to 100 s, 3 significant digits.
+/// A latency histogram in nanoseconds (`rrr_common::hgrm::histogram`).
 pub struct Latency(pub Histogram<u64>);
 
 impl Default for Latency {
     fn default() -> Self {
-        Self(Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid histogram bounds"))
+        Self(hgrm::histogram())
     }
 }
 
 impl Latency {
     pub fn record(&mut self, ns: i64) {
-        let _ = self.0.record((ns.max(1) as u64).min(100_000_000_000));
+        hgrm::record(&mut self.0, ns);
     }
     pub fn percentiles(&self) -> Percentiles {
-        let h = &self.0;
-        if h.is_empty() {
-            return Percentiles::default();
-        }
-        Percentiles {
-            count: h.len(),
-            p50: h.value_at_quantile(0.5),
-            p99: h.value_at_quantile(0.99),
-            p999: h.value_at_quantile(0.999),
-            max: h.max(),
-            mean: h.mean(),
-        }
+        Percentiles::of(&self.0)
     }
 }
 
@@ -68,37 +50,13 @@ pub struct Timing {
     pub wake_latency: Latency,
 }
 
-/// What the supervisor knows of one process at the end.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct ProcessReport {
-    /// "end_of_run", "aborted", "dead", "hung", "finished", "unknown".
-    pub exit: String,
-    pub last_k: Option<u64>,
-    /// Heap allocations of its loop after start-up (must be 0).
-    pub loop_allocations: u64,
-}
-
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct JointSliding {
-    pub inside_fraction: f64,
-    pub first_entry_k: Option<u64>,
-    pub max_abs_s_over_bound: f64,
-}
-
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct SafeStop {
-    pub k: u64,
-    pub reason: String,
-    pub joint: Option<usize>,
-}
-
 /// Ingests telemetry of one run.
 pub struct Monitor {
     /// The experiment config, as run (written beside the recordings).
     pub config_toml: String,
     pub ts: f64,
-    pub mode: String,
-    pub law: String,
+    pub mode: ClockMode,
+    pub law: ControlLaw,
     pub samples: u64,
     pub plant: Vec<Option<PlantTelemetry>>,
     pub controller: Vec<Option<ControllerTelemetry>>,
@@ -124,8 +82,7 @@ pub struct Monitor {
     pub brake_k: Option<u64>,
     pub controller_safe_stop_k: Option<u64>,
     pub safe_stop: Option<SafeStop>,
-    /// (k, "dead"/"hung", silence in ms) when the controller went quiet.
-    pub controller_detected: Option<(u64, String, f64)>,
+    pub controller_detected: Option<ControllerDetected>,
     safety: SafetyConfig,
     miss_ks: std::collections::VecDeque<u64>,
     outside_run: [u32; 3],
@@ -139,8 +96,8 @@ impl Monitor {
         Self {
             config_toml: cfg.to_toml_string(),
             ts: cfg.timing.ts,
-            mode: cfg.timing.mode.name().into(),
-            law: cfg.controller.law.name().into(),
+            mode: cfg.timing.mode,
+            law: cfg.controller.law,
             samples: cfg.samples(),
             plant: vec![None; n],
             controller: vec![None; n],
@@ -223,20 +180,16 @@ impl Monitor {
                 j,
             );
         }
-        let q_r = self
-            .controller
-            .get(m.k as usize)
-            .and_then(|c| c.map(|c| c.q_r))
-            .unwrap_or(m.q_r);
-        for i in 0..3 {
-            if (m.q[i] - q_r[i]).abs() > max_error {
+        let e = self.row(m.k).map_or([0.0; 3], |r| r.e());
+        for (i, e) in e.iter().enumerate() {
+            if e.abs() > max_error {
                 self.trigger(m.k, format!("|e| above {max_error} rad"), Some(i));
             }
         }
     }
 
     fn police_controller(&mut self, m: &ControllerTelemetry) {
-        if m.safe_stop_k >= 0 || self.law != "dsmc" {
+        if m.safe_stop_k >= 0 || self.law != ControlLaw::Dsmc {
             // S^rs belongs to the DSMC; the stop profile is not the experiment.
             return;
         }
@@ -290,7 +243,7 @@ impl Monitor {
         *slot = Some(*m);
         self.last_plant_k = Some(m.k);
         let t = &mut self.timing;
-        if self.mode == "realtime" {
+        if self.mode == ClockMode::Realtime {
             t.tick_lateness.record(m.tick_lateness_ns);
             let wake = m.tick_ns as i64 + m.tick_lateness_ns;
             if let Some((k0, w0)) = self.last_wake_ns {
@@ -334,6 +287,13 @@ impl Monitor {
         self.last_controller_k = Some(m.k);
         self.timing.wake_latency.record(m.wake_latency_ns as i64);
         self.police_controller(m);
+    }
+
+    /// Sample k joined from both streams, if the plant reported it.
+    pub fn row(&self, k: u64) -> Option<TrajectoryRow> {
+        let p = self.plant.get(k as usize)?.as_ref()?;
+        let c = self.controller.get(k as usize).and_then(Option::as_ref);
+        Some(TrajectoryRow::from_telemetry(p, c, self.ts))
     }
 
     /// Rows for every k the plant reported, in order.
@@ -386,47 +346,45 @@ impl Monitor {
         out
     }
 
-    pub fn sliding(&self) -> Vec<JointSliding> {
-        (0..3)
-            .map(|i| {
-                let mut j = JointSliding::default();
-                let (mut after, mut inside) = (0u64, 0u64);
-                for c in self.controller.iter().flatten() {
-                    let ratio = c.s[i].abs() / c.s_bound[i];
-                    let is_in = ratio < 1.0;
-                    if j.first_entry_k.is_none() && is_in {
-                        j.first_entry_k = Some(c.k);
-                    }
-                    if j.first_entry_k.is_some() {
-                        after += 1;
-                        inside += is_in as u64;
-                        j.max_abs_s_over_bound = j.max_abs_s_over_bound.max(ratio);
-                    }
+    pub fn sliding(&self) -> [JointSliding; 3] {
+        core::array::from_fn(|i| {
+            let mut j = JointSliding::default();
+            let (mut after, mut inside) = (0u64, 0u64);
+            for c in self.controller.iter().flatten() {
+                let ratio = c.s[i].abs() / c.s_bound[i];
+                let is_in = ratio < 1.0;
+                if j.first_entry_k.is_none() && is_in {
+                    j.first_entry_k = Some(c.k);
                 }
-                j.inside_fraction = if after > 0 {
-                    inside as f64 / after as f64
-                } else {
-                    0.0
-                };
-                j
-            })
-            .collect()
+                if j.first_entry_k.is_some() {
+                    after += 1;
+                    inside += is_in as u64;
+                    j.max_abs_s_over_bound = j.max_abs_s_over_bound.max(ratio);
+                }
+            }
+            j.inside_fraction = if after > 0 {
+                inside as f64 / after as f64
+            } else {
+                0.0
+            };
+            j
+        })
     }
 
-    /// (max |e|, rms e) per joint from the plant's truth.
-    pub fn tracking(&self) -> ([f64; 3], [f64; 3]) {
+    /// max |e| and rms e per joint of the rows' e (the plant's true q).
+    pub fn tracking(&self) -> TrackingReport {
         let (mut max, mut sq, mut n) = ([0.0f64; 3], [0.0f64; 3], 0usize);
-        for (p, c) in self.plant.iter().zip(&self.controller) {
-            let Some(p) = p else { continue };
-            let q_r = c.map_or(p.q_r, |c| c.q_r);
-            for i in 0..3 {
-                let e = p.q[i] - q_r[i];
+        for r in self.rows() {
+            for (i, e) in r.e().into_iter().enumerate() {
                 max[i] = max[i].max(e.abs());
                 sq[i] += e * e;
             }
             n += 1;
         }
-        (max, sq.map(|s| (s / n.max(1) as f64).sqrt()))
+        TrackingReport {
+            max_abs_error_rad: max,
+            rms_error_rad: sq.map(|s| (s / n.max(1) as f64).sqrt()),
+        }
     }
 
     pub fn max_reconstruction(&self) -> [f64; 3] {
@@ -443,47 +401,55 @@ impl Monitor {
         self.plant.iter().flatten().count() as u64
     }
 
-    pub fn report(&self, plant: ProcessReport, controller: ProcessReport) -> serde_json::Value {
-        let (max_e, rms_e) = self.tracking();
+    pub fn report(&self, plant: ProcessReport, controller: ProcessReport) -> Report {
         let t = &self.timing;
-        serde_json::json!({
-            "run": {
-                "mode": self.mode,
-                "controller": self.law,
-                "samples": self.recorded(),
-                "planned_samples": self.samples,
-                "Ts": self.ts,
+        let recorded = self.recorded();
+        Report {
+            run: RunInfo {
+                mode: self.mode,
+                controller: self.law,
+                samples: recorded,
+                planned_samples: self.samples,
+                ts: self.ts,
             },
-            "timing": {
-                "tick_lateness_ns": t.tick_lateness.percentiles(),
-                "period_ns": t.period.percentiles(),
-                "rtt_ns": t.rtt.percentiles(),
-                "controller_compute_ns": t.compute.percentiles(),
-                "plant_to_controller_ns": t.plant_to_controller.percentiles(),
-                "controller_to_plant_ns": t.controller_to_plant.percentiles(),
-                "controller_wake_latency_ns": t.wake_latency.percentiles(),
-                "deadline_misses": self.deadline_misses,
-                "deadline_misses_per_million": if self.recorded() > 0 { self.deadline_misses as f64 * 1e6 / self.recorded() as f64 } else { 0.0 },
-                "longest_miss_run": self.longest_miss_run,
-                "late_commands": self.late_commands,
+            timing: TimingReport {
+                tick_lateness_ns: t.tick_lateness.percentiles(),
+                period_ns: t.period.percentiles(),
+                rtt_ns: t.rtt.percentiles(),
+                controller_compute_ns: t.compute.percentiles(),
+                plant_to_controller_ns: t.plant_to_controller.percentiles(),
+                controller_to_plant_ns: t.controller_to_plant.percentiles(),
+                controller_wake_latency_ns: t.wake_latency.percentiles(),
+                deadline_misses: self.deadline_misses,
+                deadline_misses_per_million: if recorded > 0 {
+                    self.deadline_misses as f64 * 1e6 / recorded as f64
+                } else {
+                    0.0
+                },
+                longest_miss_run: self.longest_miss_run,
+                late_commands: self.late_commands,
             },
-            "sliding": { "joints": self.sliding() },
-            "tracking": { "max_abs_error_rad": max_e, "rms_error_rad": rms_e },
-            "observer": { "max_abs_reconstruction_error_rad": self.max_reconstruction() },
-            "faults": {
-                "dropped_samples": self.dropped_samples,
-                "dropped_commands": self.dropped_commands,
-                "rejected_commands": self.rejected_commands,
-                "watchdog_brake_k": self.brake_k,
-                "controlled_stop_k": self.controller_safe_stop_k,
-                "lost_telemetry": self.lost_plant_telemetry + self.lost_controller_telemetry,
-                "lost_plant_telemetry": self.lost_plant_telemetry,
-                "lost_controller_telemetry": self.lost_controller_telemetry,
-                "unsupervised_ticks": self.unsupervised_ticks,
-                "safe_stop": self.safe_stop,
-                "controller_detected": self.controller_detected.as_ref().map(|(k, s, ms)| serde_json::json!({"k": k, "state": s, "silence_ms": ms})),
+            sliding: SlidingReport {
+                joints: self.sliding(),
             },
-            "processes": { "plant": plant, "controller": controller },
-        })
+            tracking: self.tracking(),
+            observer: ObserverReport {
+                max_abs_reconstruction_error_rad: self.max_reconstruction(),
+            },
+            faults: FaultsReport {
+                dropped_samples: self.dropped_samples,
+                dropped_commands: self.dropped_commands,
+                rejected_commands: self.rejected_commands,
+                watchdog_brake_k: self.brake_k,
+                controlled_stop_k: self.controller_safe_stop_k,
+                lost_telemetry: self.lost_plant_telemetry + self.lost_controller_telemetry,
+                lost_plant_telemetry: self.lost_plant_telemetry,
+                lost_controller_telemetry: self.lost_controller_telemetry,
+                unsupervised_ticks: self.unsupervised_ticks,
+                safe_stop: self.safe_stop.clone(),
+                controller_detected: self.controller_detected.clone(),
+            },
+            processes: Processes { plant, controller },
+        }
     }
 }

@@ -12,15 +12,51 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Borders, Gauge, Paragraph, Row, Table};
 use ratatui::Terminal;
 
+use rrr_common::report::PeerState;
+
 use crate::Monitor;
 
+/// Where the run stands, as the dashboard says it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunState {
+    WaitingForPeers,
+    Running,
+    SafeStopped,
+    Finished,
+    PlantDead,
+    /// Ended otherwise (terminated, plant aborted).
+    Stopped,
+}
+
+impl std::fmt::Display for RunState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RunState::WaitingForPeers => "waiting for peers",
+            RunState::Running => "running",
+            RunState::SafeStopped => "safe-stopped",
+            RunState::Finished => "finished",
+            RunState::PlantDead => "plant dead",
+            RunState::Stopped => "stopped",
+        })
+    }
+}
+
 /// What the dashboard says about the run and the processes.
-#[derive(Clone, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LiveState {
-    /// "waiting for peers", "running", "finished", "safe-stopped".
-    pub run: String,
-    pub plant: String,
-    pub controller: String,
+    pub run: RunState,
+    pub plant: PeerState,
+    pub controller: PeerState,
+}
+
+impl Default for LiveState {
+    fn default() -> Self {
+        Self {
+            run: RunState::WaitingForPeers,
+            plant: PeerState::Waiting,
+            controller: PeerState::Waiting,
+        }
+    }
 }
 
 /// The latest values per joint.
@@ -32,16 +68,14 @@ struct JointNow {
 }
 
 fn joints(mon: &Monitor) -> [JointNow; 3] {
-    let p = mon
-        .last_plant_k
-        .and_then(|k| mon.plant.get(k as usize).copied().flatten());
+    let row = mon.last_plant_k.and_then(|k| mon.row(k));
     let c = mon
         .last_controller_k
         .and_then(|k| mon.controller.get(k as usize).copied().flatten());
     core::array::from_fn(|i| JointNow {
-        e: p.map_or(f64::NAN, |p| p.q[i] - c.map_or(p.q_r[i], |c| c.q_r[i])),
+        e: row.map_or(f64::NAN, |r| r.e()[i]),
         e_bar: c.map_or(f64::NAN, |c| c.e_bar[i]),
-        tau: p.map_or(f64::NAN, |p| p.tau_applied[i]),
+        tau: row.map_or(f64::NAN, |r| r.tau_applied[i]),
         s_ratio: c.map_or(f64::NAN, |c| c.s[i].abs() / c.s_bound[i]),
     })
 }
@@ -160,11 +194,19 @@ pub fn status_line(mon: &Monitor, st: &LiveState) -> String {
     s
 }
 
-fn state_color(s: &str) -> Color {
+fn peer_color(s: PeerState) -> Color {
     match s {
-        "alive" | "running" | "finished" | "end_of_run" => Color::Green,
-        "waiting" | "waiting for peers" | "unknown" => Color::Yellow,
-        _ => Color::Red,
+        PeerState::Alive | PeerState::Finished | PeerState::EndOfRun => Color::Green,
+        PeerState::Waiting | PeerState::Unknown => Color::Yellow,
+        PeerState::Hung | PeerState::Dead | PeerState::Aborted => Color::Red,
+    }
+}
+
+fn run_color(s: RunState) -> Color {
+    match s {
+        RunState::Running | RunState::Finished => Color::Green,
+        RunState::WaitingForPeers => Color::Yellow,
+        RunState::SafeStopped | RunState::PlantDead | RunState::Stopped => Color::Red,
     }
 }
 
@@ -182,13 +224,13 @@ fn draw(f: &mut ratatui::Frame, mon: &Monitor, st: &LiveState) {
         Span::styled(
             format!(" {} ", st.run),
             Style::default()
-                .fg(state_color(&st.run))
+                .fg(run_color(st.run))
                 .add_modifier(Modifier::BOLD),
         ),
         Span::raw(format!(
             "  {} {}  k {}/{}  Ts {} s",
-            mon.mode,
-            mon.law,
+            mon.mode.name(),
+            mon.law.name(),
             mon.last_plant_k.map_or(0, |k| k + 1),
             mon.samples,
             mon.ts
@@ -293,13 +335,13 @@ fn draw(f: &mut ratatui::Frame, mon: &Monitor, st: &LiveState) {
     let procs = Line::from(vec![
         Span::raw(" plant: "),
         Span::styled(
-            st.plant.clone(),
-            Style::default().fg(state_color(&st.plant)),
+            st.plant.to_string(),
+            Style::default().fg(peer_color(st.plant)),
         ),
         Span::raw("   controller: "),
         Span::styled(
-            st.controller.clone(),
-            Style::default().fg(state_color(&st.controller)),
+            st.controller.to_string(),
+            Style::default().fg(peer_color(st.controller)),
         ),
         Span::raw(match &mon.safe_stop {
             Some(s) => format!("   SAFE STOP at k {}: {}", s.k, s.reason),

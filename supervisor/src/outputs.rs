@@ -11,7 +11,7 @@ use crate::Monitor;
 
 const PLANT_SCHEMA: &str = r#"{"type":"object","title":"rrr.PlantTelemetry","properties":{
 "k":{"type":"integer"},"t":{"type":"number","description":"k*Ts [s]"},
-"q_r":{"type":"array","items":{"type":"number"},"description":"reference [rad]"},
+"q_r":{"type":"array","items":{"type":"number"},"description":"reference in effect (the controller's, the stop profile after a safe stop) [rad]"},
 "y":{"type":"array","items":{"type":"number"},"description":"encoder output y(k) [rad]"},
 "q":{"type":"array","items":{"type":"number"},"description":"true joint position [rad]"},
 "qd":{"type":"array","items":{"type":"number"},"description":"true joint speed [rad/s]"},
@@ -63,16 +63,16 @@ pub fn write_mcap(path: &Path, mon: &Monitor) -> Result<(), String> {
         .add_channel(ctrl_schema, "/rrr/controller", "json", &meta)
         .map_err(err)?;
     let ts_ns = (mon.ts * 1e9).round() as u64;
-    for (seq, p) in mon.plant.iter().flatten().enumerate() {
-        let e: [f64; 3] = core::array::from_fn(|i| p.q[i] - p.q_r[i]);
+    // rows() yields one row per plant sample, in the same order.
+    for (seq, (p, row)) in mon.plant.iter().flatten().zip(mon.rows()).enumerate() {
         let rtt = if p.cmd_recv_ns != 0 {
             p.cmd_recv_ns as i64 - p.publish_ns as i64
         } else {
             -1
         };
         let msg = json!({
-            "k": p.k, "t": p.k as f64 * mon.ts, "q_r": finite(p.q_r), "y": finite(p.y), "q": finite(p.q), "qd": finite(p.qd),
-            "e": finite(e), "tau_cmd": finite(p.tau_cmd), "tau_applied": finite(p.tau_applied),
+            "k": p.k, "t": p.k as f64 * mon.ts, "q_r": finite(row.q_r), "y": finite(p.y), "q": finite(p.q), "qd": finite(p.qd),
+            "e": finite(row.e()), "tau_cmd": finite(p.tau_cmd), "tau_applied": finite(p.tau_applied),
             "tick_lateness_ns": p.tick_lateness_ns, "rtt_ns": rtt,
             "deadline_miss": p.flags & rrr_common::msg::FLAG_DEADLINE_MISS != 0,
             "braking": p.flags & rrr_common::msg::FLAG_BRAKING != 0, "flags": p.flags,

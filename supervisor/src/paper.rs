@@ -28,6 +28,7 @@ use std::process::ExitCode;
 use plotters::prelude::SeriesLabelPosition;
 use realfft::num_complex::Complex64 as C64;
 use rrr_common::config::ReferenceConfig;
+use rrr_common::report::Report;
 use rrr_common::{Config, Reference};
 use serde_json::{json, Value};
 
@@ -245,7 +246,7 @@ pub(crate) struct Run {
     pub cfg: Config,
     pub traj: Csv,
     /// report.json, if the supervisor finished.
-    pub report: Option<Value>,
+    pub report: Option<Report>,
 }
 
 impl Run {
@@ -267,7 +268,7 @@ impl Run {
         let report = dir
             .join("report.json")
             .is_file()
-            .then(|| read_json(&dir.join("report.json")))
+            .then(|| Report::read(dir))
             .transpose()?;
         let name = dir
             .canonicalize()
@@ -285,19 +286,13 @@ impl Run {
 
     /// "run NAME: mode, law".
     pub(crate) fn label(&self) -> String {
-        let field = |k: &str, fallback: &str| {
-            self.report
-                .as_ref()
-                .and_then(|r| r["run"][k].as_str())
-                .unwrap_or(fallback)
-                .to_string()
-        };
-        format!(
-            "run {}: {}, {}",
-            self.name,
-            field("mode", self.cfg.timing.mode.name()),
-            field("controller", self.cfg.controller.law.name())
-        )
+        let (mode, law) = self
+            .report
+            .as_ref()
+            .map_or((self.cfg.timing.mode, self.cfg.controller.law), |r| {
+                (r.run.mode, r.run.controller)
+            });
+        format!("run {}: {}, {}", self.name, mode.name(), law.name())
     }
 }
 
@@ -1055,22 +1050,14 @@ pub fn sweep(runs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, String> {
                 "{d}/config.toml: the joints have different β = λp/λd"
             ));
         }
-        let rep = read_json(&dir.join("report.json"))?;
-        let arr =
-            |v: &Value| -> [f64; 3] { core::array::from_fn(|i| v[i].as_f64().unwrap_or(f64::NAN)) };
-        let joints = &rep["sliding"]["joints"];
-        let complete = rep["run"]["samples"].as_u64().is_some()
-            && rep["run"]["samples"] == rep["run"]["planned_samples"];
+        let rep = Report::read(dir)?;
+        let joints = &rep.sliding.joints;
         pts.push(SweepPoint {
             beta,
-            max_e: arr(&rep["tracking"]["max_abs_error_rad"]),
-            inside: core::array::from_fn(|i| joints[i]["inside_fraction"].as_f64().unwrap_or(0.0)),
-            max_s_ratio: core::array::from_fn(|i| {
-                joints[i]["max_abs_s_over_bound"]
-                    .as_f64()
-                    .unwrap_or(f64::NAN)
-            }),
-            complete,
+            max_e: rep.tracking.max_abs_error_rad,
+            inside: core::array::from_fn(|i| joints[i].inside_fraction),
+            max_s_ratio: core::array::from_fn(|i| joints[i].max_abs_s_over_bound),
+            complete: rep.run.complete(),
             dir: d.to_string(),
         });
     }

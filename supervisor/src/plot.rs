@@ -303,17 +303,11 @@ impl Run {
 
         // Mode and controller from report.json, else from the config.
         let report_path = dir.join("report.json");
-        let report: Option<serde_json::Value> = std::fs::read_to_string(&report_path)
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok());
-        let field = |key: &str, fallback: &str| {
-            report
-                .as_ref()
-                .and_then(|r| r["run"][key].as_str())
-                .map_or(fallback.to_string(), str::to_string)
-        };
-        let mode = field("mode", &cfg.mode);
-        let controller = field("controller", &cfg.law);
+        let run = rrr_common::report::Report::read(dir).ok().map(|r| r.run);
+        let mode = run
+            .as_ref()
+            .map_or(cfg.mode.clone(), |r| r.mode.name().into());
+        let controller = run.map_or(cfg.law.clone(), |r| r.controller.name().into());
         let when = std::fs::metadata(&report_path)
             .and_then(|m| m.modified())
             .unwrap_or_else(|_| SystemTime::now());

@@ -35,15 +35,9 @@ fn gaps_in_sequence_numbers_count_as_lost_telemetry() {
     assert_eq!(m.lost_plant_telemetry, 2);
     assert_eq!(m.recorded(), 4);
     let r = m.report(Default::default(), Default::default());
-    assert_eq!(r["faults"]["lost_telemetry"], 2);
-    assert_eq!(r["timing"]["rtt_ns"]["p50"].as_u64().unwrap() / 100, 200);
-    assert_eq!(
-        r["timing"]["plant_to_controller_ns"]["max"]
-            .as_u64()
-            .unwrap()
-            / 10,
-        500
-    );
+    assert_eq!(r.faults.lost_telemetry, 2);
+    assert_eq!(r.timing.rtt_ns.p50 / 100, 200);
+    assert_eq!(r.timing.plant_to_controller_ns.max / 10, 500);
 }
 
 #[test]

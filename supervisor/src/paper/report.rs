@@ -57,14 +57,10 @@ fn measure(run: &Run) -> Result<Measures, String> {
     m.mode = run
         .report
         .as_ref()
-        .and_then(|r| r["run"]["mode"].as_str())
-        .unwrap_or(run.cfg.timing.mode.name())
+        .map_or(run.cfg.timing.mode, |r| r.run.mode)
+        .name()
         .to_string();
-    m.deadline_misses = run
-        .report
-        .as_ref()
-        .and_then(|r| r["timing"]["deadline_misses"].as_u64())
-        .unwrap_or(0);
+    m.deadline_misses = run.report.as_ref().map_or(0, |r| r.timing.deadline_misses);
     for i in 0..3 {
         let (q, qr, eb) = (
             tr.joint("q", i)?,
@@ -77,8 +73,7 @@ fn measure(run: &Run) -> Result<Measures, String> {
         m.reconstruction[i] = run
             .report
             .as_ref()
-            .and_then(|r| r["observer"]["max_abs_reconstruction_error_rad"][i].as_f64())
-            .unwrap_or(f64::NAN);
+            .map_or(f64::NAN, |r| r.observer.max_abs_reconstruction_error_rad[i]);
         let (s, sb) = (tr.joint("s", i)?, tr.joint("s_bound", i)?);
         for (s, b) in s.iter().zip(sb) {
             if s.is_finite() && b.is_finite() && *b > 0.0 {

@@ -1,0 +1,286 @@
+//! The supervisor process: at 1 kHz it drains both telemetry streams into
+//! the [`Monitor`], sends the heartbeat (acknowledged k, safe-stop
+//! command), and judges the peers' liveness. The loop is
+//! [`SupervisorLoop::run`]; waiting for the plant and the report are
+//! best-effort work around it.
+
+use iceoryx2::node::Node;
+use iceoryx2::service::port_factory::PortFactory as _;
+use rrr_common::msg::*;
+use rrr_common::report::{ControllerDetected, PeerState, ProcessReport, Report};
+use rrr_common::rt::{now_ns, sleep_until_ns, terminated};
+use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
+use rrr_common::Config;
+
+use crate::live::{LiveState, LiveView, RunState};
+use crate::Monitor;
+
+pub const PROGRAM: &str = "rrr-supervisor";
+
+/// The loop's period: it wakes on absolute deadlines.
+const PERIOD_NS: u64 = 1_000_000;
+/// A plant silent this long is looked up in iceoryx2's node list.
+const SILENCE_NS: u64 = 20_000_000;
+/// After end-of-run, wait this long for the controller's last telemetry.
+const DRAIN_NS: u64 = 200_000_000;
+
+/// How the watch ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum End {
+    /// The plant announced the end of the run.
+    Finished,
+    /// The plant announced it stopped early.
+    PlantAborted,
+    /// The plant went silent and its node is gone.
+    PlantDead,
+    /// SIGINT/SIGTERM to the supervisor.
+    Terminated,
+}
+
+pub struct SupervisorLoop {
+    names: Names,
+    services: Services,
+    plant_sub: Sub<PlantTelemetry>,
+    ctrl_sub: Sub<ControllerTelemetry>,
+    heartbeat: Pub<SupervisorMsg>,
+    peer_timeout: f64,
+    controller_silence_ns: u64,
+    pub mon: Monitor,
+    pub state: LiveState,
+    view: LiveView,
+    seq: u64,
+    last_plant_ns: u64,
+    last_ctrl_ns: u64,
+}
+
+impl SupervisorLoop {
+    /// Open the telemetry subscribers and the heartbeat publisher.
+    pub fn new(cfg: &Config, node: &Node<Svc>) -> Result<Self, String> {
+        let names = Names::new(&cfg.services.prefix);
+        let buffer = cfg.services.telemetry_buffer;
+        let services = Services::open(node, &names, buffer)?;
+        let plant_sub =
+            transport::subscriber(&services.telemetry_plant, &names.telemetry_plant(), buffer)?;
+        let ctrl_sub = transport::subscriber(
+            &services.telemetry_controller,
+            &names.telemetry_controller(),
+            buffer,
+        )?;
+        let heartbeat = transport::publisher(&services.supervisor, &names.supervisor())?;
+        Ok(Self {
+            names,
+            services,
+            plant_sub,
+            ctrl_sub,
+            heartbeat,
+            peer_timeout: cfg.timing.peer_timeout,
+            controller_silence_ns: (cfg.safety.controller_silence * 1e9) as u64,
+            mon: Monitor::new(cfg),
+            state: LiveState::default(),
+            view: LiveView::new(false),
+            seq: 0,
+            last_plant_ns: 0,
+            last_ctrl_ns: 0,
+        })
+    }
+
+    /// Show the live view (`--live`) from now on.
+    pub fn open_live_view(&mut self, enabled: bool) {
+        self.view = LiveView::new(enabled);
+    }
+
+    /// Wait until a plant publishes telemetry, at most `timing.peer_timeout`.
+    /// Ok(false): terminated while waiting.
+    pub fn wait_for_plant(&mut self) -> Result<bool, String> {
+        let start = now_ns();
+        while self
+            .services
+            .telemetry_plant
+            .dynamic_config()
+            .number_of_publishers()
+            == 0
+        {
+            if terminated() {
+                return Ok(false);
+            }
+            if now_ns() - start > (self.peer_timeout * 1e9) as u64 {
+                self.view.finish();
+                return Err(format!(
+                    "no plant publishes on {} within {} s (timing.peer_timeout)",
+                    self.names.telemetry_plant(),
+                    self.peer_timeout
+                ));
+            }
+            self.view.update(&self.mon, &self.state, now_ns(), false);
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        self.state.plant = PeerState::Alive;
+        Ok(true)
+    }
+
+    /// Watch until the plant ends the run, dies, or we are terminated.
+    pub fn run(&mut self) -> End {
+        let start = now_ns();
+        (self.last_plant_ns, self.last_ctrl_ns) = (start, start);
+        let mut end_seen_ns = None;
+        let mut next = start;
+        loop {
+            next += PERIOD_NS;
+            if !sleep_until_ns(next) || terminated() {
+                return End::Terminated;
+            }
+            let now = now_ns();
+            if now > next + 100 * PERIOD_NS {
+                next = now; // we were stopped: do not try to catch up
+            }
+            self.drain(now);
+            self.send_heartbeat(now);
+            self.state.run = if self.mon.safe_stop.is_some() {
+                RunState::SafeStopped
+            } else {
+                RunState::Running
+            };
+            self.view.update(&self.mon, &self.state, now, false);
+            if let Some(e) = &self.mon.end {
+                let t = *end_seen_ns.get_or_insert(now);
+                let caught_up =
+                    e.k == 0 || self.mon.last_controller_k.is_some_and(|k| k + 1 >= e.k);
+                if caught_up || now - t > DRAIN_NS {
+                    return if e.flags & FLAG_ABORTED != 0 {
+                        End::PlantAborted
+                    } else {
+                        End::Finished
+                    };
+                }
+                continue;
+            }
+            if now - self.last_plant_ns > SILENCE_NS
+                && transport::liveness(&self.names, "plant") != Liveness::Alive
+            {
+                return End::PlantDead;
+            }
+            self.judge_controller(now);
+        }
+    }
+
+    /// Take whatever is still queued, settle both exits, draw the last
+    /// view and build the report.
+    pub fn finish(&mut self, end: End) -> Report {
+        self.drain(now_ns());
+        let plant = match end {
+            End::Finished => PeerState::EndOfRun,
+            End::PlantAborted => PeerState::Aborted,
+            End::PlantDead => PeerState::Dead,
+            End::Terminated => PeerState::Unknown,
+        };
+        let controller = match (end, self.state.controller) {
+            (End::Finished | End::PlantAborted, PeerState::Alive | PeerState::Waiting) => {
+                PeerState::Finished
+            }
+            (_, PeerState::Waiting) => PeerState::Unknown,
+            (_, s) => s,
+        };
+        let run = match (end, self.mon.safe_stop.is_some()) {
+            (_, true) => RunState::SafeStopped,
+            (End::Finished, _) => RunState::Finished,
+            (End::PlantDead, _) => RunState::PlantDead,
+            _ => RunState::Stopped,
+        };
+        self.state = LiveState {
+            run,
+            plant,
+            controller,
+        };
+        self.view.update(&self.mon, &self.state, now_ns(), true);
+        self.view.finish();
+        self.mon.report(
+            ProcessReport {
+                exit: plant,
+                last_k: self.mon.last_plant_k,
+                loop_allocations: self.mon.plant_allocations,
+            },
+            ProcessReport {
+                exit: controller,
+                last_k: self.mon.last_controller_k,
+                loop_allocations: self.mon.controller_allocations,
+            },
+        )
+    }
+
+    fn drain(&mut self, now: u64) {
+        while let Ok(Some(s)) = self.plant_sub.receive() {
+            self.mon.ingest_plant(s.payload());
+            self.last_plant_ns = now;
+        }
+        while let Ok(Some(s)) = self.ctrl_sub.receive() {
+            self.mon.ingest_controller(s.payload());
+            self.last_ctrl_ns = now;
+        }
+    }
+
+    /// The acknowledgements keep a lockstep plant within the telemetry
+    /// buffer; the command carries a latched safe stop.
+    fn send_heartbeat(&mut self, now: u64) {
+        self.seq += 1;
+        let mon = &self.mon;
+        let ack_plant_k = match &mon.end {
+            Some(e) => e.k as i64,
+            None => mon.last_plant_k.map_or(-1, |k| k as i64),
+        };
+        transport::send(
+            &self.heartbeat,
+            SupervisorMsg {
+                seq: self.seq,
+                heartbeat_ns: now,
+                ack_plant_k,
+                ack_controller_k: mon.last_controller_k.map_or(-1, |k| k as i64),
+                command: if mon.safe_stop.is_some() {
+                    COMMAND_SAFE_STOP
+                } else {
+                    COMMAND_RUN
+                },
+                joint: mon
+                    .safe_stop
+                    .as_ref()
+                    .and_then(|s| s.joint)
+                    .map_or(u32::MAX, |j| j as u32),
+            },
+        );
+    }
+
+    /// Dead or hung: the plant's ticks go on, the controller's telemetry
+    /// does not; iceoryx2's node list tells the two apart.
+    fn judge_controller(&mut self, now: u64) {
+        let plant_running = now - self.last_plant_ns < SILENCE_NS / 2;
+        let silent_ns = now - self.last_ctrl_ns;
+        if plant_running
+            && silent_ns > self.controller_silence_ns
+            && self.mon.last_plant_k.is_some()
+        {
+            let state = match transport::liveness(&self.names, "controller") {
+                Liveness::Alive => PeerState::Hung,
+                Liveness::Dead | Liveness::Absent => PeerState::Dead,
+            };
+            if self.state.controller != state {
+                let k = self.mon.last_plant_k.unwrap_or(0);
+                let silence_ms = silent_ns as f64 / 1e6;
+                eprintln!(
+                    "{PROGRAM}: controller {state} at k = {k}: no telemetry for {silence_ms:.1} ms"
+                );
+                self.mon.controller_detected = Some(ControllerDetected {
+                    k,
+                    state,
+                    silence_ms,
+                });
+                self.mon.trigger(
+                    k,
+                    format!("controller {state}: no telemetry for {silence_ms:.1} ms"),
+                    None,
+                );
+            }
+            self.state.controller = state;
+        } else if self.mon.last_controller_k.is_some() && silent_ns < self.controller_silence_ns {
+            self.state.controller = PeerState::Alive;
+        }
+    }
+}
