@@ -4,8 +4,8 @@
 
 use std::time::Duration;
 
+use rrr_common::report::{FaultsReport, PeerState, Report};
 use serde::Serialize;
-use serde_json::Value;
 
 use crate::trio::{ks, Proc, Trio};
 
@@ -42,7 +42,8 @@ pub struct Scenario {
 
 /// What a scenario run left behind.
 pub struct Run {
-    pub report: Value,
+    /// All zero when the supervisor left no report.
+    pub report: Report,
     pub exits: Vec<(String, Option<i32>, String)>,
     pub rows: Vec<u64>,
     pub samples: u64,
@@ -58,32 +59,23 @@ impl Run {
             .find(|e| e.0 == name)
             .map_or("", |e| e.2.as_str())
     }
-    pub fn faults(&self) -> &Value {
-        &self.report["faults"]
+    pub fn faults(&self) -> &FaultsReport {
+        &self.report.faults
     }
     pub fn max_e(&self) -> f64 {
-        (0..3)
-            .map(|i| {
-                self.report["tracking"]["max_abs_error_rad"][i]
-                    .as_f64()
-                    .unwrap_or(f64::NAN)
-            })
-            .fold(0.0, f64::max)
+        self.report.tracking.max_abs_error()
     }
     pub fn inside(&self) -> bool {
-        (0..3).all(|i| self.report["sliding"]["joints"][i]["inside_fraction"].as_f64() == Some(1.0))
+        self.report.sliding.all_inside()
     }
     pub fn safe_stop(&self) -> Option<(u64, String)> {
-        let s = &self.faults()["safe_stop"];
-        s["k"]
-            .as_u64()
-            .map(|k| (k, s["reason"].as_str().unwrap_or("").to_string()))
+        self.faults()
+            .safe_stop
+            .as_ref()
+            .map(|s| (s.k, s.reason.clone()))
     }
-    pub fn count(&self, key: &str) -> u64 {
-        self.faults()[key]
-            .as_u64()
-            .or_else(|| self.report["timing"][key].as_u64())
-            .unwrap_or(0)
+    pub fn misses(&self) -> u64 {
+        self.report.timing.deadline_misses
     }
     fn all_ok(&self) -> Result<(), String> {
         for (n, c, e) in &self.exits {
@@ -120,24 +112,26 @@ pub struct Verdict {
 fn detected(r: &Run) -> String {
     let f = r.faults();
     let mut d = Vec::new();
-    for key in ["dropped_samples", "dropped_commands", "rejected_commands"] {
-        if r.count(key) > 0 {
-            d.push(format!("{key} {}", r.count(key)));
+    for (key, n) in [
+        ("dropped_samples", f.dropped_samples),
+        ("dropped_commands", f.dropped_commands),
+        ("rejected_commands", f.rejected_commands),
+    ] {
+        if n > 0 {
+            d.push(format!("{key} {n}"));
         }
     }
-    let misses = r.report["timing"]["deadline_misses"].as_u64().unwrap_or(0);
-    if misses > 0 {
+    if r.misses() > 0 {
         d.push(format!(
-            "deadline misses {misses}, late {}",
-            r.report["timing"]["late_commands"]
+            "deadline misses {}, late {}",
+            r.misses(),
+            r.report.timing.late_commands
         ));
     }
-    if let Some(c) = f["controller_detected"].as_object() {
+    if let Some(c) = &f.controller_detected {
         d.push(format!(
             "controller {} at k {} ({:.1} ms silent)",
-            c["state"].as_str().unwrap_or("?"),
-            c["k"],
-            c["silence_ms"].as_f64().unwrap_or(0.0)
+            c.state, c.k, c.silence_ms
         ));
     }
     if d.is_empty() {
@@ -152,10 +146,10 @@ fn response(r: &Run) -> String {
     if let Some((k, why)) = r.safe_stop() {
         v.push(format!("safe stop at k {k} ({why})"));
     }
-    if let Some(k) = f["watchdog_brake_k"].as_u64() {
+    if let Some(k) = f.watchdog_brake_k {
         v.push(format!("plant brakes from k {k}"));
     }
-    if let Some(k) = f["controlled_stop_k"].as_u64() {
+    if let Some(k) = f.controlled_stop_k {
         v.push(format!("controlled stop from k {k}"));
     }
     if v.is_empty() {
@@ -182,7 +176,7 @@ pub fn scenarios() -> Vec<Scenario> {
                 r.all_ok()?;
                 r.complete()?;
                 NO_SAFE_STOP(r)?;
-                let d = r.count("dropped_samples");
+                let d = r.faults().dropped_samples;
                 if d == 0 || d > r.samples / 50 {
                     return Err(format!("{d} drops counted"));
                 }
@@ -202,7 +196,7 @@ pub fn scenarios() -> Vec<Scenario> {
             check: |r| {
                 r.all_ok()?;
                 r.complete()?;
-                if r.count("dropped_samples") < r.samples / 10 {
+                if r.faults().dropped_samples < r.samples / 10 {
                     return Err("drops not counted".into());
                 }
                 if r.max_e() > 0.05 && r.safe_stop().is_none() {
@@ -221,8 +215,8 @@ pub fn scenarios() -> Vec<Scenario> {
             check: |r| {
                 r.all_ok()?;
                 NO_SAFE_STOP(r)?;
-                if r.count("dropped_samples") != 8 || !r.faults()["watchdog_brake_k"].is_null() {
-                    return Err(format!("drops {} brake {}", r.count("dropped_samples"), r.faults()["watchdog_brake_k"]));
+                if r.faults().dropped_samples != 8 || r.faults().watchdog_brake_k.is_some() {
+                    return Err(format!("drops {} brake {:?}", r.faults().dropped_samples, r.faults().watchdog_brake_k));
                 }
                 Ok("observer coasted over the burst".into())
             },
@@ -236,11 +230,11 @@ pub fn scenarios() -> Vec<Scenario> {
             expected: "plant holds tau(k-1), misses counted, no braking",
             check: |r| {
                 r.all_ok()?;
-                let d = r.count("dropped_commands");
-                if d == 0 || r.report["timing"]["deadline_misses"].as_u64() != Some(d) {
-                    return Err(format!("dropped {d}, misses {}", r.report["timing"]["deadline_misses"]));
+                let d = r.faults().dropped_commands;
+                if d == 0 || r.misses() != d {
+                    return Err(format!("dropped {d}, misses {}", r.misses()));
                 }
-                if !r.faults()["watchdog_brake_k"].is_null() {
+                if r.faults().watchdog_brake_k.is_some() {
                     return Err("braked".into());
                 }
                 Ok(format!("held tau(k-1) {d} times"))
@@ -255,7 +249,7 @@ pub fn scenarios() -> Vec<Scenario> {
             expected: "watchdog brakes after 10 misses (k = 1509), latched",
             check: |r| {
                 r.all_ok()?;
-                match r.faults()["watchdog_brake_k"].as_u64() {
+                match r.faults().watchdog_brake_k {
                     Some(1509) => Ok("dynamic braking".into()),
                     other => Err(format!("brake k {other:?}")),
                 }
@@ -305,7 +299,7 @@ pub fn scenarios() -> Vec<Scenario> {
             expected: "late commands counted and discarded; plant holds tau(k-1)",
             check: |r| {
                 r.all_ok()?;
-                let (m, late) = (r.report["timing"]["deadline_misses"].as_u64().unwrap_or(0), r.count("late_commands"));
+                let (m, late) = (r.misses(), r.report.timing.late_commands);
                 if m == 0 || late == 0 {
                     return Err(format!("misses {m}, late {late}"));
                 }
@@ -321,7 +315,7 @@ pub fn scenarios() -> Vec<Scenario> {
             expected: "RTT p50 >= 300 us, inside the 500 us deadline margin",
             check: |r| {
                 r.all_ok()?;
-                let p50 = r.report["timing"]["rtt_ns"]["p50"].as_u64().unwrap_or(0);
+                let p50 = r.report.timing.rtt_ns.p50;
                 if p50 < 300_000 {
                     return Err(format!("RTT p50 {p50} ns"));
                 }
@@ -337,7 +331,7 @@ pub fn scenarios() -> Vec<Scenario> {
             expected: "every command late; watchdog brakes at k = 9",
             check: |r| {
                 r.all_ok()?;
-                match r.faults()["watchdog_brake_k"].as_u64() {
+                match r.faults().watchdog_brake_k {
                     Some(k) if k < 20 => Ok(format!("braking from k {k}")),
                     other => Err(format!("brake k {other:?}")),
                 }
@@ -354,11 +348,11 @@ pub fn scenarios() -> Vec<Scenario> {
                 if r.exit("rrr-plant-sim") != Some(0) || r.exit("rrr-supervisor") != Some(0) {
                     return Err(format!("plant {:?}, supervisor {:?}", r.exit("rrr-plant-sim"), r.exit("rrr-supervisor")));
                 }
-                let c = &r.faults()["controller_detected"];
-                if c["state"] != "dead" || c["silence_ms"].as_f64().unwrap_or(1e9) > 50.0 {
-                    return Err(format!("detected {c}"));
+                let c = &r.faults().controller_detected;
+                if !c.as_ref().is_some_and(|c| c.state == PeerState::Dead && c.silence_ms <= 50.0) {
+                    return Err(format!("detected {c:?}"));
                 }
-                if r.faults()["watchdog_brake_k"].is_null() || r.report["processes"]["controller"]["exit"] != "dead" {
+                if r.faults().watchdog_brake_k.is_none() || r.report.processes.controller.exit != PeerState::Dead {
                     return Err("no braking or not reported dead".into());
                 }
                 r.complete()?;
@@ -394,11 +388,11 @@ pub fn scenarios() -> Vec<Scenario> {
             expected: "detected as hung (not dead), safe stop, plant brakes; all exit 0",
             check: |r| {
                 r.all_ok()?;
-                let c = &r.faults()["controller_detected"];
-                if c["state"] != "hung" {
-                    return Err(format!("detected {c}"));
+                let c = &r.faults().controller_detected;
+                if !c.as_ref().is_some_and(|c| c.state == PeerState::Hung) {
+                    return Err(format!("detected {c:?}"));
                 }
-                if r.safe_stop().is_none() || r.faults()["watchdog_brake_k"].is_null() {
+                if r.safe_stop().is_none() || r.faults().watchdog_brake_k.is_none() {
                     return Err("no safe stop or no braking".into());
                 }
                 Ok("hung detected, safe stop".into())
@@ -470,11 +464,11 @@ pub fn scenarios() -> Vec<Scenario> {
 
 fn check_bad_torque(r: &Run) -> Result<String, String> {
     r.all_ok()?;
-    if r.count("rejected_commands") != 5 || !r.faults()["watchdog_brake_k"].is_null() {
+    if r.faults().rejected_commands != 5 || r.faults().watchdog_brake_k.is_some() {
         return Err(format!(
-            "rejected {}, brake {}",
-            r.count("rejected_commands"),
-            r.faults()["watchdog_brake_k"]
+            "rejected {}, brake {:?}",
+            r.faults().rejected_commands,
+            r.faults().watchdog_brake_k
         ));
     }
     Ok("5 commands rejected".into())
@@ -532,10 +526,7 @@ pub fn run_scenario(s: &Scenario, tag: &str, out: &std::path::Path) -> Verdict {
         let st = p.wait(LIMIT);
         exits.push((p.name.clone(), st.code(), p.stderr_text()));
     }
-    let report = std::fs::read_to_string(dir.join("report.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(Value::Null);
+    let report = Report::read(&dir).unwrap_or_default();
     let rows = std::fs::read_to_string(dir.join("trajectory.csv"))
         .map(|t| ks(&t))
         .unwrap_or_default();

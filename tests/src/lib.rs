@@ -55,7 +55,7 @@ impl Sample {
 
     /// True tracking error e = q − q_r (eq. 6).
     pub fn e(&self) -> [f64; 3] {
-        core::array::from_fn(|i| self.q[i] - self.q_r[i])
+        record::tracking_error(&self.q, &self.q_r)
     }
 }
 

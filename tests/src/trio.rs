@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
+use rrr_common::report::Report;
+
 use crate::fixtures::default_config_path;
 
 /// `target/<profile>/`, where cargo put the binaries of this build.
@@ -164,10 +166,8 @@ impl Trio {
 }
 
 /// The report of a run directory.
-pub fn report(dir: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(dir.join("report.json"))
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
-    serde_json::from_str(&text).unwrap()
+pub fn report(dir: &Path) -> Report {
+    Report::read(dir).unwrap_or_else(|e| panic!("{e}"))
 }
 
 pub fn trajectory(dir: &Path) -> String {

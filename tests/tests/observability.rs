@@ -233,10 +233,7 @@ fn sigint_to_the_supervisor_leaves_complete_recordings() {
         "{} rows",
         k.len()
     );
-    assert_eq!(
-        report(&dir)["run"]["samples"].as_u64().unwrap(),
-        k.len() as u64
-    );
+    assert_eq!(report(&dir).run.samples, k.len() as u64);
     let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
     let plant_msgs = mcap::MessageStream::new(&bytes)
         .unwrap()

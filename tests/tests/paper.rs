@@ -8,8 +8,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use rrr_common::config::{ClockMode, ControlLaw};
 use rrr_tests::fixtures::repo_root;
-use rrr_tests::trio::{bin, bin_dir};
+use rrr_tests::trio::{bin, bin_dir, report};
 
 /// The script's own bound is a few minutes of child timeouts; this one is the test's.
 const LIMIT: Duration = Duration::from_secs(600);
@@ -157,12 +158,11 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
     }
 
     // The runs are the paper's: PD realtime, DSMC realtime, complete.
-    for (dir, law) in [("pd", "pd"), ("dsmc", "dsmc")] {
-        let r: serde_json::Value =
-            serde_json::from_str(&read(&out.join(dir).join("report.json"))).unwrap();
-        assert_eq!(r["run"]["mode"], "realtime", "{dir}");
-        assert_eq!(r["run"]["controller"], law, "{dir}");
-        assert_eq!(r["run"]["samples"], r["run"]["planned_samples"], "{dir}");
+    for (dir, law) in [("pd", ControlLaw::Pd), ("dsmc", ControlLaw::Dsmc)] {
+        let r = report(&out.join(dir));
+        assert_eq!(r.run.mode, ClockMode::Realtime, "{dir}");
+        assert_eq!(r.run.controller, law, "{dir}");
+        assert!(r.run.complete(), "{dir}: {:?}", r.run);
     }
 
     // REPORT.md: every statement with a measured value and a verdict.

@@ -6,6 +6,8 @@
 use std::sync::Mutex;
 use std::time::Duration;
 
+use rrr_common::config::{ClockMode, ControlLaw};
+use rrr_common::report::PeerState;
 use rrr_tests::fixtures::default_config;
 use rrr_tests::trio::{ks, report, trajectory, Trio};
 use rrr_tests::{run, to_csv};
@@ -71,47 +73,50 @@ fn realtime_run_meets_the_paper_and_matches_lockstep_and_in_process_bit_for_bit(
     let r = report(&rt_dir);
     eprintln!(
         "realtime timing: {}",
-        serde_json::to_string_pretty(&r["timing"]).unwrap()
+        serde_json::to_string_pretty(&r.timing).unwrap()
     );
     let n = default_config().samples();
-    assert_eq!(r["run"]["samples"], n);
-    assert_eq!(r["run"]["mode"], "realtime");
+    assert_eq!(r.run.samples, n);
+    assert_eq!(r.run.mode, ClockMode::Realtime);
     for i in 0..3 {
-        let e = r["tracking"]["max_abs_error_rad"][i].as_f64().unwrap();
+        let e = r.tracking.max_abs_error_rad[i];
         assert!(e <= 1e-3, "joint {}: max|e| {e}", i + 1);
         assert_eq!(
-            r["sliding"]["joints"][i]["inside_fraction"],
+            r.sliding.joints[i].inside_fraction,
             1.0,
             "joint {} left S^rs",
             i + 1
         );
     }
-    let misses = r["timing"]["deadline_misses"]
-        .as_u64()
-        .expect("deadline_misses reported");
+    let misses = r.timing.deadline_misses;
     assert!(
         (misses as f64) < 0.01 * n as f64,
         "{misses} deadline misses"
     );
-    assert_eq!(r["faults"]["lost_telemetry"], 0);
-    for p in ["plant", "controller"] {
+    assert_eq!(r.faults.lost_telemetry, 0);
+    for (name, p) in [
+        ("plant", &r.processes.plant),
+        ("controller", &r.processes.controller),
+    ] {
         assert_eq!(
-            r["processes"][p]["loop_allocations"], 0,
-            "{p} allocated on the heap in its loop"
+            p.loop_allocations, 0,
+            "{name} allocated on the heap in its loop"
         );
     }
-    assert_eq!(r["processes"]["plant"]["exit"], "end_of_run");
-    for key in [
-        "tick_lateness_ns",
-        "rtt_ns",
-        "controller_compute_ns",
-        "plant_to_controller_ns",
-        "controller_to_plant_ns",
+    assert_eq!(r.processes.plant.exit, PeerState::EndOfRun);
+    let timing = &r.timing;
+    for (key, h) in [
+        ("tick_lateness_ns", &timing.tick_lateness_ns),
+        ("rtt_ns", &timing.rtt_ns),
+        ("controller_compute_ns", &timing.controller_compute_ns),
+        ("plant_to_controller_ns", &timing.plant_to_controller_ns),
+        ("controller_to_plant_ns", &timing.controller_to_plant_ns),
     ] {
-        for q in ["p50", "p99", "p999", "max"] {
-            assert!(r["timing"][key][q].as_u64().is_some(), "timing.{key}.{q}");
-        }
-        assert!(r["timing"][key]["count"].as_u64().unwrap() > 0);
+        assert!(h.count > 0, "timing.{key} recorded nothing");
+        assert!(
+            h.p50 <= h.p99 && h.p99 <= h.p999 && h.p999 <= h.max,
+            "timing.{key}: {h:?}"
+        );
     }
     let timing = std::fs::read_to_string(rt_dir.join("timing.csv")).unwrap();
     assert_eq!(timing.lines().count() as u64, n + 1);
@@ -131,7 +136,7 @@ fn realtime_run_meets_the_paper_and_matches_lockstep_and_in_process_bit_for_bit(
         lockstep == reference,
         "lockstep trio and in-process loop differ"
     );
-    assert_eq!(report(&ls_dir)["faults"]["lost_telemetry"], 0);
+    assert_eq!(report(&ls_dir).faults.lost_telemetry, 0);
     let (compared, miss) = compare_until_first_miss(&trajectory(&rt_dir), &reference);
     assert!(compared > 1);
     if miss.is_none() {
@@ -160,11 +165,7 @@ fn any_start_order_works() {
             trajectory(&dir) == reference,
             "order {order:?}: trajectory differs from the in-process loop"
         );
-        assert_eq!(
-            report(&dir)["faults"]["lost_telemetry"],
-            0,
-            "order {order:?}"
-        );
+        assert_eq!(report(&dir).faults.lost_telemetry, 0, "order {order:?}");
     }
 }
 
@@ -189,14 +190,14 @@ fn the_loop_runs_without_a_supervisor_and_one_can_join_late() {
         assert!(st.success(), "{} exited {st}: {err}", p.name);
     }
     let r = report(&dir);
-    assert!(r["faults"]["safe_stop"].is_null(), "{}", r["faults"]);
+    assert!(r.faults.safe_stop.is_none(), "{:?}", r.faults);
     let n = default_config().samples();
-    let got = r["run"]["samples"].as_u64().unwrap();
+    let got = r.run.samples;
     assert!(
         got > 1000 && got < n,
         "late supervisor recorded {got} samples"
     );
-    assert_eq!(r["faults"]["lost_telemetry"], 0);
+    assert_eq!(r.faults.lost_telemetry, 0);
     // It records a contiguous tail, to the last sample.
     let k = ks(&trajectory(&dir));
     assert_eq!(*k.last().unwrap(), n - 1);
@@ -209,7 +210,7 @@ fn the_loop_runs_without_a_supervisor_and_one_can_join_late() {
     let start = reference
         .find(first)
         .expect("late rows are rows of the reference run");
-    if r["timing"]["deadline_misses"] == 0 {
+    if r.timing.deadline_misses == 0 {
         assert!(reference[start..] == tail[tail.find(first).unwrap()..]);
     }
 }
@@ -253,11 +254,11 @@ fn sigterm_gives_each_process_a_clean_exit_and_complete_files() {
             "SIGTERM to {victim}: gaps in trajectory.csv"
         );
         let r = report(&dir);
-        assert_eq!(r["run"]["samples"].as_u64().unwrap(), k.len() as u64);
+        assert_eq!(r.run.samples, k.len() as u64);
         match victim {
             "plant" => {
                 assert!((k.len() as u64) < n);
-                assert_eq!(r["processes"]["plant"]["exit"], "aborted");
+                assert_eq!(r.processes.plant.exit, PeerState::Aborted);
             }
             "supervisor" => assert!((k.len() as u64) < n),
             _ => assert_eq!(k.len() as u64, n),
@@ -310,10 +311,10 @@ fn after_sigkill_of_the_controller_a_restart_needs_no_cleanup() {
     let _ = sup.wait(LIMIT);
     let r = report(&dir);
     assert!(
-        r["timing"]["deadline_misses"].as_u64().unwrap() > 1000,
+        r.timing.deadline_misses > 1000,
         "the plant kept its clock without the controller"
     );
-    assert_eq!(r["processes"]["controller"]["exit"], "dead");
+    assert_eq!(r.processes.controller.exit, PeerState::Dead);
 
     // The same prefix again: stale resources of the dead node are cleaned up.
     let again = t.out("again");
@@ -378,7 +379,7 @@ fn calibrating_from_a_lockstep_pd_run_reproduces_the_default_mu() {
         let err = p.stderr_text();
         assert!(ok, "{}: {err}", p.name);
     }
-    assert_eq!(report(&dir)["run"]["controller"], "pd");
+    assert_eq!(report(&dir).run.controller, ControlLaw::Pd);
     let calibrated = t.dir.join("calibrated.toml");
     let st = std::process::Command::new(rrr_tests::trio::bin("rrr-controller"))
         .args([
