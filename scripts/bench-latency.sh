@@ -50,7 +50,7 @@ case "$PLACEMENT" in same|cross) ;; *) bad "--placement $PLACEMENT: must be same
 [[ $ALL == 1 || "$WAKE-$PLACEMENT" != busy_poll-same ]] \
     || bad "--wake busy_poll needs --placement cross (a spinning FIFO controller starves a shared core)"
 mkdir -p "$OUT" 2>/dev/null && [[ -w "$OUT" ]] || bad "--out $OUT: cannot create or write directory"
-command -v python3 >/dev/null || { echo "$PROGRAM: error: python3 is needed to assemble bench.json" >&2; exit 1; }
+command -v python3 >/dev/null || { echo "$PROGRAM: error: python3 is needed to edit the config" >&2; exit 1; }
 command -v taskset >/dev/null || { echo "$PROGRAM: error: taskset (util-linux) is needed" >&2; exit 1; }
 
 if [[ -n "${RRR_BENCH_BIN:-}" ]]; then
@@ -59,7 +59,7 @@ else
     cargo build --release --quiet -p rrr-bench -p rrr-plant-sim -p rrr-controller -p rrr-supervisor
     BIN="${CARGO_TARGET_DIR:-target}/release"
 fi
-for b in rrr-bench-pingpong rrr-bench-timer rrr-bench-hgrm rrr-plant-sim rrr-controller rrr-supervisor; do
+for b in rrr-bench-pingpong rrr-bench-timer rrr-bench-hgrm rrr-bench-report rrr-plant-sim rrr-controller rrr-supervisor; do
     [[ -x "$BIN/$b" ]] || { echo "$PROGRAM: error: $BIN/$b is not built" >&2; exit 1; }
 done
 
@@ -227,153 +227,7 @@ else
     run_variant "$WAKE" "$PLACEMENT" "$LOAD"
 fi
 
-# Assemble bench.json and bench.md (stdlib only).
-python3 - "$OUT" "$STATUS" "$SKIPPED" "$RUN_S" "$TRIO_S" "$FIFO_OK" "$HOG_TOOL" "$PLANT_PRIO" "$CTL_PRIO" "$PREFIX" "$OTHERS" <<'EOF'
-import json, os, platform, sys, time
-out, status_f, skipped_f, run_s, trio_s, fifo_ok, hog, pprio, cprio, prefix, others = sys.argv[1:]
-
-def load(path):
-    try:
-        with open(path) as f:
-            return json.load(f)
-    except (OSError, ValueError):
-        return None
-
-def cpu_model():
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-def read(path, default=None):
-    try:
-        return open(path).read().strip()
-    except OSError:
-        return default
-
-machine = {
-    "cpu_model": cpu_model(),
-    "cpus": os.cpu_count(),
-    "kernel": platform.release(),
-    "kernel_version": platform.version(),
-    "sched_fifo_permitted": fifo_ok == "true",
-    "sched_rt_runtime_us": int(read("/proc/sys/kernel/sched_rt_runtime_us", "-1")),
-    "sched_rt_period_us": int(read("/proc/sys/kernel/sched_rt_period_us", "-1")),
-    # Other work on the machine shows here: an "idle" run is only as idle as this.
-    "loadavg_1m_at_end": round(os.getloadavg()[0], 2),
-    "other_rrr_processes_at_start": int(others),
-}
-settings = {
-    "seconds": float(run_s),
-    "trio_seconds": float(trio_s),
-    "rate_hz": 1000,
-    "command_deadline_ns": 500000,
-    "plant_fifo_priority": int(pprio),
-    "controller_fifo_priority": int(cprio),
-    "pingpong_fifo_priority": [int(pprio), int(pprio) + 1 if int(pprio) > 0 else 0],
-    "load_hog": hog,
-    "prefix": prefix,
-    "hgrm_value_unit": "us",
-    "percentiles": "hdrhistogram value_at_quantile, 3 significant digits (the supervisor's)",
-    "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    "variants": [],
-}
-baseline, trio, ratios, errors = {}, {}, {}, {}
-TRIO_KEYS = ["tick_lateness_ns", "rtt_ns", "controller_compute_ns", "plant_to_controller_ns", "controller_to_plant_ns"]
-
-def g(d, k, q):
-    return (d or {}).get(k, {}).get(q) if d else None
-
-def ratio(a, b):
-    return round(a / b, 3) if a is not None and b else None
-
-for line in open(status_f):
-    v, wake, placement, lo, cores, rc_ping, rc_pong, rc_timer, rc_plant, rc_ctl, rc_sup, _ = line.rstrip("\n").split("\t")
-    pc, cc, sc = (int(x) for x in cores.split())
-    settings["variants"].append({"name": v, "wake": wake, "placement": placement, "load": lo,
-                                 "plant_core": pc, "controller_core": cc, "supervisor_core": sc})
-    bdir, tdir = os.path.join(out, f"baseline-{v}"), os.path.join(out, f"trio-{v}")
-    rcs = {"ping": rc_ping, "pong": rc_pong, "timer": rc_timer, "plant": rc_plant, "controller": rc_ctl, "supervisor": rc_sup}
-    failed = {k: int(r) for k, r in rcs.items() if r != "0"}
-    pp, tm, rep = load(f"{bdir}/pingpong.json"), load(f"{bdir}/timer.json"), load(f"{tdir}/report.json")
-    baseline[v] = {
-        "pingpong": None if pp is None else {k: pp.get(k) for k in
-            ["rtt_ns", "tick_lateness_ns", "ping_to_pong_ns", "pong_to_ping_ns", "samples", "answered",
-             "deadline_misses", "late_replies", "loop_allocations", "rt"]},
-        "timer": None if tm is None else {k: tm.get(k) for k in ["tick_lateness_ns", "samples", "rt"]},
-        "files": {"rtt_hgrm": f"baseline-{v}/rtt.hgrm", "tick_lateness_hgrm": f"baseline-{v}/tick_lateness.hgrm"},
-    }
-    if rep is None:
-        trio[v] = None
-    else:
-        t = rep.get("timing", {})
-        trio[v] = {k: t.get(k) for k in TRIO_KEYS}
-        trio[v].update({
-            "deadline_misses": t.get("deadline_misses"),
-            "late_commands": t.get("late_commands"),
-            "samples": rep.get("run", {}).get("samples"),
-            "planned_samples": rep.get("run", {}).get("planned_samples"),
-            "loop_allocations": {p: rep.get("processes", {}).get(p, {}).get("loop_allocations") for p in ("plant", "controller")},
-            "files": {"report": f"trio-{v}/report.json", "rtt_hgrm": f"trio-{v}/rtt.hgrm",
-                      "tick_lateness_hgrm": f"trio-{v}/tick_lateness.hgrm"},
-        })
-    ratios[v] = {
-        "rtt_p50": ratio(g(trio[v], "rtt_ns", "p50"), g(pp, "rtt_ns", "p50")),
-        "rtt_p99": ratio(g(trio[v], "rtt_ns", "p99"), g(pp, "rtt_ns", "p99")),
-        "tick_lateness_p99": ratio(g(trio[v], "tick_lateness_ns", "p99"), g(tm, "tick_lateness_ns", "p99")),
-    }
-    if failed or pp is None or tm is None or rep is None:
-        errors[v] = {"exit_codes": failed, "missing": [n for n, x in (("pingpong.json", pp), ("timer.json", tm), ("report.json", rep)) if x is None]}
-
-skipped = [dict(zip(("variant", "reason"), l.rstrip("\n").split("\t"))) for l in open(skipped_f) if l.strip()]
-doc = {"machine": machine, "settings": settings, "baseline": baseline, "trio": trio, "ratios": ratios,
-       "skipped": skipped, "errors": errors}
-with open(os.path.join(out, "bench.json"), "w") as f:
-    json.dump(doc, f, indent=2)
-    f.write("\n")
-
-def us(d, k, q):
-    x = g(d, k, q)
-    return "–" if x is None else (f"{x/1000:.1f}" if x < 10_000_000 else f"{x/1e6:.0f} ms")
-def cell(b, t, k, q, r=None):
-    s = f"{us(b, k, q)} → {us(t, k, q)}"
-    return s + (f" ({r:.2f}×)" if r is not None else "")
-
-md = [f"# rrr latency: trio vs raw iceoryx2 and a bare 1 kHz timer", "",
-      f"{machine['cpu_model']}, {machine['cpus']} CPUs, kernel {machine['kernel']}, "
-      f"SCHED_FIFO {'permitted' if machine['sched_fifo_permitted'] else 'NOT permitted'}; "
-      f"{settings['seconds']:g} s per baseline, {settings['trio_seconds']:g} s trio; plant/ping FIFO {pprio}, controller/pong {cprio}; "
-      f"stress = one normal-priority CPU hog per core ({hog}). {settings['date']}", "",
-      "Times in µs, baseline → trio (trio / baseline). RTT: tick publish → reply received at the plant/ping. "
-      "Tick lateness: wake-up after the absolute deadline (timer baseline → plant).", "",
-      "| variant (wake, cores, load) | RTT p50 | RTT p99 | RTT max | tick late p99 | tick late max | misses base / trio |",
-      "|---|---|---|---|---|---|---|"]
-for s in settings["variants"]:
-    v = s["name"]; pp = baseline[v]["pingpong"]; tm = baseline[v]["timer"]; t = trio[v]; r = ratios[v]
-    cores = "same core" if s["placement"] == "same" else "cross-core"
-    miss_b = "–" if pp is None else pp.get("deadline_misses")
-    miss_t = "–" if t is None else t.get("deadline_misses")
-    md.append(f"| {s['wake']}, {cores}, {s['load']} | {cell(pp, t, 'rtt_ns', 'p50', r['rtt_p50'])} | "
-              f"{cell(pp, t, 'rtt_ns', 'p99', r['rtt_p99'])} | {cell(pp, t, 'rtt_ns', 'max')} | "
-              f"{cell(tm, t, 'tick_lateness_ns', 'p99', r['tick_lateness_p99'])} | {cell(tm, t, 'tick_lateness_ns', 'max')} | "
-              f"{miss_b} / {miss_t} |")
-md += ["", "Where the trio's round trip goes (µs, p50 / p99): plant→controller, controller compute, controller→plant; "
-       "baseline ping→pong, pong→ping.", "",
-       "| variant | trio p→c | trio compute | trio c→p | base ping→pong | base pong→ping |", "|---|---|---|---|---|---|"]
-for s in settings["variants"]:
-    v = s["name"]; pp = baseline[v]["pingpong"]; t = trio[v]
-    pq = lambda d, k: f"{us(d, k, 'p50')} / {us(d, k, 'p99')}"
-    md.append(f"| {v} | {pq(t, 'plant_to_controller_ns')} | {pq(t, 'controller_compute_ns')} | {pq(t, 'controller_to_plant_ns')} | "
-              f"{pq(pp, 'ping_to_pong_ns')} | {pq(pp, 'pong_to_ping_ns')} |")
-for s in skipped:
-    md.append(f"\nSkipped {s['variant']}: {s['reason']}.")
-for v, e in errors.items():
-    md.append(f"\n**{v} failed**: exit codes {e['exit_codes']}, missing {e['missing']} (see the logs in baseline-{v}/, trio-{v}/).")
-with open(os.path.join(out, "bench.md"), "w") as f:
-    f.write("\n".join(md) + "\n")
-print("\n".join(md))
-sys.exit(1 if errors else 0)
-EOF
+# bench.json and bench.md from every variant's results; exits 1 if one failed.
+"$BIN/rrr-bench-report" --out "$OUT" --status "$STATUS" --skipped "$SKIPPED" \
+    --seconds "$RUN_S" --trio-seconds "$TRIO_S" --fifo-permitted "$FIFO_OK" --load-hog "$HOG_TOOL" \
+    --plant-priority "$PLANT_PRIO" --controller-priority "$CTL_PRIO" --prefix "$PREFIX" --other-processes "$OTHERS"

@@ -1,7 +1,10 @@
 //! Shared pieces of the latency baselines: a flag parser whose errors are
 //! one line naming the flag, the latency histogram (the supervisor's
-//! bounds and percentiles, so baseline and trio numbers compare 1:1), and
-//! the classic HdrHistogram percentile-distribution (.hgrm) writer.
+//! bounds and percentiles, so baseline and trio numbers compare 1:1), the
+//! classic HdrHistogram percentile-distribution (.hgrm) writer, and the
+//! typed results (`report`).
+
+pub mod report;
 
 use std::path::Path;
 
@@ -113,40 +116,9 @@ impl Args {
     }
 }
 
-/// Highest value a histogram holds: 100 s in ns, as the supervisor's.
-pub const HIST_MAX_NS: u64 = 100_000_000_000;
-pub const HIST_SIGFIG: u8 = 3;
-
-/// A latency histogram in ns, 1 ns … 100 s, 3 significant digits: the
-/// supervisor's. Allocates once; recording never allocates.
-pub fn histogram() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, HIST_MAX_NS, HIST_SIGFIG)
-        .expect("constant, valid histogram bounds")
-}
-
-/// Record one sample clamped into the histogram's range, exactly as the
-/// supervisor does (so a 0 or negative reading counts as 1 ns).
-#[inline]
-pub fn record(h: &mut Histogram<u64>, ns: i64) {
-    let _ = h.record((ns.max(1) as u64).min(HIST_MAX_NS));
-}
-
-/// {count, p50, p99, p999, max, mean} in ns: the supervisor's `Percentiles`.
-pub fn summary(h: &Histogram<u64>) -> serde_json::Value {
-    if h.is_empty() {
-        return serde_json::json!({ "count": 0, "p50": 0, "p99": 0, "p999": 0, "max": 0, "mean": 0.0 });
-    }
-    serde_json::json!({
-        "count": h.len(),
-        "p50": h.value_at_quantile(0.5),
-        "p99": h.value_at_quantile(0.99),
-        "p999": h.value_at_quantile(0.999),
-        "max": h.max(),
-        "mean": h.mean(),
-    })
-}
-
-pub use rrr_common::hgrm::{hgrm_text, HGRM_SCALE, HGRM_UNIT};
+pub use rrr_common::hgrm::{
+    hgrm_text, histogram, record, HGRM_SCALE, HGRM_UNIT, HIST_MAX_NS, HIST_SIGFIG,
+};
 
 pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> Result<(), String> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {

@@ -7,7 +7,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use serde_json::Value;
+use rrr_bench::report::BenchReport;
+use rrr_common::report::Percentiles;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -66,34 +67,14 @@ fn run_bounded(cmd: &mut Command, what: &str, limit: Duration) -> Output {
     child.wait_with_output().expect("output")
 }
 
-fn field<'a>(v: &'a Value, path: &str) -> &'a Value {
-    let mut cur = v;
-    for key in path.split('.') {
-        cur = cur
-            .get(key)
-            .unwrap_or_else(|| panic!("bench.json lacks {path} (at {key}): {cur}"));
-    }
-    cur
-}
-
-/// {count, p50, p99, p999, max, mean} with samples in it.
-fn assert_percentiles(v: &Value, path: &str) {
-    let p = field(v, path);
-    for k in ["count", "p50", "p99", "p999", "max"] {
-        assert!(
-            p.get(k).and_then(Value::as_u64).is_some(),
-            "{path}.{k} is not a count/ns integer: {p}"
-        );
-    }
-    assert!(p["mean"].is_number(), "{path}.mean: {p}");
+/// {count, p50, p99, p999, max, mean} with samples in it, in order.
+fn assert_percentiles(p: &Percentiles, what: &str) {
+    assert!(p.count > 0, "{what} recorded nothing: {p:?}");
     assert!(
-        p["count"].as_u64().unwrap() > 0,
-        "{path} recorded nothing: {p}"
+        p.p50 <= p.p99 && p.p99 <= p.p999 && p.p999 <= p.max,
+        "{what} out of order: {p:?}"
     );
-    assert!(
-        p["p50"].as_u64() <= p["p99"].as_u64() && p["p99"].as_u64() <= p["max"].as_u64(),
-        "{path} out of order: {p}"
-    );
+    assert!(p.mean > 0.0, "{what}: {p:?}");
 }
 
 fn assert_hgrm(path: &Path) {
@@ -118,6 +99,7 @@ fn the_script_runs_end_to_end_and_bench_json_has_every_field() {
         "rrr-bench-pingpong",
         "rrr-bench-timer",
         "rrr-bench-hgrm",
+        "rrr-bench-report",
         "rrr-plant-sim",
         "rrr-controller",
         "rrr-supervisor",
@@ -151,59 +133,53 @@ fn the_script_runs_end_to_end_and_bench_json_has_every_field() {
         String::from_utf8_lossy(&o.stdout)
     );
 
-    let doc: Value =
+    let doc: BenchReport =
         serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).expect("bench.json"))
-            .expect("bench.json parses");
-    assert!(field(&doc, "machine.cpu_model").is_string());
-    assert!(field(&doc, "machine.kernel").is_string());
-    assert!(field(&doc, "machine.sched_fifo_permitted").is_boolean());
-    assert_eq!(field(&doc, "settings.seconds").as_f64(), Some(2.0));
+            .expect("bench.json is a BenchReport");
+    assert!(!doc.machine.cpu_model.is_empty());
+    assert!(!doc.machine.kernel.is_empty());
+    assert_eq!(doc.settings.seconds, 2.0);
     // Shorter than the reference motion: the trio still runs all of it.
-    assert_eq!(field(&doc, "settings.trio_seconds").as_f64(), Some(4.5));
-    let variants = field(&doc, "settings.variants")
-        .as_array()
-        .expect("variants");
-    assert_eq!(variants.len(), 1);
-    let v = variants[0]["name"].as_str().expect("variant name");
+    assert_eq!(doc.settings.trio_seconds, 4.5);
+    assert_eq!(doc.settings.variants.len(), 1);
+    let v = doc.settings.variants[0].name.as_str();
     assert_eq!(v, "waitset-same-idle");
-    assert!(
-        doc["errors"].as_object().is_some_and(|e| e.is_empty()),
-        "errors: {}",
-        doc["errors"]
-    );
+    assert!(doc.errors.is_empty(), "errors: {:?}", doc.errors);
 
-    for k in [
-        "rtt_ns",
-        "tick_lateness_ns",
-        "ping_to_pong_ns",
-        "pong_to_ping_ns",
+    let base = &doc.baseline[v];
+    let pp = base.pingpong.as_ref().expect("ping-pong baseline");
+    for (k, p) in [
+        ("rtt_ns", &pp.rtt_ns),
+        ("tick_lateness_ns", &pp.tick_lateness_ns),
+        ("ping_to_pong_ns", &pp.ping_to_pong_ns),
+        ("pong_to_ping_ns", &pp.pong_to_ping_ns),
     ] {
-        assert_percentiles(&doc, &format!("baseline.{v}.pingpong.{k}"));
+        assert_percentiles(p, &format!("baseline.{v}.pingpong.{k}"));
     }
-    assert_eq!(
-        field(&doc, &format!("baseline.{v}.pingpong.samples")).as_u64(),
-        Some(2000)
-    );
-    assert!(field(&doc, &format!("baseline.{v}.pingpong.deadline_misses")).is_u64());
-    assert_percentiles(&doc, &format!("baseline.{v}.timer.tick_lateness_ns"));
-    for k in [
-        "tick_lateness_ns",
-        "rtt_ns",
-        "controller_compute_ns",
-        "plant_to_controller_ns",
-        "controller_to_plant_ns",
+    assert_eq!(pp.samples, 2000);
+    let timer = base.timer.as_ref().expect("timer baseline");
+    assert_percentiles(&timer.tick_lateness_ns, &format!("baseline.{v}.timer"));
+    let trio = doc.trio[v].as_ref().expect("trio result");
+    for (k, p) in [
+        ("tick_lateness_ns", &trio.tick_lateness_ns),
+        ("rtt_ns", &trio.rtt_ns),
+        ("controller_compute_ns", &trio.controller_compute_ns),
+        ("plant_to_controller_ns", &trio.plant_to_controller_ns),
+        ("controller_to_plant_ns", &trio.controller_to_plant_ns),
     ] {
-        assert_percentiles(&doc, &format!("trio.{v}.{k}"));
+        assert_percentiles(p, &format!("trio.{v}.{k}"));
     }
-    assert!(field(&doc, &format!("trio.{v}.deadline_misses")).is_u64());
-    assert_eq!(
-        field(&doc, &format!("trio.{v}.samples")).as_u64(),
-        Some(4501)
-    );
-    for k in ["rtt_p50", "rtt_p99", "tick_lateness_p99"] {
-        let r = field(&doc, &format!("ratios.{v}.{k}")).as_f64();
-        assert!(r.is_some_and(|r| r > 0.0), "ratios.{v}.{k} = {r:?}");
+    assert_eq!(trio.samples, 4501);
+    let r = &doc.ratios[v];
+    for (k, x) in [
+        ("rtt_p50", r.rtt_p50),
+        ("rtt_p99", r.rtt_p99),
+        ("tick_lateness_p99", r.tick_lateness_p99),
+    ] {
+        assert!(x.is_some_and(|x| x > 0.0), "ratios.{v}.{k} = {x:?}");
     }
+    assert_eq!(trio.files.report, format!("trio-{v}/report.json"));
+    assert!(out.join(&trio.files.report).is_file());
 
     for f in ["rtt.hgrm", "tick_lateness.hgrm"] {
         assert_hgrm(&out.join(format!("baseline-{v}")).join(f));
@@ -312,4 +288,49 @@ fn bad_flags_exit_2_with_one_line_naming_the_flag() {
         "--column nope: not in the header",
     );
     let _ = std::fs::remove_file(&csv);
+
+    let dir = std::env::temp_dir().join(format!("rrr-bench-t{}-report", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("report dir");
+    let status = dir.join("status.tsv");
+    std::fs::write(&status, "waitset-same-idle\twaitset\tsame\n").expect("write status");
+    std::fs::write(dir.join("skipped.tsv"), "").expect("write skipped");
+    let report = |extra: &[&str]| {
+        let mut c = Command::new(bin("rrr-bench-report"));
+        c.arg("--out").arg(&dir).args(extra);
+        c
+    };
+    let full = [
+        "--status",
+        status.to_str().unwrap(),
+        "--skipped",
+        dir.join("skipped.tsv").to_str().unwrap(),
+        "--load-hog",
+        "builtin",
+        "--prefix",
+        "x",
+        "--seconds",
+        "2",
+        "--trio-seconds",
+        "4.5",
+    ]
+    .map(String::from);
+    let full: Vec<&str> = full.iter().map(String::as_str).collect();
+    assert_bad_input(
+        &mut report(&[]),
+        "report without --status",
+        "--status: required",
+    );
+    assert_bad_input(
+        &mut report(&full),
+        "report with a short status line",
+        "line 1: 3 tab-separated fields, must be 12",
+    );
+    let mut seconds = full.clone();
+    seconds.extend(["--seconds", "-2"]);
+    assert_bad_input(
+        &mut report(&seconds),
+        "report --seconds -2",
+        "--seconds -2: must be a number",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -4,7 +4,8 @@
 
 use std::path::PathBuf;
 
-use rrr_bench::{bad_input, histogram, record, summary, write_hgrm, Args};
+use rrr_bench::{bad_input, histogram, record, write_hgrm, Args};
+use rrr_common::report::Percentiles;
 
 const PROGRAM: &str = "rrr-bench-hgrm";
 const USAGE: &str = "\
@@ -58,6 +59,6 @@ fn main() {
     if let Err(e) = write_hgrm(&out, &h) {
         bad_input(PROGRAM, format!("--out {}: {e}", out.display()));
     }
-    let j = serde_json::json!({ "tool": PROGRAM, "column": column, "skipped_negative": skipped, "summary_ns": summary(&h) });
+    let j = serde_json::json!({ "tool": PROGRAM, "column": column, "skipped_negative": skipped, "summary_ns": Percentiles::of(&h) });
     println!("{}", serde_json::to_string(&j).unwrap_or_default());
 }

@@ -12,10 +12,12 @@ use std::time::Duration;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
 use iceoryx2::service::port_factory::PortFactory as _;
-use rrr_bench::{bad_input, check_writable, histogram, record, summary, write_hgrm, Args};
+use rrr_bench::report::{PingResult, PongResult};
+use rrr_bench::{bad_input, check_writable, histogram, record, write_hgrm, Args};
 use rrr_common::alloc;
 use rrr_common::config::RtConfig;
 use rrr_common::msg::{EncoderMsg, TorqueMsg, FLAG_END_OF_RUN};
+use rrr_common::report::Percentiles;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
 use rrr_common::transport::{self, Liveness, Names, Svc, CONTROL_BUFFER};
 
@@ -261,26 +263,26 @@ fn ping(o: &Opts) -> Result<(), String> {
     if let Some(p) = &o.out {
         write_hgrm(p, &rtt)?;
     }
-    let out = serde_json::json!({
-        "tool": PROGRAM,
-        "role": "ping",
-        "wake": o.wake_name,
-        "prefix": o.prefix,
-        "samples": ran,
-        "planned_samples": samples,
-        "answered": answered,
-        "deadline_misses": misses,
-        "late_replies": late,
-        "deadline_ns": o.deadline_ns,
-        "rtt_ns": summary(&rtt),
-        "tick_lateness_ns": summary(&lateness),
-        "ping_to_pong_ns": summary(&there),
-        "pong_to_ping_ns": summary(&back),
-        "loop_allocations": loop_allocations,
-        "rt": st,
-        "pong_core": o.pong_core,
-        "pong_fifo_priority": if o.fifo > 0 { o.fifo + 1 } else { 0 },
-    });
+    let out = PingResult {
+        tool: PROGRAM.into(),
+        role: "ping".into(),
+        wake: o.wake_name.clone(),
+        prefix: o.prefix.clone(),
+        samples: ran,
+        planned_samples: samples,
+        answered,
+        deadline_misses: misses,
+        late_replies: late,
+        deadline_ns: o.deadline_ns,
+        rtt_ns: Percentiles::of(&rtt),
+        tick_lateness_ns: Percentiles::of(&lateness),
+        ping_to_pong_ns: Percentiles::of(&there),
+        pong_to_ping_ns: Percentiles::of(&back),
+        loop_allocations,
+        rt: st,
+        pong_core: o.pong_core,
+        pong_fifo_priority: if o.fifo > 0 { o.fifo + 1 } else { 0 },
+    };
     println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
     if ran < samples {
         return Err(format!(
@@ -414,16 +416,16 @@ fn pong(o: &Opts) -> Result<(), String> {
     };
     let loop_allocations = alloc::count() - alloc_base;
     alloc::disarm();
-    let out = serde_json::json!({
-        "tool": PROGRAM,
-        "role": "pong",
-        "wake": o.wake_name,
-        "answered": answered,
-        "stale": stale,
-        "finished": ended,
-        "loop_allocations": loop_allocations,
-        "rt": st,
-    });
+    let out = PongResult {
+        tool: PROGRAM.into(),
+        role: "pong".into(),
+        wake: o.wake_name.clone(),
+        answered,
+        stale,
+        finished: ended,
+        loop_allocations,
+        rt: st,
+    };
     println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
     Ok(())
 }

@@ -5,8 +5,10 @@
 
 use std::path::PathBuf;
 
-use rrr_bench::{check_writable, histogram, record, summary, write_hgrm, Args};
+use rrr_bench::report::TimerResult;
+use rrr_bench::{check_writable, histogram, record, write_hgrm, Args};
 use rrr_common::config::RtConfig;
+use rrr_common::report::Percentiles;
 use rrr_common::rt::{self, now_ns, sleep_until_ns};
 
 const PROGRAM: &str = "rrr-bench-timer";
@@ -60,13 +62,13 @@ fn main() {
             std::process::exit(1);
         }
     }
-    let j = serde_json::json!({
-        "tool": PROGRAM,
-        "samples": ran,
-        "planned_samples": samples,
-        "tick_lateness_ns": summary(&lateness),
-        "rt": st,
-    });
+    let j = TimerResult {
+        tool: PROGRAM.into(),
+        samples: ran,
+        planned_samples: samples,
+        tick_lateness_ns: Percentiles::of(&lateness),
+        rt: st,
+    };
     println!("{}", serde_json::to_string_pretty(&j).unwrap_or_default());
     if ran < samples {
         eprintln!(

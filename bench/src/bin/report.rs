@@ -1,0 +1,252 @@
+//! `rrr-bench-report`: bench.json and bench.md from one round of
+//! scripts/bench-latency.sh: per variant the baselines' outputs and the
+//! trio's report.json (all typed), the exit codes the script recorded, and
+//! the machine it ran on.
+
+use std::path::{Path, PathBuf};
+
+use rrr_bench::report::{BenchReport, Machine, Settings, Skipped, Variant, VariantRun};
+use rrr_bench::{bad_input, Args};
+use rrr_common::report::Report;
+
+const PROGRAM: &str = "rrr-bench-report";
+const USAGE: &str = "\
+rrr-bench-report --out DIR --status FILE --skipped FILE --seconds S --trio-seconds S
+                 --fifo-permitted true|false --load-hog NAME --plant-priority N
+                 --controller-priority N --prefix P --other-processes N
+Reads DIR/baseline-<variant>/{pingpong,timer}.json and DIR/trio-<variant>/report.json for
+every variant of --status (one tab-separated line per variant: name, wake, placement, load,
+\"plant controller supervisor\" cores, exit codes of ping, pong, timer, plant, controller,
+supervisor), writes DIR/bench.json and DIR/bench.md and prints bench.md. --skipped lists
+variant<TAB>reason. Exits 1 if a variant failed.";
+
+const KNOWN: &[&str] = &[
+    "--out",
+    "--status",
+    "--skipped",
+    "--seconds",
+    "--trio-seconds",
+    "--fifo-permitted",
+    "--load-hog",
+    "--plant-priority",
+    "--controller-priority",
+    "--prefix",
+    "--other-processes",
+];
+
+/// The processes whose exit codes a --status line holds, in order.
+const PROCESSES: [&str; 6] = ["ping", "pong", "timer", "plant", "controller", "supervisor"];
+
+fn main() {
+    let a = Args::parse(PROGRAM, KNOWN, USAGE);
+    let out = PathBuf::from(a.required("--out"));
+    let status = PathBuf::from(a.required("--status"));
+    let skipped = PathBuf::from(a.required("--skipped"));
+    for flag in ["--seconds", "--trio-seconds"] {
+        a.required(flag);
+    }
+    let plant_prio = a.i64_in("--plant-priority", 0, 0, 99) as i32;
+    let settings = Settings {
+        seconds: a.f64_in("--seconds", 0.0, 0.0, 86_400.0),
+        trio_seconds: a.f64_in("--trio-seconds", 0.0, 0.0, 86_400.0),
+        rate_hz: 1000,
+        command_deadline_ns: 500_000,
+        plant_fifo_priority: plant_prio,
+        controller_fifo_priority: a.i64_in("--controller-priority", 0, 0, 99) as i32,
+        pingpong_fifo_priority: [plant_prio, if plant_prio > 0 { plant_prio + 1 } else { 0 }],
+        load_hog: a.required("--load-hog").into(),
+        prefix: a.required("--prefix").into(),
+        hgrm_value_unit: rrr_bench::HGRM_UNIT.into(),
+        percentiles: "hdrhistogram value_at_quantile, 3 significant digits (the supervisor's)"
+            .into(),
+        date: utc_now(),
+        variants: Vec::new(),
+    };
+    let fifo = a.choice("--fifo-permitted", "false", &["true", "false"]) == "true";
+    let others = a.i64_in("--other-processes", 0, 0, i64::MAX) as u64;
+
+    let runs: Vec<VariantRun> = tsv(&status, 12)
+        .into_iter()
+        .map(|(line, f)| variant_run(&out, &status, line, &f))
+        .collect();
+    let skipped = tsv(&skipped, 2)
+        .into_iter()
+        .map(|(_, f)| Skipped {
+            variant: f[0].clone(),
+            reason: f[1].clone(),
+        })
+        .collect();
+    let doc = BenchReport::assemble(machine(fifo, others), settings, &runs, skipped);
+    let md = doc.markdown();
+    for (name, text) in [("bench.json", doc.to_json()), ("bench.md", md.clone())] {
+        let path = out.join(name);
+        if let Err(e) = std::fs::write(&path, text) {
+            eprintln!("{PROGRAM}: error: cannot write {}: {e}", path.display());
+            std::process::exit(1);
+        }
+    }
+    print!("{md}");
+    if !doc.errors.is_empty() {
+        std::process::exit(1);
+    }
+}
+
+/// Non-empty lines of a tab-separated file with `n` fields each, numbered from 1.
+fn tsv(path: &Path, n: usize) -> Vec<(usize, Vec<String>)> {
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| bad_input(PROGRAM, format!("{}: cannot read: {e}", path.display())));
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            let f: Vec<String> = l.split('\t').map(str::to_string).collect();
+            if f.len() != n {
+                bad_input(
+                    PROGRAM,
+                    format!(
+                        "{} line {}: {} tab-separated fields, must be {n}",
+                        path.display(),
+                        i + 1,
+                        f.len()
+                    ),
+                );
+            }
+            (i + 1, f)
+        })
+        .collect()
+}
+
+fn variant_run(out: &Path, status: &Path, line: usize, f: &[String]) -> VariantRun {
+    let int = |what: &str, s: &str| -> i32 {
+        s.parse().unwrap_or_else(|_| {
+            bad_input(
+                PROGRAM,
+                format!(
+                    "{} line {line}: {what} '{s}' is not an integer",
+                    status.display()
+                ),
+            )
+        })
+    };
+    let cores: Vec<i32> = f[4].split_whitespace().map(|c| int("core", c)).collect();
+    if cores.len() != 3 {
+        bad_input(
+            PROGRAM,
+            format!(
+                "{} line {line}: cores '{}' must be three integers",
+                status.display(),
+                f[4]
+            ),
+        );
+    }
+    let name = f[0].clone();
+    let (bdir, tdir) = (
+        out.join(format!("baseline-{name}")),
+        out.join(format!("trio-{name}")),
+    );
+    VariantRun {
+        variant: Variant {
+            name: name.clone(),
+            wake: f[1].clone(),
+            placement: f[2].clone(),
+            load: f[3].clone(),
+            plant_core: cores[0],
+            controller_core: cores[1],
+            supervisor_core: cores[2],
+        },
+        exit_codes: PROCESSES
+            .iter()
+            .zip(&f[5..11])
+            .map(|(p, c)| (p.to_string(), int("exit code", c)))
+            .collect(),
+        ping: read_json(&bdir.join("pingpong.json")),
+        timer: read_json(&bdir.join("timer.json")),
+        trio: Report::read(&tdir).ok(),
+    }
+}
+
+/// A result file, or None if it is absent or not what it should be.
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Option<T> {
+    let text = std::fs::read_to_string(path).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+fn proc_text(path: &str) -> Option<String> {
+    std::fs::read_to_string(path)
+        .ok()
+        .map(|s| s.trim().to_string())
+}
+
+fn machine(fifo: bool, others: u64) -> Machine {
+    let cpuinfo = proc_text("/proc/cpuinfo").unwrap_or_default();
+    let cpu_model = cpuinfo
+        .lines()
+        .find(|l| l.starts_with("model name"))
+        .and_then(|l| l.split_once(':'))
+        .map_or("unknown".to_string(), |(_, m)| m.trim().to_string());
+    let cpus = match cpuinfo
+        .lines()
+        .filter(|l| l.starts_with("processor"))
+        .count()
+    {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    };
+    let int = |p: &str| proc_text(p).and_then(|s| s.parse().ok()).unwrap_or(-1);
+    let load = proc_text("/proc/loadavg")
+        .and_then(|s| s.split_whitespace().next().and_then(|x| x.parse().ok()))
+        .unwrap_or(-1.0);
+    Machine {
+        cpu_model,
+        cpus,
+        kernel: proc_text("/proc/sys/kernel/osrelease").unwrap_or_default(),
+        kernel_version: proc_text("/proc/sys/kernel/version").unwrap_or_default(),
+        sched_fifo_permitted: fifo,
+        sched_rt_runtime_us: int("/proc/sys/kernel/sched_rt_runtime_us"),
+        sched_rt_period_us: int("/proc/sys/kernel/sched_rt_period_us"),
+        loadavg_1m_at_end: load,
+        other_rrr_processes_at_start: others,
+    }
+}
+
+fn utc_now() -> String {
+    utc_stamp(
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs()),
+    )
+}
+
+/// Seconds since the epoch as `YYYY-MM-DDTHH:MM:SS+0000` (UTC).
+fn utc_stamp(secs: u64) -> String {
+    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}+0000",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn utc_stamps_are_civil_dates() {
+        assert_eq!(super::utc_stamp(0), "1970-01-01T00:00:00+0000");
+        assert_eq!(
+            super::utc_stamp(1_709_164_800 + 3_723),
+            "2024-02-29T01:02:03+0000"
+        );
+        assert_eq!(super::utc_stamp(951_868_799), "2000-02-29T23:59:59+0000");
+    }
+}
