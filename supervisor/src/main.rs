@@ -1,16 +1,15 @@
 //! `rrr-supervisor`: watches the trio from outside the control path, then
 //! writes `report.json`, `trajectory.csv`, `timing.csv` and the recordings.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use rrr_common::cli::{apply_overrides, bad_input, Overrides};
-use rrr_common::report::Report;
 use rrr_common::rt;
 use rrr_common::transport::{self, Names};
+use rrr_supervisor::outputs;
 use rrr_supervisor::process::{End, SupervisorLoop, PROGRAM};
-use rrr_supervisor::Monitor;
 
 #[derive(Parser)]
 #[command(name = PROGRAM, version, about = "Supervisor of the rrr trio: timing, S^rs, tracking, liveness; report and recordings")]
@@ -116,10 +115,10 @@ fn run(args: RunArgs) -> ExitCode {
     let end = sup.run();
 
     let report = sup.finish(end);
-    if let Err(e) = write_outputs(&out, &sup.mon, &report) {
+    if let Err(e) = outputs::write_run(&out, &sup.mon, &report) {
         return fail(e);
     }
-    print_summary(&report, &out);
+    print!("{}", outputs::summary(&report, &out));
     match end {
         End::Finished | End::PlantAborted | End::Terminated => ExitCode::SUCCESS,
         End::PlantDead => fail(format!(
@@ -127,73 +126,4 @@ fn run(args: RunArgs) -> ExitCode {
             report.processes.plant.last_k
         )),
     }
-}
-
-fn write_outputs(dir: &Path, mon: &Monitor, report: &Report) -> Result<(), String> {
-    let write = |name: &str, text: &str| {
-        let path = dir.join(name);
-        let tmp = dir.join(format!(".{name}.tmp"));
-        std::fs::write(&tmp, text)
-            .and_then(|_| std::fs::rename(&tmp, &path))
-            .map_err(|e| format!("cannot write {}: {e}", path.display()))
-    };
-    write("config.toml", &mon.config_toml)?;
-    write("trajectory.csv", &mon.trajectory_csv())?;
-    write("timing.csv", &mon.timing_csv())?;
-    rrr_supervisor::outputs::write_hgrms(dir, mon)?;
-    rrr_supervisor::outputs::write_mcap(&dir.join("run.mcap"), mon)?;
-    // The report goes last: its presence means every other file is complete.
-    write("report.json", &report.to_json())?;
-    Ok(())
-}
-
-fn us(ns: u64) -> String {
-    format!("{:.1}", ns as f64 / 1000.0)
-}
-
-fn print_summary(r: &Report, out: &Path) {
-    let t = &r.timing;
-    println!(
-        "rrr run: {} {} , {} of {} samples, Ts = {} s",
-        r.run.mode.name(),
-        r.run.controller.name(),
-        r.run.samples,
-        r.run.planned_samples,
-        r.run.ts
-    );
-    for (name, h) in [
-        ("tick lateness", &t.tick_lateness_ns),
-        ("round trip", &t.rtt_ns),
-        ("controller compute", &t.controller_compute_ns),
-        ("plant -> controller", &t.plant_to_controller_ns),
-        ("controller -> plant", &t.controller_to_plant_ns),
-    ] {
-        println!(
-            "  {name:<20} p50 {:>8} us  p99 {:>8} us  p999 {:>8} us  max {:>8} us",
-            us(h.p50),
-            us(h.p99),
-            us(h.p999),
-            us(h.max)
-        );
-    }
-    println!(
-        "  deadline misses {} (longest run {}), late commands {}, lost telemetry {}",
-        t.deadline_misses, t.longest_miss_run, t.late_commands, r.faults.lost_telemetry
-    );
-    for (i, j) in r.sliding.joints.iter().enumerate() {
-        println!(
-            "  joint {}: max|e| {:.3e} rad, s inside S^rs {:.2} %, max|s|/s_bound {:.3}, max|y - qbar(k-p)| {:.2e} rad",
-            i + 1,
-            r.tracking.max_abs_error_rad[i],
-            100.0 * j.inside_fraction,
-            j.max_abs_s_over_bound,
-            r.observer.max_abs_reconstruction_error_rad[i],
-        );
-    }
-    println!(
-        "  plant: {}, controller: {}; files in {}",
-        r.processes.plant.exit,
-        r.processes.controller.exit,
-        out.display()
-    );
 }

@@ -1,13 +1,93 @@
-//! Recordings that robotics and latency tools open: an MCAP file (Foxglove,
+//! What a run leaves in its directory: the report, the CSVs, and
+//! recordings that robotics and latency tools open: an MCAP file (Foxglove,
 //! `mcap` CLI) and HdrHistogram `.hgrm` percentile distributions.
 
 use std::collections::BTreeMap;
+use std::fmt::Write as _;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+use rrr_common::report::Report;
 use serde_json::json;
 
 use crate::Monitor;
+
+/// Every file of a run. Each is written to a temporary name and renamed;
+/// the report goes last, so its presence means the others are complete.
+pub fn write_run(dir: &Path, mon: &Monitor, report: &Report) -> Result<(), String> {
+    let write = |name: &str, text: &str| {
+        let path = dir.join(name);
+        let tmp = dir.join(format!(".{name}.tmp"));
+        std::fs::write(&tmp, text)
+            .and_then(|_| std::fs::rename(&tmp, &path))
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))
+    };
+    write("config.toml", &mon.config_toml)?;
+    write("trajectory.csv", &mon.trajectory_csv())?;
+    write("timing.csv", &mon.timing_csv())?;
+    write_hgrms(dir, mon)?;
+    write_mcap(&dir.join("run.mcap"), mon)?;
+    write("report.json", &report.to_json())
+}
+
+fn us(ns: u64) -> String {
+    format!("{:.1}", ns as f64 / 1000.0)
+}
+
+/// The summary the supervisor prints at the end of a run.
+pub fn summary(r: &Report, out: &Path) -> String {
+    let mut s = String::new();
+    let t = &r.timing;
+    let _ = writeln!(
+        s,
+        "rrr run: {} {} , {} of {} samples, Ts = {} s",
+        r.run.mode.name(),
+        r.run.controller.name(),
+        r.run.samples,
+        r.run.planned_samples,
+        r.run.ts
+    );
+    for (name, h) in [
+        ("tick lateness", &t.tick_lateness_ns),
+        ("round trip", &t.rtt_ns),
+        ("controller compute", &t.controller_compute_ns),
+        ("plant -> controller", &t.plant_to_controller_ns),
+        ("controller -> plant", &t.controller_to_plant_ns),
+    ] {
+        let _ = writeln!(
+            s,
+            "  {name:<20} p50 {:>8} us  p99 {:>8} us  p999 {:>8} us  max {:>8} us",
+            us(h.p50),
+            us(h.p99),
+            us(h.p999),
+            us(h.max)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  deadline misses {} (longest run {}), late commands {}, lost telemetry {}",
+        t.deadline_misses, t.longest_miss_run, t.late_commands, r.faults.lost_telemetry
+    );
+    for (i, j) in r.sliding.joints.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "  joint {}: max|e| {:.3e} rad, s inside S^rs {:.2} %, max|s|/s_bound {:.3}, max|y - qbar(k-p)| {:.2e} rad",
+            i + 1,
+            r.tracking.max_abs_error_rad[i],
+            100.0 * j.inside_fraction,
+            j.max_abs_s_over_bound,
+            r.observer.max_abs_reconstruction_error_rad[i],
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  plant: {}, controller: {}; files in {}",
+        r.processes.plant.exit,
+        r.processes.controller.exit,
+        out.display()
+    );
+    s
+}
 
 const PLANT_SCHEMA: &str = r#"{"type":"object","title":"rrr.PlantTelemetry","properties":{
 "k":{"type":"integer"},"t":{"type":"number","description":"k*Ts [s]"},

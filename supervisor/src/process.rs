@@ -167,40 +167,17 @@ impl SupervisorLoop {
     /// view and build the report.
     pub fn finish(&mut self, end: End) -> Report {
         self.drain(now_ns());
-        let plant = match end {
-            End::Finished => PeerState::EndOfRun,
-            End::PlantAborted => PeerState::Aborted,
-            End::PlantDead => PeerState::Dead,
-            End::Terminated => PeerState::Unknown,
-        };
-        let controller = match (end, self.state.controller) {
-            (End::Finished | End::PlantAborted, PeerState::Alive | PeerState::Waiting) => {
-                PeerState::Finished
-            }
-            (_, PeerState::Waiting) => PeerState::Unknown,
-            (_, s) => s,
-        };
-        let run = match (end, self.mon.safe_stop.is_some()) {
-            (_, true) => RunState::SafeStopped,
-            (End::Finished, _) => RunState::Finished,
-            (End::PlantDead, _) => RunState::PlantDead,
-            _ => RunState::Stopped,
-        };
-        self.state = LiveState {
-            run,
-            plant,
-            controller,
-        };
+        self.state = settle(end, self.state.controller, self.mon.safe_stop.is_some());
         self.view.update(&self.mon, &self.state, now_ns(), true);
         self.view.finish();
         self.mon.report(
             ProcessReport {
-                exit: plant,
+                exit: self.state.plant,
                 last_k: self.mon.last_plant_k,
                 loop_allocations: self.mon.plant_allocations,
             },
             ProcessReport {
-                exit: controller,
+                exit: self.state.controller,
                 last_k: self.mon.last_controller_k,
                 loop_allocations: self.mon.controller_allocations,
             },
@@ -282,5 +259,72 @@ impl SupervisorLoop {
         } else if self.mon.last_controller_k.is_some() && silent_ns < self.controller_silence_ns {
             self.state.controller = PeerState::Alive;
         }
+    }
+}
+
+/// The run's and both processes' final states, from how the watch ended
+/// and the controller's last judged state.
+fn settle(end: End, controller: PeerState, safe_stopped: bool) -> LiveState {
+    let plant = match end {
+        End::Finished => PeerState::EndOfRun,
+        End::PlantAborted => PeerState::Aborted,
+        End::PlantDead => PeerState::Dead,
+        End::Terminated => PeerState::Unknown,
+    };
+    let controller = match (end, controller) {
+        (End::Finished | End::PlantAborted, PeerState::Alive | PeerState::Waiting) => {
+            PeerState::Finished
+        }
+        (_, PeerState::Waiting) => PeerState::Unknown,
+        (_, s) => s,
+    };
+    let run = match (end, safe_stopped) {
+        (_, true) => RunState::SafeStopped,
+        (End::Finished, _) => RunState::Finished,
+        (End::PlantDead, _) => RunState::PlantDead,
+        _ => RunState::Stopped,
+    };
+    LiveState {
+        run,
+        plant,
+        controller,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_controller_alive_at_the_end_of_the_run_finished_and_a_silent_one_stays_so() {
+        let s = settle(End::Finished, PeerState::Alive, false);
+        assert_eq!(
+            (s.run, s.plant, s.controller),
+            (RunState::Finished, PeerState::EndOfRun, PeerState::Finished)
+        );
+        let s = settle(End::Finished, PeerState::Dead, true);
+        assert_eq!(
+            (s.run, s.controller),
+            (RunState::SafeStopped, PeerState::Dead)
+        );
+        let s = settle(End::PlantAborted, PeerState::Hung, false);
+        assert_eq!(
+            (s.run, s.plant, s.controller),
+            (RunState::Stopped, PeerState::Aborted, PeerState::Hung)
+        );
+    }
+
+    #[test]
+    fn a_watch_cut_short_does_not_claim_the_run_finished() {
+        let s = settle(End::Terminated, PeerState::Waiting, false);
+        assert_eq!(
+            (s.run, s.plant, s.controller),
+            (RunState::Stopped, PeerState::Unknown, PeerState::Unknown)
+        );
+        let s = settle(End::PlantDead, PeerState::Alive, false);
+        assert_eq!(
+            (s.run, s.plant, s.controller),
+            (RunState::PlantDead, PeerState::Dead, PeerState::Alive)
+        );
     }
 }
