@@ -19,6 +19,7 @@ pub mod lcg;
 pub mod msg;
 pub mod record;
 pub mod reference;
+pub mod report;
 pub mod robot;
 #[allow(unsafe_code)]
 pub mod rt;

@@ -6,8 +6,9 @@
 
 use std::path::PathBuf;
 
-use rrr_bench::{histogram, record, summary, write_hgrm, Args};
+use rrr_bench::{histogram, record, write_hgrm, Args};
 use rrr_common::cli::Exit;
+use rrr_common::report::Percentiles;
 
 const PROGRAM: &str = "rrr-bench-hgrm";
 const USAGE: &str = "\
@@ -61,6 +62,6 @@ fn main() {
     if let Err(e) = write_hgrm(&out, &h) {
         Exit::BadInput.exit(PROGRAM, format!("--out {}: {e}", out.display()));
     }
-    let j = serde_json::json!({ "tool": PROGRAM, "column": column, "skipped_negative": skipped, "summary_ns": summary(&h) });
+    let j = serde_json::json!({ "tool": PROGRAM, "column": column, "skipped_negative": skipped, "summary_ns": Percentiles::of(&h) });
     println!("{}", serde_json::to_string(&j).unwrap_or_default());
 }
