@@ -4,9 +4,9 @@
 //! classic HdrHistogram percentile-distribution (.hgrm) writer, and the
 //! typed results (`report`).
 
-pub mod report;
-
 #![forbid(unsafe_code)]
+
+pub mod report;
 
 use std::path::Path;
 
