@@ -3,6 +3,8 @@
 //! trio's report.json (all typed), the exit codes the script recorded, and
 //! the machine it ran on.
 
+#![forbid(unsafe_code)]
+
 use std::path::{Path, PathBuf};
 
 use rrr_bench::report::{BenchReport, Machine, Settings, Skipped, Variant, VariantRun};
