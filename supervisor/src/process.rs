@@ -59,13 +59,15 @@ impl SupervisorLoop {
         let names = Names::new(&cfg.services.prefix);
         let buffer = cfg.services.telemetry_buffer;
         let services = Services::open(node, &names, buffer)?;
-        let plant_sub =
-            transport::subscriber(&services.telemetry_plant, &names.telemetry_plant(), buffer)?;
+        // The controller's stream first: the plant starts once it sees the
+        // plant-telemetry subscriber, and a lockstep k = 0 follows at once.
         let ctrl_sub = transport::subscriber(
             &services.telemetry_controller,
             &names.telemetry_controller(),
             buffer,
         )?;
+        let plant_sub =
+            transport::subscriber(&services.telemetry_plant, &names.telemetry_plant(), buffer)?;
         let heartbeat = transport::publisher(&services.supervisor, &names.supervisor())?;
         Ok(Self {
             names,
