@@ -8,6 +8,7 @@
 //! observer model, the plant) rather than copying them.
 
 pub mod closed_loop;
+pub mod csv;
 pub mod faults;
 pub mod fixtures;
 pub mod paper;

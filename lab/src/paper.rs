@@ -19,12 +19,12 @@ pub mod draw;
 pub mod report;
 pub mod spectral;
 
-use std::collections::HashMap;
 use std::f64::consts::PI;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use crate::csv::Table;
 use plotters::prelude::SeriesLabelPosition;
 use realfft::num_complex::Complex64 as C64;
 use rrr_common::config::ReferenceConfig;
@@ -158,82 +158,12 @@ pub(crate) fn pretty(v: &Value) -> String {
     serde_json::to_string_pretty(v).unwrap_or_default() + "\n"
 }
 
-/// A CSV file, column-major (NaN allowed).
-#[derive(Debug)]
-pub(crate) struct Csv {
-    name: String,
-    index: HashMap<String, usize>,
-    cols: Vec<Vec<f64>>,
-}
-
-impl Csv {
-    pub(crate) fn read(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        Self::parse(&text, &path.display().to_string())
-    }
-
-    pub(crate) fn parse(text: &str, name: &str) -> Result<Self, String> {
-        let mut lines = text.lines();
-        let header = lines.next().ok_or_else(|| format!("{name} is empty"))?;
-        let names: Vec<&str> = header.split(',').map(str::trim).collect();
-        let mut cols = vec![Vec::new(); names.len()];
-        for (n, line) in lines.enumerate() {
-            if line.trim().is_empty() {
-                continue;
-            }
-            let fields: Vec<&str> = line.split(',').collect();
-            if fields.len() != names.len() {
-                return Err(format!(
-                    "{name}:{}: {} fields, the header has {}",
-                    n + 2,
-                    fields.len(),
-                    names.len()
-                ));
-            }
-            for (col, f) in cols.iter_mut().zip(fields) {
-                col.push(
-                    f.trim()
-                        .parse::<f64>()
-                        .map_err(|_| format!("{name}:{}: '{f}' is not a number", n + 2))?,
-                );
-            }
-        }
-        let index = names
-            .iter()
-            .enumerate()
-            .map(|(i, n)| (n.to_string(), i))
-            .collect();
-        Ok(Self {
-            name: name.into(),
-            index,
-            cols,
-        })
-    }
-
-    pub(crate) fn rows(&self) -> usize {
-        self.cols.first().map_or(0, Vec::len)
-    }
-
-    pub(crate) fn col(&self, name: &str) -> Result<&[f64], String> {
-        self.index
-            .get(name)
-            .map(|&i| self.cols[i].as_slice())
-            .ok_or_else(|| format!("{} has no column '{name}'", self.name))
-    }
-
-    /// Column `<group>_<joint+1>`.
-    pub(crate) fn joint(&self, group: &str, joint: usize) -> Result<&[f64], String> {
-        self.col(&format!("{group}_{}", joint + 1))
-    }
-}
-
 /// A run directory of the trio.
 pub(crate) struct Run {
     pub dir: PathBuf,
     pub name: String,
     pub cfg: Config,
-    pub traj: Csv,
+    pub traj: Table,
     /// report.json, if the supervisor finished.
     pub report: Option<Value>,
 }
@@ -247,7 +177,7 @@ impl Run {
         let text = std::fs::read_to_string(dir.join("config.toml"))
             .map_err(|e| format!("cannot read {d}/config.toml: {e}"))?;
         let cfg = Config::from_toml_str(&text).map_err(|e| format!("{d}/config.toml: {e}"))?;
-        let traj = Csv::read(&dir.join("trajectory.csv"))?;
+        let traj = Table::read(&dir.join("trajectory.csv"))?;
         if traj.rows() < 2 {
             return Err(format!(
                 "{d}/trajectory.csv holds {} samples, too few",
@@ -1221,7 +1151,7 @@ mod tests {
         let c = s["crossing_beta_from_table"].as_f64().unwrap();
         assert!((c - 414.2136).abs() < 0.01, "{c}");
         assert_eq!(s["kappa_p_below_kappa_d_for_beta_below_1"], true);
-        let csv = Csv::read(&dir.join("fig1.csv")).unwrap();
+        let csv = Table::read(&dir.join("fig1.csv")).unwrap();
         assert!(csv.rows() > 500);
         assert!(fig1(&dir, None, -1.0).is_err());
         assert!(fig1(&dir, Some(&dir.join("absent.json")), 1e-3).is_err());

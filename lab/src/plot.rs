@@ -4,7 +4,6 @@
 //! Text is drawn with DejaVu Sans compiled into the binary (plotters'
 //! `ab_glyph` backend), so no system font is needed.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
@@ -13,6 +12,7 @@ use plotters::prelude::*;
 use rrr_common::config::ReferenceConfig;
 use rrr_common::{Config, Reference};
 
+use crate::csv::Table;
 use crate::spectrum;
 
 type Res = Result<(), Box<dyn std::error::Error>>;
@@ -123,80 +123,6 @@ fn register_fonts() -> Result<(), String> {
 }
 
 // ---------------------------------------------------------------- the run
-
-/// A CSV file, column-major.
-#[derive(Debug)]
-struct Table {
-    name: String,
-    index: HashMap<String, usize>,
-    cols: Vec<Vec<f64>>,
-}
-
-impl Table {
-    fn read(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        Self::parse(&text, &path.display().to_string())
-    }
-
-    fn parse(text: &str, name: &str) -> Result<Self, String> {
-        let mut lines = text.lines();
-        let header = lines.next().ok_or_else(|| format!("{name} is empty"))?;
-        let names: Vec<&str> = header.split(',').map(str::trim).collect();
-        let mut cols = vec![Vec::new(); names.len()];
-        for (n, line) in lines.enumerate() {
-            if line.trim().is_empty() {
-                continue;
-            }
-            let fields: Vec<&str> = line.split(',').collect();
-            if fields.len() != names.len() {
-                return Err(format!(
-                    "{name}:{}: {} fields, the header has {}",
-                    n + 2,
-                    fields.len(),
-                    names.len()
-                ));
-            }
-            for (col, f) in cols.iter_mut().zip(fields) {
-                let v = f
-                    .trim()
-                    .parse::<f64>()
-                    .map_err(|_| format!("{name}:{}: '{f}' is not a number", n + 2))?;
-                col.push(v);
-            }
-        }
-        let index = names
-            .iter()
-            .enumerate()
-            .map(|(i, n)| (n.to_string(), i))
-            .collect();
-        Ok(Self {
-            name: name.to_string(),
-            index,
-            cols,
-        })
-    }
-
-    fn rows(&self) -> usize {
-        self.cols.first().map_or(0, Vec::len)
-    }
-
-    fn col(&self, name: &str) -> Result<&[f64], String> {
-        self.index
-            .get(name)
-            .map(|&i| self.cols[i].as_slice())
-            .ok_or_else(|| format!("{} has no column '{name}'", self.name))
-    }
-
-    /// Columns `<group>_1..3`.
-    fn joints(&self, group: &str) -> Result<[&[f64]; 3], String> {
-        Ok([
-            self.col(&format!("{group}_1"))?,
-            self.col(&format!("{group}_2"))?,
-            self.col(&format!("{group}_3"))?,
-        ])
-    }
-}
 
 /// What the figures need from the run's config.toml.
 struct Settings {
@@ -1148,22 +1074,6 @@ mod tests {
             utc_stamp(UNIX_EPOCH + std::time::Duration::from_secs(86_400 + 3_723)),
             "1970-01-02 01:02 UTC"
         );
-    }
-
-    #[test]
-    fn csv_parses_nan_and_rejects_garbage() {
-        let t = Table::parse("a,b\n1,NaN\n2,3.5\n", "x.csv").unwrap();
-        assert_eq!(t.rows(), 2);
-        assert!(t.col("b").unwrap()[0].is_nan());
-        assert_eq!(t.col("b").unwrap()[1], 3.5);
-        assert!(t.col("c").unwrap_err().contains("no column 'c'"));
-        assert!(Table::parse("a,b\n1\n", "x.csv")
-            .unwrap_err()
-            .contains("x.csv:2"));
-        assert!(Table::parse("a,b\n1,zz\n", "x.csv")
-            .unwrap_err()
-            .contains("'zz'"));
-        assert!(Table::parse("", "x.csv").is_err());
     }
 
     #[test]
