@@ -32,7 +32,7 @@ use rrr_common::{Config, Reference};
 use serde_json::{json, Value};
 
 use draw::{Line, Panel, BLUE, GREEN, GREY, JOINT, ORANGE, PURPLE, RED};
-use spectral::{ObserverPd, Spectra, Window};
+use spectral::{Detrend, ObserverPd, Spectra, Window};
 
 const PROGRAM: &str = "rrr-lab";
 
@@ -563,7 +563,14 @@ pub fn frf(
     if worst_ref > 1e-9 {
         return Err(format!("{}: the recorded q_r differs from the config's reference by {worst_ref:.2e} rad (a controlled stop?)", run_dir.display()));
     }
-    let spec = Spectra::new(&[&r, &u, &qbar, &ym], fs, period, period, Window::Rect)?;
+    let spec = Spectra::new(
+        &[&r, &u, &qbar, &ym],
+        fs,
+        period,
+        period,
+        Window::Rect,
+        Detrend::SegmentMean,
+    )?;
     let (p_q, p_y, h1) = (
         spec.referenced(0, 1, 2),
         spec.referenced(0, 1, 3),

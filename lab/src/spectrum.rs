@@ -1,6 +1,10 @@
-//! Spectra of recorded signals (pure math, no IO): Welch's power spectral
+//! Spectra of recorded signals (pure math, no IO): the one Welch estimator
+//! (auto- and cross-spectra of signals sampled together), the power spectral
 //! density and the cumulative power spectrum (CPS) of Fig. 5, right.
 
+use std::f64::consts::PI;
+
+use realfft::num_complex::Complex64 as C64;
 use realfft::RealFftPlanner;
 
 /// One-sided power spectral density: `density[j]` \[unit²/Hz\] at `freq[j]` \[Hz\].
@@ -20,73 +24,197 @@ pub fn covering_segment(len: usize, segments: usize) -> usize {
     2 * len / (segments.max(1) + 1)
 }
 
-/// Welch's PSD: the mean (of the whole signal) removed, periodic Hann window
-/// of `nperseg` samples, 50 % overlap, one-sided, density scaling
-/// |X|² / (fs Σw²), doubled except at DC and Nyquist. Samples after the last
-/// full segment are left out.
-pub fn welch(x: &[f64], fs: f64, nperseg: usize) -> Result<Psd, String> {
-    if !(fs.is_finite() && fs > 0.0) {
-        return Err(format!("sampling frequency {fs} Hz is not positive"));
-    }
-    if nperseg < 4 {
-        return Err(format!(
-            "segment of {nperseg} samples is too short (needs 4)"
-        ));
-    }
-    if x.len() < nperseg {
-        return Err(format!(
-            "{} samples are fewer than one segment of {nperseg}",
-            x.len()
-        ));
-    }
-    if let Some(i) = x.iter().position(|v| !v.is_finite()) {
-        return Err(format!("sample {i} is not finite ({})", x[i]));
-    }
-    let mean = x.iter().sum::<f64>() / x.len() as f64;
-    let window: Vec<f64> = (0..nperseg)
-        .map(|n| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * n as f64 / nperseg as f64).cos())
-        .collect();
-    let w2: f64 = window.iter().map(|w| w * w).sum();
-    let fft = RealFftPlanner::<f64>::new().plan_fft_forward(nperseg);
-    let mut input = fft.make_input_vec();
-    let mut spectrum = fft.make_output_vec();
-    let mut scratch = fft.make_scratch_vec();
-    let bins = nperseg / 2 + 1;
-    let mut acc = vec![0.0; bins];
-    let step = nperseg / 2;
-    let mut segments = 0;
-    let mut start = 0;
-    while start + nperseg <= x.len() {
-        for (n, v) in input.iter_mut().enumerate() {
-            *v = (x[start + n] - mean) * window[n];
+/// Window applied to each Welch segment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Window {
+    /// No window: leakage-free for a periodic excitation when a segment is a
+    /// whole number of its periods.
+    Rect,
+    /// Periodic Hann window, for random excitation.
+    Hann,
+}
+
+/// What is subtracted from each Welch segment before its window.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Detrend {
+    /// The mean of the whole record: the CPS then ends at the record's
+    /// (window-weighted) variance (Parseval), and a slow drift keeps its
+    /// power in the lowest bins, as Fig. 5's CPS of an error should show.
+    RecordMean,
+    /// Each segment's own mean: for FRF and coherence estimates, where a
+    /// segment's offset is no part of the response and would only leak
+    /// into the bins next to DC.
+    SegmentMean,
+}
+
+/// Welch's averaged auto- and cross-spectra of several signals sampled
+/// together: `cross(a, b)[j]` = mean over segments of conj(X_a)·X_b at
+/// `freq[j]`, one-sided density scaling 2/(fs·Σw²) \[unit_a·unit_b/Hz\]
+/// (the scaling cancels in every ratio of them).
+#[derive(Clone, Debug)]
+pub struct Spectra {
+    pub freq: Vec<f64>,
+    /// Frequency resolution fs / nperseg \[Hz\].
+    pub df: f64,
+    pub segments: usize,
+    n: usize,
+    /// Row-major n × n matrix of spectra, each `freq.len()` long.
+    s: Vec<Vec<C64>>,
+}
+
+impl Spectra {
+    /// Segments of `nperseg` samples every `step` samples, each `detrend`ed
+    /// and with `window` applied. Every signal must be finite and as long as
+    /// the first; samples after the last full segment are left out.
+    pub fn new(
+        signals: &[&[f64]],
+        fs: f64,
+        nperseg: usize,
+        step: usize,
+        window: Window,
+        detrend: Detrend,
+    ) -> Result<Self, String> {
+        if !(fs.is_finite() && fs > 0.0) {
+            return Err(format!("sampling frequency {fs} Hz is not positive"));
         }
-        fft.process_with_scratch(&mut input, &mut spectrum, &mut scratch)
-            .map_err(|e| format!("FFT: {e}"))?;
-        for (a, c) in acc.iter_mut().zip(&spectrum) {
-            *a += c.norm_sqr();
+        if signals.is_empty() {
+            return Err("no signals to analyse".into());
         }
-        segments += 1;
-        start += step;
-    }
-    let scale = 1.0 / (fs * w2 * segments as f64);
-    let density = acc
-        .iter()
-        .enumerate()
-        .map(|(j, a)| {
-            let one_sided = if j == 0 || (nperseg % 2 == 0 && j == bins - 1) {
-                1.0
+        if nperseg < 4 {
+            return Err(format!(
+                "segment of {nperseg} samples is too short (needs 4)"
+            ));
+        }
+        if step == 0 {
+            return Err(format!(
+                "segments of {nperseg} samples every 0 samples are unusable (need a step > 0)"
+            ));
+        }
+        let len = signals[0].len();
+        for (a, x) in signals.iter().enumerate() {
+            let which = if signals.len() > 1 {
+                format!("signal {a}: ")
             } else {
-                2.0
+                String::new()
             };
-            a * scale * one_sided
+            if x.len() != len {
+                return Err(format!(
+                    "signal {a} holds {} samples, signal 0 holds {len}",
+                    x.len()
+                ));
+            }
+            if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+                return Err(format!("{which}sample {i} is not finite ({})", x[i]));
+            }
+        }
+        if len < nperseg {
+            return Err(format!(
+                "{len} samples are fewer than one segment of {nperseg}"
+            ));
+        }
+        let w: Vec<f64> = match window {
+            Window::Rect => vec![1.0; nperseg],
+            Window::Hann => (0..nperseg)
+                .map(|k| 0.5 - 0.5 * (2.0 * PI * k as f64 / nperseg as f64).cos())
+                .collect(),
+        };
+        let w2: f64 = w.iter().map(|v| v * v).sum();
+        let record_mean: Vec<f64> = signals
+            .iter()
+            .map(|x| x.iter().sum::<f64>() / len as f64)
+            .collect();
+        let fft = RealFftPlanner::<f64>::new().plan_fft_forward(nperseg);
+        let mut input = fft.make_input_vec();
+        let mut scratch = fft.make_scratch_vec();
+        let bins = nperseg / 2 + 1;
+        let n = signals.len();
+        let mut spectra: Vec<Vec<C64>> = vec![fft.make_output_vec(); n];
+        let mut s = vec![vec![C64::new(0.0, 0.0); bins]; n * n];
+        let mut segments = 0usize;
+        let mut start = 0usize;
+        while start + nperseg <= len {
+            for ((x, out), m) in signals.iter().zip(spectra.iter_mut()).zip(&record_mean) {
+                let seg = &x[start..start + nperseg];
+                let mean = match detrend {
+                    Detrend::RecordMean => *m,
+                    Detrend::SegmentMean => seg.iter().sum::<f64>() / nperseg as f64,
+                };
+                for (v, (xi, wi)) in input.iter_mut().zip(seg.iter().zip(&w)) {
+                    *v = (xi - mean) * wi;
+                }
+                fft.process_with_scratch(&mut input, out, &mut scratch)
+                    .map_err(|e| format!("FFT: {e}"))?;
+            }
+            for a in 0..n {
+                for b in 0..n {
+                    for ((acc, xa), xb) in s[a * n + b].iter_mut().zip(&spectra[a]).zip(&spectra[b])
+                    {
+                        *acc += xa.conj() * xb;
+                    }
+                }
+            }
+            segments += 1;
+            start += step;
+        }
+        let scale = 2.0 / (fs * w2 * segments as f64);
+        for row in &mut s {
+            for v in row.iter_mut() {
+                *v *= scale;
+            }
+        }
+        let df = fs / nperseg as f64;
+        Ok(Self {
+            freq: (0..bins).map(|j| j as f64 * df).collect(),
+            df,
+            segments,
+            n,
+            s,
+        })
+    }
+
+    /// S_ab(f) = E[conj(X_a)·X_b].
+    pub fn cross(&self, a: usize, b: usize) -> &[C64] {
+        &self.s[a * self.n + b]
+    }
+
+    /// S_aa(f), real.
+    pub fn auto(&self, a: usize) -> Vec<f64> {
+        self.cross(a, a).iter().map(|v| v.re).collect()
+    }
+}
+
+/// Welch's PSD: the record's mean removed (`Detrend::RecordMean`), periodic
+/// Hann window of `nperseg` samples, 50 % overlap, one-sided, density
+/// scaling |X|² / (fs Σw²), doubled except at DC and Nyquist. Samples after
+/// the last full segment are left out.
+pub fn welch(x: &[f64], fs: f64, nperseg: usize) -> Result<Psd, String> {
+    let s = Spectra::new(
+        &[x],
+        fs,
+        nperseg,
+        nperseg / 2,
+        Window::Hann,
+        Detrend::RecordMean,
+    )?;
+    let bins = s.freq.len();
+    // `Spectra` doubles every bin; DC and Nyquist have no mirror image.
+    let density = s
+        .auto(0)
+        .into_iter()
+        .enumerate()
+        .map(|(j, p)| {
+            if j == 0 || (nperseg % 2 == 0 && j == bins - 1) {
+                p / 2.0
+            } else {
+                p
+            }
         })
         .collect();
-    let df = fs / nperseg as f64;
     Ok(Psd {
-        freq: (0..bins).map(|j| j as f64 * df).collect(),
+        freq: s.freq,
         density,
-        df,
-        segments,
+        df: s.df,
+        segments: s.segments,
     })
 }
 

@@ -8,135 +8,12 @@
 use std::f64::consts::PI;
 
 use realfft::num_complex::Complex64 as C64;
-use realfft::RealFftPlanner;
 
 use crate::spectrum;
+pub use crate::spectrum::{Detrend, Spectra, Window};
 
-/// Window applied to each Welch segment.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Window {
-    /// No window: leakage-free for a periodic excitation when a segment is a
-    /// whole number of its periods.
-    Rect,
-    /// Periodic Hann window, for random excitation.
-    Hann,
-}
-
-/// Welch's averaged auto- and cross-spectra of several signals sampled
-/// together: `cross(a, b)[j]` = mean over segments of conj(X_a)·X_b at
-/// `freq[j]`, one-sided density scaling 2/(fs·Σw²) \[unit_a·unit_b/Hz\]
-/// (the scaling cancels in every ratio below).
-#[derive(Clone, Debug)]
-pub struct Spectra {
-    pub freq: Vec<f64>,
-    /// Frequency resolution fs / nperseg \[Hz\].
-    pub df: f64,
-    pub segments: usize,
-    n: usize,
-    /// Row-major n × n matrix of spectra, each `freq.len()` long.
-    s: Vec<Vec<C64>>,
-}
-
+/// The FRF estimates of Fig. 3 from the Welch spectra.
 impl Spectra {
-    /// Segments of `nperseg` samples every `step` samples, each with its mean
-    /// removed and `window` applied. Every signal must be finite and as long
-    /// as the first.
-    pub fn new(
-        signals: &[&[f64]],
-        fs: f64,
-        nperseg: usize,
-        step: usize,
-        window: Window,
-    ) -> Result<Self, String> {
-        if !(fs.is_finite() && fs > 0.0) {
-            return Err(format!("sampling frequency {fs} Hz is not positive"));
-        }
-        if signals.is_empty() {
-            return Err("no signals to analyse".into());
-        }
-        if nperseg < 4 || step == 0 {
-            return Err(format!("segments of {nperseg} samples every {step} samples are unusable (need >= 4 and a step > 0)"));
-        }
-        let len = signals[0].len();
-        for (a, x) in signals.iter().enumerate() {
-            if x.len() != len {
-                return Err(format!(
-                    "signal {a} holds {} samples, signal 0 holds {len}",
-                    x.len()
-                ));
-            }
-            if let Some(i) = x.iter().position(|v| !v.is_finite()) {
-                return Err(format!("signal {a}: sample {i} is not finite ({})", x[i]));
-            }
-        }
-        if len < nperseg {
-            return Err(format!(
-                "{len} samples are fewer than one segment of {nperseg}"
-            ));
-        }
-        let w: Vec<f64> = match window {
-            Window::Rect => vec![1.0; nperseg],
-            Window::Hann => (0..nperseg)
-                .map(|k| 0.5 - 0.5 * (2.0 * PI * k as f64 / nperseg as f64).cos())
-                .collect(),
-        };
-        let w2: f64 = w.iter().map(|v| v * v).sum();
-        let fft = RealFftPlanner::<f64>::new().plan_fft_forward(nperseg);
-        let mut input = fft.make_input_vec();
-        let mut scratch = fft.make_scratch_vec();
-        let bins = nperseg / 2 + 1;
-        let n = signals.len();
-        let mut spectra: Vec<Vec<C64>> = vec![fft.make_output_vec(); n];
-        let mut s = vec![vec![C64::new(0.0, 0.0); bins]; n * n];
-        let mut segments = 0usize;
-        let mut start = 0usize;
-        while start + nperseg <= len {
-            for (x, out) in signals.iter().zip(spectra.iter_mut()) {
-                let seg = &x[start..start + nperseg];
-                let mean = seg.iter().sum::<f64>() / nperseg as f64;
-                for (v, (xi, wi)) in input.iter_mut().zip(seg.iter().zip(&w)) {
-                    *v = (xi - mean) * wi;
-                }
-                fft.process_with_scratch(&mut input, out, &mut scratch)
-                    .map_err(|e| format!("FFT: {e}"))?;
-            }
-            for a in 0..n {
-                for b in 0..n {
-                    for ((acc, xa), xb) in s[a * n + b].iter_mut().zip(&spectra[a]).zip(&spectra[b])
-                    {
-                        *acc += xa.conj() * xb;
-                    }
-                }
-            }
-            segments += 1;
-            start += step;
-        }
-        let scale = 2.0 / (fs * w2 * segments as f64);
-        for row in &mut s {
-            for v in row.iter_mut() {
-                *v *= scale;
-            }
-        }
-        let df = fs / nperseg as f64;
-        Ok(Self {
-            freq: (0..bins).map(|j| j as f64 * df).collect(),
-            df,
-            segments,
-            n,
-            s,
-        })
-    }
-
-    /// S_ab(f) = E[conj(X_a)·X_b].
-    pub fn cross(&self, a: usize, b: usize) -> &[C64] {
-        &self.s[a * self.n + b]
-    }
-
-    /// S_aa(f), real.
-    pub fn auto(&self, a: usize) -> Vec<f64> {
-        self.cross(a, a).iter().map(|v| v.re).collect()
-    }
-
     /// H1 estimate of the FRF from signal `x` to signal `z`: S_xz / S_xx.
     pub fn h1(&self, x: usize, z: usize) -> Vec<C64> {
         self.cross(x, z)
@@ -522,7 +399,7 @@ mod tests {
         let w: Vec<f64> = (0..40_001).map(|_| noise.next()).collect();
         let u: Vec<f64> = w.windows(2).map(|w| (w[1] - w[0]) * 1e3).collect();
         let y = simulate(&u, ts, p);
-        let s = Spectra::new(&[&u, &y], fs, 1000, 500, Window::Hann).unwrap();
+        let s = Spectra::new(&[&u, &y], fs, 1000, 500, Window::Hann, Detrend::SegmentMean).unwrap();
         assert_eq!(s.segments, 79);
         let h = s.h1(0, 1);
         let coh = s.coherence(0, 1);
@@ -602,6 +479,7 @@ mod tests {
             period,
             period,
             Window::Rect,
+            Detrend::SegmentMean,
         )
         .unwrap();
         assert_eq!(s.segments, 5);
@@ -664,7 +542,15 @@ mod tests {
                 ys.push(hist[p]);
             }
         }
-        let s = Spectra::new(&[&rs, &us, &ys], fs, period, period, Window::Rect).unwrap();
+        let s = Spectra::new(
+            &[&rs, &us, &ys],
+            fs,
+            period,
+            period,
+            Window::Rect,
+            Detrend::SegmentMean,
+        )
+        .unwrap();
         let (referenced, h1, coh) = (s.referenced(0, 1, 2), s.h1(1, 2), s.coherence(0, 1));
         let (mut coherent, mut biased) = (0, 0);
         let m_avg = s.segments as f64;
@@ -791,11 +677,37 @@ mod tests {
 
     #[test]
     fn bad_input_is_an_error() {
-        assert!(Spectra::new(&[], 1000.0, 8, 8, Window::Rect).is_err());
-        assert!(Spectra::new(&[&[1.0; 4]], 1000.0, 8, 8, Window::Rect).is_err());
-        assert!(Spectra::new(&[&[1.0; 10], &[1.0; 9]], 1000.0, 4, 4, Window::Rect).is_err());
-        assert!(Spectra::new(&[&[f64::NAN; 10]], 1000.0, 4, 4, Window::Rect).is_err());
-        assert!(Spectra::new(&[&[1.0; 10]], 0.0, 4, 4, Window::Rect).is_err());
+        assert!(Spectra::new(&[], 1000.0, 8, 8, Window::Rect, Detrend::SegmentMean).is_err());
+        assert!(Spectra::new(
+            &[&[1.0; 4]],
+            1000.0,
+            8,
+            8,
+            Window::Rect,
+            Detrend::SegmentMean
+        )
+        .is_err());
+        assert!(Spectra::new(
+            &[&[1.0; 10], &[1.0; 9]],
+            1000.0,
+            4,
+            4,
+            Window::Rect,
+            Detrend::SegmentMean
+        )
+        .is_err());
+        assert!(Spectra::new(
+            &[&[f64::NAN; 10]],
+            1000.0,
+            4,
+            4,
+            Window::Rect,
+            Detrend::SegmentMean
+        )
+        .is_err());
+        assert!(
+            Spectra::new(&[&[1.0; 10]], 0.0, 4, 4, Window::Rect, Detrend::SegmentMean).is_err()
+        );
         assert!(delay_samples(&[1.0], &[C64::new(-1.0, 0.0)], 1e-3).is_none());
         assert_eq!(wrap_deg(-190.0, -180.0), 170.0);
         assert_eq!(wrap_deg(45.0, -315.0), -315.0);
