@@ -9,6 +9,7 @@
 
 pub mod closed_loop;
 pub mod csv;
+pub mod draw;
 pub mod faults;
 pub mod fixtures;
 pub mod paper;

@@ -15,7 +15,6 @@
 //!   the oscillation and chattering measures, and REPORT.md: the paper's
 //!   statements beside the measured values.
 
-pub mod draw;
 pub mod report;
 pub mod spectral;
 
@@ -31,7 +30,7 @@ use rrr_common::config::ReferenceConfig;
 use rrr_common::{Config, Reference};
 use serde_json::{json, Value};
 
-use draw::{Line, Panel, BLUE, GREEN, GREY, JOINT, ORANGE, PURPLE, RED};
+use crate::draw::{self, Layout, Line, Panel, BLUE, GREEN, GREY, JOINT, ORANGE, PURPLE, RED};
 use spectral::{Detrend, ObserverPd, Spectra, Window};
 
 const PROGRAM: &str = "rrr-lab";
@@ -336,7 +335,7 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
     .log_y()
     .x(1e-2, 1e4);
     top.lines = lines(series(1e-2, 1e4));
-    top.legend = SeriesLabelPosition::UpperLeft;
+    top.legend = Some(SeriesLabelPosition::UpperLeft);
     let mut mid = Panel::new(
         "zoom: 0 ≤ β ≤ 1.5 (κp < κd for β < 1)",
         "β = λp/λd [1/s]",
@@ -346,7 +345,7 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
     mid.lines = lines(series(0.0, 1.5));
     mid.lines
         .push(Line::unlabelled(vec![(1.0, 0.0), (1.0, 1600.0)], GREY, 1).dashed());
-    mid.legend = SeriesLabelPosition::UpperLeft;
+    mid.legend = Some(SeriesLabelPosition::UpperLeft);
     let (lo, hi) = (cross * 0.7, cross * 1.3);
     let mut bottom = Panel::new(
         format!("zoom at the crossing κd = 2√κp: β = (√2 − 1)/Ts = {cross:.2}"),
@@ -366,7 +365,7 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
         GREY,
         2,
     ));
-    bottom.legend = SeriesLabelPosition::UpperLeft;
+    bottom.legend = Some(SeriesLabelPosition::UpperLeft);
     draw::figure(
         &png,
         (1100, 1300),
@@ -374,8 +373,7 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
             "Fig. 1: equivalent PD gains of the DSMC, eq. (21b), Ts = {} ms",
             ts * 1e3
         ),
-        3,
-        1,
+        Layout::Grid(3, 1),
         &[top, mid, bottom],
     )?;
     Ok(vec![png, csv_path, json_path])
@@ -856,8 +854,7 @@ pub fn frf(
             "Fig. 3: FRF of joint {joint}, actual and ideal dynamics ({})",
             run.label()
         ),
-        3,
-        1,
+        Layout::Grid(3, 1),
         &[mag, phase, coh],
     )?;
 
@@ -927,8 +924,7 @@ pub fn frf(
             "Sensitivity of joint {joint} (section IV) ({})",
             run.label()
         ),
-        1,
-        1,
+        Layout::Grid(1, 1),
         &[sp],
     )?;
     Ok(paths.to_vec())
@@ -1138,8 +1134,7 @@ pub fn sweep(runs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, String> {
             "β sweep: lockstep trio runs, λd = 1, λp = β, σ = 1.01·(0.5Ts·β + 1)·μ ({} runs)",
             pts.len()
         ),
-        2,
-        1,
+        Layout::Grid(2, 1),
         &[top, bottom],
     )?;
     Ok(paths.to_vec())

@@ -7,27 +7,17 @@
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use plotters::coord::Shift;
-use plotters::prelude::*;
+use plotters::style::RGBColor;
 use rrr_common::config::ReferenceConfig;
 use rrr_common::{Config, Reference};
 
 use crate::csv::Table;
+use crate::draw::{self, Layout, Line, Panel, JOINT};
 use crate::spectrum;
 
-type Res = Result<(), Box<dyn std::error::Error>>;
-
-const FONT: &str = "sans-serif";
-/// Joint colours 1, 2, 3, then a second quantity and limits.
-const JOINT: [RGBColor; 3] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-];
-const SECOND: RGBColor = RGBColor(255, 127, 14);
-const LIMIT: RGBColor = RGBColor(214, 39, 40);
-/// Points per drawn line; longer lines keep each bucket's min and max.
-const MAX_POINTS: usize = 4000;
+/// A second quantity and limits, after the joints' colours.
+const SECOND: RGBColor = draw::ORANGE;
+const LIMIT: RGBColor = draw::RED;
 /// Welch segments that cover an error record, for its CPS.
 const CPS_SEGMENTS: usize = 3;
 
@@ -85,41 +75,26 @@ impl Figure {
 /// paths written, PNG then SVG per figure.
 pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>, String> {
     let run = Run::load(dir)?;
-    register_fonts()?;
     let mut written = Vec::new();
     for fig in Figure::ALL {
-        let (w, h) = fig.size();
-        let png = dir.join(format!("{}.png", fig.stem()));
-        let svg = dir.join(format!("{}.svg", fig.stem()));
-        let err =
-            |p: &Path, e: Box<dyn std::error::Error>| format!("cannot draw {}: {e}", p.display());
-        {
-            let root = BitMapBackend::new(&png, (w, h)).into_drawing_area();
-            draw(fig, &root, &run)
-                .and_then(|_| Ok(root.present()?))
-                .map_err(|e| err(&png, e))?;
+        let title = format!("{} ({})", fig.title(), run.label);
+        let (layout, panels) = match fig {
+            Figure::Reference => (Layout::Grid(3, 1), reference_panels(&run)?),
+            Figure::Errors => (Layout::Grid(3, 2), error_panels(&run)?),
+            Figure::Torques => (Layout::Grid(3, 1), torque_panels(&run)?),
+            Figure::Sliding => (Layout::Grid(3, 1), sliding_panels(&run)?),
+            Figure::Latency => {
+                let (top, strip) = latency_panels(&run)?;
+                (Layout::Stacked(0.62), vec![top, strip])
+            }
+        };
+        for ext in ["png", "svg"] {
+            let path = dir.join(format!("{}.{ext}", fig.stem()));
+            draw::figure(&path, fig.size(), &title, layout, &panels)?;
+            written.push(path);
         }
-        written.push(png);
-        {
-            let root = SVGBackend::new(&svg, (w, h)).into_drawing_area();
-            draw(fig, &root, &run)
-                .and_then(|_| Ok(root.present()?))
-                .map_err(|e| err(&svg, e))?;
-        }
-        written.push(svg);
     }
     Ok(written)
-}
-
-fn register_fonts() -> Result<(), String> {
-    static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
-    DONE.get_or_init(|| {
-        let bad = |_| "the built-in DejaVu Sans font does not load".to_string();
-        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular())
-            .map_err(bad)?;
-        plotters::style::register_font(FONT, FontStyle::Bold, dejavu::sans::bold()).map_err(bad)
-    })
-    .clone()
 }
 
 // ---------------------------------------------------------------- the run
@@ -289,214 +264,14 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
 
 // ---------------------------------------------------------------- panels
 
-/// Where a panel's legend goes: `Auto` takes the corner that hides the fewest data.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Legend {
-    Auto,
-    UpperRight,
-    UpperLeft,
-    LowerRight,
-    LowerLeft,
-}
-
-struct Line {
-    label: Option<String>,
-    /// Non-finite points break the line.
-    pts: Vec<(f64, f64)>,
-    color: RGBColor,
-    width: u32,
-    dashed: bool,
-}
-
-impl Line {
-    fn new(label: impl Into<String>, pts: Vec<(f64, f64)>, color: RGBColor, width: u32) -> Self {
-        Self {
-            label: Some(label.into()),
-            pts,
-            color,
-            width,
-            dashed: false,
-        }
-    }
-    fn unlabelled(pts: Vec<(f64, f64)>, color: RGBColor, width: u32) -> Self {
-        Self {
-            label: None,
-            pts,
-            color,
-            width,
-            dashed: false,
-        }
-    }
-    fn dashed(mut self) -> Self {
-        self.dashed = true;
-        self
-    }
-}
-
-/// Points (x, lo, hi) of a shaded band.
-type Band = Vec<(f64, f64, f64)>;
-
-/// One chart: lines and shaded bands (x, lo, hi) over a linear or log x axis.
-struct Panel {
-    caption: String,
-    x_desc: String,
-    y_desc: String,
-    x: (f64, f64),
-    log_x: bool,
-    x_fmt: fn(f64) -> String,
-    lines: Vec<Line>,
-    bands: Vec<(Band, RGBColor)>,
-    legend: Legend,
-    /// Let the y axis start at 0 (a CPS).
-    y_zero: bool,
-}
-
-impl Panel {
-    fn new(caption: impl Into<String>, x_desc: &str, y_desc: &str, x: (f64, f64)) -> Self {
-        Self {
-            caption: caption.into(),
-            x_desc: x_desc.into(),
-            y_desc: y_desc.into(),
-            x,
-            log_x: false,
-            x_fmt: plain_tick,
-            lines: Vec::new(),
-            bands: Vec::new(),
-            legend: Legend::Auto,
-            y_zero: false,
-        }
-    }
-
-    /// The corner whose legend box (`fw` × `fh` of the plot, as fractions)
-    /// covers the fewest line points; ties go to upper right, upper left, ...
-    fn legend_corner(
-        &self,
-        (x0, x1): (f64, f64),
-        (y0, y1): (f64, f64),
-        fw: f64,
-        fh: f64,
-    ) -> Legend {
-        let nx = |x: f64| {
-            if self.log_x {
-                (x.ln() - x0.ln()) / (x1.ln() - x0.ln())
-            } else {
-                (x - x0) / (x1 - x0)
-            }
-        };
-        let ny = |y: f64| (y - y0) / (y1 - y0);
-        let mut counts = [0usize; 4]; // UR, UL, LR, LL
-        let mut count = |x: f64, y: f64| {
-            let (u, v) = (nx(x), ny(y));
-            if !(u.is_finite() && v.is_finite()) {
-                return;
-            }
-            let (right, left, top, bottom) = (u > 1.0 - fw, u < fw, v > 1.0 - fh, v < fh);
-            counts[0] += usize::from(right && top);
-            counts[1] += usize::from(left && top);
-            counts[2] += usize::from(right && bottom);
-            counts[3] += usize::from(left && bottom);
-        };
-        for l in &self.lines {
-            let step = (l.pts.len() / 3000).max(1);
-            for w in l.pts.windows(2).step_by(step) {
-                // Short lines (limits, markers) are sampled along their segments.
-                let sub = if l.pts.len() < 50 { 40 } else { 1 };
-                for j in 0..sub {
-                    let a = j as f64 / sub as f64;
-                    count(
-                        w[0].0 + a * (w[1].0 - w[0].0),
-                        w[0].1 + a * (w[1].1 - w[0].1),
-                    );
-                }
-            }
-        }
-        let best = (0..4).min_by_key(|&c| counts[c]).unwrap_or(0);
-        [
-            Legend::UpperRight,
-            Legend::UpperLeft,
-            Legend::LowerRight,
-            Legend::LowerLeft,
-        ][best]
-    }
-
-    /// Finite y extent of lines and bands, padded by 5 %.
-    fn y_range(&self) -> (f64, f64) {
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        let mut take = |v: f64| {
-            if v.is_finite() {
-                lo = lo.min(v);
-                hi = hi.max(v);
-            }
-        };
-        for l in &self.lines {
-            for &(x, y) in &l.pts {
-                if x.is_finite() {
-                    take(y);
-                }
-            }
-        }
-        for (b, _) in &self.bands {
-            for &(_, a, c) in b {
-                take(a);
-                take(c);
-            }
-        }
-        if self.y_zero {
-            lo = lo.min(0.0);
-            hi = hi.max(0.0);
-        }
-        pad_range(lo, hi)
-    }
-}
-
-fn pad_range(lo: f64, hi: f64) -> (f64, f64) {
-    if !(lo.is_finite() && hi.is_finite()) {
-        return (-1.0, 1.0);
-    }
-    if hi - lo <= f64::EPSILON * hi.abs().max(lo.abs()).max(1e-300) {
-        let d = if lo == 0.0 { 1.0 } else { 0.1 * lo.abs() };
-        return (lo - d, hi + d);
-    }
-    let pad = 0.05 * (hi - lo);
-    if !pad.is_finite() {
-        return (lo, hi);
-    }
-    (lo - pad, hi + pad)
-}
-
-fn plain_tick(v: f64) -> String {
-    let s = format!("{v}");
-    if s.len() > 7 {
-        format!("{v:.3}")
-            .trim_end_matches('0')
-            .trim_end_matches('.')
-            .to_string()
-    } else {
-        s
-    }
-}
-
-/// Tick label for an axis spanning `lo..hi`: scientific notation for tiny or
-/// huge values, else as many decimals as the span needs.
-fn tick(v: f64, lo: f64, hi: f64) -> String {
-    let mag = lo.abs().max(hi.abs());
-    if v == 0.0 || v.abs() < 1e-12 * mag {
-        return "0".into();
-    }
-    let trim = |s: &str| {
-        if s.contains('.') {
-            s.trim_end_matches('0').trim_end_matches('.').to_string()
-        } else {
-            s.to_string()
-        }
-    };
-    if !(1e-2..1e5).contains(&mag) {
-        let s = format!("{v:.2e}");
-        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
-        return format!("{}e{e}", trim(m));
-    }
-    let decimals = (2.0 - (hi - lo).log10().floor()).clamp(0.0, 8.0) as usize;
-    trim(&format!("{v:.decimals$}"))
+/// A panel of a run's figure: the x range given, the legend in the emptiest
+/// corner, ticks as many decimals as the axis' span needs.
+fn panel(caption: impl Into<String>, x_desc: &str, y_desc: &str, x: (f64, f64)) -> Panel {
+    let mut p = Panel::new(caption, x_desc, y_desc).x(x.0, x.1);
+    p.legend = None;
+    p.x_fmt = |v, _, _| draw::plain_tick(v);
+    p.y_fmt = draw::span_tick;
+    p
 }
 
 /// x of a percentile curve, 1/(1 − p), as the percentile p.
@@ -511,186 +286,7 @@ fn percentile_tick(x: f64) -> String {
     }
 }
 
-/// Runs of consecutive finite points (x > 0 too on a log x axis).
-fn finite_runs(pts: &[(f64, f64)], log_x: bool) -> Vec<&[(f64, f64)]> {
-    let ok = |p: &(f64, f64)| p.0.is_finite() && p.1.is_finite() && (!log_x || p.0 > 0.0);
-    pts.split(|p| !ok(p)).filter(|r| !r.is_empty()).collect()
-}
-
-/// At most about `max` points: each bucket keeps its min and max, in order.
-fn decimate(run: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
-    if run.len() <= max {
-        return run.to_vec();
-    }
-    let bucket = run.len().div_ceil(max / 2);
-    let mut out = Vec::with_capacity(max + 2);
-    for chunk in run.chunks(bucket) {
-        let (mut imin, mut imax) = (0, 0);
-        for (i, p) in chunk.iter().enumerate() {
-            if p.1 < chunk[imin].1 {
-                imin = i;
-            }
-            if p.1 > chunk[imax].1 {
-                imax = i;
-            }
-        }
-        out.push(chunk[imin.min(imax)]);
-        if imin != imax {
-            out.push(chunk[imin.max(imax)]);
-        }
-    }
-    out
-}
-
-/// Draw a panel's bands, lines and legend onto an already built chart.
-macro_rules! draw_contents {
-    ($chart:ident, $p:ident, $legend:expr) => {{
-        for (band, color) in &$p.bands {
-            for run in band
-                .split(|b| !(b.0.is_finite() && b.1.is_finite() && b.2.is_finite()))
-                .filter(|r| !r.is_empty())
-            {
-                let step = run.len().div_ceil(MAX_POINTS).max(1);
-                let upper = run.iter().step_by(step).map(|b| (b.0, b.2));
-                let lower = run.iter().rev().step_by(step).map(|b| (b.0, b.1));
-                let poly: Vec<(f64, f64)> = upper.chain(lower).collect();
-                $chart.draw_series(std::iter::once(Polygon::new(
-                    poly,
-                    color.mix(0.08).filled(),
-                )))?;
-            }
-        }
-        let mut labelled = false;
-        for line in &$p.lines {
-            let style = ShapeStyle::from(&line.color).stroke_width(line.width);
-            let mut runs = finite_runs(&line.pts, $p.log_x);
-            if runs.is_empty() {
-                runs.push(&[]); // keeps the legend entry of a line without data
-            }
-            for (n, run) in runs.into_iter().enumerate() {
-                let pts = decimate(run, MAX_POINTS);
-                let anno = if line.dashed {
-                    $chart.draw_series(DashedLineSeries::new(pts, 10, 6, style))?
-                } else {
-                    $chart.draw_series(LineSeries::new(pts, style))?
-                };
-                if let (0, Some(label)) = (n, &line.label) {
-                    anno.label(label.as_str())
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], style));
-                    labelled = true;
-                }
-            }
-        }
-        if labelled {
-            let pos = match $legend {
-                Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
-                Legend::LowerRight => SeriesLabelPosition::LowerRight,
-                Legend::LowerLeft => SeriesLabelPosition::LowerLeft,
-                Legend::UpperRight | Legend::Auto => SeriesLabelPosition::UpperRight,
-            };
-            $chart
-                .configure_series_labels()
-                .position(pos)
-                .label_font((FONT, 13))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.5))
-                .draw()?;
-        }
-    }};
-}
-
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Res
-where
-    DB::ErrorType: 'static,
-{
-    let (x0, x1) = if p.x.1 > p.x.0 {
-        p.x
-    } else {
-        (p.x.0, p.x.0 + 1.0)
-    };
-    let (y0, y1) = p.y_range();
-    let legend = match p.legend {
-        Legend::Auto => {
-            // Legend box in pixels: 13 px text, about 7.3 px a character.
-            let labels: Vec<&String> = p.lines.iter().filter_map(|l| l.label.as_ref()).collect();
-            let chars = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0) as f64;
-            let (w, h) = area.dim_in_pixel();
-            let (pw, ph) = ((w as f64 - 110.0).max(50.0), (h as f64 - 100.0).max(50.0));
-            let fw = ((chars * 7.3 + 50.0) / pw).min(0.95);
-            let fh = ((labels.len() as f64 * 19.0 + 16.0) / ph).min(0.95);
-            p.legend_corner((x0, x1), (y0, y1), fw, fh)
-        }
-        fixed => fixed,
-    };
-    let y_fmt = move |v: &f64| tick(*v, y0, y1);
-    let x_fmt = move |v: &f64| (p.x_fmt)(*v);
-    let mut builder = ChartBuilder::on(area);
-    builder
-        .caption(&p.caption, (FONT, 16))
-        .margin(10)
-        .margin_right(20)
-        .x_label_area_size(42)
-        .y_label_area_size(78);
-    if p.log_x {
-        let mut chart = builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1)?;
-        chart
-            .configure_mesh()
-            .x_desc(p.x_desc.as_str())
-            .y_desc(p.y_desc.as_str())
-            .x_labels(8)
-            .x_label_formatter(&x_fmt)
-            .y_label_formatter(&y_fmt)
-            .label_style((FONT, 12))
-            .axis_desc_style((FONT, 14))
-            .light_line_style(BLACK.mix(0.04))
-            .draw()?;
-        draw_contents!(chart, p, legend);
-    } else {
-        let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1)?;
-        chart
-            .configure_mesh()
-            .x_desc(p.x_desc.as_str())
-            .y_desc(p.y_desc.as_str())
-            .x_label_formatter(&x_fmt)
-            .y_label_formatter(&y_fmt)
-            .label_style((FONT, 12))
-            .axis_desc_style((FONT, 14))
-            .light_line_style(BLACK.mix(0.04))
-            .draw()?;
-        draw_contents!(chart, p, legend);
-    }
-    Ok(())
-}
-
 // ---------------------------------------------------------------- figures
-
-fn draw<DB: DrawingBackend>(fig: Figure, root: &DrawingArea<DB, Shift>, run: &Run) -> Res
-where
-    DB::ErrorType: 'static,
-{
-    root.fill(&WHITE)?;
-    let area = root.titled(&format!("{} ({})", fig.title(), run.label), (FONT, 20))?;
-    let panels = match fig {
-        Figure::Reference => reference_panels(run)?,
-        Figure::Errors => error_panels(run)?,
-        Figure::Torques => torque_panels(run)?,
-        Figure::Sliding => sliding_panels(run)?,
-        Figure::Latency => {
-            let (top, strip) = latency_panels(run)?;
-            let (_, h) = area.dim_in_pixel();
-            let (upper, lower) = area.split_vertically((h as f64 * 0.62) as i32);
-            draw_panel(&upper, &top)?;
-            draw_panel(&lower, &strip)?;
-            return Ok(());
-        }
-    };
-    let cols = if fig == Figure::Errors { 2 } else { 1 };
-    let areas = area.split_evenly((panels.len() / cols, cols));
-    for (a, p) in areas.iter().zip(&panels) {
-        draw_panel(a, p)?;
-    }
-    Ok(())
-}
 
 fn time_span(t: &[f64]) -> (f64, f64) {
     let lo = t
@@ -732,7 +328,7 @@ fn reference_panels(run: &Run) -> Result<Vec<Panel>, String> {
     Ok(quantities
         .iter()
         .map(|(what, unit, get)| {
-            let mut p = Panel::new(format!("reference {what}"), "t [s]", unit, time_span(t));
+            let mut p = panel(format!("reference {what}"), "t [s]", unit, time_span(t));
             for i in 0..3 {
                 // Thinner lines on top, so coinciding joints stay visible.
                 p.lines.push(Line::new(
@@ -783,7 +379,7 @@ fn error_panels(run: &Run) -> Result<Vec<Panel>, String> {
     let mut panels = Vec::new();
     for i in 0..3 {
         let e: Vec<f64> = q[i].iter().zip(q_r[i]).map(|(q, r)| q - r).collect();
-        let mut left = Panel::new(
+        let mut left = panel(
             format!("joint {}: position error", i + 1),
             "t [s]",
             "error [rad]",
@@ -805,7 +401,7 @@ fn error_panels(run: &Run) -> Result<Vec<Panel>, String> {
 
         let len = e.len();
         let df = fs / spectrum::covering_segment(len, CPS_SEGMENTS).max(1) as f64;
-        let mut right = Panel::new(
+        let mut right = panel(
             format!("joint {}: cumulative power spectrum", i + 1),
             "f [Hz]",
             "CPS [rad²]",
@@ -830,7 +426,7 @@ fn torque_panels(run: &Run) -> Result<Vec<Panel>, String> {
     Ok((0..3)
         .map(|i| {
             let lim = run.cfg.torque_limit[i];
-            let mut p = Panel::new(format!("joint {}: torque", i + 1), "t [s]", "τ [Nm]", span);
+            let mut p = panel(format!("joint {}: torque", i + 1), "t [s]", "τ [Nm]", span);
             p.lines.push(Line::new(
                 "τ commanded",
                 zip(t, cmd[i].iter().copied()),
@@ -880,7 +476,7 @@ fn sliding_panels(run: &Run) -> Result<Vec<Panel>, String> {
             } else {
                 "no s(k) recorded".into()
             };
-            let mut p = Panel::new(
+            let mut p = panel(
                 format!("joint {}: s_{} ({share})", i + 1, i + 1),
                 "t [s]",
                 "s [rad/s]",
@@ -964,14 +560,14 @@ fn latency_panels(run: &Run) -> Result<(Panel, Panel), String> {
     let ts = run.cfg.ts;
 
     let n = rtt.len().max(late.len()).max(10) as f64;
-    let mut top = Panel::new(
+    let mut top = panel(
         "percentile distribution (x: 1 in N = 1/(1 − p), log)",
         "percentile",
         "latency [µs]",
         (1.0, n),
     );
     top.log_x = true;
-    top.x_fmt = percentile_tick;
+    top.x_fmt = |v, _, _| percentile_tick(v);
     let stats = |v: &[f64]| {
         format!(
             "n = {}, p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
@@ -1012,7 +608,7 @@ fn latency_panels(run: &Run) -> Result<(Panel, Panel), String> {
     }
 
     let t: Vec<f64> = k.iter().map(|k| k * ts).collect();
-    let mut strip = Panel::new(
+    let mut strip = panel(
         "tick lateness over time",
         "t [s]",
         "tick lateness [µs]",
@@ -1024,7 +620,7 @@ fn latency_panels(run: &Run) -> Result<(Panel, Panel), String> {
         SECOND,
         1,
     ));
-    let (lo, hi) = pad_range(
+    let (lo, hi) = draw::pad_range(
         late.iter()
             .copied()
             .filter(|v| v.is_finite())
@@ -1090,32 +686,6 @@ mod tests {
         assert_eq!(percentile_tick(1.0), "0 %");
         assert_eq!(percentile_tick(100.0), "99 % (1 in 100)");
         assert_eq!(percentile_tick(1000.0), "99.9 % (1 in 1000)");
-    }
-
-    #[test]
-    fn decimation_keeps_the_extremes() {
-        let run: Vec<(f64, f64)> = (0..100_000)
-            .map(|i| (i as f64, ((i * 7919) % 1000) as f64))
-            .collect();
-        let d = decimate(&run, 1000);
-        assert!(d.len() <= 1002);
-        assert_eq!(d.iter().map(|p| p.1).fold(f64::MIN, f64::max), 999.0);
-        assert_eq!(d.iter().map(|p| p.1).fold(f64::MAX, f64::min), 0.0);
-        assert!(d.windows(2).all(|w| w[1].0 > w[0].0));
-    }
-
-    #[test]
-    fn ticks_and_ranges() {
-        assert_eq!(tick(5e-4, -1e-3, 1e-3), "5e-4");
-        assert_eq!(tick(-4.5e-4, -1e-3, 1e-3), "-4.5e-4");
-        assert_eq!(tick(6.0, -0.5, 6.5), "6");
-        assert_eq!(tick(0.0025, 0.0, 0.021), "0.0025");
-        assert_eq!(tick(2.5, 0.0, 6.3), "2.5");
-        assert_eq!(tick(40.0, -60.0, 60.0), "40");
-        assert_eq!(pad_range(f64::INFINITY, f64::NEG_INFINITY), (-1.0, 1.0));
-        assert_eq!(pad_range(0.0, 0.0), (-1.0, 1.0));
-        let splits = finite_runs(&[(0.0, 1.0), (1.0, f64::NAN), (2.0, 1.0), (3.0, 2.0)], true);
-        assert_eq!(splits, vec![&[(2.0, 1.0), (3.0, 2.0)][..]]);
     }
 
     #[test]
@@ -1202,23 +772,5 @@ mod tests {
             "{e}"
         );
         assert!(Settings::parse("not toml = = 1", "c.toml").is_err());
-    }
-
-    #[test]
-    fn text_is_drawn_with_the_built_in_font() {
-        register_fonts().unwrap();
-        let (w, h) = (300u32, 60u32);
-        let mut buf = vec![255u8; (w * h * 3) as usize];
-        {
-            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-            root.draw_text("Fig. 5 [rad]", &(FONT, 20).into_text_style(&root), (10, 10))
-                .unwrap();
-            root.present().unwrap();
-        }
-        let dark = buf.chunks(3).filter(|p| p.iter().all(|&c| c < 100)).count();
-        assert!(
-            dark > 100,
-            "only {dark} dark pixels: the text was not drawn"
-        );
     }
 }

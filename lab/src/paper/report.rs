@@ -9,9 +9,9 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::SeriesLabelPosition;
 use serde_json::{json, Value};
 
-use super::draw::{self, Line, Panel, BLUE, GREY, ORANGE, RED};
 use super::spectral;
 use super::{mkdir, pretty, read_json, write, Run, PAPER_BETA_LIMIT};
+use crate::draw::{self, Layout, Line, Panel, BLUE, GREY, ORANGE, RED};
 
 /// High-pass corner and search band of the dominant-frequency measure \[Hz\].
 const HP_CORNER: f64 = 10.0;
@@ -673,7 +673,7 @@ fn draw_fig6(run: &Run, path: &Path) -> Result<(), String> {
         right
             .lines
             .push(Line::unlabelled(zip(t, b.iter().map(|v| -v)), RED, 1));
-        right.legend = SeriesLabelPosition::LowerRight;
+        right.legend = Some(SeriesLabelPosition::LowerRight);
         panels.push(left);
         panels.push(right);
     }
@@ -684,8 +684,7 @@ fn draw_fig6(run: &Run, path: &Path) -> Result<(), String> {
             "Fig. 6: control torques (left) and s_i(t) (right) ({})",
             run.label()
         ),
-        3,
-        2,
+        Layout::Grid(3, 2),
         &panels,
     )
 }
@@ -756,8 +755,7 @@ fn draw_pd_vs_dsmc(pd: &Run, dsmc: &Run, path: &Path) -> Result<(), String> {
             pd.label(),
             dsmc.label()
         ),
-        3,
-        2,
+        Layout::Grid(3, 2),
         &panels,
     )
 }
