@@ -55,12 +55,7 @@ impl Line {
     pub fn unlabelled(pts: Vec<(f64, f64)>, color: RGBColor, width: u32) -> Self {
         Self {
             label: None,
-            pts,
-            color,
-            width,
-            dashed: false,
-            dotted: false,
-            dots: false,
+            ..Self::new("", pts, color, width)
         }
     }
     pub fn dashed(mut self) -> Self {
@@ -146,7 +141,32 @@ impl Panel {
         self
     }
 
-    fn usable(&self, p: (f64, f64)) -> bool {
+    /// Dashed lines at ±`lim` across `span`, labelled once.
+    pub fn limits(
+        &mut self,
+        label: impl Into<String>,
+        span: (f64, f64),
+        lim: f64,
+        color: RGBColor,
+    ) {
+        let at = |y: f64| vec![(span.0, y), (span.1, y)];
+        self.lines
+            .push(Line::new(label, at(lim), color, 1).dashed());
+        self.lines
+            .push(Line::unlabelled(at(-lim), color, 1).dashed());
+    }
+
+    /// The band |y| < b(t), shaded, with its two bounds drawn, labelled once.
+    pub fn bounds(&mut self, label: impl Into<String>, t: &[f64], b: &[f64], color: RGBColor) {
+        self.bands
+            .push((t.iter().zip(b).map(|(&t, &b)| (t, -b, b)).collect(), color));
+        self.lines
+            .push(Line::new(label, zip(t, b.iter().copied()), color, 1));
+        self.lines
+            .push(Line::unlabelled(zip(t, b.iter().map(|v| -v)), color, 1));
+    }
+
+    pub(crate) fn usable(&self, p: (f64, f64)) -> bool {
         p.0.is_finite()
             && p.1.is_finite()
             && (!self.log_x || p.0 > 0.0)
@@ -245,6 +265,11 @@ impl Panel {
         ][best]
             .clone()
     }
+}
+
+/// The points (t_k, y_k) of a sampled signal.
+pub fn zip(t: &[f64], y: impl IntoIterator<Item = f64>) -> Vec<(f64, f64)> {
+    t.iter().copied().zip(y).collect()
 }
 
 /// A usable axis range from a data extent.

@@ -12,7 +12,7 @@ use rrr_common::config::ReferenceConfig;
 use rrr_common::{Config, Reference};
 
 use crate::csv::Table;
-use crate::draw::{self, Layout, Line, Panel, JOINT};
+use crate::draw::{self, zip, Layout, Line, Panel, JOINT};
 use crate::spectrum;
 
 /// A second quantity and limits, after the joints' colours.
@@ -306,10 +306,6 @@ fn time_span(t: &[f64]) -> (f64, f64) {
     }
 }
 
-fn zip(t: &[f64], y: impl IntoIterator<Item = f64>) -> Vec<(f64, f64)> {
-    t.iter().copied().zip(y).collect()
-}
-
 /// Fig. 4: q_r, q̇_r, q̈_r of every joint, exact from the configured profile.
 fn reference_panels(run: &Run) -> Result<Vec<Panel>, String> {
     let t = run.traj.col("t")?;
@@ -439,17 +435,7 @@ fn torque_panels(run: &Run) -> Result<Vec<Panel>, String> {
                 SECOND,
                 1,
             ));
-            p.lines.push(
-                Line::new(
-                    format!("±τ_max = {lim} Nm"),
-                    vec![(span.0, lim), (span.1, lim)],
-                    LIMIT,
-                    1,
-                )
-                .dashed(),
-            );
-            p.lines
-                .push(Line::unlabelled(vec![(span.0, -lim), (span.1, -lim)], LIMIT, 1).dashed());
+            p.limits(format!("±τ_max = {lim} Nm"), span, lim, LIMIT);
             p
         })
         .collect())
@@ -482,27 +468,13 @@ fn sliding_panels(run: &Run) -> Result<Vec<Panel>, String> {
                 "s [rad/s]",
                 time_span(t),
             );
-            p.bands.push((
-                t.iter().zip(bound[i]).map(|(&t, &b)| (t, -b, b)).collect(),
-                LIMIT,
-            ));
             p.lines.push(Line::new(
                 format!("s_{}", i + 1),
                 zip(t, s[i].iter().copied()),
                 JOINT[0],
                 1,
             ));
-            p.lines.push(Line::new(
-                "±ε T_s: bounds of Sʳˢ",
-                zip(t, bound[i].iter().copied()),
-                LIMIT,
-                1,
-            ));
-            p.lines.push(Line::unlabelled(
-                zip(t, bound[i].iter().map(|b| -b)),
-                LIMIT,
-                1,
-            ));
+            p.bounds("±ε T_s: bounds of Sʳˢ", t, bound[i], LIMIT);
             p
         })
         .collect())

@@ -11,7 +11,7 @@ use serde_json::{json, Value};
 
 use super::spectral;
 use super::{mkdir, pretty, read_json, write, Run, PAPER_BETA_LIMIT};
-use crate::draw::{self, Layout, Line, Panel, BLUE, GREY, ORANGE, RED};
+use crate::draw::{self, zip, Layout, Line, Panel, BLUE, GREY, ORANGE, RED};
 
 /// High-pass corner and search band of the dominant-frequency measure \[Hz\].
 const HP_CORNER: f64 = 10.0;
@@ -610,10 +610,6 @@ fn t_of(run: &Run) -> Result<&[f64], String> {
     run.traj.col("t")
 }
 
-fn zip(t: &[f64], y: impl IntoIterator<Item = f64>) -> Vec<(f64, f64)> {
-    t.iter().copied().zip(y).collect()
-}
-
 /// Fig. 6: left the torques of eq. (2) with ±τ_max, right s_i (eq. 15) in S^rs.
 fn draw_fig6(run: &Run, path: &Path) -> Result<(), String> {
     let t = t_of(run)?;
@@ -637,17 +633,7 @@ fn draw_fig6(run: &Run, path: &Path) -> Result<(), String> {
             BLUE,
             1,
         ));
-        left.lines.push(
-            Line::new(
-                format!("±τ_max = {lim} Nm"),
-                vec![(span.0, lim), (span.1, lim)],
-                RED,
-                1,
-            )
-            .dashed(),
-        );
-        left.lines
-            .push(Line::unlabelled(vec![(span.0, -lim), (span.1, -lim)], RED, 1).dashed());
+        left.limits(format!("±τ_max = {lim} Nm"), span, lim, RED);
         let peak = finite_max_abs(tau.iter().copied());
         left.y = Some((-1.15 * peak.max(1e-3), 1.15 * peak.max(1e-3)));
         let mut right = Panel::new(
@@ -655,24 +641,13 @@ fn draw_fig6(run: &Run, path: &Path) -> Result<(), String> {
             "t [s]",
             "s [rad/s]",
         );
-        right
-            .bands
-            .push((t.iter().zip(b).map(|(&t, &b)| (t, -b, b)).collect(), RED));
         right.lines.push(Line::new(
             format!("s_{}", i + 1),
             zip(t, s.iter().copied()),
             BLUE,
             1,
         ));
-        right.lines.push(Line::new(
-            "±σT_s/(1 − ρT_s): bounds of Sʳˢ (19a)",
-            zip(t, b.iter().copied()),
-            RED,
-            1,
-        ));
-        right
-            .lines
-            .push(Line::unlabelled(zip(t, b.iter().map(|v| -v)), RED, 1));
+        right.bounds("±σT_s/(1 − ρT_s): bounds of Sʳˢ (19a)", t, b, RED);
         right.legend = Some(SeriesLabelPosition::LowerRight);
         panels.push(left);
         panels.push(right);

@@ -368,6 +368,19 @@ mod tests {
 
     /// Exact FRF of the zero-order-hold double integrator with p samples of
     /// delay: Ts²/2·(z + 1)/(z − 1)²·z^−p.
+    /// Spectra of a periodic excitation: one period a segment, no window.
+    fn periodic(signals: &[&[f64]], fs: f64, period: usize) -> Spectra {
+        Spectra::new(
+            signals,
+            fs,
+            period,
+            period,
+            Window::Rect,
+            Detrend::SegmentMean,
+        )
+        .unwrap()
+    }
+
     fn zoh_double_integrator(f: f64, ts: f64, p: usize) -> C64 {
         let z = C64::from_polar(1.0, 2.0 * PI * f * ts);
         let one = C64::new(1.0, 0.0);
@@ -473,15 +486,7 @@ mod tests {
                 hist[p]
             })
             .collect();
-        let s = Spectra::new(
-            &[&u[period..], &y[period..]],
-            fs,
-            period,
-            period,
-            Window::Rect,
-            Detrend::SegmentMean,
-        )
-        .unwrap();
+        let s = periodic(&[&u[period..], &y[period..]], fs, period);
         assert_eq!(s.segments, 5);
         let h = s.h1(0, 1);
         for m in 1..period / 2 {
@@ -542,15 +547,7 @@ mod tests {
                 ys.push(hist[p]);
             }
         }
-        let s = Spectra::new(
-            &[&rs, &us, &ys],
-            fs,
-            period,
-            period,
-            Window::Rect,
-            Detrend::SegmentMean,
-        )
-        .unwrap();
+        let s = periodic(&[&rs, &us, &ys], fs, period);
         let (referenced, h1, coh) = (s.referenced(0, 1, 2), s.h1(1, 2), s.coherence(0, 1));
         let (mut coherent, mut biased) = (0, 0);
         let m_avg = s.segments as f64;
