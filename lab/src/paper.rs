@@ -24,6 +24,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use crate::csv::Table;
+use crate::spectrum::{peak_of, Peak};
 use plotters::prelude::SeriesLabelPosition;
 use realfft::num_complex::Complex64 as C64;
 use rrr_common::config::ReferenceConfig;
@@ -380,29 +381,6 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
 }
 
 // ---------------------------------------------------------------- Fig. 3
-
-/// What the FRF analysis measured (frf.json).
-#[derive(Clone, Debug)]
-struct Peak {
-    f: f64,
-    value: f64,
-}
-
-fn peak_of(freq: &[f64], v: &[f64], lo: f64, hi: f64, max: bool) -> Option<Peak> {
-    let mut best: Option<Peak> = None;
-    for (&f, &x) in freq.iter().zip(v) {
-        if f < lo || f > hi || !x.is_finite() {
-            continue;
-        }
-        let better = best
-            .as_ref()
-            .is_none_or(|b| if max { x > b.value } else { x < b.value });
-        if better {
-            best = Some(Peak { f, value: x });
-        }
-    }
-    best
-}
 
 fn peak_json(p: &Option<Peak>, unit: &str) -> Value {
     match p {

@@ -218,6 +218,32 @@ pub fn welch(x: &[f64], fs: f64, nperseg: usize) -> Result<Psd, String> {
     })
 }
 
+/// The extreme of a spectrum `v` over `freq`.
+#[derive(Clone, Debug)]
+pub struct Peak {
+    /// \[Hz\]
+    pub f: f64,
+    pub value: f64,
+}
+
+/// The largest (`max`) or smallest finite `v[j]` with `freq[j]` in [lo, hi];
+/// the first of equals.
+pub fn peak_of(freq: &[f64], v: &[f64], lo: f64, hi: f64, max: bool) -> Option<Peak> {
+    let mut best: Option<Peak> = None;
+    for (&f, &x) in freq.iter().zip(v) {
+        if f < lo || f > hi || !x.is_finite() {
+            continue;
+        }
+        let better = best
+            .as_ref()
+            .is_none_or(|b| if max { x > b.value } else { x < b.value });
+        if better {
+            best = Some(Peak { f, value: x });
+        }
+    }
+    best
+}
+
 /// Fig. 5: cumulative power spectrum, CPS(f_j) = Σ_{i ≤ j} PSD(f_i)·Δf
 /// \[unit²\]. Its last value is the (window-weighted) variance of the signal
 /// (Parseval).

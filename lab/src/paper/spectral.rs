@@ -283,6 +283,15 @@ pub fn highpass(x: &[f64], fs: f64, fc: f64) -> Result<Vec<f64>, String> {
     Ok(y)
 }
 
+/// Welch PSD (Hann) of 1 Hz resolution, or of three covering segments
+/// where the record is shorter than two seconds.
+fn welch_1hz(x: &[f64], fs: f64) -> Result<spectrum::Psd, String> {
+    let nperseg = (fs.round() as usize)
+        .min(spectrum::covering_segment(x.len(), 3))
+        .max(8);
+    spectrum::welch(x, fs, nperseg)
+}
+
 /// Dominant frequency of a signal: the peak of the Welch PSD (Hann, 1 Hz
 /// resolution where the record allows) of the zero-phase high-passed
 /// signal within [f_lo, f_hi]. Returns (frequency \[Hz\], rms of the
@@ -295,18 +304,10 @@ pub fn dominant_frequency(
     f_hi: f64,
 ) -> Result<(f64, f64, f64), String> {
     let y = highpass(x, fs, fc)?;
-    let nperseg = (fs.round() as usize)
-        .min(spectrum::covering_segment(y.len(), 3))
-        .max(8);
-    let psd = spectrum::welch(&y, fs, nperseg)?;
-    let (mut best, mut best_p) = (None, f64::NEG_INFINITY);
-    for (f, p) in psd.freq.iter().zip(&psd.density) {
-        if *f >= f_lo && *f <= f_hi && *p > best_p {
-            best = Some(*f);
-            best_p = *p;
-        }
-    }
-    let f0 = best.ok_or_else(|| format!("no PSD bin within [{f_lo}, {f_hi}] Hz"))?;
+    let psd = welch_1hz(&y, fs)?;
+    let f0 = spectrum::peak_of(&psd.freq, &psd.density, f_lo, f_hi, true)
+        .ok_or_else(|| format!("no PSD bin within [{f_lo}, {f_hi}] Hz"))?
+        .f;
     let total: f64 = psd.density.iter().sum();
     let near: f64 = psd
         .freq
@@ -337,10 +338,7 @@ pub fn reversal_rate(x: &[f64]) -> f64 {
 
 /// RMS of `x` within [f_lo, f_hi] \[unit\], from its Welch PSD.
 pub fn band_rms(x: &[f64], fs: f64, f_lo: f64, f_hi: f64) -> Result<f64, String> {
-    let nperseg = (fs.round() as usize)
-        .min(spectrum::covering_segment(x.len(), 3))
-        .max(8);
-    let psd = spectrum::welch(x, fs, nperseg)?;
+    let psd = welch_1hz(x, fs)?;
     let power: f64 = psd
         .freq
         .iter()
