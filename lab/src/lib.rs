@@ -10,6 +10,8 @@
 #![forbid(unsafe_code)]
 
 pub mod closed_loop;
+pub mod csv;
+pub mod draw;
 pub mod faults;
 pub mod fixtures;
 pub mod paper;

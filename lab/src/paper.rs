@@ -15,16 +15,16 @@
 //!   the oscillation and chattering measures, and REPORT.md: the paper's
 //!   statements beside the measured values.
 
-pub mod draw;
 pub mod report;
 pub mod spectral;
 
-use std::collections::HashMap;
 use std::f64::consts::PI;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use crate::csv::Table;
+use crate::spectrum::{peak_of, Peak};
 use plotters::prelude::SeriesLabelPosition;
 use realfft::num_complex::Complex64 as C64;
 use rrr_common::config::ReferenceConfig;
@@ -32,8 +32,8 @@ use rrr_common::report::Report;
 use rrr_common::{Config, Reference};
 use serde_json::{json, Value};
 
-use draw::{Line, Panel, BLUE, GREEN, GREY, JOINT, ORANGE, PURPLE, RED};
-use spectral::{ObserverPd, Spectra, Window};
+use crate::draw::{self, Layout, Line, Panel, BLUE, GREEN, GREY, JOINT, ORANGE, PURPLE, RED};
+use spectral::{Detrend, ObserverPd, Spectra, Window};
 
 const PROGRAM: &str = "rrr-lab";
 
@@ -159,82 +159,12 @@ pub(crate) fn pretty(v: &Value) -> String {
     serde_json::to_string_pretty(v).unwrap_or_default() + "\n"
 }
 
-/// A CSV file, column-major (NaN allowed).
-#[derive(Debug)]
-pub(crate) struct Csv {
-    name: String,
-    index: HashMap<String, usize>,
-    cols: Vec<Vec<f64>>,
-}
-
-impl Csv {
-    pub(crate) fn read(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        Self::parse(&text, &path.display().to_string())
-    }
-
-    pub(crate) fn parse(text: &str, name: &str) -> Result<Self, String> {
-        let mut lines = text.lines();
-        let header = lines.next().ok_or_else(|| format!("{name} is empty"))?;
-        let names: Vec<&str> = header.split(',').map(str::trim).collect();
-        let mut cols = vec![Vec::new(); names.len()];
-        for (n, line) in lines.enumerate() {
-            if line.trim().is_empty() {
-                continue;
-            }
-            let fields: Vec<&str> = line.split(',').collect();
-            if fields.len() != names.len() {
-                return Err(format!(
-                    "{name}:{}: {} fields, the header has {}",
-                    n + 2,
-                    fields.len(),
-                    names.len()
-                ));
-            }
-            for (col, f) in cols.iter_mut().zip(fields) {
-                col.push(
-                    f.trim()
-                        .parse::<f64>()
-                        .map_err(|_| format!("{name}:{}: '{f}' is not a number", n + 2))?,
-                );
-            }
-        }
-        let index = names
-            .iter()
-            .enumerate()
-            .map(|(i, n)| (n.to_string(), i))
-            .collect();
-        Ok(Self {
-            name: name.into(),
-            index,
-            cols,
-        })
-    }
-
-    pub(crate) fn rows(&self) -> usize {
-        self.cols.first().map_or(0, Vec::len)
-    }
-
-    pub(crate) fn col(&self, name: &str) -> Result<&[f64], String> {
-        self.index
-            .get(name)
-            .map(|&i| self.cols[i].as_slice())
-            .ok_or_else(|| format!("{} has no column '{name}'", self.name))
-    }
-
-    /// Column `<group>_<joint+1>`.
-    pub(crate) fn joint(&self, group: &str, joint: usize) -> Result<&[f64], String> {
-        self.col(&format!("{group}_{}", joint + 1))
-    }
-}
-
 /// A run directory of the trio.
 pub(crate) struct Run {
     pub dir: PathBuf,
     pub name: String,
     pub cfg: Config,
-    pub traj: Csv,
+    pub traj: Table,
     /// report.json, if the supervisor finished.
     pub report: Option<Report>,
 }
@@ -248,7 +178,7 @@ impl Run {
         let text = std::fs::read_to_string(dir.join("config.toml"))
             .map_err(|e| format!("cannot read {d}/config.toml: {e}"))?;
         let cfg = Config::from_toml_str(&text).map_err(|e| format!("{d}/config.toml: {e}"))?;
-        let traj = Csv::read(&dir.join("trajectory.csv"))?;
+        let traj = Table::read(&dir.join("trajectory.csv"))?;
         if traj.rows() < 2 {
             return Err(format!(
                 "{d}/trajectory.csv holds {} samples, too few",
@@ -401,7 +331,7 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
     .log_y()
     .x(1e-2, 1e4);
     top.lines = lines(series(1e-2, 1e4));
-    top.legend = SeriesLabelPosition::UpperLeft;
+    top.legend = Some(SeriesLabelPosition::UpperLeft);
     let mut mid = Panel::new(
         "zoom: 0 ≤ β ≤ 1.5 (κp < κd for β < 1)",
         "β = λp/λd [1/s]",
@@ -411,7 +341,7 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
     mid.lines = lines(series(0.0, 1.5));
     mid.lines
         .push(Line::unlabelled(vec![(1.0, 0.0), (1.0, 1600.0)], GREY, 1).dashed());
-    mid.legend = SeriesLabelPosition::UpperLeft;
+    mid.legend = Some(SeriesLabelPosition::UpperLeft);
     let (lo, hi) = (cross * 0.7, cross * 1.3);
     let mut bottom = Panel::new(
         format!("zoom at the crossing κd = 2√κp: β = (√2 − 1)/Ts = {cross:.2}"),
@@ -431,7 +361,7 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
         GREY,
         2,
     ));
-    bottom.legend = SeriesLabelPosition::UpperLeft;
+    bottom.legend = Some(SeriesLabelPosition::UpperLeft);
     draw::figure(
         &png,
         (1100, 1300),
@@ -439,37 +369,13 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
             "Fig. 1: equivalent PD gains of the DSMC, eq. (21b), Ts = {} ms",
             ts * 1e3
         ),
-        3,
-        1,
+        Layout::Grid(3, 1),
         &[top, mid, bottom],
     )?;
     Ok(vec![png, csv_path, json_path])
 }
 
 // ---------------------------------------------------------------- Fig. 3
-
-/// What the FRF analysis measured (frf.json).
-#[derive(Clone, Debug)]
-struct Peak {
-    f: f64,
-    value: f64,
-}
-
-fn peak_of(freq: &[f64], v: &[f64], lo: f64, hi: f64, max: bool) -> Option<Peak> {
-    let mut best: Option<Peak> = None;
-    for (&f, &x) in freq.iter().zip(v) {
-        if f < lo || f > hi || !x.is_finite() {
-            continue;
-        }
-        let better = best
-            .as_ref()
-            .is_none_or(|b| if max { x > b.value } else { x < b.value });
-        if better {
-            best = Some(Peak { f, value: x });
-        }
-    }
-    best
-}
 
 fn peak_json(p: &Option<Peak>, unit: &str) -> Value {
     match p {
@@ -628,7 +534,14 @@ pub fn frf(
     if worst_ref > 1e-9 {
         return Err(format!("{}: the recorded q_r differs from the config's reference by {worst_ref:.2e} rad (a controlled stop?)", run_dir.display()));
     }
-    let spec = Spectra::new(&[&r, &u, &qbar, &ym], fs, period, period, Window::Rect)?;
+    let spec = Spectra::new(
+        &[&r, &u, &qbar, &ym],
+        fs,
+        period,
+        period,
+        Window::Rect,
+        Detrend::SegmentMean,
+    )?;
     let (p_q, p_y, h1) = (
         spec.referenced(0, 1, 2),
         spec.referenced(0, 1, 3),
@@ -914,8 +827,7 @@ pub fn frf(
             "Fig. 3: FRF of joint {joint}, actual and ideal dynamics ({})",
             run.label()
         ),
-        3,
-        1,
+        Layout::Grid(3, 1),
         &[mag, phase, coh],
     )?;
 
@@ -985,8 +897,7 @@ pub fn frf(
             "Sensitivity of joint {joint} (section IV) ({})",
             run.label()
         ),
-        1,
-        1,
+        Layout::Grid(1, 1),
         &[sp],
     )?;
     Ok(paths.to_vec())
@@ -1188,8 +1099,7 @@ pub fn sweep(runs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, String> {
             "β sweep: lockstep trio runs, λd = 1, λp = β, σ = 1.01·(0.5Ts·β + 1)·μ ({} runs)",
             pts.len()
         ),
-        2,
-        1,
+        Layout::Grid(2, 1),
         &[top, bottom],
     )?;
     Ok(paths.to_vec())
@@ -1208,7 +1118,7 @@ mod tests {
         let c = s["crossing_beta_from_table"].as_f64().unwrap();
         assert!((c - 414.2136).abs() < 0.01, "{c}");
         assert_eq!(s["kappa_p_below_kappa_d_for_beta_below_1"], true);
-        let csv = Csv::read(&dir.join("fig1.csv")).unwrap();
+        let csv = Table::read(&dir.join("fig1.csv")).unwrap();
         assert!(csv.rows() > 500);
         assert!(fig1(&dir, None, -1.0).is_err());
         assert!(fig1(&dir, Some(&dir.join("absent.json")), 1e-3).is_err());
