@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Every test, on a fresh machine:  scripts/test.sh
 # Installs what the tests need and the machine lacks (tmux, for the live-view
-# test, through apt-get), checks the formatting, runs every test of the
+# test, through apt-get), checks the formatting and clippy, runs every test of the
 # workspace, and checks that the criterion benches compile.
 # Exit 1 if anything fails.
 set -euo pipefail
@@ -18,6 +18,7 @@ if ! command -v tmux >/dev/null 2>&1; then
         || die "cannot install tmux"
 fi
 cargo fmt --all -- --check || die "formatting differs from cargo fmt (run cargo fmt --all)"
+cargo clippy --release --workspace --all-targets -- -D warnings || die "clippy reports warnings"
 cargo test --release --workspace || die "cargo test failed"
 # The criterion benches must compile (issue 6); running them is a benchmark, not a test.
 cargo bench --no-run -p rrr-controller -p rrr-plant-sim -p rrr-common --bench controller_step --bench plant_step --bench dynamics \

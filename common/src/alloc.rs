@@ -103,15 +103,18 @@ unsafe fn alloc_impl(layout: Layout, zeroed: bool) -> *mut u8 {
 // pool block of BLOCK bytes aligned to BLOCK.
 unsafe impl GlobalAlloc for CountingAllocator {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        // SAFETY: the caller's layout, as GlobalAlloc::alloc demands.
         unsafe { alloc_impl(layout, false) }
     }
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        // SAFETY: as alloc.
         unsafe { alloc_impl(layout, true) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         if in_pool(ptr) {
             pool_free(ptr);
         } else {
+            // SAFETY: not a pool block, so the system allocator gave it with this layout.
             unsafe { System.dealloc(ptr, layout) }
         }
     }
@@ -125,6 +128,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
                 )
             };
             if !new.is_null() {
+                // SAFETY: both blocks hold at least the copied length and are distinct.
                 unsafe { std::ptr::copy_nonoverlapping(ptr, new, layout.size().min(new_size)) };
                 pool_free(ptr);
             }
@@ -133,6 +137,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
         if armed() {
             HEAP.fetch_add(1, Ordering::Relaxed);
         }
+        // SAFETY: not a pool block, so the system allocator gave it with this layout.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }

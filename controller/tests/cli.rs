@@ -92,9 +92,12 @@ fn beta_sweep_prints_fig1_with_the_crossing_at_414() {
     );
 }
 
+/// A named edit of the config text and the error it must produce.
+type Case = (&'static str, fn(String) -> String, &'static str);
+
 #[test]
 fn bad_config_gives_one_line_and_exit_code_2() {
-    let cases: [(&str, fn(String) -> String, &str); 3] = [
+    let cases: [Case; 3] = [
         (
             "beta",
             |t| t.replace("lambda_p = [5.0, 5.0, 5.0]", "lambda_p = [5.0, -5.0, 5.0]"),

@@ -152,7 +152,10 @@ impl ClosedLoop {
         let mut out = Vec::with_capacity(self.samples as usize);
         for _ in 0..self.samples {
             let s = self.tick();
-            let diverged = s.e().iter().any(|e| !(e.abs() < DIVERGENCE_RAD));
+            let diverged = s
+                .e()
+                .iter()
+                .any(|e| e.is_nan() || e.abs() >= DIVERGENCE_RAD);
             out.push(s);
             if diverged {
                 break;

@@ -203,7 +203,7 @@ pub fn welch(x: &[f64], fs: f64, nperseg: usize) -> Result<Psd, String> {
         .into_iter()
         .enumerate()
         .map(|(j, p)| {
-            if j == 0 || (nperseg % 2 == 0 && j == bins - 1) {
+            if j == 0 || (nperseg.is_multiple_of(2) && j == bins - 1) {
                 p / 2.0
             } else {
                 p
