@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use plotters::style::RGBColor;
+use rrr_common::clock::civil_from_days;
 use rrr_common::config::ReferenceConfig;
 use rrr_common::{Config, Reference};
 
@@ -241,19 +242,6 @@ fn utc_stamp(t: SystemTime) -> String {
         rem / 3600,
         rem % 3600 / 60
     )
-}
-
-/// Gregorian date of a day count since 1970-01-01 (H. Hinnant's algorithm).
-fn civil_from_days(z: i64) -> (i64, u32, u32) {
-    let z = z + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    (yoe + era * 400 + i64::from(m <= 2), m as u32, d as u32)
 }
 
 // ---------------------------------------------------------------- panels
@@ -629,9 +617,6 @@ mod tests {
 
     #[test]
     fn dates() {
-        assert_eq!(civil_from_days(0), (1970, 1, 1));
-        assert_eq!(civil_from_days(11_017), (2000, 3, 1));
-        assert_eq!(civil_from_days(19_782), (2024, 2, 29));
         assert_eq!(
             utc_stamp(UNIX_EPOCH + std::time::Duration::from_secs(86_400 + 3_723)),
             "1970-01-02 01:02 UTC"
