@@ -19,7 +19,10 @@ if ! command -v tmux >/dev/null 2>&1; then
 fi
 cargo fmt --all -- --check || die "formatting differs from cargo fmt (run cargo fmt --all)"
 cargo clippy --release --workspace --all-targets -- -D warnings || die "clippy reports warnings"
-cargo test --release --workspace || die "cargo test failed"
+# The process-level tests launch every binary of the workspace (rrr-lab included),
+# and cargo test builds only the binaries of the package under test: build them all first.
+cargo build --release --workspace --bins || die "the binaries do not build"
+cargo test --release --workspace --no-fail-fast || die "cargo test failed"
 # The criterion benches must compile (issue 6); running them is a benchmark, not a test.
 cargo bench --no-run -p rrr-controller -p rrr-plant-sim -p rrr-common --bench controller_step --bench plant_step --bench dynamics \
     || die "the benches do not compile"
