@@ -2,15 +2,13 @@
 //! computed-torque sample, four per RK4 sub-step in the plant) and M(q).
 
 use std::hint::black_box;
-use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector3;
 use rrr_common::{Config, Robot};
 
 fn dynamics(c: &mut Criterion) {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/default.toml");
-    let cfg = Config::load(&path).unwrap_or_else(|e| panic!("config/default.toml: {e}"));
+    let cfg = Config::paper();
     let robot = Robot::from_config(&cfg.robot);
     // A generic mid-motion state: no zero that could short-cut arithmetic.
     let q = Vector3::new(0.7, 1.1, -0.9);

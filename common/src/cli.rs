@@ -50,6 +50,76 @@ impl From<Exit> for ExitCode {
     }
 }
 
+/// Why a command failed: its exit code and the one line that says why.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Failure {
+    pub exit: Exit,
+    pub msg: String,
+}
+
+impl Failure {
+    pub fn bad_input(msg: impl Display) -> Self {
+        Failure {
+            exit: Exit::BadInput,
+            msg: msg.to_string(),
+        }
+    }
+
+    pub fn runtime(msg: impl Display) -> Self {
+        Failure {
+            exit: Exit::Runtime,
+            msg: msg.to_string(),
+        }
+    }
+}
+
+/// What a command of a binary returns; [`conclude`] turns it into the exit code.
+pub type CmdResult = Result<(), Failure>;
+
+/// Classify an error for `?`: the input's fault (2) or the run's (1).
+pub trait OrFail<T> {
+    fn or_bad_input(self) -> Result<T, Failure>;
+    fn or_runtime(self) -> Result<T, Failure>;
+}
+
+impl<T, E: Display> OrFail<T> for Result<T, E> {
+    fn or_bad_input(self) -> Result<T, Failure> {
+        self.map_err(Failure::bad_input)
+    }
+
+    fn or_runtime(self) -> Result<T, Failure> {
+        self.map_err(Failure::runtime)
+    }
+}
+
+/// The last line of every `main`: 0, or one error line for `program` and 1 or 2.
+pub fn conclude(program: &str, r: CmdResult) -> ExitCode {
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => f.exit.fail(program, f.msg),
+    }
+}
+
+/// Every binary's command line: one subcommand of `C`, `--help` and `--version`.
+#[derive(clap::Parser)]
+#[command(version)]
+struct Cli<C: clap::Subcommand> {
+    #[command(subcommand)]
+    cmd: C,
+}
+
+/// Parse the command line of binary `name` into its subcommand; a bad one
+/// ends the process with clap's message and exit code 2.
+pub fn parse_command<C: clap::Subcommand>(name: &'static str, about: &'static str) -> C {
+    use clap::{CommandFactory, FromArgMatches};
+    let mut cmd = Cli::<C>::command().name(name).bin_name(name).about(about);
+    let matches = cmd.get_matches_mut();
+    match Cli::<C>::from_arg_matches(&matches) {
+        Ok(cli) => cli.cmd,
+        Err(e) => e.format(&mut cmd).exit(),
+    }
+}
+
 /// One error line for `program`, exit code 2.
 pub fn bad_input(program: &str, msg: impl Display) -> ExitCode {
     Exit::BadInput.fail(program, msg)
@@ -214,25 +284,17 @@ pub struct ConfigCmd {
     pub get: Vec<String>,
 }
 
-/// Run [`ConfigCmd`] for `program`.
-pub fn config_command(program: &str, c: &ConfigCmd) -> ExitCode {
-    let text = match c.overrides.load_text() {
-        Ok((t, _)) => t,
-        Err(e) => return bad_input(program, e),
-    };
-    let values = match config_values(&text, &c.get) {
-        Ok(v) => v,
-        Err(e) => return bad_input(program, e),
-    };
+/// Run [`ConfigCmd`].
+pub fn config_command(c: &ConfigCmd) -> CmdResult {
+    let (text, _) = c.overrides.load_text().or_bad_input()?;
+    let values = config_values(&text, &c.get).or_bad_input()?;
     if let Some(out) = &c.out {
-        if let Err(e) = write_file(out, &text) {
-            return runtime_failure(program, e);
-        }
+        write_file(out, &text).or_runtime()?;
     } else if c.get.is_empty() {
         print!("{text}");
     }
     values.iter().for_each(|v| println!("{v}"));
-    ExitCode::SUCCESS
+    Ok(())
 }
 
 /// Write `text` to `path`, or the error line naming it.
@@ -437,8 +499,7 @@ mod tests {
     use super::*;
 
     fn default_text() -> String {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/default.toml");
-        std::fs::read_to_string(path).unwrap()
+        crate::config::PAPER_TOML.to_string()
     }
 
     fn sets(s: &[&str]) -> Vec<String> {

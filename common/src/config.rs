@@ -32,6 +32,9 @@ pub struct Config {
     pub faults: FaultConfig,
 }
 
+/// The text of `config/default.toml`.
+pub const PAPER_TOML: &str = include_str!("../../config/default.toml");
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotConfig {
@@ -416,6 +419,13 @@ impl Config {
     }
 
     /// Read, parse and check a config file.
+    /// `config/default.toml`, the paper's experiment, as built into the crate:
+    /// the config of the unit tests and the benches.
+    pub fn paper() -> Self {
+        // The file is checked by every test that loads it; a broken one is a build defect.
+        Self::from_toml_str(PAPER_TOML).unwrap_or_else(|e| panic!("config/default.toml: {e}"))
+    }
+
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|e| {
             ConfigError::new("", format!("cannot read config {}: {e}", path.display()))

@@ -50,64 +50,55 @@ pub enum BadTorque {
 }
 
 impl FaultConfig {
-    /// The faults this process applies, for the loud announcement.
+    /// The faults the plant applies, for the loud announcement.
     pub fn active_plant(&self) -> Vec<String> {
-        let mut v = Vec::new();
-        if self.drop_samples_rate > 0.0 {
-            v.push(format!(
-                "dropping {:.1} % of encoder samples",
-                100.0 * self.drop_samples_rate
-            ));
-        }
-        if self.drop_samples_burst > 0 {
-            v.push(format!(
-                "dropping {} encoder samples from k = {}",
-                self.drop_samples_burst, self.drop_samples_at
-            ));
-        }
-        if self.drop_commands_rate > 0.0 {
-            v.push(format!(
-                "dropping {:.1} % of torque commands",
-                100.0 * self.drop_commands_rate
-            ));
-        }
-        if self.drop_commands_burst > 0 {
-            v.push(format!(
-                "dropping {} torque commands from k = {}",
-                self.drop_commands_burst, self.drop_commands_at
-            ));
-        }
-        if self.extra_delay > 0 {
-            v.push(format!(
-                "measurement delay +{} samples from k = {}",
-                self.extra_delay, self.extra_delay_at
-            ));
-        }
-        v
+        let rate = |r: f64, what: &str| {
+            (r > 0.0).then(|| format!("dropping {:.1} % of {what}", 100.0 * r))
+        };
+        let burst = |n: u64, at: u64, what: &str| {
+            (n > 0).then(|| format!("dropping {n} {what} from k = {at}"))
+        };
+        let (d, p) = (self.extra_delay, self.extra_delay_at);
+        [
+            rate(self.drop_samples_rate, "encoder samples"),
+            burst(
+                self.drop_samples_burst,
+                self.drop_samples_at,
+                "encoder samples",
+            ),
+            rate(self.drop_commands_rate, "torque commands"),
+            burst(
+                self.drop_commands_burst,
+                self.drop_commands_at,
+                "torque commands",
+            ),
+            (d > 0).then(|| format!("measurement delay +{d} samples from k = {p}")),
+        ]
+        .into_iter()
+        .flatten()
+        .collect()
     }
 
+    /// The faults the controller applies, for the loud announcement.
     pub fn active_controller(&self) -> Vec<String> {
-        let mut v = Vec::new();
-        if self.stall > 0.0 && self.stall_fraction > 0.0 {
-            v.push(format!(
-                "stalling {:.0} us on {:.0} % of samples",
-                self.stall * 1e6,
-                100.0 * self.stall_fraction
-            ));
-        }
-        if self.transport_delay > 0.0 {
-            v.push(format!(
-                "holding each command back {:.0} us",
-                self.transport_delay * 1e6
-            ));
-        }
-        if self.bad_torque != BadTorque::None && self.bad_torque_count > 0 {
-            v.push(format!(
-                "sending {:?} torques on {} samples from k = {}",
-                self.bad_torque, self.bad_torque_count, self.bad_torque_at
-            ));
-        }
-        v
+        let us = |t: f64| t * 1e6;
+        let (t, f, b) = (self.stall, self.stall_fraction, self.bad_torque);
+        let (n, at) = (self.bad_torque_count, self.bad_torque_at);
+        [
+            (t > 0.0 && f > 0.0)
+                .then(|| format!("stalling {:.0} us on {:.0} % of samples", us(t), 100.0 * f)),
+            (self.transport_delay > 0.0).then(|| {
+                format!(
+                    "holding each command back {:.0} us",
+                    us(self.transport_delay)
+                )
+            }),
+            (b != BadTorque::None && n > 0)
+                .then(|| format!("sending {b:?} torques on {n} samples from k = {at}")),
+        ]
+        .into_iter()
+        .flatten()
+        .collect()
     }
 
     /// The rules of the `[faults]` section; `delay_samples` is the plant's p.
@@ -249,8 +240,7 @@ mod tests {
     use super::*;
 
     fn config() -> Config {
-        let text = include_str!("../../config/default.toml");
-        Config::from_toml_str(text).expect("config/default.toml")
+        Config::paper()
     }
 
     #[test]

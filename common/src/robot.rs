@@ -338,16 +338,8 @@ mod tests {
     use crate::lcg::Lcg;
     use nalgebra::Vector3;
 
-    fn default_config() -> crate::Config {
-        crate::Config::load(std::path::Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../config/default.toml"
-        )))
-        .expect("config/default.toml must load")
-    }
-
     fn robot() -> Robot {
-        Robot::from_config(&default_config().robot)
+        Robot::from_config(&crate::Config::paper().robot)
     }
 
     #[test]

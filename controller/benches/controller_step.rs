@@ -2,19 +2,13 @@
 //! computed torque (`Controller::step`), the controller's per-tick compute.
 
 use std::hint::black_box;
-use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rrr_common::{Config, Reference};
 use rrr_controller::Controller;
 
-fn default_config() -> Config {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/default.toml");
-    Config::load(&path).unwrap_or_else(|e| panic!("config/default.toml: {e}"))
-}
-
 fn controller_step(c: &mut Criterion) {
-    let cfg = default_config();
+    let cfg = Config::paper();
     let mut ctl = Controller::new(&cfg).unwrap_or_else(|e| panic!("Controller::new: {e}"));
     let reference = Reference::from_config(&cfg.reference);
     let (ts, p) = (cfg.timing.ts, cfg.observer.p as i64);

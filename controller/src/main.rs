@@ -5,8 +5,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
-use rrr_common::cli::{bad_input, runtime_failure, ConfigArgs, Overrides};
+use clap::Subcommand;
+use rrr_common::cli::{conclude, parse_command, CmdResult, ConfigArgs, Failure, OrFail, Overrides};
 use rrr_common::{rt, transport};
 use rrr_controller::process::{ControllerLoop, Outcome};
 use rrr_controller::{calibrate_cli, gains};
@@ -14,22 +14,13 @@ use rrr_controller::{calibrate_cli, gains};
 #[global_allocator]
 static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
 
+const ABOUT: &str = "DSMC / PD controller of the rrr system";
 const PROGRAM: &str = "rrr-controller";
-
-#[derive(Parser)]
-#[command(name = PROGRAM, version, about = "DSMC / PD controller of the rrr system")]
-struct Cli {
-    #[command(subcommand)]
-    cmd: Cmd,
-}
 
 #[derive(Subcommand)]
 enum Cmd {
     /// Run as the controller process of the trio: observer + DSMC/PD + computed torque.
-    Run {
-        #[command(flatten)]
-        overrides: Overrides,
-    },
+    Run(Overrides),
     /// Section IV: mu_i = margin * max|vbar_i| from a PD run's trajectory.csv,
     /// sigma_i from condition (vi); writes the config with both set.
     Calibrate {
@@ -55,32 +46,19 @@ enum Cmd {
     },
 }
 
-fn run(overrides: Overrides) -> ExitCode {
-    let cfg = match overrides.load() {
-        Ok(c) => c,
-        Err(e) => return bad_input(PROGRAM, e),
-    };
+fn run(overrides: Overrides) -> CmdResult {
+    let cfg = overrides.load().or_bad_input()?;
     for fault in cfg.faults.active_controller() {
         eprintln!("{PROGRAM}: FAULT INJECTION ON: {fault}");
     }
     rt::install_termination_handler();
-    let node = match transport::node(&transport::Names::new(&cfg.services.prefix), "controller") {
-        Ok(n) => n,
-        Err(e) => return runtime_failure(PROGRAM, e),
-    };
-    let mut lp = match ControllerLoop::new(&cfg, &node) {
-        Ok(l) => l,
-        Err(e) => return runtime_failure(PROGRAM, e),
-    };
-    if let Err(e) = lp.wait_for_plant(cfg.timing.peer_timeout) {
-        return runtime_failure(PROGRAM, e);
-    }
+    let node =
+        transport::node(&transport::Names::new(&cfg.services.prefix), "controller").or_runtime()?;
+    let mut lp = ControllerLoop::new(&cfg, &node).or_runtime()?;
+    lp.wait_for_plant(cfg.timing.peer_timeout).or_runtime()?;
     let _rt = rt::setup(PROGRAM, &cfg.rt.controller);
 
-    let outcome = match lp.run() {
-        Ok(o) => o,
-        Err(e) => return runtime_failure(PROGRAM, e),
-    };
+    let outcome = lp.run().or_runtime()?;
 
     let s = lp.stats;
     eprintln!(
@@ -92,68 +70,53 @@ fn run(overrides: Overrides) -> ExitCode {
         lp.loop_allocations()
     );
     match outcome {
-        Outcome::Finished => ExitCode::SUCCESS,
-        Outcome::PlantAborted => {
-            eprintln!("{PROGRAM}: the plant stopped the run early");
-            ExitCode::SUCCESS
-        }
-        Outcome::Terminated => {
-            eprintln!(
-                "{PROGRAM}: stopped by {}",
-                rt::termination_signal().unwrap_or("signal")
-            );
-            ExitCode::SUCCESS
-        }
-        Outcome::PlantLost => runtime_failure(
-            PROGRAM,
-            format!("the plant is gone (last sample k = {:?})", s.last_k),
+        Outcome::Finished => {}
+        Outcome::PlantAborted => eprintln!("{PROGRAM}: the plant stopped the run early"),
+        Outcome::Terminated => eprintln!(
+            "{PROGRAM}: stopped by {}",
+            rt::termination_signal().unwrap_or("signal")
         ),
+        Outcome::PlantLost => {
+            return Err(Failure::runtime(format!(
+                "the plant is gone (last sample k = {:?})",
+                s.last_k
+            )))
+        }
     }
+    Ok(())
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    match cli.cmd {
-        Cmd::Run { overrides } => run(overrides),
+    let r = match parse_command::<Cmd>(PROGRAM, ABOUT) {
+        Cmd::Run(overrides) => run(overrides),
         Cmd::Calibrate { run, config, out } => calibrate_cmd(&run, &config, &out),
         Cmd::Gains {
             config,
             beta_sweep,
             json,
         } => gains_cmd(config, beta_sweep, json),
-    }
+    };
+    conclude(PROGRAM, r)
 }
 
-fn calibrate_cmd(run: &std::path::Path, config: &ConfigArgs, out: &std::path::Path) -> ExitCode {
+fn calibrate_cmd(run: &std::path::Path, config: &ConfigArgs, out: &std::path::Path) -> CmdResult {
     // σ is recomputed, so the rules are checked on the calibrated config only.
-    let (text, cfg) = match config.load_unchecked() {
-        Ok(r) => r,
-        Err(e) => return bad_input(PROGRAM, e),
-    };
-    let v_bar = match calibrate_cli::read_vbar(&run.join("trajectory.csv")) {
-        Ok(v) => v,
-        Err(e) => return bad_input(PROGRAM, format!("--run: {e}")),
-    };
+    let (text, cfg) = config.load_unchecked().or_bad_input()?;
+    let v_bar = calibrate_cli::read_vbar(&run.join("trajectory.csv"))
+        .map_err(|e| Failure::bad_input(format!("--run: {e}")))?;
     // μ and σ meet condition (vi) by construction: any rule broken is the input's.
-    let (new_text, mu, sigma) = match calibrate_cli::calibrated_config(&text, &cfg, &v_bar) {
-        Ok(r) => r,
-        Err(e) => return bad_input(PROGRAM, e),
-    };
-    if let Err(e) = rrr_common::cli::write_file(out, &new_text) {
-        return runtime_failure(PROGRAM, e);
-    }
+    let (new_text, mu, sigma) =
+        calibrate_cli::calibrated_config(&text, &cfg, &v_bar).or_bad_input()?;
+    rrr_common::cli::write_file(out, &new_text).or_runtime()?;
     println!(
         "{}",
         serde_json::json!({ "samples": v_bar.len(), "margin": cfg.controller.calibration.margin, "mu": mu, "sigma": sigma, "out": out })
     );
-    ExitCode::SUCCESS
+    Ok(())
 }
 
-fn gains_cmd(config: ConfigArgs, beta_sweep: bool, json: bool) -> ExitCode {
-    let cfg = match config.load() {
-        Ok((_, c)) => c,
-        Err(e) => return bad_input(PROGRAM, e),
-    };
+fn gains_cmd(config: ConfigArgs, beta_sweep: bool, json: bool) -> CmdResult {
+    let (_, cfg) = config.load().or_bad_input()?;
     if beta_sweep {
         let (rows, crossing) = gains::beta_sweep(cfg.timing.ts);
         if json {
@@ -175,10 +138,8 @@ fn gains_cmd(config: ConfigArgs, beta_sweep: bool, json: bool) -> ExitCode {
             println!("# kappa_d = 2*sqrt(kappa_p) at beta = {crossing:.4}");
         }
     } else {
-        match gains::gains(&cfg) {
-            Ok(g) => println!("{}", serde_json::to_string_pretty(&g).unwrap_or_default()),
-            Err(e) => return bad_input(PROGRAM, e),
-        }
+        let g = gains::gains(&cfg).or_bad_input()?;
+        println!("{}", serde_json::to_string_pretty(&g).unwrap_or_default());
     }
-    ExitCode::SUCCESS
+    Ok(())
 }

@@ -4,6 +4,7 @@
 
 use std::time::Duration;
 
+use rrr_common::cli::{CmdResult, Failure};
 use rrr_common::report::{FaultsReport, PeerState, Report};
 use serde::{Deserialize, Serialize};
 
@@ -609,43 +610,40 @@ pub fn table(v: &[Verdict]) -> String {
 
 /// `rrr-lab faults SCENARIO|all|list [--out DIR]`: run the chosen
 /// scenarios, print the table, write `faults.json`; exit 1 if any fails.
-pub fn main(which: &str, out: &std::path::Path) -> std::process::ExitCode {
-    use std::process::ExitCode;
-    const PROGRAM: &str = "rrr-lab faults";
+pub fn main(which: &str, out: &std::path::Path) -> CmdResult {
     let all = scenarios();
     if which == "list" {
         for s in &all {
             println!("{:<24} {:<9} {}", s.name, s.mode, s.fault);
         }
-        return ExitCode::SUCCESS;
+        return Ok(());
     }
     let chosen: Vec<_> = all
         .iter()
         .filter(|s| which == "all" || s.name == which)
         .collect();
     if chosen.is_empty() {
-        return rrr_common::cli::bad_input(
-            PROGRAM,
-            format!("no scenario '{which}' (see 'rrr-lab faults list')"),
-        );
+        return Err(Failure::bad_input(format!(
+            "no scenario '{which}' (see 'rrr-lab faults list')"
+        )));
     }
-    if let Err(e) = std::fs::create_dir_all(out) {
-        return rrr_common::cli::bad_input(PROGRAM, format!("--out {}: {e}", out.display()));
-    }
+    std::fs::create_dir_all(out)
+        .map_err(|e| Failure::bad_input(format!("--out {}: {e}", out.display())))?;
     let mut verdicts = Vec::new();
     for s in chosen {
-        eprintln!("{PROGRAM}: {} ({}) ...", s.name, s.mode);
+        eprintln!("rrr-lab faults: {} ({}) ...", s.name, s.mode);
         verdicts.push(run_scenario(s, &format!("f{}", std::process::id()), out));
     }
     let json = serde_json::to_string_pretty(&verdicts).unwrap_or_default();
-    if let Err(e) = std::fs::write(out.join("faults.json"), json + "\n") {
-        return rrr_common::cli::runtime_failure(PROGRAM, format!("cannot write faults.json: {e}"));
-    }
+    std::fs::write(out.join("faults.json"), json + "\n")
+        .map_err(|e| Failure::runtime(format!("cannot write faults.json: {e}")))?;
     print!("{}", table(&verdicts));
-    if verdicts.iter().all(|v| v.pass) {
-        ExitCode::SUCCESS
-    } else {
-        // The table says which scenario failed.
-        rrr_common::cli::Exit::Runtime.into()
+    let failed = verdicts.iter().filter(|v| !v.pass).count();
+    if failed > 0 {
+        return Err(Failure::runtime(format!(
+            "{failed} of {} scenarios failed (see the table)",
+            verdicts.len()
+        )));
     }
+    Ok(())
 }

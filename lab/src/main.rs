@@ -7,20 +7,14 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::Subcommand;
 use rrr_common::cli::{
-    bad_input, config_command, runtime_failure, ConfigArgs, ConfigCmd, Overrides,
+    conclude, config_command, parse_command, CmdResult, ConfigArgs, ConfigCmd, OrFail, Overrides,
 };
 use rrr_lab::faults;
 
+const ABOUT: &str = "Offline work on the rrr system: in-process runs, calibration, sweeps, figures, the paper, fault campaigns";
 const PROGRAM: &str = "rrr-lab";
-
-#[derive(Parser)]
-#[command(name = PROGRAM, version, about = "Offline work on the rrr system: in-process runs, calibration, sweeps, figures, the paper, fault campaigns")]
-struct Cli {
-    #[command(subcommand)]
-    cmd: Cmd,
-}
 
 #[derive(Subcommand)]
 enum Cmd {
@@ -68,51 +62,34 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
-    match Cli::parse().cmd {
+    let r = match parse_command::<Cmd>(PROGRAM, ABOUT) {
         Cmd::Run { overrides, csv } => run(&overrides, csv),
         Cmd::Calibrate { config } => calibrate(config),
         Cmd::BetaSweep { config, betas } => beta_sweep(config, betas),
-        Cmd::Plot { run } => match rrr_lab::plot::plot_run(&run) {
-            Ok(files) => {
-                files.iter().for_each(|f| println!("{}", f.display()));
-                ExitCode::SUCCESS
-            }
-            Err(e) => bad_input(PROGRAM, e),
-        },
+        Cmd::Plot { run } => rrr_lab::plot::plot_run(&run).or_bad_input().map(|files| {
+            files.iter().for_each(|f| println!("{}", f.display()));
+        }),
         Cmd::Paper { cmd } => rrr_lab::paper::main(cmd),
-        Cmd::Config(c) => config_command(PROGRAM, &c),
+        Cmd::Config(c) => config_command(&c),
         Cmd::Faults { scenario, out } => faults::main(&scenario, &out),
-    }
+    };
+    conclude(PROGRAM, r)
 }
 
-fn run(overrides: &Overrides, csv: Option<PathBuf>) -> ExitCode {
-    let cfg = match overrides.load() {
-        Ok(c) => c,
-        Err(e) => return bad_input(PROGRAM, e),
-    };
-    let run = match rrr_lab::run(&cfg) {
-        Ok(r) => r,
-        Err(e) => return bad_input(PROGRAM, e),
-    };
+fn run(overrides: &Overrides, csv: Option<PathBuf>) -> CmdResult {
+    let cfg = overrides.load().or_bad_input()?;
+    let run = rrr_lab::run(&cfg).or_bad_input()?;
     let s = rrr_lab::summarize(&cfg, &run);
     if let Some(path) = csv {
-        if let Err(e) = std::fs::write(&path, rrr_lab::to_csv(&run)) {
-            return runtime_failure(PROGRAM, format!("cannot write {}: {e}", path.display()));
-        }
+        rrr_common::cli::write_file(&path, &rrr_lab::to_csv(&run)).or_runtime()?;
     }
     println!("{}", serde_json::to_string_pretty(&s).unwrap_or_default());
-    ExitCode::SUCCESS
+    Ok(())
 }
 
-fn calibrate(config: ConfigArgs) -> ExitCode {
-    let cfg = match config.load() {
-        Ok((_, c)) => c,
-        Err(e) => return bad_input(PROGRAM, e),
-    };
-    let (cal, pd) = match rrr_lab::calibrate_in_process(&cfg) {
-        Ok(r) => r,
-        Err(e) => return bad_input(PROGRAM, e),
-    };
+fn calibrate(config: ConfigArgs) -> CmdResult {
+    let (_, cfg) = config.load().or_bad_input()?;
+    let (cal, pd) = rrr_lab::calibrate_in_process(&cfg).or_bad_input()?;
     let s = rrr_lab::summarize(&cfg, &pd);
     eprintln!(
         "PD run: max|e| = {:?} rad, max|vbar| = {:?} rad/s^2",
@@ -120,24 +97,19 @@ fn calibrate(config: ConfigArgs) -> ExitCode {
     );
     let d = &cal.controller.dsmc;
     println!("mu = {:?}\nsigma = {:?}", d.mu, d.sigma);
-    ExitCode::SUCCESS
+    Ok(())
 }
 
-fn beta_sweep(config: ConfigArgs, betas: Option<Vec<f64>>) -> ExitCode {
-    let cfg = match config.load() {
-        Ok((_, c)) => c,
-        Err(e) => return bad_input(PROGRAM, e),
-    };
-    let betas = betas.unwrap_or_else(|| {
-        vec![
-            0.5, 1.0, 2.0, 5.0, 10.0, 12.0, 20.0, 50.0, 100.0, 200.0, 414.0, 1000.0, 2000.0,
-            5000.0, 10000.0,
-        ]
-    });
-    let points = match rrr_lab::beta_sweep(&cfg, &betas) {
-        Ok(p) => p,
-        Err(e) => return bad_input(PROGRAM, e),
-    };
+/// β values of the default sweep: both sides of the paper's β ≤ 12 and of the κd = 2√κp crossing.
+const DEFAULT_BETAS: [f64; 15] = [
+    0.5, 1.0, 2.0, 5.0, 10.0, 12.0, 20.0, 50.0, 100.0, 200.0, 414.0, 1000.0, 2000.0, 5000.0,
+    10000.0,
+];
+
+fn beta_sweep(config: ConfigArgs, betas: Option<Vec<f64>>) -> CmdResult {
+    let (_, cfg) = config.load().or_bad_input()?;
+    let betas = betas.unwrap_or_else(|| DEFAULT_BETAS.to_vec());
+    let points = rrr_lab::beta_sweep(&cfg, &betas).or_bad_input()?;
     println!(
         "{:>10} {:>8} {:>7} {:>12} {:>12} {:>12} {:>8} {:>8} {:>8}",
         "beta", "bounded", "stable", "max|e1|", "max|e2|", "max|e3|", "in1", "in2", "in3"
@@ -153,5 +125,5 @@ fn beta_sweep(config: ConfigArgs, betas: Option<Vec<f64>>) -> ExitCode {
         Some(b) => println!("# stable within S^rs up to beta = {b}"),
         None => println!("# not stable within S^rs at the smallest beta"),
     }
-    ExitCode::SUCCESS
+    Ok(())
 }

@@ -18,10 +18,10 @@
 pub mod report;
 pub mod spectral;
 
+use rrr_common::cli::{CmdResult, OrFail};
 use std::f64::consts::PI;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 
 use crate::csv::Table;
 use crate::spectrum::{peak_of, Peak};
@@ -34,8 +34,6 @@ use serde_json::{json, Value};
 
 use crate::draw::{self, Layout, Line, Panel, BLUE, GREEN, GREY, JOINT, ORANGE, PURPLE, RED};
 use spectral::{Detrend, ObserverPd, Spectra, Window};
-
-const PROGRAM: &str = "rrr-lab";
 
 /// An FRF line is used where the coherence from the excitation r to u, or
 /// to q̄, reaches these (below, the loop's own disturbances swamp it).
@@ -106,9 +104,8 @@ pub enum PaperCmd {
     },
 }
 
-/// Run one `paper` subcommand: the files written on stdout, or one error
-/// line and exit code 2.
-pub fn main(cmd: PaperCmd) -> ExitCode {
+/// Run one `paper` subcommand: the files written on stdout; any error is the input's.
+pub fn main(cmd: PaperCmd) -> CmdResult {
     let res = match cmd {
         PaperCmd::Fig1 { out, gains, ts } => fig1(&out, gains.as_deref(), ts),
         PaperCmd::Frf {
@@ -127,13 +124,10 @@ pub fn main(cmd: PaperCmd) -> ExitCode {
             quick,
         } => report::report(&pd, &dsmc, &out, quick),
     };
-    match res {
-        Ok(files) => {
-            files.iter().for_each(|f| println!("{}", f.display()));
-            ExitCode::SUCCESS
-        }
-        Err(e) => rrr_common::cli::bad_input(PROGRAM, e),
-    }
+    res.or_bad_input()?
+        .iter()
+        .for_each(|f| println!("{}", f.display()));
+    Ok(())
 }
 
 // ---------------------------------------------------------------- helpers

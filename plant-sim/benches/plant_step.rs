@@ -2,19 +2,13 @@
 //! configured sub-steps (10), base flexibility and the encoder.
 
 use std::hint::black_box;
-use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use rrr_common::{Config, Reference, Robot};
 use rrr_plant_sim::Plant;
 
-fn default_config() -> Config {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/default.toml");
-    Config::load(&path).unwrap_or_else(|e| panic!("config/default.toml: {e}"))
-}
-
 fn plant_step(c: &mut Criterion) {
-    let cfg = default_config();
+    let cfg = Config::paper();
     // Mid-move state (half way through the quintic: top speed), gravity-
     // compensating torque; every iteration starts from this same state so
     // the measurement does not drift with the simulated motion.

@@ -212,7 +212,7 @@ mod tests {
     const TS_NS: u64 = 1_000_000;
 
     fn config() -> Config {
-        Config::from_toml_str(include_str!("../../config/default.toml")).expect("default.toml")
+        Config::paper()
     }
 
     fn gate() -> CommandGate<SimClock> {

@@ -309,17 +309,9 @@ impl Plant {
 mod tests {
     use super::*;
 
-    fn default_config() -> rrr_common::Config {
-        rrr_common::Config::load(std::path::Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../config/default.toml"
-        )))
-        .expect("config/default.toml must load")
-    }
-
     #[test]
     fn free_motion_conserves_energy_without_friction_and_base() {
-        let mut cfg = default_config();
+        let mut cfg = rrr_common::Config::paper();
         cfg.plant.friction_scale = 0.0;
         cfg.plant.base.enabled = false;
         let mut plant = Plant::new(&cfg);
@@ -337,7 +329,7 @@ mod tests {
 
     #[test]
     fn base_and_link_exchange_energy_without_loss_when_undamped() {
-        let mut cfg = default_config();
+        let mut cfg = rrr_common::Config::paper();
         cfg.plant.friction_scale = 0.0;
         cfg.plant.base.damping_ratio = 0.0;
         let mut plant = Plant::new(&cfg);

@@ -6,32 +6,25 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
-use clap::{Parser, Subcommand};
+use clap::Subcommand;
 use nalgebra::Vector3;
-use rrr_common::cli::{bad_input, parse_vec3, runtime_failure, ConfigArgs, Overrides};
+use rrr_common::cli::{
+    conclude, parse_command, parse_vec3, CmdResult, ConfigArgs, Failure, OrFail, Overrides,
+};
 use rrr_common::{rt, transport, Robot};
 use rrr_plant_sim::process::{self, Outcome, PlantLoop};
 use serde_json::json;
 
+const ABOUT: &str = "Simulated direct-drive RRR robot (plant of the rrr system)";
 const PROGRAM: &str = "rrr-plant-sim";
 
 #[global_allocator]
 static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
 
-#[derive(Parser)]
-#[command(name = PROGRAM, version, about = "Simulated direct-drive RRR robot (plant of the rrr system)")]
-struct Cli {
-    #[command(subcommand)]
-    cmd: Cmd,
-}
-
 #[derive(Subcommand)]
 enum Cmd {
     /// Run the experiment as the plant process of the trio.
-    Run {
-        #[command(flatten)]
-        overrides: Overrides,
-    },
+    Run(Overrides),
     /// Print the nominal model at one state as JSON: M, bias, friction, tau (eq. 1).
     Model {
         #[command(flatten)]
@@ -52,11 +45,8 @@ fn rows(m: &nalgebra::Matrix3<f64>) -> [[f64; 3]; 3] {
     core::array::from_fn(|i| core::array::from_fn(|j| m[(i, j)]))
 }
 
-fn model(config: ConfigArgs, q: [f64; 3], qd: [f64; 3], qdd: [f64; 3]) -> ExitCode {
-    let cfg = match config.load() {
-        Ok((_, c)) => c,
-        Err(e) => return bad_input(PROGRAM, e),
-    };
+fn model(config: ConfigArgs, q: [f64; 3], qd: [f64; 3], qdd: [f64; 3]) -> CmdResult {
+    let (_, cfg) = config.load().or_bad_input()?;
     let robot = Robot::from_config(&cfg.robot);
     let (q, qd, qdd) = (Vector3::from(q), Vector3::from(qd), Vector3::from(qdd));
     let m = robot.mass_matrix(&q);
@@ -74,30 +64,21 @@ fn model(config: ConfigArgs, q: [f64; 3], qd: [f64; 3], qdd: [f64; 3]) -> ExitCo
         "tool_point": v(robot.tool_point(&q)),
     });
     println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
-    ExitCode::SUCCESS
+    Ok(())
 }
 
-fn run(overrides: Overrides) -> ExitCode {
-    let cfg = match overrides.load() {
-        Ok(c) => c,
-        Err(e) => return bad_input(PROGRAM, e),
-    };
+fn run(overrides: Overrides) -> CmdResult {
+    let cfg = overrides.load().or_bad_input()?;
     for fault in cfg.faults.active_plant() {
         eprintln!("{PROGRAM}: FAULT INJECTION ON: {fault}");
     }
     rt::install_termination_handler();
-    let node = match transport::node(&transport::Names::new(&cfg.services.prefix), "plant") {
-        Ok(n) => n,
-        Err(e) => return runtime_failure(PROGRAM, e),
-    };
-    let mut lp = match PlantLoop::new(&cfg, &node) {
-        Ok(l) => l,
-        Err(e) => return runtime_failure(PROGRAM, e),
-    };
-    let supervised = match lp.wait_for_peers(cfg.timing.peer_timeout, cfg.timing.supervisor_wait) {
-        Ok(s) => s,
-        Err(e) => return runtime_failure(PROGRAM, e),
-    };
+    let node =
+        transport::node(&transport::Names::new(&cfg.services.prefix), "plant").or_runtime()?;
+    let mut lp = PlantLoop::new(&cfg, &node).or_runtime()?;
+    let supervised = lp
+        .wait_for_peers(cfg.timing.peer_timeout, cfg.timing.supervisor_wait)
+        .or_runtime()?;
     if !supervised {
         eprintln!("{PROGRAM}: note: no supervisor connected; running unsupervised");
     }
@@ -136,28 +117,26 @@ fn run(overrides: Overrides) -> ExitCode {
         );
     }
     match outcome {
-        Outcome::Finished => ExitCode::SUCCESS,
+        Outcome::Finished => Ok(()),
         Outcome::Terminated => {
             eprintln!(
                 "{PROGRAM}: stopped by {} at k = {}",
                 rt::termination_signal().unwrap_or("signal"),
                 s.ticks
             );
-            ExitCode::SUCCESS
+            Ok(())
         }
-        Outcome::ControllerLost => runtime_failure(
-            PROGRAM,
-            format!(
-                "the controller stopped answering at k = {} and its node is gone",
-                s.ticks
-            ),
-        ),
+        Outcome::ControllerLost => Err(Failure::runtime(format!(
+            "the controller stopped answering at k = {} and its node is gone",
+            s.ticks
+        ))),
     }
 }
 
 fn main() -> ExitCode {
-    match Cli::parse().cmd {
-        Cmd::Run { overrides } => run(overrides),
+    let r = match parse_command::<Cmd>(PROGRAM, ABOUT) {
+        Cmd::Run(overrides) => run(overrides),
         Cmd::Model { config, q, qd, qdd } => model(config, q, qd, qdd),
-    }
+    };
+    conclude(PROGRAM, r)
 }

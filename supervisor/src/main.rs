@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use rrr_common::cli::{bad_input, runtime_failure, Overrides};
+use rrr_common::cli::{conclude, CmdResult, Failure, OrFail, Overrides};
 use rrr_common::rt;
 use rrr_common::transport::{self, Names};
 use rrr_supervisor::outputs;
@@ -47,60 +47,45 @@ enum Cmd {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match cli.cmd {
+    let r = match cli.cmd {
         Some(Cmd::Run { args }) => run(args),
         None => run(cli.run),
-    }
+    };
+    conclude(PROGRAM, r)
 }
 
-fn run(args: RunArgs) -> ExitCode {
+fn run(args: RunArgs) -> CmdResult {
     let RunArgs {
         overrides,
         out,
         live,
     } = args;
-    let cfg = match overrides.load() {
-        Ok(c) => c,
-        Err(e) => return bad_input(PROGRAM, e),
-    };
-    if let Err(e) = std::fs::create_dir_all(&out) {
-        return bad_input(
-            PROGRAM,
-            format!("--out {}: cannot create directory: {e}", out.display()),
-        );
-    }
+    let cfg = overrides.load().or_bad_input()?;
+    std::fs::create_dir_all(&out).map_err(|e| {
+        Failure::bad_input(format!(
+            "--out {}: cannot create directory: {e}",
+            out.display()
+        ))
+    })?;
     rt::install_termination_handler();
-    let node = match transport::node(&Names::new(&cfg.services.prefix), "supervisor") {
-        Ok(n) => n,
-        Err(e) => return runtime_failure(PROGRAM, e),
-    };
-    let mut sup = match SupervisorLoop::new(&cfg, &node) {
-        Ok(s) => s,
-        Err(e) => return runtime_failure(PROGRAM, e),
-    };
+    let node = transport::node(&Names::new(&cfg.services.prefix), "supervisor").or_runtime()?;
+    let mut sup = SupervisorLoop::new(&cfg, &node).or_runtime()?;
     let _rt = rt::setup(PROGRAM, &cfg.rt.supervisor);
     sup.open_live_view(live);
-    match sup.wait_for_plant() {
-        Ok(true) => {}
-        Ok(false) => return ExitCode::SUCCESS,
-        Err(e) => return runtime_failure(PROGRAM, e),
+    if !sup.wait_for_plant().or_runtime()? {
+        return Ok(());
     }
 
     let end = sup.run();
 
     let report = sup.finish(end);
-    if let Err(e) = outputs::write_run(&out, &sup.mon, &report) {
-        return runtime_failure(PROGRAM, e);
-    }
+    outputs::write_run(&out, &sup.mon, &report).or_runtime()?;
     print!("{}", outputs::summary(&report, &out));
     match end {
-        End::Finished | End::PlantAborted | End::Terminated => ExitCode::SUCCESS,
-        End::PlantDead => runtime_failure(
-            PROGRAM,
-            format!(
-                "the plant died at k = {:?}; recordings are complete up to it",
-                report.processes.plant.last_k
-            ),
-        ),
+        End::Finished | End::PlantAborted | End::Terminated => Ok(()),
+        End::PlantDead => Err(Failure::runtime(format!(
+            "the plant died at k = {:?}; recordings are complete up to it",
+            report.processes.plant.last_k
+        ))),
     }
 }
