@@ -144,6 +144,43 @@ pub struct PlantTelemetry {
     pub _pad1: u32,
 }
 
+/// What the controller computed at sample k, per joint: one definition for
+/// its output, its telemetry and the record.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
+pub struct ControlSignals {
+    /// ē(k), ē̇(k), v̄(k) of the observer, eq. (13) \[rad, rad/s, rad/s²\].
+    pub e_bar: [f64; 3],
+    pub ed_bar: [f64; 3],
+    pub v_bar: [f64; 3],
+    /// s(k) of eq. (15) \[rad/s\] (for PD too, with the DSMC's λ).
+    pub s: [f64; 3],
+    /// Half-width of S^rs, eq. (19a) \[rad/s\].
+    pub s_bound: [f64; 3],
+    /// u*(k) of eq. (17) \[rad/s²\] and the torque τ(k) of eq. (2) \[Nm\].
+    pub u_star: [f64; 3],
+    pub tau: [f64; 3],
+    /// y(k) − q̄(k−p): the reconstruction check of section IV \[rad\].
+    pub reconstruction: [f64; 3],
+    /// q_r(k) in effect: the experiment's, or the stop profile's after a safe stop.
+    pub q_r: [f64; 3],
+}
+
+impl ControlSignals {
+    /// Signals of a sample the controller did not answer.
+    pub const NAN: Self = Self {
+        e_bar: [f64::NAN; 3],
+        ed_bar: [f64::NAN; 3],
+        v_bar: [f64::NAN; 3],
+        s: [f64::NAN; 3],
+        s_bound: [f64::NAN; 3],
+        u_star: [f64::NAN; 3],
+        tau: [f64::NAN; 3],
+        reconstruction: [f64::NAN; 3],
+        q_r: [f64::NAN; 3],
+    };
+}
+
 /// `<prefix>/telemetry/controller`: the controller's view at sample k.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 #[repr(C)]
@@ -155,17 +192,7 @@ pub struct ControllerTelemetry {
     /// Time from the encoder publish to the controller's wake-up \[ns\].
     pub wake_latency_ns: u64,
     pub compute_ns: u64,
-    pub e_bar: [f64; 3],
-    pub ed_bar: [f64; 3],
-    pub v_bar: [f64; 3],
-    pub s: [f64; 3],
-    pub s_bound: [f64; 3],
-    pub u_star: [f64; 3],
-    pub tau: [f64; 3],
-    /// y(k) − q̄(k−p) (section IV).
-    pub reconstruction: [f64; 3],
-    /// The reference in effect at k (the stop profile after a safe stop).
-    pub q_r: [f64; 3],
+    pub signals: ControlSignals,
     /// k at which the controlled stop began, −1 while tracking.
     pub safe_stop_k: i64,
     /// Samples the controller saw missing so far (prediction-only steps).
@@ -195,6 +222,7 @@ layout!(EncoderMsg, size 88, align 8);
 layout!(TorqueMsg, size 72, align 8);
 layout!(PlantTelemetry, size 288, align 8);
 layout!(ControllerTelemetry, size 296, align 8);
+const _: () = assert!(core::mem::size_of::<ControlSignals>() == 9 * 24);
 layout!(SupervisorMsg, size 40, align 8);
 
 #[cfg(test)]

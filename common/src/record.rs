@@ -4,7 +4,9 @@
 
 use std::fmt::Write;
 
-use crate::msg::{ControllerTelemetry, PlantTelemetry, FLAG_DEADLINE_MISS, FLAG_MEASURED};
+use crate::msg::{
+    ControlSignals, ControllerTelemetry, PlantTelemetry, FLAG_DEADLINE_MISS, FLAG_MEASURED,
+};
 
 /// Tracking error e = q − q_r (eq. 6).
 #[inline]
@@ -25,12 +27,9 @@ pub struct TrajectoryRow {
     /// True q(k) and q̇(k) at tick k.
     pub q: [f64; 3],
     pub qd: [f64; 3],
-    pub e_bar: [f64; 3],
-    pub ed_bar: [f64; 3],
-    pub v_bar: [f64; 3],
-    pub s: [f64; 3],
-    pub s_bound: [f64; 3],
-    pub u_star: [f64; 3],
+    /// The controller's signals at k; NaN where it did not answer.
+    pub ctrl: ControlSignals,
+    /// τ the plant took (τ(k−1) held on a miss) and applied after saturation.
     pub tau_cmd: [f64; 3],
     pub tau_applied: [f64; 3],
     pub saturated: [bool; 3],
@@ -39,27 +38,10 @@ pub struct TrajectoryRow {
     pub measured: bool,
 }
 
-const GROUPS: [&str; 14] = [
-    "q_r",
-    "y",
-    "q",
-    "qd",
-    "e_bar",
-    "ed_bar",
-    "v_bar",
-    "s",
-    "s_bound",
-    "u_star",
-    "tau_cmd",
-    "tau_applied",
-    "",
-    "",
-];
-
 /// The header row.
 pub fn header() -> String {
     let mut h = String::from("k,t");
-    for g in &GROUPS[..12] {
+    for (g, _) in TrajectoryRow::default().columns() {
         for i in 1..=3 {
             let _ = write!(h, ",{g}_{i}");
         }
@@ -75,25 +57,30 @@ impl TrajectoryRow {
         tracking_error(&self.q, &self.q_r)
     }
 
+    /// The per-joint columns of `trajectory.csv` in order, by name.
+    fn columns(&self) -> [(&'static str, [f64; 3]); 12] {
+        let c = &self.ctrl;
+        [
+            ("q_r", self.q_r),
+            ("y", self.y),
+            ("q", self.q),
+            ("qd", self.qd),
+            ("e_bar", c.e_bar),
+            ("ed_bar", c.ed_bar),
+            ("v_bar", c.v_bar),
+            ("s", c.s),
+            ("s_bound", c.s_bound),
+            ("u_star", c.u_star),
+            ("tau_cmd", self.tau_cmd),
+            ("tau_applied", self.tau_applied),
+        ]
+    }
+
     /// Append this row; f64 in shortest round-trip form, so equal rows are
     /// equal bytes.
     pub fn write_csv(&self, out: &mut String) {
         let _ = write!(out, "{},{:?}", self.k, self.t);
-        let groups = [
-            self.q_r,
-            self.y,
-            self.q,
-            self.qd,
-            self.e_bar,
-            self.ed_bar,
-            self.v_bar,
-            self.s,
-            self.s_bound,
-            self.u_star,
-            self.tau_cmd,
-            self.tau_applied,
-        ];
-        for g in groups {
+        for (_, g) in self.columns() {
             for v in g {
                 let _ = write!(out, ",{v:?}");
             }
@@ -107,20 +94,15 @@ impl TrajectoryRow {
     /// The row of sample k from the two telemetry streams. Without the
     /// controller's message (lost or never sent) its columns are NaN.
     pub fn from_telemetry(p: &PlantTelemetry, c: Option<&ControllerTelemetry>, ts: f64) -> Self {
-        let nan = [f64::NAN; 3];
+        let ctrl = c.map_or(ControlSignals::NAN, |c| c.signals);
         Self {
             k: p.k,
             t: p.k as f64 * ts,
-            q_r: c.map_or(p.q_r, |c| c.q_r),
+            q_r: c.map_or(p.q_r, |_| ctrl.q_r),
             y: p.y,
             q: p.q,
             qd: p.qd,
-            e_bar: c.map_or(nan, |c| c.e_bar),
-            ed_bar: c.map_or(nan, |c| c.ed_bar),
-            v_bar: c.map_or(nan, |c| c.v_bar),
-            s: c.map_or(nan, |c| c.s),
-            s_bound: c.map_or(nan, |c| c.s_bound),
-            u_star: c.map_or(nan, |c| c.u_star),
+            ctrl,
             tau_cmd: p.tau_cmd,
             tau_applied: p.tau_applied,
             saturated: p.saturated.map(|s| s != 0),
@@ -142,16 +124,16 @@ mod tests {
             q_r: [0.5, 0.5, 0.5],
             ..Default::default()
         };
-        let c = ControllerTelemetry {
+        let mut c = ControllerTelemetry {
             k: 7,
-            q_r: [1.0, 1.5, 3.5],
             ..Default::default()
         };
+        c.signals.q_r = [1.0, 1.5, 3.5];
         let joined = TrajectoryRow::from_telemetry(&p, Some(&c), 1e-3);
-        assert_eq!(joined.q_r, c.q_r);
+        assert_eq!(joined.q_r, c.signals.q_r);
         assert_eq!(joined.e(), [0.0, 0.5, -0.5]);
         let alone = TrajectoryRow::from_telemetry(&p, None, 1e-3);
         assert_eq!(alone.e(), [0.5, 1.5, 2.5]);
-        assert!(alone.e_bar[0].is_nan());
+        assert!(alone.ctrl.e_bar[0].is_nan());
     }
 }

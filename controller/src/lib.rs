@@ -15,6 +15,7 @@ pub mod process;
 
 use nalgebra::Vector3;
 use rrr_common::config::{Config, ControlLaw, FrictionVelocity};
+use rrr_common::msg::ControlSignals;
 use rrr_common::reference::RefPoint;
 use rrr_common::{Reference, Robot};
 
@@ -27,24 +28,7 @@ pub struct ControlOutput {
     pub k: u64,
     /// Whether y(k) arrived (false: prediction-only observer step).
     pub measured: bool,
-    /// Commanded torque τ(k) of eq. (2) \[Nm\].
-    pub tau: [f64; 3],
-    /// u*(k) \[rad/s²\].
-    pub u_star: [f64; 3],
-    /// ē(k) \[rad\].
-    pub e_bar: [f64; 3],
-    /// ē̇(k) \[rad/s\].
-    pub ed_bar: [f64; 3],
-    /// v̄(k) \[rad/s²\].
-    pub v_bar: [f64; 3],
-    /// s(k) of eq. (15) \[rad/s\] (for PD too, with the DSMC's λ).
-    pub s: [f64; 3],
-    /// Half-width of S^rs, eq. (19a) \[rad/s\].
-    pub s_bound: [f64; 3],
-    /// y(k) − q̄(k−p): the reconstruction check of section IV \[rad\].
-    pub reconstruction: [f64; 3],
-    /// q_r(k) in effect: the experiment's, or the stop profile's.
-    pub q_r: [f64; 3],
+    pub signals: ControlSignals,
 }
 
 /// The controlled stop: from the reference state at k0, every joint's speed
@@ -182,7 +166,8 @@ impl Controller {
         }
         let mut out = self.control(k, true);
         for i in 0..3 {
-            out.reconstruction[i] = y[i] - (delayed.q[i] + self.observers[i].e_bar_delayed());
+            out.signals.reconstruction[i] =
+                y[i] - (delayed.q[i] + self.observers[i].e_bar_delayed());
         }
         out
     }
@@ -212,9 +197,12 @@ impl Controller {
         let mut out = ControlOutput {
             k,
             measured,
-            q_r: [r.q[0], r.q[1], r.q[2]],
-            ..Default::default()
+            signals: ControlSignals {
+                q_r: [r.q[0], r.q[1], r.q[2]],
+                ..Default::default()
+            },
         };
+        let sig = &mut out.signals;
         let mut u_star = Vector3::zeros();
         for i in 0..3 {
             let obs = &self.observers[i];
@@ -224,15 +212,15 @@ impl Controller {
                 ControlLaw::Dsmc => dsmc.u_star,
                 ControlLaw::Pd => self.pd[i].step(e, ed),
             };
-            out.e_bar[i] = e;
-            out.ed_bar[i] = ed;
-            out.v_bar[i] = obs.v_bar();
-            out.s[i] = dsmc.s;
-            out.s_bound[i] = self.dsmc[i].s_bound();
+            sig.e_bar[i] = e;
+            sig.ed_bar[i] = ed;
+            sig.v_bar[i] = obs.v_bar();
+            sig.s[i] = dsmc.s;
+            sig.s_bound[i] = self.dsmc[i].s_bound();
         }
         // eq. (2) with u = q̈_r + u* (eq. 5), at q̄ = q_r + ē, q̄̇ = q̇_r + ē̇.
-        let q_bar = r.q + Vector3::from(out.e_bar);
-        let qd_bar = r.qd + Vector3::from(out.ed_bar);
+        let q_bar = r.q + Vector3::from(sig.e_bar);
+        let qd_bar = r.qd + Vector3::from(sig.ed_bar);
         let qd_friction = match self.friction_velocity {
             FrictionVelocity::Reference => r.qd,
             FrictionVelocity::Estimate => qd_bar,
@@ -240,8 +228,8 @@ impl Controller {
         let tau = self.robot.mass_matrix(&q_bar) * (r.qdd + u_star)
             + self.robot.h(&q_bar, &qd_bar, &qd_friction);
         for i in 0..3 {
-            out.u_star[i] = u_star[i];
-            out.tau[i] = tau[i];
+            sig.u_star[i] = u_star[i];
+            sig.tau[i] = tau[i];
             self.observers[i].predict(u_star[i]);
             self.last_u_star[i] = u_star[i];
         }

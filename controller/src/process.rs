@@ -227,7 +227,7 @@ impl ControllerLoop {
             spin_until(recv_ns + stall_ns);
         }
         if let Some(tau) = self.faults.bad_torque(m.k) {
-            out.tau = tau;
+            out.signals.tau = tau;
         }
         let compute_ns = now_ns() - recv_ns;
         if let Some(delay_ns) = self.faults.transport_delay_ns() {
@@ -241,7 +241,7 @@ impl ControllerLoop {
                 recv_ns,
                 send_ns,
                 sample_publish_ns: m.publish_ns,
-                tau: out.tau,
+                tau: out.signals.tau,
                 compute_ns,
                 mode: self.mode,
                 _pad: 0,
@@ -258,15 +258,7 @@ impl ControllerLoop {
                 send_ns,
                 wake_latency_ns: recv_ns.saturating_sub(m.publish_ns),
                 compute_ns,
-                e_bar: out.e_bar,
-                ed_bar: out.ed_bar,
-                v_bar: out.v_bar,
-                s: out.s,
-                s_bound: out.s_bound,
-                u_star: out.u_star,
-                tau: out.tau,
-                reconstruction: out.reconstruction,
-                q_r: out.q_r,
+                signals: out.signals,
                 safe_stop_k: self.controller.safe_stop().map_or(-1, |s| s.k0 as i64),
                 gaps: self.stats.gaps,
                 loop_allocations: alloc::count() - self.alloc_base,

@@ -8,58 +8,9 @@ use rrr_common::msg::FLAG_DEADLINE_MISS;
 use rrr_common::record::{self, TrajectoryRow};
 use rrr_common::{Config, Reference};
 use rrr_controller::calibrate;
-use rrr_controller::{ControlOutput, Controller};
+use rrr_controller::Controller;
 use rrr_plant_sim::gate::{self, CommandGate};
 use rrr_plant_sim::{Applied, Plant};
-
-/// One sample of a closed-loop run: simulation quantities only.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Sample {
-    pub k: u64,
-    pub t: f64,
-    pub q_r: [f64; 3],
-    pub y: [f64; 3],
-    /// True q(k), q̇(k) at the tick, before τ(k) acts.
-    pub q: [f64; 3],
-    pub qd: [f64; 3],
-    pub ctrl: ControlOutput,
-    /// τ the plant's command gate passed on (τ(k−1) held, or braking).
-    pub tau_cmd: [f64; 3],
-    pub deadline_miss: bool,
-    pub applied: [f64; 3],
-    pub saturated: [bool; 3],
-}
-
-impl Sample {
-    /// This sample as a row of `trajectory.csv`.
-    pub fn row(&self) -> TrajectoryRow {
-        let c = &self.ctrl;
-        TrajectoryRow {
-            k: self.k,
-            t: self.t,
-            q_r: c.q_r,
-            y: self.y,
-            q: self.q,
-            qd: self.qd,
-            e_bar: c.e_bar,
-            ed_bar: c.ed_bar,
-            v_bar: c.v_bar,
-            s: c.s,
-            s_bound: c.s_bound,
-            u_star: c.u_star,
-            tau_cmd: self.tau_cmd,
-            tau_applied: self.applied,
-            saturated: self.saturated,
-            deadline_miss: self.deadline_miss,
-            measured: c.measured,
-        }
-    }
-
-    /// True tracking error e = q − q_r (eq. 6).
-    pub fn e(&self) -> [f64; 3] {
-        record::tracking_error(&self.q, &self.q_r)
-    }
-}
 
 /// Per-joint figures of merit of a run.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
@@ -115,7 +66,7 @@ impl ClosedLoop {
 
     /// One tick k: y(k) → τ(k) → the command gate → integrate [k, k+1].
     #[inline]
-    pub fn tick(&mut self) -> Sample {
+    pub fn tick(&mut self) -> TrajectoryRow {
         let k = self.plant.k();
         let y = self.plant.output();
         let (q, qd) = (self.plant.q(), self.plant.qd());
@@ -124,7 +75,7 @@ impl ClosedLoop {
         self.gate.clock().set(tick_ns);
         let gated = self.gate.step(&gate::Input {
             k,
-            command: Some(self.gate.arrive(ctrl.tau)),
+            command: Some(self.gate.arrive(ctrl.signals.tau)),
             deadline_ns: Some(self.gate.deadline_ns(tick_ns, tick_ns)),
             sample_dropped: false,
             drop_command: false,
@@ -132,23 +83,25 @@ impl ClosedLoop {
         });
         let Applied { tau, saturated } = self.plant.step(&gated.tau);
         let r = self.reference.at_sample(k as i64, self.ts);
-        Sample {
+        debug_assert_eq!(ctrl.signals.q_r, <[f64; 3]>::from(r.q));
+        TrajectoryRow {
             k,
             t: k as f64 * self.ts,
-            q_r: r.q.into(),
+            q_r: ctrl.signals.q_r,
             y: y.y,
             q,
             qd,
-            ctrl,
+            ctrl: ctrl.signals,
             tau_cmd: gated.tau,
-            deadline_miss: gated.flags & FLAG_DEADLINE_MISS != 0,
-            applied: tau,
+            tau_applied: tau,
             saturated,
+            deadline_miss: gated.flags & FLAG_DEADLINE_MISS != 0,
+            measured: ctrl.measured,
         }
     }
 
     /// Run the whole experiment, stopping early on divergence.
-    pub fn run(&mut self) -> Vec<Sample> {
+    pub fn run(&mut self) -> Vec<TrajectoryRow> {
         let mut out = Vec::with_capacity(self.samples as usize);
         for _ in 0..self.samples {
             let s = self.tick();
@@ -165,11 +118,11 @@ impl ClosedLoop {
     }
 }
 
-pub fn run(cfg: &Config) -> Result<Vec<Sample>, String> {
+pub fn run(cfg: &Config) -> Result<Vec<TrajectoryRow>, String> {
     Ok(ClosedLoop::new(cfg)?.run())
 }
 
-pub fn summarize(cfg: &Config, run: &[Sample]) -> Summary {
+pub fn summarize(cfg: &Config, run: &[TrajectoryRow]) -> Summary {
     let mut s = Summary {
         law: cfg.controller.law.name().into(),
         samples: run.len(),
@@ -189,7 +142,7 @@ pub fn summarize(cfg: &Config, run: &[Sample]) -> Summary {
             s.max_abs_estimation_error_rad[i] =
                 s.max_abs_estimation_error_rad[i].max((x.ctrl.e_bar[i] - e[i]).abs());
             s.max_abs_vbar[i] = s.max_abs_vbar[i].max(x.ctrl.v_bar[i].abs());
-            s.max_abs_tau_nm[i] = s.max_abs_tau_nm[i].max(x.applied[i].abs());
+            s.max_abs_tau_nm[i] = s.max_abs_tau_nm[i].max(x.tau_applied[i].abs());
             s.saturated_samples[i] += x.saturated[i] as usize;
             let ratio = x.ctrl.s[i].abs() / x.ctrl.s_bound[i];
             let is_in = ratio < 1.0;
@@ -223,7 +176,7 @@ pub fn with_law(cfg: &Config, law: ControlLaw) -> Config {
 
 /// Section IV: run the PD experiment, then set μ_i = margin × max|v̄_i|
 /// and σ_i from condition (vi). Returns the calibrated config and the PD run.
-pub fn calibrate_in_process(cfg: &Config) -> Result<(Config, Vec<Sample>), String> {
+pub fn calibrate_in_process(cfg: &Config) -> Result<(Config, Vec<TrajectoryRow>), String> {
     let pd = with_law(cfg, ControlLaw::Pd);
     let run = run(&pd)?;
     let c = &cfg.controller.calibration;
@@ -298,10 +251,10 @@ pub fn beta_sweep(cfg: &Config, betas: &[f64]) -> Result<Vec<BetaPoint>, String>
 }
 
 /// The run as `trajectory.csv` (the format of [`rrr_common::record`]).
-pub fn to_csv(run: &[Sample]) -> String {
+pub fn to_csv(run: &[TrajectoryRow]) -> String {
     let mut out = record::header();
     for x in run {
-        x.row().write_csv(&mut out);
+        x.write_csv(&mut out);
     }
     out
 }
@@ -456,7 +409,7 @@ mod tests {
             assert_eq!(ctrl.measured, k % 20 != 7);
             let q = lp.plant.q();
             let r = lp.reference.at_sample(k as i64, cfg.timing.ts);
-            lp.plant.step(&ctrl.tau);
+            lp.plant.step(&ctrl.signals.tau);
             for i in 0..3 {
                 max_e = max_e.max((q[i] - r.q[i]).abs());
             }

@@ -662,13 +662,10 @@ mod tests {
         // Three samples, the controller never answered, no timing rows, no report.json.
         let mut traj = rrr_common::record::header();
         for k in 0..3u64 {
-            let nan = [f64::NAN; 3];
             let row = rrr_common::record::TrajectoryRow {
                 k,
                 t: k as f64 * 1e-3,
-                e_bar: nan,
-                s: nan,
-                s_bound: nan,
+                ctrl: rrr_common::msg::ControlSignals::NAN,
                 tau_cmd: [1e300, -1e300, f64::INFINITY],
                 ..Default::default()
             };

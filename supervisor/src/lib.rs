@@ -194,7 +194,7 @@ impl Monitor {
         }
         let limit = self.safety.srs_exit_samples;
         for i in 0..3 {
-            let inside = m.s[i].abs() < m.s_bound[i];
+            let inside = m.signals.s[i].abs() < m.signals.s_bound[i];
             self.entered[i] |= inside;
             self.outside_run[i] = if self.entered[i] && !inside {
                 self.outside_run[i] + 1
@@ -350,7 +350,7 @@ impl Monitor {
             let mut j = JointSliding::default();
             let (mut after, mut inside) = (0u64, 0u64);
             for c in self.controller.iter().flatten() {
-                let ratio = c.s[i].abs() / c.s_bound[i];
+                let ratio = c.signals.s[i].abs() / c.signals.s_bound[i];
                 let is_in = ratio < 1.0;
                 if j.first_entry_k.is_none() && is_in {
                     j.first_entry_k = Some(c.k);
@@ -390,7 +390,7 @@ impl Monitor {
         let mut m = [0.0f64; 3];
         for c in self.controller.iter().flatten() {
             for i in 0..3 {
-                m[i] = m[i].max(c.reconstruction[i].abs());
+                m[i] = m[i].max(c.signals.reconstruction[i].abs());
             }
         }
         m

@@ -74,9 +74,9 @@ fn joints(mon: &Monitor) -> [JointNow; 3] {
         .and_then(|k| mon.controller.get(k as usize).copied().flatten());
     core::array::from_fn(|i| JointNow {
         e: row.map_or(f64::NAN, |r| r.e()[i]),
-        e_bar: c.map_or(f64::NAN, |c| c.e_bar[i]),
+        e_bar: c.map_or(f64::NAN, |c| c.signals.e_bar[i]),
         tau: row.map_or(f64::NAN, |r| r.tau_applied[i]),
-        s_ratio: c.map_or(f64::NAN, |c| c.s[i].abs() / c.s_bound[i]),
+        s_ratio: c.map_or(f64::NAN, |c| c.signals.s[i].abs() / c.signals.s_bound[i]),
     })
 }
 

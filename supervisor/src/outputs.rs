@@ -168,9 +168,9 @@ pub fn write_mcap(path: &Path, mon: &Monitor) -> Result<(), String> {
     }
     for (seq, c) in mon.controller.iter().flatten().enumerate() {
         let msg = json!({
-            "k": c.k, "t": c.k as f64 * mon.ts, "e_bar": finite(c.e_bar), "ed_bar": finite(c.ed_bar), "v_bar": finite(c.v_bar),
-            "s": finite(c.s), "s_bound": finite(c.s_bound), "u_star": finite(c.u_star), "tau": finite(c.tau),
-            "reconstruction": finite(c.reconstruction), "compute_ns": c.compute_ns, "wake_latency_ns": c.wake_latency_ns,
+            "k": c.k, "t": c.k as f64 * mon.ts, "e_bar": finite(c.signals.e_bar), "ed_bar": finite(c.signals.ed_bar), "v_bar": finite(c.signals.v_bar),
+            "s": finite(c.signals.s), "s_bound": finite(c.signals.s_bound), "u_star": finite(c.signals.u_star), "tau": finite(c.signals.tau),
+            "reconstruction": finite(c.signals.reconstruction), "compute_ns": c.compute_ns, "wake_latency_ns": c.wake_latency_ns,
             "safe_stop": c.safe_stop_k >= 0,
         });
         let header = mcap::records::MessageHeader {

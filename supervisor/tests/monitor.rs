@@ -68,8 +68,11 @@ fn sliding_fraction_counts_from_the_first_entry() {
         m.ingest_controller(&ControllerTelemetry {
             seq: k as u64 + 1,
             k: k as u64,
-            s: [*v; 3],
-            s_bound: [1.0; 3],
+            signals: ControlSignals {
+                s: [*v; 3],
+                s_bound: [1.0; 3],
+                ..Default::default()
+            },
             ..Default::default()
         });
     }

@@ -41,10 +41,10 @@ fn plant_and_controller_steps_allocate_nothing() {
         checksum += if k % 50 == 0 {
             let k = lp.plant.k();
             let c = lp.controller.step_without_sample(k);
-            lp.plant.step(&c.tau);
-            c.tau[0]
+            lp.plant.step(&c.signals.tau);
+            c.signals.tau[0]
         } else {
-            lp.tick().applied[0]
+            lp.tick().tau_applied[0]
         };
     }
     let (heap, pooled) = (alloc::count() - heap, alloc::pooled() - pooled);

@@ -55,16 +55,16 @@ fn synthesize_run(dir: &Path) {
             row.q[i] = p.q[i] + e;
             row.y[i] = row.q[i];
             row.qd[i] = p.qd[i];
-            row.e_bar[i] = e * 1.01;
-            row.s[i] = 5.0 * e;
-            row.s_bound[i] = cfg.controller.dsmc.sigma[i] * 1e-3;
+            row.ctrl.e_bar[i] = e * 1.01;
+            row.ctrl.s[i] = 5.0 * e;
+            row.ctrl.s_bound[i] = cfg.controller.dsmc.sigma[i] * 1e-3;
             row.tau_cmd[i] = 0.5 * cfg.robot.torque_limit[i] * (2.0 * t).sin();
             row.tau_applied[i] = row.tau_cmd[i];
         }
         let unanswered = (1200..1210).contains(&k);
         if unanswered {
-            row.e_bar = [f64::NAN; 3];
-            row.s = [f64::NAN; 3];
+            row.ctrl.e_bar = [f64::NAN; 3];
+            row.ctrl.s = [f64::NAN; 3];
             row.measured = false;
         }
         let miss = k % 700 == 350;
