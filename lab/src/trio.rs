@@ -2,11 +2,15 @@
 //! output directory, and every child is bounded in time and killed when
 //! the test ends, passes or fails.
 
+use std::ffi::OsStr;
+use std::io::Read;
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use rrr_common::report::Report;
+use rrr_common::report::{Percentiles, Report, TimingReport};
 
 use crate::fixtures::default_config_path;
 
@@ -30,6 +34,19 @@ pub fn bin(name: &str) -> PathBuf {
         p.display()
     );
     p
+}
+
+/// How long a trio test waits for each process of a run.
+pub const LIMIT: Duration = Duration::from_secs(60);
+
+/// The start order of most runs: the supervisor first, the plant (the clock) last.
+pub const ORDER: [&str; 3] = ["supervisor", "controller", "plant"];
+
+/// One trio run at a time in a test binary: realtime runs must not share
+/// the two cores with each other or with lockstep runs.
+pub fn serial() -> MutexGuard<'static, ()> {
+    static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// A child process that dies with its handle.
@@ -60,12 +77,17 @@ impl Proc {
     }
 
     pub fn stderr_text(&mut self) -> String {
-        use std::io::Read;
         let mut s = String::new();
         if let Some(e) = self.child.stderr.as_mut() {
             let _ = e.read_to_string(&mut s);
         }
         s
+    }
+
+    /// Wait up to `limit` (see `wait`): its name, exit and stderr.
+    pub fn finish(&mut self, limit: Duration) -> (String, ExitStatus, String) {
+        let st = self.wait(limit);
+        (self.name.clone(), st, self.stderr_text())
     }
 }
 
@@ -110,21 +132,23 @@ impl Trio {
         self.dir.join(run)
     }
 
-    /// Start `role` ("plant", "controller", "supervisor") with extra flags.
-    pub fn spawn(&self, role: &str, extra: &[&str]) -> Proc {
-        let exe = match role {
-            "plant" => "rrr-plant-sim",
-            "controller" => "rrr-controller",
-            "supervisor" => "rrr-supervisor",
-            other => panic!("unknown role {other}"),
-        };
-        let mut cmd = Command::new(bin(exe));
+    /// `run` of `role` ("plant", "controller", "supervisor") on this
+    /// config and prefix, with extra flags.
+    pub fn command(&self, role: &str, extra: &[&str]) -> Command {
+        let mut cmd = Command::new(bin(exe_of(role)));
         cmd.arg("run")
             .arg("--config")
             .arg(&self.config)
             .arg("--prefix")
             .arg(&self.prefix)
             .args(extra);
+        cmd
+    }
+
+    /// Start `role` ("plant", "controller", "supervisor") with extra flags.
+    pub fn spawn(&self, role: &str, extra: &[&str]) -> Proc {
+        let exe = exe_of(role);
+        let mut cmd = self.command(role, extra);
         cmd.stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
@@ -132,6 +156,32 @@ impl Trio {
             name: exe.to_string(),
             child: cmd.spawn().unwrap_or_else(|e| panic!("spawn {exe}: {e}")),
         }
+    }
+
+    /// Start the supervisor in `mode` writing into `out` (with
+    /// `supervisor_extra`), then, 100 ms later, the controller and the plant.
+    pub fn start(&self, mode: &str, out: &Path, supervisor_extra: &[&str]) -> Running {
+        let mut args = vec!["--mode", mode, "--out", out.to_str().unwrap()];
+        args.extend_from_slice(supervisor_extra);
+        let supervisor = self.spawn("supervisor", &args);
+        std::thread::sleep(Duration::from_millis(100));
+        let controller = self.spawn("controller", &["--mode", mode]);
+        let plant = self.spawn("plant", &["--mode", mode]);
+        Running {
+            supervisor,
+            controller,
+            plant,
+            out: out.to_path_buf(),
+        }
+    }
+
+    /// A realtime run into `out` (as `start`), and `after_ms` into it
+    /// `sig` to `role`.
+    pub fn start_and_signal(&self, out: &Path, after_ms: u64, role: &str, sig: i32) -> Running {
+        let trio = self.start("realtime", out, &[]);
+        std::thread::sleep(Duration::from_millis(after_ms));
+        trio.get(role).signal(sig);
+        trio
     }
 
     /// Start the three in `order`, `gap` apart, and wait for all.
@@ -155,12 +205,61 @@ impl Trio {
             }
             procs.push(self.spawn(role, &args));
         }
-        let mut res: Vec<(String, ExitStatus, String)> = Vec::new();
-        for p in procs.iter_mut() {
-            let st = p.wait(limit);
-            res.push((p.name.clone(), st, p.stderr_text()));
-        }
+        let res: Vec<_> = procs.iter_mut().map(|p| p.finish(limit)).collect();
         res.try_into().unwrap()
+    }
+
+    /// A run in `mode` into `self.out(run)`, started in `ORDER` 100 ms
+    /// apart: every process exits 0 without a panic. Its directory.
+    pub fn run_ok(&self, mode: &str, run: &str) -> PathBuf {
+        let out = self.out(run);
+        let res = self.run(&ORDER, Duration::from_millis(100), mode, &out, LIMIT);
+        assert_all_ok(&res, mode);
+        out
+    }
+}
+
+fn exe_of(role: &str) -> &'static str {
+    match role {
+        "plant" => "rrr-plant-sim",
+        "controller" => "rrr-controller",
+        "supervisor" => "rrr-supervisor",
+        other => panic!("unknown role {other}"),
+    }
+}
+
+/// The three processes of one run, as `Trio::start` started them.
+pub struct Running {
+    pub supervisor: Proc,
+    pub controller: Proc,
+    pub plant: Proc,
+    /// Where the supervisor writes.
+    pub out: PathBuf,
+}
+
+impl Running {
+    /// The process of `role` ("plant", "controller", "supervisor").
+    pub fn get(&self, role: &str) -> &Proc {
+        match role {
+            "plant" => &self.plant,
+            "controller" => &self.controller,
+            "supervisor" => &self.supervisor,
+            other => panic!("unknown role {other}"),
+        }
+    }
+
+    /// Wait for the plant, the controller and the supervisor, each up to
+    /// `limit`: name, exit and stderr of each.
+    pub fn wait_all(&mut self, limit: Duration) -> [(String, ExitStatus, String); 3] {
+        [&mut self.plant, &mut self.controller, &mut self.supervisor].map(|p| p.finish(limit))
+    }
+}
+
+/// Every process of a run (`what`) exited 0 without a panic.
+pub fn assert_all_ok(res: &[(String, ExitStatus, String)], what: &str) {
+    for (name, st, err) in res {
+        assert!(st.success(), "{what}: {name} exited {st}: {err}");
+        assert!(!err.contains("panicked"), "{what}: {name}: {err}");
     }
 }
 
@@ -179,4 +278,189 @@ pub fn ks(csv: &str) -> Vec<u64> {
         .skip(1)
         .map(|l| l.split(',').next().unwrap().parse().unwrap())
         .collect()
+}
+
+/// {count, p50, p99, p999, max, mean}: samples in it, in order.
+pub fn assert_percentiles(p: &Percentiles, what: &str) {
+    assert!(p.count > 0, "{what} recorded nothing: {p:?}");
+    assert!(
+        p.p50 <= p.p99 && p.p99 <= p.p999 && p.p999 <= p.max,
+        "{what} out of order: {p:?}"
+    );
+    assert!(p.mean > 0.0, "{what}: {p:?}");
+}
+
+/// The trio's five latencies of `report.json` (`what`.<field>), each by
+/// `assert_percentiles`.
+pub fn assert_latencies(t: &TimingReport, what: &str) {
+    for (key, p) in [
+        ("tick_lateness_ns", &t.tick_lateness_ns),
+        ("rtt_ns", &t.rtt_ns),
+        ("controller_compute_ns", &t.controller_compute_ns),
+        ("plant_to_controller_ns", &t.plant_to_controller_ns),
+        ("controller_to_plant_ns", &t.controller_to_plant_ns),
+    ] {
+        assert_percentiles(p, &format!("{what}.{key}"));
+    }
+}
+
+/// An .hgrm file in HdrHistogram's percentile format (empty or not): its text.
+pub fn read_hgrm(path: &Path) -> String {
+    let t = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(
+        t.starts_with("       Value     Percentile TotalCount 1/(1-Percentile)"),
+        "{}: {t}",
+        path.display()
+    );
+    assert!(t.contains("#[Max     ="), "{}", path.display());
+    t
+}
+
+/// An .hgrm file (`read_hgrm`) with samples, to its 100 % row: its text.
+pub fn assert_hgrm(path: &Path) -> String {
+    let t = read_hgrm(path);
+    assert!(
+        t.lines()
+            .any(|l| l.split_whitespace().nth(1) == Some("1.000000000000")),
+        "{} has no 100 % row",
+        path.display()
+    );
+    t
+}
+
+/// How long a one-shot command (a CLI call, not a run) may take.
+pub const CLI_LIMIT: Duration = Duration::from_secs(30);
+
+/// Grace between SIGTERM and SIGKILL of an overrunning command.
+const GRACE: Duration = Duration::from_secs(10);
+
+/// Run `cmd` (`what`) in its own process group, its pipes drained on
+/// threads so a chatty child cannot block. Past `limit`: SIGTERM to the
+/// group (a script's trap stops its children), SIGKILL after a grace, and fail.
+pub fn run_bounded(cmd: &mut Command, what: &str, limit: Duration) -> Output {
+    let mut child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .process_group(0)
+        .spawn()
+        .unwrap_or_else(|e| panic!("spawn {what}: {e}"));
+    let group = -(child.id() as i32);
+    let stdout = drain(child.stdout.take());
+    let stderr = drain(child.stderr.take());
+    let start = Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().expect("try_wait") {
+            break st;
+        }
+        if start.elapsed() > limit {
+            rrr_common::rt::send_signal(group, libc::SIGTERM);
+            let term = Instant::now();
+            while term.elapsed() < GRACE && matches!(child.try_wait(), Ok(None)) {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            rrr_common::rt::send_signal(group, libc::SIGKILL);
+            let _ = child.wait();
+            panic!("{what} did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    Output {
+        status,
+        stdout: stdout.join().unwrap_or_default(),
+        stderr: stderr.join().unwrap_or_default(),
+    }
+}
+
+/// All of `pipe`, read on a thread.
+fn drain<R: Read + Send + 'static>(pipe: Option<R>) -> std::thread::JoinHandle<Vec<u8>> {
+    std::thread::spawn(move || {
+        let mut s = Vec::new();
+        if let Some(mut p) = pipe {
+            let _ = p.read_to_end(&mut s);
+        }
+        s
+    })
+}
+
+/// `exe` with `args`, bounded by `CLI_LIMIT`.
+pub fn run_cli(exe: impl AsRef<OsStr>, args: &[&str]) -> Output {
+    let exe = exe.as_ref();
+    let what = format!("{} {args:?}", Path::new(exe).display());
+    run_bounded(Command::new(exe).args(args), &what, CLI_LIMIT)
+}
+
+/// `what` exited 0; else fail with its stderr.
+pub fn assert_success(out: &Output, what: &str) {
+    assert!(
+        out.status.success(),
+        "{what} exited {}: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// `what` exited 0 and printed JSON: the JSON.
+pub fn success_json(out: &Output, what: &str) -> serde_json::Value {
+    assert_success(out, what);
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{what}: stdout is not JSON: {e}"))
+}
+
+/// Exit code 2 (bad input) without a panic: the stderr.
+pub fn assert_exit_2(out: &Output, what: &str) -> String {
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "{what}: {err}");
+    assert!(!err.contains("panicked"), "{what}: {err}");
+    err
+}
+
+/// Bad input: exit code 2, no panic and one stderr line naming `want`.
+/// The stderr, for more checks.
+pub fn assert_bad_input(out: &Output, what: &str, want: &str) -> String {
+    let err = assert_exit_2(out, what);
+    assert!(err.contains(want), "{what}: want {want:?} in {err:?}");
+    assert_eq!(err.trim().lines().count(), 1, "{what}: {err}");
+    err
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sh(script: &str) -> Output {
+        run_cli("sh", &["-c", script])
+    }
+
+    #[test]
+    #[should_panic(expected = "did not finish within")]
+    fn an_overrunning_command_is_stopped_and_fails() {
+        run_bounded(
+            Command::new("sleep").arg("30"),
+            "sleep 30",
+            Duration::from_millis(200),
+        );
+    }
+
+    #[test]
+    fn bad_input_is_exit_2_and_one_line_naming_the_field() {
+        let err = assert_bad_input(&sh("echo 'x.y: must be > 0' >&2; exit 2"), "sh", "x.y");
+        assert_eq!(err, "x.y: must be > 0\n");
+    }
+
+    #[test]
+    #[should_panic(expected = "sh: ")]
+    fn two_lines_are_not_bad_input() {
+        assert_bad_input(
+            &sh("echo 'x.y: bad' >&2; echo more >&2; exit 2"),
+            "sh",
+            "x.y",
+        );
+    }
+
+    #[test]
+    #[should_panic(expected = "sh: ")]
+    fn exit_1_is_not_bad_input() {
+        assert_bad_input(&sh("echo 'x.y: bad' >&2; exit 1"), "sh", "x.y");
+    }
 }
