@@ -4,44 +4,25 @@
 
 use std::collections::BTreeMap;
 use std::process::Command;
-use std::sync::Mutex;
 use std::time::Duration;
 
 use rrr_lab::fixtures::default_config;
-use rrr_lab::trio::{bin, ks, report, trajectory, Trio};
-
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-const LIMIT: Duration = Duration::from_secs(60);
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
-}
+use rrr_lab::trio::{
+    assert_all_ok, assert_exit_2, assert_hgrm, assert_success, bin, ks, read_hgrm, report,
+    run_bounded, serial, trajectory, Trio, CLI_LIMIT, LIMIT,
+};
 
 #[test]
 fn live_view_without_a_terminal_prints_status_lines_with_joints_and_processes() {
     let _g = serial();
     let t = Trio::new("live-plain", &[]);
     let dir = t.out("run");
-    let mut sup = t.spawn(
-        "supervisor",
-        &[
-            "--mode",
-            "lockstep",
-            "--out",
-            dir.to_str().unwrap(),
-            "--live",
-        ],
-    );
-    std::thread::sleep(Duration::from_millis(100));
-    let mut ctl = t.spawn("controller", &["--mode", "lockstep"]);
-    let mut plant = t.spawn("plant", &["--mode", "lockstep"]);
-    for p in [&mut plant, &mut ctl] {
-        assert!(p.wait(LIMIT).success());
-    }
-    assert!(sup.wait(LIMIT).success());
+    let mut trio = t.start("lockstep", &dir, &["--live"]);
+    assert_all_ok(&trio.wait_all(LIMIT), "lockstep --live");
     let mut stdout = String::new();
     use std::io::Read;
-    sup.child
+    trio.supervisor
+        .child
         .stdout
         .as_mut()
         .unwrap()
@@ -131,17 +112,7 @@ fn live_dashboard_in_a_terminal_shows_joints_and_process_states() {
 fn recordings_read_back_mcap_hgrm_and_figures() {
     let _g = serial();
     let t = Trio::new("recordings", &[]);
-    let dir = t.out("run");
-    let res = t.run(
-        &["supervisor", "controller", "plant"],
-        Duration::from_millis(100),
-        "lockstep",
-        &dir,
-        LIMIT,
-    );
-    for (n, st, e) in &res {
-        assert!(st.success(), "{n}: {e}");
-    }
+    let dir = t.run_ok("lockstep", "run");
     let n = default_config().samples() as usize;
 
     // MCAP: two channels, one message per sample on each, JSON with a schema.
@@ -160,7 +131,8 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
     assert_eq!(per_channel["/rrr/plant"], n);
     assert_eq!(per_channel["/rrr/controller"], n);
 
-    // .hgrm: HdrHistogram's percentile format, one per latency.
+    // .hgrm: HdrHistogram's percentile format, one per latency (lockstep
+    // has no tick lateness: that one is empty).
     for name in [
         "tick_lateness",
         "rtt",
@@ -168,27 +140,20 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
         "plant_to_controller",
         "controller_to_plant",
     ] {
-        let text = std::fs::read_to_string(dir.join(format!("{name}.hgrm"))).unwrap();
-        assert!(
-            text.starts_with("       Value     Percentile TotalCount 1/(1-Percentile)"),
-            "{name}"
-        );
-        assert!(text.contains("#[Max     ="), "{name}");
+        read_hgrm(&dir.join(format!("{name}.hgrm")));
     }
-    let rtt = std::fs::read_to_string(dir.join("rtt.hgrm")).unwrap();
+    let rtt = assert_hgrm(&dir.join("rtt.hgrm"));
     assert!(rtt.contains(&format!("Total count    = {n:>12}")), "{rtt}");
 
     // Figures from the recorded run.
-    let out = Command::new(bin("rrr-lab"))
-        .args(["plot", "--run", dir.to_str().unwrap()])
-        .env("FONTCONFIG_FILE", "/dev/null")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = run_bounded(
+        Command::new(bin("rrr-lab"))
+            .args(["plot", "--run", dir.to_str().unwrap()])
+            .env("FONTCONFIG_FILE", "/dev/null"),
+        "rrr-lab plot",
+        CLI_LIMIT,
     );
+    assert_success(&out, "rrr-lab plot");
     for fig in ["reference", "errors", "torques", "sliding", "latency"] {
         let png = std::fs::read(dir.join(format!("{fig}.png"))).unwrap();
         assert!(png.len() > 10_000 && &png[1..4] == b"PNG", "{fig}.png");
@@ -201,39 +166,24 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
     }
     let empty = t.out("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    let out = Command::new(bin("rrr-lab"))
-        .args(["plot", "--run", empty.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("holds no run"));
+    let out = rrr_lab::trio::run_cli(bin("rrr-lab"), &["plot", "--run", empty.to_str().unwrap()]);
+    assert!(assert_exit_2(&out, "rrr-lab plot of an empty dir").contains("holds no run"));
 }
 
 #[test]
 fn sigint_to_the_supervisor_leaves_complete_recordings() {
     let _g = serial();
     let t = Trio::new("sigint", &[]);
-    let dir = t.out("run");
-    let mut sup = t.spawn(
-        "supervisor",
-        &["--mode", "realtime", "--out", dir.to_str().unwrap()],
-    );
-    std::thread::sleep(Duration::from_millis(100));
-    let mut ctl = t.spawn("controller", &["--mode", "realtime"]);
-    let mut plant = t.spawn("plant", &["--mode", "realtime"]);
-    std::thread::sleep(Duration::from_millis(1500));
-    sup.signal(libc::SIGINT);
-    assert!(sup.wait(LIMIT).success(), "{}", sup.stderr_text());
-    for p in [&mut plant, &mut ctl] {
-        assert!(p.wait(LIMIT).success());
-    }
-    let k = ks(&trajectory(&dir));
+    let mut trio = t.start_and_signal(&t.out("run"), 1500, "supervisor", libc::SIGINT);
+    assert_all_ok(&trio.wait_all(LIMIT), "SIGINT to the supervisor");
+    let dir = &trio.out;
+    let k = ks(&trajectory(dir));
     assert!(
         k.len() > 1000 && k[0] == 0 && k.windows(2).all(|w| w[1] == w[0] + 1),
         "{} rows",
         k.len()
     );
-    assert_eq!(report(&dir).run.samples, k.len() as u64);
+    assert_eq!(report(dir).run.samples, k.len() as u64);
     let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
     let plant_msgs = mcap::MessageStream::new(&bytes)
         .unwrap()

@@ -3,30 +3,20 @@
 //! run.mcap, also after a safe stop switches the reference to the stop
 //! profile.
 
-use std::path::Path;
-use std::sync::Mutex;
-use std::time::Duration;
+use std::path::{Path, PathBuf};
 
 use rrr_common::report::Report;
-use rrr_lab::trio::{report, trajectory, Trio};
+use rrr_lab::trio::{report, serial, trajectory, Trio};
 
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-const LIMIT: Duration = Duration::from_secs(60);
-const ORDER: [&str; 3] = ["supervisor", "controller", "plant"];
-
-fn lockstep_run(t: &Trio, dir: &Path) {
-    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    for (name, st, err) in t.run(&ORDER, Duration::from_millis(100), "lockstep", dir, LIMIT) {
-        assert!(st.success(), "{name} exited {st}: {err}");
-    }
+fn lockstep_run(t: &Trio) -> PathBuf {
+    let _g = serial();
+    t.run_ok("lockstep", "run")
 }
 
 #[test]
 fn report_json_is_exactly_the_typed_report() {
     let t = Trio::new("golden", &[]);
-    let dir = t.out("run");
-    lockstep_run(&t, &dir);
+    let dir = lockstep_run(&t);
     let text = std::fs::read_to_string(dir.join("report.json")).unwrap();
     let written: serde_json::Value = serde_json::from_str(&text).unwrap();
     let typed = Report::from_json(&text).unwrap();
@@ -75,8 +65,7 @@ fn after_a_safe_stop_report_csv_and_mcap_agree_on_the_tracking_error() {
     // |e| > 0.1 mrad breaks the rule during the move: the supervisor
     // commands a safe stop and the controller's q_r becomes the stop profile.
     let t = Trio::new("one-e", &[("max_error = 0.05", "max_error = 0.0001")]);
-    let dir = t.out("run");
-    lockstep_run(&t, &dir);
+    let dir = lockstep_run(&t);
     let r = report(&dir);
     let stop = r.faults.safe_stop.as_ref().expect("a safe stop");
     assert!(stop.reason.contains("|e| above"), "{stop:?}");

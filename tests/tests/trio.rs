@@ -3,33 +3,28 @@
 //! These tests run one at a time (a lock), since realtime runs must not
 //! share the two cores with each other or with lockstep runs.
 
-use std::sync::Mutex;
 use std::time::Duration;
 
 use rrr_common::config::{ClockMode, ControlLaw};
 use rrr_common::report::PeerState;
 use rrr_lab::fixtures::default_config;
-use rrr_lab::trio::{ks, report, trajectory, Trio};
+use rrr_lab::trio::{
+    assert_all_ok, assert_bad_input, assert_latencies, assert_success, ks, report, run_bounded,
+    serial, trajectory, Running, Trio, LIMIT, ORDER,
+};
 use rrr_lab::{run, to_csv};
-
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-const LIMIT: Duration = Duration::from_secs(60);
-const ORDER: [&str; 3] = ["supervisor", "controller", "plant"];
-
-fn assert_all_ok(res: &[(String, std::process::ExitStatus, String); 3]) {
-    for (name, st, err) in res {
-        assert!(st.success(), "{name} exited {st}: {err}");
-        assert!(!err.contains("panicked"), "{name}: {err}");
-    }
-}
 
 fn in_process_csv() -> String {
     to_csv(&run(&default_config()).unwrap())
+}
+
+/// A lockstep run on `t`'s prefix again: the in-process trajectory, bit for bit.
+fn assert_the_next_run_matches(t: &Trio, what: &str) {
+    let again = t.run_ok("lockstep", "again");
+    assert!(
+        trajectory(&again) == in_process_csv(),
+        "{what}: the next run differs"
+    );
 }
 
 /// Rows identical up to the first realtime deadline miss (there are none
@@ -61,15 +56,7 @@ fn compare_until_first_miss(realtime: &str, reference: &str) -> (usize, Option<u
 fn realtime_run_meets_the_paper_and_matches_lockstep_and_in_process_bit_for_bit() {
     let _g = serial();
     let t = Trio::new("rt", &[]);
-    let rt_dir = t.out("realtime");
-    let res = t.run(
-        &ORDER,
-        Duration::from_millis(100),
-        "realtime",
-        &rt_dir,
-        LIMIT,
-    );
-    assert_all_ok(&res);
+    let rt_dir = t.run_ok("realtime", "realtime");
     let r = report(&rt_dir);
     eprintln!(
         "realtime timing: {}",
@@ -104,32 +91,11 @@ fn realtime_run_meets_the_paper_and_matches_lockstep_and_in_process_bit_for_bit(
         );
     }
     assert_eq!(r.processes.plant.exit, PeerState::EndOfRun);
-    let timing = &r.timing;
-    for (key, h) in [
-        ("tick_lateness_ns", &timing.tick_lateness_ns),
-        ("rtt_ns", &timing.rtt_ns),
-        ("controller_compute_ns", &timing.controller_compute_ns),
-        ("plant_to_controller_ns", &timing.plant_to_controller_ns),
-        ("controller_to_plant_ns", &timing.controller_to_plant_ns),
-    ] {
-        assert!(h.count > 0, "timing.{key} recorded nothing");
-        assert!(
-            h.p50 <= h.p99 && h.p99 <= h.p999 && h.p999 <= h.max,
-            "timing.{key}: {h:?}"
-        );
-    }
+    assert_latencies(&r.timing, "timing");
     let timing = std::fs::read_to_string(rt_dir.join("timing.csv")).unwrap();
     assert_eq!(timing.lines().count() as u64, n + 1);
 
-    let ls_dir = t.out("lockstep");
-    let res = t.run(
-        &ORDER,
-        Duration::from_millis(100),
-        "lockstep",
-        &ls_dir,
-        LIMIT,
-    );
-    assert_all_ok(&res);
+    let ls_dir = t.run_ok("lockstep", "lockstep");
     let lockstep = trajectory(&ls_dir);
     let reference = in_process_csv();
     assert!(
@@ -160,7 +126,7 @@ fn any_start_order_works() {
     for (i, order) in orders.iter().enumerate() {
         let dir = t.out(&format!("order{i}"));
         let res = t.run(order, Duration::from_millis(300), "lockstep", &dir, LIMIT);
-        assert_all_ok(&res);
+        assert_all_ok(&res, &format!("order {order:?}"));
         assert!(
             trajectory(&dir) == reference,
             "order {order:?}: trajectory differs from the in-process loop"
@@ -176,19 +142,21 @@ fn the_loop_runs_without_a_supervisor_and_one_can_join_late() {
         "late",
         &[("supervisor_wait = 3.0", "supervisor_wait = 0.0")],
     );
-    let mut ctl = t.spawn("controller", &["--mode", "realtime"]);
-    let mut plant = t.spawn("plant", &["--mode", "realtime"]);
+    let controller = t.spawn("controller", &["--mode", "realtime"]);
+    let plant = t.spawn("plant", &["--mode", "realtime"]);
     std::thread::sleep(Duration::from_millis(1500));
     let dir = t.out("late");
-    let mut sup = t.spawn(
+    let supervisor = t.spawn(
         "supervisor",
         &["--mode", "realtime", "--out", dir.to_str().unwrap()],
     );
-    for p in [&mut plant, &mut ctl, &mut sup] {
-        let st = p.wait(LIMIT);
-        let err = p.stderr_text();
-        assert!(st.success(), "{} exited {st}: {err}", p.name);
-    }
+    let mut trio = Running {
+        supervisor,
+        controller,
+        plant,
+        out: dir.clone(),
+    };
+    assert_all_ok(&trio.wait_all(LIMIT), "late supervisor");
     let r = report(&dir);
     assert!(r.faults.safe_stop.is_none(), "{:?}", r.faults);
     let n = default_config().samples();
@@ -222,30 +190,8 @@ fn sigterm_gives_each_process_a_clean_exit_and_complete_files() {
     for victim in ["plant", "controller", "supervisor"] {
         let t = Trio::new(&format!("term-{victim}"), &[]);
         let dir = t.out("run");
-        let mut sup = t.spawn(
-            "supervisor",
-            &["--mode", "realtime", "--out", dir.to_str().unwrap()],
-        );
-        std::thread::sleep(Duration::from_millis(100));
-        let mut ctl = t.spawn("controller", &["--mode", "realtime"]);
-        let mut plant = t.spawn("plant", &["--mode", "realtime"]);
-        std::thread::sleep(Duration::from_millis(1500));
-        let target = match victim {
-            "plant" => &plant,
-            "controller" => &ctl,
-            _ => &sup,
-        };
-        target.signal(libc::SIGTERM);
-        for p in [&mut plant, &mut ctl, &mut sup] {
-            let st = p.wait(LIMIT);
-            let err = p.stderr_text();
-            assert!(
-                st.success(),
-                "SIGTERM to {victim}: {} exited {st}: {err}",
-                p.name
-            );
-            assert!(!err.contains("panicked"), "{err}");
-        }
+        let mut trio = t.start_and_signal(&dir, 1500, victim, libc::SIGTERM);
+        assert_all_ok(&trio.wait_all(LIMIT), &format!("SIGTERM to {victim}"));
         // The record is complete: every k from 0 to the last one, once.
         let k = ks(&trajectory(&dir));
         assert_eq!(k[0], 0, "SIGTERM to {victim}");
@@ -295,21 +241,12 @@ fn nodes_with_prefix(prefix: &str) -> usize {
 fn after_sigkill_of_the_controller_a_restart_needs_no_cleanup() {
     let _g = serial();
     let t = Trio::new("kill", &[]);
-    let dir = t.out("killed");
-    let mut sup = t.spawn(
-        "supervisor",
-        &["--mode", "realtime", "--out", dir.to_str().unwrap()],
-    );
-    std::thread::sleep(Duration::from_millis(100));
-    let mut ctl = t.spawn("controller", &["--mode", "realtime"]);
-    let mut plant = t.spawn("plant", &["--mode", "realtime"]);
-    std::thread::sleep(Duration::from_millis(1000));
-    ctl.signal(libc::SIGKILL);
-    let _ = ctl.wait(LIMIT);
-    let st = plant.wait(LIMIT);
-    assert!(st.success(), "plant: {}", plant.stderr_text());
-    let _ = sup.wait(LIMIT);
-    let r = report(&dir);
+    let mut trio = t.start_and_signal(&t.out("killed"), 1000, "controller", libc::SIGKILL);
+    let _ = trio.controller.wait(LIMIT);
+    let st = trio.plant.wait(LIMIT);
+    assert!(st.success(), "plant: {}", trio.plant.stderr_text());
+    let _ = trio.supervisor.wait(LIMIT);
+    let r = report(&trio.out);
     assert!(
         r.timing.deadline_misses > 1000,
         "the plant kept its clock without the controller"
@@ -317,16 +254,7 @@ fn after_sigkill_of_the_controller_a_restart_needs_no_cleanup() {
     assert_eq!(r.processes.controller.exit, PeerState::Dead);
 
     // The same prefix again: stale resources of the dead node are cleaned up.
-    let again = t.out("again");
-    let res = t.run(
-        &ORDER,
-        Duration::from_millis(100),
-        "lockstep",
-        &again,
-        LIMIT,
-    );
-    assert_all_ok(&res);
-    assert!(trajectory(&again) == in_process_csv());
+    assert_the_next_run_matches(&t, "after SIGKILL of the controller");
 }
 
 #[test]
@@ -350,12 +278,8 @@ fn bad_flags_exit_2_with_one_clear_line() {
             "--out /proc/rrr-forbidden/run: cannot create directory",
         ),
     ] {
-        let mut p = t.spawn(role, &args);
-        let st = p.wait(Duration::from_secs(10));
-        let err = p.stderr_text();
-        assert_eq!(st.code(), Some(2), "{role}: {err}");
-        assert!(err.contains(want), "{role}: {err}");
-        assert_eq!(err.trim().lines().count(), 1, "{role}: {err}");
+        let out = run_bounded(&mut t.command(role, &args), role, Duration::from_secs(10));
+        assert_bad_input(&out, role, want);
     }
 }
 
@@ -374,15 +298,13 @@ fn calibrating_from_a_lockstep_pd_run_reproduces_the_default_mu() {
         procs.push(t.spawn(role, &args));
         std::thread::sleep(Duration::from_millis(50));
     }
-    for p in procs.iter_mut() {
-        let ok = p.wait(LIMIT).success();
-        let err = p.stderr_text();
-        assert!(ok, "{}: {err}", p.name);
-    }
+    let res: Vec<_> = procs.iter_mut().map(|p| p.finish(LIMIT)).collect();
+    assert_all_ok(&res, "lockstep pd run");
     assert_eq!(report(&dir).run.controller, ControlLaw::Pd);
     let calibrated = t.dir.join("calibrated.toml");
-    let st = std::process::Command::new(rrr_lab::trio::bin("rrr-controller"))
-        .args([
+    let st = rrr_lab::trio::run_cli(
+        rrr_lab::trio::bin("rrr-controller"),
+        &[
             "calibrate",
             "--run",
             &out,
@@ -390,14 +312,9 @@ fn calibrating_from_a_lockstep_pd_run_reproduces_the_default_mu() {
             t.config.to_str().unwrap(),
             "--out",
             calibrated.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
+        ],
     );
+    assert_success(&st, "rrr-controller calibrate");
     let cal = rrr_common::Config::load(&calibrated).unwrap();
     let def = default_config();
     assert_eq!(cal.controller.dsmc.mu, def.controller.dsmc.mu);
@@ -411,39 +328,18 @@ fn calibrating_from_a_lockstep_pd_run_reproduces_the_default_mu() {
 #[test]
 fn after_sigkill_of_the_plant_or_a_hung_controller_the_next_run_works() {
     let _g = serial();
-    for case in ["kill-plant", "hang-controller"] {
+    for (case, role, sig) in [
+        ("kill-plant", "plant", libc::SIGKILL),
+        ("hang-controller", "controller", libc::SIGSTOP),
+    ] {
         let t = Trio::new(case, &[]);
         let dir = t.out("faulty");
-        let mut sup = t.spawn(
-            "supervisor",
-            &["--mode", "realtime", "--out", dir.to_str().unwrap()],
-        );
-        std::thread::sleep(Duration::from_millis(100));
-        let mut ctl = t.spawn("controller", &["--mode", "realtime"]);
-        let mut plant = t.spawn("plant", &["--mode", "realtime"]);
-        std::thread::sleep(Duration::from_millis(1000));
-        if case == "kill-plant" {
-            plant.signal(libc::SIGKILL);
-        } else {
-            ctl.signal(libc::SIGSTOP);
+        let mut trio = t.start_and_signal(&dir, 1000, role, sig);
+        if sig == libc::SIGSTOP {
             std::thread::sleep(Duration::from_millis(200));
-            ctl.signal(libc::SIGCONT);
+            trio.get(role).signal(libc::SIGCONT);
         }
-        for p in [&mut plant, &mut ctl, &mut sup] {
-            let _ = p.wait(LIMIT);
-        }
-        let again = t.out("again");
-        let res = t.run(
-            &ORDER,
-            Duration::from_millis(100),
-            "lockstep",
-            &again,
-            LIMIT,
-        );
-        assert_all_ok(&res);
-        assert!(
-            trajectory(&again) == in_process_csv(),
-            "{case}: the next run differs"
-        );
+        let _ = trio.wait_all(LIMIT);
+        assert_the_next_run_matches(&t, case);
     }
 }
