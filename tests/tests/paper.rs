@@ -3,14 +3,13 @@
 //! paper, and Fig. 1's data cross at β = (√2 − 1)/Ts ≈ 414.21. Alone in its
 //! file, so no other trio runs in this binary while its realtime runs go.
 
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Output};
+use std::time::Duration;
 
 use rrr_common::config::{ClockMode, ControlLaw};
 use rrr_lab::fixtures::repo_root;
-use rrr_lab::trio::{bin, bin_dir, report};
+use rrr_lab::trio::{bin, bin_dir, report, run_bounded};
 
 /// The script's own bound is a few minutes of child timeouts; this one is the test's.
 const LIMIT: Duration = Duration::from_secs(600);
@@ -19,56 +18,20 @@ fn script() -> PathBuf {
     repo_root().join("scripts/reproduce-paper.sh")
 }
 
-/// Run the script in its own process group; on overrun kill the group and fail.
+/// Run the script in its own process group; on overrun stop the group and fail.
 fn run_script(args: &[&str]) -> Output {
     for b in ["rrr-plant-sim", "rrr-controller", "rrr-supervisor"] {
         bin(b);
     }
-    let mut child = Command::new("bash")
-        .arg(script())
-        .args(args)
-        .env("RRR_BIN_DIR", bin_dir())
-        .current_dir(repo_root())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .process_group(0)
-        .spawn()
-        .expect("spawn bash scripts/reproduce-paper.sh");
-    let pid = child.id() as i32;
-    // Drain the pipes on threads so a chatty child cannot block.
-    let mut out = child.stdout.take().unwrap();
-    let mut err = child.stderr.take().unwrap();
-    let t_out = std::thread::spawn(move || {
-        let mut s = Vec::new();
-        std::io::Read::read_to_end(&mut out, &mut s).ok();
-        s
-    });
-    let t_err = std::thread::spawn(move || {
-        let mut s = Vec::new();
-        std::io::Read::read_to_end(&mut err, &mut s).ok();
-        s
-    });
-    let start = Instant::now();
-    let status = loop {
-        if let Some(st) = child.try_wait().expect("try_wait") {
-            break st;
-        }
-        if start.elapsed() > LIMIT {
-            // Our own child's process group.
-            rrr_common::rt::send_signal(-pid, libc::SIGTERM);
-            std::thread::sleep(Duration::from_secs(3));
-            rrr_common::rt::send_signal(-pid, libc::SIGKILL);
-            let _ = child.wait();
-            panic!("reproduce-paper.sh did not finish within {LIMIT:?}");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    Output {
-        status,
-        stdout: t_out.join().unwrap_or_default(),
-        stderr: t_err.join().unwrap_or_default(),
-    }
+    run_bounded(
+        Command::new("bash")
+            .arg(script())
+            .args(args)
+            .env("RRR_BIN_DIR", bin_dir())
+            .current_dir(repo_root()),
+        "reproduce-paper.sh",
+        LIMIT,
+    )
 }
 
 fn read(path: &Path) -> String {
