@@ -3,6 +3,7 @@
 
 use rrr_common::Config;
 use rrr_lab::fixtures::default_config_path;
+use rrr_lab::trio::{assert_bad_input, assert_success, bin, run_cli};
 
 fn default_text() -> String {
     std::fs::read_to_string(default_config_path()).unwrap()
@@ -272,19 +273,7 @@ fn an_unreadable_file_is_named() {
 
 /// `rrr-lab` with `args`, through the real binary.
 fn lab(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(rrr_lab::trio::bin("rrr-lab"))
-        .args(args)
-        .output()
-        .expect("spawn rrr-lab")
-}
-
-/// One error line, exit code 2, naming `want`.
-fn assert_lab_bad_input(args: &[&str], want: &str) {
-    let out = lab(args);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-    assert!(err.contains(want), "{args:?}: want {want:?} in {err}");
-    assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+    run_cli(bin("rrr-lab"), args)
 }
 
 #[test]
@@ -303,11 +292,7 @@ fn lab_config_writes_the_edited_file_with_its_comments_and_prints_values() {
         "--out",
         path.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out, "rrr-lab config --out");
     let text = std::fs::read_to_string(&path).unwrap();
     let original = std::fs::read_to_string(default_config_path()).unwrap();
     assert!(
@@ -319,31 +304,32 @@ fn lab_config_writes_the_edited_file_with_its_comments_and_prints_values() {
     assert_eq!(c.timing.mode, rrr_common::config::ClockMode::Lockstep);
     assert_eq!(c.rt.controller.core, 1);
 
-    let out = lab(&[
+    // Each --get prints its value in TOML syntax, one line each, in order.
+    let gets = [
+        ("reference.dwell_after", "16.5"),
+        ("rt.controller.core", "1"),
+        ("timing.mode", "\"lockstep\""),
+    ];
+    let edited = path.to_str().unwrap();
+    let mut args = vec![
         "config",
         "--config",
-        path.to_str().unwrap(),
+        edited,
         "--set",
         "reference.dwell_after=16.5",
-        "--get",
-        "reference.dwell_after",
-        "--get",
-        "rt.controller.core",
-        "--get",
-        "timing.mode",
-    ]);
+    ];
+    for (key, _) in gets {
+        args.extend(["--get", key]);
+    }
+    let out = lab(&args);
     let _ = std::fs::remove_file(&path);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert_eq!(
-        String::from_utf8_lossy(&out.stdout),
-        "16.5\n1\n\"lockstep\"\n"
-    );
-    assert_lab_bad_input(
-        &["config", "--config", cfg, "--get", "reference.nope"],
+    assert_success(&out, "rrr-lab config --get");
+    let want: String = gets.iter().map(|(_, value)| format!("{value}\n")).collect();
+    assert_eq!(String::from_utf8_lossy(&out.stdout), want);
+    let args = ["config", "--config", cfg, "--get", "reference.nope"];
+    assert_bad_input(
+        &lab(&args),
+        &format!("{args:?}"),
         "--get reference.nope: the config has no reference.nope",
     );
 }
