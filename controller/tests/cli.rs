@@ -1,21 +1,17 @@
 //! `rrr-controller gains` through the real binary.
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn default_config() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/default.toml")
-}
+use rrr_lab::fixtures::default_config_path;
+use rrr_lab::trio::{assert_bad_input, assert_exit_2, run_cli, success_json};
 
 fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rrr-controller"))
-        .args(args)
-        .output()
-        .expect("spawn rrr-controller")
+    run_cli(env!("CARGO_BIN_EXE_rrr-controller"), args)
 }
 
 fn temp_config(name: &str, edit: impl Fn(String) -> String) -> PathBuf {
-    let text = std::fs::read_to_string(default_config()).unwrap();
+    let text = std::fs::read_to_string(default_config_path()).unwrap();
     let path = std::env::temp_dir().join(format!(
         "rrr-controller-cli-{}-{name}.toml",
         std::process::id()
@@ -26,14 +22,8 @@ fn temp_config(name: &str, edit: impl Fn(String) -> String) -> PathBuf {
 
 #[test]
 fn gains_prints_every_field_per_joint() {
-    let cfg = default_config();
-    let out = run(&["gains", "--config", cfg.to_str().unwrap()]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let cfg = default_config_path();
+    let v = success_json(&run(&["gains", "--config", cfg.to_str().unwrap()]), "gains");
     assert_eq!(v["Ts"], 0.001);
     let joints = v["joints"].as_array().unwrap();
     assert_eq!(joints.len(), 3);
@@ -71,10 +61,10 @@ fn gains_prints_every_field_per_joint() {
 
 #[test]
 fn beta_sweep_prints_fig1_with_the_crossing_at_414() {
-    let cfg = default_config();
+    let cfg = default_config_path();
     let cfg = cfg.to_str().unwrap();
     let out = run(&["gains", "--config", cfg, "--beta-sweep", "--json"]);
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = success_json(&out, "gains --beta-sweep --json");
     assert!((v["crossing_beta"].as_f64().unwrap() - 414.2136).abs() < 1e-3);
     let rows = v["rows"].as_array().unwrap();
     assert!(rows.len() > 50);
@@ -118,30 +108,19 @@ fn bad_config_gives_one_line_and_exit_code_2() {
         let path = temp_config(name, edit);
         let out = run(&["gains", "--config", path.to_str().unwrap()]);
         let _ = std::fs::remove_file(&path);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
-        assert!(err.contains(want), "{name}: {err}");
-        assert!(!err.contains("panicked"), "{name}: {err}");
-        assert_eq!(err.trim().lines().count(), 1, "{name}: {err}");
+        assert_bad_input(&out, name, want);
     }
-    let out = run(&["gains", "--config", "/nonexistent.toml"]);
-    assert_eq!(out.status.code(), Some(2));
-    let out = run(&["gains", "--no-such-flag"]);
-    assert_eq!(out.status.code(), Some(2));
-}
-
-/// One error line, exit code 2, naming `want`.
-fn assert_bad_input(args: &[&str], want: &str) {
-    let out = run(args);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-    assert!(err.contains(want), "{args:?}: want {want:?} in {err}");
-    assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+    for args in [
+        ["gains", "--config", "/nonexistent.toml"].as_slice(),
+        &["gains", "--no-such-flag"],
+    ] {
+        assert_exit_2(&run(args), &format!("{args:?}"));
+    }
 }
 
 #[test]
 fn set_changes_the_gains_and_a_bad_set_exits_2_naming_it() {
-    let cfg = default_config();
+    let cfg = default_config_path();
     let cfg = cfg.to_str().unwrap();
     let out = run(&[
         "gains",
@@ -152,12 +131,7 @@ fn set_changes_the_gains_and_a_bad_set_exits_2_naming_it() {
         "--set",
         "controller.dsmc.lambda_d=[1.0, 1.0, 1.0]",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = success_json(&out, "gains --set");
     for j in v["joints"].as_array().unwrap() {
         assert_eq!(j["beta"], 7.0);
         assert_eq!(j["lambda_p"], 7.0);
@@ -171,73 +145,52 @@ fn set_changes_the_gains_and_a_bad_set_exits_2_naming_it() {
         "--beta-sweep",
         "--json",
     ]);
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = success_json(&out, "gains --set timing.ts --beta-sweep --json");
     assert_eq!(v["Ts"], 0.0008);
 
-    assert_bad_input(
-        &[
-            "gains",
-            "--config",
-            cfg,
-            "--set",
+    for (set, want) in [
+        (
             "controller.dsmc.lambdap=[7,7,7]",
-        ],
-        "--set controller.dsmc.lambdap=[7,7,7]: the config has no controller.dsmc.lambdap",
-    );
-    assert_bad_input(
-        &[
-            "gains",
-            "--config",
-            cfg,
-            "--set",
+            "--set controller.dsmc.lambdap=[7,7,7]: the config has no controller.dsmc.lambdap",
+        ),
+        (
             "controller.dsmc.lambda_p=\"fast\"",
-        ],
-        "--set controller.dsmc.lambda_p=\"fast\": invalid type: string \"fast\"",
-    );
-    assert_bad_input(
-        &[
-            "gains",
-            "--config",
-            cfg,
-            "--set",
+            "--set controller.dsmc.lambda_p=\"fast\": invalid type: string \"fast\"",
+        ),
+        (
             "controller.dsmc.lambda_p=[7,7",
-        ],
-        "'[7,7' is not a TOML value",
-    );
+            "'[7,7' is not a TOML value",
+        ),
+    ] {
+        let out = run(&["gains", "--config", cfg, "--set", set]);
+        assert_bad_input(&out, set, want);
+    }
+    let calibrate = [
+        "calibrate",
+        "--run",
+        "/nonexistent",
+        "--out",
+        "/tmp/x.toml",
+        "--config",
+        cfg,
+        "--set",
+        "observer.q=1",
+    ];
     assert_bad_input(
-        &[
-            "calibrate",
-            "--run",
-            "/nonexistent",
-            "--out",
-            "/tmp/x.toml",
-            "--config",
-            cfg,
-            "--set",
-            "observer.q=1",
-        ],
+        &run(&calibrate),
+        "calibrate --set observer.q=1",
         "--set observer.q=1: the config has no observer.q",
     );
     // A valid TOML edit that breaks a rule names the field, the file and the edit.
-    assert_bad_input(
-        &[
-            "gains",
-            "--config",
-            cfg,
-            "--set",
-            "controller.dsmc.lambda_p=[5,-5,5]",
-        ],
+    let set = "controller.dsmc.lambda_p=[5,-5,5]";
+    let err = assert_bad_input(
+        &run(&["gains", "--config", cfg, "--set", set]),
+        set,
         "beta must be > 0 (eq. 23)",
     );
-    assert_bad_input(
-        &[
-            "gains",
-            "--config",
-            cfg,
-            "--set",
-            "controller.dsmc.lambda_p=[5,-5,5]",
-        ],
-        "with --set controller.dsmc.lambda_p=[5,-5,5]]",
+    assert!(
+        err.contains("with --set controller.dsmc.lambda_p=[5,-5,5]]"),
+        "{err}"
     );
 }
 
@@ -256,17 +209,13 @@ fn calibrate_takes_set_and_sets_sigma_by_condition_vi_for_the_edited_lambda() {
         "--run",
         dir.to_str().unwrap(),
         "--config",
-        default_config().to_str().unwrap(),
+        default_config_path().to_str().unwrap(),
         "--set",
         "controller.dsmc.lambda_p=[50, 50, 50]",
         "--out",
         out_cfg.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    rrr_lab::trio::assert_success(&out, "calibrate --set");
     let text = std::fs::read_to_string(&out_cfg).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
     assert!(

@@ -1,20 +1,22 @@
 //! `rrr-plant-sim model` through the real binary.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
 use nalgebra::{Matrix3, Vector3};
 use rrr_common::{Config, Robot};
-
-fn default_config() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/default.toml")
-}
+use rrr_lab::fixtures::default_config_path;
+use rrr_lab::trio::{assert_bad_input, assert_exit_2, run_cli, success_json};
 
 fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rrr-plant-sim"))
-        .args(args)
-        .output()
-        .expect("spawn rrr-plant-sim")
+    run_cli(env!("CARGO_BIN_EXE_rrr-plant-sim"), args)
+}
+
+/// `model --config <default> <extra>`: its JSON.
+fn model(extra: &[&str]) -> serde_json::Value {
+    let cfg = default_config_path();
+    let mut args = vec!["model", "--config", cfg.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    success_json(&run(&args), &format!("{args:?}"))
 }
 
 fn vec3(v: &serde_json::Value) -> Vector3<f64> {
@@ -23,24 +25,7 @@ fn vec3(v: &serde_json::Value) -> Vector3<f64> {
 
 #[test]
 fn model_prints_m_bias_friction_and_tau() {
-    let cfg = default_config();
-    let out = run(&[
-        "model",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--q",
-        "0.1,-0.4,1.2",
-        "--qd",
-        "-1,0.5,2",
-        "--qdd",
-        "3,-2,1",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = model(&["--q", "0.1,-0.4,1.2", "--qd", "-1,0.5,2", "--qdd", "3,-2,1"]);
     let m = Matrix3::from_fn(|i, j| v["M"][i][j].as_f64().unwrap());
     let (bias, friction, tau) = (vec3(&v["bias"]), vec3(&v["friction"]), vec3(&v["tau"]));
     let qdd = Vector3::new(3.0, -2.0, 1.0);
@@ -48,7 +33,7 @@ fn model_prints_m_bias_friction_and_tau() {
     assert!((m - m.transpose()).norm() < 1e-12);
 
     // The same numbers as the library, rotor inertias included.
-    let robot = Robot::from_config(&Config::load(&cfg).unwrap().robot);
+    let robot = Robot::from_config(&Config::load(&default_config_path()).unwrap().robot);
     let q = Vector3::new(0.1, -0.4, 1.2);
     let qd = Vector3::new(-1.0, 0.5, 2.0);
     assert!((robot.mass_matrix(&q) - m).norm() < 1e-12);
@@ -69,28 +54,18 @@ fn bad_vectors_and_configs_exit_2_without_panicking() {
         vec!["model"],
         vec!["model", "--q", "0,0,0", "--config", "/nonexistent.toml"],
     ] {
-        let out = run(&args);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert_exit_2(&run(&args), &format!("{args:?}"));
     }
 }
 
 #[test]
 fn set_edits_the_model_and_bad_sets_exit_2_with_one_line() {
-    let cfg = default_config();
+    let cfg = default_config_path();
     let cfg = cfg.to_str().unwrap();
     let m11 = |extra: &[&str]| {
-        let mut args = vec!["model", "--config", cfg, "--q", "0,0,0"];
-        args.extend_from_slice(extra);
-        let out = run(&args);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-        v["M"][0][0].as_f64().unwrap()
+        model(&[&["--q", "0,0,0"], extra].concat())["M"][0][0]
+            .as_f64()
+            .unwrap()
     };
     let heavier = m11(&["--set", "robot.rotor_inertia=[0.5, 0.02, 0.008]"]);
     assert!((heavier - m11(&[]) - 0.42).abs() < 1e-12, "{heavier}");
@@ -124,10 +99,6 @@ fn set_edits_the_model_and_bad_sets_exit_2_with_one_line() {
             "robot.link is a list of 3 tables",
         ),
     ] {
-        let out = run(&args);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains(want), "{args:?}: want {want:?} in {err}");
-        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert_bad_input(&run(&args), &format!("{args:?}"), want);
     }
 }
