@@ -3,94 +3,14 @@
 //! .hgrm files and bench.md; bad flags exit 2 with one line. No wall-clock
 //! number is asserted: only that every measurement is there.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
 use rrr_bench::report::BenchReport;
-use rrr_common::report::Percentiles;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("workspace root")
-        .to_path_buf()
-}
-
-/// `target/<profile>/`, where this build put every workspace binary.
-fn bin_dir() -> PathBuf {
-    let exe = std::env::current_exe().expect("current_exe");
-    exe.parent()
-        .and_then(Path::parent)
-        .expect("target/<profile>/deps/<test>")
-        .to_path_buf()
-}
-
-fn bin(name: &str) -> PathBuf {
-    let p = bin_dir().join(name);
-    assert!(
-        p.exists(),
-        "{} is not built: run `cargo test --release --workspace`",
-        p.display()
-    );
-    p
-}
-
-/// Wait up to `limit`; past it SIGTERM (the script's trap stops its
-/// children), then SIGKILL, and fail.
-fn wait_bounded(child: &mut Child, what: &str, limit: Duration) -> ExitStatus {
-    let start = Instant::now();
-    loop {
-        if let Some(st) = child.try_wait().expect("try_wait") {
-            return st;
-        }
-        if start.elapsed() > limit {
-            rrr_common::rt::send_signal(child.id() as i32, libc::SIGTERM);
-            std::thread::sleep(Duration::from_secs(10));
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("{what} did not finish within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-fn run_bounded(cmd: &mut Command, what: &str, limit: Duration) -> Output {
-    let mut child = cmd
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn");
-    wait_bounded(&mut child, what, limit);
-    child.wait_with_output().expect("output")
-}
-
-/// {count, p50, p99, p999, max, mean} with samples in it, in order.
-fn assert_percentiles(p: &Percentiles, what: &str) {
-    assert!(p.count > 0, "{what} recorded nothing: {p:?}");
-    assert!(
-        p.p50 <= p.p99 && p.p99 <= p.p999 && p.p999 <= p.max,
-        "{what} out of order: {p:?}"
-    );
-    assert!(p.mean > 0.0, "{what}: {p:?}");
-}
-
-fn assert_hgrm(path: &Path) {
-    let t = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert!(
-        t.starts_with("       Value     Percentile TotalCount 1/(1-Percentile)"),
-        "{}: {t}",
-        path.display()
-    );
-    assert!(
-        t.lines()
-            .any(|l| l.split_whitespace().nth(1) == Some("1.000000000000")),
-        "{} has no 100 % row",
-        path.display()
-    );
-    assert!(t.contains("#[Max     ="), "{}", path.display());
-}
+use rrr_lab::fixtures::repo_root as root;
+use rrr_lab::trio::{
+    assert_hgrm, assert_latencies, assert_percentiles, bin, bin_dir, report, run_bounded, CLI_LIMIT,
+};
 
 #[test]
 fn the_script_runs_end_to_end_and_bench_json_has_every_field() {
@@ -159,15 +79,26 @@ fn the_script_runs_end_to_end_and_bench_json_has_every_field() {
     let timer = base.timer.as_ref().expect("timer baseline");
     assert_percentiles(&timer.tick_lateness_ns, &format!("baseline.{v}.timer"));
     let trio = doc.trio[v].as_ref().expect("trio result");
-    for (k, p) in [
-        ("tick_lateness_ns", &trio.tick_lateness_ns),
-        ("rtt_ns", &trio.rtt_ns),
-        ("controller_compute_ns", &trio.controller_compute_ns),
-        ("plant_to_controller_ns", &trio.plant_to_controller_ns),
-        ("controller_to_plant_ns", &trio.controller_to_plant_ns),
-    ] {
-        assert_percentiles(p, &format!("trio.{v}.{k}"));
-    }
+    // The trio's latencies are those of its report.json, each with samples, in order.
+    let timing = report(&out.join(format!("trio-{v}"))).timing;
+    assert_latencies(&timing, &format!("trio-{v}/report.json"));
+    assert_eq!(
+        [
+            &trio.tick_lateness_ns,
+            &trio.rtt_ns,
+            &trio.controller_compute_ns,
+            &trio.plant_to_controller_ns,
+            &trio.controller_to_plant_ns,
+        ],
+        [
+            &timing.tick_lateness_ns,
+            &timing.rtt_ns,
+            &timing.controller_compute_ns,
+            &timing.plant_to_controller_ns,
+            &timing.controller_to_plant_ns,
+        ],
+        "trio.{v} in bench.json"
+    );
     assert_eq!(trio.samples, 4501);
     let r = &doc.ratios[v];
     for (k, x) in [
@@ -194,11 +125,7 @@ fn the_script_runs_end_to_end_and_bench_json_has_every_field() {
 }
 
 fn assert_bad_input(cmd: &mut Command, what: &str, want: &str) {
-    let o = run_bounded(cmd, what, Duration::from_secs(30));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{what}: {err}");
-    assert!(err.contains(want), "{what}: want {want:?} in {err:?}");
-    assert_eq!(err.trim().lines().count(), 1, "{what}: {err}");
+    rrr_lab::trio::assert_bad_input(&run_bounded(cmd, what, CLI_LIMIT), what, want);
 }
 
 #[test]
