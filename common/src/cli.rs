@@ -502,6 +502,13 @@ mod tests {
         crate::config::PAPER_TOML.to_string()
     }
 
+    /// `--set set` fails with one line that contains `want`.
+    fn assert_rejected(text: &str, set: &str, want: &str) {
+        let e = edit_config_text(text, &sets(&[set])).unwrap_err();
+        assert!(e.contains(want), "{set}: {e}");
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
+
     fn sets(s: &[&str]) -> Vec<String> {
         s.iter().map(|s| s.to_string()).collect()
     }
@@ -590,9 +597,7 @@ mod tests {
             ("timing.ts", "--set timing.ts: must be SECTION.KEY=VALUE"),
             ("timing..ts=1", "'timing..ts' is not a SECTION.KEY path"),
         ] {
-            let e = edit_config_text(&text, &sets(&[set])).unwrap_err();
-            assert!(e.contains(want), "{set}: {e}");
-            assert_eq!(e.lines().count(), 1, "{e}");
+            assert_rejected(&text, set, want);
         }
     }
 
@@ -608,9 +613,7 @@ mod tests {
             ("controller.dsmc.lambda_p=[5,\"a\",5]", "--set controller.dsmc.lambda_p=[5,\"a\",5]: invalid type"),
             ("plant.substeps=2.5", "--set plant.substeps=2.5: invalid type: floating point"),
         ] {
-            let e = edit_config_text(&text, &sets(&[set])).unwrap_err();
-            assert!(e.contains(want), "{set}: {e}");
-            assert_eq!(e.lines().count(), 1, "{e}");
+            assert_rejected(&text, set, want);
         }
     }
 

@@ -175,18 +175,22 @@ impl FaultPlan {
     #[inline]
     pub fn drop_sample(&self, k: u64) -> bool {
         let f = &self.f;
-        in_burst(k, f.drop_samples_at, f.drop_samples_burst)
-            || (f.drop_samples_rate > 0.0
-                && fault_draw(f.seed, STREAM_DROP_SAMPLE, k) < f.drop_samples_rate)
+        let rate = (f.drop_samples_rate, STREAM_DROP_SAMPLE);
+        self.dropped(k, (f.drop_samples_at, f.drop_samples_burst), rate)
     }
 
     /// Plant: τ(k) is lost on arrival.
     #[inline]
     pub fn drop_command(&self, k: u64) -> bool {
         let f = &self.f;
-        in_burst(k, f.drop_commands_at, f.drop_commands_burst)
-            || (f.drop_commands_rate > 0.0
-                && fault_draw(f.seed, STREAM_DROP_COMMAND, k) < f.drop_commands_rate)
+        let rate = (f.drop_commands_rate, STREAM_DROP_COMMAND);
+        self.dropped(k, (f.drop_commands_at, f.drop_commands_burst), rate)
+    }
+
+    /// In the burst (from, length), or drawn at the rate from its own stream.
+    #[inline]
+    fn dropped(&self, k: u64, (at, len): (u64, u64), (rate, stream): (f64, u64)) -> bool {
+        in_burst(k, at, len) || (rate > 0.0 && fault_draw(self.f.seed, stream, k) < rate)
     }
 
     /// Plant: the measurement delay that takes effect at k (p + extra_delay

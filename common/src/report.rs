@@ -143,6 +143,29 @@ pub struct TimingReport {
     pub late_commands: u64,
 }
 
+/// The trio's five latencies, by the stem of their report field and `.hgrm` file.
+pub const LATENCIES: [&str; 5] = [
+    "tick_lateness",
+    "rtt",
+    "controller_compute",
+    "plant_to_controller",
+    "controller_to_plant",
+];
+
+impl TimingReport {
+    /// The [`LATENCIES`] with their percentiles.
+    pub fn latencies(&self) -> [(&'static str, &Percentiles); 5] {
+        let p = [
+            &self.tick_lateness_ns,
+            &self.rtt_ns,
+            &self.controller_compute_ns,
+            &self.plant_to_controller_ns,
+            &self.controller_to_plant_ns,
+        ];
+        core::array::from_fn(|i| (LATENCIES[i], p[i]))
+    }
+}
+
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SlidingReport {
     pub joints: [JointSliding; N_JOINTS],

@@ -293,14 +293,8 @@ pub fn assert_percentiles(p: &Percentiles, what: &str) {
 /// The trio's five latencies of `report.json` (`what`.<field>), each by
 /// `assert_percentiles`.
 pub fn assert_latencies(t: &TimingReport, what: &str) {
-    for (key, p) in [
-        ("tick_lateness_ns", &t.tick_lateness_ns),
-        ("rtt_ns", &t.rtt_ns),
-        ("controller_compute_ns", &t.controller_compute_ns),
-        ("plant_to_controller_ns", &t.plant_to_controller_ns),
-        ("controller_to_plant_ns", &t.controller_to_plant_ns),
-    ] {
-        assert_percentiles(p, &format!("{what}.{key}"));
+    for (key, p) in t.latencies() {
+        assert_percentiles(p, &format!("{what}.{key}_ns"));
     }
 }
 

@@ -15,8 +15,8 @@ use rrr_common::config::{ClockMode, ControlLaw, SafetyConfig};
 use rrr_common::msg::*;
 use rrr_common::record::{self, TrajectoryRow};
 use rrr_common::report::{
-    ControllerDetected, FaultsReport, JointSliding, ObserverReport, Percentiles, ProcessReport,
-    Processes, Report, RunInfo, SafeStop, SlidingReport, TimingReport, TrackingReport,
+    FaultsReport, JointSliding, ObserverReport, Percentiles, ProcessReport, Processes, Report,
+    RunInfo, SafeStop, SlidingReport, TimingReport, TrackingReport,
 };
 use rrr_common::{hgrm, Config};
 
@@ -49,6 +49,20 @@ pub struct Timing {
     pub wake_latency: Latency,
 }
 
+impl Timing {
+    /// The histograms of [`rrr_common::report::LATENCIES`], by name.
+    pub fn latencies(&self) -> [(&'static str, &Latency); 5] {
+        let h = [
+            &self.tick_lateness,
+            &self.rtt,
+            &self.compute,
+            &self.plant_to_controller,
+            &self.controller_to_plant,
+        ];
+        core::array::from_fn(|i| (rrr_common::report::LATENCIES[i], h[i]))
+    }
+}
+
 /// Ingests telemetry of one run.
 pub struct Monitor {
     /// The experiment config, as run (written beside the recordings).
@@ -61,8 +75,8 @@ pub struct Monitor {
     pub controller: Vec<Option<ControllerTelemetry>>,
     last_plant_seq: Option<u64>,
     last_controller_seq: Option<u64>,
-    pub lost_plant_telemetry: u64,
-    pub lost_controller_telemetry: u64,
+    /// Accumulated straight into the report's `faults` section.
+    pub faults: FaultsReport,
     pub timing: Timing,
     pub deadline_misses: u64,
     pub longest_miss_run: u64,
@@ -74,14 +88,6 @@ pub struct Monitor {
     pub last_controller_k: Option<u64>,
     pub plant_allocations: u64,
     pub controller_allocations: u64,
-    pub unsupervised_ticks: u64,
-    pub dropped_samples: u64,
-    pub dropped_commands: u64,
-    pub rejected_commands: u64,
-    pub brake_k: Option<u64>,
-    pub controller_safe_stop_k: Option<u64>,
-    pub safe_stop: Option<SafeStop>,
-    pub controller_detected: Option<ControllerDetected>,
     safety: SafetyConfig,
     miss_ks: std::collections::VecDeque<u64>,
     outside_run: [u32; 3],
@@ -102,8 +108,7 @@ impl Monitor {
             controller: vec![None; n],
             last_plant_seq: None,
             last_controller_seq: None,
-            lost_plant_telemetry: 0,
-            lost_controller_telemetry: 0,
+            faults: FaultsReport::default(),
             timing: Timing::default(),
             deadline_misses: 0,
             longest_miss_run: 0,
@@ -115,14 +120,6 @@ impl Monitor {
             last_controller_k: None,
             plant_allocations: 0,
             controller_allocations: 0,
-            unsupervised_ticks: 0,
-            dropped_samples: 0,
-            dropped_commands: 0,
-            rejected_commands: 0,
-            brake_k: None,
-            controller_safe_stop_k: None,
-            safe_stop: None,
-            controller_detected: None,
             safety: cfg.safety.clone(),
             miss_ks: std::collections::VecDeque::new(),
             outside_run: [0; 3],
@@ -133,8 +130,8 @@ impl Monitor {
 
     /// Latch the first safe-stop reason (the policy of the fault issue).
     pub fn trigger(&mut self, k: u64, reason: impl Into<String>, joint: Option<usize>) {
-        if self.safety.supervisor_policy && self.safe_stop.is_none() {
-            self.safe_stop = Some(SafeStop {
+        if self.safety.supervisor_policy && self.faults.safe_stop.is_none() {
+            self.faults.safe_stop = Some(SafeStop {
                 k,
                 reason: reason.into(),
                 joint,
@@ -223,14 +220,14 @@ impl Monitor {
     }
 
     pub fn ingest_plant(&mut self, m: &PlantTelemetry) {
-        self.lost_plant_telemetry += Self::gap(&mut self.last_plant_seq, m.seq);
+        self.faults.lost_plant_telemetry += Self::gap(&mut self.last_plant_seq, m.seq);
         self.plant_allocations = self.plant_allocations.max(m.loop_allocations);
         self.late_commands = self.late_commands.max(m.late_commands);
-        self.dropped_samples = self.dropped_samples.max(m.dropped_samples);
-        self.dropped_commands = self.dropped_commands.max(m.dropped_commands);
-        self.rejected_commands = self.rejected_commands.max(m.rejected_commands);
-        if m.brake_k >= 0 && self.brake_k.is_none() {
-            self.brake_k = Some(m.brake_k as u64);
+        self.faults.dropped_samples = self.faults.dropped_samples.max(m.dropped_samples);
+        self.faults.dropped_commands = self.faults.dropped_commands.max(m.dropped_commands);
+        self.faults.rejected_commands = self.faults.rejected_commands.max(m.rejected_commands);
+        if m.brake_k >= 0 && self.faults.watchdog_brake_k.is_none() {
+            self.faults.watchdog_brake_k = Some(m.brake_k as u64);
         }
         if m.flags & FLAG_END_OF_RUN != 0 {
             self.end = Some(*m);
@@ -268,16 +265,16 @@ impl Monitor {
             self.miss_run = 0;
         }
         if m.flags & FLAG_NO_SUPERVISOR != 0 {
-            self.unsupervised_ticks += 1;
+            self.faults.unsupervised_ticks += 1;
         }
         self.police_plant(m);
     }
 
     pub fn ingest_controller(&mut self, m: &ControllerTelemetry) {
-        self.lost_controller_telemetry += Self::gap(&mut self.last_controller_seq, m.seq);
+        self.faults.lost_controller_telemetry += Self::gap(&mut self.last_controller_seq, m.seq);
         self.controller_allocations = self.controller_allocations.max(m.loop_allocations);
-        if m.safe_stop_k >= 0 && self.controller_safe_stop_k.is_none() {
-            self.controller_safe_stop_k = Some(m.safe_stop_k as u64);
+        if m.safe_stop_k >= 0 && self.faults.controlled_stop_k.is_none() {
+            self.faults.controlled_stop_k = Some(m.safe_stop_k as u64);
         }
         let Some(slot) = self.controller.get_mut(m.k as usize) else {
             return;
@@ -436,17 +433,9 @@ impl Monitor {
                 max_abs_reconstruction_error_rad: self.max_reconstruction(),
             },
             faults: FaultsReport {
-                dropped_samples: self.dropped_samples,
-                dropped_commands: self.dropped_commands,
-                rejected_commands: self.rejected_commands,
-                watchdog_brake_k: self.brake_k,
-                controlled_stop_k: self.controller_safe_stop_k,
-                lost_telemetry: self.lost_plant_telemetry + self.lost_controller_telemetry,
-                lost_plant_telemetry: self.lost_plant_telemetry,
-                lost_controller_telemetry: self.lost_controller_telemetry,
-                unsupervised_ticks: self.unsupervised_ticks,
-                safe_stop: self.safe_stop.clone(),
-                controller_detected: self.controller_detected.clone(),
+                lost_telemetry: self.faults.lost_plant_telemetry
+                    + self.faults.lost_controller_telemetry,
+                ..self.faults.clone()
             },
             processes: Processes { plant, controller },
         }

@@ -210,6 +210,20 @@ fn run_color(s: RunState) -> Color {
     }
 }
 
+fn latency_line(name: &str, h: &crate::Latency) -> Line<'static> {
+    Line::from(format!(
+        "{name:<13} p50 {:.1} us  p99 {:.1} us  max {:.1} us",
+        us(h, 0.5),
+        us(h, 0.99),
+        us(h, 1.0)
+    ))
+}
+
+/// A panel of the dashboard: a bordered block with a title.
+fn framed(title: &str) -> Block<'_> {
+    Block::default().borders(Borders::ALL).title(title)
+}
+
 fn draw(f: &mut ratatui::Frame, mon: &Monitor, st: &LiveState) {
     let area = f.area();
     let rows = Layout::vertical([
@@ -237,11 +251,7 @@ fn draw(f: &mut ratatui::Frame, mon: &Monitor, st: &LiveState) {
         )),
     ]);
     f.render_widget(
-        Paragraph::new(header).block(
-            Block::default()
-                .borders(Borders::ALL)
-                .title(" rrr supervisor "),
-        ),
+        Paragraph::new(header).block(framed(" rrr supervisor ")),
         rows[0],
     );
 
@@ -274,21 +284,12 @@ fn draw(f: &mut ratatui::Frame, mon: &Monitor, st: &LiveState) {
         Row::new(vec!["", "e [rad]", "ē [rad]", "τ [Nm]", "|s|/s_bound"])
             .style(Style::default().add_modifier(Modifier::BOLD)),
     )
-    .block(Block::default().borders(Borders::ALL).title(" joints "));
+    .block(framed(" joints "));
     f.render_widget(table, rows[1]);
 
-    let gauges = Layout::vertical([Constraint::Length(1); 3]).split(
-        Block::default()
-            .borders(Borders::ALL)
-            .title(" S^rs ")
-            .inner(rows[2]),
-    );
-    f.render_widget(
-        Block::default()
-            .borders(Borders::ALL)
-            .title(" |s_i| / s_bound (red: outside S^rs) "),
-        rows[2],
-    );
+    let gauges =
+        Layout::vertical([Constraint::Length(1); 3]).split(framed(" S^rs ").inner(rows[2]));
+    f.render_widget(framed(" |s_i| / s_bound (red: outside S^rs) "), rows[2]);
     for (i, j) in js.iter().enumerate() {
         let r = if j.s_ratio.is_finite() {
             j.s_ratio
@@ -304,31 +305,17 @@ fn draw(f: &mut ratatui::Frame, mon: &Monitor, st: &LiveState) {
 
     let t = &mon.timing;
     let timing = vec![
-        Line::from(format!(
-            "tick lateness p50 {:.1} us  p99 {:.1} us  max {:.1} us",
-            us(&t.tick_lateness, 0.5),
-            us(&t.tick_lateness, 0.99),
-            us(&t.tick_lateness, 1.0)
-        )),
-        Line::from(format!(
-            "round trip    p50 {:.1} us  p99 {:.1} us  max {:.1} us",
-            us(&t.rtt, 0.5),
-            us(&t.rtt, 0.99),
-            us(&t.rtt, 1.0)
-        )),
+        latency_line("tick lateness", &t.tick_lateness),
+        latency_line("round trip", &t.rtt),
         Line::from(format!(
             "deadline misses {}  late {}  lost telemetry {}",
             mon.deadline_misses,
             mon.late_commands,
-            mon.lost_plant_telemetry + mon.lost_controller_telemetry
+            mon.faults.lost_plant_telemetry + mon.faults.lost_controller_telemetry
         )),
     ];
     f.render_widget(
-        Paragraph::new(timing).block(
-            Block::default()
-                .borders(Borders::ALL)
-                .title(" timing so far "),
-        ),
+        Paragraph::new(timing).block(framed(" timing so far ")),
         rows[3],
     );
 
@@ -343,13 +330,10 @@ fn draw(f: &mut ratatui::Frame, mon: &Monitor, st: &LiveState) {
             st.controller.to_string(),
             Style::default().fg(peer_color(st.controller)),
         ),
-        Span::raw(match &mon.safe_stop {
+        Span::raw(match &mon.faults.safe_stop {
             Some(s) => format!("   SAFE STOP at k {}: {}", s.k, s.reason),
             None => String::new(),
         }),
     ]);
-    f.render_widget(
-        Paragraph::new(procs).block(Block::default().borders(Borders::ALL).title(" processes ")),
-        rows[4],
-    );
+    f.render_widget(Paragraph::new(procs).block(framed(" processes ")), rows[4]);
 }

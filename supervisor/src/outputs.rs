@@ -47,13 +47,7 @@ pub fn summary(r: &Report, out: &Path) -> String {
         r.run.planned_samples,
         r.run.ts
     );
-    for (name, h) in [
-        ("tick lateness", &t.tick_lateness_ns),
-        ("round trip", &t.rtt_ns),
-        ("controller compute", &t.controller_compute_ns),
-        ("plant -> controller", &t.plant_to_controller_ns),
-        ("controller -> plant", &t.controller_to_plant_ns),
-    ] {
+    for (name, h) in t.latencies() {
         let _ = writeln!(
             s,
             "  {name:<20} p50 {:>8} us  p99 {:>8} us  p999 {:>8} us  max {:>8} us",
@@ -188,15 +182,8 @@ pub fn write_mcap(path: &Path, mon: &Monitor) -> Result<(), String> {
 
 /// One `.hgrm` per latency: tick lateness, RTT, compute, both transport legs.
 pub fn write_hgrms(dir: &Path, mon: &Monitor) -> Result<Vec<PathBuf>, String> {
-    let t = &mon.timing;
     let mut written = Vec::new();
-    for (name, h) in [
-        ("tick_lateness", &t.tick_lateness),
-        ("rtt", &t.rtt),
-        ("controller_compute", &t.compute),
-        ("plant_to_controller", &t.plant_to_controller),
-        ("controller_to_plant", &t.controller_to_plant),
-    ] {
+    for (name, h) in mon.timing.latencies() {
         let path = dir.join(format!("{name}.hgrm"));
         std::fs::write(&path, rrr_common::hgrm::hgrm_text(&h.0))
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;

@@ -137,7 +137,7 @@ impl SupervisorLoop {
             }
             self.drain(now);
             self.send_heartbeat(now);
-            self.state.run = if self.mon.safe_stop.is_some() {
+            self.state.run = if self.mon.faults.safe_stop.is_some() {
                 RunState::SafeStopped
             } else {
                 RunState::Running
@@ -169,7 +169,11 @@ impl SupervisorLoop {
     /// view and build the report.
     pub fn finish(&mut self, end: End) -> Report {
         self.drain(now_ns());
-        self.state = settle(end, self.state.controller, self.mon.safe_stop.is_some());
+        self.state = settle(
+            end,
+            self.state.controller,
+            self.mon.faults.safe_stop.is_some(),
+        );
         self.view.update(&self.mon, &self.state, now_ns(), true);
         self.view.finish();
         self.mon.report(
@@ -213,12 +217,13 @@ impl SupervisorLoop {
                 heartbeat_ns: now,
                 ack_plant_k,
                 ack_controller_k: mon.last_controller_k.map_or(-1, |k| k as i64),
-                command: if mon.safe_stop.is_some() {
+                command: if mon.faults.safe_stop.is_some() {
                     COMMAND_SAFE_STOP
                 } else {
                     COMMAND_RUN
                 },
                 joint: mon
+                    .faults
                     .safe_stop
                     .as_ref()
                     .and_then(|s| s.joint)
@@ -246,7 +251,7 @@ impl SupervisorLoop {
                 eprintln!(
                     "{PROGRAM}: controller {state} at k = {k}: no telemetry for {silence_ms:.1} ms"
                 );
-                self.mon.controller_detected = Some(ControllerDetected {
+                self.mon.faults.controller_detected = Some(ControllerDetected {
                     k,
                     state,
                     silence_ms,
@@ -297,36 +302,64 @@ fn settle(end: End, controller: PeerState, safe_stopped: bool) -> LiveState {
 mod tests {
     use super::*;
 
+    /// `settle(end, controller, safe_stopped)` gives (run, plant, controller);
+    /// `None` leaves the plant's state unchecked.
+    fn assert_settles(cases: &[(End, PeerState, bool, RunState, Option<PeerState>, PeerState)]) {
+        for &(end, before, stopped, run, plant, controller) in cases {
+            let s = settle(end, before, stopped);
+            let got = (s.run, plant.map(|_| s.plant), s.controller);
+            assert_eq!(
+                got,
+                (run, plant, controller),
+                "{end:?} {before:?} {stopped}"
+            );
+        }
+    }
+
     #[test]
     fn a_controller_alive_at_the_end_of_the_run_finished_and_a_silent_one_stays_so() {
-        let s = settle(End::Finished, PeerState::Alive, false);
-        assert_eq!(
-            (s.run, s.plant, s.controller),
-            (RunState::Finished, PeerState::EndOfRun, PeerState::Finished)
-        );
-        let s = settle(End::Finished, PeerState::Dead, true);
-        assert_eq!(
-            (s.run, s.controller),
-            (RunState::SafeStopped, PeerState::Dead)
-        );
-        let s = settle(End::PlantAborted, PeerState::Hung, false);
-        assert_eq!(
-            (s.run, s.plant, s.controller),
-            (RunState::Stopped, PeerState::Aborted, PeerState::Hung)
-        );
+        use PeerState::*;
+        assert_settles(&[
+            (
+                End::Finished,
+                Alive,
+                false,
+                RunState::Finished,
+                Some(EndOfRun),
+                Finished,
+            ),
+            (End::Finished, Dead, true, RunState::SafeStopped, None, Dead),
+            (
+                End::PlantAborted,
+                Hung,
+                false,
+                RunState::Stopped,
+                Some(Aborted),
+                Hung,
+            ),
+        ]);
     }
 
     #[test]
     fn a_watch_cut_short_does_not_claim_the_run_finished() {
-        let s = settle(End::Terminated, PeerState::Waiting, false);
-        assert_eq!(
-            (s.run, s.plant, s.controller),
-            (RunState::Stopped, PeerState::Unknown, PeerState::Unknown)
-        );
-        let s = settle(End::PlantDead, PeerState::Alive, false);
-        assert_eq!(
-            (s.run, s.plant, s.controller),
-            (RunState::PlantDead, PeerState::Dead, PeerState::Alive)
-        );
+        use PeerState::*;
+        assert_settles(&[
+            (
+                End::Terminated,
+                Waiting,
+                false,
+                RunState::Stopped,
+                Some(Unknown),
+                Unknown,
+            ),
+            (
+                End::PlantDead,
+                Alive,
+                false,
+                RunState::PlantDead,
+                Some(Dead),
+                Alive,
+            ),
+        ]);
     }
 }

@@ -32,7 +32,7 @@ fn gaps_in_sequence_numbers_count_as_lost_telemetry() {
     for (seq, k) in [(1, 0), (2, 1), (5, 4), (6, 5)] {
         m.ingest_plant(&plant(seq, k, 0));
     }
-    assert_eq!(m.lost_plant_telemetry, 2);
+    assert_eq!(m.faults.lost_plant_telemetry, 2);
     assert_eq!(m.recorded(), 4);
     let r = m.report(Default::default(), Default::default());
     assert_eq!(r.faults.lost_telemetry, 2);
