@@ -120,6 +120,29 @@ pub fn parse_command<C: clap::Subcommand>(name: &'static str, about: &'static st
     }
 }
 
+/// How every process of the trio starts: its config (with `--set`), one
+/// loud line per fault it injects, the SIGINT/SIGTERM handler, and its
+/// iceoryx2 node `<prefix>/<role>`.
+pub fn start_process(
+    program: &str,
+    overrides: &Overrides,
+    role: &str,
+) -> Result<(Config, iceoryx2::node::Node<crate::transport::Svc>), Failure> {
+    let cfg = overrides.load().or_bad_input()?;
+    let faults = match role {
+        "plant" => cfg.faults.active_plant(),
+        "controller" => cfg.faults.active_controller(),
+        _ => Vec::new(),
+    };
+    for fault in faults {
+        eprintln!("{program}: FAULT INJECTION ON: {fault}");
+    }
+    crate::rt::install_termination_handler();
+    let names = crate::transport::Names::new(&cfg.services.prefix);
+    let node = crate::transport::node(&names, role).or_runtime()?;
+    Ok((cfg, node))
+}
+
 /// One error line for `program`, exit code 2.
 pub fn bad_input(program: &str, msg: impl Display) -> ExitCode {
     Exit::BadInput.fail(program, msg)

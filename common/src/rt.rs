@@ -97,6 +97,43 @@ pub fn install_termination_handler() {
     }
 }
 
+/// How a wait for a peer ended without it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Unready {
+    Terminated,
+    TimedOut,
+}
+
+/// Poll `ready` every 2 ms until it holds, for at most `timeout` s;
+/// SIGINT or SIGTERM end the wait early. For set-up, never the loop.
+pub fn wait_until(timeout: f64, mut ready: impl FnMut() -> bool) -> Result<(), Unready> {
+    let start = now_ns();
+    while !ready() {
+        if terminated() {
+            return Err(Unready::Terminated);
+        }
+        if now_ns() - start > (timeout * 1e9) as u64 {
+            return Err(Unready::TimedOut);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    Ok(())
+}
+
+/// [`wait_until`] for `what`, with the one-line error naming `setting`,
+/// the config key or flag that sets `timeout`.
+pub fn wait_for(
+    what: &str,
+    timeout: f64,
+    setting: &str,
+    ready: impl FnMut() -> bool,
+) -> Result<(), String> {
+    wait_until(timeout, ready).map_err(|e| match e {
+        Unready::Terminated => format!("terminated while waiting for {what}"),
+        Unready::TimedOut => format!("no {what} within {timeout} s ({setting})"),
+    })
+}
+
 #[inline]
 pub fn terminated() -> bool {
     TERMINATED.load(Ordering::Relaxed)

@@ -59,31 +59,35 @@ impl Names {
             prefix: prefix.to_string(),
         }
     }
-    pub fn encoder(&self) -> String {
-        format!("{}/encoder", self.prefix)
+    /// `<prefix>/<leaf>`: every service and node name.
+    pub fn path(&self, leaf: &str) -> String {
+        format!("{}/{leaf}", self.prefix)
     }
-    pub fn encoder_event(&self) -> String {
-        format!("{}/encoder/event", self.prefix)
-    }
-    pub fn torque(&self) -> String {
-        format!("{}/torque", self.prefix)
-    }
-    pub fn torque_event(&self) -> String {
-        format!("{}/torque/event", self.prefix)
-    }
-    pub fn telemetry_plant(&self) -> String {
-        format!("{}/telemetry/plant", self.prefix)
-    }
-    pub fn telemetry_controller(&self) -> String {
-        format!("{}/telemetry/controller", self.prefix)
-    }
-    pub fn supervisor(&self) -> String {
-        format!("{}/supervisor", self.prefix)
-    }
+
     pub fn node(&self, role: &str) -> String {
-        format!("{}/{role}", self.prefix)
+        self.path(role)
     }
 }
+
+/// The services of the trio, each `<prefix>/<leaf>`.
+macro_rules! services {
+    ($($name:ident: $leaf:literal),* $(,)?) => {
+        impl Names {
+            $(#[doc = concat!("`<prefix>/", $leaf, "`")]
+            pub fn $name(&self) -> String {
+                self.path($leaf)
+            })*
+        }
+    };
+}
+
+#[rustfmt::skip]
+services!(
+    encoder: "encoder", encoder_event: "encoder/event",
+    torque: "torque", torque_event: "torque/event",
+    telemetry_plant: "telemetry/plant", telemetry_controller: "telemetry/controller",
+    supervisor: "supervisor",
+);
 
 /// A node for `role`, with iceoryx2's own signal handling off (the
 /// processes route SIGINT/SIGTERM to [`crate::rt`]). Creating it also

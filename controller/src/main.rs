@@ -6,7 +6,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Subcommand;
-use rrr_common::cli::{conclude, parse_command, CmdResult, ConfigArgs, Failure, OrFail, Overrides};
+use rrr_common::cli::{
+    conclude, parse_command, start_process, CmdResult, ConfigArgs, Failure, OrFail, Overrides,
+};
 use rrr_common::{rt, transport};
 use rrr_controller::process::{ControllerLoop, Outcome};
 use rrr_controller::{calibrate_cli, gains};
@@ -47,13 +49,7 @@ enum Cmd {
 }
 
 fn run(overrides: Overrides) -> CmdResult {
-    let cfg = overrides.load().or_bad_input()?;
-    for fault in cfg.faults.active_controller() {
-        eprintln!("{PROGRAM}: FAULT INJECTION ON: {fault}");
-    }
-    rt::install_termination_handler();
-    let node =
-        transport::node(&transport::Names::new(&cfg.services.prefix), "controller").or_runtime()?;
+    let (cfg, node) = start_process(PROGRAM, &overrides, "controller")?;
     let mut lp = ControllerLoop::new(&cfg, &node).or_runtime()?;
     lp.wait_for_plant(cfg.timing.peer_timeout).or_runtime()?;
     let _rt = rt::setup(PROGRAM, &cfg.rt.controller);

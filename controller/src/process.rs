@@ -13,7 +13,7 @@ use rrr_common::alloc;
 use rrr_common::config::{Config, WakeMode};
 use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
-use rrr_common::rt::{now_ns, terminated, wait_readable_until};
+use rrr_common::rt::{self, now_ns, terminated, wait_readable_until};
 use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
 
 use crate::Controller;
@@ -100,26 +100,11 @@ impl ControllerLoop {
 
     /// Wait until a plant publishes samples.
     pub fn wait_for_plant(&self, timeout: f64) -> Result<(), String> {
-        let start = now_ns();
-        while self
-            .services
-            .encoder
-            .dynamic_config()
-            .number_of_publishers()
-            == 0
-        {
-            if terminated() {
-                return Err("terminated while waiting for the plant".into());
-            }
-            if now_ns() - start > (timeout * 1e9) as u64 {
-                return Err(format!(
-                    "no plant publishes on {} within {timeout} s (timing.peer_timeout)",
-                    self.names.encoder()
-                ));
-            }
-            std::thread::sleep(std::time::Duration::from_millis(2));
-        }
-        Ok(())
+        let what = format!("plant publishing on {}", self.names.encoder());
+        let encoder = &self.services.encoder;
+        rt::wait_for(&what, timeout, "timing.peer_timeout", || {
+            encoder.dynamic_config().number_of_publishers() > 0
+        })
     }
 
     pub fn loop_allocations(&self) -> u64 {

@@ -9,7 +9,8 @@ use std::time::Duration;
 use clap::Subcommand;
 use nalgebra::Vector3;
 use rrr_common::cli::{
-    conclude, parse_command, parse_vec3, CmdResult, ConfigArgs, Failure, OrFail, Overrides,
+    conclude, parse_command, parse_vec3, start_process, CmdResult, ConfigArgs, Failure, OrFail,
+    Overrides,
 };
 use rrr_common::{rt, transport, Robot};
 use rrr_plant_sim::process::{self, Outcome, PlantLoop};
@@ -68,13 +69,7 @@ fn model(config: ConfigArgs, q: [f64; 3], qd: [f64; 3], qdd: [f64; 3]) -> CmdRes
 }
 
 fn run(overrides: Overrides) -> CmdResult {
-    let cfg = overrides.load().or_bad_input()?;
-    for fault in cfg.faults.active_plant() {
-        eprintln!("{PROGRAM}: FAULT INJECTION ON: {fault}");
-    }
-    rt::install_termination_handler();
-    let node =
-        transport::node(&transport::Names::new(&cfg.services.prefix), "plant").or_runtime()?;
+    let (cfg, node) = start_process(PROGRAM, &overrides, "plant")?;
     let mut lp = PlantLoop::new(&cfg, &node).or_runtime()?;
     let supervised = lp
         .wait_for_peers(cfg.timing.peer_timeout, cfg.timing.supervisor_wait)

@@ -129,27 +129,16 @@ impl PlantLoop {
 
     /// Wait for the controller (required) and the supervisor (optional).
     pub fn wait_for_peers(&self, peer_timeout: f64, supervisor_wait: f64) -> Result<bool, String> {
-        let start = now_ns();
-        while !self.controller_connected() {
-            if terminated() {
-                return Err("terminated while waiting for the controller".into());
+        let what = format!("controller connected to {}", self.names.torque());
+        rt::wait_for(&what, peer_timeout, "timing.peer_timeout", || {
+            self.controller_connected()
+        })?;
+        match rt::wait_until(supervisor_wait, || self.supervisor_connected()) {
+            Err(rt::Unready::Terminated) => {
+                Err("terminated while waiting for the supervisor".into())
             }
-            if now_ns() - start > (peer_timeout * 1e9) as u64 {
-                return Err(format!(
-                    "no controller connected to {} within {peer_timeout} s (timing.peer_timeout)",
-                    self.names.torque()
-                ));
-            }
-            std::thread::sleep(Duration::from_millis(2));
+            _ => Ok(self.supervisor_connected()),
         }
-        let start = now_ns();
-        while !self.supervisor_connected() && now_ns() - start < (supervisor_wait * 1e9) as u64 {
-            if terminated() {
-                return Err("terminated while waiting for the supervisor".into());
-            }
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        Ok(self.supervisor_connected())
     }
 
     /// Run the experiment from k = 0 to the end, or until stopped.

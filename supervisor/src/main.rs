@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use rrr_common::cli::{conclude, CmdResult, Failure, OrFail, Overrides};
+use rrr_common::cli::{conclude, start_process, CmdResult, Failure, OrFail, Overrides};
 use rrr_common::rt;
 use rrr_common::transport::{self, Names};
 use rrr_supervisor::outputs;
@@ -60,15 +60,13 @@ fn run(args: RunArgs) -> CmdResult {
         out,
         live,
     } = args;
-    let cfg = overrides.load().or_bad_input()?;
+    let (cfg, node) = start_process(PROGRAM, &overrides, "supervisor")?;
     std::fs::create_dir_all(&out).map_err(|e| {
         Failure::bad_input(format!(
             "--out {}: cannot create directory: {e}",
             out.display()
         ))
     })?;
-    rt::install_termination_handler();
-    let node = transport::node(&Names::new(&cfg.services.prefix), "supervisor").or_runtime()?;
     let mut sup = SupervisorLoop::new(&cfg, &node).or_runtime()?;
     let _rt = rt::setup(PROGRAM, &cfg.rt.supervisor);
     sup.open_live_view(live);

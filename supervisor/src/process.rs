@@ -8,7 +8,7 @@ use iceoryx2::node::Node;
 use iceoryx2::service::port_factory::PortFactory as _;
 use rrr_common::msg::*;
 use rrr_common::report::{ControllerDetected, PeerState, ProcessReport, Report};
-use rrr_common::rt::{now_ns, sleep_until_ns, terminated};
+use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated};
 use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
 use rrr_common::Config;
 
@@ -94,30 +94,27 @@ impl SupervisorLoop {
     /// Wait until a plant publishes telemetry, at most `timing.peer_timeout`.
     /// Ok(false): terminated while waiting.
     pub fn wait_for_plant(&mut self) -> Result<bool, String> {
-        let start = now_ns();
-        while self
-            .services
-            .telemetry_plant
-            .dynamic_config()
-            .number_of_publishers()
-            == 0
-        {
-            if terminated() {
-                return Ok(false);
+        let (telemetry, view) = (&self.services.telemetry_plant, &mut self.view);
+        let (mon, state) = (&self.mon, &self.state);
+        let waited = rt::wait_until(self.peer_timeout, || {
+            view.update(mon, state, now_ns(), false);
+            telemetry.dynamic_config().number_of_publishers() > 0
+        });
+        match waited {
+            Ok(()) => {
+                self.state.plant = PeerState::Alive;
+                Ok(true)
             }
-            if now_ns() - start > (self.peer_timeout * 1e9) as u64 {
+            Err(rt::Unready::Terminated) => Ok(false),
+            Err(rt::Unready::TimedOut) => {
                 self.view.finish();
-                return Err(format!(
+                Err(format!(
                     "no plant publishes on {} within {} s (timing.peer_timeout)",
                     self.names.telemetry_plant(),
                     self.peer_timeout
-                ));
+                ))
             }
-            self.view.update(&self.mon, &self.state, now_ns(), false);
-            std::thread::sleep(std::time::Duration::from_millis(2));
         }
-        self.state.plant = PeerState::Alive;
-        Ok(true)
     }
 
     /// Watch until the plant ends the run, dies, or we are terminated.

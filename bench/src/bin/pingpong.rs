@@ -151,23 +151,6 @@ fn rt_config(core: i32, fifo: i32) -> RtConfig {
     }
 }
 
-fn wait_until(what: &str, timeout_ns: u64, mut ready: impl FnMut() -> bool) -> Result<(), String> {
-    let start = now_ns();
-    while !ready() {
-        if terminated() {
-            return Err(format!("terminated while waiting for {what}"));
-        }
-        if now_ns() - start > timeout_ns {
-            return Err(format!(
-                "no {what} within {} s (--peer-timeout)",
-                timeout_ns as f64 / 1e9
-            ));
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    Ok(())
-}
-
 fn ping(o: &Opts) -> Result<(), String> {
     let names = Names::new(&o.prefix);
     let node = transport::node(&names, "ping")?;
@@ -180,9 +163,10 @@ fn ping(o: &Opts) -> Result<(), String> {
     let subscriber = transport::subscriber(&torque, &names.torque(), CONTROL_BUFFER)?;
     let listener = transport::listener(&torque_event, &names.torque_event())?;
     let fd = transport::listener_fd(&listener);
-    wait_until(
+    rt::wait_for(
         &format!("pong connected to {}", names.torque()),
-        o.peer_timeout_ns,
+        o.peer_timeout_ns as f64 / 1e9,
+        "--peer-timeout",
         || {
             encoder.dynamic_config().number_of_subscribers() > 0
                 && torque.dynamic_config().number_of_publishers() > 0
@@ -322,9 +306,10 @@ fn pong(o: &Opts) -> Result<(), String> {
     let subscriber = transport::subscriber(&encoder, &names.encoder(), CONTROL_BUFFER)?;
     let publisher = transport::publisher(&torque, &names.torque())?;
     let notifier = transport::notifier(&torque_event, &names.torque_event())?;
-    wait_until(
+    rt::wait_for(
         &format!("ping publishing on {}", names.encoder()),
-        o.peer_timeout_ns,
+        o.peer_timeout_ns as f64 / 1e9,
+        "--peer-timeout",
         || encoder.dynamic_config().number_of_publishers() > 0,
     )?;
     let waitset = WaitSetBuilder::new()
