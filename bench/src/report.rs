@@ -17,18 +17,11 @@ pub struct PingResult {
     pub role: String,
     pub wake: String,
     pub prefix: String,
-    pub samples: u64,
     pub planned_samples: u64,
-    pub answered: u64,
-    pub deadline_misses: u64,
-    pub late_replies: u64,
     pub deadline_ns: u64,
-    pub rtt_ns: Percentiles,
-    pub tick_lateness_ns: Percentiles,
-    pub ping_to_pong_ns: Percentiles,
-    pub pong_to_ping_ns: Percentiles,
-    pub loop_allocations: u64,
-    pub rt: RtStatus,
+    /// What bench.json keeps of it.
+    #[serde(flatten)]
+    pub measured: PingBaseline,
     pub pong_core: i32,
     pub pong_fifo_priority: i32,
 }
@@ -50,10 +43,10 @@ pub struct PongResult {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TimerResult {
     pub tool: String,
-    pub samples: u64,
     pub planned_samples: u64,
-    pub tick_lateness_ns: Percentiles,
-    pub rt: RtStatus,
+    /// What bench.json keeps of it.
+    #[serde(flatten)]
+    pub measured: TimerBaseline,
 }
 
 /// The whole of `bench.json`; maps are keyed by variant name.
@@ -119,7 +112,7 @@ pub struct Variant {
 pub struct Baseline {
     pub pingpong: Option<PingBaseline>,
     pub timer: Option<TimerBaseline>,
-    pub files: BaselineFiles,
+    pub files: HgrmFiles,
 }
 
 /// The part of [`PingResult`] the comparison uses.
@@ -144,10 +137,20 @@ pub struct TimerBaseline {
     pub rt: RtStatus,
 }
 
+/// The latency distributions a side of a variant wrote into its directory.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct BaselineFiles {
+pub struct HgrmFiles {
     pub rtt_hgrm: String,
     pub tick_lateness_hgrm: String,
+}
+
+impl HgrmFiles {
+    fn in_dir(dir: &str) -> Self {
+        Self {
+            rtt_hgrm: format!("{dir}/rtt.hgrm"),
+            tick_lateness_hgrm: format!("{dir}/tick_lateness.hgrm"),
+        }
+    }
 }
 
 /// The trio's side of one variant, from its `report.json`.
@@ -175,8 +178,8 @@ pub struct LoopAllocations {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TrioFiles {
     pub report: String,
-    pub rtt_hgrm: String,
-    pub tick_lateness_hgrm: String,
+    #[serde(flatten)]
+    pub hgrm: HgrmFiles,
 }
 
 /// Trio / baseline; None where a side is missing.
@@ -212,33 +215,6 @@ pub struct VariantRun {
     pub trio: Option<Report>,
 }
 
-impl From<&PingResult> for PingBaseline {
-    fn from(p: &PingResult) -> Self {
-        Self {
-            rtt_ns: p.rtt_ns.clone(),
-            tick_lateness_ns: p.tick_lateness_ns.clone(),
-            ping_to_pong_ns: p.ping_to_pong_ns.clone(),
-            pong_to_ping_ns: p.pong_to_ping_ns.clone(),
-            samples: p.samples,
-            answered: p.answered,
-            deadline_misses: p.deadline_misses,
-            late_replies: p.late_replies,
-            loop_allocations: p.loop_allocations,
-            rt: p.rt.clone(),
-        }
-    }
-}
-
-impl From<&TimerResult> for TimerBaseline {
-    fn from(t: &TimerResult) -> Self {
-        Self {
-            tick_lateness_ns: t.tick_lateness_ns.clone(),
-            samples: t.samples,
-            rt: t.rt.clone(),
-        }
-    }
-}
-
 impl TrioResult {
     fn new(r: &Report, v: &str) -> Self {
         let t = &r.timing;
@@ -258,8 +234,7 @@ impl TrioResult {
             },
             files: TrioFiles {
                 report: format!("trio-{v}/report.json"),
-                rtt_hgrm: format!("trio-{v}/rtt.hgrm"),
-                tick_lateness_hgrm: format!("trio-{v}/tick_lateness.hgrm"),
+                hgrm: HgrmFiles::in_dir(&format!("trio-{v}")),
             },
         }
     }
@@ -291,19 +266,13 @@ impl BenchReport {
         doc.settings = settings;
         for run in runs {
             let v = run.variant.name.as_str();
-            doc.baseline.insert(
-                v.into(),
-                Baseline {
-                    pingpong: run.ping.as_ref().map(PingBaseline::from),
-                    timer: run.timer.as_ref().map(TimerBaseline::from),
-                    files: BaselineFiles {
-                        rtt_hgrm: format!("baseline-{v}/rtt.hgrm"),
-                        tick_lateness_hgrm: format!("baseline-{v}/tick_lateness.hgrm"),
-                    },
-                },
-            );
+            let base = Baseline {
+                pingpong: run.ping.as_ref().map(|p| p.measured.clone()),
+                timer: run.timer.as_ref().map(|t| t.measured.clone()),
+                files: HgrmFiles::in_dir(&format!("baseline-{v}")),
+            };
             let trio = run.trio.as_ref().map(|r| TrioResult::new(r, v));
-            let (pp, tm) = (run.ping.as_ref(), run.timer.as_ref());
+            let (pp, tm) = (base.pingpong.as_ref(), base.timer.as_ref());
             doc.ratios.insert(
                 v.into(),
                 Ratios {
@@ -321,6 +290,7 @@ impl BenchReport {
                     ),
                 },
             );
+            doc.baseline.insert(v.into(), base);
             doc.trio.insert(v.into(), trio);
             let exit_codes: BTreeMap<String, i32> = run
                 .exit_codes
@@ -521,11 +491,17 @@ mod tests {
             variant: variant("a"),
             exit_codes: vec![("ping".into(), 0), ("plant".into(), 0)],
             ping: Some(PingResult {
-                rtt_ns: pct(10_000, 40_000),
+                measured: PingBaseline {
+                    rtt_ns: pct(10_000, 40_000),
+                    ..Default::default()
+                },
                 ..Default::default()
             }),
             timer: Some(TimerResult {
-                tick_lateness_ns: pct(4_000, 10_000),
+                measured: TimerBaseline {
+                    tick_lateness_ns: pct(4_000, 10_000),
+                    ..Default::default()
+                },
                 ..Default::default()
             }),
             trio: Some(trio),

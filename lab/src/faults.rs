@@ -66,6 +66,13 @@ impl Run {
     pub fn max_e(&self) -> f64 {
         self.report.tracking.max_abs_error()
     }
+    /// max|e| if it is at most `bound`, else why not.
+    fn max_e_within(&self, bound: f64) -> Result<f64, String> {
+        match self.max_e() {
+            e if e > bound => Err(format!("max|e| {e:e}")),
+            e => Ok(e),
+        }
+    }
     pub fn inside(&self) -> bool {
         self.report.sliding.all_inside()
     }
@@ -182,9 +189,7 @@ pub fn scenarios() -> Vec<Scenario> {
                 if d == 0 || d > r.samples / 50 {
                     return Err(format!("{d} drops counted"));
                 }
-                if r.max_e() > 1e-3 {
-                    return Err(format!("max|e| {:e}", r.max_e()));
-                }
+                r.max_e_within(1e-3)?;
                 Ok(format!("{d} prediction-only steps"))
             },
         },
@@ -271,10 +276,8 @@ pub fn scenarios() -> Vec<Scenario> {
                         return Err(format!("safe stop: {why}"));
                     }
                 }
-                if r.max_e() > 5e-3 {
-                    return Err(format!("max|e| {:e}", r.max_e()));
-                }
-                Ok(format!("stable, max|e| {:.2e} rad (nominal 4.9e-4)", r.max_e()))
+                let e = r.max_e_within(5e-3)?;
+                Ok(format!("stable, max|e| {e:.2e} rad (nominal 4.9e-4)"))
             },
         },
         Scenario {
@@ -286,10 +289,8 @@ pub fn scenarios() -> Vec<Scenario> {
             expected: "bounded below 0.05 rad, or safe-stopped before |e| > 0.05 rad",
             check: |r| {
                 r.all_ok()?;
-                if r.max_e() <= 0.05 {
-                    return Ok(format!("bounded, max|e| {:.2e}", r.max_e()));
-                }
-                Err(format!("max|e| {:e}", r.max_e()))
+                let e = r.max_e_within(0.05)?;
+                Ok(format!("bounded, max|e| {e:.2e}"))
             },
         },
         Scenario {

@@ -12,9 +12,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use iceoryx2::port::listener::Listener;
-use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
+use iceoryx2::prelude::{CallbackProgression, Node, SignalHandlingMode, WaitSetBuilder};
 use iceoryx2::service::port_factory::PortFactory as _;
-use rrr_bench::report::{PingResult, PongResult};
+use rrr_bench::report::{PingBaseline, PingResult, PongResult};
 use rrr_bench::{check_writable, histogram, record, write_hgrm, Args};
 use rrr_common::alloc;
 use rrr_common::cli::Exit;
@@ -22,7 +22,7 @@ use rrr_common::config::RtConfig;
 use rrr_common::msg::{EncoderMsg, TorqueMsg, FLAG_END_OF_RUN};
 use rrr_common::report::Percentiles;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
-use rrr_common::transport::{self, Liveness, Names, Svc, CONTROL_BUFFER};
+use rrr_common::transport::{self, Liveness, Names, Services, Svc, CONTROL_BUFFER};
 
 #[global_allocator]
 static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
@@ -151,6 +151,16 @@ fn rt_config(core: i32, fifo: i32) -> RtConfig {
     }
 }
 
+/// This role's node and the trio's services under `--prefix`, opened as the
+/// trio's processes open them.
+fn open(o: &Opts, role: &str) -> Result<(Node<Svc>, Services), String> {
+    let names = Names::new(&o.prefix);
+    let node = transport::node(&names, role)?;
+    let telemetry_buffer = rrr_common::Config::paper().services.telemetry_buffer;
+    let services = Services::open(&node, &names, telemetry_buffer)?;
+    Ok((node, services))
+}
+
 fn wait_until(what: &str, timeout_ns: u64, mut ready: impl FnMut() -> bool) -> Result<(), String> {
     let start = now_ns();
     while !ready() {
@@ -169,23 +179,19 @@ fn wait_until(what: &str, timeout_ns: u64, mut ready: impl FnMut() -> bool) -> R
 }
 
 fn ping(o: &Opts) -> Result<(), String> {
-    let names = Names::new(&o.prefix);
-    let node = transport::node(&names, "ping")?;
-    let encoder = transport::pubsub::<EncoderMsg>(&node, &names.encoder(), CONTROL_BUFFER)?;
-    let encoder_event = transport::event(&node, &names.encoder_event())?;
-    let torque = transport::pubsub::<TorqueMsg>(&node, &names.torque(), CONTROL_BUFFER)?;
-    let torque_event = transport::event(&node, &names.torque_event())?;
-    let publisher = transport::publisher(&encoder, &names.encoder())?;
-    let notifier = transport::notifier(&encoder_event, &names.encoder_event())?;
-    let subscriber = transport::subscriber(&torque, &names.torque(), CONTROL_BUFFER)?;
-    let listener = transport::listener(&torque_event, &names.torque_event())?;
+    let (_node, sv) = open(o, "ping")?;
+    let names = &sv.names;
+    let publisher = transport::publisher(&sv.encoder, &names.encoder())?;
+    let notifier = transport::notifier(&sv.encoder_event, &names.encoder_event())?;
+    let subscriber = transport::subscriber(&sv.torque, &names.torque(), CONTROL_BUFFER)?;
+    let listener = transport::listener(&sv.torque_event, &names.torque_event())?;
     let fd = transport::listener_fd(&listener);
     wait_until(
         &format!("pong connected to {}", names.torque()),
         o.peer_timeout_ns,
         || {
-            encoder.dynamic_config().number_of_subscribers() > 0
-                && torque.dynamic_config().number_of_publishers() > 0
+            sv.encoder.dynamic_config().number_of_subscribers() > 0
+                && sv.torque.dynamic_config().number_of_publishers() > 0
         },
     )?;
 
@@ -270,18 +276,20 @@ fn ping(o: &Opts) -> Result<(), String> {
         role: "ping".into(),
         wake: o.wake_name.clone(),
         prefix: o.prefix.clone(),
-        samples: ran,
         planned_samples: samples,
-        answered,
-        deadline_misses: misses,
-        late_replies: late,
         deadline_ns: o.deadline_ns,
-        rtt_ns: Percentiles::of(&rtt),
-        tick_lateness_ns: Percentiles::of(&lateness),
-        ping_to_pong_ns: Percentiles::of(&there),
-        pong_to_ping_ns: Percentiles::of(&back),
-        loop_allocations,
-        rt: st,
+        measured: PingBaseline {
+            rtt_ns: Percentiles::of(&rtt),
+            tick_lateness_ns: Percentiles::of(&lateness),
+            ping_to_pong_ns: Percentiles::of(&there),
+            pong_to_ping_ns: Percentiles::of(&back),
+            samples: ran,
+            answered,
+            deadline_misses: misses,
+            late_replies: late,
+            loop_allocations,
+            rt: st,
+        },
         pong_core: o.pong_core,
         pong_fifo_priority: if o.fifo > 0 { o.fifo + 1 } else { 0 },
     };
@@ -312,20 +320,16 @@ fn take_reply(sub: &transport::Sub<TorqueMsg>, k: u64, late: &mut u64) -> Option
 }
 
 fn pong(o: &Opts) -> Result<(), String> {
-    let names = Names::new(&o.prefix);
-    let node = transport::node(&names, "pong")?;
-    let encoder = transport::pubsub::<EncoderMsg>(&node, &names.encoder(), CONTROL_BUFFER)?;
-    let encoder_event = transport::event(&node, &names.encoder_event())?;
-    let torque = transport::pubsub::<TorqueMsg>(&node, &names.torque(), CONTROL_BUFFER)?;
-    let torque_event = transport::event(&node, &names.torque_event())?;
-    let listener: Listener<Svc> = transport::listener(&encoder_event, &names.encoder_event())?;
-    let subscriber = transport::subscriber(&encoder, &names.encoder(), CONTROL_BUFFER)?;
-    let publisher = transport::publisher(&torque, &names.torque())?;
-    let notifier = transport::notifier(&torque_event, &names.torque_event())?;
+    let (_node, sv) = open(o, "pong")?;
+    let names = &sv.names;
+    let listener: Listener<Svc> = transport::listener(&sv.encoder_event, &names.encoder_event())?;
+    let subscriber = transport::subscriber(&sv.encoder, &names.encoder(), CONTROL_BUFFER)?;
+    let publisher = transport::publisher(&sv.torque, &names.torque())?;
+    let notifier = transport::notifier(&sv.torque_event, &names.torque_event())?;
     wait_until(
         &format!("ping publishing on {}", names.encoder()),
         o.peer_timeout_ns,
-        || encoder.dynamic_config().number_of_publishers() > 0,
+        || sv.encoder.dynamic_config().number_of_publishers() > 0,
     )?;
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)

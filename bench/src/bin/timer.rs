@@ -7,7 +7,7 @@
 
 use std::path::PathBuf;
 
-use rrr_bench::report::TimerResult;
+use rrr_bench::report::{TimerBaseline, TimerResult};
 use rrr_bench::{check_writable, histogram, record, write_hgrm, Args};
 use rrr_common::cli::Exit;
 use rrr_common::config::RtConfig;
@@ -66,10 +66,12 @@ fn main() {
     }
     let j = TimerResult {
         tool: PROGRAM.into(),
-        samples: ran,
         planned_samples: samples,
-        tick_lateness_ns: Percentiles::of(&lateness),
-        rt: st,
+        measured: TimerBaseline {
+            tick_lateness_ns: Percentiles::of(&lateness),
+            samples: ran,
+            rt: st,
+        },
     };
     println!("{}", serde_json::to_string_pretty(&j).unwrap_or_default());
     if ran < samples {
