@@ -28,9 +28,8 @@ pub struct Line {
     pub pts: Vec<(f64, f64)>,
     pub color: RGBColor,
     pub width: u32,
-    pub dashed: bool,
-    /// Short dashes (a dotted line).
-    pub dotted: bool,
+    /// Dash and gap lengths \[px\]; None: solid.
+    pub dash: Option<(u32, u32)>,
     /// Draw a dot at each point as well.
     pub dots: bool,
 }
@@ -47,8 +46,7 @@ impl Line {
             pts,
             color,
             width,
-            dashed: false,
-            dotted: false,
+            dash: None,
             dots: false,
         }
     }
@@ -58,17 +56,21 @@ impl Line {
             ..Self::new("", pts, color, width)
         }
     }
-    pub fn dashed(mut self) -> Self {
-        self.dashed = true;
-        self
+    pub fn dashed(self) -> Self {
+        Self {
+            dash: Some((8, 5)),
+            ..self
+        }
     }
-    pub fn dotted(mut self) -> Self {
-        self.dotted = true;
-        self
+    /// Short dashes.
+    pub fn dotted(self) -> Self {
+        Self {
+            dash: Some((2, 5)),
+            ..self
+        }
     }
-    pub fn dots(mut self) -> Self {
-        self.dots = true;
-        self
+    pub fn dots(self) -> Self {
+        Self { dots: true, ..self }
     }
 }
 
@@ -445,12 +447,11 @@ macro_rules! contents {
                     $chart
                         .draw_series(pts.iter().map(|p| Circle::new(*p, 2, line.color.filled())))?;
                 }
-                let anno = if line.dotted {
-                    $chart.draw_series(DashedLineSeries::new(pts, 2, 5, style))?
-                } else if line.dashed {
-                    $chart.draw_series(DashedLineSeries::new(pts, 8, 5, style))?
-                } else {
-                    $chart.draw_series(LineSeries::new(pts, style))?
+                let anno = match line.dash {
+                    Some((size, gap)) => {
+                        $chart.draw_series(DashedLineSeries::new(pts, size, gap, style))?
+                    }
+                    None => $chart.draw_series(LineSeries::new(pts, style))?,
                 };
                 if let (0, Some(label)) = (n, &line.label) {
                     anno.label(label.as_str())
