@@ -266,6 +266,13 @@ mod tests {
     use crate::fixtures::default_config;
     use rrr_common::config::ControlLaw;
 
+    /// Every joint's `v` is at most `bound`.
+    fn assert_at_most(what: &str, v: &[f64; 3], bound: f64) {
+        for (i, x) in v.iter().enumerate() {
+            assert!(*x <= bound, "{what}, joint {}: {x:e} > {bound:e}", i + 1);
+        }
+    }
+
     #[test]
     fn nominal_dsmc_tracks_within_1e_3_and_stays_inside_srs() {
         let cfg = default_config();
@@ -274,13 +281,8 @@ mod tests {
         assert_eq!(r.len() as u64, cfg.samples());
         let s = summarize(&cfg, &r);
         eprintln!("DSMC: {s:#?}");
+        assert_at_most("max|e|", &s.max_abs_error_rad, 1e-3);
         for i in 0..3 {
-            assert!(
-                s.max_abs_error_rad[i] <= 1e-3,
-                "joint {}: max|e| = {:e}",
-                i + 1,
-                s.max_abs_error_rad[i]
-            );
             assert!(
                 s.first_entry_k[i].is_some(),
                 "joint {} never entered S^rs",
@@ -315,20 +317,10 @@ mod tests {
         for law in [ControlLaw::Pd, ControlLaw::Dsmc] {
             let cfg = with_law(&default_config(), law);
             let s = summarize(&cfg, &run(&cfg).unwrap());
-            for i in 0..3 {
-                assert!(
-                    s.max_abs_reconstruction_rad[i] <= 2e-4,
-                    "{law:?} joint {}: {:e}",
-                    i + 1,
-                    s.max_abs_reconstruction_rad[i]
-                );
-                assert!(
-                    s.max_abs_estimation_error_rad[i] <= 2e-4,
-                    "{law:?} joint {}: {:e}",
-                    i + 1,
-                    s.max_abs_estimation_error_rad[i]
-                );
-            }
+            let what = format!("{law:?} max|y(k) − q̄(k−p)|");
+            assert_at_most(&what, &s.max_abs_reconstruction_rad, 2e-4);
+            let what = format!("{law:?} max|ē − e|");
+            assert_at_most(&what, &s.max_abs_estimation_error_rad, 2e-4);
         }
     }
 
