@@ -328,11 +328,7 @@ impl BenchReport {
     /// `bench.md`: baseline → trio per variant, then where the round trip goes.
     pub fn markdown(&self) -> String {
         let (m, s) = (&self.machine, &self.settings);
-        let mut md = String::new();
-        let _ = writeln!(
-            md,
-            "# rrr latency: trio vs raw iceoryx2 and a bare 1 kHz timer\n"
-        );
+        let mut md = String::from("# rrr latency: trio vs raw iceoryx2 and a bare 1 kHz timer\n\n");
         let _ = writeln!(
             md,
             "{}, {} CPUs, kernel {}, SCHED_FIFO {}; {} s per baseline, {} s trio; plant/ping FIFO {}, controller/pong {}; \

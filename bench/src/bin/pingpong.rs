@@ -414,7 +414,7 @@ fn pong(o: &Opts) -> Result<(), String> {
             last_sample_ns = now_ns();
         } else if now_ns() - last_sample_ns > WATCHDOG_NS {
             last_sample_ns = now_ns();
-            if transport::liveness(&names, "ping") != Liveness::Alive {
+            if transport::liveness(names, "ping") != Liveness::Alive {
                 alloc::disarm();
                 return Err(format!("the ping process is gone after {answered} answers"));
             }

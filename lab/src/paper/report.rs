@@ -46,6 +46,14 @@ fn finite_max_abs(x: impl Iterator<Item = f64>) -> f64 {
     x.filter(|v| v.is_finite()).fold(0.0, |m, v| m.max(v.abs()))
 }
 
+/// Joint `i`'s true tracking error e = q − q_r (eq. 6) and the observer's ē
+/// (eq. 13), per sample.
+fn errors(run: &Run, i: usize) -> Result<(Vec<f64>, &[f64]), String> {
+    let (q, qr) = (run.traj.joint("q", i)?, run.traj.joint("q_r", i)?);
+    let e = q.iter().zip(qr).map(|(a, b)| a - b).collect();
+    Ok((e, run.traj.joint("e_bar", i)?))
+}
+
 fn measure(run: &Run) -> Result<Measures, String> {
     let tr = &run.traj;
     let fs = 1.0 / run.cfg.timing.ts;
@@ -62,12 +70,7 @@ fn measure(run: &Run) -> Result<Measures, String> {
         .to_string();
     m.deadline_misses = run.report.as_ref().map_or(0, |r| r.timing.deadline_misses);
     for i in 0..3 {
-        let (q, qr, eb) = (
-            tr.joint("q", i)?,
-            tr.joint("q_r", i)?,
-            tr.joint("e_bar", i)?,
-        );
-        let e: Vec<f64> = q.iter().zip(qr).map(|(a, b)| a - b).collect();
+        let (e, eb) = errors(run, i)?;
         m.max_e[i] = finite_max_abs(e.iter().copied());
         m.max_e_bar[i] = finite_max_abs(eb.iter().copied());
         m.reconstruction[i] = run
@@ -111,6 +114,17 @@ fn optional(out: &Path, name: &str) -> Option<Value> {
     }
 }
 
+/// `name` of an optional JSON document: null where either is missing.
+fn key<'a>(doc: &'a Option<Value>, name: &str) -> &'a Value {
+    static NULL: Value = Value::Null;
+    doc.as_ref().map_or(&NULL, |d| &d[name])
+}
+
+/// The measured text, or which file is missing for it.
+fn or_missing<T>(v: Option<T>, file: &str, text: impl FnOnce(T) -> String) -> String {
+    v.map_or_else(|| format!("{file} missing"), text)
+}
+
 fn e3(v: f64) -> String {
     if v.is_finite() {
         format!("{v:.2e}")
@@ -119,7 +133,7 @@ fn e3(v: f64) -> String {
     }
 }
 
-fn joined(v: &[f64; 3], f: impl Fn(f64) -> String) -> String {
+fn joined<T: Copy>(v: &[T; 3], f: impl Fn(T) -> String) -> String {
     v.iter().map(|x| f(*x)).collect::<Vec<_>>().join(" / ")
 }
 
@@ -129,6 +143,39 @@ struct Row {
     measured: String,
     holds: Option<bool>,
     discussion: String,
+}
+
+impl Row {
+    /// A statement the measurement decides: `ok` is the verdict and picks
+    /// the discussion.
+    fn decided(
+        statement: &'static str,
+        source: &'static str,
+        measured: String,
+        ok: bool,
+        if_holds: impl Into<String>,
+        if_not: impl Into<String>,
+    ) -> Self {
+        Self {
+            statement,
+            source,
+            measured,
+            holds: Some(ok),
+            discussion: if ok { if_holds.into() } else { if_not.into() },
+        }
+    }
+}
+
+/// A Markdown table: the header, its rule, then one line per row.
+fn md_table<const N: usize>(
+    md: &mut String,
+    header: [&str; N],
+    rows: impl IntoIterator<Item = [String; N]>,
+) {
+    let _ = writeln!(md, "| {} |\n|{}", header.join(" | "), "---|".repeat(N));
+    for r in rows {
+        let _ = writeln!(md, "| {} |", r.join(" | "));
+    }
 }
 
 fn verdict(h: Option<bool>) -> &'static str {
@@ -173,118 +220,99 @@ pub fn report(
     let mut rows: Vec<Row> = Vec::new();
     // 1. Joints 1–2 within ±1e-3 rad.
     let ok12 = (0..2).all(|i| md.max_e[i] < 1e-3 && md.max_e_bar[i] < 1e-3);
-    rows.push(Row {
-        statement: "Errors of joints 1 and 2 stay within [−1e-3, 1e-3] rad",
-        source: "Fig. 5, sec. IV",
-        measured: format!(
+    rows.push(Row::decided(
+        "Errors of joints 1 and 2 stay within [−1e-3, 1e-3] rad",
+        "Fig. 5, sec. IV",
+        format!(
             "max\\|ē\\| {} / {} rad, max\\|e\\| (true) {} / {} rad",
             e3(md.max_e_bar[0]),
             e3(md.max_e_bar[1]),
             e3(md.max_e[0]),
             e3(md.max_e[1])
         ),
-        holds: Some(ok12),
-        discussion: if ok12 {
-            format!(
-                "Holds with margin: the DSMC errors are {:.1}× below the bound, and {:.1}× below the PD run's (eq. 24). Absolute levels depend on our substitute inertial and friction parameters (the real ones are not public): the friction mismatch (10 %) and the base mode are what the feedback must reject.",
-                1e-3 / md.max_e[0].max(md.max_e[1]),
-                mp.max_e[0].max(mp.max_e[1]) / md.max_e[0].max(md.max_e[1])
-            )
-        } else {
-            "Our substitute parameters give larger errors than the robot's; see the error figure.".into()
-        },
-    });
+        ok12,
+        format!(
+            "Holds with margin: the DSMC errors are {:.1}× below the bound, and {:.1}× below the PD run's (eq. 24). Absolute levels depend on our substitute inertial and friction parameters (the real ones are not public): the friction mismatch (10 %) and the base mode are what the feedback must reject.",
+            1e-3 / md.max_e[0].max(md.max_e[1]),
+            mp.max_e[0].max(mp.max_e[1]) / md.max_e[0].max(md.max_e[1])
+        ),
+        "Our substitute parameters give larger errors than the robot's; see the error figure.",
+    ));
     // 2. Joint 3 about 3×.
     let ratio = md.max_e_bar[2] / (0.5 * (md.max_e_bar[0] + md.max_e_bar[1]));
     let ok3 = (2.0..=4.0).contains(&ratio);
-    rows.push(Row {
-        statement: "Joint 3's error peaks are almost three times those of joints 1–2",
-        source: "Fig. 5, sec. IV",
-        measured: format!("max\\|ē_3\\| = {} rad: {ratio:.2}× the mean of joints 1–2", e3(md.max_e_bar[2])),
-        holds: Some(ok3),
-        discussion: if ok3 {
-            "Holds.".into()
-        } else {
-            "In our model the three joints see the same kind of disturbance (friction 10 % above the model, calibrated μ), and the same DSMC gains (λp = 5) reject it alike, so the peaks come out nearly equal. On the robot joint 3 is the lightest link with the smallest servo (15 Nm): its relative friction, cogging and amplifier ripple (none modelled here) are larger. The identified inertial and friction parameters of the real robot are not public, so this ratio is not reproducible from the paper.".into()
-        },
-    });
+    rows.push(Row::decided(
+        "Joint 3's error peaks are almost three times those of joints 1–2",
+        "Fig. 5, sec. IV",
+        format!("max\\|ē_3\\| = {} rad: {ratio:.2}× the mean of joints 1–2", e3(md.max_e_bar[2])),
+        ok3,
+        "Holds.",
+        "In our model the three joints see the same kind of disturbance (friction 10 % above the model, calibrated μ), and the same DSMC gains (λp = 5) reject it alike, so the peaks come out nearly equal. On the robot joint 3 is the lightest link with the smallest servo (15 Nm): its relative friction, cogging and amplifier ripple (none modelled here) are larger. The identified inertial and friction parameters of the real robot are not public, so this ratio is not reproducible from the paper.",
+    ));
     // 3. Observer reconstruction.
     let okr = mp
         .reconstruction
         .iter()
         .chain(&md.reconstruction)
         .all(|v| *v < 2e-4);
-    rows.push(Row {
-        statement: "State reconstruction: y_i − q̄_i(k−2) within [−2e-4, 2e-4] rad",
-        source: "sec. IV",
-        measured: format!("PD run {} rad; DSMC run {} rad", joined(&mp.reconstruction, e3), joined(&md.reconstruction, e3)),
-        holds: Some(okr),
-        discussion: if okr {
-            format!(
-                "Holds by an order of magnitude: our encoder (2^19 counts/rev, Δ ≈ 1.2e-5 rad) is close to the paper's ~1e-5 rad, and the observer's model (12) matches our rigid-body part exactly; the largest residual is joint 1's ({}), where the base mode is outside the model.",
-                e3(md.reconstruction[0].max(mp.reconstruction[0]))
-            )
-        } else {
-            "The reconstruction residual exceeds the paper's bound on some joint.".into()
-        },
-    });
-    // 4. s inside S^rs.
-    let oks = md.outside.iter().all(|n| *n == 0) && md.s_samples.iter().all(|n| *n > 0);
-    rows.push(Row {
-        statement: "Each s_i(t) remains within S_i^rs",
-        source: "Fig. 6 right",
-        measured: format!(
-            "outside S^rs: {} of {} / {} / {} samples; max\\|s\\|/bound {}",
-            md.outside.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(" / "),
+    rows.push(Row::decided(
+        "State reconstruction: y_i − q̄_i(k−2) within [−2e-4, 2e-4] rad",
+        "sec. IV",
+        format!("PD run {} rad; DSMC run {} rad", joined(&mp.reconstruction, e3), joined(&md.reconstruction, e3)),
+        okr,
+        format!(
+            "Holds by an order of magnitude: our encoder (2^19 counts/rev, Δ ≈ 1.2e-5 rad) is close to the paper's ~1e-5 rad, and the observer's model (12) matches our rigid-body part exactly; the largest residual is joint 1's ({}), where the base mode is outside the model.",
+            e3(md.reconstruction[0].max(mp.reconstruction[0]))
+        ),
+        "The reconstruction residual exceeds the paper's bound on some joint.",
+    ));
+    // 4. s inside S^rs: outside it the switching branch of (18) acts.
+    let outside = joined(&md.outside, |n| n.to_string());
+    let never_outside = md.outside.iter().all(|n| *n == 0);
+    let oks = never_outside && md.s_samples.iter().all(|n| *n > 0);
+    rows.push(Row::decided(
+        "Each s_i(t) remains within S_i^rs",
+        "Fig. 6 right",
+        format!(
+            "outside S^rs: {outside} of {} / {} / {} samples; max\\|s\\|/bound {}",
             md.s_samples[0],
             md.s_samples[1],
             md.s_samples[2],
             joined(&md.max_s_ratio, |v| format!("{v:.2}"))
         ),
-        holds: Some(oks),
-        discussion: if oks {
-            "Holds at every sample from k = 0. It needs the observer's ζ_var = 3e3 (rad/s³)² instead of 1e4, documented in config/default.toml: with 1e4 the observer is fast enough that joint 1's loop excites the base mode, s_1 leaves S^rs as the move starts and a ~60 Hz relay limit cycle follows. The paper gives no value for ζ_var.".into()
-        } else {
-            "Some s_i left S^rs: the switching branch of (18) acted. With the shortened (--quick) reference the calibrated μ (and so S^rs) is smaller.".into()
-        },
-    });
+        oks,
+        "Holds at every sample from k = 0. It needs the observer's ζ_var = 3e3 (rad/s³)² instead of 1e4, documented in config/default.toml: with 1e4 the observer is fast enough that joint 1's loop excites the base mode, s_1 leaves S^rs as the move starts and a ~60 Hz relay limit cycle follows. The paper gives no value for ζ_var.",
+        "Some s_i left S^rs: the switching branch of (18) acted. With the shortened (--quick) reference the calibrated μ (and so S^rs) is smaller.",
+    ));
     // 5. κd > 2√κp up to β = 414.
-    let cross = fig1
-        .as_ref()
-        .and_then(|f| f["crossing_beta_from_table"].as_f64());
-    let below_one = fig1
-        .as_ref()
-        .and_then(|f| f["kappa_p_below_kappa_d_for_beta_below_1"].as_bool());
+    let cross = key(&fig1, "crossing_beta_from_table").as_f64();
+    let below_one = key(&fig1, "kappa_p_below_kappa_d_for_beta_below_1").as_bool();
     rows.push(Row {
         statement: "κd > 2√κp (relative damping above one) up to β = 414",
         source: "Fig. 1, sec. II.D",
-        measured: match cross {
-            Some(c) => format!("crossing of κd and 2√κp in fig1.csv at β = {c:.2} (closed form (√2 − 1)/Ts = 414.21)"),
-            None => "fig1.json missing".into(),
-        },
+        measured: or_missing(cross, "fig1.json", |c| format!("crossing of κd and 2√κp in fig1.csv at β = {c:.2} (closed form (√2 − 1)/Ts = 414.21)")),
         holds: cross.map(|c| (c - 414.0).abs() < 1.0),
         discussion: "Exact: with x = Ts·β, κd = 2√κp in eq. (21b) reads x² + 2x − 1 = 0, so β = (√2 − 1)/Ts. The controller's own table (`rrr-controller gains --beta-sweep`) is checked against it.".into(),
     });
     rows.push(Row {
         statement: "κp < κd for β < 1",
         source: "Fig. 1 middle",
-        measured: match below_one {
-            Some(b) => format!(
+        measured: or_missing(below_one, "fig1.json", |b| {
+            format!(
                 "{} for every tabulated β in (0, 1)",
                 if b { "κp < κd" } else { "not κp < κd" }
-            ),
-            None => "fig1.json missing".into(),
-        },
+            )
+        }),
         holds: below_one,
         discussion: "Exact from eq. (21b): κp < κd ⇔ β < Ts·β + 1 ⇔ β < 1/(1 − Ts) ≈ 1.001.".into(),
     });
     // 6. Stability limit.
-    let (smax, umin) = match &sweep {
-        Some(s) => (s["stable_max"].as_f64(), s["unstable_min"].as_f64()),
-        None => (None, None),
-    };
-    let first_out = sweep.as_ref().and_then(|s| s["first_joint_out"].as_u64());
-    let runs = sweep.as_ref().and_then(|s| s["runs"].as_u64()).unwrap_or(0);
+    let (smax, umin) = (
+        key(&sweep, "stable_max").as_f64(),
+        key(&sweep, "unstable_min").as_f64(),
+    );
+    let first_out = key(&sweep, "first_joint_out").as_u64();
+    let runs = key(&sweep, "runs").as_u64().unwrap_or(0);
     let ok_lim = match (smax, umin) {
         (Some(a), Some(b)) => a >= PAPER_BETA_LIMIT / 1.5 && b <= PAPER_BETA_LIMIT * 1.5,
         _ => false,
@@ -292,15 +320,12 @@ pub fn report(
     rows.push(Row {
         statement: "Only β_i ≤ 12 ensures stability within S_i^rs",
         source: "sec. IV",
-        measured: match (&sweep, smax, umin) {
-            (None, ..) => "beta_sweep.json missing".into(),
-            (_, a, b) => format!(
-                "every s_i inside S^rs up to β = {}; first β leaving: {}{} ({runs} lockstep runs)",
-                a.map_or("none".into(), |v| format!("{v:.3}")),
-                b.map_or("none in the sweep".into(), |v| format!("{v:.3}")),
-                first_out.map_or(String::new(), |j| format!(" (joint {j})"))
-            ),
-        },
+        measured: or_missing(sweep.as_ref(), "beta_sweep.json", |_| format!(
+            "every s_i inside S^rs up to β = {}; first β leaving: {}{} ({runs} lockstep runs)",
+            smax.map_or("none".into(), |v| format!("{v:.3}")),
+            umin.map_or("none in the sweep".into(), |v| format!("{v:.3}")),
+            first_out.map_or(String::new(), |j| format!(" (joint {j})"))
+        )),
         holds: sweep.as_ref().map(|_| ok_lim),
         discussion: if ok_lim {
             "Holds within a factor 1.5.".into()
@@ -313,46 +338,43 @@ pub fn report(
     let ft: [f64; 3] = core::array::from_fn(|i| md.osc_tau[i].0);
     let near20 = |f: f64| (15.0..=25.0).contains(&f);
     let ok_osc = fe.iter().chain(&ft).all(|f| near20(*f));
-    rows.push(Row {
-        statement: "Oscillation around 20 Hz superimposed on the errors (jumps in the CPS) and the torques, in all three joints",
-        source: "Figs. 5, 6, sec. IV",
-        measured: format!(
+    rows.push(Row::decided(
+        "Oscillation around 20 Hz superimposed on the errors (jumps in the CPS) and the torques, in all three joints",
+        "Figs. 5, 6, sec. IV",
+        format!(
             "dominant frequency of the {HP_CORNER:.0} Hz high-passed signal (PSD peak in {:.0}–{:.0} Hz): e {} Hz (rms {} rad), τ {} Hz (rms {} Nm)",
             OSC_BAND.0,
             OSC_BAND.1,
             joined(&fe, |f| format!("{f:.0}")),
-            md.osc_e.iter().map(|o| e3(o.1)).collect::<Vec<_>>().join(" / "),
+            joined(&md.osc_e, |o| e3(o.1)),
             joined(&ft, |f| format!("{f:.0}")),
-            md.osc_tau.iter().map(|o| format!("{:.2}", o.1)).collect::<Vec<_>>().join(" / "),
+            joined(&md.osc_tau, |o| format!("{:.2}", o.1)),
         ),
-        holds: Some(ok_osc),
-        discussion: if ok_osc {
-            "Holds.".into()
-        } else {
-            format!(
-                "There is a fine oscillation superimposed on the errors and the torques, but at {:.0} Hz in joint 1 (share of the high-passed power within ±2 Hz of the peak: {:.0} % for e, {:.0} % for τ), which is where our closed loop's sensitivity peaks (next row), not at 20 Hz. Joints 2 and 3 have no flexible mode in our plant (a single base mode, seen by joint 1 only): their high-passed errors are {:.1}× and {:.1}× smaller than joint 1's, with {:.0} % and {:.0} % of their power at their peaks ({:.0} and {:.0} Hz); their torques peak at {:.0} and {:.0} Hz ({:.0} % and {:.0} %). The paper saw the 20 Hz oscillation in all three joints, through elastic couplings not in the rigid-body model (2) and not in our plant.",
-                fe[0],
-                100.0 * md.osc_e[0].2,
-                100.0 * md.osc_tau[0].2,
-                md.osc_e[0].1 / md.osc_e[1].1.max(1e-300),
-                md.osc_e[0].1 / md.osc_e[2].1.max(1e-300),
-                100.0 * md.osc_e[1].2,
-                100.0 * md.osc_e[2].2,
-                fe[1],
-                fe[2],
-                ft[1],
-                ft[2],
-                100.0 * md.osc_tau[1].2,
-                100.0 * md.osc_tau[2].2,
-            )
-        },
-    });
+        ok_osc,
+        "Holds.",
+        format!(
+            "There is a fine oscillation superimposed on the errors and the torques, but at {:.0} Hz in joint 1 (share of the high-passed power within ±2 Hz of the peak: {:.0} % for e, {:.0} % for τ), which is where our closed loop's sensitivity peaks (next row), not at 20 Hz. Joints 2 and 3 have no flexible mode in our plant (a single base mode, seen by joint 1 only): their high-passed errors are {:.1}× and {:.1}× smaller than joint 1's, with {:.0} % and {:.0} % of their power at their peaks ({:.0} and {:.0} Hz); their torques peak at {:.0} and {:.0} Hz ({:.0} % and {:.0} %). The paper saw the 20 Hz oscillation in all three joints, through elastic couplings not in the rigid-body model (2) and not in our plant.",
+            fe[0],
+            100.0 * md.osc_e[0].2,
+            100.0 * md.osc_tau[0].2,
+            md.osc_e[0].1 / md.osc_e[1].1.max(1e-300),
+            md.osc_e[0].1 / md.osc_e[2].1.max(1e-300),
+            100.0 * md.osc_e[1].2,
+            100.0 * md.osc_e[2].2,
+            fe[1],
+            fe[2],
+            ft[1],
+            ft[2],
+            100.0 * md.osc_tau[1].2,
+            100.0 * md.osc_tau[2].2,
+        ),
+    ));
     // 8. Sensitivity peaking ≈ 20 Hz.
-    let sens = frf.as_ref().map(|f| &f["sensitivity"]);
-    let s_obs = sens.and_then(|s| peak_text(&s["S_obs"]));
-    let s_meas = sens.and_then(|s| peak_text(&s["S_meas"]));
-    let s_pd = sens.and_then(|s| peak_text(&s["S_pd"]));
-    let s_20 = sens.and_then(|s| peak_text(&s["S_obs_15_25_hz"]));
+    let sens = key(&frf, "sensitivity");
+    let s_obs = peak_text(&sens["S_obs"]);
+    let s_meas = peak_text(&sens["S_meas"]);
+    let s_pd = peak_text(&sens["S_pd"]);
+    let s_20 = peak_text(&sens["S_obs_15_25_hz"]);
     let ok_sens = s_obs.as_ref().map(|(f, x, _)| near20(*f) && *x > 2.0);
     rows.push(Row {
         statement: "Severe peaking around 20 Hz of the sensitivity computed from the FRF (Fig. 3) and the equivalent PD (21) with λp = 5",
@@ -378,16 +400,14 @@ pub fn report(
         },
     });
     // 9. Chattering.
-    let ok_chat =
-        md.outside.iter().all(|n| *n == 0) && md.reversals.iter().all(|r| *r < RELAY_REVERSALS);
+    let ok_chat = never_outside && md.reversals.iter().all(|r| *r < RELAY_REVERSALS);
     let hf_ratio: [f64; 3] =
         core::array::from_fn(|i| md.hf_tau_rms[i] / mp.hf_tau_rms[i].max(1e-300));
-    rows.push(Row {
-        statement: "The chattering effect of SMC is eliminated in the torques",
-        source: "Fig. 6 left",
-        measured: format!(
-            "switching branch of (18) (\\|s\\| ≥ ε T_s) active in {} samples; Δτ sign reversals {} of the samples (PD {}; a relay at fs/2 gives 1, white noise 0.67); torque rms in {:.0}–{:.0} Hz {} Nm (PD {} Nm)",
-            md.outside.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(" / "),
+    rows.push(Row::decided(
+        "The chattering effect of SMC is eliminated in the torques",
+        "Fig. 6 left",
+        format!(
+            "switching branch of (18) (\\|s\\| ≥ ε T_s) active in {outside} samples; Δτ sign reversals {} of the samples (PD {}; a relay at fs/2 gives 1, white noise 0.67); torque rms in {:.0}–{:.0} Hz {} Nm (PD {} Nm)",
             joined(&md.reversals, |v| format!("{v:.2}")),
             joined(&mp.reversals, |v| format!("{v:.2}")),
             CHATTER_BAND.0,
@@ -395,35 +415,27 @@ pub fn report(
             joined(&md.hf_tau_rms, |v| format!("{v:.3}")),
             joined(&mp.hf_tau_rms, |v| format!("{v:.3}")),
         ),
-        holds: Some(ok_chat),
-        discussion: if ok_chat {
-            format!(
-                "Criterion: no sample on the discontinuous branch of (18) and no period-2 alternation of the torque (Δτ reversal rate below {RELAY_REVERSALS}). Both hold: the torque is the continuous PD (21) throughout. Its high-frequency content is nevertheless {}× the PD run's: that is the noise amplification the paper predicts from the high damping κd ≈ 1000 1/s (sec. II.D), quantization noise through the observer, not switching.",
-                joined(&hf_ratio, |v| format!("{v:.0}"))
-            )
-        } else {
-            "The switching branch acted or the torque alternates at fs/2: chattering by our criterion.".into()
-        },
-    });
+        ok_chat,
+        format!(
+            "Criterion: no sample on the discontinuous branch of (18) and no period-2 alternation of the torque (Δτ reversal rate below {RELAY_REVERSALS}). Both hold: the torque is the continuous PD (21) throughout. Its high-frequency content is nevertheless {}× the PD run's: that is the noise amplification the paper predicts from the high damping κd ≈ 1000 1/s (sec. II.D), quantization noise through the observer, not switching.",
+            joined(&hf_ratio, |v| format!("{v:.0}"))
+        ),
+        "The switching branch acted or the torque alternates at fs/2: chattering by our criterion.",
+    ));
     // 10. Base resonance.
-    let res = frf.as_ref().and_then(|f| peak_text(&f["resonance"]));
-    let anti = frf.as_ref().and_then(|f| peak_text(&f["antiresonance"]));
-    let gain_above = frf
-        .as_ref()
-        .and_then(|f| f["gain_above_half_band"].as_f64());
+    let res = peak_text(key(&frf, "resonance"));
+    let anti = peak_text(key(&frf, "antiresonance"));
+    let gain_above = key(&frf, "gain_above_half_band").as_f64();
     rows.push(Row {
         statement: "A resonance around 28 Hz (base mounting) in joint 1's FRF; rigid-body dynamics dominate up to about 20 Hz",
         source: "Fig. 3, sec. III",
-        measured: match &res {
-            Some(r) => format!(
-                "\\|P\\|·ω² peaks {:.1}× the ideal at {:.0} Hz; anti-resonance {}; above the mode {}× the ideal",
-                r.1,
-                r.0,
-                anti.as_ref().map_or("n/a".into(), |a| format!("{:.2}× at {:.0} Hz", a.1, a.0)),
-                gain_above.map_or("n/a".into(), |g| format!("{g:.2}"))
-            ),
-            None => "frf.json missing".into(),
-        },
+        measured: or_missing(res.as_ref(), "frf.json", |r| format!(
+            "\\|P\\|·ω² peaks {:.1}× the ideal at {:.0} Hz; anti-resonance {}; above the mode {}× the ideal",
+            r.1,
+            r.0,
+            anti.as_ref().map_or("n/a".into(), |a| format!("{:.2}× at {:.0} Hz", a.1, a.0)),
+            gain_above.map_or("n/a".into(), |g| format!("{g:.2}"))
+        )),
         holds: res.as_ref().map(|r| (24.0..=32.0).contains(&r.0)),
         discussion: match &res {
             Some(r) if !(24.0..=32.0).contains(&r.0) => format!(
@@ -435,18 +447,15 @@ pub fn report(
         },
     });
     // 11. Delay.
-    let dy = frf.as_ref().and_then(|f| f["delay_samples_y"].as_f64());
-    let dq = frf.as_ref().and_then(|f| f["delay_samples_qbar"].as_f64());
+    let dy = key(&frf, "delay_samples_y").as_f64();
+    let dq = key(&frf, "delay_samples_qbar").as_f64();
     rows.push(Row {
         statement: "The FRF's phase deviates from the ideal −180° by the time delay ψ = 2Ts",
         source: "Fig. 3, sec. III",
-        measured: match dy {
-            Some(d) => format!(
-                "phase lag beyond −180° above the base mode fits {d:.2} Ts for u → y and {} Ts for u → q̄",
-                dq.map_or("n/a".into(), |v| format!("{v:.2}"))
-            ),
-            None => "frf.json missing".into(),
-        },
+        measured: or_missing(dy, "frf.json", |d| format!(
+            "phase lag beyond −180° above the base mode fits {d:.2} Ts for u → y and {} Ts for u → q̄",
+            dq.map_or("n/a".into(), |v| format!("{v:.2}"))
+        )),
         holds: dy.map(|d| (1.5..=3.0).contains(&d)),
         discussion: "The encoder output lags by p = 2 samples plus the half sample of the zero-order hold on the torque (the ZOH double integrator Ts²/2·(z+1)/(z−1)² has phase −180° − ωTs/2): 2.5 Ts expected for u → y. The reconstructed q̄ lags less where the observer's model predicts the response.".into(),
     });
@@ -456,10 +465,8 @@ pub fn report(
     draw_pd_vs_dsmc(&pd, &dsmc, &cmp)?;
 
     // REPORT.md
-    let mut md_text = String::new();
-    let _ = writeln!(
-        md_text,
-        "# Reproduction of van der Zalm, Kostić, de Jager, CDC 2004: measured against the paper\n"
+    let mut md_text = String::from(
+        "# Reproduction of van der Zalm, Kostić, de Jager, CDC 2004: measured against the paper\n\n",
     );
     let _ = writeln!(
         md_text,
@@ -473,22 +480,19 @@ pub fn report(
     );
     let holds = rows.iter().filter(|r| r.holds == Some(true)).count();
     let _ = writeln!(md_text, "{holds} of {} statements hold.\n", rows.len());
-    let _ = writeln!(
-        md_text,
-        "| # | Paper's statement | Where | Measured here | Holds |"
+    md_table(
+        &mut md_text,
+        ["#", "Paper's statement", "Where", "Measured here", "Holds"],
+        rows.iter().enumerate().map(|(n, r)| {
+            [
+                (n + 1).to_string(),
+                r.statement.into(),
+                r.source.into(),
+                r.measured.clone(),
+                verdict(r.holds).into(),
+            ]
+        }),
     );
-    let _ = writeln!(md_text, "|---|---|---|---|---|");
-    for (n, r) in rows.iter().enumerate() {
-        let _ = writeln!(
-            md_text,
-            "| {} | {} | {} | {} | {} |",
-            n + 1,
-            r.statement,
-            r.source,
-            r.measured,
-            verdict(r.holds)
-        );
-    }
     let _ = writeln!(md_text, "\n## Discussion\n");
     for (n, r) in rows.iter().enumerate() {
         let _ = writeln!(
@@ -511,21 +515,29 @@ pub fn report(
         let _ = writeln!(md_text, "* {s}");
     }
     let _ = writeln!(md_text, "\n## Runs\n");
-    let _ = writeln!(md_text, "| run | mode | samples | deadline misses | max\\|e\\| [rad] | max\\|ē\\| [rad] | peak \\|τ\\| [Nm] |");
-    let _ = writeln!(md_text, "|---|---|---|---|---|---|---|");
-    for (name, m) in [("PD, eq. (24)", &mp), ("DSMC, λp = 5, λd = 1, ρ = 0", &md)] {
-        let _ = writeln!(
-            md_text,
-            "| {name} ({}) | {} | {} | {} | {} | {} | {} |",
-            m.label,
-            m.mode,
-            m.samples,
-            m.deadline_misses,
-            joined(&m.max_e, e3),
-            joined(&m.max_e_bar, e3),
-            joined(&m.peak_tau, |v| format!("{v:.1}"))
-        );
-    }
+    md_table(
+        &mut md_text,
+        [
+            "run",
+            "mode",
+            "samples",
+            "deadline misses",
+            "max\\|e\\| [rad]",
+            "max\\|ē\\| [rad]",
+            "peak \\|τ\\| [Nm]",
+        ],
+        [("PD, eq. (24)", &mp), ("DSMC, λp = 5, λd = 1, ρ = 0", &md)].map(|(name, m)| {
+            [
+                format!("{name} ({})", m.label),
+                m.mode.clone(),
+                m.samples.to_string(),
+                m.deadline_misses.to_string(),
+                joined(&m.max_e, e3),
+                joined(&m.max_e_bar, e3),
+                joined(&m.peak_tau, |v| format!("{v:.1}")),
+            ]
+        }),
+    );
     if let Some(f) = &frf {
         let _ = writeln!(
             md_text,
@@ -605,6 +617,11 @@ fn t_of(run: &Run) -> Result<&[f64], String> {
     run.traj.col("t")
 }
 
+/// First and last sample time.
+fn span(t: &[f64]) -> (f64, f64) {
+    (t[0], t[t.len() - 1])
+}
+
 /// Fig. 6: left the torques of eq. (2) with ±τ_max, right s_i (eq. 15) in S^rs.
 fn draw_fig6(run: &Run, path: &Path) -> Result<(), String> {
     let t = t_of(run)?;
@@ -616,34 +633,25 @@ fn draw_fig6(run: &Run, path: &Path) -> Result<(), String> {
             run.traj.joint("s_bound", i)?,
         );
         let lim = run.cfg.robot.torque_limit[i];
-        let span = (t[0], t[t.len() - 1]);
+        let peak = finite_max_abs(tau.iter().copied()).max(1e-3);
+        let tau = Line::new("τ commanded", zip(t, tau.iter().copied()), BLUE, 1);
         let mut left = Panel::new(
             format!("joint {}: control torque, eq. (2)", i + 1),
             "t [s]",
             "τ [Nm]",
-        );
-        left.lines.push(Line::new(
-            "τ commanded",
-            zip(t, tau.iter().copied()),
-            BLUE,
-            1,
-        ));
-        left.limits(format!("±τ_max = {lim} Nm"), span, lim, RED);
-        let peak = finite_max_abs(tau.iter().copied());
-        left.y = Some((-1.15 * peak.max(1e-3), 1.15 * peak.max(1e-3)));
+        )
+        .line(tau)
+        .y(-1.15 * peak, 1.15 * peak);
+        left.limits(format!("±τ_max = {lim} Nm"), span(t), lim, RED);
+        let s = Line::new(format!("s_{}", i + 1), zip(t, s.iter().copied()), BLUE, 1);
         let mut right = Panel::new(
             format!("joint {}: s_{} and Sʳˢ", i + 1, i + 1),
             "t [s]",
             "s [rad/s]",
-        );
-        right.lines.push(Line::new(
-            format!("s_{}", i + 1),
-            zip(t, s.iter().copied()),
-            BLUE,
-            1,
-        ));
+        )
+        .line(s)
+        .legend(SeriesLabelPosition::LowerRight);
         right.bounds("±σT_s/(1 − ρT_s): bounds of Sʳˢ (19a)", t, b, RED);
-        right.legend = Some(SeriesLabelPosition::LowerRight);
         panels.push(left);
         panels.push(right);
     }
@@ -667,16 +675,10 @@ fn draw_pd_vs_dsmc(pd: &Run, dsmc: &Run, path: &Path) -> Result<(), String> {
         let mut peak = 1e-3f64;
         for run in [pd, dsmc] {
             let t = t_of(run)?;
-            let (q, qr, eb) = (
-                run.traj.joint("q", i)?,
-                run.traj.joint("q_r", i)?,
-                run.traj.joint("e_bar", i)?,
-            );
-            let e: Vec<f64> = q.iter().zip(qr).map(|(a, b)| a - b).collect();
+            let (e, eb) = errors(run, i)?;
             peak = peak
                 .max(finite_max_abs(e.iter().copied()))
                 .max(finite_max_abs(eb.iter().copied()));
-            let span = (t[0], t[t.len() - 1]);
             let mut p = Panel::new(
                 format!(
                     "joint {}, {}: max|e| {:.2e} rad",
@@ -686,36 +688,23 @@ fn draw_pd_vs_dsmc(pd: &Run, dsmc: &Run, path: &Path) -> Result<(), String> {
                 ),
                 "t [s]",
                 "error [rad]",
-            );
-            p.lines.push(Line::new(
+            )
+            .line(Line::new(
                 "e = q − q_r (true)",
                 zip(t, e.iter().copied()),
                 BLUE,
                 2,
-            ));
-            p.lines.push(Line::new(
+            ))
+            .line(Line::new(
                 "ē (observer, eq. 13)",
                 zip(t, eb.iter().copied()),
                 ORANGE,
                 1,
             ));
-            p.lines.push(
-                Line::new(
-                    "±1e-3 rad (Fig. 5)",
-                    vec![(span.0, 1e-3), (span.1, 1e-3)],
-                    GREY,
-                    1,
-                )
-                .dashed(),
-            );
-            p.lines
-                .push(Line::unlabelled(vec![(span.0, -1e-3), (span.1, -1e-3)], GREY, 1).dashed());
+            p.limits("±1e-3 rad (Fig. 5)", span(t), 1e-3, GREY);
             row.push(p);
         }
-        for mut p in row {
-            p.y = Some((-1.1 * peak, 1.1 * peak));
-            panels.push(p);
-        }
+        panels.extend(row.into_iter().map(|p| p.y(-1.1 * peak, 1.1 * peak)));
     }
     draw::figure(
         path,
