@@ -9,7 +9,7 @@ use clap::Subcommand;
 use rrr_common::cli::{
     conclude, parse_command, start_process, CmdResult, ConfigArgs, Failure, OrFail, Overrides,
 };
-use rrr_common::{rt, transport};
+use rrr_common::rt;
 use rrr_controller::process::{ControllerLoop, Outcome};
 use rrr_controller::{calibrate_cli, gains};
 

@@ -12,7 +12,7 @@ use rrr_common::cli::{
     conclude, parse_command, parse_vec3, start_process, CmdResult, ConfigArgs, Failure, OrFail,
     Overrides,
 };
-use rrr_common::{rt, transport, Robot};
+use rrr_common::{rt, Robot};
 use rrr_plant_sim::process::{self, Outcome, PlantLoop};
 use serde_json::json;
 

@@ -9,7 +9,6 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use rrr_common::cli::{conclude, start_process, CmdResult, Failure, OrFail, Overrides};
 use rrr_common::rt;
-use rrr_common::transport::{self, Names};
 use rrr_supervisor::outputs;
 use rrr_supervisor::process::{End, SupervisorLoop, PROGRAM};
 
