@@ -449,29 +449,26 @@ fn lookup<'a>(root: &'a Item, path: &[String]) -> Result<&'a Item, String> {
     let mut item = root;
     for (i, seg) in path.iter().enumerate() {
         let here = path[..i].join(".");
-        let next = match item {
-            Item::ArrayOfTables(a) => match seg.parse::<usize>() {
-                Ok(n) if n < a.len() => item.get(n),
+        // A list of tables or an array is indexed 0 … len − 1.
+        let list = match item {
+            Item::ArrayOfTables(a) => Some((a.len(), "tables")),
+            Item::Value(Value::Array(a)) => Some((a.len(), "values")),
+            _ => None,
+        };
+        let next = match list {
+            Some((len, kind)) => match seg.parse::<usize>() {
+                Ok(n) if n < len => item.get(n),
                 _ => {
-                    return Err(format!(
-                        "{here} is a list of {} tables: use {here}.0 … {here}.{}",
-                        a.len(),
-                        a.len().saturating_sub(1)
-                    ))
+                    let last = len.saturating_sub(1);
+                    return Err(if kind == "tables" {
+                        format!("{here} is a list of {len} tables: use {here}.0 … {here}.{last}")
+                    } else {
+                        format!("{here} is an array of {len}: index it with 0 … {last}")
+                    });
                 }
             },
-            Item::Value(Value::Array(a)) => match seg.parse::<usize>() {
-                Ok(n) if n < a.len() => item.get(n),
-                _ => {
-                    return Err(format!(
-                        "{here} is an array of {}: index it with 0 … {}",
-                        a.len(),
-                        a.len().saturating_sub(1)
-                    ))
-                }
-            },
-            _ if item.is_table_like() => item.get(seg.as_str()),
-            _ => return Err(format!("{here} is a value, not a table")),
+            None if item.is_table_like() => item.get(seg.as_str()),
+            None => return Err(format!("{here} is a value, not a table")),
         };
         item = match next {
             Some(n) if !n.is_none() => n,

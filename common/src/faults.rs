@@ -290,15 +290,12 @@ mod tests {
             samples, commands,
             "two streams must not drop the same samples"
         );
-        let again: Vec<bool> = (0..n)
-            .map(|k| FaultPlan::new(&cfg).drop_sample(k))
-            .collect();
-        assert_eq!(samples, again);
+        let fresh = |cfg: &Config| -> Vec<bool> {
+            (0..n).map(|k| FaultPlan::new(cfg).drop_sample(k)).collect()
+        };
+        assert_eq!(samples, fresh(&cfg));
         cfg.faults.seed += 1;
-        let other: Vec<bool> = (0..n)
-            .map(|k| FaultPlan::new(&cfg).drop_sample(k))
-            .collect();
-        assert_ne!(samples, other);
+        assert_ne!(samples, fresh(&cfg));
     }
 
     #[test]

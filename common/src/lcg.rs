@@ -7,6 +7,15 @@ pub struct Lcg(pub u64);
 
 impl Lcg {
     /// Uniform in [lo, hi).
+    /// Three draws in [−a, a), in order: a random joint vector.
+    pub fn symmetric3(&mut self, a: f64) -> [f64; 3] {
+        [
+            self.uniform(-a, a),
+            self.uniform(-a, a),
+            self.uniform(-a, a),
+        ]
+    }
+
     pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
         self.0 = self
             .0

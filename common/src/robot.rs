@@ -368,11 +368,7 @@ mod tests {
         let r = robot();
         let mut rng = Lcg(7);
         for _ in 0..1000 {
-            let q = Vector3::new(
-                rng.uniform(-7.0, 7.0),
-                rng.uniform(-7.0, 7.0),
-                rng.uniform(-7.0, 7.0),
-            );
+            let q = Vector3::from(rng.symmetric3(7.0));
             let m = r.mass_matrix(&q);
             assert!((m - m.transpose()).norm() < 1e-12);
             let eig = m.symmetric_eigenvalues();
@@ -389,9 +385,7 @@ mod tests {
         let r = robot();
         let mut rng = Lcg(11);
         for _ in 0..100 {
-            let v = |rng: &mut Lcg, a: f64| {
-                Vector3::new(rng.uniform(-a, a), rng.uniform(-a, a), rng.uniform(-a, a))
-            };
+            let v = |rng: &mut Lcg, a: f64| Vector3::from(rng.symmetric3(a));
             let (q, qd, qdd) = (v(&mut rng, 4.0), v(&mut rng, 3.0), v(&mut rng, 10.0));
             let direct = r.rnea(&q, &qd, &qdd, r.gravity) + r.rotor_inertia.component_mul(&qdd);
             let split = r.mass_matrix(&q) * qdd + r.bias(&q, &qd);
@@ -404,11 +398,7 @@ mod tests {
         let r = robot();
         let mut rng = Lcg(3);
         for _ in 0..50 {
-            let q = Vector3::new(
-                rng.uniform(-3.0, 3.0),
-                rng.uniform(-3.0, 3.0),
-                rng.uniform(-3.0, 3.0),
-            );
+            let q = Vector3::from(rng.symmetric3(3.0));
             let g = r.bias(&q, &Vector3::zeros());
             let h = 1e-6;
             for i in 0..3 {

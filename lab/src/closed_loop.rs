@@ -6,6 +6,7 @@ use rrr_common::clock::SimClock;
 use rrr_common::config::ControlLaw;
 use rrr_common::msg::FLAG_DEADLINE_MISS;
 use rrr_common::record::{self, TrajectoryRow};
+use rrr_common::report::TrackingReport;
 use rrr_common::{Config, Reference};
 use rrr_controller::calibrate;
 use rrr_controller::Controller;
@@ -19,8 +20,9 @@ pub struct Summary {
     pub samples: usize,
     /// Ended early because |e| passed the divergence bound.
     pub diverged: bool,
-    pub max_abs_error_rad: [f64; 3],
-    pub rms_error_rad: [f64; 3],
+    /// max|e| and RMS e, flattened into the summary's JSON.
+    #[serde(flatten)]
+    pub tracking: TrackingReport,
     /// max |y(k) − q̄(k−p)| (section IV).
     pub max_abs_reconstruction_rad: [f64; 3],
     /// max |ē(k) − e(k)|.
@@ -135,7 +137,7 @@ pub fn summarize(cfg: &Config, run: &[TrajectoryRow]) -> Summary {
     for x in run {
         let e = x.e();
         for i in 0..3 {
-            s.max_abs_error_rad[i] = s.max_abs_error_rad[i].max(e[i].abs());
+            s.tracking.max_abs_error_rad[i] = s.tracking.max_abs_error_rad[i].max(e[i].abs());
             sq[i] += e[i] * e[i];
             s.max_abs_reconstruction_rad[i] =
                 s.max_abs_reconstruction_rad[i].max(x.ctrl.reconstruction[i].abs());
@@ -157,7 +159,7 @@ pub fn summarize(cfg: &Config, run: &[TrajectoryRow]) -> Summary {
         }
     }
     for i in 0..3 {
-        s.rms_error_rad[i] = (sq[i] / run.len().max(1) as f64).sqrt();
+        s.tracking.rms_error_rad[i] = (sq[i] / run.len().max(1) as f64).sqrt();
         s.inside_fraction[i] = if after[i] > 0 {
             inside[i] as f64 / after[i] as f64
         } else {
@@ -243,7 +245,7 @@ pub fn beta_sweep(cfg: &Config, betas: &[f64]) -> Result<Vec<BetaPoint>, String>
             beta,
             bounded: !s.diverged,
             stable: !s.diverged && inside,
-            max_abs_error_rad: s.max_abs_error_rad,
+            max_abs_error_rad: s.tracking.max_abs_error_rad,
             inside_fraction: s.inside_fraction,
         });
     }
@@ -281,7 +283,7 @@ mod tests {
         assert_eq!(r.len() as u64, cfg.samples());
         let s = summarize(&cfg, &r);
         eprintln!("DSMC: {s:#?}");
-        assert_at_most("max|e|", &s.max_abs_error_rad, 1e-3);
+        assert_at_most("max|e|", &s.tracking.max_abs_error_rad, 1e-3);
         for i in 0..3 {
             assert!(
                 s.first_entry_k[i].is_some(),
@@ -330,17 +332,17 @@ mod tests {
         let pd_cfg = with_law(&cfg, ControlLaw::Pd);
         let pd = summarize(&pd_cfg, &run(&pd_cfg).unwrap());
         let dsmc = summarize(&cfg, &run(&cfg).unwrap());
-        eprintln!("max|e| PD   = {:?} rad", pd.max_abs_error_rad);
-        eprintln!("max|e| DSMC = {:?} rad", dsmc.max_abs_error_rad);
+        eprintln!("max|e| PD   = {:?} rad", pd.tracking.max_abs_error_rad);
+        eprintln!("max|e| DSMC = {:?} rad", dsmc.tracking.max_abs_error_rad);
         for i in 0..3 {
             assert!(!pd.diverged);
             assert!(
-                pd.max_abs_error_rad[i] < 1e-2,
+                pd.tracking.max_abs_error_rad[i] < 1e-2,
                 "PD joint {}: {:e}",
                 i + 1,
-                pd.max_abs_error_rad[i]
+                pd.tracking.max_abs_error_rad[i]
             );
-            assert!(dsmc.max_abs_error_rad[i] < pd.max_abs_error_rad[i]);
+            assert!(dsmc.tracking.max_abs_error_rad[i] < pd.tracking.max_abs_error_rad[i]);
             assert_eq!(pd.saturated_samples[i], 0);
         }
     }

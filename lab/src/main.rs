@@ -93,7 +93,7 @@ fn calibrate(config: ConfigArgs) -> CmdResult {
     let s = rrr_lab::summarize(&cfg, &pd);
     eprintln!(
         "PD run: max|e| = {:?} rad, max|vbar| = {:?} rad/s^2",
-        s.max_abs_error_rad, s.max_abs_vbar
+        s.tracking.max_abs_error_rad, s.max_abs_vbar
     );
     let d = &cal.controller.dsmc;
     println!("mu = {:?}\nsigma = {:?}", d.mu, d.sigma);
