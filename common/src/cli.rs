@@ -529,6 +529,15 @@ mod tests {
         assert_eq!(e.lines().count(), 1, "{e}");
     }
 
+    /// `config/default.toml` copied into a directory of its own (`tag` keeps tests apart).
+    fn default_file(tag: &str) -> (PathBuf, PathBuf) {
+        let dir = std::env::temp_dir().join(format!("rrr-cli-unit-{tag}{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("c.toml");
+        std::fs::write(&path, default_text()).unwrap();
+        (dir, path)
+    }
+
     fn sets(s: &[&str]) -> Vec<String> {
         s.iter().map(|s| s.to_string()).collect()
     }
@@ -655,10 +664,7 @@ mod tests {
 
     #[test]
     fn the_convenience_flags_are_edits_of_the_same_file() {
-        let dir = std::env::temp_dir().join(format!("rrr-cli-unit-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("c.toml");
-        std::fs::write(&path, default_text()).unwrap();
+        let (dir, path) = default_file("");
         let o = |mode: Option<&str>, set: &[&str]| Overrides {
             file: ConfigArgs {
                 config: path.clone(),
@@ -694,10 +700,7 @@ mod tests {
 
     #[test]
     fn unchecked_loading_checks_types_but_no_rule() {
-        let dir = std::env::temp_dir().join(format!("rrr-cli-unit-u{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("c.toml");
-        std::fs::write(&path, default_text()).unwrap();
+        let (dir, path) = default_file("u");
         let args = |set: &str| ConfigArgs {
             config: path.clone(),
             set: sets(&[set]),

@@ -7,12 +7,15 @@ use nalgebra::{Matrix3, Matrix4, Vector3};
 
 use crate::config::{FrictionConfig, RobotConfig};
 
+/// A per-joint vector: q, q̇, q̈ or τ.
+type V3 = Vector3<f64>;
+
 /// Inertial parameters of one link, in the DH frame at its distal end.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Link {
     pub mass: f64,
     /// Centre of mass in the link's own DH frame \[m\].
-    pub com: Vector3<f64>,
+    pub com: V3,
     /// Inertia tensor about the COM, in the link frame's axes \[kg·m²\].
     pub inertia: Matrix3<f64>,
 }
@@ -24,10 +27,10 @@ pub struct Link {
 /// plant may take. `sgn_eps = 0` is the exact (discontinuous) sign.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Friction {
-    pub coulomb: Vector3<f64>,
-    pub static_: Vector3<f64>,
+    pub coulomb: V3,
+    pub static_: V3,
     pub stribeck_velocity: f64,
-    pub viscous: Vector3<f64>,
+    pub viscous: V3,
     pub sgn_eps: f64,
 }
 
@@ -54,7 +57,7 @@ impl Friction {
 
     /// Friction torque per joint at joint speeds `qd` \[Nm\] (part of h in eq. 1).
     #[inline]
-    pub fn torque(&self, qd: &Vector3<f64>) -> Vector3<f64> {
+    pub fn torque(&self, qd: &V3) -> V3 {
         let mut tau = Vector3::zeros();
         for i in 0..3 {
             let v = qd[i];
@@ -93,7 +96,7 @@ impl Friction {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Frames {
     pub rot: [Matrix3<f64>; 3],
-    pub offset: [Vector3<f64>; 3],
+    pub offset: [V3; 3],
 }
 
 /// The RRR robot: standard Denavit–Hartenberg kinematics (Table I) and
@@ -107,11 +110,11 @@ pub struct Robot {
     cos_alpha: [f64; 3],
     pub links: [Link; 3],
     /// Motor rotor inertias Jm, added to the diagonal of M \[kg·m²\].
-    pub rotor_inertia: Vector3<f64>,
+    pub rotor_inertia: V3,
     /// Gravity acts along −z0 \[m/s²\].
     pub gravity: f64,
     pub friction: Friction,
-    pub torque_limit: Vector3<f64>,
+    pub torque_limit: V3,
 }
 
 impl Robot {
@@ -142,7 +145,7 @@ impl Robot {
     /// Rotation R_i from frame i to frame i−1, and the origin offset
     /// O_{i−1}→O_i expressed in frame i.
     #[inline]
-    fn joint_frame(&self, i: usize, qi: f64) -> (Matrix3<f64>, Vector3<f64>) {
+    fn joint_frame(&self, i: usize, qi: f64) -> (Matrix3<f64>, V3) {
         let (s, c) = qi.sin_cos();
         let (sa, ca) = (self.sin_alpha[i], self.cos_alpha[i]);
         let r = Matrix3::new(c, -s * ca, s * sa, s, c * ca, -c * sa, 0.0, sa, ca);
@@ -163,7 +166,7 @@ impl Robot {
     }
 
     /// Forward kinematics: the pose of frames 1, 2 and 3 in the base frame 0.
-    pub fn forward_kinematics(&self, q: &Vector3<f64>) -> [Matrix4<f64>; 3] {
+    pub fn forward_kinematics(&self, q: &V3) -> [Matrix4<f64>; 3] {
         let t1 = self.dh_transform(0, q[0]);
         let t2 = t1 * self.dh_transform(1, q[1]);
         let t3 = t2 * self.dh_transform(2, q[2]);
@@ -171,14 +174,14 @@ impl Robot {
     }
 
     /// Tool point: the origin of frame 3 in the base frame \[m\].
-    pub fn tool_point(&self, q: &Vector3<f64>) -> Vector3<f64> {
+    pub fn tool_point(&self, q: &V3) -> V3 {
         let t = self.forward_kinematics(q)[2];
         Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)])
     }
 
     /// The three joint frames at q: rotation R_i and offset O_{i−1}→O_i.
     #[inline]
-    pub fn frames(&self, q: &Vector3<f64>) -> Frames {
+    pub fn frames(&self, q: &V3) -> Frames {
         let f0 = self.joint_frame(0, q[0]);
         let f1 = self.joint_frame(1, q[1]);
         let f2 = self.joint_frame(2, q[2]);
@@ -192,25 +195,13 @@ impl Robot {
     /// (`q`, `qd`) under gravity `g` along −z0, without friction and without
     /// rotor inertia. Link quantities are expressed in their own frames.
     #[inline]
-    pub fn rnea(
-        &self,
-        q: &Vector3<f64>,
-        qd: &Vector3<f64>,
-        qdd: &Vector3<f64>,
-        g: f64,
-    ) -> Vector3<f64> {
+    pub fn rnea(&self, q: &V3, qd: &V3, qdd: &V3, g: f64) -> V3 {
         self.rnea_in(&self.frames(q), qd, qdd, g)
     }
 
     /// [`Robot::rnea`] on frames computed once (M(q) and h share them).
     #[inline]
-    pub fn rnea_in(
-        &self,
-        frames: &Frames,
-        qd: &Vector3<f64>,
-        qdd: &Vector3<f64>,
-        g: f64,
-    ) -> Vector3<f64> {
+    pub fn rnea_in(&self, frames: &Frames, qd: &V3, qdd: &V3, g: f64) -> V3 {
         let z = Vector3::z();
         let rot = &frames.rot;
         let offset = &frames.offset;
@@ -261,7 +252,7 @@ impl Robot {
     /// Inertia matrix M(q) of eq. (1), rotor inertias included: column j is
     /// the RNEA torque of a unit acceleration of joint j at rest without gravity.
     #[inline]
-    pub fn mass_matrix(&self, q: &Vector3<f64>) -> Matrix3<f64> {
+    pub fn mass_matrix(&self, q: &V3) -> Matrix3<f64> {
         self.mass_matrix_in(&self.frames(q))
     }
 
@@ -285,38 +276,28 @@ impl Robot {
 
     /// Coriolis/centripetal plus gravity torque of eq. (1), without friction.
     #[inline]
-    pub fn bias(&self, q: &Vector3<f64>, qd: &Vector3<f64>) -> Vector3<f64> {
+    pub fn bias(&self, q: &V3, qd: &V3) -> V3 {
         self.rnea(q, qd, &Vector3::zeros(), self.gravity)
     }
 
     /// Gravity torque alone: bias at q̇ = 0.
-    pub fn gravity_torque(&self, q: &Vector3<f64>) -> Vector3<f64> {
+    pub fn gravity_torque(&self, q: &V3) -> V3 {
         self.rnea(q, &Vector3::zeros(), &Vector3::zeros(), self.gravity)
     }
 
     /// h(q, q̇) of eq. (1): bias plus the friction at speeds `qd_friction`.
     #[inline]
-    pub fn h(
-        &self,
-        q: &Vector3<f64>,
-        qd: &Vector3<f64>,
-        qd_friction: &Vector3<f64>,
-    ) -> Vector3<f64> {
+    pub fn h(&self, q: &V3, qd: &V3, qd_friction: &V3) -> V3 {
         self.bias(q, qd) + self.friction.torque(qd_friction)
     }
 
     /// Inverse dynamics τ = M(q)q̈ + h(q, q̇) with the nominal friction.
-    pub fn inverse_dynamics(
-        &self,
-        q: &Vector3<f64>,
-        qd: &Vector3<f64>,
-        qdd: &Vector3<f64>,
-    ) -> Vector3<f64> {
+    pub fn inverse_dynamics(&self, q: &V3, qd: &V3, qdd: &V3) -> V3 {
         self.mass_matrix(q) * qdd + self.h(q, qd, qd)
     }
 
     /// Potential energy Σ m_i g z_Ci \[J\].
-    pub fn potential_energy(&self, q: &Vector3<f64>) -> f64 {
+    pub fn potential_energy(&self, q: &V3) -> f64 {
         let frames = self.forward_kinematics(q);
         let mut v = 0.0;
         for (t, link) in frames.iter().zip(&self.links) {
@@ -327,7 +308,7 @@ impl Robot {
     }
 
     /// Kinetic energy ½ q̇ᵀ M(q) q̇, rotors included \[J\].
-    pub fn kinetic_energy(&self, q: &Vector3<f64>, qd: &Vector3<f64>) -> f64 {
+    pub fn kinetic_energy(&self, q: &V3, qd: &V3) -> f64 {
         0.5 * qd.dot(&(self.mass_matrix(q) * qd))
     }
 }

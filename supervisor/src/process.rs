@@ -299,9 +299,11 @@ fn settle(end: End, controller: PeerState, safe_stopped: bool) -> LiveState {
 mod tests {
     use super::*;
 
-    /// `settle(end, controller, safe_stopped)` gives (run, plant, controller);
-    /// `None` leaves the plant's state unchecked.
-    fn assert_settles(cases: &[(End, PeerState, bool, RunState, Option<PeerState>, PeerState)]) {
+    /// (end, controller before, safe stopped) → (run, plant, controller);
+    /// a plant of `None` is left unchecked.
+    type Case = (End, PeerState, bool, RunState, Option<PeerState>, PeerState);
+
+    fn assert_settles(cases: &[Case]) {
         for &(end, before, stopped, run, plant, controller) in cases {
             let s = settle(end, before, stopped);
             let got = (s.run, plant.map(|_| s.plant), s.controller);
