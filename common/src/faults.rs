@@ -264,10 +264,9 @@ mod tests {
     #[test]
     fn bursts_cover_exactly_their_samples() {
         let mut cfg = config();
-        cfg.faults.drop_samples_burst = 8;
-        cfg.faults.drop_samples_at = 1500;
-        cfg.faults.drop_commands_burst = 3;
-        cfg.faults.drop_commands_at = 10;
+        let f = &mut cfg.faults;
+        (f.drop_samples_burst, f.drop_samples_at) = (8, 1500);
+        (f.drop_commands_burst, f.drop_commands_at) = (3, 10);
         let plan = FaultPlan::new(&cfg);
         let samples: Vec<u64> = (0..4000).filter(|&k| plan.drop_sample(k)).collect();
         assert_eq!(samples, (1500..1508).collect::<Vec<_>>());
@@ -278,8 +277,7 @@ mod tests {
     #[test]
     fn rates_are_seeded_and_streams_independent() {
         let mut cfg = config();
-        cfg.faults.drop_samples_rate = 0.2;
-        cfg.faults.drop_commands_rate = 0.2;
+        (cfg.faults.drop_samples_rate, cfg.faults.drop_commands_rate) = (0.2, 0.2);
         let plan = FaultPlan::new(&cfg);
         let n = 20_000;
         let samples: Vec<bool> = (0..n).map(|k| plan.drop_sample(k)).collect();
@@ -301,8 +299,7 @@ mod tests {
     #[test]
     fn delay_changes_once_at_its_sample() {
         let mut cfg = config();
-        cfg.faults.extra_delay = 8;
-        cfg.faults.extra_delay_at = 500;
+        (cfg.faults.extra_delay, cfg.faults.extra_delay_at) = (8, 500);
         let plan = FaultPlan::new(&cfg);
         let changes: Vec<(u64, usize)> = (0..2000)
             .filter_map(|k| plan.delay_change(k).map(|d| (k, d)))
@@ -313,12 +310,9 @@ mod tests {
     #[test]
     fn controller_faults() {
         let mut cfg = config();
-        cfg.faults.stall = 700e-6;
-        cfg.faults.stall_fraction = 0.03;
-        cfg.faults.transport_delay = 300e-6;
-        cfg.faults.bad_torque = BadTorque::Huge;
-        cfg.faults.bad_torque_at = 1000;
-        cfg.faults.bad_torque_count = 5;
+        let f = &mut cfg.faults;
+        (f.stall, f.stall_fraction, f.transport_delay) = (700e-6, 0.03, 300e-6);
+        (f.bad_torque, f.bad_torque_at, f.bad_torque_count) = (BadTorque::Huge, 1000, 5);
         let plan = FaultPlan::new(&cfg);
         let stalls: Vec<u64> = (0..10_000).filter_map(|k| plan.stall_ns(k)).collect();
         assert!(

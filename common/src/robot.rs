@@ -319,6 +319,12 @@ mod tests {
     use crate::lcg::Lcg;
     use nalgebra::Vector3;
 
+    /// `n` joint positions in [−a, a)³ from the seeded generator.
+    fn random_q(seed: u64, n: usize, a: f64) -> impl Iterator<Item = Vector3<f64>> {
+        let mut rng = Lcg(seed);
+        (0..n).map(move |_| Vector3::from(rng.symmetric3(a)))
+    }
+
     fn robot() -> Robot {
         Robot::from_config(&crate::Config::paper().robot)
     }
@@ -347,9 +353,7 @@ mod tests {
     #[test]
     fn mass_matrix_is_symmetric_positive_definite() {
         let r = robot();
-        let mut rng = Lcg(7);
-        for _ in 0..1000 {
-            let q = Vector3::from(rng.symmetric3(7.0));
+        for q in random_q(7, 1000, 7.0) {
             let m = r.mass_matrix(&q);
             assert!((m - m.transpose()).norm() < 1e-12);
             let eig = m.symmetric_eigenvalues();
@@ -377,9 +381,7 @@ mod tests {
     #[test]
     fn gravity_bias_is_the_gradient_of_potential_energy() {
         let r = robot();
-        let mut rng = Lcg(3);
-        for _ in 0..50 {
-            let q = Vector3::from(rng.symmetric3(3.0));
+        for q in random_q(3, 50, 3.0) {
             let g = r.bias(&q, &Vector3::zeros());
             let h = 1e-6;
             for i in 0..3 {

@@ -13,6 +13,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
+use crate::config::WakeMode;
 use crate::msg::{ControllerTelemetry, EncoderMsg, PlantTelemetry, SupervisorMsg, TorqueMsg};
 
 pub type Svc = ipc::Service;
@@ -210,6 +211,73 @@ pub fn listener(f: &EventFactory<Svc>, name: &str) -> Result<Listener<Svc>, Stri
 pub fn listener_fd(l: &Listener<Svc>) -> i32 {
     // SAFETY: the fd lives as long as the listener, which outlives every poll.
     unsafe { l.file_descriptor().native_handle() }
+}
+
+/// How a loop sleeps until its peer's event: a WaitSet with the watchdog
+/// deadline, poll(2) on the listener's fd, or busy polling. The same wake-up
+/// for the controller and the bench's pong, so the bench measures the trio's.
+pub struct Waker<'w, 'a> {
+    waitset: &'w WaitSet<Svc>,
+    guard: WaitSetGuard<'w, 'a, Svc>,
+    listener: &'a Listener<Svc>,
+    fd: i32,
+    mode: WakeMode,
+    watchdog: Duration,
+}
+
+/// A WaitSet that leaves SIGINT/SIGTERM to [`crate::rt`].
+pub fn waitset() -> Result<WaitSet<Svc>, String> {
+    WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(|e| format!("cannot create WaitSet: {e:?}"))
+}
+
+impl<'w, 'a> Waker<'w, 'a> {
+    pub fn new(
+        waitset: &'w WaitSet<Svc>,
+        listener: &'a Listener<Svc>,
+        mode: WakeMode,
+        watchdog: Duration,
+    ) -> Result<Self, String> {
+        let guard = waitset
+            .attach_deadline(listener, watchdog)
+            .map_err(|e| format!("cannot attach the listener to the WaitSet: {e:?}"))?;
+        let fd = listener_fd(listener);
+        Ok(Self {
+            waitset,
+            guard,
+            listener,
+            fd,
+            mode,
+            watchdog,
+        })
+    }
+
+    /// Sleep until the peer's event (true) or the watchdog deadline (false),
+    /// then drain the event. Allocation-free.
+    #[inline]
+    pub fn wait(&self) -> bool {
+        let woke = match self.mode {
+            WakeMode::Waitset => {
+                let mut event = false;
+                let r = self.waitset.wait_and_process_once(|id| {
+                    event |= id.has_event_from(&self.guard);
+                    CallbackProgression::Continue
+                });
+                r.is_ok() && event
+            }
+            WakeMode::Event => {
+                let deadline = crate::rt::now_ns() + self.watchdog.as_nanos() as u64;
+                crate::rt::wait_readable_until(self.fd, deadline)
+            }
+            WakeMode::BusyPoll => true,
+        };
+        if woke {
+            let _ = self.listener.try_wait(|_| {});
+        }
+        woke
+    }
 }
 
 /// Publish one value (allocation-free: a loan from the shared-memory pool).

@@ -8,13 +8,12 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::service::port_factory::PortFactory as _;
 use std::time::Duration;
 
-use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
 use rrr_common::alloc;
 use rrr_common::config::{Config, WakeMode};
 use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
-use rrr_common::rt::{self, now_ns, terminated, wait_readable_until};
-use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
+use rrr_common::rt::{self, now_ns, terminated};
+use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc, Waker};
 
 use crate::Controller;
 
@@ -113,41 +112,23 @@ impl ControllerLoop {
 
     /// Serve samples until the plant ends the run.
     pub fn run(&mut self) -> Result<Outcome, String> {
-        let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Svc>()
-            .map_err(|e| format!("cannot create WaitSet: {e:?}"))?;
+        let waitset = transport::waitset()?;
         let listener = self
             .encoder_event
             .take()
             .ok_or("the controller loop runs once")?;
-        let guard = waitset
-            .attach_deadline(&listener, Duration::from_nanos(WATCHDOG_NS))
-            .map_err(|e| format!("cannot attach the encoder listener to the WaitSet: {e:?}"))?;
-        let wait_fd = transport::listener_fd(&listener);
+        let waker = Waker::new(
+            &waitset,
+            &listener,
+            self.wake,
+            Duration::from_nanos(WATCHDOG_NS),
+        )?;
         let mut last_sample_ns = now_ns();
         self.alloc_base = alloc::count();
         let outcome = loop {
-            let woke = match self.wake {
-                WakeMode::Waitset => {
-                    let mut event = false;
-                    let r = waitset.wait_and_process_once(|id| {
-                        event |= id.has_event_from(&guard);
-                        CallbackProgression::Continue
-                    });
-                    if event {
-                        let _ = listener.try_wait(|_| {});
-                    }
-                    r.is_ok() && event
-                }
-                WakeMode::Event => wait_readable_until(wait_fd, now_ns() + WATCHDOG_NS),
-                WakeMode::BusyPoll => true,
-            };
+            waker.wait();
             if terminated() {
                 break Outcome::Terminated;
-            }
-            if woke {
-                let _ = listener.try_wait(|_| {});
             }
             let mut any = false;
             let mut end = None;

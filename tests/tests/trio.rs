@@ -156,7 +156,10 @@ fn the_loop_runs_without_a_supervisor_and_one_can_join_late() {
         plant,
         out: dir.clone(),
     };
-    assert_all_ok(&trio.wait_all(LIMIT), "late supervisor");
+    let res = trio.wait_all(LIMIT);
+    assert_all_ok(&res, "late supervisor");
+    // The supervisor counts only the misses it saw; the plant counts all.
+    let plant_missed_none = res[0].2.contains(" samples (realtime), 0 deadline misses,");
     let r = report(&dir);
     assert!(r.faults.safe_stop.is_none(), "{:?}", r.faults);
     let n = default_config().samples();
@@ -175,10 +178,10 @@ fn the_loop_runs_without_a_supervisor_and_one_can_join_late() {
     let tail = trajectory(&dir);
     // The first row where both streams were already subscribed.
     let first = tail.lines().skip(1).find(|l| !l.contains("NaN")).unwrap();
-    let start = reference
-        .find(first)
-        .expect("late rows are rows of the reference run");
-    if r.timing.deadline_misses == 0 {
+    if plant_missed_none {
+        let start = reference
+            .find(first)
+            .expect("late rows are rows of the reference run");
         assert!(reference[start..] == tail[tail.find(first).unwrap()..]);
     }
 }

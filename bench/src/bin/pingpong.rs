@@ -12,17 +12,17 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use iceoryx2::port::listener::Listener;
-use iceoryx2::prelude::{CallbackProgression, Node, SignalHandlingMode, WaitSetBuilder};
+use iceoryx2::prelude::Node;
 use iceoryx2::service::port_factory::PortFactory as _;
 use rrr_bench::report::{PingBaseline, PingResult, PongResult};
 use rrr_bench::{check_writable, histogram, record, write_hgrm, Args};
 use rrr_common::alloc;
 use rrr_common::cli::Exit;
-use rrr_common::config::RtConfig;
+use rrr_common::config::{RtConfig, WakeMode};
 use rrr_common::msg::{EncoderMsg, TorqueMsg, FLAG_END_OF_RUN};
 use rrr_common::report::Percentiles;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
-use rrr_common::transport::{self, Liveness, Names, Services, Svc, CONTROL_BUFFER};
+use rrr_common::transport::{self, Liveness, Names, Services, Svc, Waker, CONTROL_BUFFER};
 
 #[global_allocator]
 static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
@@ -68,17 +68,10 @@ const WATCHDOG_NS: u64 = 50_000_000;
 /// (mlockall prefaults the process) before the first ping.
 const LEAD_NS: u64 = 100_000_000;
 
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Wake {
-    Waitset,
-    Event,
-    BusyPoll,
-}
-
 struct Opts {
     prefix: String,
     seconds: f64,
-    wake: Wake,
+    wake: WakeMode,
     wake_name: String,
     ping_core: i32,
     pong_core: i32,
@@ -103,9 +96,9 @@ fn main() {
     let o = Opts {
         seconds: a.f64_in("--seconds", 10.0, 0.001, 86_400.0),
         wake: match wake_name.as_str() {
-            "event" => Wake::Event,
-            "busy_poll" => Wake::BusyPoll,
-            _ => Wake::Waitset,
+            "event" => WakeMode::Event,
+            "busy_poll" => WakeMode::BusyPoll,
+            _ => WakeMode::Waitset,
         },
         wake_name,
         ping_core: a.i64_in("--ping-core", -1, -1, 1023) as i32,
@@ -316,14 +309,13 @@ fn pong(o: &Opts) -> Result<(), String> {
         "--peer-timeout",
         || sv.encoder.dynamic_config().number_of_publishers() > 0,
     )?;
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Svc>()
-        .map_err(|e| format!("cannot create WaitSet: {e:?}"))?;
-    let guard = waitset
-        .attach_deadline(&listener, Duration::from_nanos(WATCHDOG_NS))
-        .map_err(|e| format!("cannot attach the listener to the WaitSet: {e:?}"))?;
-    let fd = transport::listener_fd(&listener);
+    let waitset = transport::waitset()?;
+    let waker = Waker::new(
+        &waitset,
+        &listener,
+        o.wake,
+        Duration::from_nanos(WATCHDOG_NS),
+    )?;
     let st = rt::setup(
         PROGRAM,
         &rt_config(o.pong_core, if o.fifo > 0 { o.fifo + 1 } else { 0 }),
@@ -336,26 +328,9 @@ fn pong(o: &Opts) -> Result<(), String> {
     let mut alloc_base = alloc::count();
     // The controller's run loop, minus the control law and the telemetry.
     let ended = loop {
-        let woke = match o.wake {
-            Wake::Waitset => {
-                let mut event = false;
-                let r = waitset.wait_and_process_once(|id| {
-                    event |= id.has_event_from(&guard);
-                    CallbackProgression::Continue
-                });
-                if event {
-                    let _ = listener.try_wait(|_| {});
-                }
-                r.is_ok() && event
-            }
-            Wake::Event => wait_readable_until(fd, now_ns() + WATCHDOG_NS),
-            Wake::BusyPoll => true,
-        };
+        waker.wait();
         if terminated() {
             break false;
-        }
-        if woke {
-            let _ = listener.try_wait(|_| {});
         }
         let mut any = false;
         let mut end = false;
