@@ -143,16 +143,6 @@ pub fn start_process(
     Ok((cfg, node))
 }
 
-/// One error line for `program`, exit code 2.
-pub fn bad_input(program: &str, msg: impl Display) -> ExitCode {
-    Exit::BadInput.fail(program, msg)
-}
-
-/// One error line for `program`, exit code 1.
-pub fn runtime_failure(program: &str, msg: impl Display) -> ExitCode {
-    Exit::Runtime.fail(program, msg)
-}
-
 /// Parse "a,b,c" into three finite numbers (a clap `value_parser`).
 pub fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
