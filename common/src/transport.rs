@@ -280,6 +280,70 @@ impl<'w, 'a> Waker<'w, 'a> {
     }
 }
 
+/// How the receiving end of the loop (the controller, the bench's pong) ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Served {
+    /// The plant announced the end of the run.
+    Finished,
+    /// The plant stopped early (signal) and said so.
+    PeerAborted,
+    Terminated,
+    /// No samples for [`WATCHDOG`] and the peer's node is gone.
+    PeerLost,
+}
+
+/// The receiving end's loop: wake, hand every queued y(k) to `f` with its
+/// receive time, until the end-of-run marker, a termination signal, or a
+/// silent peer whose node `names`/`peer_role` is gone.
+#[inline]
+pub fn serve(
+    waker: &Waker,
+    encoder: &Sub<EncoderMsg>,
+    names: &Names,
+    peer_role: &str,
+    mut f: impl FnMut(&EncoderMsg, u64),
+) -> Served {
+    use crate::msg::{FLAG_ABORTED, FLAG_END_OF_RUN};
+    use crate::rt::{now_ns, terminated};
+    let mut last_sample_ns = now_ns();
+    loop {
+        waker.wait();
+        if terminated() {
+            return Served::Terminated;
+        }
+        let mut any = false;
+        while let Some(m) = take(encoder) {
+            let recv_ns = now_ns();
+            if m.flags & FLAG_END_OF_RUN != 0 {
+                return if m.flags & FLAG_ABORTED != 0 {
+                    Served::PeerAborted
+                } else {
+                    Served::Finished
+                };
+            }
+            any = true;
+            f(&m, recv_ns);
+        }
+        if any {
+            last_sample_ns = now_ns();
+        } else if now_ns() - last_sample_ns > WATCHDOG_NS {
+            last_sample_ns = now_ns();
+            if liveness(names, peer_role) != Liveness::Alive {
+                return Served::PeerLost;
+            }
+        }
+    }
+}
+
+/// The next sample by value; its slot goes back to the publisher at once.
+#[inline]
+pub fn take<T: Debug + ZeroCopySend + Copy + 'static>(s: &Sub<T>) -> Option<T> {
+    match s.receive() {
+        Ok(Some(sample)) => Some(*sample.payload()),
+        _ => None,
+    }
+}
+
 /// Publish one value (allocation-free: a loan from the shared-memory pool).
 #[inline]
 pub fn send<T: Debug + ZeroCopySend + Copy + 'static>(p: &Pub<T>, value: T) -> bool {
@@ -288,6 +352,11 @@ pub fn send<T: Debug + ZeroCopySend + Copy + 'static>(p: &Pub<T>, value: T) -> b
         Err(_) => false,
     }
 }
+
+/// A controller (or the bench's pong) checks its peer's liveness after this
+/// much silence.
+pub const WATCHDOG_NS: u64 = 50_000_000;
+pub const WATCHDOG: Duration = Duration::from_nanos(WATCHDOG_NS);
 
 /// All the factories of one prefix, with the sizes every process agrees on.
 pub struct Services {
@@ -303,6 +372,11 @@ pub struct Services {
 }
 
 impl Services {
+    /// The services of `cfg.prefix`, with its telemetry buffer.
+    pub fn of(node: &Node<Svc>, cfg: &crate::config::ServicesConfig) -> Result<Self, String> {
+        Self::open(node, &Names::new(&cfg.prefix), cfg.telemetry_buffer)
+    }
+
     pub fn open(node: &Node<Svc>, names: &Names, telemetry_buffer: usize) -> Result<Self, String> {
         Ok(Self {
             encoder: pubsub(node, &names.encoder(), CONTROL_BUFFER)?,
@@ -315,6 +389,49 @@ impl Services {
             names: names.clone(),
             telemetry_buffer,
         })
+    }
+}
+
+/// The plant's end of the control loop: it sends y(k) and receives τ(k).
+pub struct PlantPorts {
+    pub encoder: Pub<EncoderMsg>,
+    pub encoder_event: Notifier<Svc>,
+    pub torque: Sub<TorqueMsg>,
+    pub torque_event: Listener<Svc>,
+}
+
+/// The controller's end of the control loop: it receives y(k) and sends τ(k).
+pub struct ControllerPorts {
+    pub encoder: Sub<EncoderMsg>,
+    pub encoder_event: Listener<Svc>,
+    pub torque: Pub<TorqueMsg>,
+    pub torque_event: Notifier<Svc>,
+}
+
+impl Services {
+    pub fn plant_ports(&self) -> Result<PlantPorts, String> {
+        let n = &self.names;
+        Ok(PlantPorts {
+            encoder: publisher(&self.encoder, &n.encoder())?,
+            encoder_event: notifier(&self.encoder_event, &n.encoder_event())?,
+            torque: subscriber(&self.torque, &n.torque(), CONTROL_BUFFER)?,
+            torque_event: listener(&self.torque_event, &n.torque_event())?,
+        })
+    }
+
+    pub fn controller_ports(&self) -> Result<ControllerPorts, String> {
+        let n = &self.names;
+        Ok(ControllerPorts {
+            encoder: subscriber(&self.encoder, &n.encoder(), CONTROL_BUFFER)?,
+            encoder_event: listener(&self.encoder_event, &n.encoder_event())?,
+            torque: publisher(&self.torque, &n.torque())?,
+            torque_event: notifier(&self.torque_event, &n.torque_event())?,
+        })
+    }
+
+    /// The supervisor's commands, as the plant and the controller read them.
+    pub fn supervisor_subscriber(&self) -> Result<Sub<SupervisorMsg>, String> {
+        subscriber(&self.supervisor, &self.names.supervisor(), CONTROL_BUFFER)
     }
 }
 

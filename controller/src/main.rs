@@ -67,12 +67,12 @@ fn run(overrides: Overrides) -> CmdResult {
     );
     match outcome {
         Outcome::Finished => {}
-        Outcome::PlantAborted => eprintln!("{PROGRAM}: the plant stopped the run early"),
+        Outcome::PeerAborted => eprintln!("{PROGRAM}: the plant stopped the run early"),
         Outcome::Terminated => eprintln!(
             "{PROGRAM}: stopped by {}",
             rt::termination_signal().unwrap_or("signal")
         ),
-        Outcome::PlantLost => {
+        Outcome::PeerLost => {
             return Err(Failure::runtime(format!(
                 "the plant is gone (last sample k = {:?})",
                 s.last_k

@@ -6,27 +6,17 @@
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::service::port_factory::PortFactory as _;
-use std::time::Duration;
 
 use rrr_common::alloc;
 use rrr_common::config::{Config, WakeMode};
 use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
-use rrr_common::rt::{self, now_ns, terminated};
-use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc, Waker};
+use rrr_common::rt::{self, now_ns};
+use rrr_common::transport::{self, Pub, Services, Sub, Svc, Waker, WATCHDOG};
 
 use crate::Controller;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Outcome {
-    /// The plant announced the end of the run.
-    Finished,
-    /// The plant stopped early (signal) and said so.
-    PlantAborted,
-    Terminated,
-    /// No samples and the plant's node is gone.
-    PlantLost,
-}
+pub use transport::Served as Outcome;
 
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Stats {
@@ -39,11 +29,9 @@ pub struct Stats {
 pub struct ControllerLoop {
     controller: Controller,
     wake: WakeMode,
-    names: Names,
     services: Services,
-    encoder: Sub<EncoderMsg>,
-    /// Taken by `run`, which lends it to the WaitSet.
-    encoder_event: Option<Listener<Svc>>,
+    /// y(k) and its event, taken by `run`, which lends them to the WaitSet.
+    inbox: Option<(Sub<EncoderMsg>, Listener<Svc>)>,
     torque: Pub<TorqueMsg>,
     torque_event: Notifier<Svc>,
     telemetry: Pub<ControllerTelemetry>,
@@ -57,36 +45,22 @@ pub struct ControllerLoop {
     pub stats: Stats,
 }
 
-/// Liveness is checked when no sample came for this long.
-const WATCHDOG_NS: u64 = 50_000_000;
-
 impl ControllerLoop {
     pub fn new(cfg: &Config, node: &iceoryx2::node::Node<Svc>) -> Result<Self, String> {
-        let names = Names::new(&cfg.services.prefix);
-        let services = Services::open(node, &names, cfg.services.telemetry_buffer)?;
-        let encoder_event = transport::listener(&services.encoder_event, &names.encoder_event())?;
+        let services = Services::of(node, &cfg.services)?;
+        let ports = services.controller_ports()?;
         Ok(Self {
             controller: Controller::new(cfg)?,
             wake: cfg.timing.controller_wake,
-            encoder: transport::subscriber(
-                &services.encoder,
-                &names.encoder(),
-                transport::CONTROL_BUFFER,
-            )?,
-            encoder_event: Some(encoder_event),
-            torque: transport::publisher(&services.torque, &names.torque())?,
-            torque_event: transport::notifier(&services.torque_event, &names.torque_event())?,
+            inbox: Some((ports.encoder, ports.encoder_event)),
+            torque: ports.torque,
+            torque_event: ports.torque_event,
             telemetry: transport::publisher(
                 &services.telemetry_controller,
-                &names.telemetry_controller(),
+                &services.names.telemetry_controller(),
             )?,
-            supervisor: transport::subscriber(
-                &services.supervisor,
-                &names.supervisor(),
-                transport::CONTROL_BUFFER,
-            )?,
+            supervisor: services.supervisor_subscriber()?,
             faults: FaultPlan::new(cfg),
-            names,
             services,
             expected_k: 0,
             seq: 0,
@@ -99,7 +73,7 @@ impl ControllerLoop {
 
     /// Wait until a plant publishes samples.
     pub fn wait_for_plant(&self, timeout: f64) -> Result<(), String> {
-        let what = format!("plant publishing on {}", self.names.encoder());
+        let what = format!("plant publishing on {}", self.services.names.encoder());
         let encoder = &self.services.encoder;
         rt::wait_for(&what, timeout, "timing.peer_timeout", || {
             encoder.dynamic_config().number_of_publishers() > 0
@@ -113,52 +87,13 @@ impl ControllerLoop {
     /// Serve samples until the plant ends the run.
     pub fn run(&mut self) -> Result<Outcome, String> {
         let waitset = transport::waitset()?;
-        let listener = self
-            .encoder_event
-            .take()
-            .ok_or("the controller loop runs once")?;
-        let waker = Waker::new(
-            &waitset,
-            &listener,
-            self.wake,
-            Duration::from_nanos(WATCHDOG_NS),
-        )?;
-        let mut last_sample_ns = now_ns();
+        let (encoder, listener) = self.inbox.take().ok_or("the controller loop runs once")?;
+        let waker = Waker::new(&waitset, &listener, self.wake, WATCHDOG)?;
+        let names = self.services.names.clone();
         self.alloc_base = alloc::count();
-        let outcome = loop {
-            waker.wait();
-            if terminated() {
-                break Outcome::Terminated;
-            }
-            let mut any = false;
-            let mut end = None;
-            while let Ok(Some(sample)) = self.encoder.receive() {
-                let recv_ns = now_ns();
-                let m = *sample.payload();
-                drop(sample);
-                any = true;
-                if m.flags & FLAG_END_OF_RUN != 0 {
-                    end = Some(if m.flags & FLAG_ABORTED != 0 {
-                        Outcome::PlantAborted
-                    } else {
-                        Outcome::Finished
-                    });
-                    break;
-                }
-                self.handle(&m, recv_ns);
-            }
-            if let Some(o) = end {
-                break o;
-            }
-            if any {
-                last_sample_ns = now_ns();
-            } else if now_ns() - last_sample_ns > WATCHDOG_NS {
-                last_sample_ns = now_ns();
-                if transport::liveness(&self.names, "plant") != Liveness::Alive {
-                    break Outcome::PlantLost;
-                }
-            }
-        };
+        let outcome = transport::serve(&waker, &encoder, &names, "plant", |m, recv_ns| {
+            self.handle(m, recv_ns)
+        });
         alloc::disarm();
         Ok(outcome)
     }

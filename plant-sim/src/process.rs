@@ -5,15 +5,13 @@
 
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::service::port_factory::PortFactory as _;
 use rrr_common::clock::Monotonic;
 use rrr_common::config::{ClockMode, Config};
 use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
-use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
+use rrr_common::transport::{self, Liveness, PlantPorts, Pub, Services, Sub, Svc};
 use rrr_common::{alloc, Reference};
 
 use crate::gate::{self, CommandGate, Verdict};
@@ -50,11 +48,7 @@ pub struct PlantLoop {
     ts_ns: u64,
     samples: u64,
     telemetry_buffer: u64,
-    names: Names,
-    encoder: Pub<EncoderMsg>,
-    encoder_event: Notifier<Svc>,
-    torque: Sub<TorqueMsg>,
-    torque_event: Listener<Svc>,
+    ports: PlantPorts,
     torque_fd: i32,
     telemetry: Pub<PlantTelemetry>,
     supervisor: Sub<SupervisorMsg>,
@@ -69,9 +63,8 @@ pub struct PlantLoop {
 impl PlantLoop {
     /// Open every port. Allocates; runs before the real-time set-up.
     pub fn new(cfg: &Config, node: &iceoryx2::node::Node<Svc>) -> Result<Self, String> {
-        let names = Names::new(&cfg.services.prefix);
-        let services = Services::open(node, &names, cfg.services.telemetry_buffer)?;
-        let torque_event = transport::listener(&services.torque_event, &names.torque_event())?;
+        let services = Services::of(node, &cfg.services)?;
+        let ports = services.plant_ports()?;
         Ok(Self {
             plant: Plant::new(cfg),
             faults: FaultPlan::new(cfg),
@@ -81,22 +74,13 @@ impl PlantLoop {
             ts_ns: (cfg.timing.ts * 1e9).round() as u64,
             samples: cfg.samples(),
             telemetry_buffer: cfg.services.telemetry_buffer as u64,
-            encoder: transport::publisher(&services.encoder, &names.encoder())?,
-            encoder_event: transport::notifier(&services.encoder_event, &names.encoder_event())?,
-            torque: transport::subscriber(
-                &services.torque,
-                &names.torque(),
-                transport::CONTROL_BUFFER,
+            torque_fd: transport::listener_fd(&ports.torque_event),
+            ports,
+            telemetry: transport::publisher(
+                &services.telemetry_plant,
+                &services.names.telemetry_plant(),
             )?,
-            torque_fd: transport::listener_fd(&torque_event),
-            torque_event,
-            telemetry: transport::publisher(&services.telemetry_plant, &names.telemetry_plant())?,
-            supervisor: transport::subscriber(
-                &services.supervisor,
-                &names.supervisor(),
-                transport::CONTROL_BUFFER,
-            )?,
-            names,
+            supervisor: services.supervisor_subscriber()?,
             services,
             seq: 0,
             ack_plant_k: -1,
@@ -129,7 +113,7 @@ impl PlantLoop {
 
     /// Wait for the controller (required) and the supervisor (optional).
     pub fn wait_for_peers(&self, peer_timeout: f64, supervisor_wait: f64) -> Result<bool, String> {
-        let what = format!("controller connected to {}", self.names.torque());
+        let what = format!("controller connected to {}", self.services.names.torque());
         rt::wait_for(&what, peer_timeout, "timing.peer_timeout", || {
             self.controller_connected()
         })?;
@@ -222,7 +206,7 @@ impl PlantLoop {
             (None, None)
         } else {
             transport::send(
-                &self.encoder,
+                &self.ports.encoder,
                 EncoderMsg {
                     k,
                     tick_ns: ideal_ns,
@@ -234,7 +218,7 @@ impl PlantLoop {
                     _pad: 0,
                 },
             );
-            let _ = self.encoder_event.notify();
+            let _ = self.ports.encoder_event.notify();
             let deadline_ns = (self.mode == ClockMode::Realtime)
                 .then(|| self.gate.deadline_ns(ideal_ns, publish_ns));
             (self.await_command(k, deadline_ns)?, deadline_ns)
@@ -301,8 +285,7 @@ impl PlantLoop {
     #[inline]
     fn take_command(&mut self, k: u64) -> Option<(TorqueMsg, gate::Arrival)> {
         let mut found = None;
-        while let Ok(Some(s)) = self.torque.receive() {
-            let m = *s.payload();
+        while let Some(m) = transport::take(&self.ports.torque) {
             if m.k == k {
                 found = Some((m, self.gate.arrive(m.tau)));
             } else if m.k < k {
@@ -321,14 +304,14 @@ impl PlantLoop {
         deadline_ns: Option<u64>,
     ) -> Result<Option<(TorqueMsg, gate::Arrival)>, Outcome> {
         loop {
-            let _ = self.torque_event.try_wait(|_| {});
+            let _ = self.ports.torque_event.try_wait(|_| {});
             if let Some(found) = self.take_command(k) {
                 return Ok(Some(found));
             }
             if let Some(deadline) = deadline_ns {
                 if now_ns() >= deadline || !wait_readable_until(self.torque_fd, deadline) {
                     // One last look: the answer may have landed with the deadline.
-                    let _ = self.torque_event.try_wait(|_| {});
+                    let _ = self.ports.torque_event.try_wait(|_| {});
                     return Ok(self.take_command(k));
                 }
             } else if !wait_readable_until(self.torque_fd, now_ns() + 100_000_000) {
@@ -336,7 +319,7 @@ impl PlantLoop {
                 if terminated() {
                     return Err(Outcome::Terminated);
                 }
-                if transport::liveness(&self.names, "controller") != Liveness::Alive {
+                if transport::liveness(&self.services.names, "controller") != Liveness::Alive {
                     return Err(Outcome::ControllerLost);
                 }
             }
@@ -387,7 +370,7 @@ impl PlantLoop {
             };
         let k = self.stats.ticks;
         transport::send(
-            &self.encoder,
+            &self.ports.encoder,
             EncoderMsg {
                 k,
                 publish_ns: now_ns(),
@@ -395,7 +378,7 @@ impl PlantLoop {
                 ..Default::default()
             },
         );
-        let _ = self.encoder_event.notify();
+        let _ = self.ports.encoder_event.notify();
         self.seq += 1;
         transport::send(
             &self.telemetry,

@@ -83,29 +83,103 @@ pub fn summary(r: &Report, out: &Path) -> String {
     s
 }
 
-const PLANT_SCHEMA: &str = r#"{"type":"object","title":"rrr.PlantTelemetry","properties":{
-"k":{"type":"integer"},"t":{"type":"number","description":"k*Ts [s]"},
-"q_r":{"type":"array","items":{"type":"number"},"description":"reference in effect (the controller's, the stop profile after a safe stop) [rad]"},
-"y":{"type":"array","items":{"type":"number"},"description":"encoder output y(k) [rad]"},
-"q":{"type":"array","items":{"type":"number"},"description":"true joint position [rad]"},
-"qd":{"type":"array","items":{"type":"number"},"description":"true joint speed [rad/s]"},
-"e":{"type":"array","items":{"type":"number"},"description":"true error q - q_r [rad]"},
-"tau_cmd":{"type":"array","items":{"type":"number"},"description":"[Nm]"},
-"tau_applied":{"type":"array","items":{"type":"number"},"description":"after saturation [Nm]"},
-"tick_lateness_ns":{"type":"integer"},"rtt_ns":{"type":"integer"},
-"deadline_miss":{"type":"boolean"},"braking":{"type":"boolean"},"flags":{"type":"integer"}}}"#;
+/// JSON-schema type of one MCAP message field.
+#[derive(Clone, Copy)]
+enum Ty {
+    Int,
+    Num,
+    Bool,
+    /// One value per joint.
+    Joints,
+}
 
-const CONTROLLER_SCHEMA: &str = r#"{"type":"object","title":"rrr.ControllerTelemetry","properties":{
-"k":{"type":"integer"},"t":{"type":"number","description":"k*Ts [s]"},
-"e_bar":{"type":"array","items":{"type":"number"},"description":"reconstructed error [rad] (eq. 13)"},
-"ed_bar":{"type":"array","items":{"type":"number"},"description":"[rad/s]"},
-"v_bar":{"type":"array","items":{"type":"number"},"description":"[rad/s^2]"},
-"s":{"type":"array","items":{"type":"number"},"description":"switching function (eq. 15) [rad/s]"},
-"s_bound":{"type":"array","items":{"type":"number"},"description":"half-width of S^rs (eq. 19a) [rad/s]"},
-"u_star":{"type":"array","items":{"type":"number"},"description":"[rad/s^2] (eq. 17)"},
-"tau":{"type":"array","items":{"type":"number"},"description":"[Nm] (eq. 2)"},
-"reconstruction":{"type":"array","items":{"type":"number"},"description":"y(k) - qbar(k-p) [rad]"},
-"compute_ns":{"type":"integer"},"wake_latency_ns":{"type":"integer"},"safe_stop":{"type":"boolean"}}}"#;
+/// Which channel of `run.mcap` carries a field.
+#[derive(Clone, Copy, PartialEq)]
+enum Chan {
+    Plant,
+    Controller,
+    Both,
+}
+
+/// Every field of the two MCAP channels: channel, name, type, description.
+const FIELDS: &[(Chan, &str, Ty, &str)] = &[
+    (Chan::Both, "k", Ty::Int, ""),
+    (Chan::Both, "t", Ty::Num, "k*Ts [s]"),
+    (
+        Chan::Plant,
+        "q_r",
+        Ty::Joints,
+        "reference in effect (the controller's, the stop profile after a safe stop) [rad]",
+    ),
+    (Chan::Plant, "y", Ty::Joints, "encoder output y(k) [rad]"),
+    (Chan::Plant, "q", Ty::Joints, "true joint position [rad]"),
+    (Chan::Plant, "qd", Ty::Joints, "true joint speed [rad/s]"),
+    (Chan::Plant, "e", Ty::Joints, "true error q - q_r [rad]"),
+    (Chan::Plant, "tau_cmd", Ty::Joints, "[Nm]"),
+    (
+        Chan::Plant,
+        "tau_applied",
+        Ty::Joints,
+        "after saturation [Nm]",
+    ),
+    (Chan::Plant, "tick_lateness_ns", Ty::Int, ""),
+    (Chan::Plant, "rtt_ns", Ty::Int, ""),
+    (Chan::Plant, "deadline_miss", Ty::Bool, ""),
+    (Chan::Plant, "braking", Ty::Bool, ""),
+    (Chan::Plant, "flags", Ty::Int, ""),
+    (
+        Chan::Controller,
+        "e_bar",
+        Ty::Joints,
+        "reconstructed error [rad] (eq. 13)",
+    ),
+    (Chan::Controller, "ed_bar", Ty::Joints, "[rad/s]"),
+    (Chan::Controller, "v_bar", Ty::Joints, "[rad/s^2]"),
+    (
+        Chan::Controller,
+        "s",
+        Ty::Joints,
+        "switching function (eq. 15) [rad/s]",
+    ),
+    (
+        Chan::Controller,
+        "s_bound",
+        Ty::Joints,
+        "half-width of S^rs (eq. 19a) [rad/s]",
+    ),
+    (Chan::Controller, "u_star", Ty::Joints, "[rad/s^2] (eq. 17)"),
+    (Chan::Controller, "tau", Ty::Joints, "[Nm] (eq. 2)"),
+    (
+        Chan::Controller,
+        "reconstruction",
+        Ty::Joints,
+        "y(k) - qbar(k-p) [rad]",
+    ),
+    (Chan::Controller, "compute_ns", Ty::Int, ""),
+    (Chan::Controller, "wake_latency_ns", Ty::Int, ""),
+    (Chan::Controller, "safe_stop", Ty::Bool, ""),
+];
+
+/// The JSON schema of `chan`'s messages.
+fn json_schema(title: &str, chan: Chan) -> String {
+    let props: serde_json::Map<String, serde_json::Value> = FIELDS
+        .iter()
+        .filter(|f| f.0 == chan || f.0 == Chan::Both)
+        .map(|&(_, name, ty, desc)| {
+            let mut v = match ty {
+                Ty::Int => json!({"type": "integer"}),
+                Ty::Num => json!({"type": "number"}),
+                Ty::Bool => json!({"type": "boolean"}),
+                Ty::Joints => json!({"type": "array", "items": {"type": "number"}}),
+            };
+            if !desc.is_empty() {
+                v["description"] = json!(desc);
+            }
+            (name.to_string(), v)
+        })
+        .collect();
+    json!({"type": "object", "title": title, "properties": props}).to_string()
+}
 
 fn finite(v: [f64; 3]) -> serde_json::Value {
     // JSON has no NaN: a missing value is null.
@@ -120,13 +194,17 @@ pub fn write_mcap(path: &Path, mon: &Monitor) -> Result<(), String> {
         .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
     let mut w = mcap::Writer::new(BufWriter::new(file)).map_err(err)?;
     let plant_schema = w
-        .add_schema("rrr.PlantTelemetry", "jsonschema", PLANT_SCHEMA.as_bytes())
+        .add_schema(
+            "rrr.PlantTelemetry",
+            "jsonschema",
+            json_schema("rrr.PlantTelemetry", Chan::Plant).as_bytes(),
+        )
         .map_err(err)?;
     let ctrl_schema = w
         .add_schema(
             "rrr.ControllerTelemetry",
             "jsonschema",
-            CONTROLLER_SCHEMA.as_bytes(),
+            json_schema("rrr.ControllerTelemetry", Chan::Controller).as_bytes(),
         )
         .map_err(err)?;
     let meta = BTreeMap::new();

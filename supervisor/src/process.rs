@@ -56,9 +56,9 @@ pub struct SupervisorLoop {
 impl SupervisorLoop {
     /// Open the telemetry subscribers and the heartbeat publisher.
     pub fn new(cfg: &Config, node: &Node<Svc>) -> Result<Self, String> {
-        let names = Names::new(&cfg.services.prefix);
         let buffer = cfg.services.telemetry_buffer;
-        let services = Services::open(node, &names, buffer)?;
+        let services = Services::of(node, &cfg.services)?;
+        let names = services.names.clone();
         // The controller's stream first: the plant starts once it sees the
         // plant-telemetry subscriber, and a lockstep k = 0 follows at once.
         let ctrl_sub = transport::subscriber(

@@ -125,6 +125,11 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
         assert_eq!(schema.encoding, "jsonschema");
         let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
         assert!(v["k"].is_u64());
+        // The schema names exactly the message's fields.
+        let s: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+        let declared: Vec<&String> = s["properties"].as_object().unwrap().keys().collect();
+        let sent: Vec<&String> = v.as_object().unwrap().keys().collect();
+        assert_eq!(declared, sent, "{}", m.channel.topic);
         *per_channel.entry(m.channel.topic.clone()).or_default() += 1;
     }
     assert_eq!(per_channel.len(), 2, "{per_channel:?}");

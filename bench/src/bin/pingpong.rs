@@ -9,9 +9,7 @@
 #![forbid(unsafe_code)]
 
 use std::path::PathBuf;
-use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::Node;
 use iceoryx2::service::port_factory::PortFactory as _;
 use rrr_bench::report::{PingBaseline, PingResult, PongResult};
@@ -22,7 +20,7 @@ use rrr_common::config::{RtConfig, WakeMode};
 use rrr_common::msg::{EncoderMsg, TorqueMsg, FLAG_END_OF_RUN};
 use rrr_common::report::Percentiles;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
-use rrr_common::transport::{self, Liveness, Names, Services, Svc, Waker, CONTROL_BUFFER};
+use rrr_common::transport::{self, Names, Served, Services, Svc, Waker, WATCHDOG};
 
 #[global_allocator]
 static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
@@ -61,9 +59,6 @@ const KNOWN: &[&str] = &[
 
 /// The trio's Ts.
 const TS_NS: u64 = 1_000_000;
-/// The pong side checks the ping's liveness after this much silence (the
-/// controller's watchdog).
-const WATCHDOG_NS: u64 = 50_000_000;
 /// Lead time before tick 0: the pong finishes its real-time set-up
 /// (mlockall prefaults the process) before the first ping.
 const LEAD_NS: u64 = 100_000_000;
@@ -157,11 +152,8 @@ fn open(o: &Opts, role: &str) -> Result<(Node<Svc>, Services), String> {
 fn ping(o: &Opts) -> Result<(), String> {
     let (_node, sv) = open(o, "ping")?;
     let names = &sv.names;
-    let publisher = transport::publisher(&sv.encoder, &names.encoder())?;
-    let notifier = transport::notifier(&sv.encoder_event, &names.encoder_event())?;
-    let subscriber = transport::subscriber(&sv.torque, &names.torque(), CONTROL_BUFFER)?;
-    let listener = transport::listener(&sv.torque_event, &names.torque_event())?;
-    let fd = transport::listener_fd(&listener);
+    let ports = sv.plant_ports()?;
+    let fd = transport::listener_fd(&ports.torque_event);
     rt::wait_for(
         &format!("pong connected to {}", names.torque()),
         o.peer_timeout_ns as f64 / 1e9,
@@ -189,7 +181,7 @@ fn ping(o: &Opts) -> Result<(), String> {
         record(&mut lateness, woke as i64 - ideal as i64);
         let publish_ns = now_ns();
         transport::send(
-            &publisher,
+            &ports.encoder,
             EncoderMsg {
                 k,
                 tick_ns: ideal,
@@ -197,19 +189,19 @@ fn ping(o: &Opts) -> Result<(), String> {
                 ..Default::default()
             },
         );
-        let _ = notifier.notify();
+        let _ = ports.encoder_event.notify();
 
         // The plant's await_command: drain, else ppoll until the deadline,
         // with one last look when it passes.
         let deadline = ideal + o.deadline_ns;
         let reply = loop {
-            let _ = listener.try_wait(|_| {});
-            if let Some(m) = take_reply(&subscriber, k, &mut late) {
+            let _ = ports.torque_event.try_wait(|_| {});
+            if let Some(m) = take_reply(&ports.torque, k, &mut late) {
                 break Some(m);
             }
             if !wait_readable_until(fd, deadline) {
-                let _ = listener.try_wait(|_| {});
-                break take_reply(&subscriber, k, &mut late);
+                let _ = ports.torque_event.try_wait(|_| {});
+                break take_reply(&ports.torque, k, &mut late);
             }
         };
         match reply {
@@ -235,7 +227,7 @@ fn ping(o: &Opts) -> Result<(), String> {
     let loop_allocations = alloc::count() - alloc_base;
     alloc::disarm();
     transport::send(
-        &publisher,
+        &ports.encoder,
         EncoderMsg {
             k: ran,
             publish_ns: now_ns(),
@@ -243,7 +235,7 @@ fn ping(o: &Opts) -> Result<(), String> {
             ..Default::default()
         },
     );
-    let _ = notifier.notify();
+    let _ = ports.encoder_event.notify();
 
     if let Some(p) = &o.out {
         write_hgrm(p, &rtt)?;
@@ -285,8 +277,7 @@ fn ping(o: &Opts) -> Result<(), String> {
 #[inline]
 fn take_reply(sub: &transport::Sub<TorqueMsg>, k: u64, late: &mut u64) -> Option<TorqueMsg> {
     let mut found = None;
-    while let Ok(Some(s)) = sub.receive() {
-        let m = *s.payload();
+    while let Some(m) = transport::take(sub) {
         if m.k == k {
             found = Some(m);
         } else if m.k < k {
@@ -299,10 +290,7 @@ fn take_reply(sub: &transport::Sub<TorqueMsg>, k: u64, late: &mut u64) -> Option
 fn pong(o: &Opts) -> Result<(), String> {
     let (_node, sv) = open(o, "pong")?;
     let names = &sv.names;
-    let listener: Listener<Svc> = transport::listener(&sv.encoder_event, &names.encoder_event())?;
-    let subscriber = transport::subscriber(&sv.encoder, &names.encoder(), CONTROL_BUFFER)?;
-    let publisher = transport::publisher(&sv.torque, &names.torque())?;
-    let notifier = transport::notifier(&sv.torque_event, &names.torque_event())?;
+    let ports = sv.controller_ports()?;
     rt::wait_for(
         &format!("ping publishing on {}", names.encoder()),
         o.peer_timeout_ns as f64 / 1e9,
@@ -310,12 +298,7 @@ fn pong(o: &Opts) -> Result<(), String> {
         || sv.encoder.dynamic_config().number_of_publishers() > 0,
     )?;
     let waitset = transport::waitset()?;
-    let waker = Waker::new(
-        &waitset,
-        &listener,
-        o.wake,
-        Duration::from_nanos(WATCHDOG_NS),
-    )?;
+    let waker = Waker::new(&waitset, &ports.encoder_event, o.wake, WATCHDOG)?;
     let st = rt::setup(
         PROGRAM,
         &rt_config(o.pong_core, if o.fifo > 0 { o.fifo + 1 } else { 0 }),
@@ -323,63 +306,39 @@ fn pong(o: &Opts) -> Result<(), String> {
 
     let (mut answered, mut stale) = (0u64, 0u64);
     let mut expected = 0u64;
-    let mut last_sample_ns = now_ns();
     let mut armed = false;
     let mut alloc_base = alloc::count();
-    // The controller's run loop, minus the control law and the telemetry.
-    let ended = loop {
-        waker.wait();
-        if terminated() {
-            break false;
+    // The controller's loop, minus the control law and the telemetry.
+    let served = transport::serve(&waker, &ports.encoder, names, "ping", |m, recv_ns| {
+        if m.k < expected {
+            stale += 1;
+            return;
         }
-        let mut any = false;
-        let mut end = false;
-        while let Ok(Some(sample)) = subscriber.receive() {
-            let recv_ns = now_ns();
-            let m = *sample.payload();
-            drop(sample);
-            any = true;
-            if m.flags & FLAG_END_OF_RUN != 0 {
-                end = true;
-                break;
-            }
-            if m.k < expected {
-                stale += 1;
-                continue;
-            }
-            let send_ns = now_ns();
-            transport::send(
-                &publisher,
-                TorqueMsg {
-                    k: m.k,
-                    recv_ns,
-                    send_ns,
-                    sample_publish_ns: m.publish_ns,
-                    ..Default::default()
-                },
-            );
-            let _ = notifier.notify();
-            expected = m.k + 1;
-            answered += 1;
-            if !armed {
-                armed = true;
-                alloc::arm();
-                alloc_base = alloc::count();
-            }
+        let send_ns = now_ns();
+        transport::send(
+            &ports.torque,
+            TorqueMsg {
+                k: m.k,
+                recv_ns,
+                send_ns,
+                sample_publish_ns: m.publish_ns,
+                ..Default::default()
+            },
+        );
+        let _ = ports.torque_event.notify();
+        expected = m.k + 1;
+        answered += 1;
+        if !armed {
+            armed = true;
+            alloc::arm();
+            alloc_base = alloc::count();
         }
-        if end {
-            break true;
-        }
-        if any {
-            last_sample_ns = now_ns();
-        } else if now_ns() - last_sample_ns > WATCHDOG_NS {
-            last_sample_ns = now_ns();
-            if transport::liveness(names, "ping") != Liveness::Alive {
-                alloc::disarm();
-                return Err(format!("the ping process is gone after {answered} answers"));
-            }
-        }
-    };
+    });
+    if served == Served::PeerLost {
+        alloc::disarm();
+        return Err(format!("the ping process is gone after {answered} answers"));
+    }
+    let ended = served != Served::Terminated;
     let loop_allocations = alloc::count() - alloc_base;
     alloc::disarm();
     let out = PongResult {
