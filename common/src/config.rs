@@ -91,7 +91,8 @@ pub struct PlantConfig {
     /// Measurement delay p of the plant's encoder output (eq. 10) \[samples\].
     pub delay_samples: usize,
     pub encoder: EncoderConfig,
-    pub base: BaseConfig,
+    pub flex: FlexConfig,
+    pub motor: MotorConfig,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -106,17 +107,53 @@ pub struct EncoderConfig {
     pub seed: u64,
 }
 
-/// Base flexibility about z0 (section III: the 28 Hz base resonance).
+/// The true robot flexes (section III, Fig. 3): passive spring-damper
+/// joints inserted into the rigid chain, at the base and along the links.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct BaseConfig {
+pub struct FlexConfig {
+    /// false locks every passive joint: the rigid plant of eq. (1).
     pub enabled: bool,
-    /// J_b \[kg·m²\]
+    /// In chain order: joints with the same `after_link` follow one another.
+    pub joint: Vec<PassiveJointConfig>,
+}
+
+/// One passive joint: θ̈ comes from −k θ − c θ̇ and the chain's dynamics.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PassiveJointConfig {
+    pub name: String,
+    /// 0: between the floor and link 1 (the base); i: at the distal end of
+    /// link i, in series with motor i+1's stator.
+    pub after_link: usize,
+    /// Axis of that frame (frame 0 for the base, DH frame i otherwise).
+    pub axis: Axis,
+    /// k \[Nm/rad\]
+    pub stiffness: f64,
+    /// c \[Nm·s/rad\]
+    pub damping: f64,
+    /// Inertia the joint carries about its axis, besides the bodies distal
+    /// to it \[kg·m²\].
     pub inertia: f64,
-    /// Resonance at the start configuration \[Hz\].
-    pub frequency_hz: f64,
-    /// ζ of that mode.
-    pub damping_ratio: f64,
+}
+
+/// Axis of a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Axis {
+    X,
+    Y,
+    Z,
+}
+
+/// Motor non-idealities, part of τ_v in eq. (1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotorConfig {
+    /// Cogging: τ_cog,i = A_i sin(n_i q_i), A_i \[Nm\] ...
+    pub cogging_amplitude: [f64; 3],
+    /// ... with n_i periods per revolution.
+    pub cogging_periods: [f64; 3],
 }
 
 /// Quintic point-to-point motion of every joint (Fig. 4).
@@ -418,7 +455,6 @@ impl Config {
         Ok(cfg)
     }
 
-    /// Read, parse and check a config file.
     /// `config/default.toml`, the paper's experiment, as built into the crate:
     /// the config of the unit tests and the benches.
     pub fn paper() -> Self {
@@ -426,6 +462,7 @@ impl Config {
         Self::from_toml_str(PAPER_TOML).unwrap_or_else(|e| panic!("config/default.toml: {e}"))
     }
 
+    /// Read, parse and check a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|e| {
             ConfigError::new("", format!("cannot read config {}: {e}", path.display()))
@@ -571,29 +608,42 @@ impl Config {
             "plant.encoder.noise_std",
             "must be >= 0",
         )?;
-        let b = &p.base;
+        nonneg3(&p.motor.cogging_amplitude, "plant.motor.cogging_amplitude")?;
+        nonneg3(&p.motor.cogging_periods, "plant.motor.cogging_periods")?;
         check(
-            b.inertia.is_finite() && b.inertia > 0.0,
-            "plant.base.inertia",
-            "= J_b must be > 0",
+            p.flex.joint.len() <= crate::chain::MAX_DOF - 3,
+            "plant.flex.joint",
+            &format!("at most {} passive joints", crate::chain::MAX_DOF - 3),
         )?;
-        check(
-            b.frequency_hz.is_finite() && b.frequency_hz > 0.0,
-            "plant.base.frequency_hz",
-            "must be > 0",
-        )?;
-        check(
-            b.damping_ratio.is_finite() && b.damping_ratio >= 0.0,
-            "plant.base.damping_ratio",
-            "= zeta must be >= 0",
-        )?;
-        if b.enabled {
-            let h = ts / p.substeps as f64;
-            let omega = 2.0 * std::f64::consts::PI * b.frequency_hz;
+        for (i, j) in p.flex.joint.iter().enumerate() {
+            let f = |name: &str| format!("plant.flex.joint[{i}].{name}");
             check(
-                omega * h < 1.0,
-                "plant.base.frequency_hz",
-                "times 2π times the RK4 sub-step must be < 1 (raise plant.substeps)",
+                j.after_link <= 2,
+                f("after_link"),
+                "must be 0 (base), 1 or 2",
+            )?;
+            check(
+                j.stiffness.is_finite() && j.stiffness > 0.0,
+                f("stiffness"),
+                "must be > 0",
+            )?;
+            check(
+                j.damping.is_finite() && j.damping >= 0.0,
+                f("damping"),
+                "must be >= 0",
+            )?;
+            check(
+                j.inertia.is_finite() && j.inertia > 0.0,
+                f("inertia"),
+                "must be > 0",
+            )?;
+            // √(k/J) bounds the joint's modes from above: RK4 needs ωh well
+            // inside its stability limit of about 2.8.
+            let omega_h = (j.stiffness / j.inertia).sqrt() * ts / p.substeps as f64;
+            check(
+                !p.flex.enabled || omega_h < 1.0,
+                f("stiffness"),
+                &format!("sqrt(k/J) times the RK4 sub-step is {omega_h:.2}: must be < 1 (raise plant.substeps)"),
             )?;
         }
         self.check_friction_stiffness()?;

@@ -10,6 +10,7 @@
 
 #[allow(unsafe_code)]
 pub mod alloc;
+pub mod chain;
 pub mod cli;
 pub mod clock;
 pub mod config;

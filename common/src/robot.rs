@@ -5,19 +5,19 @@
 
 use nalgebra::{Matrix3, Matrix4, Vector3};
 
+pub use crate::chain::Link;
+use crate::chain::{Chain, DofVec, Joint};
 use crate::config::{FrictionConfig, RobotConfig};
 
 /// A per-joint vector: q, q̇, q̈ or τ.
 type V3 = Vector3<f64>;
 
-/// Inertial parameters of one link, in the DH frame at its distal end.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Link {
-    pub mass: f64,
-    /// Centre of mass in the link's own DH frame \[m\].
-    pub com: V3,
-    /// Inertia tensor about the COM, in the link frame's axes \[kg·m²\].
-    pub inertia: Matrix3<f64>,
+/// q padded to the chain's length.
+#[inline]
+fn pad(v: &V3) -> DofVec {
+    let mut p = DofVec::zeros();
+    p.fixed_rows_mut::<3>(0).copy_from(v);
+    p
 }
 
 /// Joint friction τf = [fc + (fs − fc)·exp(−(q̇/vs)²)]·sgn(q̇) + fv·q̇.
@@ -92,13 +92,6 @@ impl Friction {
     }
 }
 
-/// Joint frames of one configuration, shared by the RNEA passes of M and h.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Frames {
-    pub rot: [Matrix3<f64>; 3],
-    pub offset: [V3; 3],
-}
-
 /// The RRR robot: standard Denavit–Hartenberg kinematics (Table I) and
 /// rigid-body dynamics M(q)q̈ + h(q, q̇) = τ (eq. 1).
 #[derive(Clone, Debug, PartialEq)]
@@ -115,6 +108,8 @@ pub struct Robot {
     pub gravity: f64,
     pub friction: Friction,
     pub torque_limit: V3,
+    /// The three DH joints as a chain: M and h come from its passes.
+    chain: Chain,
 }
 
 impl Robot {
@@ -128,7 +123,17 @@ impl Robot {
                 inertia: Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz),
             }
         });
+        let joints: [Joint; 3] = core::array::from_fn(|i| {
+            Joint::dh(
+                c.dh_alpha[i],
+                c.dh_a[i],
+                c.dh_d[i],
+                links[i],
+                c.rotor_inertia[i],
+            )
+        });
         Self {
+            chain: Chain::new(&joints),
             alpha: c.dh_alpha,
             a: c.dh_a,
             d: c.dh_d,
@@ -142,21 +147,11 @@ impl Robot {
         }
     }
 
-    /// Rotation R_i from frame i to frame i−1, and the origin offset
-    /// O_{i−1}→O_i expressed in frame i.
-    #[inline]
-    fn joint_frame(&self, i: usize, qi: f64) -> (Matrix3<f64>, V3) {
+    /// Homogeneous transform A_i of frame i in frame i−1 (standard DH).
+    pub fn dh_transform(&self, i: usize, qi: f64) -> Matrix4<f64> {
         let (s, c) = qi.sin_cos();
         let (sa, ca) = (self.sin_alpha[i], self.cos_alpha[i]);
         let r = Matrix3::new(c, -s * ca, s * sa, s, c * ca, -c * sa, 0.0, sa, ca);
-        let offset = Vector3::new(self.a[i], self.d[i] * sa, self.d[i] * ca);
-        (r, offset)
-    }
-
-    /// Homogeneous transform A_i of frame i in frame i−1 (standard DH).
-    pub fn dh_transform(&self, i: usize, qi: f64) -> Matrix4<f64> {
-        let (r, _) = self.joint_frame(i, qi);
-        let (s, c) = qi.sin_cos();
         let mut t = Matrix4::identity();
         t.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
         t[(0, 3)] = self.a[i] * c;
@@ -179,99 +174,29 @@ impl Robot {
         Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)])
     }
 
-    /// The three joint frames at q: rotation R_i and offset O_{i−1}→O_i.
-    #[inline]
-    pub fn frames(&self, q: &V3) -> Frames {
-        let f0 = self.joint_frame(0, q[0]);
-        let f1 = self.joint_frame(1, q[1]);
-        let f2 = self.joint_frame(2, q[2]);
-        Frames {
-            rot: [f0.0, f1.0, f2.0],
-            offset: [f0.1, f1.1, f2.1],
-        }
+    /// The robot as a serial chain (the plant inserts passive joints into it).
+    pub fn chain(&self) -> &Chain {
+        &self.chain
     }
 
     /// Recursive Newton–Euler: the joint torques that produce `qdd` at
     /// (`q`, `qd`) under gravity `g` along −z0, without friction and without
-    /// rotor inertia. Link quantities are expressed in their own frames.
+    /// rotor inertia.
     #[inline]
     pub fn rnea(&self, q: &V3, qd: &V3, qdd: &V3, g: f64) -> V3 {
-        self.rnea_in(&self.frames(q), qd, qdd, g)
+        let t = self
+            .chain
+            .rnea_in(&self.chain.frames(&pad(q)), &pad(qd), &pad(qdd), g);
+        Vector3::new(t[0], t[1], t[2])
     }
 
-    /// [`Robot::rnea`] on frames computed once (M(q) and h share them).
-    #[inline]
-    pub fn rnea_in(&self, frames: &Frames, qd: &V3, qdd: &V3, g: f64) -> V3 {
-        let z = Vector3::z();
-        let rot = &frames.rot;
-        let offset = &frames.offset;
-        let mut force = [Vector3::zeros(); 3];
-        let mut moment = [Vector3::zeros(); 3];
-
-        // Forward pass: velocities and accelerations. Gravity enters as an
-        // upward acceleration of the base.
-        let mut w = Vector3::zeros();
-        let mut wd = Vector3::zeros();
-        let mut a = Vector3::new(0.0, 0.0, g);
-        for i in 0..3 {
-            let (r, p) = (rot[i], offset[i]);
-            let rt = r.transpose();
-            let w_prev = w;
-            w = rt * (w_prev + z * qd[i]);
-            wd = rt * (wd + z * qdd[i] + w_prev.cross(&z) * qd[i]);
-            a = rt * a + wd.cross(&p) + w.cross(&w.cross(&p));
-            let link = &self.links[i];
-            let a_com = a + wd.cross(&link.com) + w.cross(&w.cross(&link.com));
-            force[i] = a_com * link.mass;
-            moment[i] = link.inertia * wd + w.cross(&(link.inertia * w));
-        }
-        // Backward pass: force f_i and moment n_i (about O_{i−1}) that link
-        // i−1 exerts on link i, expressed in frame i.
-        let mut tau = Vector3::zeros();
-        let mut f_next = Vector3::zeros();
-        let mut n_next = Vector3::zeros();
-        for i in (0..3).rev() {
-            let (f_child, n_child) = if i < 2 {
-                (rot[i + 1] * f_next, rot[i + 1] * n_next)
-            } else {
-                (Vector3::zeros(), Vector3::zeros())
-            };
-            let p = offset[i];
-            let p_com = p + self.links[i].com;
-            let f = f_child + force[i];
-            let n = n_child + moment[i] + p_com.cross(&force[i]) + p.cross(&f_child);
-            // Joint i turns about z_{i−1}, which is R_iᵀ z in frame i.
-            let axis = rot[i].transpose() * z;
-            tau[i] = n.dot(&axis);
-            f_next = f;
-            n_next = n;
-        }
-        tau
-    }
-
-    /// Inertia matrix M(q) of eq. (1), rotor inertias included: column j is
-    /// the RNEA torque of a unit acceleration of joint j at rest without gravity.
+    /// Inertia matrix M(q) of eq. (1), rotor inertias included.
     #[inline]
     pub fn mass_matrix(&self, q: &V3) -> Matrix3<f64> {
-        self.mass_matrix_in(&self.frames(q))
-    }
-
-    /// [`Robot::mass_matrix`] on precomputed frames.
-    #[inline]
-    pub fn mass_matrix_in(&self, frames: &Frames) -> Matrix3<f64> {
-        let zero = Vector3::zeros();
-        let mut m = Matrix3::zeros();
-        for j in 0..3 {
-            let mut e = Vector3::zeros();
-            e[j] = 1.0;
-            m.set_column(j, &self.rnea_in(frames, &zero, &e, 0.0));
-        }
-        // The three columns come from separate passes: symmetrise round-off.
-        m = (m + m.transpose()) * 0.5;
-        for j in 0..3 {
-            m[(j, j)] += self.rotor_inertia[j];
-        }
-        m
+        self.chain
+            .mass_matrix_in(&self.chain.frames(&pad(q)))
+            .fixed_view::<3, 3>(0, 0)
+            .into()
     }
 
     /// Coriolis/centripetal plus gravity torque of eq. (1), without friction.

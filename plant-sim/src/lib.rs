@@ -1,7 +1,8 @@
-//! The "true" RRR robot that the controller never sees inside: rigid-body
-//! dynamics (eq. 1) with friction above the nominal model, a flexible base
-//! about z0, a quantizing encoder and a measurement delay of p samples
-//! (eq. 10).
+//! The "true" RRR robot that the controller never sees inside: the rigid
+//! chain of eq. (1) with passive elastic joints inserted (base compliance
+//! about x0, y0, z0 and lumped link compliances, section III), friction
+//! above the nominal model and motor cogging (both part of τ_v), a
+//! quantizing encoder and a measurement delay of p samples (eq. 10).
 //!
 //! [`Plant::step`] is deterministic and allocation-free: the same config and
 //! the same torques give bit-identical samples.
@@ -11,35 +12,138 @@
 pub mod gate;
 pub mod process;
 
-use nalgebra::{SVector, Vector3};
-use rrr_common::config::{Config, MAX_DELAY};
+use nalgebra::{DMatrix, SVector, Vector3};
+use rrr_common::chain::{solve_spd, Chain, DofMat, DofVec, Joint, MAX_DOF};
+use rrr_common::config::{Config, FlexConfig, MAX_DELAY};
 use rrr_common::{Friction, Robot};
 
-/// Plant state: absolute link angles φ (φ1 = θb + q1), their rates, and
-/// the base angle θb with its rate.
-type State = SVector<f64, 8>;
+/// Plant state: the chain's joint angles θ (actuated and passive), then
+/// their rates.
+type State = SVector<f64, { 2 * MAX_DOF }>;
 
 /// Ring length of the delay line: one more than the largest delay.
 const HISTORY: usize = MAX_DELAY + 1;
 
-/// Base flexibility: J_b θ̈b = −k_b θb − c_b θ̇b − (τ1 − τf1).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct BaseFlex {
-    pub inertia: f64,
+/// One passive joint of the chain: −k θ − c θ̇ acts on it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Passive {
+    pub index: usize,
     pub stiffness: f64,
     pub damping: f64,
 }
 
-impl BaseFlex {
-    /// k_b from ω² = k_b (1/J_b + 1/M11(q0)); c_b = 2ζω·J_eff with
-    /// J_eff = J_b·M11/(J_b + M11), the mode's effective inertia.
-    pub fn from_mode(inertia: f64, m11: f64, frequency_hz: f64, zeta: f64) -> Self {
-        let omega = 2.0 * std::f64::consts::PI * frequency_hz;
-        let j_eff = inertia * m11 / (inertia + m11);
+/// The true robot's mechanics: the rigid robot's three DH joints with the
+/// passive joints of `plant.flex` inserted into the chain. Each motor's
+/// torque acts between the two bodies it joins, and each encoder measures
+/// its joint against its own stator: q_i = θ of motor i's joint.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ElasticChain {
+    pub chain: Chain,
+    /// Chain index of motor i's joint.
+    pub motor: [usize; 3],
+    passive: [Passive; MAX_DOF - 3],
+    n_passive: usize,
+}
+
+impl ElasticChain {
+    pub fn new(robot: &Robot, flex: &FlexConfig) -> Self {
+        let dh = robot.chain();
+        let mut joints = Vec::with_capacity(MAX_DOF);
+        let mut passive = [Passive::default(); MAX_DOF - 3];
+        let mut n_passive = 0;
+        let mut motor = [0; 3];
+        for (i, m) in motor.iter_mut().enumerate() {
+            for pj in flex
+                .joint
+                .iter()
+                .filter(|j| flex.enabled && j.after_link == i)
+            {
+                passive[n_passive] = Passive {
+                    index: joints.len(),
+                    stiffness: pj.stiffness,
+                    damping: pj.damping,
+                };
+                n_passive += 1;
+                joints.push(Joint::passive(pj.axis, pj.inertia));
+            }
+            *m = joints.len();
+            joints.push(*dh.joint(i));
+        }
         Self {
-            inertia,
-            stiffness: omega * omega * j_eff,
-            damping: 2.0 * zeta * omega * j_eff,
+            chain: Chain::new(&joints),
+            motor,
+            passive,
+            n_passive,
+        }
+    }
+
+    pub fn passive(&self) -> &[Passive] {
+        &self.passive[..self.n_passive]
+    }
+
+    /// Chain coordinates with the motors at `q` and the passive joints at θ_p.
+    fn theta(&self, q: &[f64; 3]) -> DofVec {
+        let mut t = DofVec::zeros();
+        for i in 0..3 {
+            t[self.motor[i]] = q[i];
+        }
+        t
+    }
+
+    /// The undamped chain linearized at rest at θ: ω² and mode shapes of
+    /// K v = ω² M v, ascending (zeros for the free motors). Allocates.
+    pub fn modes(&self, theta: &DofVec) -> (Vec<f64>, DMatrix<f64>) {
+        let n = self.chain.dof();
+        let m = self.chain.mass_matrix_in(&self.chain.frames(theta));
+        let m = DMatrix::from_fn(n, n, |i, j| m[(i, j)]);
+        let k = self.stiffness_matrix();
+        let k = DMatrix::from_fn(n, n, |i, j| k[(i, j)]);
+        let Some(li) = m.cholesky().and_then(|c| c.l().try_inverse()) else {
+            return (vec![f64::NAN; n], DMatrix::zeros(n, n));
+        };
+        let eig = (&li * &k * li.transpose()).symmetric_eigen();
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+        let shapes = li.transpose() * &eig.eigenvectors;
+        (
+            order.iter().map(|&i| eig.eigenvalues[i]).collect(),
+            DMatrix::from_fn(n, n, |r, c| shapes[(r, order[c])]),
+        )
+    }
+
+    /// Natural frequencies of the passive modes at θ \[Hz\].
+    pub fn natural_frequencies_hz(&self, theta: &DofVec) -> Vec<f64> {
+        let (w2, _) = self.modes(theta);
+        w2.into_iter()
+            .skip(3)
+            .map(|w| w.max(0.0).sqrt() / (2.0 * std::f64::consts::PI))
+            .collect()
+    }
+
+    /// Linearized stiffness K (passive springs only) at the chain's indices.
+    pub fn stiffness_matrix(&self) -> DofMat {
+        let mut k = DofMat::zeros();
+        for p in self.passive() {
+            k[(p.index, p.index)] = p.stiffness;
+        }
+        k
+    }
+}
+
+/// Motor cogging τ_cog,i = A_i sin(n_i q_i), part of τ_v in eq. (1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Cogging {
+    amplitude: [f64; 3],
+    periods: [f64; 3],
+}
+
+impl Cogging {
+    #[inline]
+    fn torque(&self, i: usize, q: f64) -> f64 {
+        if self.amplitude[i] == 0.0 {
+            0.0
+        } else {
+            self.amplitude[i] * (self.periods[i] * q).sin()
         }
     }
 }
@@ -96,8 +200,9 @@ impl Noise {
 #[derive(Clone, Debug)]
 pub struct Plant {
     robot: Robot,
+    elastic: ElasticChain,
     friction: Friction,
-    base: Option<BaseFlex>,
+    cogging: Cogging,
     x: State,
     k: u64,
     ts: f64,
@@ -112,27 +217,21 @@ pub struct Plant {
 }
 
 impl Plant {
-    /// The plant at k = 0, at rest at the reference start q0.
+    /// The plant at k = 0, at rest at the reference start q0 (the passive
+    /// joints deflected by gravity).
     pub fn new(cfg: &Config) -> Self {
         let robot = Robot::from_config(&cfg.robot);
         let friction = robot.friction.scaled(cfg.plant.friction_scale);
-        let q0 = Vector3::from(cfg.reference.start);
-        let b = &cfg.plant.base;
-        let base = b.enabled.then(|| {
-            BaseFlex::from_mode(
-                b.inertia,
-                robot.mass_matrix(&q0)[(0, 0)],
-                b.frequency_hz,
-                b.damping_ratio,
-            )
-        });
-        let mut x = State::zeros();
-        x.fixed_rows_mut::<3>(0).copy_from(&q0);
+        let m = &cfg.plant.motor;
         let mut plant = Self {
+            elastic: ElasticChain::new(&robot, &cfg.plant.flex),
             robot,
             friction,
-            base,
-            x,
+            cogging: Cogging {
+                amplitude: m.cogging_amplitude,
+                periods: m.cogging_periods,
+            },
+            x: State::zeros(),
             k: 0,
             ts: cfg.timing.ts,
             substeps: cfg.plant.substeps,
@@ -145,18 +244,32 @@ impl Plant {
             },
             history: [Measurement::default(); HISTORY],
         };
-        let c0 = plant.measure();
-        plant.history = [c0; HISTORY];
+        plant.set_state(&cfg.reference.start, &[0.0; 3]);
         plant
     }
 
-    /// Place the robot at (q, q̇) with the base at rest, and refill the
-    /// delay line with that position (for tests and free-motion studies).
+    /// Place the robot at (q, q̇), the passive joints at rest in their
+    /// static deflection under gravity, and refill the delay line with that
+    /// position (for tests and free-motion studies).
     pub fn set_state(&mut self, q: &[f64; 3], qd: &[f64; 3]) {
+        let e = &self.elastic;
+        let mut theta = e.theta(q);
+        // k θ_p = −g_p(θ): a fixed point, contracting while k ≫ ∂g/∂θ.
+        for _ in 0..50 {
+            let g = e.chain.rnea_in(
+                &e.chain.frames(&theta),
+                &DofVec::zeros(),
+                &DofVec::zeros(),
+                self.robot.gravity,
+            );
+            for p in e.passive() {
+                theta[p.index] = -g[p.index] / p.stiffness;
+            }
+        }
         self.x = State::zeros();
+        self.x.fixed_rows_mut::<MAX_DOF>(0).copy_from(&theta);
         for i in 0..3 {
-            self.x[i] = q[i];
-            self.x[3 + i] = qd[i];
+            self.x[MAX_DOF + e.motor[i]] = qd[i];
         }
         let m = self.measure();
         self.history = [m; HISTORY];
@@ -180,34 +293,45 @@ impl Plant {
         self.delay = delay.min(MAX_DELAY);
     }
 
-    pub fn base(&self) -> Option<BaseFlex> {
-        self.base
+    pub fn elastic(&self) -> &ElasticChain {
+        &self.elastic
     }
 
-    /// True joint positions q (q1 relative to the base, as the encoder sees it).
+    /// The chain's joint angles θ (motors and passive joints) and rates.
+    pub fn chain_state(&self) -> (DofVec, DofVec) {
+        (
+            self.x.fixed_rows::<MAX_DOF>(0).into(),
+            self.x.fixed_rows::<MAX_DOF>(MAX_DOF).into(),
+        )
+    }
+
+    /// Place the chain at (θ, θ̇) directly and refill the delay line.
+    pub fn set_chain_state(&mut self, theta: &DofVec, rate: &DofVec) {
+        self.x.fixed_rows_mut::<MAX_DOF>(0).copy_from(theta);
+        self.x.fixed_rows_mut::<MAX_DOF>(MAX_DOF).copy_from(rate);
+        let m = self.measure();
+        self.history = [m; HISTORY];
+    }
+
+    /// True joint positions q: each motor's joint against its own stator.
     pub fn q(&self) -> [f64; 3] {
-        [self.x[0] - self.x[6], self.x[1], self.x[2]]
+        self.elastic.motor.map(|i| self.x[i])
     }
 
     /// True joint speeds q̇.
     pub fn qd(&self) -> [f64; 3] {
-        [self.x[3] - self.x[7], self.x[4], self.x[5]]
+        self.elastic.motor.map(|i| self.x[MAX_DOF + i])
     }
 
-    /// Base deflection θb and its rate.
-    pub fn base_angle(&self) -> (f64, f64) {
-        (self.x[6], self.x[7])
-    }
-
-    /// Total mechanical energy: robot kinetic + potential, plus the base's
-    /// kinetic and spring energy \[J\].
+    /// Total mechanical energy: the chain's kinetic and potential energy
+    /// plus the passive springs' \[J\].
     pub fn energy(&self) -> f64 {
-        let phi = Vector3::new(self.x[0], self.x[1], self.x[2]);
-        let phid = Vector3::new(self.x[3], self.x[4], self.x[5]);
-        let mut e = self.robot.kinetic_energy(&phi, &phid) + self.robot.potential_energy(&phi);
-        if let Some(b) = self.base {
-            e +=
-                0.5 * b.inertia * self.x[7] * self.x[7] + 0.5 * b.stiffness * self.x[6] * self.x[6];
+        let (theta, rate) = self.chain_state();
+        let c = &self.elastic.chain;
+        let mut e =
+            c.kinetic_energy(&theta, &rate) + c.potential_energy(&theta, self.robot.gravity);
+        for p in self.elastic.passive() {
+            e += 0.5 * p.stiffness * theta[p.index] * theta[p.index];
         }
         e
     }
@@ -276,31 +400,32 @@ impl Plant {
         }
     }
 
-    /// ẋ of the robot on its flexible base, eq. (1) in absolute coordinates.
+    /// ẋ of the elastic chain: M(θ)θ̈ + h(θ, θ̇) = τ − τ_f − τ_cog on the
+    /// motors' joints and −k θ − c θ̇ on the passive ones (eq. 1).
     #[inline]
     fn derivative(&self, x: &State, tau: &Vector3<f64>) -> State {
-        let phi = Vector3::new(x[0], x[1], x[2]);
-        let phid = Vector3::new(x[3], x[4], x[5]);
-        let qd_rel = Vector3::new(x[3] - x[7], x[4], x[5]);
-        let tau_f = self.friction.torque(&qd_rel);
-        let frames = self.robot.frames(&phi);
-        let m = self.robot.mass_matrix_in(&frames);
-        let rhs = tau
-            - tau_f
-            - self
-                .robot
-                .rnea_in(&frames, &phid, &Vector3::zeros(), self.robot.gravity);
-        let phidd = m
-            .cholesky()
-            .map(|c| c.solve(&rhs))
-            .unwrap_or_else(Vector3::zeros);
-        let mut dx = State::zeros();
-        dx.fixed_rows_mut::<3>(0).copy_from(&phid);
-        dx.fixed_rows_mut::<3>(3).copy_from(&phidd);
-        if let Some(b) = &self.base {
-            dx[6] = x[7];
-            dx[7] = (-b.stiffness * x[6] - b.damping * x[7] - (tau[0] - tau_f[0])) / b.inertia;
+        let e = &self.elastic;
+        let n = e.chain.dof();
+        let theta: DofVec = x.fixed_rows::<MAX_DOF>(0).into();
+        let rate: DofVec = x.fixed_rows::<MAX_DOF>(MAX_DOF).into();
+        let q = e.motor.map(|i| theta[i]);
+        let qd = Vector3::from(e.motor.map(|i| rate[i]));
+        let tau_f = self.friction.torque(&qd);
+        let frames = e.chain.frames(&theta);
+        let mut rhs = -e
+            .chain
+            .rnea_in(&frames, &rate, &DofVec::zeros(), self.robot.gravity);
+        for i in 0..3 {
+            rhs[e.motor[i]] += tau[i] - tau_f[i] - self.cogging.torque(i, q[i]);
         }
+        for p in e.passive() {
+            rhs[p.index] -= p.stiffness * theta[p.index] + p.damping * rate[p.index];
+        }
+        let m = e.chain.mass_matrix_in(&frames);
+        let acc = solve_spd(m, &rhs, n).unwrap_or_else(DofVec::zeros);
+        let mut dx = State::zeros();
+        dx.fixed_rows_mut::<MAX_DOF>(0).copy_from(&rate);
+        dx.fixed_rows_mut::<MAX_DOF>(MAX_DOF).copy_from(&acc);
         dx
     }
 }
@@ -309,37 +434,189 @@ impl Plant {
 mod tests {
     use super::*;
 
-    #[test]
-    fn free_motion_conserves_energy_without_friction_and_base() {
+    /// The flexible default with every loss and external force off.
+    fn conservative() -> Config {
         let mut cfg = rrr_common::Config::paper();
         cfg.plant.friction_scale = 0.0;
-        cfg.plant.base.enabled = false;
-        let mut plant = Plant::new(&cfg);
-        plant.set_state(&[0.2, 0.4, -0.9], &[1.5, -2.0, 3.0]);
-        let e0 = plant.energy();
-        let mut worst: f64 = 0.0;
-        for _ in 0..1000 {
-            plant.step(&[0.0; 3]);
-            worst = worst.max(((plant.energy() - e0) / e0).abs());
+        cfg.plant.motor.cogging_amplitude = [0.0; 3];
+        for j in &mut cfg.plant.flex.joint {
+            j.damping = 0.0;
         }
-        assert!(worst < 1e-6, "relative energy drift {worst:e} over 1 s");
-        // And the robot really moved.
-        assert!((plant.q()[2] + 0.9).abs() > 0.5);
+        cfg
     }
 
     #[test]
-    fn base_and_link_exchange_energy_without_loss_when_undamped() {
-        let mut cfg = rrr_common::Config::paper();
-        cfg.plant.friction_scale = 0.0;
-        cfg.plant.base.damping_ratio = 0.0;
+    fn elastic_chain_conserves_energy_without_losses_torques_and_gravity() {
+        let mut cfg = conservative();
+        cfg.robot.gravity = 0.0;
+        cfg.plant.substeps = 50;
+        let mut plant = Plant::new(&cfg);
+        assert_eq!(plant.elastic().passive().len(), 3);
+        let (mut theta, mut rate) = plant.chain_state();
+        for p in plant.elastic().passive() {
+            theta[p.index] = 2e-3;
+            rate[p.index] = -0.3;
+        }
+        for (i, &m) in plant.elastic().motor.iter().enumerate() {
+            theta[m] = [0.2, 0.4, -0.9][i];
+            rate[m] = [1.5, -2.0, 3.0][i];
+        }
+        plant.set_chain_state(&theta, &rate);
+        let e0 = plant.energy();
+        let mut worst: f64 = 0.0;
+        for _ in 0..10_000 {
+            plant.step(&[0.0; 3]);
+            worst = worst.max(((plant.energy() - e0) / e0).abs());
+        }
+        assert!(worst < 1e-9, "relative energy drift {worst:e} over 10 s");
+        assert!((plant.q()[2] + 0.9).abs() > 0.5, "the robot moved");
+    }
+
+    #[test]
+    fn gravity_and_springs_exchange_energy_without_loss() {
+        let mut cfg = conservative();
+        cfg.plant.substeps = 50;
         let mut plant = Plant::new(&cfg);
         plant.set_state(&[0.0, 0.3, -0.5], &[2.0, 0.0, 0.0]);
         let e0 = plant.energy();
         for _ in 0..1000 {
-            // A constant motor torque is internal between base and link 1: it
-            // does work, so energy is checked with τ = 0 only.
             plant.step(&[0.0; 3]);
         }
-        assert!(((plant.energy() - e0) / e0).abs() < 1e-6);
+        assert!(((plant.energy() - e0) / e0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn free_vibration_runs_at_the_eigenfrequencies_of_m_inv_k() {
+        let mut cfg = conservative();
+        cfg.robot.gravity = 0.0;
+        cfg.plant.substeps = 20;
+        let mut plant = Plant::new(&cfg);
+        let (theta0, _) = plant.chain_state();
+        let (omega2, shapes) = plant.elastic().modes(&theta0);
+        let n = plant.elastic().chain.dof();
+        let mut checked = 0;
+        for (j, &w2) in omega2.iter().enumerate() {
+            if w2 < 1.0 {
+                continue; // the motors' free rigid-body motion
+            }
+            checked += 1;
+            let omega = w2.sqrt();
+            // Start in mode j, 1e-6 rad: linear; count zero crossings of
+            // the modal coordinate over 1 s.
+            let mut theta = theta0;
+            for i in 0..n {
+                theta[i] += 1e-6 * shapes[(i, j)] / shapes.column(j).amax();
+            }
+            plant.set_chain_state(&theta, &DofVec::zeros());
+            let probe = shapes
+                .column(j)
+                .iter()
+                .position(|v| v.abs() == shapes.column(j).amax())
+                .unwrap();
+            let (mut crossings, mut first, mut last) = (0, None, 0.0);
+            let mut prev = plant.chain_state().0[probe] - theta0[probe];
+            for k in 1..=1000 {
+                plant.step(&[0.0; 3]);
+                let now = plant.chain_state().0[probe] - theta0[probe];
+                if prev.signum() != now.signum() {
+                    // Linear interpolation of the crossing time.
+                    let t = (k as f64 - 1.0 + prev / (prev - now)) * plant.ts();
+                    first.get_or_insert(t);
+                    last = t;
+                    crossings += 1;
+                }
+                prev = now;
+            }
+            let measured = std::f64::consts::PI * (crossings - 1) as f64 / (last - first.unwrap());
+            assert!(
+                ((measured - omega) / omega).abs() < 1e-3,
+                "mode {j}: {:.3} Hz simulated, {:.3} Hz from M^-1 K",
+                measured / (2.0 * std::f64::consts::PI),
+                omega / (2.0 * std::f64::consts::PI)
+            );
+        }
+        assert_eq!(checked, 3, "one mode per passive joint: {omega2:?}");
+    }
+
+    /// Today's rigid plant: RK4 on M(q)q̈ = τ − τf − h of the 3-DOF robot.
+    fn rigid_step(
+        robot: &Robot,
+        friction: &Friction,
+        x: &mut [Vector3<f64>; 2],
+        tau: &Vector3<f64>,
+        h: f64,
+        substeps: u32,
+    ) {
+        let f = |q: &Vector3<f64>, qd: &Vector3<f64>| -> Vector3<f64> {
+            let rhs = tau - friction.torque(qd) - robot.bias(q, qd);
+            robot.mass_matrix(q).cholesky().unwrap().solve(&rhs)
+        };
+        for _ in 0..substeps {
+            let (q, qd) = (x[0], x[1]);
+            let (k1q, k1v) = (qd, f(&q, &qd));
+            let (k2q, k2v) = (
+                qd + k1v * (0.5 * h),
+                f(&(q + k1q * (0.5 * h)), &(qd + k1v * (0.5 * h))),
+            );
+            let (k3q, k3v) = (
+                qd + k2v * (0.5 * h),
+                f(&(q + k2q * (0.5 * h)), &(qd + k2v * (0.5 * h))),
+            );
+            let (k4q, k4v) = (qd + k3v * h, f(&(q + k3q * h), &(qd + k3v * h)));
+            x[0] = q + (k1q + k2q * 2.0 + k3q * 2.0 + k4q) * (h / 6.0);
+            x[1] = qd + (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (h / 6.0);
+        }
+    }
+
+    #[test]
+    fn locked_passive_joints_reproduce_the_rigid_plant() {
+        let mut cfg = rrr_common::Config::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/rigid.toml"
+        )))
+        .unwrap();
+        cfg.plant.encoder.quantize = false;
+        assert!(!cfg.plant.flex.enabled && cfg.plant.motor.cogging_amplitude == [0.0; 3]);
+        let mut plant = Plant::new(&cfg);
+        assert_eq!(plant.elastic().chain.dof(), 3);
+        let robot = Robot::from_config(&cfg.robot);
+        let friction = robot.friction.scaled(cfg.plant.friction_scale);
+        let reference = rrr_common::Reference::from_config(&cfg.reference);
+        let q0 = Vector3::from(cfg.reference.start);
+        let mut x = [q0, Vector3::zeros()];
+        let h = cfg.timing.ts / cfg.plant.substeps as f64;
+        let mut worst: f64 = 0.0;
+        for k in 0..cfg.samples() {
+            // Computed torque with PD on the true state: the whole move.
+            let r = reference.at(k as f64 * cfg.timing.ts);
+            let (q, qd) = (x[0], x[1]);
+            let u = r.qdd + (r.q - q) * 400.0 + (r.qd - qd) * 40.0;
+            let tau = robot.mass_matrix(&q) * u + robot.h(&q, &qd, &qd);
+            plant.step(&[tau[0], tau[1], tau[2]]);
+            rigid_step(&robot, &friction, &mut x, &tau, h, cfg.plant.substeps);
+            for i in 0..3 {
+                worst = worst.max((plant.q()[i] - x[0][i]).abs());
+            }
+        }
+        assert!(worst < 1e-12, "locked chain vs rigid plant: {worst:e} rad");
+        assert!((x[0] - q0).amax() > 6.0, "the robot made the move");
+    }
+}
+#[cfg(test)]
+mod scratch {
+    #[test]
+    fn print_modes() {
+        let cfg = rrr_common::Config::paper();
+        let p = super::Plant::new(&cfg);
+        let (t, _) = p.chain_state();
+        eprintln!("modes Hz: {:?}", p.elastic().natural_frequencies_hz(&t));
+        let m = p
+            .elastic()
+            .chain
+            .mass_matrix_in(&p.elastic().chain.frames(&t));
+        eprintln!(
+            "M diag: {:?}",
+            (0..6).map(|i| m[(i, i)]).collect::<Vec<_>>()
+        );
     }
 }

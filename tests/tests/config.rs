@@ -134,10 +134,22 @@ fn each_tuning_rule_is_named() {
             "controller.calibration.sigma_factor must be > 1",
         ),
         (
-            "plant.base",
-            "frequency_hz",
-            "frequency_hz = 0.0",
-            "plant.base.frequency_hz must be > 0",
+            "[plant.flex.joint]",
+            "stiffness",
+            "stiffness = 1.0e9",
+            "plant.flex.joint[0].stiffness sqrt(k/J) times the RK4 sub-step is 2.24: must be < 1",
+        ),
+        (
+            "[plant.flex.joint]",
+            "after_link",
+            "after_link = 3",
+            "plant.flex.joint[0].after_link must be 0 (base), 1 or 2",
+        ),
+        (
+            "plant.motor",
+            "cogging_periods",
+            "cogging_periods = [36.0, -1.0, 24.0]",
+            "plant.motor.cogging_periods[1] must be >= 0",
         ),
         (
             "plant.encoder",
