@@ -121,6 +121,10 @@ pub struct Chain {
     n: usize,
     joints: [Joint; MAX_DOF],
     axes: [V3; MAX_DOF],
+    /// Joints whose `fixed` is not the identity (the DH joints).
+    turned: [bool; MAX_DOF],
+    /// Joints whose `offset` is not zero.
+    shifted: [bool; MAX_DOF],
 }
 
 impl Chain {
@@ -133,6 +137,8 @@ impl Chain {
         Self {
             n: joints.len(),
             axes: all.map(|j| j.axis.unit()),
+            turned: all.map(|j| j.fixed != Matrix3::identity()),
+            shifted: all.map(|j| j.offset != Vector3::zeros()),
             joints: all,
         }
     }
@@ -150,7 +156,10 @@ impl Chain {
         let mut rot = [Matrix3::identity(); MAX_DOF];
         for (i, r) in rot.iter_mut().enumerate().take(self.n) {
             let j = &self.joints[i];
-            *r = j.axis.rot(theta[i]) * j.fixed;
+            *r = j.axis.rot(theta[i]);
+            if self.turned[i] {
+                *r *= j.fixed;
+            }
         }
         Frames { rot }
     }
@@ -178,8 +187,10 @@ impl Chain {
             wd = rt * (wd + u * qdd[i] + w_prev.cross(&u) * qd[i]);
             a = rt * a + wd.cross(&p) + w.cross(&w.cross(&p));
             let b = &self.joints[i].body;
-            let a_com = a + wd.cross(&b.com) + w.cross(&w.cross(&b.com));
-            force[i] = a_com * b.mass;
+            if b.mass != 0.0 {
+                let a_com = a + wd.cross(&b.com) + w.cross(&w.cross(&b.com));
+                force[i] = a_com * b.mass;
+            }
             moment[i] = b.inertia * wd + w.cross(&(b.inertia * w));
         }
         // Backward pass: force f_i and moment n_i (about the joint's origin)
@@ -213,6 +224,8 @@ impl Chain {
         // origin: mass, first moment, rotational inertia.
         let mut ch = [Vector3::zeros(); MAX_DOF];
         let mut ci = [Matrix3::zeros(); MAX_DOF];
+        // Offset of each joint in its parent's frame.
+        let mut pp = [Vector3::zeros(); MAX_DOF];
         let (mut m, mut h, mut inertia) = (0.0, Vector3::zeros(), Matrix3::zeros());
         for i in (0..n).rev() {
             let b = &self.joints[i].body;
@@ -223,14 +236,17 @@ impl Chain {
             inertia += b.inertia + (Matrix3::identity() * c.dot(&c) - c * c.transpose()) * b.mass;
             // Into the parent frame, about the joint's origin.
             let r = frames.rot[i];
-            let p = r * self.joints[i].offset;
-            let hr = r * h;
-            inertia = r * inertia * r.transpose()
-                + (Matrix3::identity() * p.dot(&p) - p * p.transpose()) * m
-                + Matrix3::identity() * (2.0 * p.dot(&hr))
-                - p * hr.transpose()
-                - hr * p.transpose();
-            h = hr + p * m;
+            inertia = r * inertia * r.transpose();
+            h = r * h;
+            if self.shifted[i] {
+                let p = r * self.joints[i].offset;
+                pp[i] = p;
+                inertia += (Matrix3::identity() * p.dot(&p) - p * p.transpose()) * m
+                    + Matrix3::identity() * (2.0 * p.dot(&h))
+                    - p * h.transpose()
+                    - h * p.transpose();
+                h += p * m;
+            }
             (ch[i], ci[i]) = (h, inertia);
         }
         let mut out = DofMat::zeros();
@@ -245,7 +261,10 @@ impl Chain {
                 // From joint i+1's parent frame (body i's frame) into joint i's.
                 let r = frames.rot[i];
                 f = r * f;
-                mo = r * mo + (r * self.joints[i].offset).cross(&f);
+                mo = r * mo;
+                if self.shifted[i] {
+                    mo += pp[i].cross(&f);
+                }
                 out[(i, j)] = mo.dot(&self.axes[i]);
                 out[(j, i)] = out[(i, j)];
             }

@@ -71,7 +71,9 @@ impl Friction {
                 0.0
             };
             let r = v / self.stribeck_velocity;
-            let level = self.coulomb[i] + (self.static_[i] - self.coulomb[i]) * (-r * r).exp();
+            // exp(−r²) is exactly 0 beyond r² ≈ 745.13; libm's underflow path is slow.
+            let stribeck = if r * r < 746.0 { (-r * r).exp() } else { 0.0 };
+            let level = self.coulomb[i] + (self.static_[i] - self.coulomb[i]) * stribeck;
             tau[i] = level * sgn + self.viscous[i] * v;
         }
         tau
