@@ -1,24 +1,32 @@
 #!/usr/bin/env bash
 # Reproduce van der Zalm, Kostić, de Jager (CDC 2004) with the trio:
-#   scripts/reproduce-paper.sh [--out DIR] [--quick]
+#   scripts/reproduce-paper.sh [--out DIR] [--config FILE] [--compare FILE|none] [--quick]
 # Steps: 1 PD run (eq. 24, realtime) and μ calibration; 2 DSMC run (realtime);
 # 3 Fig. 1; 4 Fig. 3 from a lockstep identification run; 5 the sensitivity;
 # 6 Figs. 4-6; 7 a β sweep of lockstep runs; 8 REPORT.md (paper vs measured).
-# Everything goes under DIR (default results/paper). --quick: a shortened
-# reference and fewer β values (for the test suite). Binaries come from
-# $RRR_BIN_DIR if set, else target/release (built if needed).
+# Everything goes under DIR (default results/paper); FILE is the experiment
+# (default config/default.toml, the flexible robot; config/rigid.toml for the
+# rigid plant). --compare runs the same pipeline on a second plant (default
+# config/rigid.toml) into DIR/compare and sets its verdicts beside FILE's in
+# REPORT.md. --quick: a shortened reference and fewer β values (for the
+# test suite). Binaries come from $RRR_BIN_DIR if set, else target/release
+# (built if needed).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PROGRAM=reproduce-paper.sh
 source scripts/lib.sh
 
 OUT=results/paper
+SRC=config/default.toml
+COMPARE=config/rigid.toml
 QUICK=0
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --out) need "$@"; OUT="$2"; shift 2 ;;
+        --config) need "$@"; SRC="$2"; shift 2 ;;
+        --compare) need "$@"; COMPARE="$2"; shift 2 ;;
         --quick) QUICK=1; shift ;;
-        -h|--help) sed -n '2,9p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
         *) die_usage "unknown argument '$1' (see --help)" ;;
     esac
 done
@@ -119,11 +127,11 @@ ID_RMS=1.0e-5
 # ------------------------------------------------------------ configs
 BASE="$OUT/config/base.toml"
 if [[ $QUICK == 1 ]]; then
-    config config/default.toml "$BASE" \
+    config "$SRC" "$BASE" \
         "reference.distance=[0.7853981633974483, 0.7853981633974483, 0.7853981633974483]" \
         "reference.duration=1.0" "reference.dwell_before=0.2" "reference.dwell_after=0.3"
 else
-    cp config/default.toml "$BASE"
+    cp "$SRC" "$BASE" || die "cannot read --config $SRC"
 fi
 
 # ------------------------------------------------------------ 1. PD and calibration
@@ -195,8 +203,15 @@ step 7 "β sweep ($(ls -d "$OUT"/sweep/beta_* | wc -l) lockstep runs): $limit"
 # ------------------------------------------------------------ 8. report
 QFLAG=()
 [[ $QUICK == 1 ]] && QFLAG=(--quick)
-tool "$BIN/rrr-lab" paper report --pd "$OUT/pd" --dsmc "$OUT/dsmc" --out "$OUT" "${QFLAG[@]}" >/dev/null
-step 8 "REPORT.md: $(sed -n 's/^\([0-9]* of [0-9]* statements hold\)\.$/\1/p' "$OUT/REPORT.md")"
+CFLAG=()
+if [[ "$COMPARE" != none ]]; then
+    # The whole pipeline again on the comparison plant, bounded like a step.
+    timeout -k 2 600 "$0" --config "$COMPARE" --out "$OUT/compare" --compare none "${QFLAG[@]}" \
+        >"$OUT/logs/compare.log" 2>&1 || die "the comparison run ($COMPARE) failed, see $OUT/logs/compare.log"
+    CFLAG=(--compare "$OUT/compare")
+fi
+tool "$BIN/rrr-lab" paper report --pd "$OUT/pd" --dsmc "$OUT/dsmc" --out "$OUT" "${QFLAG[@]}" "${CFLAG[@]}" >/dev/null
+step 8 "REPORT.md: $(sed -n 's/^\([0-9]* of [0-9]* statements hold\)\.$/\1/p' "$OUT/REPORT.md")${CFLAG:+ (beside $COMPARE)}"
 
 {
     echo

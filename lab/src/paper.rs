@@ -101,6 +101,9 @@ pub enum PaperCmd {
         /// Label the report as made with the shortened (--quick) experiment.
         #[arg(long)]
         quick: bool,
+        /// Another reproduction's output (its paper.json): shown beside this one.
+        #[arg(long)]
+        compare: Option<PathBuf>,
     },
 }
 
@@ -122,7 +125,8 @@ pub fn main(cmd: PaperCmd) -> CmdResult {
             dsmc,
             out,
             quick,
-        } => report::report(&pd, &dsmc, &out, quick),
+            compare,
+        } => report::report(&pd, &dsmc, &out, quick, compare.as_deref()),
     };
     res.or_bad_input()?
         .iter()
@@ -149,7 +153,7 @@ pub(crate) fn read_json(path: &Path) -> Result<Value, String> {
     serde_json::from_str(&text).map_err(|e| format!("{}: not JSON: {e}", path.display()))
 }
 
-pub(crate) fn pretty(v: &Value) -> String {
+pub(crate) fn pretty(v: &impl serde::Serialize) -> String {
     serde_json::to_string_pretty(v).unwrap_or_default() + "\n"
 }
 

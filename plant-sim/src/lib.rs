@@ -434,23 +434,24 @@ impl Plant {
 mod tests {
     use super::*;
 
-    /// The flexible default with every loss and external force off.
-    fn conservative() -> Config {
+    /// The flexible default with every loss and disturbance off.
+    fn conservative(gravity: bool, substeps: u32) -> Plant {
         let mut cfg = rrr_common::Config::paper();
         cfg.plant.friction_scale = 0.0;
         cfg.plant.motor.cogging_amplitude = [0.0; 3];
         for j in &mut cfg.plant.flex.joint {
             j.damping = 0.0;
         }
-        cfg
+        if !gravity {
+            cfg.robot.gravity = 0.0;
+        }
+        cfg.plant.substeps = substeps;
+        Plant::new(&cfg)
     }
 
     #[test]
     fn elastic_chain_conserves_energy_without_losses_torques_and_gravity() {
-        let mut cfg = conservative();
-        cfg.robot.gravity = 0.0;
-        cfg.plant.substeps = 50;
-        let mut plant = Plant::new(&cfg);
+        let mut plant = conservative(false, 50);
         assert_eq!(plant.elastic().passive().len(), 3);
         let (mut theta, mut rate) = plant.chain_state();
         for p in plant.elastic().passive() {
@@ -474,9 +475,7 @@ mod tests {
 
     #[test]
     fn gravity_and_springs_exchange_energy_without_loss() {
-        let mut cfg = conservative();
-        cfg.plant.substeps = 50;
-        let mut plant = Plant::new(&cfg);
+        let mut plant = conservative(true, 50);
         plant.set_state(&[0.0, 0.3, -0.5], &[2.0, 0.0, 0.0]);
         let e0 = plant.energy();
         for _ in 0..1000 {
@@ -487,10 +486,7 @@ mod tests {
 
     #[test]
     fn free_vibration_runs_at_the_eigenfrequencies_of_m_inv_k() {
-        let mut cfg = conservative();
-        cfg.robot.gravity = 0.0;
-        cfg.plant.substeps = 20;
-        let mut plant = Plant::new(&cfg);
+        let mut plant = conservative(false, 20);
         let (theta0, _) = plant.chain_state();
         let (omega2, shapes) = plant.elastic().modes(&theta0);
         let n = plant.elastic().chain.dof();
@@ -600,23 +596,5 @@ mod tests {
         }
         assert!(worst < 1e-12, "locked chain vs rigid plant: {worst:e} rad");
         assert!((x[0] - q0).amax() > 6.0, "the robot made the move");
-    }
-}
-#[cfg(test)]
-mod scratch {
-    #[test]
-    fn print_modes() {
-        let cfg = rrr_common::Config::paper();
-        let p = super::Plant::new(&cfg);
-        let (t, _) = p.chain_state();
-        eprintln!("modes Hz: {:?}", p.elastic().natural_frequencies_hz(&t));
-        let m = p
-            .elastic()
-            .chain
-            .mass_matrix_in(&p.elastic().chain.frames(&t));
-        eprintln!(
-            "M diag: {:?}",
-            (0..6).map(|i| m[(i, i)]).collect::<Vec<_>>()
-        );
     }
 }

@@ -142,8 +142,15 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         "chattering",
     ] {
         let cells = row(&report, key);
-        assert_eq!(cells.len(), 5, "row '{key}': {cells:?}");
+        // #, statement, where, measured and verdict here, then the same two
+        // on the comparison (rigid) plant.
+        assert_eq!(cells.len(), 7, "row '{key}': {cells:?}");
         let (measured, holds) = (cells[3], cells[4]);
+        assert!(
+            cells[5].chars().any(|c| c.is_ascii_digit())
+                && (cells[6] == "yes" || cells[6] == "**no**"),
+            "row '{key}' has no comparison: {cells:?}"
+        );
         assert!(
             measured.chars().any(|c| c.is_ascii_digit()),
             "row '{key}' has no measured value: {measured}"
@@ -159,6 +166,11 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         "{report}"
     );
     assert!(report.contains("## Steps and elapsed time"), "{report}");
+    assert!(
+        report.contains("the same pipeline on the comparison plant (no flexibility"),
+        "the rigid plant beside the flexible one: {report}"
+    );
+    assert!(out.join("compare/REPORT.md").is_file() && out.join("compare/paper.json").is_file());
     // Statements that hold in any run of this model: exact algebra, and the DSMC's errors.
     assert_eq!(row(&report, "κd > 2√κp")[4], "yes");
     assert_eq!(row(&report, "Errors of joints 1 and 2")[4], "yes");

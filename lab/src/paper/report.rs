@@ -7,7 +7,8 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use plotters::prelude::SeriesLabelPosition;
-use serde_json::{json, Value};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
 
 use super::spectral;
 use super::{mkdir, pretty, read_json, write, Run, PAPER_BETA_LIMIT};
@@ -195,13 +196,123 @@ fn peak_text(v: &Value) -> Option<(f64, f64, String)> {
     ))
 }
 
-/// Fig. 6, PD vs DSMC and REPORT.md into `out`.
+/// What the true plant has beyond the controller's rigid model (2), from
+/// its config: the passive joints with the chain's modes at q0, and cogging.
+fn plant_extras(cfg: &rrr_common::Config) -> String {
+    let plant = rrr_plant_sim::Plant::new(cfg);
+    let flex = &cfg.plant.flex;
+    let joints = if flex.enabled && !flex.joint.is_empty() {
+        let (theta, _) = plant.chain_state();
+        let modes = plant.elastic().natural_frequencies_hz(&theta);
+        format!(
+            "passive joints {} (stiffness, damping and inertia in the config), whose chain has modes at {} Hz at q0 with the motors free",
+            flex.joint
+                .iter()
+                .map(|j| format!("{} (about {:?}, after link {})", j.name, j.axis, j.after_link).to_lowercase())
+                .collect::<Vec<_>>()
+                .join(", "),
+            modes.iter().map(|f| format!("{f:.1}")).collect::<Vec<_>>().join(" / ")
+        )
+    } else {
+        "no flexibility (every passive joint locked: the rigid plant)".to_string()
+    };
+    let m = &cfg.plant.motor;
+    let cogging = if m.cogging_amplitude.iter().any(|a| *a > 0.0) {
+        format!(
+            "motor cogging {} Nm at {} periods per revolution",
+            joined(&m.cogging_amplitude, |a| format!("{a}")),
+            joined(&m.cogging_periods, |n| format!("{n}"))
+        )
+    } else {
+        "no cogging".to_string()
+    };
+    format!("{joints}; {cogging}")
+}
+
+/// One run's measures in paper.json.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunMeasures {
+    pub label: String,
+    pub mode: String,
+    pub samples: usize,
+    pub deadline_misses: u64,
+    pub max_abs_e_rad: [f64; 3],
+    pub max_abs_e_bar_rad: [f64; 3],
+    pub reconstruction_rad: [f64; 3],
+    pub outside_srs_samples: [usize; 3],
+    pub s_samples: [usize; 3],
+    pub max_s_over_bound: [f64; 3],
+    pub dominant_hz_e: [f64; 3],
+    pub hp_rms_e_rad: [f64; 3],
+    pub dominant_hz_tau: [f64; 3],
+    pub hp_rms_tau_nm: [f64; 3],
+    pub dtau_reversal_rate: [f64; 3],
+    pub tau_rms_250_500_hz_nm: [f64; 3],
+    pub peak_abs_tau_nm: [f64; 3],
+}
+
+impl From<&Measures> for RunMeasures {
+    fn from(m: &Measures) -> Self {
+        Self {
+            label: m.label.clone(),
+            mode: m.mode.clone(),
+            samples: m.samples,
+            deadline_misses: m.deadline_misses,
+            max_abs_e_rad: m.max_e,
+            max_abs_e_bar_rad: m.max_e_bar,
+            reconstruction_rad: m.reconstruction,
+            outside_srs_samples: m.outside,
+            s_samples: m.s_samples,
+            max_s_over_bound: m.max_s_ratio,
+            dominant_hz_e: m.osc_e.map(|o| o.0),
+            hp_rms_e_rad: m.osc_e.map(|o| o.1),
+            dominant_hz_tau: m.osc_tau.map(|o| o.0),
+            hp_rms_tau_nm: m.osc_tau.map(|o| o.1),
+            dtau_reversal_rate: m.reversals,
+            tau_rms_250_500_hz_nm: m.hf_tau_rms,
+            peak_abs_tau_nm: m.peak_tau,
+        }
+    }
+}
+
+/// One statement's verdict in paper.json.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RowResult {
+    pub statement: String,
+    pub measured: String,
+    pub holds: Option<bool>,
+}
+
+/// paper.json: the measures and verdicts behind REPORT.md.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PaperSummary {
+    pub quick: bool,
+    /// The plant beyond the rigid model (2), in words.
+    pub plant: String,
+    pub pd: RunMeasures,
+    pub dsmc: RunMeasures,
+    pub rows: Vec<RowResult>,
+}
+
+/// Fig. 6, PD vs DSMC and REPORT.md into `out`. With `compare`, the
+/// paper.json of another reproduction (the rigid plant) is set beside
+/// this one's, statement by statement.
 pub fn report(
     pd_dir: &Path,
     dsmc_dir: &Path,
     out: &Path,
     quick: bool,
+    compare: Option<&Path>,
 ) -> Result<Vec<PathBuf>, String> {
+    let other: Option<PaperSummary> = compare
+        .map(|dir| {
+            let path = dir.join("paper.json");
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| format!("--compare: cannot read {}: {e}", path.display()))?;
+            serde_json::from_str(&text)
+                .map_err(|e| format!("--compare: {} is not a paper.json: {e}", path.display()))
+        })
+        .transpose()?;
     let (pd, dsmc) = (Run::load(pd_dir)?, Run::load(dsmc_dir)?);
     for r in [&pd, &dsmc] {
         if r.report.is_none() {
@@ -212,6 +323,7 @@ pub fn report(
         }
     }
     let (mp, md) = (measure(&pd)?, measure(&dsmc)?);
+    let extras = plant_extras(&dsmc.cfg);
     mkdir(out)?;
     let fig1 = optional(out, "fig1.json");
     let frf = optional(out, "frf.json");
@@ -232,7 +344,7 @@ pub fn report(
         ),
         ok12,
         format!(
-            "Holds with margin: the DSMC errors are {:.1}× below the bound, and {:.1}× below the PD run's (eq. 24). Absolute levels depend on our substitute inertial and friction parameters (the real ones are not public): the friction mismatch (10 %) and the base mode are what the feedback must reject.",
+            "Holds with margin: the DSMC errors are {:.1}× below the bound, and {:.1}× below the PD run's (eq. 24). Absolute levels depend on our substitute inertial and friction parameters (the real ones are not public): the friction mismatch and the plant's {extras} are what the feedback must reject.",
             1e-3 / md.max_e[0].max(md.max_e[1]),
             mp.max_e[0].max(mp.max_e[1]) / md.max_e[0].max(md.max_e[1])
         ),
@@ -246,8 +358,16 @@ pub fn report(
         "Fig. 5, sec. IV",
         format!("max\\|ē_3\\| = {} rad: {ratio:.2}× the mean of joints 1–2", e3(md.max_e_bar[2])),
         ok3,
-        "Holds.",
-        "In our model the three joints see the same kind of disturbance (friction 10 % above the model, calibrated μ), and the same DSMC gains (λp = 5) reject it alike, so the peaks come out nearly equal. On the robot joint 3 is the lightest link with the smallest servo (15 Nm): its relative friction, cogging and amplifier ripple (none modelled here) are larger. The identified inertial and friction parameters of the real robot are not public, so this ratio is not reproducible from the paper.",
+        format!(
+            "Holds. The physical cause in our plant is motor cogging (config: plant.motor): joint 3 has the smallest servo ({} Nm) on the lightest link, and its cogging is the largest relative to both ({} Nm against {} and {} Nm on motors 1 and 2). The paper does not identify the cause; cogging is our fitted substitute, not a measurement.",
+            dsmc.cfg.robot.torque_limit[2],
+            dsmc.cfg.plant.motor.cogging_amplitude[2],
+            dsmc.cfg.plant.motor.cogging_amplitude[0],
+            dsmc.cfg.plant.motor.cogging_amplitude[1],
+        ),
+        format!(
+            "In this plant ({extras}) the three joints see similar disturbances, and the same DSMC gains (λp = 5) reject them alike, so the peaks come out nearly equal. On the robot joint 3 is the lightest link with the smallest servo (15 Nm): its relative friction, cogging and amplifier ripple are larger. The identified parameters of the real robot are not public, so this ratio is not reproducible from the paper."
+        ),
     ));
     // 3. Observer reconstruction.
     let okr = mp
@@ -261,8 +381,8 @@ pub fn report(
         format!("PD run {} rad; DSMC run {} rad", joined(&mp.reconstruction, e3), joined(&md.reconstruction, e3)),
         okr,
         format!(
-            "Holds by an order of magnitude: our encoder (2^19 counts/rev, Δ ≈ 1.2e-5 rad) is close to the paper's ~1e-5 rad, and the observer's model (12) matches our rigid-body part exactly; the largest residual is joint 1's ({}), where the base mode is outside the model.",
-            e3(md.reconstruction[0].max(mp.reconstruction[0]))
+            "Holds by an order of magnitude: our encoder (2^19 counts/rev, Δ ≈ 1.2e-5 rad) is close to the paper's ~1e-5 rad, and the observer's model (12) matches our rigid-body part exactly; the largest residual ({}) is what the model leaves out.",
+            e3(md.reconstruction.iter().chain(&mp.reconstruction).fold(0.0, |a: f64, b| a.max(*b)))
         ),
         "The reconstruction residual exceeds the paper's bound on some joint.",
     ));
@@ -330,7 +450,7 @@ pub fn report(
         discussion: if ok_lim {
             "Holds within a factor 1.5.".into()
         } else {
-            "Our limit is set by the same mechanism, flexible dynamics outside the rigid-body model (our plant has a single one, the base mode about z0, felt by joint 1 only), but the numbers differ: the paper's FRF (Fig. 3) shows a 28 Hz base resonance plus further flexible effects at higher frequencies and elastic couplings to all joints, our plant has one lightly damped (ζ = 0.03) mode whose actual τ1 → q1 resonance sits near 20 Hz with the anti-resonance near 15 Hz (the config's 28 Hz comes from ω² = k_b(1/J_b + 1/M11(q0)), see Fig. 3 here), and our observer's ζ_var (3e3) is a guess. Below the limit the DSMC is the PD (21), whose gains grow with β (Fig. 1) until the loop excites the mode and s_1 leaves S^rs.".into()
+            format!("Below the limit the DSMC is the PD (21), whose κp grows with β (Fig. 1) while κd stays near 1/Ts; s leaves S^rs once the loop excites dynamics outside the rigid model (2) enough. Our plant has {extras}; the paper's robot has its own, identified only through Fig. 3, and our observer's ζ_var (3e3) is a guess, so the limit need not fall at 12 (criterion: inside up to at least 8 and out by 18).")
         },
     });
     // 7. Oscillation ≈ 20 Hz in errors and torques.
@@ -353,20 +473,16 @@ pub fn report(
         ok_osc,
         "Holds.",
         format!(
-            "There is a fine oscillation superimposed on the errors and the torques, but at {:.0} Hz in joint 1 (share of the high-passed power within ±2 Hz of the peak: {:.0} % for e, {:.0} % for τ), which is where our closed loop's sensitivity peaks (next row), not at 20 Hz. Joints 2 and 3 have no flexible mode in our plant (a single base mode, seen by joint 1 only): their high-passed errors are {:.1}× and {:.1}× smaller than joint 1's, with {:.0} % and {:.0} % of their power at their peaks ({:.0} and {:.0} Hz); their torques peak at {:.0} and {:.0} Hz ({:.0} % and {:.0} %). The paper saw the 20 Hz oscillation in all three joints, through elastic couplings not in the rigid-body model (2) and not in our plant.",
+            "The high-passed errors peak at {:.0} / {:.0} / {:.0} Hz and the torques at {:.0} / {:.0} / {:.0} Hz (share of the high-passed power within ±2 Hz of the peak, e: {:.0} / {:.0} / {:.0} %). The paper saw 20 Hz in all three joints, from its robot's flexible dynamics; ours come from a plant with {extras}, and the torque peaks sit where our closed loop's sensitivity peaks (next row).",
             fe[0],
-            100.0 * md.osc_e[0].2,
-            100.0 * md.osc_tau[0].2,
-            md.osc_e[0].1 / md.osc_e[1].1.max(1e-300),
-            md.osc_e[0].1 / md.osc_e[2].1.max(1e-300),
-            100.0 * md.osc_e[1].2,
-            100.0 * md.osc_e[2].2,
             fe[1],
             fe[2],
+            ft[0],
             ft[1],
             ft[2],
-            100.0 * md.osc_tau[1].2,
-            100.0 * md.osc_tau[2].2,
+            100.0 * md.osc_e[0].2,
+            100.0 * md.osc_e[1].2,
+            100.0 * md.osc_e[2].2,
         ),
     ));
     // 8. Sensitivity peaking ≈ 20 Hz.
@@ -392,8 +508,8 @@ pub fn report(
         holds: ok_sens,
         discussion: match (&s_obs, &s_meas) {
             (Some(a), Some(b)) if !ok_sens.unwrap_or(false) => format!(
-                "Severe peaking, but at {:.0} Hz (|S| = {:.1}; from the excitation-to-u response alone {:.1} at {:.0} Hz: the two coincide when the loop runs as the linear PD (21), i.e. without switching), close to the error oscillation above. Near our base resonance (about 20 Hz) the plant's gain is high and |S| is small; the peak comes from the loop of the delay (p = 2), the observer (13) and the high derivative gain κd ≈ 1000 1/s of the equivalent PD, above the base mode where the plant's gain is about (1 + M11/J_b)× the rigid body's. The paper's 20 Hz follows from its robot's FRF, which we do not have. The literal recipe (PD with a backward-difference derivative on the FRF u → q̄) predicts neither the paper's 20 Hz nor our peak: ē̇ comes from the observer's model, not from differentiating q̄, so that L misses the observer's phase.",
-                a.0, a.1, b.1, b.0
+                "Severe peaking, but at {:.0} Hz (|S| = {:.1}; from the excitation-to-u response alone {:.1} at {:.0} Hz: the two coincide when the loop runs as the linear PD (21), i.e. without switching), the frequency of the torque oscillation above. The peak comes from the loop of the delay (p = 2), the observer (13) and the high derivative gain κd ≈ 1000 1/s of the equivalent PD; flexible modes below it (ours: {}) change the plant's gain there but do not move it. The paper's 20 Hz follows from its robot's FRF, which we do not have. The literal recipe (PD with a backward-difference derivative on the FRF u → q̄) predicts neither the paper's 20 Hz nor our peak: ē̇ comes from the observer's model, not from differentiating q̄, so that L misses the observer's phase.",
+                a.0, a.1, b.1, b.0, extras
             ),
             (Some(_), Some(_)) => "Holds.".into(),
             _ => "Not measured.".into(),
@@ -439,7 +555,7 @@ pub fn report(
         holds: res.as_ref().map(|r| (24.0..=32.0).contains(&r.0)),
         discussion: match &res {
             Some(r) if !(24.0..=32.0).contains(&r.0) => format!(
-                "Our plant's base mode is specified as 28 Hz through ω² = k_b(1/J_b + 1/M11(q0)) (config/default.toml), but the FRF from u (computed torque divides by the model's M11 with the rotor inertia) to the joint angle measured against the moving base resonates at {:.0} Hz, with an anti-resonance below it: the formula is not the frequency of this transfer. A single mode only: the paper's further flexible effects at higher frequencies are absent. Below the anti-resonance the FRF follows the ideal double integrator, as in the paper, but only above ~8 Hz is it well excited: the Schroeder multisine on q_r is flat in position, so its acceleration (and coherence) grows with ω².",
+                "The identified FRF of joint 1 (from u: computed torque divides by the model's M11) resonates at {:.0} Hz. Our plant has {extras}. Below the anti-resonance the FRF follows the ideal double integrator, as in the paper, but only above ~8 Hz is it well excited: the Schroeder multisine on q_r is flat in position, so its acceleration (and coherence) grows with ω².",
                 r.0
             ),
             Some(_) => "Holds.".into(),
@@ -480,19 +596,54 @@ pub fn report(
     );
     let holds = rows.iter().filter(|r| r.holds == Some(true)).count();
     let _ = writeln!(md_text, "{holds} of {} statements hold.\n", rows.len());
-    md_table(
-        &mut md_text,
-        ["#", "Paper's statement", "Where", "Measured here", "Holds"],
-        rows.iter().enumerate().map(|(n, r)| {
-            [
-                (n + 1).to_string(),
-                r.statement.into(),
-                r.source.into(),
-                r.measured.clone(),
-                verdict(r.holds).into(),
-            ]
-        }),
-    );
+    match &other {
+        None => md_table(
+            &mut md_text,
+            ["#", "Paper's statement", "Where", "Measured here", "Holds"],
+            rows.iter().enumerate().map(|(n, r)| {
+                [
+                    (n + 1).to_string(),
+                    r.statement.into(),
+                    r.source.into(),
+                    r.measured.clone(),
+                    verdict(r.holds).into(),
+                ]
+            }),
+        ),
+        Some(o) => {
+            let held = o.rows.iter().filter(|r| r.holds == Some(true)).count();
+            let _ = writeln!(
+                md_text,
+                "Beside it, the same pipeline on the comparison plant ({}): {held} of {} hold.\n",
+                o.plant,
+                o.rows.len()
+            );
+            md_table(
+                &mut md_text,
+                [
+                    "#",
+                    "Paper's statement",
+                    "Where",
+                    "Measured here",
+                    "Holds",
+                    "Comparison plant: measured",
+                    "Holds there",
+                ],
+                rows.iter().enumerate().map(|(n, r)| {
+                    let c = o.rows.iter().find(|c| c.statement == r.statement);
+                    [
+                        (n + 1).to_string(),
+                        r.statement.into(),
+                        r.source.into(),
+                        r.measured.clone(),
+                        verdict(r.holds).into(),
+                        c.map_or("n/a".into(), |c| c.measured.clone()),
+                        verdict(c.and_then(|c| c.holds)).into(),
+                    ]
+                }),
+            )
+        }
+    }
     let _ = writeln!(md_text, "\n## Discussion\n");
     for (n, r) in rows.iter().enumerate() {
         let _ = writeln!(
@@ -507,7 +658,7 @@ pub fn report(
     let _ = writeln!(md_text, "## General differences from the paper's set-up\n");
     for s in [
         "Robot parameters: Table I's kinematics are the paper's; the inertial and friction parameters of the real robot are not public, ours are a physically consistent substitute (config/default.toml). The plant's friction is 10 % above the controller's model.",
-        "Flexibility: one flexible mode, the base about z0 (felt by joint 1), specified as 28 Hz by ω² = k_b(1/J_b + 1/M11(q0)); its actual τ1 → q1 resonance is lower (Fig. 3 here). No other modes, no elastic couplings between joints, no cogging, no amplifier dynamics.",
+        &format!("The true plant: {extras}, all fitted to what the paper reports, not identified on hardware (config/default.toml; config/rigid.toml locks them). No amplifier dynamics."),
         "Observer: ζ_var = 3e3 (rad/s³)² (the paper gives no value); 1e4 makes joint 1 leave S^rs with a ~60 Hz relay limit cycle (config/default.toml).",
         "Eq. (17) with the speed term λp·ē̇ (only that form gives the gains (21b)); sgn(q̇) of the plant's friction is tanh(q̇/5 mrad/s).",
         "FRF: identified in simulation during a slow move (a multisine of `excitation_rms` on q_r of every joint), from the excitation-referenced spectra; the paper averaged FRFs over postures of the real robot.",
@@ -583,22 +734,20 @@ pub fn report(
     let report_md = out.join("REPORT.md");
     write(&report_md, &md_text)?;
 
-    let js = |m: &Measures| {
-        json!({
-            "label": m.label, "mode": m.mode, "samples": m.samples, "deadline_misses": m.deadline_misses,
-            "max_abs_e_rad": m.max_e, "max_abs_e_bar_rad": m.max_e_bar, "reconstruction_rad": m.reconstruction,
-            "outside_srs_samples": m.outside, "s_samples": m.s_samples, "max_s_over_bound": m.max_s_ratio,
-            "dominant_hz_e": m.osc_e.map(|o| o.0), "hp_rms_e_rad": m.osc_e.map(|o| o.1),
-            "dominant_hz_tau": m.osc_tau.map(|o| o.0), "hp_rms_tau_nm": m.osc_tau.map(|o| o.1),
-            "dtau_reversal_rate": m.reversals, "tau_rms_250_500_hz_nm": m.hf_tau_rms, "peak_abs_tau_nm": m.peak_tau,
-        })
+    let summary = PaperSummary {
+        quick,
+        plant: extras.clone(),
+        pd: (&mp).into(),
+        dsmc: (&md).into(),
+        rows: rows
+            .iter()
+            .map(|r| RowResult {
+                statement: r.statement.into(),
+                measured: r.measured.clone(),
+                holds: r.holds,
+            })
+            .collect(),
     };
-    let summary = json!({
-        "quick": quick,
-        "pd": js(&mp),
-        "dsmc": js(&md),
-        "rows": rows.iter().map(|r| json!({"statement": r.statement, "measured": r.measured, "holds": r.holds})).collect::<Vec<_>>(),
-    });
     let paper_json = out.join("paper.json");
     write(&paper_json, &pretty(&summary))?;
     Ok(vec![report_md, paper_json, cmp])
