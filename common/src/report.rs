@@ -2,6 +2,10 @@
 //! every tool and test reads it back as this type. The JSON field names
 //! are the ones README documents.
 
+/// The paper's error envelope of the nominal DSMC run (Fig. 5, sec. IV):
+/// joints 1–2 within ±1e-3 rad, joint 3 about three times that \[rad\].
+pub const PAPER_ERROR_BOUND_RAD: [f64; 3] = [1e-3, 1e-3, 3e-3];
+
 use std::fmt;
 use std::path::Path;
 

@@ -268,10 +268,15 @@ mod tests {
     use crate::fixtures::default_config;
     use rrr_common::config::ControlLaw;
 
-    /// Every joint's `v` is at most `bound`.
-    fn assert_at_most(what: &str, v: &[f64; 3], bound: f64) {
+    /// Each joint's `v` is at most its `bound`.
+    fn assert_at_most(what: &str, v: &[f64; 3], bound: [f64; 3]) {
         for (i, x) in v.iter().enumerate() {
-            assert!(*x <= bound, "{what}, joint {}: {x:e} > {bound:e}", i + 1);
+            assert!(
+                *x <= bound[i],
+                "{what}, joint {}: {x:e} > {:e}",
+                i + 1,
+                bound[i]
+            );
         }
     }
 
@@ -283,7 +288,11 @@ mod tests {
         assert_eq!(r.len() as u64, cfg.samples());
         let s = summarize(&cfg, &r);
         eprintln!("DSMC: {s:#?}");
-        assert_at_most("max|e|", &s.tracking.max_abs_error_rad, 1e-3);
+        assert_at_most(
+            "max|e|",
+            &s.tracking.max_abs_error_rad,
+            rrr_common::report::PAPER_ERROR_BOUND_RAD,
+        );
         for i in 0..3 {
             assert!(
                 s.first_entry_k[i].is_some(),
@@ -320,9 +329,9 @@ mod tests {
             let cfg = with_law(&default_config(), law);
             let s = summarize(&cfg, &run(&cfg).unwrap());
             let what = format!("{law:?} max|y(k) − q̄(k−p)|");
-            assert_at_most(&what, &s.max_abs_reconstruction_rad, 2e-4);
+            assert_at_most(&what, &s.max_abs_reconstruction_rad, [2e-4; 3]);
             let what = format!("{law:?} max|ē − e|");
-            assert_at_most(&what, &s.max_abs_estimation_error_rad, 2e-4);
+            assert_at_most(&what, &s.max_abs_estimation_error_rad, [2e-4; 3]);
         }
     }
 
@@ -391,7 +400,7 @@ mod tests {
     fn lost_samples_get_prediction_only_steps_and_tracking_degrades_gracefully() {
         let cfg = default_config();
         let mut lp = ClosedLoop::new(&cfg).unwrap();
-        let mut max_e: f64 = 0.0;
+        let mut max_e = [0.0f64; 3];
         for _ in 0..cfg.samples() {
             let k = lp.plant.k();
             let y = lp.plant.output();
@@ -405,10 +414,12 @@ mod tests {
             let r = lp.reference.at_sample(k as i64, cfg.timing.ts);
             lp.plant.step(&ctrl.signals.tau);
             for i in 0..3 {
-                max_e = max_e.max((q[i] - r.q[i]).abs());
+                max_e[i] = max_e[i].max((q[i] - r.q[i]).abs());
             }
         }
-        assert!(max_e < 2e-3, "5 % lost samples: max|e| = {max_e:e}");
+        // Within twice the nominal envelope.
+        let bound = rrr_common::report::PAPER_ERROR_BOUND_RAD.map(|b| 2.0 * b);
+        assert_at_most("5 % lost samples: max|e|", &max_e, bound);
     }
 
     #[test]
@@ -419,8 +430,9 @@ mod tests {
         let at = |b: f64| points.iter().find(|p| p.beta == b).unwrap();
         assert!(at(5.0).stable && at(5.0).bounded);
         assert!(at(5.0).inside_fraction.iter().all(|f| *f == 1.0));
-        assert!(at(5.0).max_abs_error_rad.iter().all(|e| *e <= 1e-3));
-        // At β = 10^4 the equivalent PD gains (κp ≈ 1.7e6) shake the base mode.
+        let bound = rrr_common::report::PAPER_ERROR_BOUND_RAD;
+        assert!((0..3).all(|i| at(5.0).max_abs_error_rad[i] <= bound[i]));
+        // At β = 10^4 the equivalent PD gains (κp ≈ 1.7e6) shake the flexible modes.
         assert!(!at(1e4).stable);
 
         // A measurement delay far beyond the observer's p = 2.

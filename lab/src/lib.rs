@@ -14,6 +14,7 @@ pub mod csv;
 pub mod draw;
 pub mod faults;
 pub mod fixtures;
+pub mod loop_analysis;
 pub mod paper;
 pub mod plot;
 pub mod spectrum;

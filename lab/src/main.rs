@@ -38,6 +38,23 @@ enum Cmd {
         #[arg(long, value_delimiter = ',')]
         betas: Option<Vec<f64>>,
     },
+    /// The linear closed loop (flexible plant at q0 with ZOH and delay p,
+    /// observer (13), equivalent PD (21b)): spectral radius and sensitivity
+    /// against β, the predicted β limit, and the limit read from an
+    /// sensitivity from an identified FRF as the paper used Fig. 3.
+    Loop {
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// Analyse the β grid, not only the config's β = λp/λd of joint 1.
+        #[arg(long)]
+        beta_sweep: bool,
+        /// frf.csv of `paper frf` (an identification run): its FRF u → y.
+        #[arg(long)]
+        frf: Option<PathBuf>,
+        /// Print the result as JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Draw the figures of a run directory (PNG and SVG, written into it).
     Plot {
         /// A directory written by `rrr-supervisor run --out`.
@@ -66,6 +83,12 @@ fn main() -> ExitCode {
         Cmd::Run { overrides, csv } => run(&overrides, csv),
         Cmd::Calibrate { config } => calibrate(config),
         Cmd::BetaSweep { config, betas } => beta_sweep(config, betas),
+        Cmd::Loop {
+            config,
+            beta_sweep,
+            frf,
+            json,
+        } => loop_analysis(config, beta_sweep, frf, json),
         Cmd::Plot { run } => rrr_lab::plot::plot_run(&run).or_bad_input().map(|files| {
             files.iter().for_each(|f| println!("{}", f.display()));
         }),
@@ -125,5 +148,66 @@ fn beta_sweep(config: ConfigArgs, betas: Option<Vec<f64>>) -> CmdResult {
         Some(b) => println!("# stable within S^rs up to beta = {b}"),
         None => println!("# not stable within S^rs at the smallest beta"),
     }
+    Ok(())
+}
+
+/// β grid of `loop --beta-sweep`: fine around the paper's β ≤ 12.
+fn loop_betas() -> Vec<f64> {
+    let mut b: Vec<f64> = (0..=48).map(|i| 10f64.powf(i as f64 / 16.0)).collect();
+    b.extend([2000.0, 5000.0, 10000.0]);
+    b
+}
+
+fn loop_analysis(config: ConfigArgs, sweep: bool, frf: Option<PathBuf>, json: bool) -> CmdResult {
+    use rrr_lab::loop_analysis::{analyse, read_frf_csv};
+    let (_, cfg) = config.load().or_bad_input()?;
+    let frf = frf.map(|p| read_frf_csv(&p)).transpose().or_bad_input()?;
+    let d = &cfg.controller.dsmc;
+    let betas = if sweep {
+        loop_betas()
+    } else {
+        vec![d.lambda_p[0] / d.lambda_d[0]]
+    };
+    let r = analyse(&cfg, &betas, frf.as_ref()).or_bad_input()?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
+        return Ok(());
+    }
+    let hz = |v: &[f64]| {
+        v.iter()
+            .map(|f| format!("{f:.1}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    println!(
+        "# passive modes at q0, motors free: [{}] Hz",
+        hz(&r.modes_hz)
+    );
+    println!(
+        "{:>10} {:>10} {:>9} {:>8} {:>17} {:>17}",
+        "beta", "kappa_p", "kappa_d", "rho", "model |S| @ Hz", "FRF |S| @ Hz"
+    );
+    for p in &r.points {
+        let frf_s = match (p.frf_s_peak, p.frf_s_peak_hz) {
+            (Some(s), Some(f)) => format!("{s:8.2} @ {f:5.0}"),
+            _ => "-".into(),
+        };
+        println!(
+            "{:>10.3} {:>10.1} {:>9.1} {:>8.5} {:>8.2} @ {:>5.0} {:>17}",
+            p.beta,
+            p.kappa_p,
+            p.kappa_d,
+            p.spectral_radius,
+            p.model_s_peak,
+            p.model_s_peak_hz,
+            frf_s,
+        );
+    }
+    let b = |v: Option<f64>| v.map_or("none".into(), |x| format!("{x:.3}"));
+    println!(
+        "# predicted (spectral radius): stable up to beta = {}, unstable from {}",
+        b(r.predicted_stable_max),
+        b(r.predicted_unstable_min)
+    );
     Ok(())
 }

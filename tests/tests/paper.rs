@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use rrr_common::config::{ClockMode, ControlLaw};
 use rrr_lab::fixtures::repo_root;
+use rrr_lab::loop_analysis::LoopReport;
 use rrr_lab::trio::{bin, bin_dir, report, run_bounded};
 
 /// The script's own bound is a few minutes of child timeouts; this one is the test's.
@@ -217,6 +218,45 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
     let sweep: serde_json::Value =
         serde_json::from_str(&read(&out.join("beta_sweep.json"))).unwrap();
     assert!(sweep["runs"].as_u64().unwrap() >= 4, "{sweep}");
+
+    // The linear loop analysis on both plants, with each one's identified FRF.
+    let analyse = |config: &str, frf: &Path| -> LoopReport {
+        let res = run_bounded(
+            Command::new(bin("rrr-lab"))
+                .args([
+                    "loop",
+                    "--beta-sweep",
+                    "--json",
+                    "--config",
+                    config,
+                    "--frf",
+                ])
+                .arg(frf)
+                .current_dir(repo_root()),
+            "rrr-lab loop",
+            Duration::from_secs(60),
+        );
+        assert!(
+            res.status.success(),
+            "{}",
+            String::from_utf8_lossy(&res.stderr)
+        );
+        serde_json::from_slice(&res.stdout).unwrap()
+    };
+    let flex = analyse("config/default.toml", &out.join("frf.csv"));
+    let rigid = analyse("config/rigid.toml", &out.join("compare/frf.csv"));
+    assert_eq!(flex.modes_hz.len(), 3, "{flex:?}");
+    assert!(flex.predicted_unstable_min.is_some(), "{flex:?}");
+    assert!(
+        rigid.modes_hz.is_empty() && rigid.predicted_unstable_min.is_none(),
+        "{rigid:?}"
+    );
+    for p in flex.points.iter().chain(&rigid.points) {
+        assert!(
+            p.frf_s_peak.is_some_and(|s| s >= 1.0) && p.model_s_peak >= 1.0,
+            "{p:?}"
+        );
+    }
 
     let _ = std::fs::remove_dir_all(&out);
 }

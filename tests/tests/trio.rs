@@ -67,7 +67,8 @@ fn realtime_run_meets_the_paper_and_matches_lockstep_and_in_process_bit_for_bit(
     assert_eq!(r.run.mode, ClockMode::Realtime);
     for i in 0..3 {
         let e = r.tracking.max_abs_error_rad[i];
-        assert!(e <= 1e-3, "joint {}: max|e| {e}", i + 1);
+        let bound = rrr_common::report::PAPER_ERROR_BOUND_RAD[i];
+        assert!(e <= bound, "joint {}: max|e| {e} > {bound}", i + 1);
         assert_eq!(
             r.sliding.joints[i].inside_fraction,
             1.0,

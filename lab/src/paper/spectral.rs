@@ -7,7 +7,7 @@
 
 use std::f64::consts::PI;
 
-use realfft::num_complex::Complex64 as C64;
+pub use realfft::num_complex::Complex64 as C64;
 
 use crate::spectrum;
 pub use crate::spectrum::{Detrend, Spectra, Window};

@@ -1,0 +1,412 @@
+//! `rrr-lab loop`: the paper's own stability analysis (sec. II.D, IV) on a
+//! linear closed loop. The flexible plant is linearized at rest at q0
+//! (springs, gravity stiffness, passive and viscous damping), sampled with
+//! a zero-order hold and followed by the encoder's delay of p samples; the
+//! controller is the observer (13) with the equivalent PD (21b) inside S^rs
+//! and computed torque (2) linearized at q0. The identified FRF enters as
+//! the paper used Fig. 3: the sensitivity 1/(1 + K P) of joint 1 with the
+//! measured P, beside the model's.
+
+use nalgebra::{DMatrix, DVector};
+use rrr_common::chain::DofVec;
+use rrr_common::{Config, Robot};
+use rrr_controller::dsmc::equivalent_pd;
+use rrr_controller::observer::{model_matrices, ObserverDesign};
+use rrr_plant_sim::Plant;
+use serde::{Deserialize, Serialize};
+
+use crate::paper::spectral::{ObserverPd, C64};
+
+/// The plant part of the loop: x(k+1) = Φx(k) + Γτ(k), q(k) = C x(k),
+/// x = [δθ; δθ̇] of the chain, τ the three motor torques.
+pub struct LinearPlant {
+    pub phi: DMatrix<f64>,
+    pub gamma: DMatrix<f64>,
+    pub c: DMatrix<f64>,
+    /// Natural frequencies of the passive modes at q0, motors free \[Hz\].
+    pub modes_hz: Vec<f64>,
+}
+
+/// Central-difference Jacobian of the chain's gravity torque at θ0.
+fn gravity_stiffness(plant: &Plant, theta0: &DofVec, g: f64) -> DMatrix<f64> {
+    let chain = &plant.elastic().chain;
+    let n = chain.dof();
+    let zero = DofVec::zeros();
+    let grav = |t: &DofVec| chain.rnea_in(&chain.frames(t), &zero, &zero, g);
+    let h = 1e-6;
+    DMatrix::from_fn(n, n, |i, j| {
+        let (mut tp, mut tm) = (*theta0, *theta0);
+        tp[j] += h;
+        tm[j] -= h;
+        (grav(&tp)[i] - grav(&tm)[i]) / (2.0 * h)
+    })
+}
+
+impl LinearPlant {
+    /// Linearize the true plant of `cfg` at its rest state at q0.
+    pub fn new(cfg: &Config) -> Result<Self, String> {
+        let plant = Plant::new(cfg);
+        let e = plant.elastic();
+        let n = e.chain.dof();
+        let (theta0, _) = plant.chain_state();
+        let m = e.chain.mass_matrix_in(&e.chain.frames(&theta0));
+        let m = DMatrix::from_fn(n, n, |i, j| m[(i, j)]);
+        let mut k = gravity_stiffness(&plant, &theta0, cfg.robot.gravity);
+        let mut d = DMatrix::zeros(n, n);
+        for p in e.passive() {
+            k[(p.index, p.index)] += p.stiffness;
+            d[(p.index, p.index)] += p.damping;
+        }
+        // Friction while moving: its viscous slope (the Coulomb part is a
+        // constant offset there).
+        let fv = Robot::from_config(&cfg.robot)
+            .friction
+            .scaled(cfg.plant.friction_scale)
+            .viscous;
+        let mut b = DMatrix::zeros(n, 3);
+        let mut c = DMatrix::zeros(3, 2 * n);
+        for (i, &mi) in e.motor.iter().enumerate() {
+            d[(mi, mi)] += fv[i];
+            b[(mi, i)] = 1.0;
+            c[(i, mi)] = 1.0;
+        }
+        let minv = m
+            .clone()
+            .try_inverse()
+            .ok_or("the chain's mass matrix at q0 is singular")?;
+        // Continuous [δθ̇; δθ̈] = A x + B τ, sampled with a zero-order hold:
+        // exp([[A, B], [0, 0]] Ts) = [[Φ, Γ], [0, I]].
+        let mut aug = DMatrix::zeros(2 * n + 3, 2 * n + 3);
+        for i in 0..n {
+            aug[(i, n + i)] = 1.0;
+        }
+        aug.view_mut((n, 0), (n, n)).copy_from(&(-&minv * &k));
+        aug.view_mut((n, n), (n, n)).copy_from(&(-&minv * &d));
+        aug.view_mut((n, 2 * n), (n, 3)).copy_from(&(&minv * &b));
+        let ex = (aug * cfg.timing.ts).exp();
+        let modes_hz = e.natural_frequencies_hz(&theta0);
+        Ok(Self {
+            phi: ex.view((0, 0), (2 * n, 2 * n)).into_owned(),
+            gamma: ex.view((0, 2 * n), (2 * n, 3)).into_owned(),
+            c,
+            modes_hz,
+        })
+    }
+
+    /// FRF from motor torques to encoder positions, delay included: the
+    /// 3×3 matrix z^{−p} C (zI − Φ)⁻¹ Γ at f.
+    pub fn frf(&self, f_hz: f64, ts: f64, delay: usize) -> DMatrix<C64> {
+        let n2 = self.phi.nrows();
+        let z = C64::from_polar(1.0, 2.0 * std::f64::consts::PI * f_hz * ts);
+        let zi = DMatrix::<C64>::from_fn(n2, n2, |i, j| {
+            let d = if i == j { z } else { C64::new(0.0, 0.0) };
+            d - C64::new(self.phi[(i, j)], 0.0)
+        });
+        let gamma = self.gamma.map(|v| C64::new(v, 0.0));
+        let c = self.c.map(|v| C64::new(v, 0.0));
+        let x = zi
+            .lu()
+            .solve(&gamma)
+            .unwrap_or_else(|| DMatrix::zeros(n2, 3));
+        (c * x) * z.powi(-(delay as i32))
+    }
+}
+
+/// The closed loop at one β: plant, delay line, three observers.
+pub fn closed_loop_matrix(
+    cfg: &Config,
+    plant: &LinearPlant,
+    observer: &ObserverDesign,
+    beta: f64,
+) -> DMatrix<f64> {
+    let ts = cfg.timing.ts;
+    let (kp, kd) = equivalent_pd(beta, ts);
+    let delay = cfg.plant.delay_samples;
+    let po = observer.p;
+    let no = po + 3;
+    let n2 = plant.phi.nrows();
+    // Layout: plant state, then per joint its delay line, then per joint
+    // its a-priori observer state x̂.
+    let (d0, o0) = (n2, n2 + 3 * delay);
+    let size = o0 + 3 * no;
+    let (e, f, _gamma, cvec) = model_matrices(po, ts);
+    let gain = &observer.gain[..no];
+    let robot = Robot::from_config(&cfg.robot);
+    let q0 = nalgebra::Vector3::from(cfg.reference.start);
+    let m_hat = robot.mass_matrix(&q0);
+    // Computed torque's gravity at q̄ = q0 + ē: ∂ĝ/∂q.
+    let h = 1e-6;
+    let g_hat = DMatrix::from_fn(3, 3, |i, j| {
+        let (mut a, mut b) = (q0, q0);
+        a[j] += h;
+        b[j] -= h;
+        (robot.gravity_torque(&a)[i] - robot.gravity_torque(&b)[i]) / (2.0 * h)
+    });
+    // z_i(k) = q_i(k − p) as a row over the loop state.
+    let z_row = |i: usize| -> DVector<f64> {
+        let mut r = DVector::zeros(size);
+        if delay == 0 {
+            for j in 0..n2 {
+                r[j] = plant.c[(i, j)];
+            }
+        } else {
+            r[d0 + i * delay] = 1.0;
+        }
+        r
+    };
+    // x̄_i = (I − k cᵀ) x̂_i + k z_i: each entry a row over the loop state.
+    let xbar: Vec<Vec<DVector<f64>>> = (0..3)
+        .map(|i| {
+            let z = z_row(i);
+            (0..no)
+                .map(|r| {
+                    let mut row = DVector::zeros(size);
+                    for s in 0..no {
+                        let ikc = if r == s { 1.0 } else { 0.0 } - gain[r] * cvec[s];
+                        row[o0 + i * no + s] += ikc;
+                    }
+                    row + &z * gain[r]
+                })
+                .collect()
+        })
+        .collect();
+    let u: Vec<DVector<f64>> = (0..3)
+        .map(|i| -(&xbar[i][po] * kp + &xbar[i][po + 1] * kd))
+        .collect();
+    let tau: Vec<DVector<f64>> = (0..3)
+        .map(|r| {
+            (0..3).fold(DVector::zeros(size), |acc, j| {
+                acc + &u[j] * m_hat[(r, j)] + &xbar[j][po] * g_hat[(r, j)]
+            })
+        })
+        .collect();
+    let mut a = DMatrix::zeros(size, size);
+    for r in 0..n2 {
+        let mut row = DVector::zeros(size);
+        for s in 0..n2 {
+            row[s] = plant.phi[(r, s)];
+        }
+        for (j, t) in tau.iter().enumerate() {
+            row += t * plant.gamma[(r, j)];
+        }
+        a.set_row(r, &row.transpose());
+    }
+    for i in 0..3 {
+        for j in 0..delay {
+            let r = d0 + i * delay + j;
+            if j + 1 < delay {
+                a[(r, r + 1)] = 1.0;
+            } else {
+                for s in 0..n2 {
+                    a[(r, s)] = plant.c[(i, s)];
+                }
+            }
+        }
+        for r in 0..no {
+            let mut row = &u[i] * f[r];
+            for s in 0..no {
+                row += &xbar[i][s] * e[(r, s)];
+            }
+            a.set_row(o0 + i * no + r, &row.transpose());
+        }
+    }
+    a
+}
+
+/// One β of the analysis.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct LoopPoint {
+    pub beta: f64,
+    pub kappa_p: f64,
+    pub kappa_d: f64,
+    /// Largest |eigenvalue| of the closed loop: < 1 is stable.
+    pub spectral_radius: f64,
+    /// Peak of joint 1's sensitivity 1/(1 + K P11) on the model, and where.
+    pub model_s_peak: f64,
+    pub model_s_peak_hz: f64,
+    /// The same from the identified FRF (u → y of an identification run).
+    pub frf_s_peak: Option<f64>,
+    pub frf_s_peak_hz: Option<f64>,
+}
+
+/// `rrr-lab loop`'s result.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct LoopReport {
+    pub modes_hz: Vec<f64>,
+    pub points: Vec<LoopPoint>,
+    /// Largest β of the grid with a stable linear loop, and the next one.
+    pub predicted_stable_max: Option<f64>,
+    pub predicted_unstable_min: Option<f64>,
+}
+
+/// An identified FRF u → y of joint 1: frequency, complex response.
+pub type Frf = Vec<(f64, C64)>;
+
+/// Sensitivity peak of joint 1 over `freqs` with the loop K(β)·P.
+fn s_peak(law: &ObserverPd, p: impl Fn(f64) -> C64, freqs: &[f64]) -> (f64, f64) {
+    freqs
+        .iter()
+        .filter_map(|&f| {
+            let l = law.k_eff(f).ok()? * p(f);
+            Some(((C64::new(1.0, 0.0) + l).inv().norm(), f))
+        })
+        .fold((0.0, f64::NAN), |a, b| if b.0 > a.0 { b } else { a })
+}
+
+/// Spectral radius, model and FRF sensitivity over the β grid.
+pub fn analyse(cfg: &Config, betas: &[f64], frf: Option<&Frf>) -> Result<LoopReport, String> {
+    let plant = LinearPlant::new(cfg)?;
+    let ts = cfg.timing.ts;
+    let observer = ObserverDesign::new(
+        cfg.observer.p,
+        ts,
+        cfg.observer.zeta_var,
+        rrr_controller::eta_var(cfg),
+    )?;
+    let m11 = Robot::from_config(&cfg.robot)
+        .mass_matrix(&nalgebra::Vector3::from(cfg.reference.start))[(0, 0)];
+    let freqs: Vec<f64> = (1..500).map(f64::from).collect();
+    let p11: Vec<(f64, C64)> = freqs
+        .iter()
+        .map(|&f| (f, plant.frf(f, ts, cfg.plant.delay_samples)[(0, 0)] * m11))
+        .collect();
+    let mut points = Vec::new();
+    for &beta in betas {
+        let (kappa_p, kappa_d) = equivalent_pd(beta, ts);
+        let a = closed_loop_matrix(cfg, &plant, &observer, beta);
+        let spectral_radius = a
+            .complex_eigenvalues()
+            .iter()
+            .map(|z| z.norm())
+            .fold(0.0, f64::max);
+        let law = ObserverPd::new(
+            observer.p,
+            ts,
+            observer.gain[..observer.p + 3].to_vec(),
+            kappa_p,
+            kappa_d,
+        )?;
+        let (ms, mf) = s_peak(&law, |f| p11[(f as usize) - 1].1, &freqs);
+        let (fs, ff) = match frf {
+            Some(frf) => {
+                let fr: Vec<f64> = frf.iter().map(|x| x.0).collect();
+                let at = |f: f64| {
+                    frf.iter()
+                        .find(|x| x.0 == f)
+                        .map_or(C64::new(0.0, 0.0), |x| x.1)
+                };
+                let (s, f) = s_peak(&law, at, &fr);
+                (Some(s), Some(f))
+            }
+            None => (None, None),
+        };
+        points.push(LoopPoint {
+            beta,
+            kappa_p,
+            kappa_d,
+            spectral_radius,
+            model_s_peak: ms,
+            model_s_peak_hz: mf,
+            frf_s_peak: fs,
+            frf_s_peak_hz: ff,
+        });
+    }
+    let first_unstable = points.iter().position(|p| p.spectral_radius >= 1.0);
+    let predicted_unstable_min = first_unstable.map(|i| points[i].beta);
+    let predicted_stable_max = match first_unstable {
+        Some(0) => None,
+        Some(i) => Some(points[i - 1].beta),
+        None => points.last().map(|p| p.beta),
+    };
+    Ok(LoopReport {
+        modes_hz: plant.modes_hz,
+        points,
+        predicted_stable_max,
+        predicted_unstable_min,
+    })
+}
+
+/// Joint 1's identified FRF u → y from `paper frf`'s frf.csv: the lines it
+/// marks reliable.
+pub fn read_frf_csv(path: &std::path::Path) -> Result<Frf, String> {
+    let t = crate::csv::Table::read(path)?;
+    let (f, mag, ph, rel) = (
+        t.col("f_hz")?,
+        t.col("mag_y")?,
+        t.col("phase_y_deg")?,
+        t.col("reliable")?,
+    );
+    Ok((0..f.len())
+        .filter(|&i| rel[i] > 0.5)
+        .map(|i| (f[i], C64::from_polar(mag[i], ph[i].to_radians())))
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_rigid_plant_at_rest_is_a_double_integrator_with_the_delay() {
+        // Rigid, no friction, no gravity: P(z) = Ts²/2 (z+1)/(z−1)² / M per
+        // joint, times z^−p.
+        let mut cfg = Config::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/rigid.toml"
+        )))
+        .unwrap();
+        cfg.robot.gravity = 0.0;
+        cfg.plant.friction_scale = 0.0;
+        let plant = LinearPlant::new(&cfg).unwrap();
+        let ts = cfg.timing.ts;
+        let robot = Robot::from_config(&cfg.robot);
+        let m = robot.mass_matrix(&nalgebra::Vector3::from(cfg.reference.start));
+        let minv = m.try_inverse().unwrap();
+        for f in [3.0, 17.0, 120.0] {
+            let z = C64::from_polar(1.0, 2.0 * std::f64::consts::PI * f * ts);
+            let di = (z + 1.0) / ((z - 1.0) * (z - 1.0)) * (0.5 * ts * ts) * z.powi(-2);
+            let p = plant.frf(f, ts, 2);
+            for i in 0..3 {
+                for j in 0..3 {
+                    let want = di * minv[(i, j)];
+                    assert!(
+                        (p[(i, j)] - want).norm() < 1e-9 * want.norm().max(1e-12),
+                        "{f} Hz ({i},{j})"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_rigid_loop_is_stable_at_the_papers_beta_and_its_poles_match_the_simulation() {
+        let cfg = Config::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/rigid.toml"
+        )))
+        .unwrap();
+        let r = analyse(&cfg, &[5.0, 12.0], None).unwrap();
+        assert!(
+            r.points.iter().all(|p| p.spectral_radius < 1.0),
+            "{:?}",
+            r.points
+        );
+        assert!(r.modes_hz.is_empty());
+    }
+
+    #[test]
+    fn the_flexible_plant_bounds_beta_where_the_rigid_one_does_not() {
+        let betas: Vec<f64> = (0..=16).map(|i| 10f64.powf(i as f64 / 4.0)).collect();
+        let flex = analyse(&Config::paper(), &betas, None).unwrap();
+        assert_eq!(flex.modes_hz.len(), 3);
+        let limit = flex.predicted_unstable_min.expect("a finite limit");
+        assert!(limit > 1.0 && limit < 1e4, "{limit}");
+        let rigid = Config::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/rigid.toml"
+        )))
+        .unwrap();
+        let rigid = analyse(&rigid, &betas, None).unwrap();
+        assert_eq!(rigid.predicted_unstable_min, None, "{:?}", rigid.points);
+    }
+}
