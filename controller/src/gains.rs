@@ -5,7 +5,6 @@ use rrr_common::Config;
 use serde::Serialize;
 
 use crate::dsmc::{critical_damping_beta, equivalent_pd, Dsmc};
-use crate::observer::ObserverDesign;
 
 #[derive(Clone, Debug, Serialize)]
 pub struct JointGains {
@@ -36,12 +35,7 @@ pub struct Gains {
 
 pub fn gains(cfg: &Config) -> Result<Gains, String> {
     let ts = cfg.timing.ts;
-    let design = ObserverDesign::new(
-        cfg.observer.p,
-        ts,
-        cfg.observer.zeta_var,
-        crate::eta_var(cfg),
-    )?;
+    let design = crate::observer_design(cfg)?;
     let d = &cfg.controller.dsmc;
     let joints = (0..3)
         .map(|i| {

@@ -89,11 +89,21 @@ pub fn eta_var(cfg: &Config) -> f64 {
     delta * delta / 12.0
 }
 
+/// The observer (13) of `cfg`: its p and ζ_var, η_var of its encoder.
+pub fn observer_design(cfg: &Config) -> Result<ObserverDesign, String> {
+    ObserverDesign::new(
+        cfg.observer.p,
+        cfg.timing.ts,
+        cfg.observer.zeta_var,
+        eta_var(cfg),
+    )
+}
+
 impl Controller {
     /// Design the observer and set up the control law. Allocates; call once.
     pub fn new(cfg: &Config) -> Result<Self, String> {
         let ts = cfg.timing.ts;
-        let design = ObserverDesign::new(cfg.observer.p, ts, cfg.observer.zeta_var, eta_var(cfg))?;
+        let design = observer_design(cfg)?;
         let d = &cfg.controller.dsmc;
         let pd = &cfg.controller.pd;
         Ok(Self {

@@ -221,12 +221,10 @@ pub struct LoopPoint {
     pub kappa_d: f64,
     /// Largest |eigenvalue| of the closed loop: < 1 is stable.
     pub spectral_radius: f64,
-    /// Peak of joint 1's sensitivity 1/(1 + K P11) on the model, and where.
-    pub model_s_peak: f64,
-    pub model_s_peak_hz: f64,
-    /// The same from the identified FRF (u → y of an identification run).
-    pub frf_s_peak: Option<f64>,
-    pub frf_s_peak_hz: Option<f64>,
+    /// Peak of joint 1's sensitivity 1/(1 + K P11) on the model, and its
+    /// frequency \[Hz\]; the same from the identified FRF u → y.
+    pub model_s_peak: (f64, f64),
+    pub frf_s_peak: Option<(f64, f64)>,
 }
 
 /// `rrr-lab loop`'s result.
@@ -257,12 +255,7 @@ fn s_peak(law: &ObserverPd, p: impl Fn(f64) -> C64, freqs: &[f64]) -> (f64, f64)
 pub fn analyse(cfg: &Config, betas: &[f64], frf: Option<&Frf>) -> Result<LoopReport, String> {
     let plant = LinearPlant::new(cfg)?;
     let ts = cfg.timing.ts;
-    let observer = ObserverDesign::new(
-        cfg.observer.p,
-        ts,
-        cfg.observer.zeta_var,
-        rrr_controller::eta_var(cfg),
-    )?;
+    let observer = rrr_controller::observer_design(cfg)?;
     let m11 = Robot::from_config(&cfg.robot)
         .mass_matrix(&nalgebra::Vector3::from(cfg.reference.start))[(0, 0)];
     let freqs: Vec<f64> = (1..500).map(f64::from).collect();
@@ -286,29 +279,23 @@ pub fn analyse(cfg: &Config, betas: &[f64], frf: Option<&Frf>) -> Result<LoopRep
             kappa_p,
             kappa_d,
         )?;
-        let (ms, mf) = s_peak(&law, |f| p11[(f as usize) - 1].1, &freqs);
-        let (fs, ff) = match frf {
-            Some(frf) => {
-                let fr: Vec<f64> = frf.iter().map(|x| x.0).collect();
-                let at = |f: f64| {
-                    frf.iter()
-                        .find(|x| x.0 == f)
-                        .map_or(C64::new(0.0, 0.0), |x| x.1)
-                };
-                let (s, f) = s_peak(&law, at, &fr);
-                (Some(s), Some(f))
-            }
-            None => (None, None),
-        };
+        let model_s_peak = s_peak(&law, |f| p11[(f as usize) - 1].1, &freqs);
+        let frf_s_peak = frf.map(|frf| {
+            let fr: Vec<f64> = frf.iter().map(|x| x.0).collect();
+            let at = |f: f64| {
+                frf.iter()
+                    .find(|x| x.0 == f)
+                    .map_or(C64::new(0.0, 0.0), |x| x.1)
+            };
+            s_peak(&law, at, &fr)
+        });
         points.push(LoopPoint {
             beta,
             kappa_p,
             kappa_d,
             spectral_radius,
-            model_s_peak: ms,
-            model_s_peak_hz: mf,
-            frf_s_peak: fs,
-            frf_s_peak_hz: ff,
+            model_s_peak,
+            frf_s_peak,
         });
     }
     let first_unstable = points.iter().position(|p| p.spectral_radius >= 1.0);

@@ -188,18 +188,17 @@ fn loop_analysis(config: ConfigArgs, sweep: bool, frf: Option<PathBuf>, json: bo
         "beta", "kappa_p", "kappa_d", "rho", "model |S| @ Hz", "FRF |S| @ Hz"
     );
     for p in &r.points {
-        let frf_s = match (p.frf_s_peak, p.frf_s_peak_hz) {
-            (Some(s), Some(f)) => format!("{s:8.2} @ {f:5.0}"),
-            _ => "-".into(),
-        };
+        let frf_s = p
+            .frf_s_peak
+            .map_or("-".into(), |(s, f)| format!("{s:8.2} @ {f:5.0}"));
         println!(
             "{:>10.3} {:>10.1} {:>9.1} {:>8.5} {:>8.2} @ {:>5.0} {:>17}",
             p.beta,
             p.kappa_p,
             p.kappa_d,
             p.spectral_radius,
-            p.model_s_peak,
-            p.model_s_peak_hz,
+            p.model_s_peak.0,
+            p.model_s_peak.1,
             frf_s,
         );
     }

@@ -1,5 +1,6 @@
 //! One plant sample on the default config: saturation, RK4 over Ts with the
-//! configured sub-steps (10), base flexibility and the encoder.
+//! configured sub-steps (7), the elastic chain (three passive base joints),
+//! cogging and the encoder.
 
 use std::hint::black_box;
 

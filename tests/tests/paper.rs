@@ -253,7 +253,7 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
     );
     for p in flex.points.iter().chain(&rigid.points) {
         assert!(
-            p.frf_s_peak.is_some_and(|s| s >= 1.0) && p.model_s_peak >= 1.0,
+            p.frf_s_peak.is_some_and(|s| s.0 >= 1.0) && p.model_s_peak.0 >= 1.0,
             "{p:?}"
         );
     }

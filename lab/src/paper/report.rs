@@ -23,17 +23,21 @@ const CHATTER_BAND: (f64, f64) = (250.0, 500.0);
 /// A relay chattering at fs/2 reverses Δτ at every sample; white noise at 2/3.
 const RELAY_REVERSALS: f64 = 0.9;
 
-/// Per-joint measures of one run.
-#[derive(Clone, Debug, Default)]
-struct Measures {
+/// Per-joint measures of one run (in paper.json too).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Measures {
+    /// max|e|, max|ē|, max|y(k) − q̄(k−p)| \[rad\].
     max_e: [f64; 3],
     max_e_bar: [f64; 3],
     reconstruction: [f64; 3],
+    /// Samples outside S^rs, samples with s, max |s|/s_bound.
     outside: [usize; 3],
     s_samples: [usize; 3],
     max_s_ratio: [f64; 3],
+    /// Dominant high-passed frequency \[Hz\], rms, share of power at the peak.
     osc_e: [(f64, f64, f64); 3],
     osc_tau: [(f64, f64, f64); 3],
+    /// Δτ sign reversals per sample; torque rms in 250–500 Hz; peak |τ| \[Nm\].
     reversals: [f64; 3],
     hf_tau_rms: [f64; 3],
     peak_tau: [f64; 3],
@@ -229,52 +233,6 @@ fn plant_extras(cfg: &rrr_common::Config) -> String {
     format!("{joints}; {cogging}")
 }
 
-/// One run's measures in paper.json.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct RunMeasures {
-    pub label: String,
-    pub mode: String,
-    pub samples: usize,
-    pub deadline_misses: u64,
-    pub max_abs_e_rad: [f64; 3],
-    pub max_abs_e_bar_rad: [f64; 3],
-    pub reconstruction_rad: [f64; 3],
-    pub outside_srs_samples: [usize; 3],
-    pub s_samples: [usize; 3],
-    pub max_s_over_bound: [f64; 3],
-    pub dominant_hz_e: [f64; 3],
-    pub hp_rms_e_rad: [f64; 3],
-    pub dominant_hz_tau: [f64; 3],
-    pub hp_rms_tau_nm: [f64; 3],
-    pub dtau_reversal_rate: [f64; 3],
-    pub tau_rms_250_500_hz_nm: [f64; 3],
-    pub peak_abs_tau_nm: [f64; 3],
-}
-
-impl From<&Measures> for RunMeasures {
-    fn from(m: &Measures) -> Self {
-        Self {
-            label: m.label.clone(),
-            mode: m.mode.clone(),
-            samples: m.samples,
-            deadline_misses: m.deadline_misses,
-            max_abs_e_rad: m.max_e,
-            max_abs_e_bar_rad: m.max_e_bar,
-            reconstruction_rad: m.reconstruction,
-            outside_srs_samples: m.outside,
-            s_samples: m.s_samples,
-            max_s_over_bound: m.max_s_ratio,
-            dominant_hz_e: m.osc_e.map(|o| o.0),
-            hp_rms_e_rad: m.osc_e.map(|o| o.1),
-            dominant_hz_tau: m.osc_tau.map(|o| o.0),
-            hp_rms_tau_nm: m.osc_tau.map(|o| o.1),
-            dtau_reversal_rate: m.reversals,
-            tau_rms_250_500_hz_nm: m.hf_tau_rms,
-            peak_abs_tau_nm: m.peak_tau,
-        }
-    }
-}
-
 /// One statement's verdict in paper.json.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RowResult {
@@ -289,8 +247,8 @@ pub struct PaperSummary {
     pub quick: bool,
     /// The plant beyond the rigid model (2), in words.
     pub plant: String,
-    pub pd: RunMeasures,
-    pub dsmc: RunMeasures,
+    pub pd: Measures,
+    pub dsmc: Measures,
     pub rows: Vec<RowResult>,
 }
 
@@ -737,8 +695,8 @@ pub fn report(
     let summary = PaperSummary {
         quick,
         plant: extras.clone(),
-        pd: (&mp).into(),
-        dsmc: (&md).into(),
+        pd: mp.clone(),
+        dsmc: md.clone(),
         rows: rows
             .iter()
             .map(|r| RowResult {
