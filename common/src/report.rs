@@ -6,6 +6,10 @@
 /// joints 1–2 within ±1e-3 rad, joint 3 about three times that \[rad\].
 pub const PAPER_ERROR_BOUND_RAD: [f64; 3] = [1e-3, 1e-3, 3e-3];
 
+/// A degraded loop (lost samples, a longer delay) counts as stable while
+/// every |e_i| stays below this \[rad\].
+pub const DEGRADED_ERROR_BOUND_RAD: f64 = 5e-3;
+
 use std::fmt;
 use std::path::Path;
 

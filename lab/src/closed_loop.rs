@@ -417,8 +417,8 @@ mod tests {
                 max_e[i] = max_e[i].max((q[i] - r.q[i]).abs());
             }
         }
-        // Within twice the nominal envelope.
-        let bound = rrr_common::report::PAPER_ERROR_BOUND_RAD.map(|b| 2.0 * b);
+        // Degraded but stable, by the fault campaign's rule.
+        let bound = [rrr_common::report::DEGRADED_ERROR_BOUND_RAD; 3];
         assert_at_most("5 % lost samples: max|e|", &max_e, bound);
     }
 

@@ -289,7 +289,7 @@ pub fn scenarios() -> Vec<Scenario> {
                         return Err(format!("safe stop: {why}"));
                     }
                 }
-                let e = r.max_e_within(5e-3)?;
+                let e = r.max_e_within(rrr_common::report::DEGRADED_ERROR_BOUND_RAD)?;
                 Ok(format!("stable, max|e| {e:.2e} rad"))
             },
         },

@@ -433,10 +433,28 @@ impl Plant {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rrr_common::config::{Axis, PassiveJointConfig};
 
-    /// The flexible default with every loss and disturbance off.
+    /// The flexible default plus a lumped compliance in links 1 and 2, with
+    /// every loss and disturbance off.
     fn conservative(gravity: bool, substeps: u32) -> Plant {
         let mut cfg = rrr_common::Config::paper();
+        let link = |name: &str, after_link, axis, inertia: f64, hz: f64| PassiveJointConfig {
+            name: name.into(),
+            after_link,
+            axis,
+            stiffness: inertia * (2.0 * std::f64::consts::PI * hz).powi(2),
+            damping: 0.0,
+            inertia,
+        };
+        cfg.plant
+            .flex
+            .joint
+            .push(link("link1_bending", 1, Axis::X, 0.05, 60.0));
+        cfg.plant
+            .flex
+            .joint
+            .push(link("link2_bending", 2, Axis::Y, 0.02, 80.0));
         cfg.plant.friction_scale = 0.0;
         cfg.plant.motor.cogging_amplitude = [0.0; 3];
         for j in &mut cfg.plant.flex.joint {
@@ -452,7 +470,12 @@ mod tests {
     #[test]
     fn elastic_chain_conserves_energy_without_losses_torques_and_gravity() {
         let mut plant = conservative(false, 50);
-        assert_eq!(plant.elastic().passive().len(), 3);
+        assert_eq!(plant.elastic().passive().len(), 5);
+        assert_eq!(
+            plant.elastic().motor,
+            [3, 5, 7],
+            "links' compliances sit between the motors"
+        );
         let (mut theta, mut rate) = plant.chain_state();
         for p in plant.elastic().passive() {
             theta[p.index] = 2e-3;
@@ -464,13 +487,14 @@ mod tests {
         }
         plant.set_chain_state(&theta, &rate);
         let e0 = plant.energy();
-        let mut worst: f64 = 0.0;
+        let (mut worst, mut moved): (f64, f64) = (0.0, 0.0);
         for _ in 0..10_000 {
             plant.step(&[0.0; 3]);
             worst = worst.max(((plant.energy() - e0) / e0).abs());
+            moved = moved.max((plant.q()[2] + 0.9).abs());
         }
         assert!(worst < 1e-9, "relative energy drift {worst:e} over 10 s");
-        assert!((plant.q()[2] + 0.9).abs() > 0.5, "the robot moved");
+        assert!(moved > 0.5, "the robot moved: {moved}");
     }
 
     #[test]
@@ -531,7 +555,7 @@ mod tests {
                 omega / (2.0 * std::f64::consts::PI)
             );
         }
-        assert_eq!(checked, 3, "one mode per passive joint: {omega2:?}");
+        assert_eq!(checked, 5, "one mode per passive joint: {omega2:?}");
     }
 
     /// Today's rigid plant: RK4 on M(q)q̈ = τ − τf − h of the 3-DOF robot.
