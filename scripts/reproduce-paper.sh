@@ -198,7 +198,10 @@ print(f'{math.sqrt(a * b):.4g}' if a and b else '')")
     sweep_run "$next"
 done
 limit=$(summarize | py -c "import json, sys; s = json.loads(sys.stdin.read()); print(f\"inside S^rs up to β = {s['stable_max']}, first out at {s['unstable_min']}\")")
-step 7 "β sweep ($(ls -d "$OUT"/sweep/beta_* | wc -l) lockstep runs): $limit"
+# The linear loop's prediction beside it (rrr-lab loop, with Fig. 3's FRF).
+tool "$BIN/rrr-lab" loop --config "$BASE" --beta-sweep --frf "$OUT/frf.csv" --json >"$OUT/loop.json" \
+    || die "the loop analysis failed"
+step 7 "β sweep ($(ls -d "$OUT"/sweep/beta_* | wc -l) lockstep runs): $limit; linear loop: unstable from β = $(py -c "import json; v = json.load(open('$OUT/loop.json'))['predicted_unstable_min']; print('none' if v is None else f'{v:.3g}')")"
 
 # ------------------------------------------------------------ 8. report
 QFLAG=()

@@ -109,8 +109,8 @@ impl Axis {
     }
 }
 
-/// The joint frames of one configuration: R_i (child → parent) and the
-/// offset of each joint, shared by the passes of M and h.
+/// The joint rotations R_i (child → parent) of one configuration, shared
+/// by the passes of M and h (the offsets are constant).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Frames {
     pub rot: [Matrix3<f64>; MAX_DOF],

@@ -81,7 +81,7 @@ impl ElasticChain {
         &self.passive[..self.n_passive]
     }
 
-    /// Chain coordinates with the motors at `q` and the passive joints at θ_p.
+    /// Chain coordinates with the motors at `q` and the passive joints at 0.
     fn theta(&self, q: &[f64; 3]) -> DofVec {
         let mut t = DofVec::zeros();
         for i in 0..3 {

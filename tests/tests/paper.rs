@@ -99,6 +99,7 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         "beta_sweep.png",
         "beta_sweep.csv",
         "beta_sweep.json",
+        "loop.json",
         "pd/report.json",
         "pd/trajectory.csv",
         "dsmc/report.json",
@@ -172,6 +173,10 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         "the rigid plant beside the flexible one: {report}"
     );
     assert!(out.join("compare/REPORT.md").is_file() && out.join("compare/paper.json").is_file());
+    assert!(
+        row(&report, "β_i ≤ 12")[3].contains("the linear loop at q0"),
+        "the predicted limit beside the measured one"
+    );
     // Statements that hold in any run of this model: exact algebra, and the DSMC's errors.
     assert_eq!(row(&report, "κd > 2√κp")[4], "yes");
     assert_eq!(row(&report, "Errors of joints 1 and 2")[4], "yes");

@@ -286,6 +286,10 @@ pub fn report(
     let fig1 = optional(out, "fig1.json");
     let frf = optional(out, "frf.json");
     let sweep = optional(out, "beta_sweep.json");
+    let linear: Option<crate::loop_analysis::LoopReport> =
+        std::fs::read_to_string(out.join("loop.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
 
     let mut rows: Vec<Row> = Vec::new();
     // 1. Joints 1–2 within ±1e-3 rad.
@@ -399,10 +403,14 @@ pub fn report(
         statement: "Only β_i ≤ 12 ensures stability within S_i^rs",
         source: "sec. IV",
         measured: or_missing(sweep.as_ref(), "beta_sweep.json", |_| format!(
-            "every s_i inside S^rs up to β = {}; first β leaving: {}{} ({runs} lockstep runs)",
+            "every s_i inside S^rs up to β = {}; first β leaving: {}{} ({runs} lockstep runs){}",
             smax.map_or("none".into(), |v| format!("{v:.3}")),
             umin.map_or("none in the sweep".into(), |v| format!("{v:.3}")),
-            first_out.map_or(String::new(), |j| format!(" (joint {j})"))
+            first_out.map_or(String::new(), |j| format!(" (joint {j})")),
+            linear.as_ref().map_or(String::new(), |l| format!(
+                "; the linear loop at q0 (`rrr-lab loop`) predicts instability from β = {}",
+                l.predicted_unstable_min.map_or("none in its grid".into(), |b| format!("{b:.3}"))
+            ))
         )),
         holds: sweep.as_ref().map(|_| ok_lim),
         discussion: if ok_lim {
