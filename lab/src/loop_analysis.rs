@@ -5,7 +5,8 @@
 //! controller is the observer (13) with the equivalent PD (21b) inside S^rs
 //! and computed torque (2) linearized at q0. The identified FRF enters as
 //! the paper used Fig. 3: the sensitivity 1/(1 + K P) of joint 1 with the
-//! measured P, beside the model's.
+//! measured P, and the spectral radius of joint 1's loop on a two-mass
+//! model fitted to it.
 
 use nalgebra::{DMatrix, DVector};
 use rrr_common::chain::DofVec;
@@ -112,36 +113,57 @@ impl LinearPlant {
     }
 }
 
-/// The closed loop at one β: plant, delay line, three observers.
-pub fn closed_loop_matrix(
-    cfg: &Config,
-    plant: &LinearPlant,
-    observer: &ObserverDesign,
-    beta: f64,
-) -> DMatrix<f64> {
-    let ts = cfg.timing.ts;
+/// A sampled plant as the controller drives it: x(k+1) = Φx + Γ_u·u*(k) +
+/// Γ_e·ē(k) and y(k) = C x(k − p), with one input u* (the acceleration
+/// command of eq. 5) and one reconstructed error ē per controlled joint.
+pub struct LoopPlant {
+    pub phi: DMatrix<f64>,
+    pub gamma_u: DMatrix<f64>,
+    pub gamma_e: DMatrix<f64>,
+    pub c: DMatrix<f64>,
+    pub delay: usize,
+}
+
+impl LinearPlant {
+    /// The chain under computed torque (2) linearized at q0:
+    /// τ = M̂(q0) u* + ∂ĝ/∂q · ē.
+    pub fn under_computed_torque(&self, cfg: &Config) -> LoopPlant {
+        let robot = Robot::from_config(&cfg.robot);
+        let q0 = nalgebra::Vector3::from(cfg.reference.start);
+        let m = robot.mass_matrix(&q0);
+        let m_hat = DMatrix::from_fn(3, 3, |i, j| m[(i, j)]);
+        let h = 1e-6;
+        let g_hat = DMatrix::from_fn(3, 3, |i, j| {
+            let (mut a, mut b) = (q0, q0);
+            a[j] += h;
+            b[j] -= h;
+            (robot.gravity_torque(&a)[i] - robot.gravity_torque(&b)[i]) / (2.0 * h)
+        });
+        LoopPlant {
+            phi: self.phi.clone(),
+            gamma_u: &self.gamma * m_hat,
+            gamma_e: &self.gamma * g_hat,
+            c: self.c.clone(),
+            delay: cfg.plant.delay_samples,
+        }
+    }
+}
+
+/// The closed loop at one β: plant, delay lines, one observer (13) with
+/// the PD (21b) per controlled joint.
+pub fn closed_loop_matrix(plant: &LoopPlant, observer: &ObserverDesign, beta: f64) -> DMatrix<f64> {
+    let ts = observer.ts;
     let (kp, kd) = equivalent_pd(beta, ts);
-    let delay = cfg.plant.delay_samples;
+    let (joints, delay) = (plant.c.nrows(), plant.delay);
     let po = observer.p;
     let no = po + 3;
     let n2 = plant.phi.nrows();
     // Layout: plant state, then per joint its delay line, then per joint
     // its a-priori observer state x̂.
-    let (d0, o0) = (n2, n2 + 3 * delay);
-    let size = o0 + 3 * no;
+    let (d0, o0) = (n2, n2 + joints * delay);
+    let size = o0 + joints * no;
     let (e, f, _gamma, cvec) = model_matrices(po, ts);
     let gain = &observer.gain[..no];
-    let robot = Robot::from_config(&cfg.robot);
-    let q0 = nalgebra::Vector3::from(cfg.reference.start);
-    let m_hat = robot.mass_matrix(&q0);
-    // Computed torque's gravity at q̄ = q0 + ē: ∂ĝ/∂q.
-    let h = 1e-6;
-    let g_hat = DMatrix::from_fn(3, 3, |i, j| {
-        let (mut a, mut b) = (q0, q0);
-        a[j] += h;
-        b[j] -= h;
-        (robot.gravity_torque(&a)[i] - robot.gravity_torque(&b)[i]) / (2.0 * h)
-    });
     // z_i(k) = q_i(k − p) as a row over the loop state.
     let z_row = |i: usize| -> DVector<f64> {
         let mut r = DVector::zeros(size);
@@ -155,7 +177,7 @@ pub fn closed_loop_matrix(
         r
     };
     // x̄_i = (I − k cᵀ) x̂_i + k z_i: each entry a row over the loop state.
-    let xbar: Vec<Vec<DVector<f64>>> = (0..3)
+    let xbar: Vec<Vec<DVector<f64>>> = (0..joints)
         .map(|i| {
             let z = z_row(i);
             (0..no)
@@ -170,15 +192,8 @@ pub fn closed_loop_matrix(
                 .collect()
         })
         .collect();
-    let u: Vec<DVector<f64>> = (0..3)
+    let u: Vec<DVector<f64>> = (0..joints)
         .map(|i| -(&xbar[i][po] * kp + &xbar[i][po + 1] * kd))
-        .collect();
-    let tau: Vec<DVector<f64>> = (0..3)
-        .map(|r| {
-            (0..3).fold(DVector::zeros(size), |acc, j| {
-                acc + &u[j] * m_hat[(r, j)] + &xbar[j][po] * g_hat[(r, j)]
-            })
-        })
         .collect();
     let mut a = DMatrix::zeros(size, size);
     for r in 0..n2 {
@@ -186,12 +201,12 @@ pub fn closed_loop_matrix(
         for s in 0..n2 {
             row[s] = plant.phi[(r, s)];
         }
-        for (j, t) in tau.iter().enumerate() {
-            row += t * plant.gamma[(r, j)];
+        for j in 0..joints {
+            row += &u[j] * plant.gamma_u[(r, j)] + &xbar[j][po] * plant.gamma_e[(r, j)];
         }
         a.set_row(r, &row.transpose());
     }
-    for i in 0..3 {
+    for i in 0..joints {
         for j in 0..delay {
             let r = d0 + i * delay + j;
             if j + 1 < delay {
@@ -213,6 +228,141 @@ pub fn closed_loop_matrix(
     a
 }
 
+/// Largest |eigenvalue|: below 1 the loop is stable.
+fn radius(a: &DMatrix<f64>) -> f64 {
+    a.complex_eigenvalues()
+        .iter()
+        .map(|z| z.norm())
+        .fold(0.0, f64::max)
+}
+
+/// A two-mass model of joint 1 fitted to its identified FRF: the motor
+/// between a link and a compliant base, u → q = g·((1 + r)s² + 2ζωs + ω²) /
+/// (s²(s² + 2ζωs + ω²)), ω the pole, r = M/J_b.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct TwoMass {
+    pub gain: f64,
+    pub ratio: f64,
+    pub pole_hz: f64,
+    pub zeta: f64,
+    /// rms of |H − H_model| / |H| over the fitted lines.
+    pub rms_rel_error: f64,
+}
+
+impl TwoMass {
+    /// Continuous response, with the zero-order hold and `delay` samples.
+    fn response(&self, f_hz: f64, ts: f64, delay: usize) -> C64 {
+        let s = C64::new(0.0, 2.0 * std::f64::consts::PI * f_hz);
+        let w = 2.0 * std::f64::consts::PI * self.pole_hz;
+        let den_mode = s * s + s * (2.0 * self.zeta * w) + w * w;
+        let p =
+            (s * s * (1.0 + self.ratio) + s * (2.0 * self.zeta * w) + w * w) / (s * s * den_mode);
+        let zoh = (C64::new(1.0, 0.0) - (-s * ts).exp()) / (s * ts);
+        p * zoh * (-s * ts * delay as f64).exp() * self.gain
+    }
+
+    /// Fit to `frf` (lines u → y) by grid search, the gain in closed form.
+    pub fn fit(frf: &Frf, ts: f64, delay: usize) -> Self {
+        let mut best = TwoMass {
+            gain: 1.0,
+            ratio: 0.0,
+            pole_hz: 30.0,
+            zeta: 0.05,
+            rms_rel_error: f64::INFINITY,
+        };
+        let score = |ratio: f64, pole_hz: f64, zeta: f64| -> TwoMass {
+            let unit = TwoMass {
+                gain: 1.0,
+                ratio,
+                pole_hz,
+                zeta,
+                rms_rel_error: 0.0,
+            };
+            let h: Vec<C64> = frf
+                .iter()
+                .map(|&(f, _)| unit.response(f, ts, delay))
+                .collect();
+            // Minimize Σ |H − g h|² / |H|² over g: g = Σ w conj(h) H / Σ w |h|².
+            let (mut num, mut den) = (C64::new(0.0, 0.0), 0.0);
+            for (&(_, m), hm) in frf.iter().zip(&h) {
+                let w = 1.0 / m.norm_sqr().max(1e-300);
+                num += hm.conj() * m * w;
+                den += hm.norm_sqr() * w;
+            }
+            let g = (num / den).re;
+            let err = frf
+                .iter()
+                .zip(&h)
+                .map(|(&(_, m), hm)| ((m - hm * g) / m).norm_sqr())
+                .sum::<f64>()
+                / frf.len().max(1) as f64;
+            TwoMass {
+                gain: g,
+                ratio,
+                pole_hz,
+                zeta,
+                rms_rel_error: err.sqrt(),
+            }
+        };
+        let better = |a: TwoMass, b: TwoMass| {
+            if b.rms_rel_error < a.rms_rel_error {
+                b
+            } else {
+                a
+            }
+        };
+        for ri in 0..=30 {
+            for pi in 0..=140 {
+                for zi in 0..=15 {
+                    let zeta = 0.002 * 1.4f64.powi(zi);
+                    best = better(best, score(0.1 * ri as f64, 10.0 + 0.5 * pi as f64, zeta));
+                }
+            }
+        }
+        // Refine around the best point.
+        let c = best;
+        for ri in -10..=10 {
+            for pi in -10..=10 {
+                for zi in -5..=5 {
+                    let ratio = (c.ratio + 0.01 * ri as f64).max(0.0);
+                    let cand = score(
+                        ratio,
+                        c.pole_hz + 0.05 * pi as f64,
+                        c.zeta * 1.07f64.powi(zi),
+                    );
+                    best = better(best, cand);
+                }
+            }
+        }
+        best
+    }
+
+    /// The sampled model (ZOH by the matrix exponential) as the loop sees it.
+    pub fn loop_plant(&self, ts: f64, delay: usize) -> LoopPlant {
+        let w = 2.0 * std::f64::consts::PI * self.pole_hz;
+        // x = [q, q̇, θb, θ̇b]: q̈ = g(1 + r)u + ω²θb + 2ζωθ̇b, θ̈b = −ω²θb − 2ζωθ̇b − g r u.
+        let mut aug = DMatrix::zeros(5, 5);
+        aug[(0, 1)] = 1.0;
+        aug[(1, 2)] = w * w;
+        aug[(1, 3)] = 2.0 * self.zeta * w;
+        aug[(1, 4)] = self.gain * (1.0 + self.ratio);
+        aug[(2, 3)] = 1.0;
+        aug[(3, 2)] = -w * w;
+        aug[(3, 3)] = -2.0 * self.zeta * w;
+        aug[(3, 4)] = -self.gain * self.ratio;
+        let ex = (aug * ts).exp();
+        let mut c = DMatrix::zeros(1, 4);
+        c[(0, 0)] = 1.0;
+        LoopPlant {
+            phi: ex.view((0, 0), (4, 4)).into_owned(),
+            gamma_u: ex.view((0, 4), (4, 1)).into_owned(),
+            gamma_e: DMatrix::zeros(4, 1),
+            c,
+            delay,
+        }
+    }
+}
+
 /// One β of the analysis.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LoopPoint {
@@ -221,6 +371,9 @@ pub struct LoopPoint {
     pub kappa_d: f64,
     /// Largest |eigenvalue| of the closed loop: < 1 is stable.
     pub spectral_radius: f64,
+    /// The same for joint 1 alone on the two-mass model fitted to the
+    /// identified FRF.
+    pub frf_fit_spectral_radius: Option<f64>,
     /// Peak of joint 1's sensitivity 1/(1 + K P11) on the model, and its
     /// frequency \[Hz\]; the same from the identified FRF u → y.
     pub model_s_peak: (f64, f64),
@@ -235,6 +388,10 @@ pub struct LoopReport {
     /// Largest β of the grid with a stable linear loop, and the next one.
     pub predicted_stable_max: Option<f64>,
     pub predicted_unstable_min: Option<f64>,
+    /// The model fitted to the identified FRF, and the first β of the grid
+    /// at which its loop is unstable: the limit read from Fig. 3.
+    pub frf_fit: Option<TwoMass>,
+    pub frf_fit_unstable_min: Option<f64>,
 }
 
 /// An identified FRF u → y of joint 1: frequency, complex response.
@@ -263,15 +420,16 @@ pub fn analyse(cfg: &Config, betas: &[f64], frf: Option<&Frf>) -> Result<LoopRep
         .iter()
         .map(|&f| (f, plant.frf(f, ts, cfg.plant.delay_samples)[(0, 0)] * m11))
         .collect();
+    let chain_loop = plant.under_computed_torque(cfg);
+    let frf_fit = frf.map(|f| TwoMass::fit(f, ts, cfg.plant.delay_samples));
+    let fit_loop = frf_fit.map(|m| m.loop_plant(ts, cfg.plant.delay_samples));
     let mut points = Vec::new();
     for &beta in betas {
         let (kappa_p, kappa_d) = equivalent_pd(beta, ts);
-        let a = closed_loop_matrix(cfg, &plant, &observer, beta);
-        let spectral_radius = a
-            .complex_eigenvalues()
-            .iter()
-            .map(|z| z.norm())
-            .fold(0.0, f64::max);
+        let spectral_radius = radius(&closed_loop_matrix(&chain_loop, &observer, beta));
+        let frf_fit_spectral_radius = fit_loop
+            .as_ref()
+            .map(|l| radius(&closed_loop_matrix(l, &observer, beta)));
         let law = ObserverPd::new(
             observer.p,
             ts,
@@ -294,6 +452,7 @@ pub fn analyse(cfg: &Config, betas: &[f64], frf: Option<&Frf>) -> Result<LoopRep
             kappa_p,
             kappa_d,
             spectral_radius,
+            frf_fit_spectral_radius,
             model_s_peak,
             frf_s_peak,
         });
@@ -305,11 +464,17 @@ pub fn analyse(cfg: &Config, betas: &[f64], frf: Option<&Frf>) -> Result<LoopRep
         Some(i) => Some(points[i - 1].beta),
         None => points.last().map(|p| p.beta),
     };
+    let frf_fit_unstable_min = points
+        .iter()
+        .find(|p| p.frf_fit_spectral_radius.is_some_and(|r| r >= 1.0))
+        .map(|p| p.beta);
     Ok(LoopReport {
         modes_hz: plant.modes_hz,
         points,
         predicted_stable_max,
         predicted_unstable_min,
+        frf_fit,
+        frf_fit_unstable_min,
     })
 }
 

@@ -184,15 +184,15 @@ fn loop_analysis(config: ConfigArgs, sweep: bool, frf: Option<PathBuf>, json: bo
         hz(&r.modes_hz)
     );
     println!(
-        "{:>10} {:>10} {:>9} {:>8} {:>17} {:>17}",
-        "beta", "kappa_p", "kappa_d", "rho", "model |S| @ Hz", "FRF |S| @ Hz"
+        "{:>10} {:>10} {:>9} {:>8} {:>17} {:>17} {:>8}",
+        "beta", "kappa_p", "kappa_d", "rho", "model |S| @ Hz", "FRF |S| @ Hz", "rho fit"
     );
     for p in &r.points {
         let frf_s = p
             .frf_s_peak
             .map_or("-".into(), |(s, f)| format!("{s:8.2} @ {f:5.0}"));
         println!(
-            "{:>10.3} {:>10.1} {:>9.1} {:>8.5} {:>8.2} @ {:>5.0} {:>17}",
+            "{:>10.3} {:>10.1} {:>9.1} {:>8.5} {:>8.2} @ {:>5.0} {:>17} {:>8}",
             p.beta,
             p.kappa_p,
             p.kappa_d,
@@ -200,6 +200,8 @@ fn loop_analysis(config: ConfigArgs, sweep: bool, frf: Option<PathBuf>, json: bo
             p.model_s_peak.0,
             p.model_s_peak.1,
             frf_s,
+            p.frf_fit_spectral_radius
+                .map_or("-".into(), |r| format!("{r:.5}")),
         );
     }
     let b = |v: Option<f64>| v.map_or("none".into(), |x| format!("{x:.3}"));
@@ -208,5 +210,16 @@ fn loop_analysis(config: ConfigArgs, sweep: bool, frf: Option<PathBuf>, json: bo
         b(r.predicted_stable_max),
         b(r.predicted_unstable_min)
     );
+    if let Some(m) = &r.frf_fit {
+        println!(
+            "# two-mass fit to the identified FRF: pole {:.1} Hz, zeta {:.4}, M/J_b {:.2}, gain {:.3} (rms relative error {:.2}); its loop is unstable from beta = {}",
+            m.pole_hz,
+            m.zeta,
+            m.ratio,
+            m.gain,
+            m.rms_rel_error,
+            b(r.frf_fit_unstable_min)
+        );
+    }
     Ok(())
 }

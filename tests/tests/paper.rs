@@ -256,7 +256,12 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         rigid.modes_hz.is_empty() && rigid.predicted_unstable_min.is_none(),
         "{rigid:?}"
     );
+    for r in [&flex, &rigid] {
+        let fit = r.frf_fit.expect("a two-mass fit to the identified FRF");
+        assert!(fit.rms_rel_error.is_finite() && fit.gain > 0.0, "{fit:?}");
+    }
     for p in flex.points.iter().chain(&rigid.points) {
+        assert!(p.frf_fit_spectral_radius.is_some_and(|r| r > 0.0), "{p:?}");
         assert!(
             p.frf_s_peak.is_some_and(|s| s.0 >= 1.0) && p.model_s_peak.0 >= 1.0,
             "{p:?}"

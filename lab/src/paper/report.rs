@@ -408,8 +408,9 @@ pub fn report(
             umin.map_or("none in the sweep".into(), |v| format!("{v:.3}")),
             first_out.map_or(String::new(), |j| format!(" (joint {j})")),
             linear.as_ref().map_or(String::new(), |l| format!(
-                "; the linear loop at q0 (`rrr-lab loop`) predicts instability from β = {}",
-                l.predicted_unstable_min.map_or("none in its grid".into(), |b| format!("{b:.3}"))
+                "; the linear loop at q0 (`rrr-lab loop`) predicts instability from β = {}, the two-mass model fitted to Fig. 3's FRF from β = {}",
+                l.predicted_unstable_min.map_or("none in its grid".into(), |b| format!("{b:.3}")),
+                l.frf_fit_unstable_min.map_or("none in its grid".into(), |b| format!("{b:.3}"))
             ))
         )),
         holds: sweep.as_ref().map(|_| ok_lim),
