@@ -28,18 +28,35 @@ pub struct LinearPlant {
     pub modes_hz: Vec<f64>,
 }
 
-/// Central-difference Jacobian of the chain's gravity torque at θ0.
+/// Central-difference Jacobian of `f` at `x0`, one column per coordinate.
+fn jacobian(x0: &[f64], f: impl Fn(&[f64]) -> Vec<f64>) -> DMatrix<f64> {
+    let h = 1e-6;
+    let n = x0.len();
+    let mut jac = DMatrix::zeros(n, n);
+    for j in 0..n {
+        let (mut xp, mut xm) = (x0.to_vec(), x0.to_vec());
+        xp[j] += h;
+        xm[j] -= h;
+        let (fp, fm) = (f(&xp), f(&xm));
+        for i in 0..n {
+            jac[(i, j)] = (fp[i] - fm[i]) / (2.0 * h);
+        }
+    }
+    jac
+}
+
+/// Gravity stiffness of the chain at θ0: ∂g/∂θ.
 fn gravity_stiffness(plant: &Plant, theta0: &DofVec, g: f64) -> DMatrix<f64> {
     let chain = &plant.elastic().chain;
     let n = chain.dof();
     let zero = DofVec::zeros();
-    let grav = |t: &DofVec| chain.rnea_in(&chain.frames(t), &zero, &zero, g);
-    let h = 1e-6;
-    DMatrix::from_fn(n, n, |i, j| {
-        let (mut tp, mut tm) = (*theta0, *theta0);
-        tp[j] += h;
-        tm[j] -= h;
-        (grav(&tp)[i] - grav(&tm)[i]) / (2.0 * h)
+    jacobian(&theta0.as_slice()[..n], |t| {
+        let mut th = DofVec::zeros();
+        th.as_mut_slice()[..n].copy_from_slice(t);
+        chain
+            .rnea_in(&chain.frames(&th), &zero, &zero, g)
+            .as_slice()[..n]
+            .to_vec()
     })
 }
 
@@ -132,12 +149,12 @@ impl LinearPlant {
         let q0 = nalgebra::Vector3::from(cfg.reference.start);
         let m = robot.mass_matrix(&q0);
         let m_hat = DMatrix::from_fn(3, 3, |i, j| m[(i, j)]);
-        let h = 1e-6;
-        let g_hat = DMatrix::from_fn(3, 3, |i, j| {
-            let (mut a, mut b) = (q0, q0);
-            a[j] += h;
-            b[j] -= h;
-            (robot.gravity_torque(&a)[i] - robot.gravity_torque(&b)[i]) / (2.0 * h)
+        // Computed torque's gravity at q̄ = q0 + ē: ∂ĝ/∂q.
+        let g_hat = jacobian(q0.as_slice(), |q| {
+            robot
+                .gravity_torque(&nalgebra::Vector3::from_column_slice(q))
+                .as_slice()
+                .to_vec()
         });
         LoopPlant {
             phi: self.phi.clone(),
