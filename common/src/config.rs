@@ -29,6 +29,7 @@ pub struct Config {
     pub services: ServicesConfig,
     pub rt: RtSection,
     pub safety: SafetyConfig,
+    pub recording: RecordingConfig,
     pub faults: FaultConfig,
 }
 
@@ -358,6 +359,20 @@ pub struct SafetyConfig {
     pub miss_window: f64,
     /// Torque saturated for longer than this \[s\].
     pub saturation_time: f64,
+}
+
+/// What the supervisor records, and how often its writer thread flushes.
+/// Recordings stream to disk while the run goes, so a crash loses at most
+/// one flush interval.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordingConfig {
+    /// The writer thread flushes the CSVs and closes an MCAP chunk at least this often \[s\].
+    pub flush_interval: f64,
+    /// `trajectory.csv` and `timing.csv` keep every n-th sample (k % n == 0); 0: no CSV.
+    pub csv_every: u64,
+    /// Write `run.mcap` (zstd-compressed chunks, one per flush).
+    pub mcap: bool,
 }
 
 /// A config that cannot run: the field, and the rule it breaks.
@@ -771,6 +786,12 @@ impl Config {
             sf.saturation_time.is_finite() && sf.saturation_time > 0.0,
             "safety.saturation_time",
             "must be > 0",
+        )?;
+        let r = &self.recording;
+        check(
+            r.flush_interval.is_finite() && r.flush_interval > 0.0 && r.flush_interval <= 10.0,
+            "recording.flush_interval",
+            "must be > 0 and <= 10 s",
         )?;
         self.faults.validate(self.plant.delay_samples)?;
 

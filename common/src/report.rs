@@ -96,7 +96,11 @@ impl fmt::Display for PeerState {
 /// The whole of `report.json`.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Report {
+    /// Written by the supervisor at the end of its watch. false: rebuilt by
+    /// `rrr-lab recover` from the files a crashed supervisor left.
+    pub complete: bool,
     pub run: RunInfo,
+    pub recording: RecordingReport,
     pub timing: TimingReport,
     pub sliding: SlidingReport,
     pub tracking: TrackingReport,
@@ -134,6 +138,24 @@ impl RunInfo {
     pub fn complete(&self) -> bool {
         self.samples == self.planned_samples
     }
+}
+
+/// What reached the disk.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RecordingReport {
+    /// The first sample k recorded (> 0: the supervisor attached mid-run and
+    /// the run was supervised only from there).
+    pub first_k: Option<u64>,
+    /// The last sample k in `trajectory.csv`.
+    pub last_k: Option<u64>,
+    /// CSV rows written, and rows lost to a write error (disk full,
+    /// RLIMIT_FSIZE, unwritable directory) or to a writer that fell behind.
+    pub rows_written: u64,
+    pub rows_unwritten: u64,
+    /// `recording.csv_every` of the run.
+    pub csv_every: u64,
+    /// The first write error of each file, one line each.
+    pub errors: Vec<String>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

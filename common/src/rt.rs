@@ -97,6 +97,16 @@ pub fn install_termination_handler() {
     }
 }
 
+/// A file that outgrows RLIMIT_FSIZE raises SIGXFSZ, which kills by
+/// default: ignored, the write fails with EFBIG instead and the writer
+/// reports it (a full disk must not end the supervision).
+pub fn ignore_file_size_signal() {
+    // SAFETY: setting a signal's disposition to SIG_IGN has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
+}
+
 /// How a wait for a peer ended without it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Unready {

@@ -7,13 +7,12 @@
 pub mod live;
 pub mod outputs;
 pub mod process;
-
-use std::fmt::Write;
+pub mod recorder;
 
 use hdrhistogram::Histogram;
 use rrr_common::config::{ClockMode, ControlLaw, SafetyConfig};
 use rrr_common::msg::*;
-use rrr_common::record::{self, TrajectoryRow};
+use rrr_common::record::TrajectoryRow;
 use rrr_common::report::{
     FaultsReport, JointSliding, ObserverReport, Percentiles, ProcessReport, Processes, Report,
     RunInfo, SafeStop, SlidingReport, TimingReport, TrackingReport,
@@ -63,7 +62,36 @@ impl Timing {
     }
 }
 
-/// Ingests telemetry of one run.
+/// What the monitor hands to the recorder, in the order it settles.
+#[derive(Clone, Copy, Debug)]
+pub enum Record {
+    /// Sample k as the plant reported it, joined with the controller's
+    /// telemetry of the same k (`None`: lost or never sent).
+    Row {
+        plant: PlantTelemetry,
+        ctrl: Option<ControllerTelemetry>,
+    },
+    /// A controller message, as it arrived (the MCAP's controller channel).
+    Controller(ControllerTelemetry),
+}
+
+/// Plant samples wait at most this many samples for their controller
+/// message: a silent controller cannot hold the record back further.
+const JOIN_LAG: usize = 1000;
+/// The controller messages kept for joining (> JOIN_LAG).
+const JOIN_RING: usize = 2048;
+
+/// Per joint, over every controller message from the first inside S^rs.
+#[derive(Clone, Default)]
+struct SlidingStats {
+    after: u64,
+    inside: u64,
+    stats: JointSliding,
+}
+
+/// Ingests telemetry of one run. Its memory does not grow with the run:
+/// statistics are running extrema, sums and histograms, and samples stay
+/// only until both streams of their k arrived (see [`Record`]).
 pub struct Monitor {
     /// The experiment config, as run (written beside the recordings).
     pub config_toml: String,
@@ -71,8 +99,20 @@ pub struct Monitor {
     pub mode: ClockMode,
     pub law: ControlLaw,
     pub samples: u64,
-    pub plant: Vec<Option<PlantTelemetry>>,
-    pub controller: Vec<Option<ControllerTelemetry>>,
+    /// Joined samples and controller messages for the recorder to take.
+    pub out: Vec<Record>,
+    pending: std::collections::VecDeque<PlantTelemetry>,
+    ctrl_ring: Box<[Option<ControllerTelemetry>]>,
+    /// The latest row and controller message (the live view).
+    pub last_row: Option<TrajectoryRow>,
+    pub last_ctrl: Option<ControllerTelemetry>,
+    /// The first sample k the monitor saw (> 0: it attached mid-run).
+    pub first_k: Option<u64>,
+    recorded: u64,
+    error_max: [f64; 3],
+    error_sq: [f64; 3],
+    reconstruction_max: [f64; 3],
+    sliding: [SlidingStats; 3],
     last_plant_seq: Option<u64>,
     last_controller_seq: Option<u64>,
     /// Accumulated straight into the report's `faults` section.
@@ -97,15 +137,23 @@ pub struct Monitor {
 
 impl Monitor {
     pub fn new(cfg: &Config) -> Self {
-        let n = cfg.samples() as usize;
         Self {
             config_toml: cfg.to_toml_string(),
             ts: cfg.timing.ts,
             mode: cfg.timing.mode,
             law: cfg.controller.law,
             samples: cfg.samples(),
-            plant: vec![None; n],
-            controller: vec![None; n],
+            out: Vec::with_capacity(256),
+            pending: std::collections::VecDeque::with_capacity(JOIN_LAG + 1),
+            ctrl_ring: vec![None; JOIN_RING].into_boxed_slice(),
+            last_row: None,
+            last_ctrl: None,
+            first_k: None,
+            recorded: 0,
+            error_max: [0.0; 3],
+            error_sq: [0.0; 3],
+            reconstruction_max: [0.0; 3],
+            sliding: Default::default(),
             last_plant_seq: None,
             last_controller_seq: None,
             faults: FaultsReport::default(),
@@ -148,11 +196,7 @@ impl Monitor {
         while self.miss_ks.front().is_some_and(|k0| k0 + window <= m.k) {
             self.miss_ks.pop_front();
         }
-        let (limit, sat_limit, max_error) = (
-            sf.miss_limit,
-            (sf.saturation_time / self.ts).round() as u32,
-            sf.max_error,
-        );
+        let (limit, sat_limit) = (sf.miss_limit, (sf.saturation_time / self.ts).round() as u32);
         if self.miss_ks.len() as u32 > limit {
             self.trigger(
                 m.k,
@@ -175,12 +219,6 @@ impl Monitor {
                 format!("torque saturated for more than {} samples", sat_limit),
                 j,
             );
-        }
-        let e = self.row(m.k).map_or([0.0; 3], |r| r.e());
-        for (i, e) in e.iter().enumerate() {
-            if e.abs() > max_error {
-                self.trigger(m.k, format!("|e| above {max_error} rad"), Some(i));
-            }
         }
     }
 
@@ -233,10 +271,10 @@ impl Monitor {
             self.end = Some(*m);
             return;
         }
-        let Some(slot) = self.plant.get_mut(m.k as usize) else {
+        if m.k >= self.samples {
             return;
-        };
-        *slot = Some(*m);
+        }
+        self.first_k.get_or_insert(m.k);
         self.last_plant_k = Some(m.k);
         let t = &mut self.timing;
         if self.mode == ClockMode::Realtime {
@@ -268,6 +306,8 @@ impl Monitor {
             self.faults.unsupervised_ticks += 1;
         }
         self.police_plant(m);
+        self.pending.push_back(*m);
+        self.settle(false);
     }
 
     pub fn ingest_controller(&mut self, m: &ControllerTelemetry) {
@@ -276,131 +316,95 @@ impl Monitor {
         if m.safe_stop_k >= 0 && self.faults.controlled_stop_k.is_none() {
             self.faults.controlled_stop_k = Some(m.safe_stop_k as u64);
         }
-        let Some(slot) = self.controller.get_mut(m.k as usize) else {
+        if m.k >= self.samples {
             return;
-        };
-        *slot = Some(*m);
+        }
+        self.first_k.get_or_insert(m.k);
         self.last_controller_k = Some(m.k);
+        self.last_ctrl = Some(*m);
         self.timing.wake_latency.record(m.wake_latency_ns as i64);
+        for i in 0..3 {
+            self.reconstruction_max[i] =
+                self.reconstruction_max[i].max(m.signals.reconstruction[i].abs());
+            let st = &mut self.sliding[i];
+            let ratio = m.signals.s[i].abs() / m.signals.s_bound[i];
+            let is_in = ratio < 1.0;
+            if st.stats.first_entry_k.is_none() && is_in {
+                st.stats.first_entry_k = Some(m.k);
+            }
+            if st.stats.first_entry_k.is_some() {
+                st.after += 1;
+                st.inside += is_in as u64;
+                st.stats.max_abs_s_over_bound = st.stats.max_abs_s_over_bound.max(ratio);
+            }
+        }
         self.police_controller(m);
+        self.ctrl_ring[m.k as usize % JOIN_RING] = Some(*m);
+        self.out.push(Record::Controller(*m));
+        self.settle(false);
     }
 
-    /// Sample k joined from both streams, if the plant reported it.
-    pub fn row(&self, k: u64) -> Option<TrajectoryRow> {
-        let p = self.plant.get(k as usize)?.as_ref()?;
-        let c = self.controller.get(k as usize).and_then(Option::as_ref);
-        Some(TrajectoryRow::from_telemetry(p, c, self.ts))
-    }
-
-    /// Rows for every k the plant reported, in order.
-    pub fn rows(&self) -> impl Iterator<Item = TrajectoryRow> + '_ {
-        self.plant
-            .iter()
-            .zip(&self.controller)
-            .filter_map(|(p, c)| {
-                p.as_ref()
-                    .map(|p| TrajectoryRow::from_telemetry(p, c.as_ref(), self.ts))
-            })
-    }
-
-    pub fn trajectory_csv(&self) -> String {
-        let mut out = record::header();
-        for r in self.rows() {
-            r.write_csv(&mut out);
+    /// Join the waiting plant samples, in order, with their controller
+    /// messages: each once its message arrived, once the controller's
+    /// stream passed its k (lost), after [`JOIN_LAG`] samples, or when the
+    /// run ends (`all`). Each joined row is policed and counted here.
+    pub fn settle(&mut self, all: bool) {
+        while let Some(p) = self.pending.front().copied() {
+            let ctrl = self.ctrl_ring[p.k as usize % JOIN_RING].filter(|c| c.k == p.k);
+            let passed = self.last_controller_k.is_some_and(|k| k > p.k);
+            if ctrl.is_none() && !passed && !all && self.pending.len() <= JOIN_LAG {
+                break;
+            }
+            self.pending.pop_front();
+            let row = TrajectoryRow::from_telemetry(&p, ctrl.as_ref(), self.ts);
+            let max_error = self.safety.max_error;
+            for (i, e) in row.e().into_iter().enumerate() {
+                self.error_max[i] = self.error_max[i].max(e.abs());
+                self.error_sq[i] += e * e;
+                if e.abs() > max_error {
+                    self.trigger(p.k, format!("|e| above {max_error} rad"), Some(i));
+                }
+            }
+            self.recorded += 1;
+            self.last_row = Some(row);
+            self.out.push(Record::Row { plant: p, ctrl });
         }
-        out
-    }
-
-    pub fn timing_csv(&self) -> String {
-        let mut out = String::from(
-            "k,tick_ns,tick_lateness_ns,publish_ns,ctrl_recv_ns,ctrl_send_ns,cmd_recv_ns,rtt_ns,ctrl_compute_ns,wake_latency_ns,deadline_miss\n",
-        );
-        for (p, c) in self.plant.iter().zip(&self.controller) {
-            let Some(p) = p else { continue };
-            let rtt = if p.cmd_recv_ns != 0 {
-                p.cmd_recv_ns as i64 - p.publish_ns as i64
-            } else {
-                -1
-            };
-            let wake = c.map_or(-1, |c| c.wake_latency_ns as i64);
-            let _ = writeln!(
-                out,
-                "{},{},{},{},{},{},{},{},{},{},{}",
-                p.k,
-                p.tick_ns,
-                p.tick_lateness_ns,
-                p.publish_ns,
-                p.ctrl_recv_ns,
-                p.ctrl_send_ns,
-                p.cmd_recv_ns,
-                rtt,
-                p.ctrl_compute_ns,
-                wake,
-                (p.flags & FLAG_DEADLINE_MISS != 0) as u8
-            );
-        }
-        out
     }
 
     pub fn sliding(&self) -> [JointSliding; 3] {
-        core::array::from_fn(|i| {
-            let mut j = JointSliding::default();
-            let (mut after, mut inside) = (0u64, 0u64);
-            for c in self.controller.iter().flatten() {
-                let ratio = c.signals.s[i].abs() / c.signals.s_bound[i];
-                let is_in = ratio < 1.0;
-                if j.first_entry_k.is_none() && is_in {
-                    j.first_entry_k = Some(c.k);
-                }
-                if j.first_entry_k.is_some() {
-                    after += 1;
-                    inside += is_in as u64;
-                    j.max_abs_s_over_bound = j.max_abs_s_over_bound.max(ratio);
-                }
-            }
-            j.inside_fraction = if after > 0 {
-                inside as f64 / after as f64
+        self.sliding.clone().map(|st| JointSliding {
+            inside_fraction: if st.after > 0 {
+                st.inside as f64 / st.after as f64
             } else {
                 0.0
-            };
-            j
+            },
+            ..st.stats
         })
     }
 
-    /// max |e| and rms e per joint of the rows' e (the plant's true q).
+    /// max |e| and rms e per joint of the joined rows' e (the plant's true q).
     pub fn tracking(&self) -> TrackingReport {
-        let (mut max, mut sq, mut n) = ([0.0f64; 3], [0.0f64; 3], 0usize);
-        for r in self.rows() {
-            for (i, e) in r.e().into_iter().enumerate() {
-                max[i] = max[i].max(e.abs());
-                sq[i] += e * e;
-            }
-            n += 1;
-        }
+        let n = self.recorded.max(1) as f64;
         TrackingReport {
-            max_abs_error_rad: max,
-            rms_error_rad: sq.map(|s| (s / n.max(1) as f64).sqrt()),
+            max_abs_error_rad: self.error_max,
+            rms_error_rad: self.error_sq.map(|s| (s / n).sqrt()),
         }
     }
 
-    pub fn max_reconstruction(&self) -> [f64; 3] {
-        let mut m = [0.0f64; 3];
-        for c in self.controller.iter().flatten() {
-            for i in 0..3 {
-                m[i] = m[i].max(c.signals.reconstruction[i].abs());
-            }
-        }
-        m
-    }
-
+    /// Plant samples joined so far.
     pub fn recorded(&self) -> u64 {
-        self.plant.iter().flatten().count() as u64
+        self.recorded
     }
 
     pub fn report(&self, plant: ProcessReport, controller: ProcessReport) -> Report {
         let t = &self.timing;
         let recorded = self.recorded();
         Report {
+            complete: true,
+            recording: rrr_common::report::RecordingReport {
+                first_k: self.first_k,
+                ..Default::default()
+            },
             run: RunInfo {
                 mode: self.mode,
                 controller: self.law,
@@ -430,7 +434,7 @@ impl Monitor {
             },
             tracking: self.tracking(),
             observer: ObserverReport {
-                max_abs_reconstruction_error_rad: self.max_reconstruction(),
+                max_abs_reconstruction_error_rad: self.reconstruction_max,
             },
             faults: FaultsReport {
                 lost_telemetry: self.faults.lost_plant_telemetry

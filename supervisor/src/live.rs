@@ -68,10 +68,7 @@ struct JointNow {
 }
 
 fn joints(mon: &Monitor) -> [JointNow; 3] {
-    let row = mon.last_plant_k.and_then(|k| mon.row(k));
-    let c = mon
-        .last_controller_k
-        .and_then(|k| mon.controller.get(k as usize).copied().flatten());
+    let (row, c) = (mon.last_row, mon.last_ctrl);
     core::array::from_fn(|i| JointNow {
         e: row.map_or(f64::NAN, |r| r.e()[i]),
         e_bar: c.map_or(f64::NAN, |c| c.signals.e_bar[i]),

@@ -1,5 +1,6 @@
-//! `rrr-supervisor`: watches the trio from outside the control path, then
-//! writes `report.json`, `trajectory.csv`, `timing.csv` and the recordings.
+//! `rrr-supervisor`: watches the trio from outside the control path while
+//! a writer thread streams `trajectory.csv`, `timing.csv` and `run.mcap`;
+//! `report.json` comes last.
 
 #![forbid(unsafe_code)]
 
@@ -67,6 +68,8 @@ fn run(args: RunArgs) -> CmdResult {
         ))
     })?;
     let mut sup = SupervisorLoop::new(&cfg, &node).or_runtime()?;
+    rt::ignore_file_size_signal();
+    sup.record_to(&out, &cfg).or_runtime()?;
     let _rt = rt::setup(PROGRAM, &cfg.rt.supervisor);
     sup.open_live_view(live);
     if !sup.wait_for_plant().or_runtime()? {
@@ -78,6 +81,14 @@ fn run(args: RunArgs) -> CmdResult {
     let report = sup.finish(end);
     outputs::write_run(&out, &sup.mon, &report).or_runtime()?;
     print!("{}", outputs::summary(&report, &out));
+    let rec = &report.recording;
+    if rec.rows_unwritten > 0 || !rec.errors.is_empty() {
+        return Err(Failure::runtime(format!(
+            "{} rows could not be recorded: {}",
+            rec.rows_unwritten,
+            rec.errors.join("; ")
+        )));
+    }
     match end {
         End::Finished | End::PlantAborted | End::Terminated => Ok(()),
         End::PlantDead => Err(Failure::runtime(format!(

@@ -10,24 +10,25 @@ use std::path::{Path, PathBuf};
 use rrr_common::report::Report;
 use serde_json::json;
 
-use crate::Monitor;
+use rrr_common::record::TrajectoryRow;
 
-/// Every file of a run. Each is written to a temporary name and renamed;
-/// the report goes last, so its presence means the others are complete.
+use crate::{Monitor, Record};
+
+/// What the end of a run adds to the streamed recordings: the `.hgrm`
+/// files, then `report.json`, written to a temporary name and renamed.
+/// It goes last: its presence means the run's files are complete.
 pub fn write_run(dir: &Path, mon: &Monitor, report: &Report) -> Result<(), String> {
-    let write = |name: &str, text: &str| {
-        let path = dir.join(name);
-        let tmp = dir.join(format!(".{name}.tmp"));
-        std::fs::write(&tmp, text)
-            .and_then(|_| std::fs::rename(&tmp, &path))
-            .map_err(|e| format!("cannot write {}: {e}", path.display()))
-    };
-    write("config.toml", &mon.config_toml)?;
-    write("trajectory.csv", &mon.trajectory_csv())?;
-    write("timing.csv", &mon.timing_csv())?;
     write_hgrms(dir, mon)?;
-    write_mcap(&dir.join("run.mcap"), mon)?;
-    write("report.json", &report.to_json())
+    write_report(dir, report)
+}
+
+/// `report.json`, atomically.
+pub fn write_report(dir: &Path, report: &Report) -> Result<(), String> {
+    let path = dir.join("report.json");
+    let tmp = dir.join(".report.json.tmp");
+    std::fs::write(&tmp, report.to_json())
+        .and_then(|_| std::fs::rename(&tmp, &path))
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
 fn us(ns: u64) -> String {
@@ -186,76 +187,121 @@ fn finite(v: [f64; 3]) -> serde_json::Value {
     json!(v.map(|x| if x.is_finite() { Some(x) } else { None }))
 }
 
-/// `run.mcap`: channels `/rrr/plant` and `/rrr/controller`, JSON messages
-/// with JSON schemas, one message per sample k on each, log time = k·Ts.
-pub fn write_mcap(path: &Path, mon: &Monitor) -> Result<(), String> {
-    let err = |e: mcap::McapError| format!("cannot write {}: {e}", path.display());
-    let file = std::fs::File::create(path)
-        .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
-    let mut w = mcap::Writer::new(BufWriter::new(file)).map_err(err)?;
-    let plant_schema = w
-        .add_schema(
-            "rrr.PlantTelemetry",
-            "jsonschema",
-            json_schema("rrr.PlantTelemetry", Chan::Plant).as_bytes(),
-        )
-        .map_err(err)?;
-    let ctrl_schema = w
-        .add_schema(
+/// `run.mcap`, streamed: channels `/rrr/plant` and `/rrr/controller`,
+/// JSON messages with JSON schemas, one message per sample k on each, log
+/// time = k·Ts. Chunks are zstd-compressed, and each flush closes one, so
+/// a chunk holds at most one flush interval.
+pub struct McapSink {
+    path: PathBuf,
+    w: Option<mcap::Writer<BufWriter<std::fs::File>>>,
+    plant_ch: u16,
+    ctrl_ch: u16,
+    seq: [u32; 2],
+    error: Option<String>,
+}
+
+impl McapSink {
+    pub fn create(path: &Path) -> Result<Self, String> {
+        let err = |e: mcap::McapError| format!("cannot write {}: {e}", path.display());
+        let file = std::fs::File::create(path)
+            .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+        let mut w = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_threads(0)
+            .create(BufWriter::with_capacity(1 << 18, file))
+            .map_err(err)?;
+        let mut channel = |name: &str, topic: &str, chan: Chan| {
+            let schema = w
+                .add_schema(name, "jsonschema", json_schema(name, chan).as_bytes())
+                .map_err(err)?;
+            w.add_channel(schema, topic, "json", &BTreeMap::new())
+                .map_err(err)
+        };
+        let plant_ch = channel("rrr.PlantTelemetry", "/rrr/plant", Chan::Plant)?;
+        let ctrl_ch = channel(
             "rrr.ControllerTelemetry",
-            "jsonschema",
-            json_schema("rrr.ControllerTelemetry", Chan::Controller).as_bytes(),
-        )
-        .map_err(err)?;
-    let meta = BTreeMap::new();
-    let plant_ch = w
-        .add_channel(plant_schema, "/rrr/plant", "json", &meta)
-        .map_err(err)?;
-    let ctrl_ch = w
-        .add_channel(ctrl_schema, "/rrr/controller", "json", &meta)
-        .map_err(err)?;
-    let ts_ns = (mon.ts * 1e9).round() as u64;
-    // rows() yields one row per plant sample, in the same order.
-    for (seq, (p, row)) in mon.plant.iter().flatten().zip(mon.rows()).enumerate() {
-        let rtt = if p.cmd_recv_ns != 0 {
-            p.cmd_recv_ns as i64 - p.publish_ns as i64
-        } else {
-            -1
-        };
-        let msg = json!({
-            "k": p.k, "t": p.k as f64 * mon.ts, "q_r": finite(row.q_r), "y": finite(p.y), "q": finite(p.q), "qd": finite(p.qd),
-            "e": finite(row.e()), "tau_cmd": finite(p.tau_cmd), "tau_applied": finite(p.tau_applied),
-            "tick_lateness_ns": p.tick_lateness_ns, "rtt_ns": rtt,
-            "deadline_miss": p.flags & rrr_common::msg::FLAG_DEADLINE_MISS != 0,
-            "braking": p.flags & rrr_common::msg::FLAG_BRAKING != 0, "flags": p.flags,
-        });
-        let header = mcap::records::MessageHeader {
-            channel_id: plant_ch,
-            sequence: seq as u32,
-            log_time: p.k * ts_ns,
-            publish_time: p.publish_ns,
-        };
-        w.write_to_known_channel(&header, msg.to_string().as_bytes())
-            .map_err(err)?;
+            "/rrr/controller",
+            Chan::Controller,
+        )?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            w: Some(w),
+            plant_ch,
+            ctrl_ch,
+            seq: [0; 2],
+            error: None,
+        })
     }
-    for (seq, c) in mon.controller.iter().flatten().enumerate() {
-        let msg = json!({
-            "k": c.k, "t": c.k as f64 * mon.ts, "e_bar": finite(c.signals.e_bar), "ed_bar": finite(c.signals.ed_bar), "v_bar": finite(c.signals.v_bar),
-            "s": finite(c.signals.s), "s_bound": finite(c.signals.s_bound), "u_star": finite(c.signals.u_star), "tau": finite(c.signals.tau),
-            "reconstruction": finite(c.signals.reconstruction), "compute_ns": c.compute_ns, "wake_latency_ns": c.wake_latency_ns,
-            "safe_stop": c.safe_stop_k >= 0,
-        });
-        let header = mcap::records::MessageHeader {
-            channel_id: ctrl_ch,
-            sequence: seq as u32,
-            log_time: c.k * ts_ns,
-            publish_time: c.send_ns,
-        };
-        w.write_to_known_channel(&header, msg.to_string().as_bytes())
-            .map_err(err)?;
+
+    fn fail(&mut self, e: mcap::McapError) {
+        let msg = format!(
+            "cannot write {}: {e}; its recording stops here, the supervision goes on",
+            self.path.display()
+        );
+        eprintln!("{}: {msg}", crate::process::PROGRAM);
+        self.error = Some(msg);
+        // Readers read it up to its last complete chunk.
+        if let Some(w) = self.w.take() {
+            std::mem::forget(w);
+        }
     }
-    w.finish().map_err(err)?;
-    Ok(())
+
+    pub fn write(&mut self, r: &Record, ts: f64) {
+        let Some(w) = self.w.as_mut() else { return };
+        let ts_ns = (ts * 1e9).round() as u64;
+        let (channel_id, seq, k, publish_time, msg) = match r {
+            Record::Row { plant: p, ctrl } => {
+                let row = TrajectoryRow::from_telemetry(p, ctrl.as_ref(), ts);
+                let rtt = if p.cmd_recv_ns != 0 {
+                    p.cmd_recv_ns as i64 - p.publish_ns as i64
+                } else {
+                    -1
+                };
+                let msg = json!({
+                    "k": p.k, "t": p.k as f64 * ts, "q_r": finite(row.q_r), "y": finite(p.y), "q": finite(p.q), "qd": finite(p.qd),
+                    "e": finite(row.e()), "tau_cmd": finite(p.tau_cmd), "tau_applied": finite(p.tau_applied),
+                    "tick_lateness_ns": p.tick_lateness_ns, "rtt_ns": rtt,
+                    "deadline_miss": p.flags & rrr_common::msg::FLAG_DEADLINE_MISS != 0,
+                    "braking": p.flags & rrr_common::msg::FLAG_BRAKING != 0, "flags": p.flags,
+                });
+                (self.plant_ch, 0, p.k, p.publish_ns, msg)
+            }
+            Record::Controller(c) => {
+                let msg = json!({
+                    "k": c.k, "t": c.k as f64 * ts, "e_bar": finite(c.signals.e_bar), "ed_bar": finite(c.signals.ed_bar), "v_bar": finite(c.signals.v_bar),
+                    "s": finite(c.signals.s), "s_bound": finite(c.signals.s_bound), "u_star": finite(c.signals.u_star), "tau": finite(c.signals.tau),
+                    "reconstruction": finite(c.signals.reconstruction), "compute_ns": c.compute_ns, "wake_latency_ns": c.wake_latency_ns,
+                    "safe_stop": c.safe_stop_k >= 0,
+                });
+                (self.ctrl_ch, 1, c.k, c.send_ns, msg)
+            }
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: self.seq[seq],
+            log_time: k * ts_ns,
+            publish_time,
+        };
+        self.seq[seq] += 1;
+        if let Err(e) = w.write_to_known_channel(&header, msg.to_string().as_bytes()) {
+            self.fail(e);
+        }
+    }
+
+    /// Close the current chunk and push it to the file.
+    pub fn flush(&mut self) {
+        if let Some(Err(e)) = self.w.as_mut().map(|w| w.flush()) {
+            self.fail(e);
+        }
+    }
+
+    /// Write the summary; the first error, if any.
+    pub fn finish(mut self) -> Option<String> {
+        if let Some(Err(e)) = self.w.as_mut().map(|w| w.finish().map(|_| ())) {
+            self.fail(e);
+        }
+        self.error.take()
+    }
 }
 
 /// One `.hgrm` per latency: tick lateness, RTT, compute, both transport legs.

@@ -13,6 +13,7 @@ use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
 use rrr_common::Config;
 
 use crate::live::{LiveState, LiveView, RunState};
+use crate::recorder::Recorder;
 use crate::Monitor;
 
 pub const PROGRAM: &str = "rrr-supervisor";
@@ -46,9 +47,11 @@ pub struct SupervisorLoop {
     peer_timeout: f64,
     controller_silence_ns: u64,
     pub mon: Monitor,
+    recorder: Option<Recorder>,
     pub state: LiveState,
     view: LiveView,
     seq: u64,
+    csv_every: u64,
     last_plant_ns: u64,
     last_ctrl_ns: u64,
 }
@@ -78,12 +81,25 @@ impl SupervisorLoop {
             peer_timeout: cfg.timing.peer_timeout,
             controller_silence_ns: (cfg.safety.controller_silence * 1e9) as u64,
             mon: Monitor::new(cfg),
+            recorder: None,
             state: LiveState::default(),
             view: LiveView::new(false),
             seq: 0,
+            csv_every: cfg.recording.csv_every,
             last_plant_ns: 0,
             last_ctrl_ns: 0,
         })
+    }
+
+    /// Stream the recordings into `dir` from now on (writer thread).
+    pub fn record_to(&mut self, dir: &std::path::Path, cfg: &Config) -> Result<(), String> {
+        self.recorder = Some(Recorder::start(
+            dir,
+            &cfg.recording,
+            cfg.timing.ts,
+            &self.mon.config_toml,
+        )?);
+        Ok(())
     }
 
     /// Show the live view (`--live`) from now on.
@@ -166,6 +182,12 @@ impl SupervisorLoop {
     /// view and build the report.
     pub fn finish(&mut self, end: End) -> Report {
         self.drain(now_ns());
+        self.mon.settle(true);
+        let written = self
+            .recorder
+            .take()
+            .map(|r| r.finish(&mut self.mon.out))
+            .unwrap_or_default();
         self.state = settle(
             end,
             self.state.controller,
@@ -173,7 +195,7 @@ impl SupervisorLoop {
         );
         self.view.update(&self.mon, &self.state, now_ns(), true);
         self.view.finish();
-        self.mon.report(
+        let mut report = self.mon.report(
             ProcessReport {
                 exit: self.state.plant,
                 last_k: self.mon.last_plant_k,
@@ -184,17 +206,40 @@ impl SupervisorLoop {
                 last_k: self.mon.last_controller_k,
                 loop_allocations: self.mon.controller_allocations,
             },
-        )
+        );
+        let r = &mut report.recording;
+        (r.last_k, r.rows_written, r.rows_unwritten, r.errors) = (
+            written.last_k,
+            written.rows_written,
+            written.rows_unwritten,
+            written.errors,
+        );
+        r.csv_every = self.csv_every;
+        report
     }
 
+    /// Both streams in turn, so that a backlog of one does not outrun the
+    /// other and samples join (see [`Monitor::settle`]) without waiting.
     fn drain(&mut self, now: u64) {
-        while let Ok(Some(s)) = self.plant_sub.receive() {
-            self.mon.ingest_plant(s.payload());
-            self.last_plant_ns = now;
+        loop {
+            let mut any = false;
+            if let Ok(Some(s)) = self.plant_sub.receive() {
+                self.mon.ingest_plant(s.payload());
+                self.last_plant_ns = now;
+                any = true;
+            }
+            if let Ok(Some(s)) = self.ctrl_sub.receive() {
+                self.mon.ingest_controller(s.payload());
+                self.last_ctrl_ns = now;
+                any = true;
+            }
+            if !any {
+                break;
+            }
         }
-        while let Ok(Some(s)) = self.ctrl_sub.receive() {
-            self.mon.ingest_controller(s.payload());
-            self.last_ctrl_ns = now;
+        match self.recorder.as_mut() {
+            Some(r) => r.take(&mut self.mon.out),
+            None => self.mon.out.clear(),
         }
     }
 

@@ -1,0 +1,313 @@
+//! The streaming recorder: a writer thread, away from the ingest path,
+//! turns the monitor's [`Record`]s into `trajectory.csv`, `timing.csv`
+//! and `run.mcap` while the run goes.
+//!
+//! Crash safety: each flush appends whole rows with one write per file
+//! and closes one MCAP chunk, so a SIGKILL of the supervisor leaves CSVs
+//! of complete rows up to the last flush and an MCAP readable up to its
+//! last complete chunk. A failed write (disk full, RLIMIT_FSIZE) cuts the
+//! file back to its last whole row, is reported once, and the rows that
+//! follow are counted as unwritten: the supervision itself goes on.
+
+use std::fs::File;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TrySendError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use rrr_common::config::RecordingConfig;
+use rrr_common::msg::{ControllerTelemetry, PlantTelemetry, FLAG_DEADLINE_MISS};
+use rrr_common::record::{self, TrajectoryRow};
+
+use crate::outputs::McapSink;
+use crate::process::PROGRAM as PROGRAM_NAME;
+use crate::Record;
+
+/// Batches the writer may hold back before the ingest path drops them
+/// (about 4 s at one batch per supervisor period).
+const QUEUE_BATCHES: usize = 4096;
+
+/// What the writer achieved; part of the report's `recording`.
+#[derive(Clone, Debug, Default)]
+pub struct Written {
+    pub rows_written: u64,
+    pub rows_unwritten: u64,
+    pub last_k: Option<u64>,
+    pub errors: Vec<String>,
+}
+
+/// The header of `timing.csv`.
+pub const TIMING_HEADER: &str = "k,tick_ns,tick_lateness_ns,publish_ns,ctrl_recv_ns,ctrl_send_ns,cmd_recv_ns,rtt_ns,ctrl_compute_ns,wake_latency_ns,deadline_miss\n";
+
+/// One row of `timing.csv`.
+pub fn timing_row(out: &mut String, p: &PlantTelemetry, c: Option<&ControllerTelemetry>) {
+    use std::fmt::Write as _;
+    let rtt = if p.cmd_recv_ns != 0 {
+        p.cmd_recv_ns as i64 - p.publish_ns as i64
+    } else {
+        -1
+    };
+    let wake = c.map_or(-1, |c| c.wake_latency_ns as i64);
+    let _ = writeln!(
+        out,
+        "{},{},{},{},{},{},{},{},{},{},{}",
+        p.k,
+        p.tick_ns,
+        p.tick_lateness_ns,
+        p.publish_ns,
+        p.ctrl_recv_ns,
+        p.ctrl_send_ns,
+        p.cmd_recv_ns,
+        rtt,
+        p.ctrl_compute_ns,
+        wake,
+        (p.flags & FLAG_DEADLINE_MISS != 0) as u8
+    );
+}
+
+/// An append-only CSV that only ever holds whole rows.
+struct Csv {
+    path: PathBuf,
+    file: Option<File>,
+    buf: String,
+    buffered_rows: u64,
+    len: u64,
+    written: u64,
+    unwritten: u64,
+    error: Option<String>,
+}
+
+impl Csv {
+    fn create(path: PathBuf, header: &str) -> Self {
+        let mut csv = Self {
+            path,
+            file: None,
+            buf: String::with_capacity(1 << 16),
+            buffered_rows: 0,
+            len: 0,
+            written: 0,
+            unwritten: 0,
+            error: None,
+        };
+        match File::create(&csv.path) {
+            Ok(f) => csv.file = Some(f),
+            Err(e) => csv.fail(&e),
+        }
+        csv.buf.push_str(header);
+        csv
+    }
+
+    fn fail(&mut self, e: &std::io::Error) {
+        let msg = format!(
+            "cannot write {}: {e}; its recording stops here, the supervision goes on",
+            self.path.display()
+        );
+        eprintln!("{PROGRAM_NAME}: {msg}");
+        self.error = Some(msg);
+        self.file = None;
+    }
+
+    /// A row was appended to `buf` (or would have been).
+    fn row_added(&mut self) {
+        if self.file.is_some() {
+            self.buffered_rows += 1;
+        } else {
+            self.buf.clear();
+            self.unwritten += 1;
+        }
+    }
+
+    fn flush(&mut self) {
+        let Some(f) = self.file.as_mut() else {
+            self.buf.clear();
+            return;
+        };
+        if self.buf.is_empty() {
+            return;
+        }
+        match f.write_all(self.buf.as_bytes()) {
+            Ok(()) => {
+                self.len += self.buf.len() as u64;
+                self.written += self.buffered_rows;
+            }
+            Err(e) => {
+                // Keep whole rows only: cut back what this write left.
+                let _ = f.set_len(self.len);
+                self.unwritten += self.buffered_rows;
+                self.fail(&e);
+            }
+        }
+        self.buf.clear();
+        self.buffered_rows = 0;
+    }
+}
+
+/// The files of one run, written by the writer thread.
+struct Sinks {
+    every: u64,
+    trajectory: Option<Csv>,
+    timing: Option<Csv>,
+    mcap: Option<McapSink>,
+    ts: f64,
+    last_k: Option<u64>,
+}
+
+impl Sinks {
+    fn write(&mut self, r: &Record) {
+        if let Some(m) = self.mcap.as_mut() {
+            m.write(r, self.ts);
+        }
+        let Record::Row { plant, ctrl } = r else {
+            return;
+        };
+        if self.every == 0 || plant.k % self.every != 0 {
+            return;
+        }
+        if let Some(t) = self.trajectory.as_mut() {
+            TrajectoryRow::from_telemetry(plant, ctrl.as_ref(), self.ts).write_csv(&mut t.buf);
+            t.row_added();
+        }
+        if let Some(t) = self.timing.as_mut() {
+            timing_row(&mut t.buf, plant, ctrl.as_ref());
+            t.row_added();
+        }
+        self.last_k = Some(plant.k);
+    }
+
+    fn flush(&mut self) {
+        for csv in [&mut self.trajectory, &mut self.timing]
+            .into_iter()
+            .flatten()
+        {
+            csv.flush();
+        }
+        if let Some(m) = self.mcap.as_mut() {
+            m.flush();
+        }
+    }
+
+    fn finish(mut self) -> Written {
+        self.flush();
+        let mut w = Written {
+            last_k: self.last_k,
+            ..Default::default()
+        };
+        if let Some(t) = &self.trajectory {
+            w.rows_written = t.written;
+            w.rows_unwritten = t.unwritten;
+        }
+        for csv in [&self.trajectory, &self.timing].into_iter().flatten() {
+            w.errors.extend(csv.error.clone());
+        }
+        if let Some(m) = self.mcap.take() {
+            w.errors.extend(m.finish());
+        }
+        w
+    }
+}
+
+/// The ingest side: collects the monitor's records into batches and hands
+/// them to the writer thread without ever waiting for it.
+pub struct Recorder {
+    tx: Option<SyncSender<Vec<Record>>>,
+    thread: Option<JoinHandle<Written>>,
+    batch: Vec<Record>,
+    /// Rows dropped because the writer's queue was full.
+    dropped_rows: u64,
+}
+
+impl Recorder {
+    /// Create the run's files in `dir` (config.toml at once) and start the
+    /// writer thread.
+    pub fn start(
+        dir: &Path,
+        cfg: &RecordingConfig,
+        ts: f64,
+        config_toml: &str,
+    ) -> Result<Self, String> {
+        let config = dir.join("config.toml");
+        std::fs::write(&config, config_toml)
+            .map_err(|e| format!("cannot write {}: {e}", config.display()))?;
+        // A previous run's report in this directory would claim this run complete.
+        let _ = std::fs::remove_file(dir.join("report.json"));
+        let csv = |name: &str, header: &str| {
+            (cfg.csv_every > 0).then(|| Csv::create(dir.join(name), header))
+        };
+        let sinks = Sinks {
+            every: cfg.csv_every,
+            trajectory: csv("trajectory.csv", &record::header()),
+            timing: csv("timing.csv", TIMING_HEADER),
+            mcap: if cfg.mcap {
+                Some(McapSink::create(&dir.join("run.mcap"))?)
+            } else {
+                None
+            },
+            ts,
+            last_k: None,
+        };
+        let flush = Duration::from_secs_f64(cfg.flush_interval);
+        let (tx, rx) = mpsc::sync_channel::<Vec<Record>>(QUEUE_BATCHES);
+        let thread = std::thread::Builder::new()
+            .name("recorder".into())
+            .spawn(move || {
+                let mut sinks = sinks;
+                let mut last = Instant::now();
+                loop {
+                    match rx.recv_timeout(flush.saturating_sub(last.elapsed())) {
+                        Ok(batch) => batch.iter().for_each(|r| sinks.write(r)),
+                        Err(RecvTimeoutError::Timeout) => {}
+                        Err(RecvTimeoutError::Disconnected) => break,
+                    }
+                    if last.elapsed() >= flush {
+                        sinks.flush();
+                        last = Instant::now();
+                    }
+                }
+                sinks.finish()
+            })
+            .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
+        Ok(Self {
+            tx: Some(tx),
+            thread: Some(thread),
+            batch: Vec::with_capacity(64),
+            dropped_rows: 0,
+        })
+    }
+
+    /// Take the monitor's new records; hand them over.
+    pub fn take(&mut self, out: &mut Vec<Record>) {
+        self.batch.append(out);
+        if self.batch.is_empty() {
+            return;
+        }
+        let Some(tx) = &self.tx else { return };
+        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(64));
+        match tx.try_send(batch) {
+            Ok(()) => {}
+            Err(TrySendError::Full(b) | TrySendError::Disconnected(b)) => {
+                self.dropped_rows +=
+                    b.iter().filter(|r| matches!(r, Record::Row { .. })).count() as u64;
+            }
+        }
+    }
+
+    /// Flush and close every file; what was written.
+    pub fn finish(mut self, out: &mut Vec<Record>) -> Written {
+        self.take(out);
+        drop(self.tx.take());
+        let mut w = self
+            .thread
+            .take()
+            .and_then(|t| t.join().ok())
+            .unwrap_or_default();
+        if self.dropped_rows > 0 {
+            w.rows_unwritten += self.dropped_rows;
+            w.errors.push(format!(
+                "{} rows dropped: the writer fell behind",
+                self.dropped_rows
+            ));
+        }
+        w
+    }
+}
