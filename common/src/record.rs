@@ -59,13 +59,14 @@ impl TrajectoryRow {
 
     /// The per-joint columns of `trajectory.csv` in order, by name.
     #[rustfmt::skip]
-    fn columns(&self) -> [(&'static str, [f64; 3]); 12] {
+    fn columns(&self) -> [(&'static str, [f64; 3]); 13] {
         let c = &self.ctrl;
         [
             ("q_r", self.q_r), ("y", self.y), ("q", self.q), ("qd", self.qd),
             ("e_bar", c.e_bar), ("ed_bar", c.ed_bar), ("v_bar", c.v_bar),
             ("s", c.s), ("s_bound", c.s_bound), ("u_star", c.u_star),
             ("tau_cmd", self.tau_cmd), ("tau_applied", self.tau_applied),
+            ("reconstruction", c.reconstruction),
         ]
     }
 

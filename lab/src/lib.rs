@@ -17,6 +17,7 @@ pub mod fixtures;
 pub mod loop_analysis;
 pub mod paper;
 pub mod plot;
+pub mod recover;
 pub mod spectrum;
 pub mod trio;
 

@@ -69,6 +69,13 @@ enum Cmd {
     /// The config with every --set applied and checked (comments kept): written
     /// to --out, printed, or some values shown with --get.
     Config(ConfigCmd),
+    /// Rebuild report.json (marked "complete": false) of a run whose supervisor
+    /// died, from the trajectory.csv and timing.csv it streamed.
+    Recover {
+        /// The run directory (`rrr-supervisor --out`).
+        #[arg(long)]
+        run: PathBuf,
+    },
     /// Inject named faults into the real trio and judge the response; writes faults.json.
     Faults {
         /// A scenario name, `all` or `list`.
@@ -95,6 +102,7 @@ fn main() -> ExitCode {
         Cmd::Paper { cmd } => rrr_lab::paper::main(cmd),
         Cmd::Config(c) => config_command(&c),
         Cmd::Faults { scenario, out } => faults::main(&scenario, &out),
+        Cmd::Recover { run } => recover(&run),
     };
     conclude(PROGRAM, r)
 }
@@ -107,6 +115,27 @@ fn run(overrides: &Overrides, csv: Option<PathBuf>) -> CmdResult {
         rrr_common::cli::write_file(&path, &rrr_lab::to_csv(&run)).or_runtime()?;
     }
     println!("{}", serde_json::to_string_pretty(&s).unwrap_or_default());
+    Ok(())
+}
+
+fn recover(dir: &std::path::Path) -> CmdResult {
+    let r = rrr_lab::recover::recover(dir).or_bad_input()?;
+    let rec = &r.report.recording;
+    println!(
+        "{}: report.json rebuilt (complete: false) from {} rows, k {} to {}{}",
+        dir.display(),
+        rec.rows_written,
+        rec.first_k.map_or("-".into(), |k| k.to_string()),
+        rec.last_k.map_or("-".into(), |k| k.to_string()),
+        if r.trimmed_bytes > 0 {
+            format!(
+                "; an unfinished last row ({} bytes) was cut",
+                r.trimmed_bytes
+            )
+        } else {
+            String::new()
+        }
+    );
     Ok(())
 }
 

@@ -1,0 +1,153 @@
+//! Nothing recorded is lost: the supervisor streams its recordings, so a
+//! SIGKILL leaves whole CSV rows and a readable MCAP, `rrr-lab recover`
+//! rebuilds the report, and a write error is reported, counted and
+//! survived.
+
+use std::path::Path;
+use std::time::Duration;
+
+use rrr_common::report::Report;
+use rrr_common::rt::now_ns;
+use rrr_lab::trio::{assert_success, bin, ks, report, run_cli, serial, trajectory, Trio, LIMIT};
+
+/// Every line ends in a newline and has the header's field count.
+fn assert_whole_rows(path: &Path) -> usize {
+    let text = std::fs::read_to_string(path).unwrap();
+    assert!(
+        text.ends_with('\n'),
+        "{}: unfinished last row",
+        path.display()
+    );
+    let mut lines = text.lines();
+    let fields = lines.next().unwrap().split(',').count();
+    let mut n = 0;
+    for (i, l) in lines.enumerate() {
+        assert_eq!(l.split(',').count(), fields, "{}:{}", path.display(), i + 2);
+        assert!(
+            l.split(',').all(|f| f.parse::<f64>().is_ok()),
+            "{}:{}",
+            path.display(),
+            i + 2
+        );
+        n += 1;
+    }
+    n
+}
+
+/// Plant messages read from the start of run.mcap, up to its last
+/// complete chunk: their k.
+fn mcap_plant_ks(path: &Path) -> Vec<u64> {
+    let bytes = std::fs::read(path).unwrap();
+    let mut k = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let Ok(m) = m else { break };
+        if m.channel.topic == "/rrr/plant" {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            k.push(v["k"].as_u64().unwrap());
+        }
+    }
+    k
+}
+
+fn contiguous_from_0(k: &[u64]) -> bool {
+    k.first() == Some(&0) && k.windows(2).all(|w| w[1] == w[0] + 1)
+}
+
+#[test]
+fn a_sigkilled_supervisor_leaves_whole_rows_a_readable_mcap_and_a_recoverable_report() {
+    let _g = serial();
+    let t = Trio::new("sigkill-sup", &[]);
+    let dir = t.out("run");
+    // Kill moments spread over the run (seeded by the pid: any moment must do).
+    let after_ms = 600 + (std::process::id() as u64 * 7919) % 3000;
+    let mut trio = t.start("realtime", &dir, &[]);
+    std::thread::sleep(Duration::from_millis(after_ms));
+    let kill_ns = now_ns();
+    trio.supervisor.signal(libc::SIGKILL);
+    let res = trio.wait_all(LIMIT);
+    assert!(
+        res[2].1.code().is_none(),
+        "the supervisor was killed: {:?}",
+        res[2].1
+    );
+    assert!(
+        !dir.join("report.json").exists(),
+        "a killed run has no report"
+    );
+
+    let rows = assert_whole_rows(&dir.join("trajectory.csv"));
+    assert_eq!(assert_whole_rows(&dir.join("timing.csv")), rows);
+    let k = ks(&trajectory(&dir));
+    assert!(
+        rows > 0 && contiguous_from_0(&k),
+        "{} rows, k not contiguous from 0",
+        rows
+    );
+    // The last recorded tick is at most one flush interval (plus scheduling)
+    // before the kill; the bound is loose on purpose, the closing note gives
+    // the measured gap.
+    let timing = std::fs::read_to_string(dir.join("timing.csv")).unwrap();
+    let last_tick: u64 = timing
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .nth(1)
+        .unwrap()
+        .parse()
+        .unwrap();
+    let gap_ms = (kill_ns as f64 - last_tick as f64) / 1e6;
+    eprintln!("killed at {after_ms} ms: {rows} rows, the last tick {gap_ms:.1} ms before the kill");
+    assert!(
+        gap_ms < 1000.0,
+        "the record ends {gap_ms:.1} ms before the kill"
+    );
+
+    let mk = mcap_plant_ks(&dir.join("run.mcap"));
+    assert!(
+        contiguous_from_0(&mk),
+        "MCAP plant messages not contiguous from k = 0"
+    );
+    assert!(
+        mk.len() + 200 >= rows,
+        "MCAP holds {} plant messages, the CSV {rows} rows",
+        mk.len()
+    );
+
+    let out = run_cli(bin("rrr-lab"), &["recover", "--run", dir.to_str().unwrap()]);
+    assert_success(&out, "rrr-lab recover");
+    let r = report(&dir);
+    assert!(!r.complete);
+    assert_eq!(r.run.samples, rows as u64);
+    assert_eq!(r.recording.first_k, Some(0));
+    assert_eq!(r.recording.last_k, k.last().copied());
+    assert!(r.tracking.max_abs_error_rad[0] > 0.0);
+    assert!(r
+        .sliding
+        .joints
+        .iter()
+        .all(|j| j.max_abs_s_over_bound > 0.0));
+    // A second recover refuses: the run now has a report.
+    let again = run_cli(bin("rrr-lab"), &["recover", "--run", dir.to_str().unwrap()]);
+    assert_eq!(again.status.code(), Some(2));
+}
+
+#[test]
+fn recover_rebuilds_the_report_of_a_complete_run_from_its_csvs() {
+    let _g = serial();
+    let t = Trio::new("recover-complete", &[]);
+    let dir = t.run_ok("lockstep", "run");
+    let live: Report = report(&dir);
+    std::fs::remove_file(dir.join("report.json")).unwrap();
+    let out = run_cli(bin("rrr-lab"), &["recover", "--run", dir.to_str().unwrap()]);
+    assert_success(&out, "rrr-lab recover");
+    let rebuilt = report(&dir);
+    assert!(live.complete && !rebuilt.complete);
+    // The same Monitor computes both, from the same rows.
+    assert_eq!(rebuilt.run, live.run);
+    assert_eq!(rebuilt.tracking, live.tracking);
+    assert_eq!(rebuilt.sliding, live.sliding);
+    assert_eq!(rebuilt.observer, live.observer);
+    assert_eq!(rebuilt.timing.rtt_ns, live.timing.rtt_ns);
+    assert_eq!(rebuilt.timing.deadline_misses, live.timing.deadline_misses);
+}
