@@ -234,8 +234,12 @@ impl McapSink {
     }
 
     fn fail(&mut self, e: mcap::McapError) {
+        let cause = match std::error::Error::source(&e) {
+            Some(io) => io.to_string(),
+            None => e.to_string(),
+        };
         let msg = format!(
-            "cannot write {}: {e}; its recording stops here, the supervision goes on",
+            "cannot write {}: {cause}; its recording stops here, the supervision goes on",
             self.path.display()
         );
         eprintln!("{}: {msg}", crate::process::PROGRAM);

@@ -151,3 +151,78 @@ fn recover_rebuilds_the_report_of_a_complete_run_from_its_csvs() {
     assert_eq!(rebuilt.timing.rtt_ns, live.timing.rtt_ns);
     assert_eq!(rebuilt.timing.deadline_misses, live.timing.deadline_misses);
 }
+
+#[test]
+fn a_file_size_limit_is_reported_counted_and_survived() {
+    use rrr_lab::trio::Proc;
+    use std::process::{Command, Stdio};
+    let _g = serial();
+    // Frequent flushes, so that some of them fit under the limit.
+    let t = Trio::new(
+        "fsize",
+        &[("flush_interval = 0.1", "flush_interval = 0.01")],
+    );
+    let dir = t.out("run");
+    std::fs::create_dir_all(&dir).unwrap();
+    // RLIMIT_FSIZE of 1 MiB (bash counts in KiB): trajectory.csv fills it
+    // within the first 1500 samples; report.json and the .hgrm files are small.
+    let sup = t.command(
+        "supervisor",
+        &["--mode", "lockstep", "--out", dir.to_str().unwrap()],
+    );
+    let mut cmd = Command::new("bash");
+    cmd.arg("-c")
+        .arg("ulimit -f 1024 && exec \"$0\" \"$@\"")
+        .arg(sup.get_program())
+        .args(sup.get_args())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let mut supervisor = Proc {
+        name: "rrr-supervisor (ulimit -f 1024)".into(),
+        child: cmd.spawn().unwrap(),
+    };
+    std::thread::sleep(Duration::from_millis(100));
+    let mut controller = t.spawn("controller", &["--mode", "lockstep"]);
+    let mut plant = t.spawn("plant", &["--mode", "lockstep"]);
+    for p in [&mut plant, &mut controller] {
+        let (name, st, err) = p.finish(LIMIT);
+        assert!(
+            st.success(),
+            "{name}: the control path never waits on the disk: {err}"
+        );
+    }
+    let (_, st, err) = supervisor.finish(LIMIT);
+    assert_eq!(
+        st.code(),
+        Some(1),
+        "unwritten rows end the supervisor with 1: {err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    let complaints: Vec<&str> = err.lines().filter(|l| l.contains("cannot write")).collect();
+    assert!(
+        complaints
+            .iter()
+            .any(|l| l.contains("trajectory.csv: File too large")),
+        "one clear line per file: {err}"
+    );
+    assert!(
+        complaints.len() <= 3,
+        "one line per file, not per row: {err}"
+    );
+    let r = report(&dir);
+    assert!(r.complete, "the supervision went on to the end");
+    assert_eq!(
+        r.run.samples, r.run.planned_samples,
+        "every sample was monitored"
+    );
+    assert!(r.recording.rows_unwritten > 0 && !r.recording.errors.is_empty());
+    assert_eq!(
+        r.recording.rows_written + r.recording.rows_unwritten,
+        r.run.samples
+    );
+    // What did reach the disk is whole rows, contiguous from k = 0.
+    let rows = assert_whole_rows(&dir.join("trajectory.csv"));
+    assert!(rows > 0 && rows as u64 == r.recording.rows_written);
+    assert!(contiguous_from_0(&ks(&trajectory(&dir))));
+}
