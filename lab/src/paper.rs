@@ -37,6 +37,8 @@ use spectral::{Detrend, ObserverPd, Spectra, Window};
 
 /// An FRF line is used where the coherence from the excitation r to u, or
 /// to q̄, reaches these (below, the loop's own disturbances swamp it).
+/// Statement 11's band where the FRF must follow the double integrator [Hz].
+const RIGID_BAND_HZ: f64 = 15.0;
 const RELIABLE_R_U: f64 = 0.1;
 const RELIABLE_R_Q: f64 = 0.5;
 
@@ -629,6 +631,12 @@ pub fn frf(
     .map(|(k, v)| (k, peak_of(&f, v, 0.0, f64::INFINITY, true)));
     let s20 = |v: &[f64]| peak_of(&f, v, 15.0, 25.0, true);
     let reliable_lines = reliable.iter().filter(|r| **r).count();
+    // Statement 11's "rigid-body dynamics dominate": the worst deviation
+    // from the double integrator on the reliable lines up to 15 Hz.
+    let band_db: Vec<f64> = (0..f.len())
+        .filter(|&j| f[j] <= RIGID_BAND_HZ && rel_q[j].is_finite())
+        .map(|j| (20.0 * rel_q[j].log10()).abs())
+        .collect();
 
     mkdir(out)?;
     // frf.csv and sensitivity.csv
@@ -677,6 +685,11 @@ pub fn frf(
         "resonance": peak_json(&resonance, "|P|·ω² (1 = ideal double integrator)"),
         "antiresonance": peak_json(&antiresonance, "|P|·ω²"),
         "gain_above_half_band": gain_above,
+        "rigid_band": {
+            "up_to_hz": RIGID_BAND_HZ,
+            "reliable_lines": band_db.len(),
+            "worst_db": band_db.iter().copied().reduce(f64::max),
+        },
         "delay_samples_y": delay_y,
         "delay_samples_qbar": delay_q,
         "delay_band_hz": [0.5 * f_max, f_max],

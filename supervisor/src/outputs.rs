@@ -161,25 +161,113 @@ const FIELDS: &[(Chan, &str, Ty, &str)] = &[
     (Chan::Controller, "safe_stop", Ty::Bool, ""),
 ];
 
-/// The JSON schema of `chan`'s messages.
-fn json_schema(title: &str, chan: Chan) -> String {
-    let props: serde_json::Map<String, serde_json::Value> = FIELDS
+fn fields(chan: Chan) -> impl Iterator<Item = &'static (Chan, &'static str, Ty, &'static str)> {
+    FIELDS
         .iter()
-        .filter(|f| f.0 == chan || f.0 == Chan::Both)
-        .map(|&(_, name, ty, desc)| {
-            let mut v = match ty {
-                Ty::Int => json!({"type": "integer"}),
-                Ty::Num => json!({"type": "number"}),
-                Ty::Bool => json!({"type": "boolean"}),
-                Ty::Joints => json!({"type": "array", "items": {"type": "number"}}),
-            };
-            if !desc.is_empty() {
-                v["description"] = json!(desc);
+        .filter(move |f| f.0 == chan || f.0 == Chan::Both)
+}
+
+/// `chan`'s message definition in ROS 2's `.msg` syntax (schema encoding
+/// `ros2msg`), which Foxglove and the ROS 2 tools decode from CDR.
+fn ros2msg_schema(chan: Chan) -> String {
+    let mut s = String::new();
+    for &(_, name, ty, desc) in fields(chan) {
+        if !desc.is_empty() {
+            let _ = writeln!(s, "# {desc}");
+        }
+        let ty = match ty {
+            Ty::Int => "int64",
+            Ty::Num => "float64",
+            Ty::Bool => "bool",
+            Ty::Joints => "float64[3]",
+        };
+        let _ = writeln!(s, "{ty} {name}");
+    }
+    s
+}
+
+/// The channel of an MCAP topic.
+fn chan_of(topic: &str) -> Option<Chan> {
+    match topic {
+        "/rrr/plant" => Some(Chan::Plant),
+        "/rrr/controller" => Some(Chan::Controller),
+        _ => None,
+    }
+}
+
+/// CDR (XCDR1, little endian): a 4-byte encapsulation header, then each
+/// field aligned to its size, counted from the end of the header.
+fn encode_cdr(chan: Chan, v: &serde_json::Value, out: &mut Vec<u8>) {
+    out.clear();
+    out.extend_from_slice(&[0, 1, 0, 0]);
+    let align = |out: &mut Vec<u8>, n: usize| {
+        while (out.len() - 4) % n != 0 {
+            out.push(0);
+        }
+    };
+    let num = |x: &serde_json::Value| x.as_f64().unwrap_or(f64::NAN);
+    for &(_, name, ty, _) in fields(chan) {
+        let x = &v[name];
+        match ty {
+            Ty::Int => {
+                align(out, 8);
+                out.extend_from_slice(&x.as_i64().unwrap_or(0).to_le_bytes());
             }
-            (name.to_string(), v)
-        })
-        .collect();
-    json!({"type": "object", "title": title, "properties": props}).to_string()
+            Ty::Num => {
+                align(out, 8);
+                out.extend_from_slice(&num(x).to_le_bytes());
+            }
+            Ty::Bool => out.push(x.as_bool().unwrap_or(false) as u8),
+            Ty::Joints => {
+                align(out, 8);
+                for i in 0..3 {
+                    out.extend_from_slice(&num(&x[i]).to_le_bytes());
+                }
+            }
+        }
+    }
+}
+
+/// A `run.mcap` message of `topic` back as a JSON object with the
+/// schema's fields (NaN as null): the inverse of the encoding.
+pub fn decode_message(topic: &str, data: &[u8]) -> Result<serde_json::Value, String> {
+    let chan = chan_of(topic).ok_or_else(|| format!("no rrr channel {topic}"))?;
+    if data.get(..4) != Some(&[0, 1, 0, 0]) {
+        return Err(format!("{topic}: not little-endian CDR"));
+    }
+    let mut at = 4;
+    let mut take = |n: usize, align: usize| -> Result<&[u8], String> {
+        while (at - 4) % align != 0 {
+            at += 1;
+        }
+        let b = data
+            .get(at..at + n)
+            .ok_or_else(|| format!("{topic}: message too short"))?;
+        at += n;
+        Ok(b)
+    };
+    let f = |b: &[u8]| {
+        let x = f64::from_le_bytes(b.try_into().unwrap_or([0; 8]));
+        if x.is_finite() {
+            json!(x)
+        } else {
+            serde_json::Value::Null
+        }
+    };
+    let mut m = serde_json::Map::new();
+    for &(_, name, ty, _) in fields(chan) {
+        let v = match ty {
+            Ty::Int => json!(i64::from_le_bytes(take(8, 8)?.try_into().unwrap_or([0; 8]))),
+            Ty::Num => f(take(8, 8)?),
+            Ty::Bool => json!(take(1, 1)?[0] != 0),
+            Ty::Joints => {
+                let b = take(24, 8)?;
+                json!([f(&b[..8]), f(&b[8..16]), f(&b[16..])])
+            }
+        };
+        m.insert(name.to_string(), v);
+    }
+    Ok(serde_json::Value::Object(m))
 }
 
 fn finite(v: [f64; 3]) -> serde_json::Value {
@@ -187,16 +275,18 @@ fn finite(v: [f64; 3]) -> serde_json::Value {
     json!(v.map(|x| if x.is_finite() { Some(x) } else { None }))
 }
 
-/// `run.mcap`, streamed: channels `/rrr/plant` and `/rrr/controller`,
-/// JSON messages with JSON schemas, one message per sample k on each, log
-/// time = k·Ts. Chunks are zstd-compressed, and each flush closes one, so
-/// a chunk holds at most one flush interval.
+/// `run.mcap`, streamed: channels `/rrr/plant` and `/rrr/controller`, one
+/// message per sample k on each, log time = k·Ts. Messages are CDR with
+/// `ros2msg` schemas (binary, as Foxglove reads them); chunks are
+/// zstd-compressed, and each flush closes one, so a chunk holds at most
+/// one flush interval. No message indexes: the chunk indexes locate time.
 pub struct McapSink {
     path: PathBuf,
     w: Option<mcap::Writer<BufWriter<std::fs::File>>>,
     plant_ch: u16,
     ctrl_ch: u16,
     seq: [u32; 2],
+    buf: Vec<u8>,
     error: Option<String>,
 }
 
@@ -208,18 +298,19 @@ impl McapSink {
         let mut w = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .compression_threads(0)
+            .emit_message_indexes(false)
             .create(BufWriter::with_capacity(1 << 18, file))
             .map_err(err)?;
         let mut channel = |name: &str, topic: &str, chan: Chan| {
             let schema = w
-                .add_schema(name, "jsonschema", json_schema(name, chan).as_bytes())
+                .add_schema(name, "ros2msg", ros2msg_schema(chan).as_bytes())
                 .map_err(err)?;
-            w.add_channel(schema, topic, "json", &BTreeMap::new())
+            w.add_channel(schema, topic, "cdr", &BTreeMap::new())
                 .map_err(err)
         };
-        let plant_ch = channel("rrr.PlantTelemetry", "/rrr/plant", Chan::Plant)?;
+        let plant_ch = channel("rrr/msg/PlantTelemetry", "/rrr/plant", Chan::Plant)?;
         let ctrl_ch = channel(
-            "rrr.ControllerTelemetry",
+            "rrr/msg/ControllerTelemetry",
             "/rrr/controller",
             Chan::Controller,
         )?;
@@ -229,6 +320,7 @@ impl McapSink {
             plant_ch,
             ctrl_ch,
             seq: [0; 2],
+            buf: Vec::with_capacity(512),
             error: None,
         })
     }
@@ -253,7 +345,7 @@ impl McapSink {
     pub fn write(&mut self, r: &Record, ts: f64) {
         let Some(w) = self.w.as_mut() else { return };
         let ts_ns = (ts * 1e9).round() as u64;
-        let (channel_id, seq, k, publish_time, msg) = match r {
+        let (channel_id, seq, k, publish_time, msg, chan) = match r {
             Record::Row { plant: p, ctrl } => {
                 let row = TrajectoryRow::from_telemetry(p, ctrl.as_ref(), ts);
                 let rtt = if p.cmd_recv_ns != 0 {
@@ -268,7 +360,7 @@ impl McapSink {
                     "deadline_miss": p.flags & rrr_common::msg::FLAG_DEADLINE_MISS != 0,
                     "braking": p.flags & rrr_common::msg::FLAG_BRAKING != 0, "flags": p.flags,
                 });
-                (self.plant_ch, 0, p.k, p.publish_ns, msg)
+                (self.plant_ch, 0, p.k, p.publish_ns, msg, Chan::Plant)
             }
             Record::Controller(c) => {
                 let msg = json!({
@@ -277,7 +369,7 @@ impl McapSink {
                     "reconstruction": finite(c.signals.reconstruction), "compute_ns": c.compute_ns, "wake_latency_ns": c.wake_latency_ns,
                     "safe_stop": c.safe_stop_k >= 0,
                 });
-                (self.ctrl_ch, 1, c.k, c.send_ns, msg)
+                (self.ctrl_ch, 1, c.k, c.send_ns, msg, Chan::Controller)
             }
         };
         let header = mcap::records::MessageHeader {
@@ -287,7 +379,8 @@ impl McapSink {
             publish_time,
         };
         self.seq[seq] += 1;
-        if let Err(e) = w.write_to_known_channel(&header, msg.to_string().as_bytes()) {
+        encode_cdr(chan, &msg, &mut self.buf);
+        if let Err(e) = w.write_to_known_channel(&header, &self.buf) {
             self.fail(e);
         }
     }

@@ -115,23 +115,36 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
     let dir = t.run_ok("lockstep", "run");
     let n = default_config().samples() as usize;
 
-    // MCAP: two channels, one message per sample on each, JSON with a schema.
+    // MCAP: two channels, one message per sample on each, CDR with a
+    // ros2msg schema, in zstd chunks.
     let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
     let mut per_channel: BTreeMap<String, usize> = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
-        assert_eq!(m.channel.message_encoding, "json");
+        assert_eq!(m.channel.message_encoding, "cdr");
         let schema = m.channel.schema.as_ref().expect("schema");
-        assert_eq!(schema.encoding, "jsonschema");
-        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        assert_eq!(schema.encoding, "ros2msg");
+        let v = rrr_supervisor::outputs::decode_message(&m.channel.topic, &m.data).unwrap();
         assert!(v["k"].is_u64());
-        // The schema names exactly the message's fields.
-        let s: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
-        let declared: Vec<&String> = s["properties"].as_object().unwrap().keys().collect();
-        let sent: Vec<&String> = v.as_object().unwrap().keys().collect();
-        assert_eq!(declared, sent, "{}", m.channel.topic);
+        assert_eq!(v["t"].as_f64().unwrap(), v["k"].as_f64().unwrap() * 1e-3);
+        // The schema names exactly the message's fields, in order.
+        let text = std::str::from_utf8(&schema.data).unwrap();
+        let declared: Vec<&str> = text
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .map(|l| l.split_whitespace().nth(1).unwrap())
+            .collect();
+        let sent: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+        let mut sorted = declared.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, sent, "{}", m.channel.topic);
         *per_channel.entry(m.channel.topic.clone()).or_default() += 1;
     }
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    assert!(summary
+        .chunk_indexes
+        .iter()
+        .all(|c| c.compression == "zstd"));
     assert_eq!(per_channel.len(), 2, "{per_channel:?}");
     assert_eq!(per_channel["/rrr/plant"], n);
     assert_eq!(per_channel["/rrr/controller"], n);

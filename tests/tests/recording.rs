@@ -42,7 +42,7 @@ fn mcap_plant_ks(path: &Path) -> Vec<u64> {
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let Ok(m) = m else { break };
         if m.channel.topic == "/rrr/plant" {
-            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            let v = rrr_supervisor::outputs::decode_message(&m.channel.topic, &m.data).unwrap();
             k.push(v["k"].as_u64().unwrap());
         }
     }

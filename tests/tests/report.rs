@@ -51,7 +51,7 @@ fn mcap_max_e(path: &Path) -> ([f64; 3], usize) {
         if m.channel.topic != "/rrr/plant" {
             continue;
         }
-        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let v = rrr_supervisor::outputs::decode_message(&m.channel.topic, &m.data).unwrap();
         for (i, max) in max.iter_mut().enumerate() {
             *max = max.max(v["e"][i].as_f64().unwrap().abs());
         }
