@@ -63,6 +63,9 @@ impl Timing {
 }
 
 /// What the monitor hands to the recorder, in the order it settles.
+// Records travel by value in batches: boxing the larger variant would
+// allocate once per sample.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug)]
 pub enum Record {
     /// Sample k as the plant reported it, joined with the controller's

@@ -201,7 +201,7 @@ fn encode_cdr(chan: Chan, v: &serde_json::Value, out: &mut Vec<u8>) {
     out.clear();
     out.extend_from_slice(&[0, 1, 0, 0]);
     let align = |out: &mut Vec<u8>, n: usize| {
-        while (out.len() - 4) % n != 0 {
+        while !(out.len() - 4).is_multiple_of(n) {
             out.push(0);
         }
     };
@@ -235,9 +235,9 @@ pub fn decode_message(topic: &str, data: &[u8]) -> Result<serde_json::Value, Str
     if data.get(..4) != Some(&[0, 1, 0, 0]) {
         return Err(format!("{topic}: not little-endian CDR"));
     }
-    let mut at = 4;
+    let mut at: usize = 4;
     let mut take = |n: usize, align: usize| -> Result<&[u8], String> {
-        while (at - 4) % align != 0 {
+        while !(at - 4).is_multiple_of(align) {
             at += 1;
         }
         let b = data
