@@ -129,11 +129,19 @@ fn retry<T, E: Debug>(what: &str, mut f: impl FnMut() -> Result<T, E>) -> Result
     ))
 }
 
-/// A publish-subscribe service with `buffer` samples per subscriber.
+/// Publishers on the command path (encoder, torque, supervisor): exactly
+/// one commander per prefix, enforced by iceoryx2.
+pub const EXCLUSIVE: usize = 1;
+/// Publishers a telemetry service allows.
+pub const TELEMETRY_PUBLISHERS: usize = 4;
+
+/// A publish-subscribe service with `buffer` samples per subscriber and
+/// at most `max_publishers` publishers.
 pub fn pubsub<T>(
     node: &Node<Svc>,
     name: &str,
     buffer: usize,
+    max_publishers: usize,
 ) -> Result<PubSubFactory<Svc, T, ()>, String>
 where
     T: Debug + ZeroCopySend + Copy + 'static,
@@ -145,7 +153,7 @@ where
             .history_size(0)
             .subscriber_max_buffer_size(buffer)
             .enable_safe_overflow(true)
-            .max_publishers(4)
+            .max_publishers(max_publishers)
             .max_subscribers(8)
             .max_nodes(16)
             .open_or_create()
@@ -174,14 +182,77 @@ pub fn event(node: &Node<Svc>, name: &str) -> Result<EventFactory<Svc>, String> 
     })
 }
 
+/// Claim a publisher on `name`. On an exclusive service held by a dead
+/// process (SIGKILL leaves its port behind) the dead nodes are cleaned up
+/// and the claim retried for up to 1 s; a live holder is named.
 pub fn publisher<T: Debug + ZeroCopySend + Copy + 'static>(
     f: &PubSubFactory<Svc, T, ()>,
     name: &str,
 ) -> Result<Pub<T>, String> {
-    f.publisher_builder()
-        .max_loaned_samples(2)
-        .create()
-        .map_err(|e| format!("cannot create publisher on {name}: {e:?}"))
+    use iceoryx2::port::publisher::PublisherCreateError as E;
+    let deadline = std::time::Instant::now() + Duration::from_secs(1);
+    loop {
+        match f.publisher_builder().max_loaned_samples(2).create() {
+            Ok(p) => return Ok(p),
+            Err(E::ExceedsMaxSupportedPublishers) if std::time::Instant::now() < deadline => {
+                cleanup_dead_nodes();
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Err(E::ExceedsMaxSupportedPublishers) => {
+                return Err(format!("cannot claim {name}: it is held by {}", holders(f)))
+            }
+            Err(e) => return Err(format!("cannot create publisher on {name}: {e:?}")),
+        }
+    }
+}
+
+/// Remove what dead nodes left behind (their ports, so a service they held
+/// can be claimed again).
+pub fn cleanup_dead_nodes() {
+    let _ = Node::<Svc>::list(Config::global_config(), |n| {
+        if let NodeState::Dead(view) = n {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+}
+
+/// The nodes (name and pid) holding `f`'s publishers.
+fn holders<T: Debug + ZeroCopySend + Copy + 'static>(f: &PubSubFactory<Svc, T, ()>) -> String {
+    let mut ids = Vec::new();
+    f.dynamic_config().list_publishers(|d| {
+        ids.push(d.node_id);
+        CallbackProgression::Continue
+    });
+    let mut names = vec![None; ids.len()];
+    let _ = Node::<Svc>::list(Config::global_config(), |n| {
+        let view = match &n {
+            NodeState::Alive(v) => (v.id(), v.details()),
+            NodeState::Dead(v) => (v.id(), v.details()),
+            _ => return CallbackProgression::Continue,
+        };
+        if let Some(i) = ids.iter().position(|id| id == view.0) {
+            names[i] = view.1.as_ref().map(|d| d.name().to_string());
+        }
+        CallbackProgression::Continue
+    });
+    let who: Vec<String> = ids
+        .iter()
+        .zip(names)
+        .map(|(id, name)| {
+            format!(
+                "node '{}' (pid {})",
+                name.unwrap_or_else(|| "unknown".into()),
+                id.pid::<Svc>()
+                    .map_or("unknown".into(), |p| p.value().to_string())
+            )
+        })
+        .collect();
+    if who.is_empty() {
+        "another process".into()
+    } else {
+        who.join(", ")
+    }
 }
 
 pub fn subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
@@ -335,6 +406,29 @@ pub fn serve(
     }
 }
 
+/// The next sample by value, with the id of the publisher that sent it.
+#[inline]
+pub fn take_with_origin<T: Debug + ZeroCopySend + Copy + 'static>(
+    s: &Sub<T>,
+) -> Option<(T, iceoryx2::identifiers::UniquePublisherId)> {
+    match s.receive() {
+        Ok(Some(sample)) => Some((*sample.payload(), sample.origin())),
+        _ => None,
+    }
+}
+
+/// The only publisher of an exclusive service, once it is there.
+pub fn sole_publisher<T: Debug + ZeroCopySend + Copy + 'static>(
+    f: &PubSubFactory<Svc, T, ()>,
+) -> Option<iceoryx2::identifiers::UniquePublisherId> {
+    let mut id = None;
+    f.dynamic_config().list_publishers(|d| {
+        id = Some(d.publisher_id);
+        CallbackProgression::Stop
+    });
+    id
+}
+
 /// The next sample by value; its slot goes back to the publisher at once.
 #[inline]
 pub fn take<T: Debug + ZeroCopySend + Copy + 'static>(s: &Sub<T>) -> Option<T> {
@@ -379,13 +473,23 @@ impl Services {
 
     pub fn open(node: &Node<Svc>, names: &Names, telemetry_buffer: usize) -> Result<Self, String> {
         Ok(Self {
-            encoder: pubsub(node, &names.encoder(), CONTROL_BUFFER)?,
+            encoder: pubsub(node, &names.encoder(), CONTROL_BUFFER, EXCLUSIVE)?,
             encoder_event: event(node, &names.encoder_event())?,
-            torque: pubsub(node, &names.torque(), CONTROL_BUFFER)?,
+            torque: pubsub(node, &names.torque(), CONTROL_BUFFER, EXCLUSIVE)?,
             torque_event: event(node, &names.torque_event())?,
-            telemetry_plant: pubsub(node, &names.telemetry_plant(), telemetry_buffer)?,
-            telemetry_controller: pubsub(node, &names.telemetry_controller(), telemetry_buffer)?,
-            supervisor: pubsub(node, &names.supervisor(), CONTROL_BUFFER)?,
+            telemetry_plant: pubsub(
+                node,
+                &names.telemetry_plant(),
+                telemetry_buffer,
+                TELEMETRY_PUBLISHERS,
+            )?,
+            telemetry_controller: pubsub(
+                node,
+                &names.telemetry_controller(),
+                telemetry_buffer,
+                TELEMETRY_PUBLISHERS,
+            )?,
+            supervisor: pubsub(node, &names.supervisor(), CONTROL_BUFFER, EXCLUSIVE)?,
             names: names.clone(),
             telemetry_buffer,
         })
@@ -411,8 +515,10 @@ pub struct ControllerPorts {
 impl Services {
     pub fn plant_ports(&self) -> Result<PlantPorts, String> {
         let n = &self.names;
+        // The claim first: a refused plant leaves no port behind.
+        let encoder = publisher(&self.encoder, &n.encoder())?;
         Ok(PlantPorts {
-            encoder: publisher(&self.encoder, &n.encoder())?,
+            encoder,
             encoder_event: notifier(&self.encoder_event, &n.encoder_event())?,
             torque: subscriber(&self.torque, &n.torque(), CONTROL_BUFFER)?,
             torque_event: listener(&self.torque_event, &n.torque_event())?,
@@ -421,10 +527,12 @@ impl Services {
 
     pub fn controller_ports(&self) -> Result<ControllerPorts, String> {
         let n = &self.names;
+        // The claim first: a refused controller never subscribes to y(k).
+        let torque = publisher(&self.torque, &n.torque())?;
         Ok(ControllerPorts {
             encoder: subscriber(&self.encoder, &n.encoder(), CONTROL_BUFFER)?,
             encoder_event: listener(&self.encoder_event, &n.encoder_event())?,
-            torque: publisher(&self.torque, &n.torque())?,
+            torque,
             torque_event: notifier(&self.torque_event, &n.torque_event())?,
         })
     }

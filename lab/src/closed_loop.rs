@@ -319,7 +319,12 @@ mod tests {
         // The robot did the move: every joint ends 2π further.
         let last = r.last().unwrap();
         for i in 0..3 {
-            assert!((last.q[i] - cfg.reference.start[i] - 2.0 * std::f64::consts::PI).abs() < 1e-3);
+            let end = last.q[i] - cfg.reference.start[i] - 2.0 * std::f64::consts::PI;
+            assert!(
+                end.abs() < rrr_common::report::PAPER_ERROR_BOUND_RAD[i],
+                "joint {}: {end:e}",
+                i + 1
+            );
         }
     }
 

@@ -140,6 +140,12 @@ impl<C: Clock> CommandGate<C> {
         self.counters.late_commands += 1;
     }
 
+    /// A command from a publisher other than the one paired at start
+    /// (exclusive command): counted as rejected, never applied.
+    pub fn foreign(&mut self) {
+        self.counters.rejected_commands += 1;
+    }
+
     /// Decide the torque of [k, k+1].
     #[inline]
     pub fn step(&mut self, input: &Input) -> Gated {

@@ -58,6 +58,8 @@ pub struct PlantLoop {
     last_heartbeat_ns: u64,
     alloc_base: u64,
     stats: Stats,
+    /// The torque publisher paired with at start: the only one obeyed.
+    paired: Option<iceoryx2::identifiers::UniquePublisherId>,
 }
 
 impl PlantLoop {
@@ -87,6 +89,7 @@ impl PlantLoop {
             last_heartbeat_ns: 0,
             alloc_base: 0,
             stats: Stats::default(),
+            paired: None,
         })
     }
 
@@ -128,6 +131,7 @@ impl PlantLoop {
     /// Run the experiment from k = 0 to the end, or until stopped.
     pub fn run(&mut self) -> Outcome {
         let t0 = (now_ns() / self.ts_ns + 20) * self.ts_ns;
+        self.paired = transport::sole_publisher(&self.services.torque);
         self.alloc_base = alloc::count();
         let mut outcome = Outcome::Finished;
         for k in 0..self.samples {
@@ -285,8 +289,10 @@ impl PlantLoop {
     #[inline]
     fn take_command(&mut self, k: u64) -> Option<(TorqueMsg, gate::Arrival)> {
         let mut found = None;
-        while let Some(m) = transport::take(&self.ports.torque) {
-            if m.k == k {
+        while let Some((m, origin)) = transport::take_with_origin(&self.ports.torque) {
+            if self.paired.is_some_and(|p| p != origin) {
+                self.gate.foreign();
+            } else if m.k == k {
                 found = Some((m, self.gate.arrive(m.tau)));
             } else if m.k < k {
                 self.gate.stale();

@@ -62,6 +62,8 @@ impl SupervisorLoop {
         let buffer = cfg.services.telemetry_buffer;
         let services = Services::of(node, &cfg.services)?;
         let names = services.names.clone();
+        // The claim first: a refused supervisor leaves no subscriber behind.
+        let heartbeat = transport::publisher(&services.supervisor, &names.supervisor())?;
         // The controller's stream first: the plant starts once it sees the
         // plant-telemetry subscriber, and a lockstep k = 0 follows at once.
         let ctrl_sub = transport::subscriber(
@@ -71,7 +73,6 @@ impl SupervisorLoop {
         )?;
         let plant_sub =
             transport::subscriber(&services.telemetry_plant, &names.telemetry_plant(), buffer)?;
-        let heartbeat = transport::publisher(&services.supervisor, &names.supervisor())?;
         Ok(Self {
             names,
             services,

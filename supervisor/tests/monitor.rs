@@ -33,6 +33,8 @@ fn gaps_in_sequence_numbers_count_as_lost_telemetry() {
         m.ingest_plant(&plant(seq, k, 0));
     }
     assert_eq!(m.faults.lost_plant_telemetry, 2);
+    // Rows wait for their controller messages until the run ends.
+    m.settle(true);
     assert_eq!(m.recorded(), 4);
     let r = m.report(Default::default(), Default::default());
     assert_eq!(r.faults.lost_telemetry, 2);
