@@ -169,14 +169,28 @@ pub struct ReferenceConfig {
     pub duration: f64,
     /// Rest before the move \[s\].
     pub dwell_before: f64,
-    /// Rest after the move \[s\].
+    /// Rest after the move (after every move, with `cycles`) \[s\].
     pub dwell_after: f64,
+    /// 0: the paper's single move. N: the move forward and back N times
+    /// (long runs, soak tests).
+    pub cycles: u32,
     /// Identification excitation (section III, Fig. 3): a Schroeder-phased
     /// multisine of this RMS added to q_r on every joint \[rad\]; 0 = off.
     pub excitation_rms: f64,
     /// Its lines are at every multiple of `excitation_min_hz` up to `excitation_max_hz` \[Hz\].
     pub excitation_min_hz: f64,
     pub excitation_max_hz: f64,
+}
+
+impl ReferenceConfig {
+    /// Moves in the run: the paper's one, or forward and back `cycles` times.
+    pub fn moves(&self) -> u64 {
+        if self.cycles == 0 {
+            1
+        } else {
+            2 * self.cycles as u64
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -371,8 +385,9 @@ pub struct RecordingConfig {
     pub flush_interval: f64,
     /// `trajectory.csv` and `timing.csv` keep every n-th sample (k % n == 0); 0: no CSV.
     pub csv_every: u64,
-    /// Write `run.mcap` (zstd-compressed chunks, one per flush).
-    pub mcap: bool,
+    /// `run.mcap` keeps every n-th sample (zstd-compressed chunks, one per
+    /// flush); 0: no MCAP. At full rate it takes about 1.1 GB an hour.
+    pub mcap_every: u64,
 }
 
 /// A config that cannot run: the field, and the rule it breaks.
@@ -494,7 +509,7 @@ impl Config {
     /// before, the move and the dwell after.
     pub fn samples(&self) -> u64 {
         let r = &self.reference;
-        let total = r.dwell_before + r.duration + r.dwell_after;
+        let total = r.dwell_before + r.moves() as f64 * (r.duration + r.dwell_after);
         (total / self.timing.ts).round() as u64 + 1
     }
 
@@ -680,6 +695,11 @@ impl Config {
             rf.dwell_after.is_finite() && rf.dwell_after >= 0.0,
             "reference.dwell_after",
             "must be >= 0",
+        )?;
+        check(
+            rf.cycles <= 1_000_000,
+            "reference.cycles",
+            "must be <= 1000000",
         )?;
         check(
             rf.excitation_rms.is_finite() && rf.excitation_rms >= 0.0,

@@ -1,5 +1,7 @@
 //! The motion task of Fig. 4: every joint moves `distance` in `duration`
 //! on a quintic profile, with zero speed and acceleration at both ends.
+//! For long runs, `cycles` repeats it forward and back, each move
+//! followed by the `dwell_after` rest.
 
 use nalgebra::Vector3;
 
@@ -12,6 +14,10 @@ pub struct Reference {
     distance: Vector3<f64>,
     duration: f64,
     t_begin: f64,
+    /// Moves in the run: 1 (the paper's), or 2·cycles.
+    moves: u64,
+    /// A move and the rest after it \[s\].
+    period: f64,
     excitation: Option<Multisine>,
 }
 
@@ -59,6 +65,8 @@ impl Reference {
             distance: Vector3::from(c.distance),
             duration: c.duration,
             t_begin: c.dwell_before,
+            moves: c.moves(),
+            period: c.duration + c.dwell_after,
             excitation: (c.excitation_rms > 0.0).then(|| {
                 let lines = (c.excitation_max_hz / c.excitation_min_hz).floor().max(1.0) as usize;
                 Multisine {
@@ -70,11 +78,25 @@ impl Reference {
         }
     }
 
-    /// At time t \[s\]; before the move it rests at q0, after it at q0 + distance.
+    /// At time t \[s\]; before the first move it rests at q0, after an
+    /// even-numbered (forward) move at q0 + distance, after a backward one
+    /// at q0.
     #[inline]
     pub fn at(&self, t: f64) -> RefPoint {
-        let tau = ((t - self.t_begin) / self.duration).clamp(0.0, 1.0);
-        let inside = t > self.t_begin && t < self.t_begin + self.duration;
+        let since = t - self.t_begin;
+        let m = if since > 0.0 {
+            ((since / self.period) as u64).min(self.moves - 1)
+        } else {
+            0
+        };
+        let local = since - m as f64 * self.period;
+        let tau = (local / self.duration).clamp(0.0, 1.0);
+        let inside = local > 0.0 && local < self.duration;
+        let (base, dir) = if m % 2 == 0 {
+            (self.start, 1.0)
+        } else {
+            (self.start + self.distance, -1.0)
+        };
         // s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ and its derivatives.
         let t2 = tau * tau;
         let t3 = t2 * tau;
@@ -89,9 +111,9 @@ impl Reference {
             (0.0, 0.0)
         };
         let mut r = RefPoint {
-            q: self.start + self.distance * s,
-            qd: self.distance * ds,
-            qdd: self.distance * dds,
+            q: base + self.distance * (dir * s),
+            qd: self.distance * (dir * ds),
+            qdd: self.distance * (dir * dds),
         };
         if let Some(m) = &self.excitation {
             let (q, qd, qdd) = m.at(t);
@@ -106,5 +128,58 @@ impl Reference {
     #[inline]
     pub fn at_sample(&self, k: i64, ts: f64) -> RefPoint {
         self.at(k as f64 * ts)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+
+    fn reference(cycles: u32) -> (Reference, ReferenceConfig) {
+        let mut c = Config::paper().reference;
+        c.cycles = cycles;
+        (Reference::from_config(&c), c)
+    }
+
+    #[test]
+    fn cycles_go_forward_and_back_and_end_at_rest_at_q0() {
+        let (r, c) = reference(2);
+        let q0 = Vector3::from(c.start);
+        let q1 = q0 + Vector3::from(c.distance);
+        let period = c.duration + c.dwell_after;
+        let end_of = |m: f64| c.dwell_before + m * period + c.duration;
+        for (m, want) in [(0.0, q1), (1.0, q0), (2.0, q1), (3.0, q0)] {
+            let p = r.at(end_of(m));
+            assert!((p.q - want).norm() < 1e-12, "move {m}: {:?}", p.q);
+            assert_eq!(p.qd, Vector3::zeros());
+            // Mid-move: halfway, moving the right way.
+            let mid = r.at(end_of(m) - 0.5 * c.duration);
+            assert!((mid.q - 0.5 * (q0 + q1)).norm() < 1e-9);
+            assert!(mid.qd[0] * if m % 2.0 == 0.0 { 1.0 } else { -1.0 } > 0.0);
+        }
+        assert!((r.at(1e9).q - q0).norm() < 1e-12);
+        let mut cfg = Config::paper();
+        cfg.reference.cycles = 2;
+        let total = c.dwell_before + 4.0 * period;
+        assert_eq!(cfg.samples(), (total / cfg.timing.ts).round() as u64 + 1);
+    }
+
+    #[test]
+    fn zero_cycles_is_the_papers_single_move_bit_for_bit() {
+        let (r, c) = reference(0);
+        let t_end = c.dwell_before + c.duration;
+        for i in 0..=5000 {
+            let t = i as f64 * 1e-3;
+            // The paper's profile, written out.
+            let tau = ((t - c.dwell_before) / c.duration).clamp(0.0, 1.0);
+            let (t2, t3) = (tau * tau, tau * tau * tau);
+            let s = t3 * (10.0 - 15.0 * tau + 6.0 * t2);
+            let q = Vector3::from(c.start) + Vector3::from(c.distance) * s;
+            assert_eq!(r.at(t).q, q, "t = {t}");
+            if t > t_end {
+                assert_eq!(r.at(t).qd, Vector3::zeros());
+            }
+        }
     }
 }

@@ -374,3 +374,40 @@ mod tests {
         assert_eq!(Percentiles::of(&h), Percentiles::default());
     }
 }
+
+/// Resident memory of one process over a soak run \[KiB\] (VmRSS).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProcessRss {
+    pub process: String,
+    /// A few seconds in, once every port is open.
+    pub start_kib: u64,
+    /// The last reading before it exited.
+    pub end_kib: u64,
+    pub max_kib: u64,
+    /// (seconds since start, KiB), once a minute.
+    pub per_minute: Vec<(f64, u64)>,
+}
+
+/// `soak.json`: what `scripts/soak.sh` (`rrr-lab soak`) measured.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SoakReport {
+    pub minutes: f64,
+    pub cycles: u32,
+    pub samples: u64,
+    pub deadline_misses: u64,
+    pub deadline_misses_per_million: f64,
+    pub lost_telemetry: u64,
+    pub rows_unwritten: u64,
+    pub csv_every: u64,
+    pub mcap_every: u64,
+    pub rss: Vec<ProcessRss>,
+    pub tick_lateness_ns: Percentiles,
+    pub rtt_ns: Percentiles,
+    pub controller_compute_ns: Percentiles,
+    /// Recording sizes, and `run.mcap` scaled to one hour.
+    pub mcap_bytes: u64,
+    pub trajectory_csv_bytes: u64,
+    pub mcap_bytes_per_hour: f64,
+    /// Every process exited 0 and the run is complete.
+    pub ok: bool,
+}

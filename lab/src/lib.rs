@@ -18,6 +18,7 @@ pub mod loop_analysis;
 pub mod paper;
 pub mod plot;
 pub mod recover;
+pub mod soak;
 pub mod spectrum;
 pub mod trio;
 

@@ -69,6 +69,23 @@ enum Cmd {
     /// The config with every --set applied and checked (comments kept): written
     /// to --out, printed, or some values shown with --get.
     Config(ConfigCmd),
+    /// The trio in realtime for about --minutes (reference.cycles forward and
+    /// back moves): deadline misses, lost telemetry, RSS, latencies; writes soak.json.
+    Soak {
+        #[arg(long)]
+        minutes: f64,
+        /// The experiment (its cycles, mode and prefix are set by the soak).
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// trajectory.csv and timing.csv keep every n-th sample (the MCAP keeps all).
+        #[arg(long, default_value_t = 10)]
+        csv_every: u64,
+        /// run.mcap keeps every n-th sample.
+        #[arg(long, default_value_t = 1)]
+        mcap_every: u64,
+        #[arg(long, default_value = "results/soak")]
+        out: PathBuf,
+    },
     /// Rebuild report.json (marked "complete": false) of a run whose supervisor
     /// died, from the trajectory.csv and timing.csv it streamed.
     Recover {
@@ -103,6 +120,13 @@ fn main() -> ExitCode {
         Cmd::Config(c) => config_command(&c),
         Cmd::Faults { scenario, out } => faults::main(&scenario, &out),
         Cmd::Recover { run } => recover(&run),
+        Cmd::Soak {
+            minutes,
+            config,
+            csv_every,
+            mcap_every,
+            out,
+        } => soak(minutes, &config, csv_every, mcap_every, &out),
     };
     conclude(PROGRAM, r)
 }
@@ -115,6 +139,40 @@ fn run(overrides: &Overrides, csv: Option<PathBuf>) -> CmdResult {
         rrr_common::cli::write_file(&path, &rrr_lab::to_csv(&run)).or_runtime()?;
     }
     println!("{}", serde_json::to_string_pretty(&s).unwrap_or_default());
+    Ok(())
+}
+
+fn soak(
+    minutes: f64,
+    config: &std::path::Path,
+    csv_every: u64,
+    mcap_every: u64,
+    out: &std::path::Path,
+) -> CmdResult {
+    use rrr_common::cli::Failure;
+    let bin = match std::env::var_os("RRR_BIN_DIR") {
+        Some(d) => PathBuf::from(d),
+        None => std::env::current_exe()
+            .ok()
+            .and_then(|e| e.parent().map(PathBuf::from))
+            .unwrap_or_default(),
+    };
+    if !(minutes > 0.0 && minutes <= 1440.0) {
+        return Err(Failure::bad_input(format!(
+            "--minutes {minutes}: must be > 0 and <= 1440"
+        )));
+    }
+    rrr_common::Config::load(config).or_bad_input()?;
+    let r = rrr_lab::soak::soak(&bin, config, minutes, csv_every, mcap_every, out).or_runtime()?;
+    let json = serde_json::to_string_pretty(&r).unwrap_or_default();
+    rrr_common::cli::write_file(&out.join("soak.json"), &json).or_runtime()?;
+    println!("{json}");
+    if !r.ok {
+        return Err(Failure::runtime(format!(
+            "the soak run failed: see the logs in {}",
+            out.display()
+        )));
+    }
     Ok(())
 }
 

@@ -146,6 +146,7 @@ impl Csv {
 /// The files of one run, written by the writer thread.
 struct Sinks {
     every: u64,
+    mcap_every: u64,
     trajectory: Option<Csv>,
     timing: Option<Csv>,
     mcap: Option<McapSink>,
@@ -155,7 +156,11 @@ struct Sinks {
 
 impl Sinks {
     fn write(&mut self, r: &Record) {
-        if let Some(m) = self.mcap.as_mut() {
+        let k = match r {
+            Record::Row { plant, .. } => plant.k,
+            Record::Controller(c) => c.k,
+        };
+        if let Some(m) = self.mcap.as_mut().filter(|_| k % self.mcap_every == 0) {
             m.write(r, self.ts);
         }
         let Record::Row { plant, ctrl } = r else {
@@ -238,7 +243,8 @@ impl Recorder {
             every: cfg.csv_every,
             trajectory: csv("trajectory.csv", &record::header()),
             timing: csv("timing.csv", TIMING_HEADER),
-            mcap: if cfg.mcap {
+            mcap_every: cfg.mcap_every,
+            mcap: if cfg.mcap_every > 0 {
                 Some(McapSink::create(&dir.join("run.mcap"))?)
             } else {
                 None

@@ -226,3 +226,54 @@ fn a_file_size_limit_is_reported_counted_and_survived() {
     assert!(rows > 0 && rows as u64 == r.recording.rows_written);
     assert!(contiguous_from_0(&ks(&trajectory(&dir))));
 }
+
+#[test]
+fn cycles_run_forward_and_back_deterministically_through_the_trio() {
+    let _g = serial();
+    let t = Trio::new("cycles", &[("cycles = 0 ", "cycles = 2 ")]);
+    let dir = t.run_ok("lockstep", "run");
+    let cfg = rrr_common::Config::load(&t.config).unwrap();
+    assert_eq!(cfg.samples(), 16_501);
+    let in_process = rrr_lab::to_csv(&rrr_lab::run(&cfg).unwrap());
+    assert!(
+        trajectory(&dir) == in_process,
+        "lockstep trio and in-process loop differ"
+    );
+    let r = report(&dir);
+    assert_eq!(r.run.samples, 16_501);
+    assert!(
+        r.sliding.all_inside(),
+        "every s_i inside S^rs on the way back too"
+    );
+}
+
+#[test]
+fn soak_smoke_run_writes_a_typed_soak_json() {
+    let _g = serial();
+    let out = std::env::temp_dir().join(format!("rrr-t{}-soak", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let root = rrr_lab::fixtures::default_config_path();
+    let root = root.parent().unwrap().parent().unwrap();
+    let res = rrr_lab::trio::run_bounded(
+        std::process::Command::new(root.join("scripts/soak.sh"))
+            .args(["--minutes", "0.15", "--out", out.to_str().unwrap()])
+            .env("RRR_BIN_DIR", rrr_lab::trio::bin_dir()),
+        "soak.sh",
+        LIMIT,
+    );
+    assert_success(&res, "soak.sh --minutes 0.15");
+    let s: rrr_common::report::SoakReport =
+        serde_json::from_str(&std::fs::read_to_string(out.join("soak.json")).unwrap()).unwrap();
+    assert!(s.ok);
+    assert_eq!(s.cycles, 1);
+    assert_eq!(s.samples, 8501);
+    assert_eq!(s.rss.len(), 3);
+    assert!(s
+        .rss
+        .iter()
+        .all(|p| p.start_kib > 0 && p.end_kib > 0 && p.max_kib >= p.end_kib));
+    assert_eq!(s.rtt_ns.count, 8501);
+    assert!(s.mcap_bytes > 0 && s.trajectory_csv_bytes > 0);
+    let bad = run_cli(root.join("scripts/soak.sh"), &["--minutes"]);
+    assert_eq!(bad.status.code(), Some(2));
+}
