@@ -373,6 +373,20 @@ pub struct SafetyConfig {
     pub miss_window: f64,
     /// Torque saturated for longer than this \[s\].
     pub saturation_time: f64,
+    /// What the controller does once a supervisor it heard from falls silent.
+    pub on_supervisor_loss: SupervisorLoss,
+    /// Heartbeat silence that counts as the supervisor's loss \[s\].
+    pub supervisor_silence: f64,
+}
+
+/// The controller's response to a lost supervisor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SupervisorLoss {
+    /// Carry on unsupervised (the plant counts the unsupervised ticks).
+    Continue,
+    /// Perform the controlled stop, as on a safe-stop command.
+    Stop,
 }
 
 /// What the supervisor records, and how often its writer thread flushes.
@@ -806,6 +820,11 @@ impl Config {
             sf.saturation_time.is_finite() && sf.saturation_time > 0.0,
             "safety.saturation_time",
             "must be > 0",
+        )?;
+        check(
+            sf.supervisor_silence.is_finite() && sf.supervisor_silence >= 2.0 * ts,
+            "safety.supervisor_silence",
+            "must be >= 2 Ts (the heartbeat comes every Ts)",
         )?;
         let r = &self.recording;
         check(

@@ -146,6 +146,9 @@ pub struct RecordingReport {
     /// The first sample k recorded (> 0: the supervisor attached mid-run and
     /// the run was supervised only from there).
     pub first_k: Option<u64>,
+    /// false: the supervisor attached mid-run (first_k > 0), so the run was
+    /// supervised, and is recorded, only from first_k on.
+    pub supervised_from_start: bool,
     /// The last sample k in `trajectory.csv`.
     pub last_k: Option<u64>,
     /// CSV rows written, and rows lost to a write error (disk full,

@@ -65,6 +65,16 @@ fn run(overrides: Overrides) -> CmdResult {
         s.stale,
         lp.loop_allocations()
     );
+    if let Some(k) = s.supervisor_lost_k {
+        eprintln!(
+            "{PROGRAM}: supervisor lost at k = {k} (no heartbeat for {} s): {}",
+            cfg.safety.supervisor_silence,
+            match cfg.safety.on_supervisor_loss {
+                rrr_common::config::SupervisorLoss::Stop => "controlled stop",
+                rrr_common::config::SupervisorLoss::Continue => "continuing unsupervised",
+            }
+        );
+    }
     match outcome {
         Outcome::Finished => {}
         Outcome::PeerAborted => eprintln!("{PROGRAM}: the plant stopped the run early"),

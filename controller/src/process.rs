@@ -8,7 +8,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::service::port_factory::PortFactory as _;
 
 use rrr_common::alloc;
-use rrr_common::config::{Config, WakeMode};
+use rrr_common::config::{Config, SupervisorLoss, WakeMode};
 use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns};
@@ -24,6 +24,8 @@ pub struct Stats {
     pub gaps: u64,
     pub stale: u64,
     pub last_k: Option<u64>,
+    /// k at which the supervisor's heartbeat was found lost.
+    pub supervisor_lost_k: Option<u64>,
 }
 
 pub struct ControllerLoop {
@@ -43,6 +45,10 @@ pub struct ControllerLoop {
     alloc_base: u64,
     armed: bool,
     pub stats: Stats,
+    on_loss: SupervisorLoss,
+    silence_ns: u64,
+    /// The latest heartbeat's time (0: never heard from a supervisor).
+    last_heartbeat_ns: u64,
 }
 
 impl ControllerLoop {
@@ -68,6 +74,9 @@ impl ControllerLoop {
             alloc_base: 0,
             armed: false,
             stats: Stats::default(),
+            on_loss: cfg.safety.on_supervisor_loss,
+            silence_ns: (cfg.safety.supervisor_silence * 1e9) as u64,
+            last_heartbeat_ns: 0,
         })
     }
 
@@ -98,14 +107,31 @@ impl ControllerLoop {
         Ok(outcome)
     }
 
-    /// A safe-stop command from the supervisor starts the controlled stop.
+    /// A safe-stop command from the supervisor starts the controlled stop;
+    /// so does its silence, with `safety.on_supervisor_loss = "stop"`.
     #[inline]
-    fn read_supervisor(&mut self, k: u64) {
+    fn read_supervisor(&mut self, k: u64, now_ns: u64) {
         while let Ok(Some(s)) = self.supervisor.receive() {
-            if s.payload().command == COMMAND_SAFE_STOP && self.controller.safe_stop().is_none() {
-                self.controller.begin_safe_stop(k);
-                self.mode = MODE_SAFE_STOP;
+            self.last_heartbeat_ns = self.last_heartbeat_ns.max(s.payload().heartbeat_ns);
+            if s.payload().command == COMMAND_SAFE_STOP {
+                self.safe_stop(k);
             }
+        }
+        let silent = self.last_heartbeat_ns != 0
+            && now_ns.saturating_sub(self.last_heartbeat_ns) > self.silence_ns;
+        if silent && self.stats.supervisor_lost_k.is_none() {
+            self.stats.supervisor_lost_k = Some(k);
+            if self.on_loss == SupervisorLoss::Stop {
+                self.safe_stop(k);
+            }
+        }
+    }
+
+    #[inline]
+    fn safe_stop(&mut self, k: u64) {
+        if self.controller.safe_stop().is_none() {
+            self.controller.begin_safe_stop(k);
+            self.mode = MODE_SAFE_STOP;
         }
     }
 
@@ -122,7 +148,7 @@ impl ControllerLoop {
             self.expected_k += 1;
             self.stats.gaps += 1;
         }
-        self.read_supervisor(m.k);
+        self.read_supervisor(m.k, recv_ns);
         let mut out = self.controller.step(m.k, &m.y);
         if let Some(stall_ns) = self.faults.stall_ns(m.k) {
             spin_until(recv_ns + stall_ns);

@@ -149,6 +149,7 @@ pub fn recover(dir: &Path) -> Result<Recovered, String> {
     report.complete = false;
     let r = &mut report.recording;
     r.last_k = mon.last_plant_k;
+    r.supervised_from_start = r.first_k == Some(0);
     r.rows_written = n as u64;
     r.csv_every = cfg.recording.csv_every;
     rrr_supervisor::outputs::write_report(dir, &report)?;

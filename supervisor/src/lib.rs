@@ -406,6 +406,7 @@ impl Monitor {
             complete: true,
             recording: rrr_common::report::RecordingReport {
                 first_k: self.first_k,
+                supervised_from_start: self.first_k == Some(0),
                 ..Default::default()
             },
             run: RunInfo {

@@ -58,6 +58,12 @@ pub fn summary(r: &Report, out: &Path) -> String {
             us(h.max)
         );
     }
+    if let Some(k) = r.recording.first_k.filter(|k| *k > 0) {
+        let _ = writeln!(
+            s,
+            "  attached mid-run: supervised and recorded from k = {k} only"
+        );
+    }
     let _ = writeln!(
         s,
         "  deadline misses {} (longest run {}), late commands {}, lost telemetry {}",
