@@ -473,28 +473,53 @@ fn nonneg3(v: &[f64; 3], field: &str) -> Result<(), ConfigError> {
     Ok(())
 }
 
+/// A TOML or serde error as a [`ConfigError`] that names the field: the
+/// table the error lies in, and the key (a missing or unknown field's name
+/// from the message, else the key on the error's line).
+fn toml_error(text: &str, e: &toml::de::Error) -> ConfigError {
+    let msg = e.message().trim_end();
+    let Some(span) = e.span() else {
+        return ConfigError::new("", format!("invalid config: {msg}"));
+    };
+    let before = &text[..span.start.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    // The table header may be where the span starts (a missing field's span is its table).
+    let line_end = text[before.len()..]
+        .find('\n')
+        .map_or(text.len(), |i| before.len() + i);
+    let table = text[..line_end]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|h| h.trim_matches(|c| c == '[' || c == ']').trim().to_string())
+        .unwrap_or_default();
+    let named = ["missing field `", "unknown field `"]
+        .iter()
+        .find_map(|p| msg.strip_prefix(p))
+        .and_then(|rest| rest.split('`').next())
+        .map(str::to_string);
+    let on_line = || {
+        let start = before.rfind('\n').map_or(0, |i| i + 1);
+        let l = text[start..].lines().next().unwrap_or("");
+        l.split_once('=')
+            .map(|(k, _)| k.trim().trim_matches('"').to_string())
+            .filter(|k| !k.is_empty() && !k.starts_with('['))
+    };
+    let key = named.or_else(on_line);
+    let field = match (table.is_empty(), key) {
+        (true, Some(k)) => k,
+        (false, Some(k)) => format!("{table}.{k}"),
+        (false, None) => table,
+        (true, None) => String::new(),
+    };
+    ConfigError::new(field, format!("is invalid: {msg} (line {line})"))
+}
+
 impl Config {
     /// Parse TOML text and check every rule.
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let cfg: Config = toml::from_str(text).map_err(|e| {
-            let msg = e.message().to_string();
-            let at = e
-                .span()
-                .map(|s| {
-                    let before = &text[..s.start.min(text.len())];
-                    let line = before.matches('\n').count() + 1;
-                    let table = before
-                        .lines()
-                        .rev()
-                        .map(str::trim)
-                        .find(|l| l.starts_with('['))
-                        .map(|h| format!(" in {h}"))
-                        .unwrap_or_default();
-                    format!(" (line {line}{table})")
-                })
-                .unwrap_or_default();
-            ConfigError::new("", format!("invalid config: {msg}{at}"))
-        })?;
+        let cfg: Config = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
         cfg.validate()?;
         Ok(cfg)
     }

@@ -6,7 +6,6 @@
 pub struct Lcg(pub u64);
 
 impl Lcg {
-    /// Uniform in [lo, hi).
     /// Three draws in [−a, a), in order: a random joint vector.
     pub fn symmetric3(&mut self, a: f64) -> [f64; 3] {
         [
@@ -16,6 +15,7 @@ impl Lcg {
         ]
     }
 
+    /// Uniform in [lo, hi).
     pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
         self.0 = self
             .0

@@ -259,11 +259,20 @@ fn a_link_inertia_must_be_positive_definite() {
 fn missing_unknown_and_mistyped_fields_are_named() {
     let t = default_text();
     let e = err(&set(&t, "plant.encoder", "seed", ""));
-    assert!(e.contains("missing field `seed`"), "{e}");
+    assert!(
+        e.contains("plant.encoder.seed is invalid: missing field `seed`"),
+        "{e}"
+    );
     let e = err(&t.replace("[plant.encoder]", "[plant.encoder]\ncolour = 3"));
-    assert!(e.contains("unknown field `colour`"), "{e}");
+    assert!(
+        e.contains("plant.encoder.colour is invalid: unknown field `colour`"),
+        "{e}"
+    );
     let e = err(&set(&t, "timing", "ts", "ts = \"fast\""));
-    assert!(e.contains("invalid config") && e.contains("line"), "{e}");
+    assert!(
+        e.contains("timing.ts is invalid") && e.contains("line"),
+        "{e}"
+    );
     let e = err(&set(&t, "controller", "law", "law = \"bang-bang\""));
     assert!(e.contains("bang-bang"), "{e}");
     let e = err(&set(&t, "reference", "start", "start = [0.0, 0.3]"));

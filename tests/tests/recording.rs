@@ -53,13 +53,19 @@ fn contiguous_from_0(k: &[u64]) -> bool {
     k.first() == Some(&0) && k.windows(2).all(|w| w[1] == w[0] + 1)
 }
 
-#[test]
-fn a_sigkilled_supervisor_leaves_whole_rows_a_readable_mcap_and_a_recoverable_report() {
-    let _g = serial();
-    let t = Trio::new("sigkill-sup", &[]);
+/// One SIGKILL of the supervisor `after_ms` into a realtime run, checked
+/// by every rule of the issue; the figures of the closing note's table.
+struct Kill {
+    after_ms: u64,
+    rows: usize,
+    expected: u64,
+    gap_ms: f64,
+    mcap_messages: usize,
+}
+
+fn kill_supervisor_once(name: &str, after_ms: u64) -> Kill {
+    let t = Trio::new(name, &[]);
     let dir = t.out("run");
-    // Kill moments spread over the run (seeded by the pid: any moment must do).
-    let after_ms = 600 + (std::process::id() as u64 * 7919) % 3000;
     let mut trio = t.start("realtime", &dir, &[]);
     std::thread::sleep(Duration::from_millis(after_ms));
     let kill_ns = now_ns();
@@ -87,17 +93,14 @@ fn a_sigkilled_supervisor_leaves_whole_rows_a_readable_mcap_and_a_recoverable_re
     // before the kill; the bound is loose on purpose, the closing note gives
     // the measured gap.
     let timing = std::fs::read_to_string(dir.join("timing.csv")).unwrap();
-    let last_tick: u64 = timing
-        .lines()
-        .last()
-        .unwrap()
-        .split(',')
-        .nth(1)
-        .unwrap()
-        .parse()
-        .unwrap();
+    let tick = |l: &str| -> u64 { l.split(',').nth(1).unwrap().parse().unwrap() };
+    let mut lines = timing.lines().skip(1);
+    let first_tick = tick(lines.next().unwrap());
+    let last_tick = tick(timing.lines().last().unwrap());
     let gap_ms = (kill_ns as f64 - last_tick as f64) / 1e6;
-    eprintln!("killed at {after_ms} ms: {rows} rows, the last tick {gap_ms:.1} ms before the kill");
+    // The samples the plant had started by the kill (k = 0 at the first tick).
+    let ts_ns = 1e6;
+    let expected = ((kill_ns.saturating_sub(first_tick)) as f64 / ts_ns).floor() as u64 + 1;
     assert!(
         gap_ms < 1000.0,
         "the record ends {gap_ms:.1} ms before the kill"
@@ -130,6 +133,50 @@ fn a_sigkilled_supervisor_leaves_whole_rows_a_readable_mcap_and_a_recoverable_re
     // A second recover refuses: the run now has a report.
     let again = run_cli(bin("rrr-lab"), &["recover", "--run", dir.to_str().unwrap()]);
     assert_eq!(again.status.code(), Some(2));
+    Kill {
+        after_ms,
+        rows,
+        expected,
+        gap_ms,
+        mcap_messages: mk.len(),
+    }
+}
+
+#[test]
+fn a_sigkilled_supervisor_leaves_whole_rows_a_readable_mcap_and_a_recoverable_report() {
+    let _g = serial();
+    // Kill moments spread over the run (seeded by the pid: any moment must do).
+    let after_ms = 600 + (std::process::id() as u64 * 7919) % 3000;
+    let kill = kill_supervisor_once("sigkill-sup", after_ms);
+    eprintln!(
+        "killed at {after_ms} ms: {} rows of {} expected, the last tick {:.1} ms before the kill",
+        kill.rows, kill.expected, kill.gap_ms
+    );
+}
+
+/// The closing note's table: 10 SIGKILLs at random moments (run with
+/// `--ignored --nocapture`; every kill is checked as above).
+#[test]
+#[ignore]
+fn ten_sigkills_of_the_supervisor() {
+    let _g = serial();
+    let mut rng = rrr_common::lcg::Lcg(now_ns());
+    println!("| # | kill after | rows recovered | rows expected | missing | last tick before kill | MCAP plant messages (readable) |");
+    println!("|---|---|---|---|---|---|---|");
+    for i in 0..10 {
+        let after_ms = rng.uniform(200.0, 4600.0) as u64;
+        let k = kill_supervisor_once(&format!("sigkill-{i}"), after_ms);
+        println!(
+            "| {} | {} ms | {} | {} | {} | {:.1} ms | {} (yes) |",
+            i + 1,
+            k.after_ms,
+            k.rows,
+            k.expected,
+            k.expected as i64 - k.rows as i64,
+            k.gap_ms,
+            k.mcap_messages
+        );
+    }
 }
 
 #[test]
