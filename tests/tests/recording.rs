@@ -207,7 +207,7 @@ fn a_file_size_limit_is_reported_counted_and_survived() {
     // Frequent flushes, so that some of them fit under the limit.
     let t = Trio::new(
         "fsize",
-        &[("flush_interval = 0.1", "flush_interval = 0.01")],
+        &[("flush_interval = 0.05", "flush_interval = 0.01")],
     );
     let dir = t.out("run");
     std::fs::create_dir_all(&dir).unwrap();
