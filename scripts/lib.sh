@@ -19,3 +19,15 @@ die() {
 need() {
     [[ $# -ge 2 && -n "$2" ]] || die_usage "$1: needs a value"
 }
+
+# BIN: the directory of the four binaries, $RRR_BIN_DIR if set, else
+# target/release, built first.
+release_bins() {
+    if [[ -n "${RRR_BIN_DIR:-}" ]]; then
+        BIN="$RRR_BIN_DIR"
+    else
+        BIN=target/release
+        cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor -p rrr-lab \
+            || die "cargo build failed"
+    fi
+}

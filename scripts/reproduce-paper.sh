@@ -31,13 +31,7 @@ while [[ $# -gt 0 ]]; do
     esac
 done
 
-if [[ -n "${RRR_BIN_DIR:-}" ]]; then
-    BIN="$RRR_BIN_DIR"
-else
-    BIN=target/release
-    cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor -p rrr-lab \
-        || die "cargo build failed"
-fi
+release_bins
 for b in rrr-plant-sim rrr-controller rrr-supervisor rrr-lab; do
     [[ -x "$BIN/$b" ]] || die "$BIN/$b is not built"
 done

@@ -31,12 +31,6 @@ while [[ $# -gt 0 ]]; do
 done
 [[ -n "$MINUTES" ]] || die_usage "--minutes M is required"
 
-if [[ -n "${RRR_BIN_DIR:-}" ]]; then
-    BIN="$RRR_BIN_DIR"
-else
-    BIN=target/release
-    cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor -p rrr-lab \
-        || die "cargo build failed"
-fi
+release_bins
 RRR_BIN_DIR="$BIN" exec "$BIN/rrr-lab" soak --minutes "$MINUTES" --config "$CONFIG" \
     --csv-every "$CSV_EVERY" --mcap-every "$MCAP_EVERY" --out "$OUT"
