@@ -1,7 +1,8 @@
 //! Exactly one commander per prefix: the encoder, torque and supervisor
 //! services take one publisher each. A second controller or supervisor is
 //! refused with one line naming the holder; a SIGKILLed holder is
-//! reclaimed without manual cleanup.
+//! reclaimed without manual cleanup; the plant obeys only the torque
+//! publisher it paired with at the start of its run.
 
 use std::time::{Duration, Instant};
 
@@ -127,4 +128,33 @@ fn a_second_supervisor_is_refused() {
     assert_all_ok(&res, "the first supervisor's run");
     let r = report(&out);
     assert_eq!(r.run.samples, r.run.planned_samples);
+}
+
+#[test]
+fn a_controller_that_claims_mid_run_is_not_obeyed_by_the_plant() {
+    let _g = serial();
+    let t = Trio::new("foreign", &[]);
+    let out = t.out("run");
+    let mut trio = t.start("realtime", &out, &[]);
+    std::thread::sleep(Duration::from_millis(1500));
+    trio.controller.signal(libc::SIGKILL);
+    let _ = trio.controller.wait(LIMIT);
+    // It claims the dead one's torque service, but the plant paired with
+    // the first publisher at the start of the run.
+    let mut second = t.spawn("controller", &["--mode", "realtime"]);
+    let plant = trio.plant.finish(LIMIT);
+    let _ = second.finish(LIMIT);
+    let _ = trio.supervisor.finish(LIMIT);
+    assert_eq!(plant.1.code(), Some(0), "the plant ends its run: {}", plant.2);
+    let r = report(&out);
+    assert!(
+        r.faults.rejected_commands > 0,
+        "the second controller's commands were rejected: {:?}",
+        r.faults
+    );
+    assert!(
+        r.faults.watchdog_brake_k.is_some(),
+        "the plant braked, obeying nobody: {:?}",
+        r.faults
+    );
 }
