@@ -5,6 +5,7 @@
 #![forbid(unsafe_code)]
 
 pub mod live;
+pub mod mcap_file;
 pub mod outputs;
 pub mod process;
 pub mod recorder;

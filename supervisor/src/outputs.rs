@@ -2,9 +2,7 @@
 //! recordings that robotics and latency tools open: an MCAP file (Foxglove,
 //! `mcap` CLI) and HdrHistogram `.hgrm` percentile distributions.
 
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use rrr_common::report::Report;
@@ -12,6 +10,7 @@ use serde_json::json;
 
 use rrr_common::record::TrajectoryRow;
 
+use crate::mcap_file::McapFile;
 use crate::{Monitor, Record};
 
 /// What the end of a run adds to the streamed recordings: the `.hgrm`
@@ -288,7 +287,7 @@ fn finite(v: [f64; 3]) -> serde_json::Value {
 /// one flush interval. No message indexes: the chunk indexes locate time.
 pub struct McapSink {
     path: PathBuf,
-    w: Option<mcap::Writer<BufWriter<std::fs::File>>>,
+    w: Option<McapFile>,
     plant_ch: u16,
     ctrl_ch: u16,
     seq: [u32; 2],
@@ -298,20 +297,10 @@ pub struct McapSink {
 
 impl McapSink {
     pub fn create(path: &Path) -> Result<Self, String> {
-        let err = |e: mcap::McapError| format!("cannot write {}: {e}", path.display());
-        let file = std::fs::File::create(path)
-            .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
-        let mut w = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            .compression_threads(0)
-            .emit_message_indexes(false)
-            .create(BufWriter::with_capacity(1 << 18, file))
-            .map_err(err)?;
+        let err = |e: std::io::Error| format!("cannot write {}: {e}", path.display());
+        let mut w = McapFile::create(path).map_err(err)?;
         let mut channel = |name: &str, topic: &str, chan: Chan| {
-            let schema = w
-                .add_schema(name, "ros2msg", ros2msg_schema(chan).as_bytes())
-                .map_err(err)?;
-            w.add_channel(schema, topic, "cdr", &BTreeMap::new())
+            w.add_channel(name, "ros2msg", ros2msg_schema(chan).as_bytes(), topic, "cdr")
                 .map_err(err)
         };
         let plant_ch = channel("rrr/msg/PlantTelemetry", "/rrr/plant", Chan::Plant)?;
@@ -331,21 +320,15 @@ impl McapSink {
         })
     }
 
-    fn fail(&mut self, e: mcap::McapError) {
-        let cause = match std::error::Error::source(&e) {
-            Some(io) => io.to_string(),
-            None => e.to_string(),
-        };
+    fn fail(&mut self, e: std::io::Error) {
         let msg = format!(
-            "cannot write {}: {cause}; its recording stops here, the supervision goes on",
+            "cannot write {}: {e}; its recording stops here, the supervision goes on",
             self.path.display()
         );
         eprintln!("{}: {msg}", crate::process::PROGRAM);
         self.error = Some(msg);
-        // Readers read it up to its last complete chunk.
-        if let Some(w) = self.w.take() {
-            std::mem::forget(w);
-        }
+        // The file keeps its whole chunks: readers read it up to the last.
+        self.w = None;
     }
 
     pub fn write(&mut self, r: &Record, ts: f64) {
@@ -378,17 +361,9 @@ impl McapSink {
                 (self.ctrl_ch, 1, c.k, c.send_ns, msg, Chan::Controller)
             }
         };
-        let header = mcap::records::MessageHeader {
-            channel_id,
-            sequence: self.seq[seq],
-            log_time: k * ts_ns,
-            publish_time,
-        };
-        self.seq[seq] += 1;
         encode_cdr(chan, &msg, &mut self.buf);
-        if let Err(e) = w.write_to_known_channel(&header, &self.buf) {
-            self.fail(e);
-        }
+        w.message(channel_id, self.seq[seq], k * ts_ns, publish_time, &self.buf);
+        self.seq[seq] += 1;
     }
 
     /// Close the current chunk and push it to the file.
@@ -400,7 +375,7 @@ impl McapSink {
 
     /// Write the summary; the first error, if any.
     pub fn finish(mut self) -> Option<String> {
-        if let Some(Err(e)) = self.w.as_mut().map(|w| w.finish().map(|_| ())) {
+        if let Some(Err(e)) = self.w.take().map(McapFile::finish) {
             self.fail(e);
         }
         self.error.take()

@@ -140,11 +140,17 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
         assert_eq!(sorted, sent, "{}", m.channel.topic);
         *per_channel.entry(m.channel.topic.clone()).or_default() += 1;
     }
+    // The summary indexes every chunk and counts every message.
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    assert!(!summary.chunk_indexes.is_empty());
     assert!(summary
         .chunk_indexes
         .iter()
         .all(|c| c.compression == "zstd"));
+    let stats = summary.stats.as_ref().unwrap();
+    assert_eq!(stats.message_count, 2 * n as u64);
+    assert_eq!(stats.chunk_count as usize, summary.chunk_indexes.len());
+    assert!(!dir.join(".run.mcap.index").exists());
     assert_eq!(per_channel.len(), 2, "{per_channel:?}");
     assert_eq!(per_channel["/rrr/plant"], n);
     assert_eq!(per_channel["/rrr/controller"], n);

@@ -1,0 +1,367 @@
+//! A streaming MCAP writer whose memory does not grow with the run.
+//!
+//! The `mcap` crate's writer keeps every chunk's index in memory until the
+//! summary is written (about 130 B a chunk: 10 MB an hour at 20 chunks a
+//! second). Here each chunk's index goes to a side file as the chunk is
+//! written, and `finish` copies that file into the summary. Each chunk is
+//! one `write` of one zstd-compressed chunk record, so a killed writer
+//! leaves a file that readers read up to its last complete chunk; a failed
+//! write is cut back to the last whole chunk. Records follow the MCAP
+//! specification (<https://mcap.dev/spec>), little-endian, CRCs 0 ("not
+//! computed").
+
+use std::fs::File;
+use std::io::{Seek as _, SeekFrom, Write as _};
+use std::path::{Path, PathBuf};
+
+const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+const OP_HEADER: u8 = 0x01;
+const OP_FOOTER: u8 = 0x02;
+const OP_SCHEMA: u8 = 0x03;
+const OP_CHANNEL: u8 = 0x04;
+const OP_MESSAGE: u8 = 0x05;
+const OP_CHUNK: u8 = 0x06;
+const OP_CHUNK_INDEX: u8 = 0x08;
+const OP_STATISTICS: u8 = 0x0B;
+const OP_DATA_END: u8 = 0x0F;
+/// Channels a file may have: the statistics stay fixed-size.
+pub const MAX_CHANNELS: usize = 8;
+const ZSTD_LEVEL: i32 = 3;
+
+fn u16le(b: &mut Vec<u8>, v: u16) {
+    b.extend_from_slice(&v.to_le_bytes());
+}
+fn u32le(b: &mut Vec<u8>, v: u32) {
+    b.extend_from_slice(&v.to_le_bytes());
+}
+fn u64le(b: &mut Vec<u8>, v: u64) {
+    b.extend_from_slice(&v.to_le_bytes());
+}
+fn string(b: &mut Vec<u8>, s: &str) {
+    u32le(b, s.len() as u32);
+    b.extend_from_slice(s.as_bytes());
+}
+
+/// Append one record: opcode, u64 length, body (written by `body`).
+fn record(b: &mut Vec<u8>, op: u8, body: impl FnOnce(&mut Vec<u8>)) {
+    b.push(op);
+    let at = b.len();
+    u64le(b, 0);
+    body(b);
+    let len = (b.len() - at - 8) as u64;
+    b[at..at + 8].copy_from_slice(&len.to_le_bytes());
+}
+
+/// The open chunk's bounds and what the summary's statistics count.
+#[derive(Default)]
+struct Counts {
+    messages: u64,
+    chunks: u32,
+    start: Option<u64>,
+    end: u64,
+    per_channel: [u64; MAX_CHANNELS],
+}
+
+pub struct McapFile {
+    path: PathBuf,
+    file: File,
+    index_path: PathBuf,
+    index: File,
+    /// Bytes of the file that hold whole records.
+    len: u64,
+    /// Schema and channel records, repeated in the summary.
+    defs: Vec<u8>,
+    channels: u16,
+    schemas: u16,
+    chunk: Vec<u8>,
+    chunk_bounds: Option<(u64, u64)>,
+    out: Vec<u8>,
+    compressor: zstd::bulk::Compressor<'static>,
+    counts: Counts,
+}
+
+impl McapFile {
+    /// Create `path` (and its chunk-index side file beside it) with the
+    /// header written.
+    pub fn create(path: &Path) -> std::io::Result<Self> {
+        let name = path.file_name().unwrap_or_default().to_string_lossy();
+        let index_path = path.with_file_name(format!(".{name}.index"));
+        let mut f = Self {
+            path: path.to_path_buf(),
+            file: File::create(path)?,
+            index: File::options()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(true)
+                .open(&index_path)?,
+            index_path,
+            len: 0,
+            defs: Vec::new(),
+            channels: 0,
+            schemas: 0,
+            chunk: Vec::with_capacity(1 << 16),
+            chunk_bounds: None,
+            out: Vec::with_capacity(1 << 16),
+            compressor: zstd::bulk::Compressor::new(ZSTD_LEVEL)?,
+            counts: Counts::default(),
+        };
+        let mut head = MAGIC.to_vec();
+        record(&mut head, OP_HEADER, |b| {
+            string(b, "");
+            string(b, "rrr-supervisor");
+        });
+        f.append(&head)?;
+        Ok(f)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Write whole records to the file, or cut it back to what it held.
+    fn append(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        match self.file.write_all(bytes) {
+            Ok(()) => {
+                self.len += bytes.len() as u64;
+                Ok(())
+            }
+            Err(e) => {
+                let _ = self.file.set_len(self.len);
+                Err(e)
+            }
+        }
+    }
+
+    /// A schema and a channel that uses it; the channel's id.
+    pub fn add_channel(
+        &mut self,
+        schema_name: &str,
+        schema_encoding: &str,
+        schema: &[u8],
+        topic: &str,
+        message_encoding: &str,
+    ) -> std::io::Result<u16> {
+        if self.channels as usize >= MAX_CHANNELS {
+            return Err(std::io::Error::other("more than 8 MCAP channels"));
+        }
+        self.schemas += 1;
+        let schema_id = self.schemas;
+        let channel_id = self.channels;
+        self.channels += 1;
+        let mut b = Vec::new();
+        record(&mut b, OP_SCHEMA, |b| {
+            u16le(b, schema_id);
+            string(b, schema_name);
+            string(b, schema_encoding);
+            u32le(b, schema.len() as u32);
+            b.extend_from_slice(schema);
+        });
+        record(&mut b, OP_CHANNEL, |b| {
+            u16le(b, channel_id);
+            u16le(b, schema_id);
+            string(b, topic);
+            string(b, message_encoding);
+            u32le(b, 0);
+        });
+        self.append(&b)?;
+        self.defs.extend_from_slice(&b);
+        Ok(channel_id)
+    }
+
+    /// One message into the open chunk.
+    pub fn message(
+        &mut self,
+        channel_id: u16,
+        sequence: u32,
+        log_time: u64,
+        publish_time: u64,
+        data: &[u8],
+    ) {
+        record(&mut self.chunk, OP_MESSAGE, |b| {
+            u16le(b, channel_id);
+            u32le(b, sequence);
+            u64le(b, log_time);
+            u64le(b, publish_time);
+            b.extend_from_slice(data);
+        });
+        self.chunk_bounds = Some(match self.chunk_bounds {
+            None => (log_time, log_time),
+            Some((s, e)) => (s.min(log_time), e.max(log_time)),
+        });
+        let c = &mut self.counts;
+        c.messages += 1;
+        c.start = Some(c.start.map_or(log_time, |s| s.min(log_time)));
+        c.end = c.end.max(log_time);
+        c.per_channel[channel_id as usize] += 1;
+    }
+
+    /// Close the open chunk: compress it, write it in one piece, and note
+    /// its index in the side file.
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        let Some((start, end)) = self.chunk_bounds.take() else {
+            return Ok(());
+        };
+        let compressed = self.compressor.compress(&self.chunk)?;
+        let mut out = std::mem::take(&mut self.out);
+        out.clear();
+        record(&mut out, OP_CHUNK, |b| {
+            u64le(b, start);
+            u64le(b, end);
+            u64le(b, self.chunk.len() as u64);
+            u32le(b, 0);
+            string(b, "zstd");
+            u64le(b, compressed.len() as u64);
+            b.extend_from_slice(&compressed);
+        });
+        let offset = self.len;
+        let written = self.append(&out);
+        let chunk_length = out.len() as u64;
+        self.out = out;
+        written?;
+        let mut idx = Vec::with_capacity(80);
+        record(&mut idx, OP_CHUNK_INDEX, |b| {
+            u64le(b, start);
+            u64le(b, end);
+            u64le(b, offset);
+            u64le(b, chunk_length);
+            u32le(b, 0);
+            u64le(b, 0);
+            string(b, "zstd");
+            u64le(b, compressed.len() as u64);
+            u64le(b, self.chunk.len() as u64);
+        });
+        self.index.write_all(&idx)?;
+        self.chunk.clear();
+        self.counts.chunks += 1;
+        Ok(())
+    }
+
+    /// The last chunk, the data end, the summary (schemas, channels,
+    /// statistics, chunk indexes) and the footer; the side file goes.
+    pub fn finish(mut self) -> std::io::Result<()> {
+        self.flush()?;
+        let mut tail = Vec::new();
+        record(&mut tail, OP_DATA_END, |b| u32le(b, 0));
+        let summary_start = self.len + tail.len() as u64;
+        tail.extend_from_slice(&self.defs);
+        let c = &self.counts;
+        record(&mut tail, OP_STATISTICS, |b| {
+            u64le(b, c.messages);
+            u16le(b, self.schemas);
+            u32le(b, self.channels as u32);
+            u32le(b, 0);
+            u32le(b, 0);
+            u32le(b, c.chunks);
+            u64le(b, c.start.unwrap_or(0));
+            u64le(b, c.end);
+            u32le(b, self.channels as u32 * 10);
+            for (id, n) in c.per_channel[..self.channels as usize].iter().enumerate() {
+                u16le(b, id as u16);
+                u64le(b, *n);
+            }
+        });
+        self.append(&tail)?;
+        self.index.seek(SeekFrom::Start(0))?;
+        let copied = std::io::copy(&mut self.index, &mut self.file);
+        match copied {
+            Ok(n) => self.len += n,
+            Err(e) => {
+                let _ = self.file.set_len(self.len);
+                return Err(e);
+            }
+        }
+        let mut foot = Vec::new();
+        record(&mut foot, OP_FOOTER, |b| {
+            u64le(b, summary_start);
+            u64le(b, 0);
+            u32le(b, 0);
+        });
+        foot.extend_from_slice(MAGIC);
+        self.append(&foot)?;
+        let _ = std::fs::remove_file(&self.index_path);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(path: &Path, chunks: u64, per_chunk: u64) -> McapFile {
+        let mut f = McapFile::create(path).unwrap();
+        let a = f
+            .add_channel("a/A", "ros2msg", b"uint64 k", "/a", "cdr")
+            .unwrap();
+        let b = f
+            .add_channel("b/B", "ros2msg", b"uint64 k", "/b", "cdr")
+            .unwrap();
+        for c in 0..chunks {
+            for i in 0..per_chunk {
+                let k = c * per_chunk + i;
+                f.message(a, k as u32, k * 1000, k, &k.to_le_bytes());
+                f.message(b, k as u32, k * 1000, k, &(k * 2).to_le_bytes());
+            }
+            f.flush().unwrap();
+        }
+        f
+    }
+
+    fn ks(bytes: &[u8], topic: &str) -> Vec<u64> {
+        mcap::MessageStream::new(bytes)
+            .unwrap()
+            .map_while(Result::ok)
+            .filter(|m| m.channel.topic == topic)
+            .map(|m| u64::from_le_bytes(m.data[..8].try_into().unwrap()))
+            .collect()
+    }
+
+    #[test]
+    fn the_reference_reader_reads_messages_summary_and_indexed_chunks() {
+        let dir = std::env::temp_dir().join(format!("rrr-mcapfile-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("full.mcap");
+        write(&path, 5, 40).finish().unwrap();
+        assert!(!dir.join(".full.mcap.index").exists());
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(ks(&bytes, "/a"), (0..200).collect::<Vec<_>>());
+        assert_eq!(
+            ks(&bytes, "/b"),
+            (0..200).map(|k| k * 2).collect::<Vec<_>>()
+        );
+        let s = mcap::Summary::read(&bytes).unwrap().unwrap();
+        let stats = s.stats.as_ref().unwrap();
+        assert_eq!(stats.message_count, 400);
+        assert_eq!(stats.chunk_count, 5);
+        assert_eq!(stats.channel_message_counts[&0], 200);
+        assert_eq!((stats.message_start_time, stats.message_end_time), (0, 199_000));
+        assert_eq!(s.channels.len(), 2);
+        assert_eq!(s.chunk_indexes.len(), 5);
+        // Seek to the third chunk through its index.
+        let idx = &s.chunk_indexes[2];
+        assert_eq!((idx.message_start_time, idx.compression.as_str()), (80_000, "zstd"));
+        let msgs: Vec<_> = s
+            .stream_chunk(&bytes, idx)
+            .unwrap()
+            .map(Result::unwrap)
+            .collect();
+        assert_eq!(msgs.len(), 80);
+        assert_eq!(msgs[0].log_time, 80_000);
+    }
+
+    #[test]
+    fn a_file_cut_anywhere_reads_up_to_its_last_complete_chunk() {
+        let dir = std::env::temp_dir().join(format!("rrr-mcapfile-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("cut.mcap");
+        let f = write(&path, 4, 25);
+        drop(f); // killed: no summary, no footer
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(ks(&bytes, "/a").len(), 100);
+        for cut in [bytes.len() - 1, bytes.len() - 200, bytes.len() / 2] {
+            let got = ks(&bytes[..cut], "/a");
+            assert!(!got.is_empty() && got.len() % 25 == 0, "{cut}: {}", got.len());
+            assert!(got.iter().enumerate().all(|(i, k)| *k == i as u64));
+        }
+    }
+}
