@@ -86,6 +86,8 @@ pub fn soak(
             started: Instant::now(),
         })
     };
+    // SIGINT or SIGTERM to the soak stops its children cleanly, not orphans them.
+    rrr_common::rt::install_termination_handler();
     let run_s = run_dir.to_string_lossy().to_string();
     let mut procs = vec![spawn("rrr-supervisor", &["--out", &run_s])?];
     std::thread::sleep(Duration::from_millis(200));
@@ -119,6 +121,24 @@ pub fn soak(
         }
         if elapsed >= next_minute {
             next_minute += 60.0;
+        }
+        if let Some(sig) = rrr_common::rt::termination_signal() {
+            for p in &procs {
+                rrr_common::rt::send_signal(p.child.id() as i32, libc::SIGTERM);
+            }
+            for p in &mut procs {
+                let asked = Instant::now();
+                while matches!(p.child.try_wait(), Ok(None)) {
+                    if asked.elapsed() > Duration::from_secs(10) {
+                        let _ = p.child.kill();
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+            }
+            return Err(format!(
+                "{sig}: the soak was stopped; its recordings in {} end where it stopped",
+                run_dir.display()
+            ));
         }
         if t0.elapsed() > limit {
             for p in &mut procs {

@@ -334,12 +334,18 @@ mod tests {
         assert_eq!(stats.message_count, 400);
         assert_eq!(stats.chunk_count, 5);
         assert_eq!(stats.channel_message_counts[&0], 200);
-        assert_eq!((stats.message_start_time, stats.message_end_time), (0, 199_000));
+        assert_eq!(
+            (stats.message_start_time, stats.message_end_time),
+            (0, 199_000)
+        );
         assert_eq!(s.channels.len(), 2);
         assert_eq!(s.chunk_indexes.len(), 5);
         // Seek to the third chunk through its index.
         let idx = &s.chunk_indexes[2];
-        assert_eq!((idx.message_start_time, idx.compression.as_str()), (80_000, "zstd"));
+        assert_eq!(
+            (idx.message_start_time, idx.compression.as_str()),
+            (80_000, "zstd")
+        );
         let msgs: Vec<_> = s
             .stream_chunk(&bytes, idx)
             .unwrap()
@@ -360,7 +366,11 @@ mod tests {
         assert_eq!(ks(&bytes, "/a").len(), 100);
         for cut in [bytes.len() - 1, bytes.len() - 200, bytes.len() / 2] {
             let got = ks(&bytes[..cut], "/a");
-            assert!(!got.is_empty() && got.len() % 25 == 0, "{cut}: {}", got.len());
+            assert!(
+                !got.is_empty() && got.len().is_multiple_of(25),
+                "{cut}: {}",
+                got.len()
+            );
             assert!(got.iter().enumerate().all(|(i, k)| *k == i as u64));
         }
     }

@@ -300,8 +300,14 @@ impl McapSink {
         let err = |e: std::io::Error| format!("cannot write {}: {e}", path.display());
         let mut w = McapFile::create(path).map_err(err)?;
         let mut channel = |name: &str, topic: &str, chan: Chan| {
-            w.add_channel(name, "ros2msg", ros2msg_schema(chan).as_bytes(), topic, "cdr")
-                .map_err(err)
+            w.add_channel(
+                name,
+                "ros2msg",
+                ros2msg_schema(chan).as_bytes(),
+                topic,
+                "cdr",
+            )
+            .map_err(err)
         };
         let plant_ch = channel("rrr/msg/PlantTelemetry", "/rrr/plant", Chan::Plant)?;
         let ctrl_ch = channel(
@@ -362,7 +368,13 @@ impl McapSink {
             }
         };
         encode_cdr(chan, &msg, &mut self.buf);
-        w.message(channel_id, self.seq[seq], k * ts_ns, publish_time, &self.buf);
+        w.message(
+            channel_id,
+            self.seq[seq],
+            k * ts_ns,
+            publish_time,
+            &self.buf,
+        );
         self.seq[seq] += 1;
     }
 

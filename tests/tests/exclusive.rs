@@ -145,7 +145,12 @@ fn a_controller_that_claims_mid_run_is_not_obeyed_by_the_plant() {
     let plant = trio.plant.finish(LIMIT);
     let _ = second.finish(LIMIT);
     let _ = trio.supervisor.finish(LIMIT);
-    assert_eq!(plant.1.code(), Some(0), "the plant ends its run: {}", plant.2);
+    assert_eq!(
+        plant.1.code(),
+        Some(0),
+        "the plant ends its run: {}",
+        plant.2
+    );
     let r = report(&out);
     assert!(
         r.faults.rejected_commands > 0,

@@ -294,15 +294,21 @@ fn cycles_run_forward_and_back_deterministically_through_the_trio() {
     );
 }
 
+/// A fresh output directory for `name`, and scripts/soak.sh.
+fn soak_paths(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let out = std::env::temp_dir().join(format!("rrr-t{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let config = rrr_lab::fixtures::default_config_path();
+    let root = config.parent().unwrap().parent().unwrap();
+    (out, root.join("scripts/soak.sh"))
+}
+
 #[test]
 fn soak_smoke_run_writes_a_typed_soak_json() {
     let _g = serial();
-    let out = std::env::temp_dir().join(format!("rrr-t{}-soak", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let root = rrr_lab::fixtures::default_config_path();
-    let root = root.parent().unwrap().parent().unwrap();
+    let (out, soak_sh) = soak_paths("soak");
     let res = rrr_lab::trio::run_bounded(
-        std::process::Command::new(root.join("scripts/soak.sh"))
+        std::process::Command::new(&soak_sh)
             .args(["--minutes", "0.15", "--out", out.to_str().unwrap()])
             .env("RRR_BIN_DIR", rrr_lab::trio::bin_dir()),
         "soak.sh",
@@ -321,6 +327,37 @@ fn soak_smoke_run_writes_a_typed_soak_json() {
         .all(|p| p.start_kib > 0 && p.end_kib > 0 && p.max_kib >= p.end_kib));
     assert_eq!(s.rtt_ns.count, 8501);
     assert!(s.mcap_bytes > 0 && s.trajectory_csv_bytes > 0);
-    let bad = run_cli(root.join("scripts/soak.sh"), &["--minutes"]);
+    let bad = run_cli(&soak_sh, &["--minutes"]);
     assert_eq!(bad.status.code(), Some(2));
+}
+
+#[test]
+fn a_sigtermed_soak_stops_its_children_cleanly() {
+    let _g = serial();
+    let (out, soak_sh) = soak_paths("soak-term");
+    let mut soak = rrr_lab::trio::Proc {
+        name: "soak.sh".into(),
+        child: std::process::Command::new(&soak_sh)
+            .args(["--minutes", "1", "--out", out.to_str().unwrap()])
+            .env("RRR_BIN_DIR", rrr_lab::trio::bin_dir())
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    };
+    // Until the run records, then stop the soak (soak.sh execs rrr-lab).
+    let csv = out.join("run/trajectory.csv");
+    let t0 = std::time::Instant::now();
+    while std::fs::metadata(&csv).map_or(0, |m| m.len()) < 10_000 {
+        assert!(t0.elapsed() < LIMIT, "the soak never recorded");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    soak.signal(libc::SIGTERM);
+    let (_, st, err) = soak.finish(LIMIT);
+    assert_eq!(st.code(), Some(1), "{err}");
+    assert!(err.contains("SIGTERM: the soak was stopped"), "{err}");
+    // The supervisor was stopped, not orphaned: it wrote its report.
+    let r = report(&out.join("run"));
+    assert!(r.run.samples > 0 && r.run.samples < r.run.planned_samples);
 }
