@@ -325,7 +325,8 @@ fn soak_smoke_run_writes_a_typed_soak_json() {
         .rss
         .iter()
         .all(|p| p.start_kib > 0 && p.end_kib > 0 && p.max_kib >= p.end_kib));
-    assert_eq!(s.rtt_ns.count, 8501);
+    // A sample whose command missed its deadline has no round trip.
+    assert_eq!(s.rtt_ns.count, s.samples - s.deadline_misses);
     assert!(s.mcap_bytes > 0 && s.trajectory_csv_bytes > 0);
     let bad = run_cli(&soak_sh, &["--minutes"]);
     assert_eq!(bad.status.code(), Some(2));
