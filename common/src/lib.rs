@@ -24,6 +24,7 @@ pub mod report;
 pub mod robot;
 #[allow(unsafe_code)]
 pub mod rt;
+pub mod sidecar;
 #[allow(unsafe_code)]
 pub mod transport;
 

@@ -191,23 +191,8 @@ pub fn setup(program: &str, cfg: &RtConfig) -> RtStatus {
         }
     }
     if cfg.fifo_priority > 0 {
-        use thread_priority::unix::{
-            set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
-            ThreadSchedulePolicy,
-        };
-        use thread_priority::{ThreadPriority, ThreadPriorityValue};
         let prio = cfg.fifo_priority.clamp(1, 99) as u8;
-        let result = ThreadPriorityValue::try_from(prio)
-            .map_err(|e| format!("{e:?}"))
-            .and_then(|v| {
-                set_thread_priority_and_policy(
-                    thread_native_id(),
-                    ThreadPriority::Crossplatform(v),
-                    ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
-                )
-                .map_err(|e| format!("{e:?}"))
-            });
-        match result {
+        match set_fifo(prio) {
             Ok(()) => st.fifo_priority = Some(prio),
             Err(e) => st.warnings.push(format!(
                 "SCHED_FIFO {prio} not permitted ({e}): running with normal scheduling"
@@ -232,6 +217,40 @@ pub fn setup(program: &str, cfg: &RtConfig) -> RtStatus {
         eprintln!("{program}: warning: {w}");
     }
     st
+}
+
+fn set_fifo(prio: u8) -> Result<(), String> {
+    use thread_priority::unix::{
+        set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
+        ThreadSchedulePolicy,
+    };
+    use thread_priority::{ThreadPriority, ThreadPriorityValue};
+    ThreadPriorityValue::try_from(prio)
+        .map_err(|e| format!("{e:?}"))
+        .and_then(|v| {
+            set_thread_priority_and_policy(
+                thread_native_id(),
+                ThreadPriority::Crossplatform(v),
+                ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+            )
+            .map_err(|e| format!("{e:?}"))
+        })
+}
+
+/// A loop's best-effort thread: off the loop's core (in lockstep the loop
+/// and its peer keep that core busy), and at SCHED_FIFO 1 if the loop is
+/// real-time, above every normal process but below every loop. Silent
+/// where refused: the loop's own set-up already warned.
+pub fn setup_sidecar(loop_cfg: &RtConfig) {
+    let ids = core_affinity::get_core_ids().unwrap_or_default();
+    if loop_cfg.core >= 0 {
+        if let Some(other) = ids.into_iter().find(|c| c.id != loop_cfg.core as usize) {
+            core_affinity::set_for_current(other);
+        }
+    }
+    if loop_cfg.fifo_priority > 0 {
+        let _ = set_fifo(1);
+    }
 }
 
 /// Touch 512 KiB of stack so the loop never page-faults on it.

@@ -87,6 +87,7 @@ services!(
     encoder: "encoder", encoder_event: "encoder/event",
     torque: "torque", torque_event: "torque/event",
     telemetry_plant: "telemetry/plant", telemetry_controller: "telemetry/controller",
+    telemetry_event: "telemetry/event",
     supervisor: "supervisor",
 );
 
@@ -176,8 +177,8 @@ pub fn event(node: &Node<Svc>, name: &str) -> Result<EventFactory<Svc>, String> 
         node.service_builder(&sn)
             .event()
             .max_nodes(16)
-            .max_notifiers(4)
-            .max_listeners(4)
+            .max_notifiers(8)
+            .max_listeners(8)
             .open_or_create()
     })
 }
@@ -461,6 +462,9 @@ pub struct Services {
     pub torque_event: EventFactory<Svc>,
     pub telemetry_plant: PubSubFactory<Svc, PlantTelemetry, ()>,
     pub telemetry_controller: PubSubFactory<Svc, ControllerTelemetry, ()>,
+    /// Fired after telemetry is published, so that a bridge or a watcher
+    /// wakes on news instead of polling.
+    pub telemetry_event: EventFactory<Svc>,
     pub supervisor: PubSubFactory<Svc, SupervisorMsg, ()>,
     pub telemetry_buffer: usize,
 }
@@ -489,6 +493,7 @@ impl Services {
                 telemetry_buffer,
                 TELEMETRY_PUBLISHERS,
             )?,
+            telemetry_event: event(node, &names.telemetry_event())?,
             supervisor: pubsub(node, &names.supervisor(), CONTROL_BUFFER, EXCLUSIVE)?,
             names: names.clone(),
             telemetry_buffer,

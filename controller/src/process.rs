@@ -12,6 +12,7 @@ use rrr_common::config::{Config, SupervisorLoss, WakeMode};
 use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns};
+use rrr_common::sidecar::Sidecar;
 use rrr_common::transport::{self, Pub, Services, Sub, Svc, Waker, WATCHDOG};
 
 use crate::Controller;
@@ -36,8 +37,8 @@ pub struct ControllerLoop {
     inbox: Option<(Sub<EncoderMsg>, Listener<Svc>)>,
     torque: Pub<TorqueMsg>,
     torque_event: Notifier<Svc>,
-    telemetry: Pub<ControllerTelemetry>,
-    supervisor: Sub<SupervisorMsg>,
+    /// Publishes the telemetry and reads the supervisor, off the loop thread.
+    sidecar: Sidecar<ControllerTelemetry>,
     faults: FaultPlan,
     expected_k: u64,
     seq: u64,
@@ -47,8 +48,6 @@ pub struct ControllerLoop {
     pub stats: Stats,
     on_loss: SupervisorLoss,
     silence_ns: u64,
-    /// The latest heartbeat's time (0: never heard from a supervisor).
-    last_heartbeat_ns: u64,
 }
 
 impl ControllerLoop {
@@ -61,11 +60,12 @@ impl ControllerLoop {
             inbox: Some((ports.encoder, ports.encoder_event)),
             torque: ports.torque,
             torque_event: ports.torque_event,
-            telemetry: transport::publisher(
-                &services.telemetry_controller,
-                &services.names.telemetry_controller(),
+            sidecar: Sidecar::start(
+                &services.names,
+                "controller",
+                cfg.services.telemetry_buffer,
+                &cfg.rt.controller,
             )?,
-            supervisor: services.supervisor_subscriber()?,
             faults: FaultPlan::new(cfg),
             services,
             expected_k: 0,
@@ -76,7 +76,6 @@ impl ControllerLoop {
             stats: Stats::default(),
             on_loss: cfg.safety.on_supervisor_loss,
             silence_ns: (cfg.safety.supervisor_silence * 1e9) as u64,
-            last_heartbeat_ns: 0,
         })
     }
 
@@ -104,6 +103,7 @@ impl ControllerLoop {
             self.handle(m, recv_ns)
         });
         alloc::disarm();
+        self.sidecar.finish();
         Ok(outcome)
     }
 
@@ -111,14 +111,12 @@ impl ControllerLoop {
     /// so does its silence, with `safety.on_supervisor_loss = "stop"`.
     #[inline]
     fn read_supervisor(&mut self, k: u64, now_ns: u64) {
-        while let Ok(Some(s)) = self.supervisor.receive() {
-            self.last_heartbeat_ns = self.last_heartbeat_ns.max(s.payload().heartbeat_ns);
-            if s.payload().command == COMMAND_SAFE_STOP {
-                self.safe_stop(k);
-            }
+        let view = self.sidecar.supervisor();
+        if view.safe_stop_commanded() {
+            self.safe_stop(k);
         }
-        let silent = self.last_heartbeat_ns != 0
-            && now_ns.saturating_sub(self.last_heartbeat_ns) > self.silence_ns;
+        let heard = self.sidecar.supervisor().heard_ns();
+        let silent = heard != 0 && now_ns.saturating_sub(heard) > self.silence_ns;
         if silent && self.stats.supervisor_lost_k.is_none() {
             self.stats.supervisor_lost_k = Some(k);
             if self.on_loss == SupervisorLoss::Stop {
@@ -176,23 +174,20 @@ impl ControllerLoop {
         );
         let _ = self.torque_event.notify();
         self.seq += 1;
-        transport::send(
-            &self.telemetry,
-            ControllerTelemetry {
-                seq: self.seq,
-                k: m.k,
-                recv_ns,
-                send_ns,
-                wake_latency_ns: recv_ns.saturating_sub(m.publish_ns),
-                compute_ns,
-                signals: out.signals,
-                safe_stop_k: self.controller.safe_stop().map_or(-1, |s| s.k0 as i64),
-                gaps: self.stats.gaps,
-                loop_allocations: alloc::count() - self.alloc_base,
-                mode: self.mode,
-                flags: FLAG_MEASURED,
-            },
-        );
+        self.sidecar.push(ControllerTelemetry {
+            seq: self.seq,
+            k: m.k,
+            recv_ns,
+            send_ns,
+            wake_latency_ns: recv_ns.saturating_sub(m.publish_ns),
+            compute_ns,
+            signals: out.signals,
+            safe_stop_k: self.controller.safe_stop().map_or(-1, |s| s.k0 as i64),
+            gaps: self.stats.gaps,
+            loop_allocations: alloc::count() - self.alloc_base,
+            mode: self.mode,
+            flags: FLAG_MEASURED,
+        });
         self.expected_k = m.k + 1;
         self.stats.answered += 1;
         self.stats.last_k = Some(m.k);

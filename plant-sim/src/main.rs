@@ -83,6 +83,13 @@ fn run(overrides: Overrides) -> CmdResult {
 
     lp.finish(outcome, Duration::from_secs(2));
     let s = lp.stats();
+    let side = lp.sidecar_stats();
+    if side.dropped > 0 {
+        eprintln!(
+            "{PROGRAM}: {} telemetry messages dropped: the sidecar's queue was full",
+            side.dropped
+        );
+    }
     eprintln!(
         "{PROGRAM}: {} of {} samples ({}), {} deadline misses, {} late commands, {} loop allocations, max tick lateness {} us",
         s.ticks,

@@ -11,7 +11,8 @@ use rrr_common::config::{ClockMode, Config};
 use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
-use rrr_common::transport::{self, Liveness, PlantPorts, Pub, Services, Sub, Svc};
+use rrr_common::sidecar::{Sidecar, SidecarStats};
+use rrr_common::transport::{self, Liveness, PlantPorts, Services, Svc};
 use rrr_common::{alloc, Reference};
 
 use crate::gate::{self, CommandGate, Verdict};
@@ -50,14 +51,13 @@ pub struct PlantLoop {
     telemetry_buffer: u64,
     ports: PlantPorts,
     torque_fd: i32,
-    telemetry: Pub<PlantTelemetry>,
-    supervisor: Sub<SupervisorMsg>,
+    /// Publishes the telemetry and reads the supervisor, off the loop thread.
+    sidecar: Sidecar<PlantTelemetry>,
     services: Services,
     seq: u64,
-    ack_plant_k: i64,
-    last_heartbeat_ns: u64,
     alloc_base: u64,
     stats: Stats,
+    sidecar_stats: SidecarStats,
     /// The torque publisher paired with at start: the only one obeyed.
     paired: Option<iceoryx2::identifiers::UniquePublisherId>,
 }
@@ -78,17 +78,17 @@ impl PlantLoop {
             telemetry_buffer: cfg.services.telemetry_buffer as u64,
             torque_fd: transport::listener_fd(&ports.torque_event),
             ports,
-            telemetry: transport::publisher(
-                &services.telemetry_plant,
-                &services.names.telemetry_plant(),
+            sidecar: Sidecar::start(
+                &services.names,
+                "plant",
+                cfg.services.telemetry_buffer,
+                &cfg.rt.plant,
             )?,
-            supervisor: services.supervisor_subscriber()?,
             services,
             seq: 0,
-            ack_plant_k: -1,
-            last_heartbeat_ns: 0,
             alloc_base: 0,
             stats: Stats::default(),
+            sidecar_stats: SidecarStats::default(),
             paired: None,
         })
     }
@@ -106,12 +106,13 @@ impl PlantLoop {
     /// A subscriber is there, and (once running) its heartbeat is fresh: a
     /// SIGKILLed supervisor leaves its port behind until someone cleans up.
     fn supervisor_connected(&self) -> bool {
+        let heard = self.sidecar.supervisor().heard_ns();
         self.services
             .telemetry_plant
             .dynamic_config()
             .number_of_subscribers()
             > 0
-            && (self.last_heartbeat_ns == 0 || now_ns() - self.last_heartbeat_ns < 100_000_000)
+            && (heard == 0 || now_ns().saturating_sub(heard) < 100_000_000)
     }
 
     /// Wait for the controller (required) and the supervisor (optional).
@@ -254,30 +255,26 @@ impl PlantLoop {
             _ => (TorqueMsg::default(), 0),
         };
         self.seq += 1;
-        transport::send(
-            &self.telemetry,
-            PlantTelemetry {
-                tick_ns: ideal_ns,
-                tick_lateness_ns: lateness,
-                publish_ns,
-                cmd_recv_ns,
-                ctrl_recv_ns: c.recv_ns,
-                ctrl_send_ns: c.send_ns,
-                ctrl_compute_ns: c.compute_ns,
-                y: y.y,
-                q_r: [r.q[0], r.q[1], r.q[2]],
-                q,
-                qd,
-                tau_cmd: tau,
-                tau_applied: applied.tau,
-                saturated: applied.saturated.map(|s| s as u8),
-                _pad0: [0; 5],
-                ..self.telemetry_counters(k, flags)
-            },
-        );
+        self.sidecar.push(PlantTelemetry {
+            tick_ns: ideal_ns,
+            tick_lateness_ns: lateness,
+            publish_ns,
+            cmd_recv_ns,
+            ctrl_recv_ns: c.recv_ns,
+            ctrl_send_ns: c.send_ns,
+            ctrl_compute_ns: c.compute_ns,
+            y: y.y,
+            q_r: [r.q[0], r.q[1], r.q[2]],
+            q,
+            qd,
+            tau_cmd: tau,
+            tau_applied: applied.tau,
+            saturated: applied.saturated.map(|s| s as u8),
+            _pad0: [0; 5],
+            ..self.telemetry_counters(k, flags)
+        });
         self.stats.ticks = k + 1;
         self.stats.max_lateness_ns = self.stats.max_lateness_ns.max(lateness);
-        self.read_supervisor();
         if self.mode == ClockMode::Lockstep && supervised {
             self.await_supervisor_credit(k)?;
         }
@@ -332,34 +329,24 @@ impl PlantLoop {
         }
     }
 
-    #[inline]
-    fn read_supervisor(&mut self) {
-        while let Ok(Some(s)) = self.supervisor.receive() {
-            let m = s.payload();
-            self.ack_plant_k = m.ack_plant_k;
-            self.last_heartbeat_ns = now_ns();
-        }
-    }
-
     /// Lockstep backpressure: never run more than half a telemetry buffer
     /// ahead of what the supervisor acknowledged, so nothing overflows. A
     /// supervisor silent for 0.5 s no longer holds the loop back.
     fn await_supervisor_credit(&mut self, k: u64) -> Result<(), Outcome> {
         let limit = self.telemetry_buffer / 2;
         let mut waited = false;
-        while (k as i64 - self.ack_plant_k) as u64 > limit {
-            if self.last_heartbeat_ns == 0 {
-                self.last_heartbeat_ns = now_ns();
-            }
-            if now_ns() - self.last_heartbeat_ns > 500_000_000 || !self.supervisor_connected() {
+        let since = now_ns();
+        while (k as i64 - self.sidecar.supervisor().ack_plant_k()) as u64 > limit {
+            let heard = self.sidecar.supervisor().heard_ns().max(since);
+            if now_ns() - heard > 500_000_000 || !self.supervisor_connected() {
                 break;
             }
             if terminated() {
                 return Err(Outcome::Terminated);
             }
             waited = true;
+            self.sidecar.poke();
             sleep_until_ns(now_ns() + 100_000);
-            self.read_supervisor();
         }
         self.stats.supervisor_waits += waited as u64;
         Ok(())
@@ -386,20 +373,21 @@ impl PlantLoop {
         );
         let _ = self.ports.encoder_event.notify();
         self.seq += 1;
-        transport::send(
-            &self.telemetry,
-            PlantTelemetry {
-                ..self.telemetry_counters(k, flags)
-            },
-        );
+        self.sidecar.push(self.telemetry_counters(k, flags));
         let start = now_ns();
         while self.supervisor_connected()
-            && self.ack_plant_k < k as i64
+            && self.sidecar.supervisor().ack_plant_k() < k as i64
             && now_ns() - start < linger.as_nanos() as u64
         {
+            self.sidecar.poke();
             std::thread::sleep(Duration::from_millis(1));
-            self.read_supervisor();
         }
+        self.sidecar_stats = self.sidecar.finish();
+    }
+
+    /// The sidecar's account, once the run is finished.
+    pub fn sidecar_stats(&self) -> SidecarStats {
+        self.sidecar_stats
     }
 
     pub fn samples(&self) -> u64 {

@@ -79,4 +79,12 @@ fn a_supervisor_started_mid_run_attaches_and_records_from_the_current_k() {
     assert!(k.windows(2).all(|w| w[1] == w[0] + 1));
     assert_eq!(*k.last().unwrap(), r.run.planned_samples - 1);
     assert!(res[2].2.is_empty() || !res[2].2.contains("panicked"));
+    // A subscriber and a publisher joined mid-run: the sidecars took the
+    // connection updates, the loops allocated nothing.
+    assert_eq!(r.processes.plant.loop_allocations, 0, "{:?}", r.processes);
+    assert_eq!(
+        r.processes.controller.loop_allocations, 0,
+        "{:?}",
+        r.processes
+    );
 }

@@ -1,0 +1,245 @@
+//! The best-effort half of a loop process (copper-rs style): a thread of
+//! its own publishes the loop's telemetry and reads the supervisor.
+//!
+//! iceoryx2 updates a port's connections inside `send` and `receive`, and
+//! that allocates whenever a peer joins: a bridge, a late supervisor, a
+//! Python watcher. So the loop thread never touches a port whose peers can
+//! change mid-run. It hands telemetry over through a lock-free bounded
+//! queue and reads the supervisor's last word from atomics; the sidecar
+//! does the iceoryx2 work, allocations and all, off the critical path.
+
+use std::fmt::Debug;
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU32, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::thread::{JoinHandle, Thread};
+use std::time::Duration;
+
+use crossbeam_queue::ArrayQueue;
+use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+
+use crate::config::RtConfig;
+use crate::msg::{ControllerTelemetry, PlantTelemetry, SupervisorMsg, COMMAND_SAFE_STOP};
+use crate::rt::now_ns;
+use crate::transport::{self, Names, Services, Svc};
+
+/// A telemetry message and the service it goes out on.
+pub trait Telemetry: Debug + ZeroCopySend + Copy + Send + 'static {
+    fn factory(s: &Services) -> &PubSubFactory<Svc, Self, ()>;
+    fn service(n: &Names) -> String;
+}
+
+impl Telemetry for PlantTelemetry {
+    fn factory(s: &Services) -> &PubSubFactory<Svc, Self, ()> {
+        &s.telemetry_plant
+    }
+    fn service(n: &Names) -> String {
+        n.telemetry_plant()
+    }
+}
+
+impl Telemetry for ControllerTelemetry {
+    fn factory(s: &Services) -> &PubSubFactory<Svc, Self, ()> {
+        &s.telemetry_controller
+    }
+    fn service(n: &Names) -> String {
+        n.telemetry_controller()
+    }
+}
+
+/// The supervisor's last word, as the sidecar heard it.
+#[derive(Default)]
+pub struct SupervisorView {
+    /// Local receive time of the latest message (0: never heard): the
+    /// sender's clock is another host's when the supervisor is remote.
+    heard_ns: AtomicU64,
+    ack_plant_k: AtomicI64,
+    ack_controller_k: AtomicI64,
+    /// Latched: a safe stop once commanded stays commanded.
+    safe_stop: AtomicBool,
+    joint: AtomicU32,
+    received: AtomicU64,
+}
+
+impl SupervisorView {
+    fn take(&self, m: &SupervisorMsg, now: u64) {
+        self.ack_plant_k.store(m.ack_plant_k, Ordering::Relaxed);
+        self.ack_controller_k
+            .store(m.ack_controller_k, Ordering::Relaxed);
+        if m.command == COMMAND_SAFE_STOP {
+            self.joint.store(m.joint, Ordering::Relaxed);
+            self.safe_stop.store(true, Ordering::Relaxed);
+        }
+        self.received.fetch_add(1, Ordering::Relaxed);
+        self.heard_ns.store(now, Ordering::Release);
+    }
+    /// When the latest message arrived (0: never).
+    #[inline]
+    pub fn heard_ns(&self) -> u64 {
+        self.heard_ns.load(Ordering::Acquire)
+    }
+    #[inline]
+    pub fn ack_plant_k(&self) -> i64 {
+        if self.heard_ns() == 0 {
+            return -1;
+        }
+        self.ack_plant_k.load(Ordering::Relaxed)
+    }
+    #[inline]
+    pub fn safe_stop_commanded(&self) -> bool {
+        self.safe_stop.load(Ordering::Relaxed)
+    }
+    pub fn received(&self) -> u64 {
+        self.received.load(Ordering::Relaxed)
+    }
+}
+
+struct Shared {
+    view: SupervisorView,
+    stop: AtomicBool,
+    sent: AtomicU64,
+}
+
+/// What the sidecar did over the run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SidecarStats {
+    pub sent: u64,
+    /// Telemetry the loop could not hand over (queue full).
+    pub dropped: u64,
+}
+
+/// The loop's handle on its sidecar thread.
+pub struct Sidecar<T: Telemetry> {
+    queue: Arc<ArrayQueue<T>>,
+    shared: Arc<Shared>,
+    thread: Thread,
+    join: Option<JoinHandle<()>>,
+    dropped: u64,
+}
+
+/// The sidecar wakes at least this often to read the supervisor.
+const POLL: Duration = Duration::from_millis(1);
+
+impl<T: Telemetry> Sidecar<T> {
+    /// Start the sidecar of `role` on `names`: its own iceoryx2 node, the
+    /// telemetry publisher and the supervisor subscriber. Returns once
+    /// its ports exist, so that peers see them before the run begins.
+    pub fn start(
+        names: &Names,
+        role: &str,
+        telemetry_buffer: usize,
+        loop_rt: &RtConfig,
+    ) -> Result<Self, String> {
+        let queue = Arc::new(ArrayQueue::new(telemetry_buffer.max(64)));
+        let shared = Arc::new(Shared {
+            view: SupervisorView::default(),
+            stop: AtomicBool::new(false),
+            sent: AtomicU64::new(0),
+        });
+        let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<(), String>>(1);
+        let rt = loop_rt.clone();
+        let (q, s, names, who) = (
+            queue.clone(),
+            shared.clone(),
+            names.clone(),
+            role.to_string(),
+        );
+        let join = std::thread::Builder::new()
+            .name(format!("{role}-sidecar"))
+            .spawn(move || {
+                crate::rt::setup_sidecar(&rt);
+                let ports = (|| {
+                    let node = transport::node(&names, &format!("{who}/sidecar"))?;
+                    let services = Services::open(&node, &names, telemetry_buffer)?;
+                    let publisher =
+                        transport::publisher(T::factory(&services), &T::service(&names))?;
+                    let event =
+                        transport::notifier(&services.telemetry_event, &names.telemetry_event())?;
+                    let supervisor = services.supervisor_subscriber()?;
+                    Ok((node, services, publisher, event, supervisor))
+                })();
+                let (_node, _services, publisher, event, supervisor) = match ports {
+                    Ok(p) => {
+                        let _ = ready_tx.send(Ok(()));
+                        p
+                    }
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(e));
+                        return;
+                    }
+                };
+                loop {
+                    let stopping = s.stop.load(Ordering::Acquire);
+                    let mut sent = 0;
+                    while let Some(m) = q.pop() {
+                        sent += transport::send(&publisher, m) as u64;
+                    }
+                    if sent > 0 {
+                        s.sent.fetch_add(sent, Ordering::Relaxed);
+                        let _ = event.notify();
+                    }
+                    while let Some(m) = transport::take(&supervisor) {
+                        s.view.take(&m, now_ns());
+                    }
+                    if stopping {
+                        return;
+                    }
+                    std::thread::park_timeout(POLL);
+                }
+            })
+            .map_err(|e| format!("cannot start the {role} sidecar thread: {e}"))?;
+        let thread = join.thread().clone();
+        match ready_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(e),
+            Err(_) => return Err(format!("the {role} sidecar thread ended at start-up")),
+        }
+        Ok(Self {
+            queue,
+            shared,
+            thread,
+            join: Some(join),
+            dropped: 0,
+        })
+    }
+
+    /// Hand one message over and wake the sidecar: lock-free, no
+    /// allocation (a futex wake at most). A full queue drops and counts.
+    #[inline]
+    pub fn push(&mut self, m: T) {
+        if self.queue.push(m).is_err() {
+            self.dropped += 1;
+        }
+        self.thread.unpark();
+    }
+
+    /// Wake the sidecar to look at the supervisor now.
+    #[inline]
+    pub fn poke(&self) {
+        self.thread.unpark();
+    }
+
+    #[inline]
+    pub fn supervisor(&self) -> &SupervisorView {
+        &self.shared.view
+    }
+
+    /// Publish what is still queued, then end the thread.
+    pub fn finish(&mut self) -> SidecarStats {
+        self.shared.stop.store(true, Ordering::Release);
+        self.thread.unpark();
+        if let Some(j) = self.join.take() {
+            let _ = j.join();
+        }
+        SidecarStats {
+            sent: self.shared.sent.load(Ordering::Relaxed),
+            dropped: self.dropped,
+        }
+    }
+}
+
+impl<T: Telemetry> Drop for Sidecar<T> {
+    fn drop(&mut self) {
+        self.finish();
+    }
+}
