@@ -377,6 +377,10 @@ pub struct SafetyConfig {
     pub on_supervisor_loss: SupervisorLoss,
     /// Heartbeat silence that counts as the supervisor's loss \[s\].
     pub supervisor_silence: f64,
+    /// A remote supervisor (`rrr-supervisor run --remote`, over a bridge)
+    /// cannot see the loop's iceoryx2 nodes: telemetry silence this long
+    /// marks a gap (link or plant lost) \[s\].
+    pub remote_silence: f64,
 }
 
 /// The controller's response to a lost supervisor.
@@ -850,6 +854,11 @@ impl Config {
             sf.supervisor_silence.is_finite() && sf.supervisor_silence >= 2.0 * ts,
             "safety.supervisor_silence",
             "must be >= 2 Ts (the heartbeat comes every Ts)",
+        )?;
+        check(
+            sf.remote_silence.is_finite() && sf.remote_silence >= 10.0 * ts,
+            "safety.remote_silence",
+            "must be >= 10 Ts (telemetry crosses a network)",
         )?;
         let r = &self.recording;
         check(

@@ -107,6 +107,37 @@ pub struct Report {
     pub observer: ObserverReport,
     pub faults: FaultsReport,
     pub processes: Processes,
+    /// How the telemetry reached the supervisor.
+    #[serde(default)]
+    pub link: LinkReport,
+}
+
+/// The path from the loop to the supervisor: the same host's shared
+/// memory, or a bridge across a network (`--remote`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LinkReport {
+    pub remote: bool,
+    /// Plant telemetry age at the supervisor: y(k) published by the plant
+    /// to the sample received here (CLOCK_MONOTONIC of both: one host, or
+    /// two whose clocks agree) \[ns\].
+    pub telemetry_age_ns: Percentiles,
+    /// Plant and controller telemetry lost on the way (sequence gaps).
+    pub lost_telemetry: u64,
+    /// Silences longer than `safety.remote_silence` (remote only).
+    pub gaps: Vec<LinkGap>,
+    /// Watched from k = 0 to the end without a gap.
+    pub supervised_throughout: bool,
+}
+
+/// A silence of the plant's telemetry at a remote supervisor.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LinkGap {
+    /// The last plant k heard before the silence.
+    pub last_k: Option<u64>,
+    /// The first plant k heard after it (None: never resumed).
+    pub resumed_k: Option<u64>,
+    /// How long nothing came \[s\].
+    pub silence_s: f64,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -75,6 +75,28 @@ pub fn wait_readable_until(fd: i32, deadline_ns: u64) -> bool {
 }
 
 static TERMINATED: AtomicBool = AtomicBool::new(false);
+static OPERATOR_STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_operator_stop(_: libc::c_int) {
+    OPERATOR_STOP.store(true, Ordering::SeqCst);
+}
+
+/// SIGUSR1 is the operator's stop button (the supervisor's safe stop).
+pub fn install_operator_stop_handler() {
+    // SAFETY: the handler only stores to an atomic (async-signal-safe).
+    unsafe {
+        let mut sa: libc::sigaction = std::mem::zeroed();
+        sa.sa_sigaction = on_operator_stop as *const () as usize;
+        libc::sigemptyset(&mut sa.sa_mask);
+        sa.sa_flags = libc::SA_RESTART;
+        libc::sigaction(libc::SIGUSR1, &sa, std::ptr::null_mut());
+    }
+}
+
+/// Whether SIGUSR1 came since the last call.
+pub fn take_operator_stop() -> bool {
+    OPERATOR_STOP.swap(false, Ordering::SeqCst)
+}
 static SIGNAL: AtomicI32 = AtomicI32::new(0);
 
 extern "C" fn on_termination(sig: libc::c_int) {

@@ -88,7 +88,7 @@ services!(
     torque: "torque", torque_event: "torque/event",
     telemetry_plant: "telemetry/plant", telemetry_controller: "telemetry/controller",
     telemetry_event: "telemetry/event",
-    supervisor: "supervisor",
+    supervisor: "supervisor", supervisor_event: "supervisor/event",
 );
 
 /// A node for `role`, with iceoryx2's own signal handling off (the
@@ -430,6 +430,24 @@ pub fn sole_publisher<T: Debug + ZeroCopySend + Copy + 'static>(
     id
 }
 
+/// A message's bytes, as a bridge puts them on the wire (the link
+/// tunnel's frame payload: the iceoryx2 sample as it lies in memory).
+pub fn bytes_of<T: ZeroCopySend + Copy>(m: &T) -> &[u8] {
+    // SAFETY: every message is #[repr(C)] of integers and floats with
+    // explicit padding fields (msg.rs asserts its size), so all
+    // size_of::<T>() bytes are initialized.
+    unsafe { core::slice::from_raw_parts(m as *const T as *const u8, core::mem::size_of::<T>()) }
+}
+
+/// A message from wire bytes; None unless there are exactly size_of::<T>().
+pub fn from_bytes<T: ZeroCopySend + Copy>(b: &[u8]) -> Option<T> {
+    (b.len() == core::mem::size_of::<T>()).then(|| {
+        // SAFETY: the length matches, any bit pattern is a valid message
+        // (integers and floats only), and read_unaligned needs no alignment.
+        unsafe { core::ptr::read_unaligned(b.as_ptr() as *const T) }
+    })
+}
+
 /// The next sample by value; its slot goes back to the publisher at once.
 #[inline]
 pub fn take<T: Debug + ZeroCopySend + Copy + 'static>(s: &Sub<T>) -> Option<T> {
@@ -466,6 +484,8 @@ pub struct Services {
     /// wakes on news instead of polling.
     pub telemetry_event: EventFactory<Svc>,
     pub supervisor: PubSubFactory<Svc, SupervisorMsg, ()>,
+    /// Fired after each heartbeat, for a bridge to wake on.
+    pub supervisor_event: EventFactory<Svc>,
     pub telemetry_buffer: usize,
 }
 
@@ -495,6 +515,7 @@ impl Services {
             )?,
             telemetry_event: event(node, &names.telemetry_event())?,
             supervisor: pubsub(node, &names.supervisor(), CONTROL_BUFFER, EXCLUSIVE)?,
+            supervisor_event: event(node, &names.supervisor_event())?,
             names: names.clone(),
             telemetry_buffer,
         })

@@ -121,7 +121,10 @@ impl PlantLoop {
         rt::wait_for(&what, peer_timeout, "timing.peer_timeout", || {
             self.controller_connected()
         })?;
-        match rt::wait_until(supervisor_wait, || self.supervisor_connected()) {
+        // A heartbeat, not only a subscriber: over a bridge the subscriber
+        // is there before the link is, and k = 0 must not be sent into it.
+        let heard = || self.supervisor_connected() && self.sidecar.supervisor().heard_ns() != 0;
+        match rt::wait_until(supervisor_wait, heard) {
             Err(rt::Unready::Terminated) => {
                 Err("terminated while waiting for the supervisor".into())
             }

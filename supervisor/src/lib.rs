@@ -447,6 +447,7 @@ impl Monitor {
                 ..self.faults.clone()
             },
             processes: Processes { plant, controller },
+            link: Default::default(),
         }
     }
 }

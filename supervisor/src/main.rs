@@ -34,6 +34,10 @@ struct RunArgs {
     /// Live view: a terminal dashboard at ~10 Hz, or a status line per second when stdout is no terminal.
     #[arg(long)]
     live: bool,
+    /// The loop runs on another host, its telemetry comes over rrr-bridge:
+    /// liveness from telemetry silence (safety.remote_silence) only.
+    #[arg(long)]
+    remote: bool,
 }
 
 #[derive(Subcommand)]
@@ -59,6 +63,7 @@ fn run(args: RunArgs) -> CmdResult {
         overrides,
         out,
         live,
+        remote,
     } = args;
     let (cfg, node) = start_process(PROGRAM, &overrides, "supervisor")?;
     std::fs::create_dir_all(&out).map_err(|e| {
@@ -68,7 +73,11 @@ fn run(args: RunArgs) -> CmdResult {
         ))
     })?;
     let mut sup = SupervisorLoop::new(&cfg, &node).or_runtime()?;
+    if remote {
+        sup.set_remote(&cfg);
+    }
     rt::ignore_file_size_signal();
+    rt::install_operator_stop_handler();
     sup.record_to(&out, &cfg).or_runtime()?;
     let _rt = rt::setup(PROGRAM, &cfg.rt.supervisor);
     sup.open_live_view(live);

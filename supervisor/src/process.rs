@@ -5,16 +5,19 @@
 //! best-effort work around it.
 
 use iceoryx2::node::Node;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::service::port_factory::PortFactory as _;
 use rrr_common::msg::*;
-use rrr_common::report::{ControllerDetected, PeerState, ProcessReport, Report};
+use rrr_common::report::{
+    ControllerDetected, LinkGap, LinkReport, PeerState, ProcessReport, Report,
+};
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated};
 use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
 use rrr_common::Config;
 
 use crate::live::{LiveState, LiveView, RunState};
 use crate::recorder::Recorder;
-use crate::Monitor;
+use crate::{Latency, Monitor};
 
 pub const PROGRAM: &str = "rrr-supervisor";
 
@@ -54,6 +57,20 @@ pub struct SupervisorLoop {
     csv_every: u64,
     last_plant_ns: u64,
     last_ctrl_ns: u64,
+    heartbeat_event: Notifier<Svc>,
+    /// Over a bridge (`--remote`): the loop's nodes are not visible here.
+    remote: Option<Remote>,
+    /// y(k) published → received here.
+    telemetry_age: Latency,
+}
+
+/// A remote supervisor's view of the link: liveness from telemetry
+/// silence only, with a network's threshold.
+struct Remote {
+    silence_ns: u64,
+    gaps: Vec<LinkGap>,
+    /// A silence longer than `silence_ns`, not yet over.
+    open_gap: Option<usize>,
 }
 
 impl SupervisorLoop {
@@ -73,6 +90,8 @@ impl SupervisorLoop {
         )?;
         let plant_sub =
             transport::subscriber(&services.telemetry_plant, &names.telemetry_plant(), buffer)?;
+        let heartbeat_event =
+            transport::notifier(&services.supervisor_event, &names.supervisor_event())?;
         Ok(Self {
             names,
             services,
@@ -89,7 +108,20 @@ impl SupervisorLoop {
             csv_every: cfg.recording.csv_every,
             last_plant_ns: 0,
             last_ctrl_ns: 0,
+            heartbeat_event,
+            remote: None,
+            telemetry_age: Latency::default(),
         })
+    }
+
+    /// Watch over a bridge: liveness from telemetry silence only
+    /// (`safety.remote_silence`), never from iceoryx2's node list.
+    pub fn set_remote(&mut self, cfg: &Config) {
+        self.remote = Some(Remote {
+            silence_ns: (cfg.safety.remote_silence * 1e9) as u64,
+            gaps: Vec::new(),
+            open_gap: None,
+        });
     }
 
     /// Stream the recordings into `dir` from now on (writer thread).
@@ -111,11 +143,21 @@ impl SupervisorLoop {
     /// Wait until a plant publishes telemetry, at most `timing.peer_timeout`.
     /// Ok(false): terminated while waiting.
     pub fn wait_for_plant(&mut self) -> Result<bool, String> {
-        let (telemetry, view) = (&self.services.telemetry_plant, &mut self.view);
-        let (mon, state) = (&self.mon, &self.state);
+        let remote = self.remote.is_some();
         let waited = rt::wait_until(self.peer_timeout, || {
-            view.update(mon, state, now_ns(), false);
-            telemetry.dynamic_config().number_of_publishers() > 0
+            // The plant waits for a heartbeat before its k = 0.
+            self.send_heartbeat(now_ns());
+            self.view.update(&self.mon, &self.state, now_ns(), false);
+            if remote {
+                // The bridge's publisher is there before any plant is.
+                self.plant_sub.has_samples().unwrap_or(false)
+            } else {
+                self.services
+                    .telemetry_plant
+                    .dynamic_config()
+                    .number_of_publishers()
+                    > 0
+            }
         });
         match waited {
             Ok(()) => {
@@ -150,6 +192,11 @@ impl SupervisorLoop {
                 next = now; // we were stopped: do not try to catch up
             }
             self.drain(now);
+            if rt::take_operator_stop() {
+                let k = self.mon.last_plant_k.unwrap_or(0);
+                eprintln!("{PROGRAM}: operator stop (SIGUSR1) at k = {k}");
+                self.mon.trigger(k, "operator stop (SIGUSR1)", None);
+            }
             self.send_heartbeat(now);
             self.state.run = if self.mon.faults.safe_stop.is_some() {
                 RunState::SafeStopped
@@ -170,12 +217,62 @@ impl SupervisorLoop {
                 }
                 continue;
             }
-            if now - self.last_plant_ns > SILENCE_NS
-                && transport::liveness(&self.names, "plant") != Liveness::Alive
-            {
-                return End::PlantDead;
+            if let Some(end) = self.judge_plant(now) {
+                return end;
             }
             self.judge_controller(now);
+        }
+    }
+
+    /// Locally a silent plant whose node is gone is dead. Remotely a
+    /// silence is a gap (the link or the plant, nobody here can tell);
+    /// one longer than `timing.peer_timeout` ends the watch.
+    fn judge_plant(&mut self, now: u64) -> Option<End> {
+        let silent_ns = now - self.last_plant_ns;
+        let Some(remote) = self.remote.as_mut() else {
+            return (silent_ns > SILENCE_NS
+                && transport::liveness(&self.names, "plant") != Liveness::Alive)
+                .then_some(End::PlantDead);
+        };
+        match remote.open_gap {
+            None if silent_ns > remote.silence_ns => {
+                let last_k = self.mon.last_plant_k;
+                eprintln!(
+                    "{PROGRAM}: no telemetry for {:.0} ms after k = {last_k:?}: link or plant lost (remote)",
+                    silent_ns as f64 / 1e6
+                );
+                remote.gaps.push(LinkGap {
+                    last_k,
+                    resumed_k: None,
+                    silence_s: silent_ns as f64 / 1e9,
+                });
+                remote.open_gap = Some(remote.gaps.len() - 1);
+                self.state.plant = PeerState::Hung;
+            }
+            Some(i) => {
+                remote.gaps[i].silence_s = silent_ns as f64 / 1e9;
+                if silent_ns as f64 > self.peer_timeout * 1e9 {
+                    return Some(End::PlantDead);
+                }
+            }
+            None => {}
+        }
+        None
+    }
+
+    /// Telemetry came again after a gap.
+    fn resume(&mut self) {
+        if let Some(remote) = self.remote.as_mut() {
+            if let Some(i) = remote.open_gap.take() {
+                let g = &mut remote.gaps[i];
+                g.resumed_k = self.mon.last_plant_k;
+                eprintln!(
+                    "{PROGRAM}: telemetry resumed at k = {:?} after {:.0} ms",
+                    g.resumed_k,
+                    g.silence_s * 1e3
+                );
+                self.state.plant = PeerState::Alive;
+            }
         }
     }
 
@@ -216,16 +313,34 @@ impl SupervisorLoop {
             written.errors,
         );
         r.csv_every = self.csv_every;
+        let gaps = self
+            .remote
+            .as_ref()
+            .map(|r| r.gaps.clone())
+            .unwrap_or_default();
+        report.link = LinkReport {
+            remote: self.remote.is_some(),
+            telemetry_age_ns: self.telemetry_age.percentiles(),
+            lost_telemetry: report.faults.lost_telemetry,
+            supervised_throughout: report.recording.supervised_from_start && gaps.is_empty(),
+            gaps,
+        };
         report
     }
 
     /// Both streams in turn, so that a backlog of one does not outrun the
     /// other and samples join (see [`Monitor::settle`]) without waiting.
     fn drain(&mut self, now: u64) {
+        let heard_before = self.last_plant_ns;
         loop {
             let mut any = false;
             if let Ok(Some(s)) = self.plant_sub.receive() {
-                self.mon.ingest_plant(s.payload());
+                let m = s.payload();
+                if m.publish_ns != 0 {
+                    self.telemetry_age
+                        .record(now_ns() as i64 - m.publish_ns as i64);
+                }
+                self.mon.ingest_plant(m);
                 self.last_plant_ns = now;
                 any = true;
             }
@@ -237,6 +352,9 @@ impl SupervisorLoop {
             if !any {
                 break;
             }
+        }
+        if self.last_plant_ns != heard_before {
+            self.resume();
         }
         match self.recorder.as_mut() {
             Some(r) => r.take(&mut self.mon.out),
@@ -273,6 +391,7 @@ impl SupervisorLoop {
                     .map_or(u32::MAX, |j| j as u32),
             },
         );
+        let _ = self.heartbeat_event.notify();
     }
 
     /// Dead or hung: the plant's ticks go on, the controller's telemetry
@@ -284,9 +403,13 @@ impl SupervisorLoop {
             && silent_ns > self.controller_silence_ns
             && self.mon.last_plant_k.is_some()
         {
-            let state = match transport::liveness(&self.names, "controller") {
-                Liveness::Alive => PeerState::Hung,
-                Liveness::Dead | Liveness::Absent => PeerState::Dead,
+            // Remotely the node list is not ours to read: silent is all we know.
+            let state = match self.remote {
+                Some(_) => PeerState::Hung,
+                None => match transport::liveness(&self.names, "controller") {
+                    Liveness::Alive => PeerState::Hung,
+                    Liveness::Dead | Liveness::Absent => PeerState::Dead,
+                },
             };
             if self.state.controller != state {
                 let k = self.mon.last_plant_k.unwrap_or(0);
