@@ -25,7 +25,11 @@
 pub mod impair;
 
 use std::fmt::Debug;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
+
+use zenoh::Wait;
 
 use iceoryx2::config::Config;
 use iceoryx2::port::listener::Listener;
@@ -116,6 +120,92 @@ pub struct BridgeReport {
     /// Time from taking a sample off iceoryx2 to handing it to zenoh,
     /// impairment included \[ns\] (out only).
     pub hold_ns: rrr_common::report::Percentiles,
+    /// Every frame that reached this side on any tunnel channel, by the
+    /// prefix's service it belongs to: the audit that encoder and torque
+    /// never cross, whatever bridge stands on the other side.
+    pub wire: Vec<WireCount>,
+}
+
+/// Frames seen on the wire for one service (or `unknown`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct WireCount {
+    pub service: String,
+    pub frames: u64,
+}
+
+/// Counts the frames of every channel key, resolved to the prefix's
+/// service names through their hashes (the key is
+/// `iox2/v1/channel/<service hash>/<fingerprint>`).
+struct WireAudit {
+    names: Vec<String>,
+    counts: Arc<Vec<AtomicU64>>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+impl WireAudit {
+    fn start(session: &zenoh::Session, names: &Names) -> Result<Self, String> {
+        let mut all = vec![
+            (names.encoder(), MessagingPattern::PublishSubscribe),
+            (names.torque(), MessagingPattern::PublishSubscribe),
+            (names.telemetry_plant(), MessagingPattern::PublishSubscribe),
+            (
+                names.telemetry_controller(),
+                MessagingPattern::PublishSubscribe,
+            ),
+            (names.supervisor(), MessagingPattern::PublishSubscribe),
+        ];
+        for e in [
+            names.encoder_event(),
+            names.torque_event(),
+            names.telemetry_event(),
+            names.supervisor_event(),
+        ] {
+            all.push((e, MessagingPattern::Event));
+        }
+        let mut service_names = Vec::new();
+        let mut hashes = Vec::new();
+        for (n, pattern) in all {
+            let d = descriptor(&n, pattern)?;
+            hashes.push(d.hash().as_str().to_string());
+            service_names.push(n);
+        }
+        service_names.push("unknown".into());
+        let counts: Arc<Vec<AtomicU64>> = Arc::new(
+            (0..service_names.len())
+                .map(|_| AtomicU64::new(0))
+                .collect(),
+        );
+        let (c, h) = (counts.clone(), hashes);
+        let subscriber = session
+            .declare_subscriber("iox2/v1/channel/**")
+            .callback(move |sample| {
+                let key = sample.key_expr().as_str();
+                let i = key
+                    .split('/')
+                    .nth(3)
+                    .and_then(|hash| h.iter().position(|x| x == hash))
+                    .unwrap_or(h.len());
+                c[i].fetch_add(1, Ordering::Relaxed);
+            })
+            .wait()
+            .map_err(|e| format!("cannot audit the wire: {e}"))?;
+        Ok(Self {
+            names: service_names,
+            counts,
+            _subscriber: subscriber,
+        })
+    }
+
+    fn counts(&self) -> Vec<WireCount> {
+        self.names
+            .iter()
+            .zip(self.counts.iter())
+            .map(|(n, c)| WireCount {
+                service: n.clone(),
+                frames: c.load(Ordering::Relaxed),
+            })
+            .collect()
+    }
 }
 
 /// A message type the bridge carries, with its descriptor as the tunnel
@@ -234,6 +324,7 @@ mod hdr {
 pub struct Bridge {
     side: Side,
     names: Names,
+    audit: WireAudit,
     /// The local event this side wakes on (news to send out).
     local_wake: Listener<Svc>,
     /// Signalled by the carrier when zenoh brings something.
@@ -278,8 +369,12 @@ impl Bridge {
         let services = Services::of(&node, &cfg.services)?;
         let buffer = cfg.services.telemetry_buffer;
         let zc = zenoh_config(&args.endpoint, args.scouting)?;
-        let mut carrier = ZenohCarrier::create(zc)
+        let session = zenoh::open(zc)
+            .wait()
             .map_err(|e| format!("cannot open the zenoh session on {:?}: {e}", args.endpoint))?;
+        let audit = WireAudit::start(&session, &names)?;
+        let mut carrier = ZenohCarrier::open(session)
+            .map_err(|e| format!("cannot start the link-tunnel carrier: {e}"))?;
 
         // The carrier signals arrivals through an in-process iceoryx2 event.
         let wake_node = NodeBuilder::new()
@@ -413,6 +508,7 @@ impl Bridge {
         Ok(Self {
             side: args.side,
             names,
+            audit,
             local_wake,
             remote_wake,
             _wake_node: wake_node,
@@ -477,7 +573,10 @@ impl Bridge {
 
     /// What it moved, per service.
     pub fn report(&self) -> BridgeReport {
-        self.fwd.report()
+        BridgeReport {
+            wire: self.audit.counts(),
+            ..self.fwd.report()
+        }
     }
 }
 

@@ -376,14 +376,21 @@ impl PlantLoop {
         );
         let _ = self.ports.encoder_event.notify();
         self.seq += 1;
-        self.sidecar.push(self.telemetry_counters(k, flags));
+        let end = self.telemetry_counters(k, flags);
+        self.sidecar.push(end);
         let start = now_ns();
+        let mut waited_ms = 0;
         while self.supervisor_connected()
             && self.sidecar.supervisor().ack_plant_k() < k as i64
             && now_ns() - start < linger.as_nanos() as u64
         {
             self.sidecar.poke();
             std::thread::sleep(Duration::from_millis(1));
+            waited_ms += 1;
+            // A lossy link may drop the marker: again, under the same seq.
+            if waited_ms % 100 == 0 {
+                self.sidecar.push(end);
+            }
         }
         self.sidecar_stats = self.sidecar.finish();
     }

@@ -1,0 +1,258 @@
+//! Two hosts on one machine (`scripts/run-split.sh`, root): the loop in the
+//! `robot` namespaces, the supervisor in `operator`'s, joined only by the
+//! two rrr-bridges over zenoh on a veth pair.
+
+use std::path::{Path, PathBuf};
+
+use rrr_bridge::BridgeReport;
+use rrr_common::report::{PeerState, Report};
+use rrr_lab::fixtures::{default_config, repo_root};
+use rrr_lab::trio::{assert_success, bin_dir, run_bounded, serial, trajectory, LIMIT};
+use rrr_lab::{run, to_csv};
+
+/// `run-split.sh` with `args` into a fresh directory of its own.
+fn split(name: &str, args: &[&str]) -> (PathBuf, String) {
+    let out = std::env::temp_dir().join(format!("rrr-split-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let res = run_bounded(
+        std::process::Command::new(repo_root().join("scripts/run-split.sh"))
+            .args(["--out", out.to_str().unwrap(), "--prefix"])
+            .arg(format!("sp{}{name}", std::process::id()))
+            .args(args)
+            .env("RRR_BIN_DIR", bin_dir()),
+        "run-split.sh",
+        LIMIT,
+    );
+    assert_success(&res, &format!("run-split.sh {args:?}"));
+    let stderr = String::from_utf8_lossy(&res.stderr).into_owned();
+    (out, stderr)
+}
+
+fn bridge(dir: &Path, side: &str) -> BridgeReport {
+    let p = dir.join(format!("bridge-{side}.json"));
+    serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap()
+}
+
+/// Frames of `service` (a leaf under the prefix) in a bridge report.
+fn frames(b: &BridgeReport, leaf: &str, direction: &str) -> u64 {
+    b.services
+        .iter()
+        .find(|s| s.service.ends_with(&format!("/{leaf}")) && s.direction == direction)
+        .unwrap_or_else(|| panic!("no {direction} {leaf} in {:?}", b.services))
+        .frames
+}
+
+fn frames_dropped(b: &BridgeReport, leaf: &str) -> u64 {
+    b.services
+        .iter()
+        .find(|s| s.service.ends_with(&format!("/{leaf}")) && s.direction == "out")
+        .map_or(0, |s| s.impaired)
+}
+
+fn wire(b: &BridgeReport, leaf: &str) -> u64 {
+    b.wire
+        .iter()
+        .find(|w| w.service.ends_with(&format!("/{leaf}")) || w.service == leaf)
+        .unwrap_or_else(|| panic!("no {leaf} in {:?}", b.wire))
+        .frames
+}
+
+fn assert_loops_allocated_nothing(r: &Report) {
+    assert_eq!(r.processes.plant.loop_allocations, 0, "{:?}", r.processes);
+    assert_eq!(
+        r.processes.controller.loop_allocations, 0,
+        "{:?}",
+        r.processes
+    );
+}
+
+/// No impairment: the operator's report holds every k, the trajectory is
+/// the single-host one (in-process = lockstep = realtime trio, bit for
+/// bit), and nothing of the loop's own traffic crossed.
+#[test]
+fn over_a_clean_link_the_operator_sees_every_k_of_the_single_host_trajectory() {
+    let _g = serial();
+    let (out, _) = split("clean", &[]);
+    let r = Report::read(&out).unwrap();
+    let n = default_config().samples();
+    assert!(
+        r.link.remote && r.link.supervised_throughout,
+        "{:?}",
+        r.link
+    );
+    assert_eq!(r.run.samples, n);
+    assert_eq!(r.recording.first_k, Some(0));
+    assert_eq!(r.link.lost_telemetry, 0);
+    assert!(r.link.gaps.is_empty());
+    assert_eq!(r.link.telemetry_age_ns.count, n);
+    assert_eq!(r.processes.plant.exit, PeerState::EndOfRun);
+    assert_loops_allocated_nothing(&r);
+
+    let split_csv = trajectory(&out);
+    let reference = to_csv(&run(&default_config()).unwrap());
+    if r.timing.deadline_misses == 0 {
+        assert!(split_csv == reference, "the split run's trajectory differs");
+    } else {
+        // A miss changes what follows it: compare the rows before the first.
+        let first = split_csv
+            .lines()
+            .zip(reference.lines())
+            .position(|(a, b)| a != b)
+            .unwrap();
+        eprintln!(
+            "{} deadline misses; rows equal up to {first}",
+            r.timing.deadline_misses
+        );
+        assert!(first > 1);
+    }
+
+    let (robot, operator) = (bridge(&out, "robot"), bridge(&out, "operator"));
+    // k = 0 … n − 1 and the end-of-run marker.
+    assert_eq!(frames(&robot, "telemetry/plant", "out"), n + 1);
+    assert_eq!(frames(&operator, "telemetry/plant", "in"), n + 1);
+    // Heartbeats: all that arrived were published (the last few may still
+    // be on the way when the bridges stop after the run).
+    let (sent, got) = (
+        frames(&operator, "supervisor", "out"),
+        frames(&robot, "supervisor", "in"),
+    );
+    assert!(got > 0 && got <= sent, "{got} of {sent} heartbeats");
+    // The wire audit: what reached each side, by service.
+    for b in [&robot, &operator] {
+        for leaf in [
+            "encoder",
+            "torque",
+            "encoder/event",
+            "torque/event",
+            "unknown",
+        ] {
+            assert_eq!(wire(b, leaf), 0, "{leaf} crossed: {:?}", b.wire);
+        }
+    }
+    assert_eq!(wire(&operator, "telemetry/plant"), n + 1);
+    assert_eq!(
+        wire(&robot, "supervisor"),
+        frames(&robot, "supervisor", "in")
+    );
+}
+
+/// Delay, jitter and loss on the link (rrr-bridge's own, no netem here),
+/// and the operator's stop button pressed 2 s in.
+#[test]
+fn an_impaired_link_loses_counted_telemetry_and_the_operators_stop_reaches_the_loop() {
+    let _g = serial();
+    let (out, stderr) = split(
+        "impaired",
+        &["--impair", "delay=5ms,jitter=1ms,loss=1%", "--stop-at", "2"],
+    );
+    let r = Report::read(&out).unwrap();
+    let n = default_config().samples();
+    // The loop waits on nothing across the network: no miss is caused
+    // (the trio's own tolerance for a loaded VM).
+    assert!(
+        (r.timing.deadline_misses as f64) < 0.01 * n as f64,
+        "{} deadline misses",
+        r.timing.deadline_misses
+    );
+    assert_loops_allocated_nothing(&r);
+    // Every lost sample is one the impairment dropped, and it is counted.
+    let robot = bridge(&out, "robot");
+    let dropped: u64 = robot.services.iter().map(|s| s.impaired).sum();
+    assert!(dropped > 0, "{:?}", robot.services);
+    // The plant sends its end-of-run marker again, under the same seq,
+    // until acknowledged: a dropped copy is no lost sample.
+    let resent = 2;
+    let lost = r.link.lost_telemetry;
+    assert!(
+        lost <= dropped && dropped - lost <= resent,
+        "lost {lost}, dropped {dropped}"
+    );
+    assert_eq!(r.faults.lost_telemetry, lost);
+    let plant_dropped = frames_dropped(&robot, "telemetry/plant");
+    assert!((n..=n + resent).contains(&(r.run.samples + plant_dropped)));
+
+    // The stop: commanded at the supervisor's k, begun by the controller
+    // within 50 ms plus the link's delay both ways (telemetry out, command
+    // back), jitter included.
+    assert!(stderr.contains("operator stop"), "{stderr}");
+    let cmd = r.faults.safe_stop.as_ref().expect("a safe stop");
+    assert!(cmd.reason.contains("operator stop"), "{cmd:?}");
+    let began = r
+        .faults
+        .controlled_stop_k
+        .expect("the controlled stop began");
+    let ts = r.run.ts;
+    let bound = ((0.050 + 2.0 * 0.006) / ts).ceil() as u64;
+    assert!(
+        began >= cmd.k && began - cmd.k <= bound,
+        "stop commanded at k = {}, begun at k = {began} (bound {bound} samples)",
+        cmd.k
+    );
+}
+
+/// The link cut for 0.5 s at 1.5 s: with "stop" the controller stops the
+/// robot on the silence; the operator reports the gap either way, and the
+/// run as supervised only in part.
+#[test]
+fn a_cut_link_is_a_supervisor_loss_on_the_robot_and_a_gap_at_the_operator() {
+    let _g = serial();
+    for policy in ["stop", "continue"] {
+        let set = format!("safety.on_supervisor_loss=\"{policy}\"");
+        let (out, _) = split(
+            &format!("cut{policy}"),
+            &["--cut-at", "1.5:0.5", "--set", &set],
+        );
+        let r = Report::read(&out).unwrap();
+        assert!(!r.link.supervised_throughout, "{policy}: {:?}", r.link);
+        assert_eq!(r.link.gaps.len(), 1, "{policy}: {:?}", r.link.gaps);
+        let g = &r.link.gaps[0];
+        assert!(
+            g.silence_s >= 0.2 && g.resumed_k.is_some(),
+            "{policy}: {g:?}"
+        );
+        assert!(r.link.lost_telemetry > 0);
+        assert_loops_allocated_nothing(&r);
+        let controller = std::fs::read_to_string(out.join("controller.log")).unwrap();
+        assert!(
+            controller.contains("supervisor lost at k"),
+            "{policy}: {controller}"
+        );
+        match policy {
+            "stop" => {
+                assert!(controller.contains("controlled stop"), "{controller}");
+                let k = r.faults.controlled_stop_k.expect("a controlled stop");
+                assert!(g.last_k.is_some_and(|last| k > last), "{g:?} {k}");
+            }
+            _ => {
+                assert!(
+                    controller.contains("continuing unsupervised"),
+                    "{controller}"
+                );
+                assert_eq!(r.faults.controlled_stop_k, None);
+            }
+        }
+        // The plant ran to its end either way.
+        assert_eq!(r.processes.plant.exit, PeerState::EndOfRun, "{policy}");
+    }
+}
+
+/// Bad flags: one line, exit 2, before any namespace exists.
+#[test]
+fn run_split_rejects_bad_flags_with_exit_2() {
+    for args in [
+        &["--robot-bridge", "ros"][..],
+        &["--cut-at", "soon"],
+        &["--bogus"],
+    ] {
+        let res = run_bounded(
+            std::process::Command::new(repo_root().join("scripts/run-split.sh"))
+                .args(args)
+                .env("RRR_BIN_DIR", bin_dir()),
+            "run-split.sh",
+            LIMIT,
+        );
+        assert_eq!(res.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&res.stderr);
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+    }
+}
