@@ -17,6 +17,14 @@ if ! command -v tmux >/dev/null 2>&1; then
     { "${SUDO[@]}" apt-get update -qq && "${SUDO[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq tmux; } >/dev/null \
         || die "cannot install tmux"
 fi
+# The interoperability test runs iceoryx2's own link tunnel (issue 13): built
+# once into target/iox2-tunnel from crates.io.
+TUNNEL=target/iox2-tunnel/bin/iox2-link-tunnel-zenoh
+if [[ ! -x "$TUNNEL" ]]; then
+    echo "$PROGRAM: installing iox2-link-tunnel-zenoh 0.10.0 for the interoperability test" >&2
+    cargo install --quiet --locked iceoryx2-integrations-zenoh-link-tunnel-cli --version 0.10.0 --root target/iox2-tunnel \
+        || die "cannot install iceoryx2-integrations-zenoh-link-tunnel-cli"
+fi
 cargo fmt --all -- --check || die "formatting differs from cargo fmt (run cargo fmt --all)"
 cargo clippy --release --workspace --all-targets -- -D warnings || die "clippy reports warnings"
 # The process-level tests launch every binary of the workspace (rrr-lab included),

@@ -12,6 +12,10 @@ use rrr_lab::{run, to_csv};
 
 /// `run-split.sh` with `args` into a fresh directory of its own.
 fn split(name: &str, args: &[&str]) -> (PathBuf, String) {
+    split_env(name, args, &[])
+}
+
+fn split_env(name: &str, args: &[&str], env: &[(&str, &Path)]) -> (PathBuf, String) {
     let out = std::env::temp_dir().join(format!("rrr-split-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let res = run_bounded(
@@ -19,6 +23,7 @@ fn split(name: &str, args: &[&str]) -> (PathBuf, String) {
             .args(["--out", out.to_str().unwrap(), "--prefix"])
             .arg(format!("sp{}{name}", std::process::id()))
             .args(args)
+            .envs(env.iter().copied())
             .env("RRR_BIN_DIR", bin_dir()),
         "run-split.sh",
         LIMIT,
@@ -254,5 +259,55 @@ fn run_split_rejects_bad_flags_with_exit_2() {
         assert_eq!(res.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&res.stderr);
         assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+    }
+}
+
+/// iceoryx2's own tool on the robot's side: the upstream
+/// `iox2-link-tunnel-zenoh` (installed by scripts/test.sh into
+/// target/iox2-tunnel) bridges the robot's services, rrr-bridge the
+/// operator's; the two speak the same link-tunnel wire.
+#[test]
+fn the_upstream_iox2_tunnel_on_the_robot_side_interoperates_with_rrr_bridge() {
+    let _g = serial();
+    let tunnel = std::env::var_os("IOX2_TUNNEL")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join("target/iox2-tunnel/bin/iox2-link-tunnel-zenoh"));
+    assert!(
+        tunnel.exists(),
+        "{} is missing: scripts/test.sh installs it (cargo install iceoryx2-integrations-zenoh-link-tunnel-cli --version 0.10.0 --root target/iox2-tunnel)",
+        tunnel.display()
+    );
+    let (out, _) = split_env(
+        "upstream",
+        &["--robot-bridge", "upstream"],
+        &[("IOX2_TUNNEL", &tunnel)],
+    );
+    let r = Report::read(&out).unwrap();
+    let n = default_config().samples();
+    assert!(r.link.remote, "{:?}", r.link);
+    // The upstream tunnel subscribes when it first discovers the services,
+    // woken by the first telemetry event: it may miss the first samples.
+    assert!(r.run.samples > n / 2, "{} of {n} samples", r.run.samples);
+    assert_eq!(r.processes.plant.exit, PeerState::EndOfRun);
+    assert_loops_allocated_nothing(&r);
+    // The supervisor's heartbeat went the other way through the upstream
+    // tunnel: the plant waited for it, and the controller never lost it.
+    let controller = std::fs::read_to_string(out.join("controller.log")).unwrap();
+    assert!(!controller.contains("supervisor lost"), "{controller}");
+    let operator = bridge(&out, "operator");
+    assert!(frames(&operator, "telemetry/plant", "in") >= r.run.samples);
+    for leaf in [
+        "encoder",
+        "torque",
+        "encoder/event",
+        "torque/event",
+        "unknown",
+    ] {
+        assert_eq!(
+            wire(&operator, leaf),
+            0,
+            "{leaf} crossed: {:?}",
+            operator.wire
+        );
     }
 }
