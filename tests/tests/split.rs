@@ -62,6 +62,19 @@ fn wire(b: &BridgeReport, leaf: &str) -> u64 {
         .frames
 }
 
+/// No frame of the loop's own services reached this side.
+fn assert_the_loop_stayed_home(b: &BridgeReport) {
+    for leaf in [
+        "encoder",
+        "torque",
+        "encoder/event",
+        "torque/event",
+        "unknown",
+    ] {
+        assert_eq!(wire(b, leaf), 0, "{leaf} crossed: {:?}", b.wire);
+    }
+}
+
 fn assert_loops_allocated_nothing(r: &Report) {
     assert_eq!(r.processes.plant.loop_allocations, 0, "{:?}", r.processes);
     assert_eq!(
@@ -123,17 +136,8 @@ fn over_a_clean_link_the_operator_sees_every_k_of_the_single_host_trajectory() {
     );
     assert!(got > 0 && got <= sent, "{got} of {sent} heartbeats");
     // The wire audit: what reached each side, by service.
-    for b in [&robot, &operator] {
-        for leaf in [
-            "encoder",
-            "torque",
-            "encoder/event",
-            "torque/event",
-            "unknown",
-        ] {
-            assert_eq!(wire(b, leaf), 0, "{leaf} crossed: {:?}", b.wire);
-        }
-    }
+    assert_the_loop_stayed_home(&robot);
+    assert_the_loop_stayed_home(&operator);
     assert_eq!(wire(&operator, "telemetry/plant"), n + 1);
     assert_eq!(
         wire(&robot, "supervisor"),
@@ -296,18 +300,5 @@ fn the_upstream_iox2_tunnel_on_the_robot_side_interoperates_with_rrr_bridge() {
     assert!(!controller.contains("supervisor lost"), "{controller}");
     let operator = bridge(&out, "operator");
     assert!(frames(&operator, "telemetry/plant", "in") >= r.run.samples);
-    for leaf in [
-        "encoder",
-        "torque",
-        "encoder/event",
-        "torque/event",
-        "unknown",
-    ] {
-        assert_eq!(
-            wire(&operator, leaf),
-            0,
-            "{leaf} crossed: {:?}",
-            operator.wire
-        );
-    }
+    assert_the_loop_stayed_home(&operator);
 }
