@@ -247,7 +247,7 @@ struct Inbound<T: Debug + ZeroCopySend + Copy + 'static> {
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Outbound<T> {
     /// Take what iceoryx2 holds into the impairer, then send what is due.
-    fn pump(&mut self, hold: &mut rrr_common::report::Percentiles, h: &mut hdr::Hist) -> bool {
+    fn pump(&mut self, h: &mut hdr::Hist) -> bool {
         let now = now_ns();
         let mut any = false;
         while let Some(m) = transport::take(&self.sub) {
@@ -271,7 +271,6 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outbound<T> {
             }
         }
         self.count.impaired = self.impairer.dropped;
-        *hold = h.percentiles();
         any
     }
 }
@@ -583,17 +582,15 @@ impl Bridge {
 impl Forwarders {
     /// One pass in both directions.
     fn pump(&mut self) {
-        let mut hold = self.report.hold_ns.clone();
         if let Some(o) = self.out_plant.as_mut() {
-            o.pump(&mut hold, &mut self.hold);
+            o.pump(&mut self.hold);
         }
         if let Some(o) = self.out_controller.as_mut() {
-            o.pump(&mut hold, &mut self.hold);
+            o.pump(&mut self.hold);
         }
         if let Some(o) = self.out_supervisor.as_mut() {
-            o.pump(&mut hold, &mut self.hold);
+            o.pump(&mut self.hold);
         }
-        self.report.hold_ns = hold;
         let mut telemetry = false;
         if let Some(i) = self.in_plant.as_mut() {
             telemetry |= i.pump();
@@ -621,6 +618,7 @@ impl Forwarders {
             self.in_supervisor.as_ref().map(|i| i.count.clone()),
         ];
         r.services = outs.into_iter().flatten().collect();
+        r.hold_ns = self.hold.percentiles();
         r
     }
 }

@@ -260,18 +260,16 @@ fn set_fifo(prio: u8) -> Result<(), String> {
 }
 
 /// A loop's best-effort thread: off the loop's core (in lockstep the loop
-/// and its peer keep that core busy), and at SCHED_FIFO 1 if the loop is
-/// real-time, above every normal process but below every loop. Silent
-/// where refused: the loop's own set-up already warned.
+/// and its peer keep that core busy), at normal priority. Not SCHED_FIFO:
+/// in lockstep a sidecar is woken faster than it parks, and a FIFO thread
+/// that never blocks starves its equals and the supervisor on that core.
+/// Silent where refused: the loop's own set-up already warned.
 pub fn setup_sidecar(loop_cfg: &RtConfig) {
     let ids = core_affinity::get_core_ids().unwrap_or_default();
     if loop_cfg.core >= 0 {
         if let Some(other) = ids.into_iter().find(|c| c.id != loop_cfg.core as usize) {
             core_affinity::set_for_current(other);
         }
-    }
-    if loop_cfg.fifo_priority > 0 {
-        let _ = set_fifo(1);
     }
 }
 

@@ -272,6 +272,9 @@ impl SupervisorLoop {
                     g.silence_s * 1e3
                 );
                 self.state.plant = PeerState::Alive;
+                // Both streams come back through the link, the controller's
+                // a moment after the plant's: its silence counts from now.
+                self.last_ctrl_ns = now_ns();
             }
         }
     }
