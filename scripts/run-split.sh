@@ -60,6 +60,12 @@ release_bins
 [[ -x "$BIN/rrr-bridge" ]] || { cargo build --release --quiet -p rrr-bridge || die "cargo build failed"; }
 # Bad flags or config: one line from the binaries, before anything starts.
 "$BIN/rrr-lab" config "${ARGS[@]}" --get timing.ts >/dev/null || exit $?
+# Heartbeats cross the network too: the robot's side judges its supervisor
+# lost by the network threshold (safety.remote_silence), unless --set says
+# otherwise.
+REMOTE_SILENCE=$("$BIN/rrr-lab" config "${ARGS[@]}" --get safety.remote_silence) || exit $?
+ROBOT_ARGS=(--config "$CONFIG" --prefix "$PREFIX" --mode realtime
+    --set "safety.supervisor_silence=$REMOTE_SILENCE" "${SETS[@]}")
 if [[ "$ROBOT_BRIDGE" == upstream ]]; then
     TUNNEL=${IOX2_TUNNEL:-$(command -v iox2-link-tunnel-zenoh || true)}
     [[ -x "$TUNNEL" ]] || die "--robot-bridge upstream: no iox2-link-tunnel-zenoh (cargo install iceoryx2-integrations-zenoh-link-tunnel-cli --version 0.10.0, or set IOX2_TUNNEL)"
@@ -127,9 +133,9 @@ start operator bridge-operator "$BIN/rrr-bridge" --side operator --connect "$END
 BRIDGE_O=${PIDS[-1]}
 start operator supervisor "$BIN/rrr-supervisor" run --remote "${ARGS[@]}" --out "$OUT" "${LIVE[@]}"
 SUP=${PIDS[-1]}
-start robot controller "$BIN/rrr-controller" run "${ARGS[@]}"
+start robot controller "$BIN/rrr-controller" run "${ROBOT_ARGS[@]}"
 CTL=${PIDS[-1]}
-start robot plant "$BIN/rrr-plant-sim" run "${ARGS[@]}"
+start robot plant "$BIN/rrr-plant-sim" run "${ROBOT_ARGS[@]}"
 PLANT=${PIDS[-1]}
 
 # The link and the operator act at times counted from the plant's start.

@@ -314,6 +314,13 @@ impl Monitor {
         self.settle(false);
     }
 
+    /// The plant's latest sample held τ(k−1): a deadline miss. A controller
+    /// whose torques still arrive is answering, whatever became of its
+    /// telemetry stream; only a silent controller whose torques stopped is hung.
+    pub fn torques_missing(&self) -> bool {
+        self.miss_run > 0
+    }
+
     pub fn ingest_controller(&mut self, m: &ControllerTelemetry) {
         self.faults.lost_controller_telemetry += Self::gap(&mut self.last_controller_seq, m.seq);
         self.controller_allocations = self.controller_allocations.max(m.loop_allocations);
@@ -449,5 +456,24 @@ impl Monitor {
             processes: Processes { plant, controller },
             link: Default::default(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn torques_are_missing_only_while_the_plant_holds_the_last_one() {
+        let mut mon = Monitor::new(&Config::paper());
+        let mut m = PlantTelemetry::default();
+        for (k, missed) in [(0, false), (1, true), (2, true), (3, false)] {
+            m.seq = k;
+            m.k = k;
+            m.flags = if missed { FLAG_DEADLINE_MISS } else { 0 };
+            mon.ingest_plant(&m);
+            assert_eq!(mon.torques_missing(), missed, "k = {k}");
+        }
+        assert_eq!(mon.longest_miss_run, 2);
     }
 }

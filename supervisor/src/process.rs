@@ -228,7 +228,7 @@ impl SupervisorLoop {
     /// silence is a gap (the link or the plant, nobody here can tell);
     /// one longer than `timing.peer_timeout` ends the watch.
     fn judge_plant(&mut self, now: u64) -> Option<End> {
-        let silent_ns = now - self.last_plant_ns;
+        let silent_ns = now.saturating_sub(self.last_plant_ns);
         let Some(remote) = self.remote.as_mut() else {
             return (silent_ns > SILENCE_NS
                 && transport::liveness(&self.names, "plant") != Liveness::Alive)
@@ -261,7 +261,7 @@ impl SupervisorLoop {
     }
 
     /// Telemetry came again after a gap.
-    fn resume(&mut self) {
+    fn resume(&mut self, now: u64) {
         if let Some(remote) = self.remote.as_mut() {
             if let Some(i) = remote.open_gap.take() {
                 let g = &mut remote.gaps[i];
@@ -274,7 +274,7 @@ impl SupervisorLoop {
                 self.state.plant = PeerState::Alive;
                 // Both streams come back through the link, the controller's
                 // a moment after the plant's: its silence counts from now.
-                self.last_ctrl_ns = now_ns();
+                self.last_ctrl_ns = now;
             }
         }
     }
@@ -357,7 +357,7 @@ impl SupervisorLoop {
             }
         }
         if self.last_plant_ns != heard_before {
-            self.resume();
+            self.resume(now);
         }
         match self.recorder.as_mut() {
             Some(r) => r.take(&mut self.mon.out),
@@ -397,13 +397,16 @@ impl SupervisorLoop {
         let _ = self.heartbeat_event.notify();
     }
 
-    /// Dead or hung: the plant's ticks go on, the controller's telemetry
-    /// does not; iceoryx2's node list tells the two apart.
+    /// Dead or hung: the plant's ticks go on without fresh torques, and the
+    /// controller's telemetry is silent; iceoryx2's node list tells the two
+    /// apart. Silent telemetry alone (a starved sidecar, a lossy link) is no
+    /// fault of the loop: in lockstep it once stopped a healthy run.
     fn judge_controller(&mut self, now: u64) {
-        let plant_running = now - self.last_plant_ns < SILENCE_NS / 2;
-        let silent_ns = now - self.last_ctrl_ns;
+        let plant_running = now.saturating_sub(self.last_plant_ns) < SILENCE_NS / 2;
+        let silent_ns = now.saturating_sub(self.last_ctrl_ns);
         if plant_running
             && silent_ns > self.controller_silence_ns
+            && self.mon.torques_missing()
             && self.mon.last_plant_k.is_some()
         {
             // Remotely the node list is not ours to read: silent is all we know.
