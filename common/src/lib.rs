@@ -27,6 +27,7 @@ pub mod rt;
 pub mod sidecar;
 #[allow(unsafe_code)]
 pub mod transport;
+pub mod urdf;
 
 pub use config::{Config, ConfigError};
 pub use reference::Reference;

@@ -93,6 +93,15 @@ enum Cmd {
         #[arg(long)]
         run: PathBuf,
     },
+    /// The robot's URDF (DH frames, link inertias, geometry from DH a and d),
+    /// printed or written to --out; the supervisor writes it as robot.urdf
+    /// beside each run.
+    Urdf {
+        #[command(flatten)]
+        config: ConfigArgs,
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Inject named faults into the real trio and judge the response; writes faults.json.
     Faults {
         /// A scenario name, `all` or `list`.
@@ -120,6 +129,7 @@ fn main() -> ExitCode {
         Cmd::Config(c) => config_command(&c),
         Cmd::Faults { scenario, out } => faults::main(&scenario, &out),
         Cmd::Recover { run } => recover(&run),
+        Cmd::Urdf { config, out } => urdf(&config, out),
         Cmd::Soak {
             minutes,
             config,
@@ -174,6 +184,18 @@ fn soak(
         )));
     }
     Ok(())
+}
+
+fn urdf(config: &ConfigArgs, out: Option<PathBuf>) -> CmdResult {
+    let (_, cfg) = config.load().or_bad_input()?;
+    let doc = rrr_common::urdf::urdf(&cfg.robot);
+    match out {
+        Some(path) => rrr_common::cli::write_file(&path, &doc).or_runtime(),
+        None => {
+            print!("{doc}");
+            Ok(())
+        }
+    }
 }
 
 fn recover(dir: &std::path::Path) -> CmdResult {

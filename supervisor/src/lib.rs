@@ -4,6 +4,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod foxglove;
 pub mod live;
 pub mod mcap_file;
 pub mod outputs;
@@ -19,6 +20,8 @@ use rrr_common::report::{
     RunInfo, SafeStop, SlidingReport, TimingReport, TrackingReport,
 };
 use rrr_common::{hgrm, Config};
+
+use crate::foxglove::LogLevel;
 
 /// A latency histogram in nanoseconds (`rrr_common::hgrm::histogram`).
 pub struct Latency(pub Histogram<u64>);
@@ -67,7 +70,7 @@ impl Timing {
 // Records travel by value in batches: boxing the larger variant would
 // allocate once per sample.
 #[allow(clippy::large_enum_variant)]
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub enum Record {
     /// Sample k as the plant reported it, joined with the controller's
     /// telemetry of the same k (`None`: lost or never sent).
@@ -77,6 +80,12 @@ pub enum Record {
     },
     /// A controller message, as it arrived (the MCAP's controller channel).
     Controller(ControllerTelemetry),
+    /// A fault or the safe stop at sample k (the MCAP's `foxglove.Log`).
+    Log {
+        k: u64,
+        level: foxglove::LogLevel,
+        message: String,
+    },
 }
 
 /// Plant samples wait at most this many samples for their controller
@@ -183,11 +192,55 @@ impl Monitor {
     /// Latch the first safe-stop reason (the policy of the fault issue).
     pub fn trigger(&mut self, k: u64, reason: impl Into<String>, joint: Option<usize>) {
         if self.safety.supervisor_policy && self.faults.safe_stop.is_none() {
-            self.faults.safe_stop = Some(SafeStop {
-                k,
-                reason: reason.into(),
-                joint,
-            });
+            let reason = reason.into();
+            let on = joint.map_or(String::new(), |j| format!(" (joint {})", j + 1));
+            self.log(k, LogLevel::Error, format!("safe stop: {reason}{on}"));
+            self.faults.safe_stop = Some(SafeStop { k, reason, joint });
+        }
+    }
+
+    fn log(&mut self, k: u64, level: LogLevel, message: String) {
+        self.out.push(Record::Log { k, level, message });
+    }
+
+    /// The plant's fault counters that get a log line when they first move.
+    fn plant_fault_counts(&self) -> [u64; 4] {
+        let f = &self.faults;
+        [
+            f.dropped_samples,
+            f.dropped_commands,
+            f.rejected_commands,
+            f.unsupervised_ticks,
+        ]
+    }
+
+    /// One log line when a fault counter first moves, braking begins, a
+    /// run of deadline misses begins, or telemetry was lost.
+    fn log_plant_faults(&mut self, k: u64, before: [u64; 4], braking: bool, lost: u64) {
+        const WHAT: [&str; 4] = [
+            "y(k) dropped",
+            "τ(k) dropped",
+            "τ(k) rejected (NaN, ±inf or beyond 10× the limits)",
+            "the plant ticks without a supervisor",
+        ];
+        let now = self.plant_fault_counts();
+        for i in 0..4 {
+            if before[i] == 0 && now[i] > 0 {
+                let m = format!("{} (first at k = {k})", WHAT[i]);
+                self.log(k, LogLevel::Warning, m);
+            }
+        }
+        if let Some(b) = self.faults.watchdog_brake_k.filter(|_| !braking) {
+            let m = format!("watchdog: dynamic braking from k = {b}");
+            self.log(k, LogLevel::Error, m);
+        }
+        if self.miss_run == 1 {
+            let m = format!("deadline miss at k = {k}: τ(k−1) held");
+            self.log(k, LogLevel::Warning, m);
+        }
+        if lost > 0 {
+            let m = format!("{lost} plant telemetry samples lost before k = {k}");
+            self.log(k, LogLevel::Warning, m);
         }
     }
 
@@ -262,7 +315,12 @@ impl Monitor {
     }
 
     pub fn ingest_plant(&mut self, m: &PlantTelemetry) {
-        self.faults.lost_plant_telemetry += Self::gap(&mut self.last_plant_seq, m.seq);
+        let (before, braking) = (
+            self.plant_fault_counts(),
+            self.faults.watchdog_brake_k.is_some(),
+        );
+        let lost = Self::gap(&mut self.last_plant_seq, m.seq);
+        self.faults.lost_plant_telemetry += lost;
         self.plant_allocations = self.plant_allocations.max(m.loop_allocations);
         self.late_commands = self.late_commands.max(m.late_commands);
         self.faults.dropped_samples = self.faults.dropped_samples.max(m.dropped_samples);
@@ -309,6 +367,7 @@ impl Monitor {
         if m.flags & FLAG_NO_SUPERVISOR != 0 {
             self.faults.unsupervised_ticks += 1;
         }
+        self.log_plant_faults(m.k, before, braking, lost);
         self.police_plant(m);
         self.pending.push_back(*m);
         self.settle(false);
@@ -326,6 +385,11 @@ impl Monitor {
         self.controller_allocations = self.controller_allocations.max(m.loop_allocations);
         if m.safe_stop_k >= 0 && self.faults.controlled_stop_k.is_none() {
             self.faults.controlled_stop_k = Some(m.safe_stop_k as u64);
+            let msg = format!(
+                "the controller began the controlled stop at k = {}",
+                m.safe_stop_k
+            );
+            self.log(m.safe_stop_k as u64, LogLevel::Warning, msg);
         }
         if m.k >= self.samples {
             return;

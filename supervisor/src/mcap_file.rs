@@ -22,6 +22,8 @@ const OP_CHANNEL: u8 = 0x04;
 const OP_MESSAGE: u8 = 0x05;
 const OP_CHUNK: u8 = 0x06;
 const OP_CHUNK_INDEX: u8 = 0x08;
+const OP_ATTACHMENT: u8 = 0x09;
+const OP_ATTACHMENT_INDEX: u8 = 0x0A;
 const OP_STATISTICS: u8 = 0x0B;
 const OP_DATA_END: u8 = 0x0F;
 /// Channels a file may have: the statistics stay fixed-size.
@@ -71,6 +73,9 @@ pub struct McapFile {
     len: u64,
     /// Schema and channel records, repeated in the summary.
     defs: Vec<u8>,
+    /// Attachment index records, for the summary.
+    attachments: Vec<u8>,
+    attachment_count: u32,
     channels: u16,
     schemas: u16,
     chunk: Vec<u8>,
@@ -98,6 +103,8 @@ impl McapFile {
             index_path,
             len: 0,
             defs: Vec::new(),
+            attachments: Vec::new(),
+            attachment_count: 0,
             channels: 0,
             schemas: 0,
             chunk: Vec::with_capacity(1 << 16),
@@ -131,6 +138,34 @@ impl McapFile {
                 Err(e)
             }
         }
+    }
+
+    /// A file attached outside the chunks (log and create time 0), indexed
+    /// in the summary.
+    pub fn attachment(&mut self, name: &str, media_type: &str, data: &[u8]) -> std::io::Result<()> {
+        let mut b = Vec::with_capacity(data.len() + 64);
+        record(&mut b, OP_ATTACHMENT, |b| {
+            u64le(b, 0);
+            u64le(b, 0);
+            string(b, name);
+            string(b, media_type);
+            u64le(b, data.len() as u64);
+            b.extend_from_slice(data);
+            u32le(b, 0);
+        });
+        let offset = self.len;
+        self.append(&b)?;
+        record(&mut self.attachments, OP_ATTACHMENT_INDEX, |i| {
+            u64le(i, offset);
+            u64le(i, b.len() as u64);
+            u64le(i, 0);
+            u64le(i, 0);
+            u64le(i, data.len() as u64);
+            string(i, name);
+            string(i, media_type);
+        });
+        self.attachment_count += 1;
+        Ok(())
     }
 
     /// A schema and a channel that uses it; the channel's id.
@@ -250,7 +285,7 @@ impl McapFile {
             u64le(b, c.messages);
             u16le(b, self.schemas);
             u32le(b, self.channels as u32);
-            u32le(b, 0);
+            u32le(b, self.attachment_count);
             u32le(b, 0);
             u32le(b, c.chunks);
             u64le(b, c.start.unwrap_or(0));
@@ -261,6 +296,7 @@ impl McapFile {
                 u64le(b, *n);
             }
         });
+        tail.extend_from_slice(&self.attachments);
         self.append(&tail)?;
         self.index.seek(SeekFrom::Start(0))?;
         let copied = std::io::copy(&mut self.index, &mut self.file);

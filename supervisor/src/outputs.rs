@@ -5,6 +5,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use rrr_common::config::RobotConfig;
 use rrr_common::report::Report;
 use serde_json::json;
 
@@ -153,6 +154,12 @@ const FIELDS: &[(Chan, &str, Ty, &str)] = &[
         Ty::Joints,
         "half-width of S^rs (eq. 19a) [rad/s]",
     ),
+    (
+        Chan::Controller,
+        "s_ratio",
+        Ty::Joints,
+        "|s|/s_bound: inside S^rs below 1 (eq. 19)",
+    ),
     (Chan::Controller, "u_star", Ty::Joints, "[rad/s^2] (eq. 17)"),
     (Chan::Controller, "tau", Ty::Joints, "[Nm] (eq. 2)"),
     (
@@ -285,21 +292,33 @@ fn finite(v: [f64; 3]) -> serde_json::Value {
 /// `ros2msg` schemas (binary, as Foxglove reads them); chunks are
 /// zstd-compressed, and each flush closes one, so a chunk holds at most
 /// one flush interval. No message indexes: the chunk indexes locate time.
+/// For Foxglove's 3D panel: the URDF as the attachment `robot.urdf` and on
+/// `/robot_description` (`std_msgs/String`, once, at t = 0), the links'
+/// frames at every recorded plant sample on `/tf`
+/// (`foxglove.FrameTransforms`), and faults and the safe stop on `/log`
+/// (`foxglove.Log`), both JSON.
 pub struct McapSink {
     path: PathBuf,
     w: Option<McapFile>,
+    robot: RobotConfig,
     plant_ch: u16,
     ctrl_ch: u16,
-    seq: [u32; 2],
+    tf_ch: u16,
+    log_ch: u16,
+    /// Per-channel sequence numbers, by channel id.
+    seq: [u32; crate::mcap_file::MAX_CHANNELS],
     buf: Vec<u8>,
     error: Option<String>,
 }
 
 impl McapSink {
-    pub fn create(path: &Path) -> Result<Self, String> {
+    pub fn create(path: &Path, robot: &RobotConfig, urdf: &str) -> Result<Self, String> {
+        use crate::foxglove as fg;
         let err = |e: std::io::Error| format!("cannot write {}: {e}", path.display());
         let mut w = McapFile::create(path).map_err(err)?;
-        let mut channel = |name: &str, topic: &str, chan: Chan| {
+        w.attachment("robot.urdf", "application/xml", urdf.as_bytes())
+            .map_err(err)?;
+        let mut cdr = |name: &str, topic: &str, chan: Chan| {
             w.add_channel(
                 name,
                 "ros2msg",
@@ -309,18 +328,46 @@ impl McapSink {
             )
             .map_err(err)
         };
-        let plant_ch = channel("rrr/msg/PlantTelemetry", "/rrr/plant", Chan::Plant)?;
-        let ctrl_ch = channel(
+        let plant_ch = cdr("rrr/msg/PlantTelemetry", "/rrr/plant", Chan::Plant)?;
+        let ctrl_ch = cdr(
             "rrr/msg/ControllerTelemetry",
             "/rrr/controller",
             Chan::Controller,
         )?;
+        let mut json = |name: &str, schema: String, topic: &str| {
+            w.add_channel(name, "jsonschema", schema.as_bytes(), topic, "json")
+                .map_err(err)
+        };
+        let tf_ch = json(
+            fg::FRAME_TRANSFORMS,
+            fg::frame_transforms_schema(),
+            fg::TF_TOPIC,
+        )?;
+        let log_ch = json(fg::LOG, fg::log_schema(), fg::LOG_TOPIC)?;
+        let desc_ch = w
+            .add_channel(
+                "std_msgs/msg/String",
+                "ros2msg",
+                b"string data\n",
+                fg::ROBOT_DESCRIPTION_TOPIC,
+                "cdr",
+            )
+            .map_err(err)?;
+        // CDR string: length with its NUL, the bytes, the NUL.
+        let mut desc = vec![0, 1, 0, 0];
+        desc.extend_from_slice(&(urdf.len() as u32 + 1).to_le_bytes());
+        desc.extend_from_slice(urdf.as_bytes());
+        desc.push(0);
+        w.message(desc_ch, 0, 0, 0, &desc);
         Ok(Self {
             path: path.to_path_buf(),
             w: Some(w),
+            robot: robot.clone(),
             plant_ch,
             ctrl_ch,
-            seq: [0; 2],
+            tf_ch,
+            log_ch,
+            seq: [0; crate::mcap_file::MAX_CHANNELS],
             buf: Vec::with_capacity(512),
             error: None,
         })
@@ -337,10 +384,20 @@ impl McapSink {
         self.w = None;
     }
 
-    pub fn write(&mut self, r: &Record, ts: f64) {
+    fn put(&mut self, channel_id: u16, log_time: u64, publish_time: u64) {
         let Some(w) = self.w.as_mut() else { return };
+        let seq = &mut self.seq[channel_id as usize];
+        w.message(channel_id, *seq, log_time, publish_time, &self.buf);
+        *seq += 1;
+    }
+
+    pub fn write(&mut self, r: &Record, ts: f64) {
+        use crate::foxglove as fg;
+        if self.w.is_none() {
+            return;
+        }
         let ts_ns = (ts * 1e9).round() as u64;
-        let (channel_id, seq, k, publish_time, msg, chan) = match r {
+        match r {
             Record::Row { plant: p, ctrl } => {
                 let row = TrajectoryRow::from_telemetry(p, ctrl.as_ref(), ts);
                 let rtt = if p.cmd_recv_ns != 0 {
@@ -355,27 +412,41 @@ impl McapSink {
                     "deadline_miss": p.flags & rrr_common::msg::FLAG_DEADLINE_MISS != 0,
                     "braking": p.flags & rrr_common::msg::FLAG_BRAKING != 0, "flags": p.flags,
                 });
-                (self.plant_ch, 0, p.k, p.publish_ns, msg, Chan::Plant)
+                encode_cdr(Chan::Plant, &msg, &mut self.buf);
+                self.put(self.plant_ch, p.k * ts_ns, p.publish_ns);
+                let tf = fg::FrameTransforms::at(&self.robot, &p.q, p.k * ts_ns);
+                self.buf.clear();
+                if serde_json::to_writer(&mut self.buf, &tf).is_ok() {
+                    self.put(self.tf_ch, p.k * ts_ns, p.publish_ns);
+                }
             }
             Record::Controller(c) => {
+                let g = &c.signals;
+                let s_ratio: [f64; 3] = core::array::from_fn(|i| g.s[i].abs() / g.s_bound[i]);
                 let msg = json!({
-                    "k": c.k, "t": c.k as f64 * ts, "e_bar": finite(c.signals.e_bar), "ed_bar": finite(c.signals.ed_bar), "v_bar": finite(c.signals.v_bar),
-                    "s": finite(c.signals.s), "s_bound": finite(c.signals.s_bound), "u_star": finite(c.signals.u_star), "tau": finite(c.signals.tau),
-                    "reconstruction": finite(c.signals.reconstruction), "compute_ns": c.compute_ns, "wake_latency_ns": c.wake_latency_ns,
+                    "k": c.k, "t": c.k as f64 * ts, "e_bar": finite(g.e_bar), "ed_bar": finite(g.ed_bar), "v_bar": finite(g.v_bar),
+                    "s": finite(g.s), "s_bound": finite(g.s_bound), "s_ratio": finite(s_ratio), "u_star": finite(g.u_star), "tau": finite(g.tau),
+                    "reconstruction": finite(g.reconstruction), "compute_ns": c.compute_ns, "wake_latency_ns": c.wake_latency_ns,
                     "safe_stop": c.safe_stop_k >= 0,
                 });
-                (self.ctrl_ch, 1, c.k, c.send_ns, msg, Chan::Controller)
+                encode_cdr(Chan::Controller, &msg, &mut self.buf);
+                self.put(self.ctrl_ch, c.k * ts_ns, c.send_ns);
             }
-        };
-        encode_cdr(chan, &msg, &mut self.buf);
-        w.message(
-            channel_id,
-            self.seq[seq],
-            k * ts_ns,
-            publish_time,
-            &self.buf,
-        );
-        self.seq[seq] += 1;
+            Record::Log { k, level, message } => {
+                let log = fg::Log {
+                    timestamp: fg::Time::from_ns(k * ts_ns),
+                    level: *level,
+                    message: message.clone(),
+                    name: crate::process::PROGRAM.into(),
+                    file: String::new(),
+                    line: 0,
+                };
+                self.buf.clear();
+                if serde_json::to_writer(&mut self.buf, &log).is_ok() {
+                    self.put(self.log_ch, k * ts_ns, k * ts_ns);
+                }
+            }
+        }
     }
 
     /// Close the current chunk and push it to the file.

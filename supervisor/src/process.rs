@@ -126,12 +126,7 @@ impl SupervisorLoop {
 
     /// Stream the recordings into `dir` from now on (writer thread).
     pub fn record_to(&mut self, dir: &std::path::Path, cfg: &Config) -> Result<(), String> {
-        self.recorder = Some(Recorder::start(
-            dir,
-            &cfg.recording,
-            cfg.timing.ts,
-            &self.mon.config_toml,
-        )?);
+        self.recorder = Some(Recorder::start(dir, cfg, &self.mon.config_toml)?);
         Ok(())
     }
 

@@ -16,9 +16,9 @@ use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TrySendError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use rrr_common::config::RecordingConfig;
 use rrr_common::msg::{ControllerTelemetry, PlantTelemetry, FLAG_DEADLINE_MISS};
 use rrr_common::record::{self, TrajectoryRow};
+use rrr_common::Config;
 
 use crate::outputs::McapSink;
 use crate::process::PROGRAM as PROGRAM_NAME;
@@ -159,6 +159,7 @@ impl Sinks {
         let k = match r {
             Record::Row { plant, .. } => plant.k,
             Record::Controller(c) => c.k,
+            Record::Log { .. } => 0,
         };
         if let Some(m) = self.mcap.as_mut().filter(|_| k % self.mcap_every == 0) {
             m.write(r, self.ts);
@@ -225,15 +226,14 @@ pub struct Recorder {
 impl Recorder {
     /// Create the run's files in `dir` (config.toml at once) and start the
     /// writer thread.
-    pub fn start(
-        dir: &Path,
-        cfg: &RecordingConfig,
-        ts: f64,
-        config_toml: &str,
-    ) -> Result<Self, String> {
-        let config = dir.join("config.toml");
-        std::fs::write(&config, config_toml)
-            .map_err(|e| format!("cannot write {}: {e}", config.display()))?;
+    pub fn start(dir: &Path, config: &Config, config_toml: &str) -> Result<Self, String> {
+        let (cfg, ts) = (&config.recording, config.timing.ts);
+        let urdf = rrr_common::urdf::urdf(&config.robot);
+        for (name, text) in [("config.toml", config_toml), ("robot.urdf", &urdf)] {
+            let path = dir.join(name);
+            std::fs::write(&path, text)
+                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        }
         // A previous run's report in this directory would claim this run complete.
         let _ = std::fs::remove_file(dir.join("report.json"));
         let csv = |name: &str, header: &str| {
@@ -245,7 +245,11 @@ impl Recorder {
             timing: csv("timing.csv", TIMING_HEADER),
             mcap_every: cfg.mcap_every,
             mcap: if cfg.mcap_every > 0 {
-                Some(McapSink::create(&dir.join("run.mcap"))?)
+                Some(McapSink::create(
+                    &dir.join("run.mcap"),
+                    &config.robot,
+                    &urdf,
+                )?)
             } else {
                 None
             },
