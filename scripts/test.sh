@@ -25,6 +25,15 @@ if [[ ! -x "$TUNNEL" ]]; then
     cargo install --quiet --locked iceoryx2-integrations-zenoh-link-tunnel-cli --version 0.10.0 --root target/iox2-tunnel \
         || die "cannot install iceoryx2-integrations-zenoh-link-tunnel-cli"
 fi
+# The Python client's tests (tests/tests/python.rs) run in a venv with the
+# official iceoryx2 bindings, of the version of our iceoryx2 crate.
+VENV=target/venv
+if ! "$VENV/bin/python" -c 'import importlib.metadata as m, sys; sys.exit(m.version("iceoryx2") != "0.10.0")' 2>/dev/null; then
+    echo "$PROGRAM: creating $VENV with iceoryx2 0.10.0 for the Python client's tests" >&2
+    python3 -m venv "$VENV" || die "python3 -m venv $VENV failed (Debian/Ubuntu: apt-get install python3-venv)"
+    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check iceoryx2==0.10.0 \
+        || die "cannot pip install iceoryx2==0.10.0 into $VENV"
+fi
 cargo fmt --all -- --check || die "formatting differs from cargo fmt (run cargo fmt --all)"
 cargo clippy --release --workspace --all-targets -- -D warnings || die "clippy reports warnings"
 # The process-level tests launch every binary of the workspace (rrr-lab included),

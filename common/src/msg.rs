@@ -225,9 +225,220 @@ layout!(ControllerTelemetry, size 296, align 8);
 const _: () = assert!(core::mem::size_of::<ControlSignals>() == 9 * 24);
 layout!(SupervisorMsg, size 40, align 8);
 
+/// Layout of one field, as `rrr-lab msg-layout --json` and the Python
+/// mirror (`clients/python/rrr_msgs.py --layout-json`) print it.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldLayout {
+    pub name: String,
+    pub offset: usize,
+    pub size: usize,
+    /// `u64`, `i64`, `f64[3]`, `u8[5]`, or a nested message's name.
+    pub kind: String,
+}
+
+/// Layout of one message: what iceoryx2 matches peers by (type name, size,
+/// alignment) and where every field lies, so a foreign mirror can be checked.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MessageLayout {
+    pub name: String,
+    /// The iceoryx2 type name; None for a message only nested in others.
+    pub type_name: Option<String>,
+    pub size: usize,
+    pub align: usize,
+    /// In declaration order.
+    pub fields: Vec<FieldLayout>,
+}
+
+/// Every message's layout and the flag and command constants.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Layouts {
+    pub layout_version: u32,
+    pub messages: Vec<MessageLayout>,
+    /// By name, sorted (a map, so the order of listing does not matter).
+    pub constants: std::collections::BTreeMap<String, u32>,
+}
+
+/// The `kind` of a field type in [`FieldLayout`].
+trait FieldKind {
+    fn kind() -> String;
+}
+
+macro_rules! scalar_kind {
+    ($($t:ty),*) => {$(
+        impl FieldKind for $t {
+            fn kind() -> String {
+                stringify!($t).into()
+            }
+        }
+    )*};
+}
+scalar_kind!(u8, u32, u64, i64, f64);
+
+impl<T: FieldKind, const N: usize> FieldKind for [T; N] {
+    fn kind() -> String {
+        format!("{}[{N}]", T::kind())
+    }
+}
+
+impl FieldKind for ControlSignals {
+    fn kind() -> String {
+        "ControlSignals".into()
+    }
+}
+
+/// The accessor only names the field's type `T` (the macro cannot spell it).
+fn field_layout<S, T: FieldKind>(name: &str, offset: usize, _: fn(&S) -> &T) -> FieldLayout {
+    FieldLayout {
+        name: name.into(),
+        offset,
+        size: core::mem::size_of::<T>(),
+        kind: T::kind(),
+    }
+}
+
+/// A message's layout from its field list. A field missing from the list
+/// leaves a hole that `listed_fields_tile_every_message` finds.
+macro_rules! describe {
+    ($t:ident, $type_name:expr, [$($f:ident),* $(,)?]) => {
+        MessageLayout {
+            name: stringify!($t).into(),
+            type_name: $type_name.map(String::from),
+            size: core::mem::size_of::<$t>(),
+            align: core::mem::align_of::<$t>(),
+            fields: vec![$(field_layout(
+                stringify!($f),
+                core::mem::offset_of!($t, $f),
+                |m: &$t| &m.$f,
+            )),*],
+        }
+    };
+}
+
+/// Every message of the trio (and the nested [`ControlSignals`]), with its
+/// fields in declaration order.
+pub fn layouts() -> Layouts {
+    #[rustfmt::skip]
+    let messages = vec![
+        describe!(EncoderMsg, Some(EncoderMsg::TYPE_NAME), [
+            k, tick_ns, publish_ns, y, counts, resolution, flags, _pad,
+        ]),
+        describe!(TorqueMsg, Some(TorqueMsg::TYPE_NAME), [
+            k, recv_ns, send_ns, sample_publish_ns, tau, compute_ns, mode, _pad,
+        ]),
+        describe!(PlantTelemetry, Some(PlantTelemetry::TYPE_NAME), [
+            seq, k, tick_ns, tick_lateness_ns, publish_ns, cmd_recv_ns, ctrl_recv_ns,
+            ctrl_send_ns, ctrl_compute_ns, y, q_r, q, qd, tau_cmd, tau_applied, saturated,
+            _pad0, deadline_misses, late_commands, dropped_samples, dropped_commands,
+            rejected_commands, brake_k, loop_allocations, flags, _pad1,
+        ]),
+        describe!(ControlSignals, None::<&str>, [
+            e_bar, ed_bar, v_bar, s, s_bound, u_star, tau, reconstruction, q_r,
+        ]),
+        describe!(ControllerTelemetry, Some(ControllerTelemetry::TYPE_NAME), [
+            seq, k, recv_ns, send_ns, wake_latency_ns, compute_ns, signals, safe_stop_k,
+            gaps, loop_allocations, mode, flags,
+        ]),
+        describe!(SupervisorMsg, Some(SupervisorMsg::TYPE_NAME), [
+            seq, heartbeat_ns, ack_plant_k, ack_controller_k, command, joint,
+        ]),
+    ];
+    macro_rules! constants {
+        ($($c:ident),* $(,)?) => {
+            [$((stringify!($c).to_string(), $c)),*].into_iter().collect()
+        };
+    }
+    let constants = constants!(
+        FLAG_END_OF_RUN,
+        FLAG_DEADLINE_MISS,
+        FLAG_SATURATED,
+        FLAG_NO_SUPERVISOR,
+        FLAG_MEASURED,
+        FLAG_ABORTED,
+        FLAG_BRAKING,
+        FLAG_SAMPLE_DROPPED,
+        FLAG_COMMAND_REJECTED,
+        FLAG_COMMAND_DROPPED,
+        MODE_TRACKING,
+        MODE_SAFE_STOP,
+        COMMAND_RUN,
+        COMMAND_SAFE_STOP,
+    );
+    Layouts {
+        layout_version: LAYOUT_VERSION,
+        messages,
+        constants,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn listed_fields_tile_every_message() {
+        let l = layouts();
+        assert_eq!(l.messages.len(), 6);
+        for m in &l.messages {
+            let mut fields = m.fields.clone();
+            fields.sort_by_key(|f| f.offset);
+            let mut end = 0;
+            for f in &fields {
+                assert_eq!(
+                    f.offset, end,
+                    "{}.{}: starts at {}, the fields before end at {end} (a field not listed, or implicit padding)",
+                    m.name, f.name, f.offset
+                );
+                assert!(f.size > 0, "{}.{}: empty", m.name, f.name);
+                end = f.offset + f.size;
+            }
+            assert_eq!(
+                end, m.size,
+                "{}: the listed fields end at {end}, the struct at {} (a field not listed, or tail padding)",
+                m.name, m.size
+            );
+            assert!(
+                m.align.is_power_of_two() && m.size % m.align == 0,
+                "{}",
+                m.name
+            );
+        }
+    }
+
+    #[test]
+    fn layouts_name_kinds_and_type_names() {
+        let l = layouts();
+        let plant = l
+            .messages
+            .iter()
+            .find(|m| m.name == "PlantTelemetry")
+            .unwrap();
+        assert_eq!(plant.type_name.as_deref(), Some(PlantTelemetry::TYPE_NAME));
+        let kind = |n: &str| {
+            plant
+                .fields
+                .iter()
+                .find(|f| f.name == n)
+                .unwrap()
+                .kind
+                .clone()
+        };
+        assert_eq!(
+            [kind("k"), kind("brake_k"), kind("q"), kind("_pad0")],
+            ["u64", "i64", "f64[3]", "u8[5]"]
+        );
+        let ctrl = l
+            .messages
+            .iter()
+            .find(|m| m.name == "ControllerTelemetry")
+            .unwrap();
+        assert_eq!(ctrl.fields[6].kind, "ControlSignals");
+        assert_eq!(ctrl.fields[6].size, 9 * 24);
+        assert_eq!(l.constants["FLAG_END_OF_RUN"], FLAG_END_OF_RUN);
+        assert_eq!(l.constants.len(), 14);
+    }
 
     #[test]
     fn type_names_carry_the_layout_version() {

@@ -15,6 +15,7 @@ pub mod draw;
 pub mod faults;
 pub mod fixtures;
 pub mod loop_analysis;
+pub mod msg_layout;
 pub mod paper;
 pub mod plot;
 pub mod recover;

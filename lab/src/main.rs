@@ -86,6 +86,13 @@ enum Cmd {
         #[arg(long, default_value = "results/soak")]
         out: PathBuf,
     },
+    /// Each message's iceoryx2 type name, size, alignment and field offsets
+    /// (what a foreign mirror such as clients/python/rrr_msgs.py must match).
+    MsgLayout {
+        /// Print JSON (typed `rrr_common::msg::Layouts`) instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Rebuild report.json (marked "complete": false) of a run whose supervisor
     /// died, from the trajectory.csv and timing.csv it streamed.
     Recover {
@@ -127,6 +134,7 @@ fn main() -> ExitCode {
         }),
         Cmd::Paper { cmd } => rrr_lab::paper::main(cmd),
         Cmd::Config(c) => config_command(&c),
+        Cmd::MsgLayout { json } => rrr_lab::msg_layout::main(json),
         Cmd::Faults { scenario, out } => faults::main(&scenario, &out),
         Cmd::Recover { run } => recover(&run),
         Cmd::Urdf { config, out } => urdf(&config, out),
