@@ -103,7 +103,7 @@ impl SupervisorLoop {
             mon: Monitor::new(cfg),
             recorder: None,
             state: LiveState::default(),
-            view: LiveView::new(false),
+            view: LiveView::new(false, cfg.timing.ts),
             seq: 0,
             csv_every: cfg.recording.csv_every,
             last_plant_ns: 0,
@@ -132,7 +132,7 @@ impl SupervisorLoop {
 
     /// Show the live view (`--live`) from now on.
     pub fn open_live_view(&mut self, enabled: bool) {
-        self.view = LiveView::new(enabled);
+        self.view = LiveView::new(enabled, self.mon.ts);
     }
 
     /// Wait until a plant publishes telemetry, at most `timing.peer_timeout`.
@@ -279,6 +279,7 @@ impl SupervisorLoop {
     pub fn finish(&mut self, end: End) -> Report {
         self.drain(now_ns());
         self.mon.settle(true);
+        self.view.observe(&self.mon);
         let written = self
             .recorder
             .take()
@@ -354,6 +355,7 @@ impl SupervisorLoop {
         if self.last_plant_ns != heard_before {
             self.resume(now);
         }
+        self.view.observe(&self.mon);
         match self.recorder.as_mut() {
             Some(r) => r.take(&mut self.mon.out),
             None => self.mon.out.clear(),

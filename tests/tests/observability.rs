@@ -48,14 +48,25 @@ fn live_view_without_a_terminal_prints_status_lines_with_joints_and_processes() 
     assert!(last.contains(&format!("k {n}/{n}")), "{last}");
 }
 
+/// Cells of drawn braille (U+2801..U+28FF): the charts have points.
+fn plotted(screen: &str) -> usize {
+    screen
+        .chars()
+        .filter(|c| ('\u{2801}'..='\u{28ff}').contains(c))
+        .count()
+}
+
 #[test]
-fn live_dashboard_in_a_terminal_shows_joints_and_process_states() {
+fn live_dashboard_in_a_terminal_shows_charts_liveness_faults_and_the_safe_stop() {
     let _g = serial();
-    let t = Trio::new("live-tty", &[]);
+    // A longer dwell keeps the run going while the operator's stop is drawn.
+    let t = Trio::new("live-tty", &[("dwell_after = 1.0", "dwell_after = 4.0")]);
     let dir = t.out("run");
     let session = format!("rrr-live-{}", std::process::id());
+    let pid_file = t.dir.join("supervisor.pid");
     let sup = format!(
-        "{} --live --config {} --prefix {} --out {}; sleep 3",
+        "sh -c 'echo $$ > {}; exec {} --live --config {} --prefix {} --out {}'; sleep 3",
+        pid_file.display(),
         bin("rrr-supervisor").display(),
         t.config.display(),
         t.prefix,
@@ -68,6 +79,7 @@ fn live_dashboard_in_a_terminal_shows_joints_and_process_states() {
             .expect("tmux is installed by .ci/run")
     };
     assert!(tmux(&[
+        "-u",
         "new-session",
         "-d",
         "-s",
@@ -80,32 +92,92 @@ fn live_dashboard_in_a_terminal_shows_joints_and_process_states() {
     ])
     .status
     .success());
+    let capture = || {
+        String::from_utf8_lossy(&tmux(&["capture-pane", "-p", "-t", &session]).stdout).to_string()
+    };
+    // The screen once `done` holds, or the last one after `limit`.
+    let screen_when = |done: &dyn Fn(&str) -> bool, limit: Duration| {
+        let until = std::time::Instant::now() + limit;
+        loop {
+            let s = capture();
+            if done(&s) || std::time::Instant::now() > until {
+                return s;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    };
     std::thread::sleep(Duration::from_millis(300));
     let mut ctl = t.spawn("controller", &["--mode", "realtime"]);
     let mut plant = t.spawn("plant", &["--mode", "realtime"]);
-    std::thread::sleep(Duration::from_millis(2000));
-    let screen =
-        String::from_utf8_lossy(&tmux(&["capture-pane", "-p", "-t", &session]).stdout).to_string();
-    let ok_ctl = ctl.wait(LIMIT).success();
-    let ok_plant = plant.wait(LIMIT).success();
-    let _ = tmux(&["kill-session", "-t", &session]);
-    assert!(ok_ctl && ok_plant);
-    for want in [
+
+    let running = [
         "rrr supervisor",
         "running",
         "joint 1",
         "joint 2",
         "joint 3",
         "|s|/s_bound",
-        "tick lateness",
+        "e_i [rad], last 5 s",
+        "|s_i|/s_bound (S^rs: < 1)",
+        "tick lateness [us]",
+        "deadline miss",
         "plant: alive",
         "controller: alive",
-    ] {
+        "supervisor: alive",
+        "no safe stop",
+        "lost telemetry 0",
+        "rejected commands 0",
+        "watchdog brake k -",
+        "controlled stop k -",
+    ];
+    // A second of samples in the charts first.
+    std::thread::sleep(Duration::from_millis(1000));
+    let before = screen_when(
+        &|s| running.iter().all(|w| s.contains(w)) && plotted(s) > 20,
+        Duration::from_secs(4),
+    );
+    // The operator's stop: SIGUSR1 to the supervisor.
+    let pid: i32 = std::fs::read_to_string(&pid_file)
+        .ok()
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap_or(0);
+    if pid > 0 {
+        rrr_common::rt::send_signal(pid, libc::SIGUSR1);
+    }
+    let stopped = ["safe-stopped", "SAFE STOP at k", "operator stop (SIGUSR1)"];
+    let after = screen_when(
+        &|s| stopped.iter().all(|w| s.contains(w)) && !s.contains("controlled stop k -"),
+        Duration::from_secs(3),
+    );
+    let ok_ctl = ctl.wait(LIMIT).success();
+    let ok_plant = plant.wait(LIMIT).success();
+    let _ = tmux(&["kill-session", "-t", &session]);
+    assert!(pid > 0, "no supervisor pid in {}", pid_file.display());
+    assert!(ok_ctl && ok_plant);
+    for want in running {
         assert!(
-            screen.contains(want),
-            "no '{want}' on the screen:\n{screen}"
+            before.contains(want),
+            "no '{want}' on the screen:\n{before}"
         );
     }
+    // "alive since 00:00:00.3 (for 1.2 s)": the clock itself is not checked.
+    let since = |s: &str, who: &str| {
+        s.lines().any(|l| {
+            l.find(&format!("{who}: alive"))
+                .is_some_and(|i| l[i..].contains(" since ") && l[i..].contains("(for "))
+        })
+    };
+    for who in ["plant", "controller", "supervisor"] {
+        assert!(since(&before, who), "no '{who}: alive since' in:\n{before}");
+    }
+    assert!(plotted(&before) > 20, "the charts are empty:\n{before}");
+    for want in stopped {
+        assert!(after.contains(want), "no '{want}' on the screen:\n{after}");
+    }
+    assert!(
+        !after.contains("controlled stop k -"),
+        "the controller's controlled stop is not shown:\n{after}"
+    );
 }
 
 #[test]
