@@ -187,12 +187,16 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
     let dir = t.run_ok("lockstep", "run");
     let n = default_config().samples() as usize;
 
-    // MCAP: two channels, one message per sample on each, CDR with a
-    // ros2msg schema, in zstd chunks.
+    // MCAP: the two rrr channels, one message per sample on each, CDR with
+    // a ros2msg schema, in zstd chunks (Foxglove's channels: foxglove.rs).
     let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
     let mut per_channel: BTreeMap<String, usize> = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
+        *per_channel.entry(m.channel.topic.clone()).or_default() += 1;
+        if !m.channel.topic.starts_with("/rrr/") {
+            continue;
+        }
         assert_eq!(m.channel.message_encoding, "cdr");
         let schema = m.channel.schema.as_ref().expect("schema");
         assert_eq!(schema.encoding, "ros2msg");
@@ -210,7 +214,6 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
         let mut sorted = declared.clone();
         sorted.sort_unstable();
         assert_eq!(sorted, sent, "{}", m.channel.topic);
-        *per_channel.entry(m.channel.topic.clone()).or_default() += 1;
     }
     // The summary indexes every chunk and counts every message.
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
@@ -220,12 +223,16 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
         .iter()
         .all(|c| c.compression == "zstd"));
     let stats = summary.stats.as_ref().unwrap();
-    assert_eq!(stats.message_count, 2 * n as u64);
+    assert_eq!(
+        stats.message_count as usize,
+        per_channel.values().sum::<usize>()
+    );
     assert_eq!(stats.chunk_count as usize, summary.chunk_indexes.len());
     assert!(!dir.join(".run.mcap.index").exists());
-    assert_eq!(per_channel.len(), 2, "{per_channel:?}");
     assert_eq!(per_channel["/rrr/plant"], n);
     assert_eq!(per_channel["/rrr/controller"], n);
+    assert_eq!(per_channel["/tf"], n, "{per_channel:?}");
+    assert_eq!(per_channel["/robot_description"], 1);
 
     // .hgrm: HdrHistogram's percentile format, one per latency (lockstep
     // has no tick lateness: that one is empty).
