@@ -121,7 +121,20 @@ fn over_a_clean_link_the_operator_sees_every_k_of_the_single_host_trajectory() {
             "{} deadline misses; rows equal up to {first}",
             r.timing.deadline_misses
         );
-        assert!(first > 1);
+        // The first row that differs is a missed one (CI once missed k = 0).
+        let miss_col = split_csv
+            .lines()
+            .next()
+            .unwrap()
+            .split(',')
+            .position(|c| c == "deadline_miss")
+            .unwrap();
+        let row = split_csv.lines().nth(first).unwrap();
+        assert_eq!(
+            row.split(',').nth(miss_col),
+            Some("1"),
+            "row {first}: {row}"
+        );
     }
 
     let (robot, operator) = (bridge(&out, "robot"), bridge(&out, "operator"));
