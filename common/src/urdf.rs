@@ -39,16 +39,10 @@ impl Frame {
     /// The child's pose in the parent's frame at joint positions `q`:
     /// translation \[m\] and rotation as a unit quaternion (x, y, z, w).
     pub fn pose(&self, q: &[f64; 3]) -> ([f64; 3], [f64; 4]) {
-        // rpy is (α, 0, 0) or zero: a rotation about x.
+        // Rot(rpy)·Rz(q), where rpy is (α, 0, 0) or zero: Rx(α)·Rz(q).
         let (sx, cx) = (0.5 * self.rpy[0]).sin_cos();
-        match self.axis_of {
-            Some(i) => {
-                let (sz, cz) = (0.5 * q[i]).sin_cos();
-                // Rx(α)·Rz(q): both are identities here but for one.
-                ([0.0; 3], [sx * cz, -sx * sz, cx * sz, cx * cz])
-            }
-            None => (self.xyz, [sx, 0.0, 0.0, cx]),
-        }
+        let (sz, cz) = self.axis_of.map_or((0.0, 1.0), |i| (0.5 * q[i]).sin_cos());
+        (self.xyz, [sx * cz, -sx * sz, cx * sz, cx * cz])
     }
 }
 
