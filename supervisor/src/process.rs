@@ -339,6 +339,13 @@ impl SupervisorLoop {
                     self.telemetry_age
                         .record(now_ns() as i64 - m.publish_ns as i64);
                 }
+                if self.mon.last_plant_k.is_none() && self.mon.last_controller_k.is_none() {
+                    // Before k = 0 a controller has nothing to say: its
+                    // silence counts from the loop's first sample, not from
+                    // our start (CI: a cold first cycle on a loaded machine
+                    // was once judged "hung" 48 ms after we started).
+                    self.last_ctrl_ns = now;
+                }
                 self.mon.ingest_plant(m);
                 self.last_plant_ns = now;
                 any = true;

@@ -123,8 +123,10 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
     }
 
     // The runs are the paper's: PD realtime, DSMC realtime, complete.
+    let mut misses = Vec::new();
     for (dir, law) in [("pd", ControlLaw::Pd), ("dsmc", ControlLaw::Dsmc)] {
         let r = report(&out.join(dir));
+        misses.push(r.timing.deadline_misses);
         assert_eq!(r.run.mode, ClockMode::Realtime, "{dir}");
         assert_eq!(r.run.controller, law, "{dir}");
         assert!(r.run.complete(), "{dir}: {:?}", r.run);
@@ -177,9 +179,16 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         row(&report, "β_i ≤ 12")[3].contains("the linear loop at q0"),
         "the predicted limit beside the measured one"
     );
-    // Statements that hold in any run of this model: exact algebra, and the DSMC's errors.
+    // Exact algebra holds in any run; the DSMC's error bound in any run
+    // whose realtime loops met their deadlines. A loaded CI machine once
+    // missed some, which a real robot would have felt too: then the report
+    // must still give a verdict, checked above, but need not be "yes".
     assert_eq!(row(&report, "κd > 2√κp")[4], "yes");
-    assert_eq!(row(&report, "Errors of joints 1 and 2")[4], "yes");
+    if misses == [0, 0] {
+        assert_eq!(row(&report, "Errors of joints 1 and 2")[4], "yes");
+    } else {
+        eprintln!("deadline misses (pd, dsmc) {misses:?}: the error bound is not asserted");
+    }
 
     // Fig. 1's data: κd − 2√κp changes sign at β ≈ 414.21.
     let csv = read(&out.join("fig1.csv"));
