@@ -1,7 +1,8 @@
-//! The latency benchmark end to end: `scripts/bench-latency.sh --seconds 2`
-//! with this build's binaries writes a bench.json with every field, the
-//! .hgrm files and bench.md; bad flags exit 2 with one line. No wall-clock
-//! number is asserted: only that every measurement is there.
+//! The latency benchmark end to end: `scripts/bench-latency.sh --rounds 2
+//! --seconds 2` with this build's binaries writes a bench.json with every
+//! field of every round, the .hgrm files and bench.md; bad flags exit 2
+//! with one line. No wall-clock number is asserted: only that every
+//! measurement is there.
 
 use std::process::Command;
 use std::time::Duration;
@@ -32,6 +33,8 @@ fn the_script_runs_end_to_end_and_bench_json_has_every_field() {
         Command::new("bash")
             .arg(root().join("scripts/bench-latency.sh"))
             .args([
+                "--rounds",
+                "2",
                 "--seconds",
                 "2",
                 "--prefix",
@@ -41,8 +44,8 @@ fn the_script_runs_end_to_end_and_bench_json_has_every_field() {
             .arg(&out)
             .env("RRR_BENCH_BIN", bin_dir())
             .current_dir(root()),
-        "bench-latency.sh --seconds 2",
-        Duration::from_secs(240),
+        "bench-latency.sh --rounds 2 --seconds 2",
+        Duration::from_secs(400),
     );
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -65,62 +68,98 @@ fn the_script_runs_end_to_end_and_bench_json_has_every_field() {
     assert_eq!(v, "waitset-same-idle");
     assert!(doc.errors.is_empty(), "errors: {:?}", doc.errors);
 
-    let base = &doc.baseline[v];
-    let pp = base.pingpong.as_ref().expect("ping-pong baseline");
-    for (k, p) in [
-        ("rtt_ns", &pp.rtt_ns),
-        ("tick_lateness_ns", &pp.tick_lateness_ns),
-        ("ping_to_pong_ns", &pp.ping_to_pong_ns),
-        ("pong_to_ping_ns", &pp.pong_to_ping_ns),
-    ] {
-        assert_percentiles(p, &format!("baseline.{v}.pingpong.{k}"));
+    assert_eq!(doc.settings.rounds, 2);
+    assert!(doc
+        .settings
+        .miss_rule
+        .contains("max(ideal tick, actual publish)"));
+    let res = &doc.variants[v];
+    assert_eq!(res.rounds.len(), 2);
+    for (i, round) in res.rounds.iter().enumerate() {
+        let n = i as u32 + 1;
+        assert_eq!((round.round, round.trio_first), (n, n == 2));
+        let base = &round.baseline;
+        let pp = base.pingpong.as_ref().expect("ping-pong baseline");
+        for (k, p) in [
+            ("rtt_ns", &pp.rtt_ns),
+            ("tick_lateness_ns", &pp.tick_lateness_ns),
+            ("ping_to_pong_ns", &pp.ping_to_pong_ns),
+            ("pong_to_ping_ns", &pp.pong_to_ping_ns),
+        ] {
+            assert_percentiles(p, &format!("round {n} baseline.{v}.pingpong.{k}"));
+        }
+        assert_eq!(pp.samples, 2000);
+        let timer = base.timer.as_ref().expect("timer baseline");
+        assert_percentiles(
+            &timer.tick_lateness_ns,
+            &format!("round {n} baseline.{v}.timer"),
+        );
+        let trio = round.trio.as_ref().expect("trio result");
+        // The trio's latencies are those of its report.json, each with samples, in order.
+        let tdir = format!("round-{n}/trio-{v}");
+        let timing = report(&out.join(&tdir)).timing;
+        assert_latencies(&timing, &format!("{tdir}/report.json"));
+        assert_eq!(
+            [
+                &trio.tick_lateness_ns,
+                &trio.rtt_ns,
+                &trio.controller_compute_ns,
+                &trio.plant_to_controller_ns,
+                &trio.controller_to_plant_ns,
+            ],
+            [
+                &timing.tick_lateness_ns,
+                &timing.rtt_ns,
+                &timing.controller_compute_ns,
+                &timing.plant_to_controller_ns,
+                &timing.controller_to_plant_ns,
+            ],
+            "round {n} trio.{v} in bench.json"
+        );
+        assert_eq!(trio.samples, 4501);
+        let r = &round.ratios;
+        for (k, x) in [
+            ("rtt_p50", r.rtt_p50),
+            ("rtt_p99", r.rtt_p99),
+            ("tick_lateness_p99", r.tick_lateness_p99),
+        ] {
+            assert!(
+                x.is_some_and(|x| x > 0.0),
+                "round {n} ratios.{v}.{k} = {x:?}"
+            );
+        }
+        assert_eq!(trio.files.report, format!("{tdir}/report.json"));
+        assert!(out.join(&trio.files.report).is_file());
+        for f in ["rtt.hgrm", "tick_lateness.hgrm"] {
+            assert_hgrm(&out.join(format!("round-{n}/baseline-{v}")).join(f));
+            assert_hgrm(&out.join(&tdir).join(f));
+        }
     }
-    assert_eq!(pp.samples, 2000);
-    let timer = base.timer.as_ref().expect("timer baseline");
-    assert_percentiles(&timer.tick_lateness_ns, &format!("baseline.{v}.timer"));
-    let trio = doc.trio[v].as_ref().expect("trio result");
-    // The trio's latencies are those of its report.json, each with samples, in order.
-    let timing = report(&out.join(format!("trio-{v}"))).timing;
-    assert_latencies(&timing, &format!("trio-{v}/report.json"));
+    // The summary is the rounds' medians, and every target is judged.
+    let s = &res.summary;
+    let p50: Vec<f64> = res.rounds.iter().filter_map(|r| r.ratios.rtt_p50).collect();
     assert_eq!(
-        [
-            &trio.tick_lateness_ns,
-            &trio.rtt_ns,
-            &trio.controller_compute_ns,
-            &trio.plant_to_controller_ns,
-            &trio.controller_to_plant_ns,
-        ],
-        [
-            &timing.tick_lateness_ns,
-            &timing.rtt_ns,
-            &timing.controller_compute_ns,
-            &timing.plant_to_controller_ns,
-            &timing.controller_to_plant_ns,
-        ],
-        "trio.{v} in bench.json"
+        s.rtt_p50.as_ref().map(|x| x.median),
+        Some(0.5 * (p50[0] + p50[1]))
     );
-    assert_eq!(trio.samples, 4501);
-    let r = &doc.ratios[v];
-    for (k, x) in [
-        ("rtt_p50", r.rtt_p50),
-        ("rtt_p99", r.rtt_p99),
-        ("tick_lateness_p99", r.tick_lateness_p99),
-    ] {
-        assert!(x.is_some_and(|x| x > 0.0), "ratios.{v}.{k} = {x:?}");
+    assert_eq!(s.targets.len(), 4);
+    for t in &s.targets {
+        assert!(t.value.is_some(), "target {} unmeasured", t.figure);
+        assert_eq!(t.met, t.value.is_some_and(|x| x <= t.limit), "{t:?}");
     }
-    assert_eq!(trio.files.report, format!("trio-{v}/report.json"));
-    assert!(out.join(&trio.files.report).is_file());
+    assert_eq!(s.trio_samples, 2 * 4501);
+    assert_eq!(s.pingpong_samples, 2 * 2000);
 
-    for f in ["rtt.hgrm", "tick_lateness.hgrm"] {
-        assert_hgrm(&out.join(format!("baseline-{v}")).join(f));
-        assert_hgrm(&out.join(format!("trio-{v}")).join(f));
-    }
     let md = std::fs::read_to_string(out.join("bench.md")).expect("bench.md");
-    assert!(
-        md.contains("| variant (wake, cores, load) | RTT p50 |"),
-        "{md}"
-    );
-    assert!(md.contains("waitset, same core, idle"), "{md}");
+    for want in [
+        "## waitset, same core, idle",
+        "| round | RTT p50 |",
+        "| 2 (trio first) |",
+        "| **median (range)** |",
+        "Targets, judged on the medians",
+    ] {
+        assert!(md.contains(want), "no '{want}' in bench.md:\n{md}");
+    }
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -137,6 +176,11 @@ fn bad_flags_exit_2_with_one_line_naming_the_flag() {
             "--seconds soon: must be a number",
         ),
         (vec!["--seconds", "0"], "--seconds 0: must be a number"),
+        (
+            vec!["--rounds", "0"],
+            "--rounds 0: must be an integer in [1, 100]",
+        ),
+        (vec!["--rounds", "2.5"], "--rounds 2.5: must be an integer"),
         (vec!["--wake", "spin"], "--wake spin: must be"),
         (vec!["--load", "heavy"], "--load heavy: must be"),
         (vec!["--placement", "far"], "--placement far: must be"),
@@ -234,6 +278,8 @@ fn bad_flags_exit_2_with_one_line_naming_the_flag() {
         "builtin",
         "--prefix",
         "x",
+        "--rounds",
+        "1",
         "--seconds",
         "2",
         "--trio-seconds",
@@ -249,7 +295,7 @@ fn bad_flags_exit_2_with_one_line_naming_the_flag() {
     assert_bad_input(
         &mut report(&full),
         "report with a short status line",
-        "line 1: 3 tab-separated fields, must be 12",
+        "line 1: 3 tab-separated fields, must be 14",
     );
     let mut seconds = full.clone();
     seconds.extend(["--seconds", "-2"]);

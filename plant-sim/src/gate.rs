@@ -95,6 +95,14 @@ pub struct CommandGate<C> {
     counters: Counters,
 }
 
+/// The deadline of τ(k): `window_ns` (`timing.command_deadline`) after the
+/// later of the ideal tick and the actual publish, so that a tick that woke
+/// late (VM pause, preemption) still gives the controller the whole window.
+/// The one miss rule of the plant and of the ping-pong baseline.
+#[inline]
+pub fn command_deadline_ns(tick_ns: u64, publish_ns: u64, window_ns: u64) -> u64 {
+    tick_ns.max(publish_ns) + window_ns
+}
 impl<C: Clock> CommandGate<C> {
     pub fn new(cfg: &Config, clock: C) -> Self {
         Self {
@@ -117,12 +125,10 @@ impl<C: Clock> CommandGate<C> {
         &self.counters
     }
 
-    /// The deadline of τ(k). A tick that woke late (VM pause, preemption)
-    /// still gives the controller the full window: it runs from the later
-    /// of the ideal tick time and the actual publish.
+    /// The deadline of τ(k): [`command_deadline_ns`].
     #[inline]
     pub fn deadline_ns(&self, tick_ns: u64, publish_ns: u64) -> u64 {
-        tick_ns.max(publish_ns) + self.window_ns
+        command_deadline_ns(tick_ns, publish_ns, self.window_ns)
     }
 
     /// τ(k), taken from the transport now.

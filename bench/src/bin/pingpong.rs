@@ -21,6 +21,7 @@ use rrr_common::msg::{EncoderMsg, TorqueMsg, FLAG_END_OF_RUN};
 use rrr_common::report::Percentiles;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
 use rrr_common::transport::{self, Names, Served, Services, Svc, Waker, WATCHDOG};
+use rrr_plant_sim::gate::command_deadline_ns;
 
 #[global_allocator]
 static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
@@ -191,9 +192,9 @@ fn ping(o: &Opts) -> Result<(), String> {
         );
         let _ = ports.encoder_event.notify();
 
-        // The plant's await_command: drain, else ppoll until the deadline,
-        // with one last look when it passes.
-        let deadline = ideal + o.deadline_ns;
+        // The plant's await_command: drain, else ppoll until the deadline
+        // (the plant's rule), with one last look when it passes.
+        let deadline = command_deadline_ns(ideal, publish_ns, o.deadline_ns);
         let reply = loop {
             let _ = ports.torque_event.try_wait(|_| {});
             if let Some(m) = take_reply(&ports.torque, k, &mut late) {

@@ -1,32 +1,34 @@
-//! `rrr-bench-report`: bench.json and bench.md from one round of
-//! scripts/bench-latency.sh: per variant the baselines' outputs and the
-//! trio's report.json (all typed), the exit codes the script recorded, and
-//! the machine it ran on.
+//! `rrr-bench-report`: bench.json and bench.md from the rounds of
+//! scripts/bench-latency.sh: per variant and round the baselines' outputs
+//! and the trio's report.json (all typed), the exit codes the script
+//! recorded, and the machine it ran on.
 
 #![forbid(unsafe_code)]
 
 use std::path::{Path, PathBuf};
 
-use rrr_bench::report::{BenchReport, Machine, Settings, Skipped, Variant, VariantRun};
+use rrr_bench::report::{side_dir, BenchReport, Machine, Settings, Skipped, Variant, VariantRun};
 use rrr_bench::Args;
 use rrr_common::cli::Exit;
 use rrr_common::report::Report;
 
 const PROGRAM: &str = "rrr-bench-report";
 const USAGE: &str = "\
-rrr-bench-report --out DIR --status FILE --skipped FILE --seconds S --trio-seconds S
+rrr-bench-report --out DIR --status FILE --skipped FILE --rounds R --seconds S --trio-seconds S
                  --fifo-permitted true|false --load-hog NAME --plant-priority N
                  --controller-priority N --prefix P --other-processes N
-Reads DIR/baseline-<variant>/{pingpong,timer}.json and DIR/trio-<variant>/report.json for
-every variant of --status (one tab-separated line per variant: name, wake, placement, load,
-\"plant controller supervisor\" cores, exit codes of ping, pong, timer, plant, controller,
-supervisor), writes DIR/bench.json and DIR/bench.md and prints bench.md. --skipped lists
-variant<TAB>reason. Exits 1 if a variant failed.";
+Reads DIR/round-<r>/baseline-<variant>/{pingpong,timer}.json and
+DIR/round-<r>/trio-<variant>/report.json for every line of --status (one tab-separated line
+per round of a variant: name, wake, placement, load, \"plant controller supervisor\" cores,
+round, trio first (true|false), exit codes of ping, pong, timer, plant, controller,
+supervisor, ok), writes DIR/bench.json and DIR/bench.md and prints bench.md. --skipped lists
+variant<TAB>reason. Exits 1 if a round failed.";
 
 const KNOWN: &[&str] = &[
     "--out",
     "--status",
     "--skipped",
+    "--rounds",
     "--seconds",
     "--trio-seconds",
     "--fifo-permitted",
@@ -45,11 +47,12 @@ fn main() {
     let out = PathBuf::from(a.required("--out"));
     let status = PathBuf::from(a.required("--status"));
     let skipped = PathBuf::from(a.required("--skipped"));
-    for flag in ["--seconds", "--trio-seconds"] {
+    for flag in ["--rounds", "--seconds", "--trio-seconds"] {
         a.required(flag);
     }
     let plant_prio = a.i64_in("--plant-priority", 0, 0, 99) as i32;
     let settings = Settings {
+        rounds: a.i64_in("--rounds", 1, 1, 1000) as u32,
         seconds: a.f64_in("--seconds", 0.0, 0.0, 86_400.0),
         trio_seconds: a.f64_in("--trio-seconds", 0.0, 0.0, 86_400.0),
         rate_hz: 1000,
@@ -62,13 +65,15 @@ fn main() {
         hgrm_value_unit: rrr_bench::HGRM_UNIT.into(),
         percentiles: "hdrhistogram value_at_quantile, 3 significant digits (the supervisor's)"
             .into(),
+        // Filled in by assemble, from the one definition.
+        miss_rule: String::new(),
         date: utc_now(),
         variants: Vec::new(),
     };
     let fifo = a.choice("--fifo-permitted", "false", &["true", "false"]) == "true";
     let others = a.i64_in("--other-processes", 0, 0, i64::MAX) as u64;
 
-    let runs: Vec<VariantRun> = tsv(&status, 12)
+    let runs: Vec<VariantRun> = tsv(&status, 14)
         .into_iter()
         .map(|(line, f)| variant_run(&out, &status, line, &f))
         .collect();
@@ -144,9 +149,31 @@ fn variant_run(out: &Path, status: &Path, line: usize, f: &[String]) -> VariantR
         );
     }
     let name = f[0].clone();
+    let round = int("round", &f[5]);
+    if round < 1 {
+        Exit::BadInput.exit(
+            PROGRAM,
+            format!(
+                "{} line {line}: round {round} must be ≥ 1",
+                status.display()
+            ),
+        );
+    }
+    let round = round as u32;
+    let trio_first = match f[6].as_str() {
+        "true" => true,
+        "false" => false,
+        x => Exit::BadInput.exit(
+            PROGRAM,
+            format!(
+                "{} line {line}: trio first '{x}' must be true or false",
+                status.display()
+            ),
+        ),
+    };
     let (bdir, tdir) = (
-        out.join(format!("baseline-{name}")),
-        out.join(format!("trio-{name}")),
+        out.join(side_dir("baseline", &name, round)),
+        out.join(side_dir("trio", &name, round)),
     );
     VariantRun {
         variant: Variant {
@@ -158,9 +185,11 @@ fn variant_run(out: &Path, status: &Path, line: usize, f: &[String]) -> VariantR
             controller_core: cores[1],
             supervisor_core: cores[2],
         },
+        round,
+        trio_first,
         exit_codes: PROCESSES
             .iter()
-            .zip(&f[5..11])
+            .zip(&f[7..13])
             .map(|(p, c)| (p.to_string(), int("exit code", c)))
             .collect(),
         ping: read_json(&bdir.join("pingpong.json")),
