@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Reproduce van der Zalm, Kostić, de Jager (CDC 2004) with the trio:
-#   scripts/reproduce-paper.sh [--out DIR] [--config FILE] [--compare FILE|none] [--quick]
+#   scripts/reproduce-paper.sh [--out DIR] [--config FILE] [--compare FILE|none] [--quick] [--jobs N]
 # Steps: 1 PD run (eq. 24, realtime) and μ calibration; 2 DSMC run (realtime);
 # 3 Fig. 1; 4 Fig. 3 from a lockstep identification run; 5 the sensitivity;
 # 6 Figs. 4-6; 7 a β sweep of lockstep runs; 8 REPORT.md (paper vs measured).
@@ -9,8 +9,11 @@
 # rigid plant). --compare runs the same pipeline on a second plant (default
 # config/rigid.toml) into DIR/compare and sets its verdicts beside FILE's in
 # REPORT.md. --quick: a shortened reference and fewer β values (for the
-# test suite). Binaries come from $RRR_BIN_DIR if set, else target/release
-# (built if needed).
+# test suite). --jobs N (1 to 64, default: the number of cores): after the
+# two realtime runs, which keep the machine to themselves, up to N lockstep
+# runs and tool calls at once (the identification run beside the β sweep),
+# each trio on a core of its own; the results are those of --jobs 1.
+# Binaries come from $RRR_BIN_DIR if set, else target/release (built if needed).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PROGRAM=reproduce-paper.sh
@@ -20,16 +23,22 @@ OUT=results/paper
 SRC=config/default.toml
 COMPARE=config/rigid.toml
 QUICK=0
+NCORES=$(nproc)
+JOBS=$(( NCORES < 64 ? NCORES : 64 ))
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --out) need "$@"; OUT="$2"; shift 2 ;;
         --config) need "$@"; SRC="$2"; shift 2 ;;
         --compare) need "$@"; COMPARE="$2"; shift 2 ;;
         --quick) QUICK=1; shift ;;
-        -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+        --jobs) need "$@"; JOBS="$2"; shift 2 ;;
+        -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
         *) die_usage "unknown argument '$1' (see --help)" ;;
     esac
 done
+[[ "$JOBS" =~ ^[0-9]{1,3}$ ]] && (( 10#$JOBS >= 1 && 10#$JOBS <= 64 )) \
+    || die_usage "--jobs $JOBS: must be an integer from 1 to 64"
+JOBS=$(( 10#$JOBS ))
 
 release_bins
 for b in rrr-plant-sim rrr-controller rrr-supervisor rrr-lab; do
@@ -44,11 +53,14 @@ T0=$(date +%s.%N)
 TIMES=()
 PIDS=()
 
-# Every child is bounded in time, and killed when we exit for any reason.
+# Every child is bounded in time, and killed when we exit for any reason:
+# the trio processes of this shell (PIDS) and the background jobs (SLOT_OF),
+# whose own trap stops theirs.
+declare -A SLOT_OF=() NAME_OF=() DONE=()
 cleanup() {
     local p
-    for p in "${PIDS[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
-    for p in "${PIDS[@]}"; do wait "$p" 2>/dev/null || true; done
+    for p in "${PIDS[@]}" "${!SLOT_OF[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+    for p in "${PIDS[@]}" "${!SLOT_OF[@]}"; do wait "$p" 2>/dev/null || true; done
 }
 trap cleanup EXIT
 trap 'echo "reproduce-paper.sh: interrupted" >&2; exit 130' INT TERM
@@ -63,10 +75,79 @@ step() {
 tool() { timeout -k 2 120 "$@"; }
 py() { timeout -k 2 30 python3 "$@"; }
 
-# run_trio CONFIG MODE LAW DIR NAME LIMIT: the three processes of one run.
+# ------------------------------------------------------------ jobs
+# Up to JOBS functions at once in the background, each in a slot 0..JOBS-1
+# that gives its trio a core of its own (PLACE). A job's failure ends the script.
+FREE=()
+for ((i = 0; i < JOBS; i++)); do FREE+=("$i"); done
+PLACE=()
+
+# place SLOT: PLACE = the --set flags that pin job SLOT's plant, controller
+# and supervisor to core SLOT mod cores (a wake across cores costs 2-3x one
+# on the same core), the loop under normal scheduling: a lockstep loop keeps
+# its core busy, and at SCHED_FIFO it would starve the supervisor beside it
+# and the sidecars of the job on the next core (their telemetry is the
+# loop's credit). Lockstep results do not depend on scheduling. One job at
+# a time keeps the config's layout.
+place() {
+    PLACE=()
+    (( JOBS > 1 )) || return 0
+    local c=$(( $1 % NCORES )) r
+    for r in plant controller supervisor; do PLACE+=(--set "rt.$r.core=$c"); done
+    PLACE+=(--set rt.plant.fifo_priority=0 --set rt.controller.fifo_priority=0)
+}
+
+# job NAME FUNCTION ARGS...: run FUNCTION ARGS as job NAME once a slot is free.
+job() {
+    local name=$1; shift
+    while (( ${#FREE[@]} == 0 )); do reap; done
+    local slot=${FREE[0]}
+    FREE=("${FREE[@]:1}")
+    (
+        PIDS=() SLOT_OF=() NAME_OF=()
+        trap cleanup EXIT
+        trap 'exit 143' TERM
+        place "$slot"
+        "$@"
+    ) &
+    SLOT_OF[$!]=$slot
+    NAME_OF[$!]=$name
+}
+
+# reap: wait for any job to end; its slot is free again, its failure fatal.
+# Polled: `wait -n` misses a job that ended before it was called.
+reap() {
+    local pid status name
+    (( ${#SLOT_OF[@]} > 0 )) || die "no job is running"
+    while :; do
+        for pid in "${!SLOT_OF[@]}"; do
+            kill -0 "$pid" 2>/dev/null && continue
+            status=0
+            wait "$pid" || status=$?
+            name=${NAME_OF[$pid]}
+            FREE+=("${SLOT_OF[$pid]}")
+            unset "SLOT_OF[$pid]" "NAME_OF[$pid]"
+            (( status == 0 )) || die "job $name failed (exit $status)"
+            DONE[$name]=1
+            return 0
+        done
+        sleep 0.02
+    done
+}
+
+# await_jobs NAME...: wait until these jobs are done.
+await_jobs() {
+    local n
+    for n in "$@"; do
+        while [[ -z "${DONE[$n]:-}" ]]; do reap; done
+    done
+}
+
+# run_trio CONFIG MODE LAW DIR NAME LIMIT: the three processes of one run
+# (placed by PLACE).
 run_trio() {
     local cfg=$1 mode=$2 law=$3 dir=$4 name=$5 limit=$6
-    local args=(--config "$cfg" --mode "$mode" --controller "$law" --prefix "$PREFIX-$name")
+    local args=(--config "$cfg" --mode "$mode" --controller "$law" --prefix "$PREFIX-$name" "${PLACE[@]}")
     local log="$OUT/logs/$name"
     mkdir -p "$dir"
     rm -f "$dir/report.json"
@@ -99,8 +180,8 @@ config() {
 sweep_config() {
     tool "$BIN/rrr-controller" calibrate --run "$OUT/pd" --config "$1" --out "$2" \
         --set "controller.dsmc.lambda_p=[$3, $3, $3]" --set "controller.dsmc.lambda_d=[1.0, 1.0, 1.0]" \
-        --set "safety.supervisor_policy=false" >>"$OUT/logs/sweep_config.log" 2>&1 \
-        || die "cannot write $2, see $OUT/logs/sweep_config.log"
+        --set "safety.supervisor_policy=false" >"$OUT/logs/sweep_config_$3.log" 2>&1 \
+        || die "cannot write $2, see $OUT/logs/sweep_config_$3.log"
 }
 
 if [[ $QUICK == 1 ]]; then
@@ -137,38 +218,39 @@ step 1 "PD experiment (eq. 24, realtime) in $OUT/pd; μ calibrated into $DSMC_CF
 
 # ------------------------------------------------------------ 2. DSMC
 run_trio "$DSMC_CFG" realtime dsmc "$OUT/dsmc" dsmc "$RT_LIMIT" || die "the DSMC run failed"
-tool "$BIN/rrr-lab" plot --run "$OUT/dsmc" >/dev/null || die "plotting the DSMC run failed"
-tool "$BIN/rrr-lab" plot --run "$OUT/pd" >/dev/null || die "plotting the PD run failed"
 step 2 "DSMC experiment (λp = 5, λd = 1, ρ = 0, realtime) in $OUT/dsmc"
+# No realtime run follows: from here on, up to JOBS jobs at once. The longest
+# (the identification run) starts first.
 
-# ------------------------------------------------------------ 3. Fig. 1
-tool "$BIN/rrr-controller" gains --beta-sweep --json >"$OUT/fig1_gains.json"
-tool "$BIN/rrr-lab" paper fig1 --out "$OUT" --gains "$OUT/fig1_gains.json" >/dev/null
-step 3 "Fig. 1: fig1.png, fig1.csv (crossing κd = 2√κp at β = $(py -c "import json; print(round(json.load(open('$OUT/fig1.json'))['crossing_beta_from_table'], 2))"))"
-
-# ------------------------------------------------------------ 4. Fig. 3
+# ------------------------------------------------------------ 4. (job) Fig. 3
 ID_CFG="$OUT/config/ident.toml"
 config "$DSMC_CFG" "$ID_CFG" "reference.excitation_rms=$ID_RMS" \
     "reference.distance=[$ID_DISTANCE, $ID_DISTANCE, $ID_DISTANCE]" "reference.duration=$ID_DURATION" \
     "reference.dwell_before=0.5" "reference.dwell_after=0.5" "safety.supervisor_policy=false"
-run_trio "$ID_CFG" lockstep dsmc "$OUT/ident" ident "$LS_LIMIT" || die "the identification run failed"
-tool "$BIN/rrr-controller" gains --config "$OUT/ident/config.toml" >"$OUT/ident/gains.json"
-tool "$BIN/rrr-lab" paper frf --run "$OUT/ident" --gains "$OUT/ident/gains.json" --out "$OUT" >/dev/null
-step 4 "Fig. 3: FRF of joint 1 from the identification run (lockstep, multisine $ID_RMS rad rms, $ID_DURATION s move) in $OUT/ident"
+ident() {
+    run_trio "$ID_CFG" lockstep dsmc "$OUT/ident" ident "$LS_LIMIT" || die "the identification run failed"
+    tool "$BIN/rrr-controller" gains --config "$OUT/ident/config.toml" >"$OUT/ident/gains.json"
+    tool "$BIN/rrr-lab" paper frf --run "$OUT/ident" --gains "$OUT/ident/gains.json" --out "$OUT" >/dev/null
+}
+job ident ident
 
-# ------------------------------------------------------------ 5. sensitivity
-step 5 "sensitivity.png: $(py -c "
-import json
-s = json.load(open('$OUT/frf.json'))['sensitivity']
-print('; '.join(f\"{k} peak {v['value']:.2f} at {v['f_hz']:.0f} Hz\" for k, v in s.items() if v and k in ('S_obs', 'S_meas', 'S_pd')))")"
+# ------------------------------------------------------------ 2, 3, 6 (jobs): plots, Fig. 1
+plot() { tool "$BIN/rrr-lab" plot --run "$OUT/$1" >/dev/null || die "plotting the $1 run failed"; }
+fig1() {
+    tool "$BIN/rrr-controller" gains --beta-sweep --json >"$OUT/fig1_gains.json"
+    tool "$BIN/rrr-lab" paper fig1 --out "$OUT" --gains "$OUT/fig1_gains.json" >/dev/null
+}
+fig6() {
+    plot dsmc
+    cp "$OUT/dsmc/reference.png" "$OUT/fig4.png"
+    cp "$OUT/dsmc/errors.png" "$OUT/fig5.png"
+    tool "$BIN/rrr-lab" paper fig6 --run "$OUT/dsmc" --out "$OUT" >/dev/null
+}
+job fig6 fig6
+job plot-pd plot pd
+job fig1 fig1
 
-# ------------------------------------------------------------ 6. Figs. 4-6
-cp "$OUT/dsmc/reference.png" "$OUT/fig4.png"
-cp "$OUT/dsmc/errors.png" "$OUT/fig5.png"
-tool "$BIN/rrr-lab" paper fig6 --run "$OUT/dsmc" --out "$OUT" >/dev/null
-step 6 "Figs. 4, 5, 6 of the DSMC run: fig4.png, fig5.png, fig6.png"
-
-# ------------------------------------------------------------ 7. β sweep
+# ------------------------------------------------------------ 7. (jobs) β sweep
 rm -rf "$OUT/sweep"
 mkdir -p "$OUT/sweep"
 sweep_run() {
@@ -181,7 +263,29 @@ summarize() {
     tool "$BIN/rrr-lab" paper sweep --runs "$OUT"/sweep/beta_* --out "$OUT" >/dev/null || die "summarizing the sweep failed"
     cat "$OUT/beta_sweep.json"
 }
-for b in "${BETAS[@]}"; do sweep_run "$b"; done
+for b in "${BETAS[@]}"; do job "sweep-$b" sweep_run "$b"; done
+
+# ------------------------------------------------------------ 3. Fig. 1
+await_jobs fig1
+step 3 "Fig. 1: fig1.png, fig1.csv (crossing κd = 2√κp at β = $(py -c "import json; print(round(json.load(open('$OUT/fig1.json'))['crossing_beta_from_table'], 2))"))"
+
+# ------------------------------------------------------------ 4. Fig. 3
+await_jobs ident
+step 4 "Fig. 3: FRF of joint 1 from the identification run (lockstep, multisine $ID_RMS rad rms, $ID_DURATION s move) in $OUT/ident"
+
+# ------------------------------------------------------------ 5. sensitivity
+step 5 "sensitivity.png: $(py -c "
+import json
+s = json.load(open('$OUT/frf.json'))['sensitivity']
+print('; '.join(f\"{k} peak {v['value']:.2f} at {v['f_hz']:.0f} Hz\" for k, v in s.items() if v and k in ('S_obs', 'S_meas', 'S_pd')))")"
+
+# ------------------------------------------------------------ 6. Figs. 4-6
+await_jobs fig6 plot-pd
+step 6 "Figs. 4, 5, 6 of the DSMC run: fig4.png, fig5.png, fig6.png"
+
+# ------------------------------------------------------------ 7. β sweep
+for b in "${BETAS[@]}"; do await_jobs "sweep-$b"; done
+# The bisection: each β from the runs before it, one run at a time.
 for ((n = 0; n < BISECT; n++)); do
     next=$(summarize | py -c "
 import json, math, sys
@@ -189,7 +293,8 @@ s = json.loads(sys.stdin.read())
 a, b = s['stable_max'], s['unstable_min']
 print(f'{math.sqrt(a * b):.4g}' if a and b else '')")
     [[ -n "$next" && ! -d "$OUT/sweep/beta_$next" ]] || break
-    sweep_run "$next"
+    job "sweep-$next" sweep_run "$next"
+    await_jobs "sweep-$next"
 done
 limit=$(summarize | py -c "import json, sys; s = json.loads(sys.stdin.read()); print(f\"inside S^rs up to β = {s['stable_max']}, first out at {s['unstable_min']}\")")
 # The linear loop's prediction beside it (rrr-lab loop, with Fig. 3's FRF).
@@ -203,7 +308,7 @@ QFLAG=()
 CFLAG=()
 if [[ "$COMPARE" != none ]]; then
     # The whole pipeline again on the comparison plant, bounded like a step.
-    timeout -k 2 600 "$0" --config "$COMPARE" --out "$OUT/compare" --compare none "${QFLAG[@]}" \
+    timeout -k 2 600 "$0" --config "$COMPARE" --out "$OUT/compare" --compare none --jobs "$JOBS" "${QFLAG[@]}" \
         >"$OUT/logs/compare.log" 2>&1 || die "the comparison run ($COMPARE) failed, see $OUT/logs/compare.log"
     CFLAG=(--compare "$OUT/compare")
 fi

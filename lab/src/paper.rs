@@ -970,7 +970,9 @@ pub fn sweep(runs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, String> {
             inside: core::array::from_fn(|i| joints[i].inside_fraction),
             max_s_ratio: core::array::from_fn(|i| joints[i].max_abs_s_over_bound),
             complete: rep.run.complete(),
-            dir: d.to_string(),
+            // Relative to --out when inside it: the table does not depend
+            // on where the reproduction ran.
+            dir: dir.strip_prefix(out).unwrap_or(dir).display().to_string(),
         });
     }
     pts.sort_by(|a, b| a.beta.total_cmp(&b.beta));
