@@ -1,7 +1,11 @@
 //! Fault scenarios through the real binaries: each injects one fault,
 //! runs the trio, and checks the defined behaviour against the report.
 //! `rrr-lab faults` and `scripts/fault-inject.sh` run them; so do the tests.
+//! With `--jobs N` up to N scenarios run at once, each trio on a core of
+//! its own, lockstep and realtime ones never together.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 use std::time::Duration;
 
 use rrr_common::cli::{CmdResult, Failure};
@@ -129,6 +133,9 @@ pub struct Verdict {
     pub max_abs_error_rad: f64,
     pub s_inside_srs: bool,
     pub pass: bool,
+    /// What the system did, without measured numbers (counts, k, times):
+    /// a realtime scenario is judged the same however its timing fell.
+    pub outcome: String,
 }
 
 fn detected(r: &Run) -> String {
@@ -178,6 +185,30 @@ fn response(r: &Run) -> String {
         v.push("none needed".into());
     }
     v.join("; ")
+}
+
+/// The controller's detected state and the responses, by kind only: which
+/// rule fired first and at which k are timing (a killed controller is
+/// found dead, or its misses stop the run first, within the same ms).
+fn outcome(r: &Run, pass: bool) -> String {
+    let f = r.faults();
+    let mut v = Vec::new();
+    if let Some(c) = &f.controller_detected {
+        v.push(format!("controller {}", c.state));
+    }
+    for (kind, seen) in [
+        ("safe stop", f.safe_stop.is_some()),
+        ("plant brakes", f.watchdog_brake_k.is_some()),
+        ("controlled stop", f.controlled_stop_k.is_some()),
+    ] {
+        if seen {
+            v.push(kind.to_string());
+        }
+    }
+    if v.is_empty() {
+        v.push("none needed".into());
+    }
+    format!("{}: {}", if pass { "PASS" } else { "FAIL" }, v.join("; "))
 }
 
 const NO_SAFE_STOP: fn(&Run) -> Result<(), String> = |r| match r.safe_stop() {
@@ -500,19 +531,32 @@ fn check_bad_torque(r: &Run) -> Result<String, String> {
 
 const LIMIT: Duration = Duration::from_secs(60);
 
-/// Run one scenario under `prefix`-unique names, writing into `out`.
+/// Run one scenario under `prefix`-unique names, writing into `out`, in
+/// the config's process layout.
 pub fn run_scenario(s: &Scenario, tag: &str, out: &std::path::Path) -> Verdict {
+    run_scenario_placed(s, tag, out, &[])
+}
+
+/// As `run_scenario`, with `sets` (`--set` flags, see `placement`) given to
+/// all three processes.
+pub fn run_scenario_placed(
+    s: &Scenario,
+    tag: &str,
+    out: &std::path::Path,
+    sets: &[String],
+) -> Verdict {
     let trio = Trio::new(&format!("{tag}-{}", s.name), s.edits);
     let dir = out.join(s.name);
     let _ = std::fs::remove_dir_all(&dir);
     let d = dir.to_str().unwrap().to_string();
-    let mode = ["--mode", s.mode];
+    let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
+    let mode = [&["--mode", s.mode][..], &sets].concat();
     let _layout_guard = if let Action::WrongLayout = s.action {
         Some(wrong_layout_publisher(&trio.prefix))
     } else {
         None
     };
-    let mut sup = trio.spawn("supervisor", &[mode[0], mode[1], "--out", &d]);
+    let mut sup = trio.spawn("supervisor", &[&mode[..], &["--out", &d]].concat());
     std::thread::sleep(Duration::from_millis(100));
     let mut ctl = trio.spawn("controller", &mode);
     let mut plant = trio.spawn("plant", &mode);
@@ -563,6 +607,13 @@ pub fn run_scenario(s: &Scenario, tag: &str, out: &std::path::Path) -> Verdict {
             .unwrap_or(0),
     };
     let result = (s.check)(&run);
+    let pass = match &result {
+        Ok(_) => true,
+        Err(e) => {
+            eprintln!("scenario {}: FAIL: {e}", s.name);
+            false
+        }
+    };
     Verdict {
         scenario: s.name.into(),
         fault: s.fault.into(),
@@ -574,13 +625,8 @@ pub fn run_scenario(s: &Scenario, tag: &str, out: &std::path::Path) -> Verdict {
         },
         max_abs_error_rad: run.max_e(),
         s_inside_srs: run.inside(),
-        pass: match &result {
-            Ok(_) => true,
-            Err(e) => {
-                eprintln!("scenario {}: FAIL: {e}", s.name);
-                false
-            }
-        },
+        pass,
+        outcome: outcome(&run, pass),
     }
 }
 
@@ -630,32 +676,132 @@ pub fn table(v: &[Verdict]) -> String {
     s
 }
 
-/// `rrr-lab faults SCENARIO|all|list [--out DIR]`: run the chosen
-/// scenarios, print the table, write `faults.json`; exit 1 if any fails.
-pub fn main(which: &str, out: &std::path::Path) -> CmdResult {
+/// The most jobs `--jobs` takes: beyond this the trios only queue for cores.
+pub const MAX_JOBS: usize = 64;
+
+/// Cores this process may use (`nproc`).
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// The default `--jobs`: the cores, at most `MAX_JOBS`.
+pub fn default_jobs() -> usize {
+    cores().min(MAX_JOBS)
+}
+
+/// `--jobs N`: an integer from 1 to `MAX_JOBS`; absent, `default_jobs()`.
+pub fn parse_jobs(arg: Option<&str>) -> Result<usize, Failure> {
+    match arg {
+        None => Ok(default_jobs()),
+        Some(a) => match a.trim().parse::<usize>() {
+            Ok(n) if (1..=MAX_JOBS).contains(&n) => Ok(n),
+            _ => Err(Failure::bad_input(format!(
+                "--jobs {a}: must be an integer from 1 to {MAX_JOBS}"
+            ))),
+        },
+    }
+}
+
+/// The `--set` flags of job `slot` of `jobs` running at once: its plant,
+/// controller and supervisor on core `slot mod cores` (a wake across cores
+/// costs 2-3x one on the same core), so that concurrent trios share no
+/// core while `jobs` <= cores. A lockstep loop keeps its core busy: at
+/// SCHED_FIFO it would starve the supervisor beside it and the sidecars of
+/// the trio on the next core, so it runs under normal scheduling (its
+/// results do not depend on scheduling). A realtime loop sleeps most of
+/// each period and keeps its priorities. One job keeps the config's layout.
+pub fn placement(slot: usize, jobs: usize, mode: &str) -> Vec<String> {
+    if jobs <= 1 {
+        return Vec::new();
+    }
+    let core = slot % cores();
+    let mut sets: Vec<String> = ["plant", "controller", "supervisor"]
+        .iter()
+        .map(|role| format!("rt.{role}.core={core}"))
+        .collect();
+    if mode == "lockstep" {
+        sets.extend(
+            ["rt.plant.fifo_priority=0", "rt.controller.fifo_priority=0"].map(String::from),
+        );
+    }
+    sets.into_iter()
+        .flat_map(|s| ["--set".to_string(), s])
+        .collect()
+}
+
+/// The scenarios `which` names: `all`, or names separated by commas.
+pub fn select<'a>(all: &'a [Scenario], which: &str) -> Result<Vec<&'a Scenario>, Failure> {
+    if which == "all" {
+        return Ok(all.iter().collect());
+    }
+    let mut chosen = Vec::new();
+    for name in which.split(',').map(str::trim) {
+        match all.iter().find(|s| s.name == name) {
+            Some(s) if !chosen.iter().any(|c: &&Scenario| c.name == name) => chosen.push(s),
+            Some(_) => {}
+            None => {
+                return Err(Failure::bad_input(format!(
+                    "no scenario '{name}' (see 'rrr-lab faults list')"
+                )))
+            }
+        }
+    }
+    Ok(chosen)
+}
+
+/// Run `chosen` with up to `jobs` at once, into `out`: their verdicts in
+/// `chosen`'s order. The lockstep ones first, then the realtime ones, so
+/// that no realtime run shares the machine with a lockstep run, which keeps
+/// its core busy.
+pub fn run_campaign(
+    chosen: &[&Scenario],
+    jobs: usize,
+    tag: &str,
+    out: &std::path::Path,
+) -> Vec<Verdict> {
+    let done = Mutex::new(Vec::with_capacity(chosen.len()));
+    for mode in ["lockstep", "realtime"] {
+        let queue: Vec<usize> = (0..chosen.len())
+            .filter(|&i| chosen[i].mode == mode)
+            .collect();
+        let n = jobs.min(queue.len());
+        let next = AtomicUsize::new(0);
+        std::thread::scope(|scope| {
+            for slot in 0..n {
+                let (queue, next, done) = (&queue, &next, &done);
+                scope.spawn(move || {
+                    let sets = placement(slot, n, mode);
+                    while let Some(&i) = queue.get(next.fetch_add(1, Ordering::Relaxed)) {
+                        let s = chosen[i];
+                        eprintln!("rrr-lab faults: {} ({}) ...", s.name, s.mode);
+                        let v = run_scenario_placed(s, tag, out, &sets);
+                        done.lock().unwrap_or_else(|e| e.into_inner()).push((i, v));
+                    }
+                });
+            }
+        });
+    }
+    let mut done = done.into_inner().unwrap_or_else(|e| e.into_inner());
+    done.sort_by_key(|d| d.0);
+    done.into_iter().map(|d| d.1).collect()
+}
+
+/// `rrr-lab faults SCENARIO[,SCENARIO…]|all|list [--out DIR] [--jobs N]`:
+/// run the chosen scenarios, up to N at once, print the table, write
+/// `faults.json`; exit 1 if any fails.
+pub fn main(which: &str, out: &std::path::Path, jobs: Option<&str>) -> CmdResult {
     let all = scenarios();
+    let jobs = parse_jobs(jobs)?;
     if which == "list" {
         for s in &all {
             println!("{:<24} {:<9} {}", s.name, s.mode, s.fault);
         }
         return Ok(());
     }
-    let chosen: Vec<_> = all
-        .iter()
-        .filter(|s| which == "all" || s.name == which)
-        .collect();
-    if chosen.is_empty() {
-        return Err(Failure::bad_input(format!(
-            "no scenario '{which}' (see 'rrr-lab faults list')"
-        )));
-    }
+    let chosen = select(&all, which)?;
     std::fs::create_dir_all(out)
         .map_err(|e| Failure::bad_input(format!("--out {}: {e}", out.display())))?;
-    let mut verdicts = Vec::new();
-    for s in chosen {
-        eprintln!("rrr-lab faults: {} ({}) ...", s.name, s.mode);
-        verdicts.push(run_scenario(s, &format!("f{}", std::process::id()), out));
-    }
+    let verdicts = run_campaign(&chosen, jobs, &format!("f{}", std::process::id()), out);
     let json = serde_json::to_string_pretty(&verdicts).unwrap_or_default();
     std::fs::write(out.join("faults.json"), json + "\n")
         .map_err(|e| Failure::runtime(format!("cannot write faults.json: {e}")))?;

@@ -111,10 +111,14 @@ enum Cmd {
     },
     /// Inject named faults into the real trio and judge the response; writes faults.json.
     Faults {
-        /// A scenario name, `all` or `list`.
+        /// A scenario name, several separated by commas, `all` or `list`.
         scenario: String,
         #[arg(long, default_value = "results/faults")]
         out: PathBuf,
+        /// Scenarios run at once, each trio on its own core (1 to 64;
+        /// default: the number of cores).
+        #[arg(long, allow_hyphen_values = true)]
+        jobs: Option<String>,
     },
 }
 
@@ -135,7 +139,11 @@ fn main() -> ExitCode {
         Cmd::Paper { cmd } => rrr_lab::paper::main(cmd),
         Cmd::Config(c) => config_command(&c),
         Cmd::MsgLayout { json } => rrr_lab::msg_layout::main(json),
-        Cmd::Faults { scenario, out } => faults::main(&scenario, &out),
+        Cmd::Faults {
+            scenario,
+            out,
+            jobs,
+        } => faults::main(&scenario, &out, jobs.as_deref()),
         Cmd::Recover { run } => recover(&run),
         Cmd::Urdf { config, out } => urdf(&config, out),
         Cmd::Soak {
