@@ -306,3 +306,81 @@ fn bad_flags_exit_2_with_one_line_naming_the_flag() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn bench_lockstep_times_trio_and_in_process_runs() {
+    for b in [
+        "rrr-bench-lockstep",
+        "rrr-plant-sim",
+        "rrr-controller",
+        "rrr-supervisor",
+        "rrr-lab",
+    ] {
+        bin(b);
+    }
+    let out = std::env::temp_dir().join(format!("rrr-bench-ls{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let o = run_bounded(
+        Command::new("bash")
+            .arg(root().join("scripts/bench-lockstep.sh"))
+            .args(["--runs", "2", "--out"])
+            .arg(&out)
+            .env("RRR_BENCH_BIN", bin_dir())
+            .current_dir(root()),
+        "bench-lockstep.sh --runs 2",
+        Duration::from_secs(240),
+    );
+    assert!(
+        o.status.success(),
+        "bench-lockstep.sh failed ({:?}):\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let doc: rrr_bench::lockstep::LockstepBench = serde_json::from_str(
+        &std::fs::read_to_string(out.join("lockstep.json")).expect("lockstep.json"),
+    )
+    .expect("lockstep.json is a LockstepBench");
+    assert_eq!((doc.runs, doc.samples), (2, 4501));
+    for (name, side) in [("trio", &doc.trio), ("in process", &doc.in_process)] {
+        assert_eq!(side.wall_s.len(), 2, "{name}");
+        assert!(
+            side.wall_s.iter().all(|w| *w > 0.0),
+            "{name}: {:?}",
+            side.wall_s
+        );
+        let speed = side.speed.as_ref().expect("speed");
+        assert_eq!(speed.rounds, 2);
+        assert!(speed.min <= speed.median && speed.median <= speed.max);
+    }
+    assert_eq!(doc.targets.len(), 2);
+    let md = std::fs::read_to_string(out.join("lockstep.md")).expect("lockstep.md");
+    assert!(
+        md.contains("| trio, lockstep |") && md.contains("| in process |"),
+        "{md}"
+    );
+    // A run's directory is gone once it succeeded: nothing piles up.
+    assert!(!out.join("lockstep-run-0").exists());
+    let _ = std::fs::remove_dir_all(&out);
+
+    let script = root().join("scripts/bench-lockstep.sh");
+    for (args, want) in [
+        (
+            vec!["--runs", "0"],
+            "--runs 0: must be an integer in [1, 1000]",
+        ),
+        (
+            vec!["--config", "/nonexistent.toml"],
+            "--config /nonexistent.toml: no such file",
+        ),
+        (vec!["--fast"], "unknown argument '--fast'"),
+    ] {
+        assert_bad_input(
+            Command::new("bash")
+                .arg(&script)
+                .args(&args)
+                .current_dir(root()),
+            &format!("bench-lockstep.sh {args:?}"),
+            want,
+        );
+    }
+}

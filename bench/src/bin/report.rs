@@ -67,7 +67,7 @@ fn main() {
             .into(),
         // Filled in by assemble, from the one definition.
         miss_rule: String::new(),
-        date: utc_now(),
+        date: rrr_bench::utc_now(),
         variants: Vec::new(),
     };
     let fifo = a.choice("--fifo-permitted", "false", &["true", "false"]) == "true";
@@ -239,38 +239,5 @@ fn machine(fifo: bool, others: u64) -> Machine {
         sched_rt_period_us: int("/proc/sys/kernel/sched_rt_period_us"),
         loadavg_1m_at_end: load,
         other_rrr_processes_at_start: others,
-    }
-}
-
-fn utc_now() -> String {
-    utc_stamp(
-        std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs()),
-    )
-}
-
-/// Seconds since the epoch as `YYYY-MM-DDTHH:MM:SS+0000` (UTC).
-fn utc_stamp(secs: u64) -> String {
-    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
-    let (y, m, d) = rrr_common::clock::civil_from_days(days);
-    format!(
-        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}+0000",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60
-    )
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn utc_stamps_are_civil_dates() {
-        assert_eq!(super::utc_stamp(0), "1970-01-01T00:00:00+0000");
-        assert_eq!(
-            super::utc_stamp(1_709_164_800 + 3_723),
-            "2024-02-29T01:02:03+0000"
-        );
-        assert_eq!(super::utc_stamp(951_868_799), "2000-02-29T23:59:59+0000");
     }
 }

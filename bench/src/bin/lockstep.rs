@@ -1,0 +1,197 @@
+//! `rrr-bench-lockstep`: the experiment off the clock, timed as whole
+//! processes. Each of N rounds runs the lockstep trio (supervisor,
+//! controller, plant, as `scripts/run-trio.sh` starts them; from the first
+//! spawn to the last exit) and the in-process loop (`rrr-lab run`), and
+//! writes `lockstep.json` (typed [`LockstepBench`]) and `lockstep.md`.
+
+#![forbid(unsafe_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use rrr_bench::lockstep::{LockstepBench, Side};
+use rrr_bench::Args;
+use rrr_common::cli::Exit;
+use rrr_common::config::Config;
+use rrr_common::report::Report;
+
+const PROGRAM: &str = "rrr-bench-lockstep";
+const USAGE: &str = "\
+rrr-bench-lockstep --bin-dir DIR --out DIR [--runs N] [--config F] [--prefix P]
+Runs the lockstep trio and the in-process loop N times each (default 5), interleaved,
+timing each as whole processes, and writes DIR/lockstep.json and DIR/lockstep.md (printed).
+Exit 2 on bad flags, 1 if a run failed.";
+const KNOWN: &[&str] = &["--bin-dir", "--out", "--runs", "--config", "--prefix"];
+
+/// A run that takes longer has hung: kill it, fail.
+const LIMIT: Duration = Duration::from_secs(120);
+
+fn main() {
+    let a = Args::parse(PROGRAM, KNOWN, USAGE);
+    let bin = PathBuf::from(a.required("--bin-dir"));
+    let out = PathBuf::from(a.required("--out"));
+    let runs = a.i64_in("--runs", 5, 1, 1000) as u32;
+    let config = PathBuf::from(a.get("--config").unwrap_or("config/default.toml"));
+    let prefix = a.get("--prefix").map_or_else(
+        || format!("rrr-lockstep-{}", std::process::id()),
+        String::from,
+    );
+    let cfg = Config::load(&config)
+        .unwrap_or_else(|e| Exit::BadInput.exit(PROGRAM, format!("--config: {e}")));
+    for b in [
+        "rrr-plant-sim",
+        "rrr-controller",
+        "rrr-supervisor",
+        "rrr-lab",
+    ] {
+        if !bin.join(b).is_file() {
+            Exit::BadInput.exit(
+                PROGRAM,
+                format!("--bin-dir: {} is not built", bin.join(b).display()),
+            );
+        }
+    }
+    if let Err(e) = std::fs::create_dir_all(&out) {
+        Exit::BadInput.exit(
+            PROGRAM,
+            format!("--out {}: cannot create: {e}", out.display()),
+        );
+    }
+    let samples = cfg.samples();
+    let robot_seconds = samples as f64 * cfg.timing.ts;
+
+    let (mut trio, mut inproc) = (Vec::new(), Vec::new());
+    for i in 0..runs {
+        let run = || -> Result<(f64, f64), String> {
+            let dir = out.join(format!("lockstep-run-{i}"));
+            let _ = std::fs::remove_dir_all(&dir);
+            let t = time_trio(&bin, &config, &format!("{prefix}-{i}"), &dir)?;
+            let r = Report::read(&dir).map_err(|e| format!("run {i}: {e}"))?;
+            if !r.run.complete() || r.run.samples != samples {
+                return Err(format!(
+                    "run {i}: the trio ran {} of {samples} samples",
+                    r.run.samples
+                ));
+            }
+            let _ = std::fs::remove_dir_all(&dir);
+            let p = time_in_process(&bin, &config, &out.join("lockstep-in-process.log"))?;
+            Ok((t, p))
+        };
+        match run() {
+            Ok((t, p)) => {
+                eprintln!(
+                    "{PROGRAM}: run {}/{runs}: trio {t:.3} s, in process {p:.3} s",
+                    i + 1
+                );
+                trio.push(t);
+                inproc.push(p);
+            }
+            Err(e) => Exit::Runtime.exit(PROGRAM, e),
+        }
+    }
+    let mut doc = LockstepBench {
+        config: config.display().to_string(),
+        robot_seconds,
+        samples,
+        runs,
+        trio: Side::of(trio, robot_seconds),
+        in_process: Side::of(inproc, robot_seconds),
+        targets: Vec::new(),
+        date: rrr_bench::utc_now(),
+    };
+    doc.judge();
+    let md = doc.markdown();
+    for (name, text) in [
+        ("lockstep.json", doc.to_json()),
+        ("lockstep.md", md.clone()),
+    ] {
+        let path = out.join(name);
+        if let Err(e) = std::fs::write(&path, text) {
+            Exit::Runtime.exit(PROGRAM, format!("cannot write {}: {e}", path.display()));
+        }
+    }
+    print!("{md}");
+}
+
+/// A child with its stderr in `log` (a pipe nobody drains could block it).
+fn spawn(bin: &Path, name: &str, args: &[&str], log: &Path) -> Result<(String, Child), String> {
+    let err = std::fs::File::create(log).map_err(|e| format!("{}: {e}", log.display()))?;
+    let child = Command::new(bin.join(name))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(err)
+        .spawn()
+        .map_err(|e| format!("cannot start {name}: {e}"))?;
+    Ok((log.display().to_string(), child))
+}
+
+/// Wait for every child until `LIMIT` after `start`; kill them all on
+/// overrun or on a failure. Returns the time of the last exit.
+fn wait_all(children: &mut [(String, Child)], start: Instant) -> Result<Instant, String> {
+    let mut done = vec![false; children.len()];
+    loop {
+        let mut failed = None;
+        for (i, (name, c)) in children.iter_mut().enumerate() {
+            if done[i] {
+                continue;
+            }
+            if let Some(st) = c.try_wait().map_err(|e| format!("{name}: {e}"))? {
+                done[i] = true;
+                if !st.success() {
+                    let err = std::fs::read_to_string(&*name).unwrap_or_default();
+                    failed = Some(format!("{name}: {st}: {}", err.trim()));
+                    break;
+                }
+            }
+        }
+        if let Some(e) = failed {
+            kill_all(children);
+            return Err(e);
+        }
+        let now = Instant::now();
+        if done.iter().all(|d| *d) {
+            return Ok(now);
+        }
+        if now - start > LIMIT {
+            kill_all(children);
+            return Err(format!("the run did not end within {LIMIT:?}"));
+        }
+        // Short enough not to blur a 0.1 s run, long enough not to compete with it.
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
+fn kill_all(children: &mut [(String, Child)]) {
+    for (_, c) in children.iter_mut() {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+}
+
+fn time_trio(bin: &Path, config: &Path, prefix: &str, dir: &Path) -> Result<f64, String> {
+    let cfg = config.to_str().ok_or("--config: not UTF-8")?;
+    let d = dir.to_str().ok_or("--out: not UTF-8")?;
+    std::fs::create_dir_all(dir).map_err(|e| format!("{d}: {e}"))?;
+    let common = [
+        "run", "--config", cfg, "--mode", "lockstep", "--prefix", prefix,
+    ];
+    let mut sup_args = common.to_vec();
+    sup_args.extend(["--out", d]);
+    let log = |n: &str| dir.join(format!("{n}.log"));
+    let start = Instant::now();
+    let mut children = vec![spawn(bin, "rrr-supervisor", &sup_args, &log("supervisor"))?];
+    children.push(spawn(bin, "rrr-controller", &common, &log("controller"))?);
+    children.push(spawn(bin, "rrr-plant-sim", &common, &log("plant"))?);
+    let end = wait_all(&mut children, start)?;
+    Ok((end - start).as_secs_f64())
+}
+
+fn time_in_process(bin: &Path, config: &Path, log: &Path) -> Result<f64, String> {
+    let cfg = config.to_str().ok_or("--config: not UTF-8")?;
+    let start = Instant::now();
+    let mut children = vec![spawn(bin, "rrr-lab", &["run", "--config", cfg], log)?];
+    let end = wait_all(&mut children, start)?;
+    Ok((end - start).as_secs_f64())
+}
