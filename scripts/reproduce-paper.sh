@@ -12,7 +12,9 @@
 # test suite). --jobs N (1 to 64, default: the number of cores): after the
 # two realtime runs, which keep the machine to themselves, up to N lockstep
 # runs and tool calls at once (the identification run beside the β sweep),
-# each trio on a core of its own; the results are those of --jobs 1.
+# each trio on a core of its own; with N > 1 the comparison's realtime runs
+# follow ours, and its lockstep work runs beside ours. The results are those
+# of --jobs 1. --realtime-done FILE (for that): create FILE after step 2.
 # Binaries come from $RRR_BIN_DIR if set, else target/release (built if needed).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,6 +25,7 @@ OUT=results/paper
 SRC=config/default.toml
 COMPARE=config/rigid.toml
 QUICK=0
+CUE=
 NCORES=$(nproc)
 JOBS=$(( NCORES < 64 ? NCORES : 64 ))
 while [[ $# -gt 0 ]]; do
@@ -32,7 +35,8 @@ while [[ $# -gt 0 ]]; do
         --compare) need "$@"; COMPARE="$2"; shift 2 ;;
         --quick) QUICK=1; shift ;;
         --jobs) need "$@"; JOBS="$2"; shift 2 ;;
-        -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+        --realtime-done) need "$@"; CUE="$2"; shift 2 ;;
+        -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
         *) die_usage "unknown argument '$1' (see --help)" ;;
     esac
 done
@@ -54,13 +58,14 @@ TIMES=()
 PIDS=()
 
 # Every child is bounded in time, and killed when we exit for any reason:
-# the trio processes of this shell (PIDS) and the background jobs (SLOT_OF),
-# whose own trap stops theirs.
+# the trio processes of this shell (PIDS), the background jobs (SLOT_OF),
+# whose own trap stops theirs, and the comparison run (CMP).
 declare -A SLOT_OF=() NAME_OF=() DONE=()
+CMP=()
 cleanup() {
     local p
-    for p in "${PIDS[@]}" "${!SLOT_OF[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
-    for p in "${PIDS[@]}" "${!SLOT_OF[@]}"; do wait "$p" 2>/dev/null || true; done
+    for p in "${PIDS[@]}" "${!SLOT_OF[@]}" "${CMP[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+    for p in "${PIDS[@]}" "${!SLOT_OF[@]}" "${CMP[@]}"; do wait "$p" 2>/dev/null || true; done
 }
 trap cleanup EXIT
 trap 'echo "reproduce-paper.sh: interrupted" >&2; exit 130' INT TERM
@@ -104,7 +109,7 @@ job() {
     local slot=${FREE[0]}
     FREE=("${FREE[@]:1}")
     (
-        PIDS=() SLOT_OF=() NAME_OF=()
+        PIDS=() SLOT_OF=() NAME_OF=() CMP=()
         trap cleanup EXIT
         trap 'exit 143' TERM
         place "$slot"
@@ -219,6 +224,24 @@ step 1 "PD experiment (eq. 24, realtime) in $OUT/pd; μ calibrated into $DSMC_CF
 # ------------------------------------------------------------ 2. DSMC
 run_trio "$DSMC_CFG" realtime dsmc "$OUT/dsmc" dsmc "$RT_LIMIT" || die "the DSMC run failed"
 step 2 "DSMC experiment (λp = 5, λd = 1, ρ = 0, realtime) in $OUT/dsmc"
+[[ -z "$CUE" ]] || : >"$CUE" || die "cannot write --realtime-done $CUE"
+
+# ------------------------------------------------------------ 8. (started) the comparison
+# The whole pipeline again on the comparison plant, bounded like a step.
+# With more than one job, it starts now: its realtime runs keep the machine
+# to themselves, after ours; then its lockstep work runs beside ours.
+QFLAG=()
+[[ $QUICK == 1 ]] && QFLAG=(--quick)
+COMPARE_RUN=(timeout -k 2 600 "$0" --config "$COMPARE" --out "$OUT/compare" --compare none --jobs "$JOBS" "${QFLAG[@]}")
+if [[ "$COMPARE" != none ]] && (( JOBS > 1 )); then
+    cue="$OUT/logs/compare.realtime-done"
+    rm -f "$cue"
+    # A simple command: $! is timeout itself, which passes SIGTERM on.
+    "${COMPARE_RUN[@]}" --realtime-done "$cue" >"$OUT/logs/compare.log" 2>&1 &
+    CMP=("$!")
+    while [[ ! -e "$cue" ]] && kill -0 "${CMP[0]}" 2>/dev/null; do sleep 0.05; done
+    [[ -e "$cue" ]] || { wait "${CMP[0]}" || true; die "the comparison run ($COMPARE) failed, see $OUT/logs/compare.log"; }
+fi
 # No realtime run follows: from here on, up to JOBS jobs at once. The longest
 # (the identification run) starts first.
 
@@ -303,13 +326,16 @@ tool "$BIN/rrr-lab" loop --config "$BASE" --beta-sweep --frf "$OUT/frf.csv" --js
 step 7 "β sweep ($(ls -d "$OUT"/sweep/beta_* | wc -l) lockstep runs): $limit; linear loop: unstable from β = $(py -c "import json; v = json.load(open('$OUT/loop.json'))['predicted_unstable_min']; print('none' if v is None else f'{v:.3g}')")"
 
 # ------------------------------------------------------------ 8. report
-QFLAG=()
-[[ $QUICK == 1 ]] && QFLAG=(--quick)
 CFLAG=()
 if [[ "$COMPARE" != none ]]; then
-    # The whole pipeline again on the comparison plant, bounded like a step.
-    timeout -k 2 600 "$0" --config "$COMPARE" --out "$OUT/compare" --compare none --jobs "$JOBS" "${QFLAG[@]}" \
-        >"$OUT/logs/compare.log" 2>&1 || die "the comparison run ($COMPARE) failed, see $OUT/logs/compare.log"
+    status=0
+    if (( ${#CMP[@]} > 0 )); then
+        wait "${CMP[0]}" || status=$?
+        CMP=()
+    else
+        "${COMPARE_RUN[@]}" >"$OUT/logs/compare.log" 2>&1 || status=$?
+    fi
+    (( status == 0 )) || die "the comparison run ($COMPARE) failed, see $OUT/logs/compare.log"
     CFLAG=(--compare "$OUT/compare")
 fi
 tool "$BIN/rrr-lab" paper report --pd "$OUT/pd" --dsmc "$OUT/dsmc" --out "$OUT" "${QFLAG[@]}" "${CFLAG[@]}" >/dev/null

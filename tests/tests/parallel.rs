@@ -115,6 +115,8 @@ fn the_sweep_with_two_jobs_is_the_sweep_with_one() {
             "no deadline miss in either PD run, yet their calibrations differ"
         );
         eprintln!("PD runs missed {misses:?} deadlines: calibrations differ, sweeps not compared");
+        let _ = std::fs::remove_dir_all(&one);
+        let _ = std::fs::remove_dir_all(&two);
         return;
     }
     for f in ["beta_sweep.json", "beta_sweep.csv", "ident/trajectory.csv"] {
