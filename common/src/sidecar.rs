@@ -115,6 +115,7 @@ pub struct Sidecar<T: Telemetry> {
     thread: Thread,
     join: Option<JoinHandle<()>>,
     dropped: u64,
+    wake_on_push: bool,
 }
 
 /// The sidecar wakes at least this often to read the supervisor.
@@ -124,11 +125,19 @@ impl<T: Telemetry> Sidecar<T> {
     /// Start the sidecar of `role` on `names`: its own iceoryx2 node, the
     /// telemetry publisher and the supervisor subscriber. Returns once
     /// its ports exist, so that peers see them before the run begins.
+    ///
+    /// `wake_on_push`: each [`Sidecar::push`] wakes the thread (a futex
+    /// wake, an inter-processor interrupt on a VM). Lockstep needs it: the
+    /// supervisor's credit waits on the telemetry. A realtime controller
+    /// must not pay it: on a shared core the plant runs only once the
+    /// controller blocks, so every instruction after the torque send is
+    /// round trip. Without it the sidecar drains every [`POLL`].
     pub fn start(
         names: &Names,
         role: &str,
         telemetry_buffer: usize,
         loop_rt: &RtConfig,
+        wake_on_push: bool,
     ) -> Result<Self, String> {
         let queue = Arc::new(ArrayQueue::new(telemetry_buffer.max(64)));
         let shared = Arc::new(Shared {
@@ -200,17 +209,21 @@ impl<T: Telemetry> Sidecar<T> {
             thread,
             join: Some(join),
             dropped: 0,
+            wake_on_push,
         })
     }
 
-    /// Hand one message over and wake the sidecar: lock-free, no
-    /// allocation (a futex wake at most). A full queue drops and counts.
+    /// Hand one message over, and wake the sidecar if it was started so:
+    /// lock-free, no allocation (a futex wake at most). A full queue drops
+    /// and counts.
     #[inline]
     pub fn push(&mut self, m: T) {
         if self.queue.push(m).is_err() {
             self.dropped += 1;
         }
-        self.thread.unpark();
+        if self.wake_on_push {
+            self.thread.unpark();
+        }
     }
 
     /// Wake the sidecar to look at the supervisor now.

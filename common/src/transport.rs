@@ -552,15 +552,32 @@ impl Services {
     }
 
     pub fn controller_ports(&self) -> Result<ControllerPorts, String> {
-        let n = &self.names;
-        // The claim first: a refused controller never subscribes to y(k).
-        let torque = publisher(&self.torque, &n.torque())?;
+        let (torque, torque_event) = self.controller_claim()?;
+        let (encoder, encoder_event) = self.controller_inbox()?;
         Ok(ControllerPorts {
-            encoder: subscriber(&self.encoder, &n.encoder(), CONTROL_BUFFER)?,
-            encoder_event: listener(&self.encoder_event, &n.encoder_event())?,
+            encoder,
+            encoder_event,
             torque,
-            torque_event: notifier(&self.torque_event, &n.torque_event())?,
+            torque_event,
         })
+    }
+
+    /// The controller's first ports: the claim on τ. A refused controller
+    /// goes no further.
+    pub fn controller_claim(&self) -> Result<(Pub<TorqueMsg>, Notifier<Svc>), String> {
+        let n = &self.names;
+        let torque = publisher(&self.torque, &n.torque())?;
+        Ok((torque, notifier(&self.torque_event, &n.torque_event())?))
+    }
+
+    /// The controller's last ports: the plant starts k = 0 once it sees
+    /// this subscriber, so whatever is slow comes before it.
+    pub fn controller_inbox(&self) -> Result<(Sub<EncoderMsg>, Listener<Svc>), String> {
+        let n = &self.names;
+        Ok((
+            subscriber(&self.encoder, &n.encoder(), CONTROL_BUFFER)?,
+            listener(&self.encoder_event, &n.encoder_event())?,
+        ))
     }
 
     /// The supervisor's commands, as the plant and the controller read them.

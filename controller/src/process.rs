@@ -8,7 +8,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::service::port_factory::PortFactory as _;
 
 use rrr_common::alloc;
-use rrr_common::config::{Config, SupervisorLoss, WakeMode};
+use rrr_common::config::{ClockMode, Config, SupervisorLoss, WakeMode};
 use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns};
@@ -53,19 +53,24 @@ pub struct ControllerLoop {
 impl ControllerLoop {
     pub fn new(cfg: &Config, node: &iceoryx2::node::Node<Svc>) -> Result<Self, String> {
         let services = Services::of(node, &cfg.services)?;
-        let ports = services.controller_ports()?;
+        let (torque, torque_event) = services.controller_claim()?;
+        // Whatever is slow (the sidecar's segments, populated under
+        // mlockall) before the inbox, whose subscriber starts the plant.
+        let controller = Controller::new(cfg)?;
+        let sidecar = Sidecar::start(
+            &services.names,
+            "controller",
+            cfg.services.telemetry_buffer,
+            &cfg.rt.controller,
+            cfg.timing.mode == ClockMode::Lockstep,
+        )?;
         Ok(Self {
-            controller: Controller::new(cfg)?,
+            controller,
             wake: cfg.timing.controller_wake,
-            inbox: Some((ports.encoder, ports.encoder_event)),
-            torque: ports.torque,
-            torque_event: ports.torque_event,
-            sidecar: Sidecar::start(
-                &services.names,
-                "controller",
-                cfg.services.telemetry_buffer,
-                &cfg.rt.controller,
-            )?,
+            inbox: Some(services.controller_inbox()?),
+            torque,
+            torque_event,
+            sidecar,
             faults: FaultPlan::new(cfg),
             services,
             expected_k: 0,
@@ -85,7 +90,13 @@ impl ControllerLoop {
         let encoder = &self.services.encoder;
         rt::wait_for(&what, timeout, "timing.peer_timeout", || {
             encoder.dynamic_config().number_of_publishers() > 0
-        })
+        })?;
+        // Map the plant's data segment now, not in the first receive: cold,
+        // under mlockall, that cost k = 0 its deadline.
+        if let Some((sub, _)) = &self.inbox {
+            let _ = sub.has_samples();
+        }
+        Ok(())
     }
 
     pub fn loop_allocations(&self) -> u64 {

@@ -83,6 +83,8 @@ impl PlantLoop {
                 "plant",
                 cfg.services.telemetry_buffer,
                 &cfg.rt.plant,
+                // After τ(k) came: off the round trip.
+                true,
             )?,
             services,
             seq: 0,
@@ -121,6 +123,9 @@ impl PlantLoop {
         rt::wait_for(&what, peer_timeout, "timing.peer_timeout", || {
             self.controller_connected()
         })?;
+        // Map the controller's data segment before k = 0, not in its first
+        // receive.
+        let _ = self.ports.torque.has_samples();
         // A heartbeat, not only a subscriber: over a bridge the subscriber
         // is there before the link is, and k = 0 must not be sent into it.
         let heard = || self.supervisor_connected() && self.sidecar.supervisor().heard_ns() != 0;

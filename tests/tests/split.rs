@@ -226,12 +226,20 @@ fn a_cut_link_is_a_supervisor_loss_on_the_robot_and_a_gap_at_the_operator() {
         );
         let r = Report::read(&out).unwrap();
         assert!(!r.link.supervised_throughout, "{policy}: {:?}", r.link);
-        assert_eq!(r.link.gaps.len(), 1, "{policy}: {:?}", r.link.gaps);
+        // The cut is one gap. A loaded machine can add more after it (CI
+        // once saw the backlog arrive, then 0.9 s of silence again): each
+        // is a true report, so each must have ended and been counted.
+        assert!(!r.link.gaps.is_empty(), "{policy}: no gap");
+        if r.link.gaps.len() > 1 {
+            eprintln!("{policy}: {} gaps: {:?}", r.link.gaps.len(), r.link.gaps);
+        }
+        for g in &r.link.gaps {
+            assert!(
+                g.silence_s >= 0.2 && g.resumed_k.is_some(),
+                "{policy}: {g:?}"
+            );
+        }
         let g = &r.link.gaps[0];
-        assert!(
-            g.silence_s >= 0.2 && g.resumed_k.is_some(),
-            "{policy}: {g:?}"
-        );
         assert!(r.link.lost_telemetry > 0);
         assert_loops_allocated_nothing(&r);
         let controller = std::fs::read_to_string(out.join("controller.log")).unwrap();
