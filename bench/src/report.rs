@@ -707,7 +707,7 @@ mod tests {
         VariantRun {
             variant: variant(name),
             round,
-            trio_first: round % 2 == 0,
+            trio_first: round.is_multiple_of(2),
             exit_codes: vec![("ping".into(), 0), ("plant".into(), 0)],
             ping: Some(PingResult {
                 measured: PingBaseline {
