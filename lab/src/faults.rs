@@ -815,3 +815,57 @@ pub fn main(which: &str, out: &std::path::Path, jobs: Option<&str>) -> CmdResult
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jobs_are_an_integer_from_1_to_64() {
+        assert_eq!(parse_jobs(Some("1")), Ok(1));
+        assert_eq!(parse_jobs(Some("64")), Ok(64));
+        assert_eq!(parse_jobs(None), Ok(default_jobs()));
+        assert!((1..=MAX_JOBS).contains(&default_jobs()));
+        for bad in ["0", "65", "-1", "1.5", "x", "", "99999999999999999999999"] {
+            let e = parse_jobs(Some(bad)).unwrap_err();
+            assert_eq!(e.exit, rrr_common::cli::Exit::BadInput, "{bad}");
+            assert!(
+                e.msg.starts_with("--jobs ") && !e.msg.contains('\n'),
+                "{e:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn scenarios_are_chosen_by_name_in_the_order_given() {
+        let all = scenarios();
+        assert_eq!(select(&all, "all").unwrap().len(), all.len());
+        let names = |w: &str| -> Vec<&str> {
+            select(&all, w)
+                .unwrap()
+                .iter()
+                .map(|s| s.name)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(
+            names("kill-plant,drop-samples-1pct,kill-plant"),
+            ["kill-plant", "drop-samples-1pct"]
+        );
+        let Err(e) = select(&all, "kill-plant,nope") else {
+            panic!("an unknown name was accepted");
+        };
+        assert!(e.msg.contains("'nope'"), "{e:?}");
+    }
+
+    #[test]
+    fn one_job_keeps_the_layout_more_share_no_core() {
+        assert!(placement(0, 1, "lockstep").is_empty());
+        let p = placement(1, 2, "realtime");
+        let core = 1 % cores();
+        assert!(p.contains(&format!("rt.supervisor.core={core}")), "{p:?}");
+        assert!(!p.iter().any(|s| s.contains("fifo_priority")), "{p:?}");
+        let l = placement(0, 2, "lockstep");
+        assert!(l.contains(&"rt.plant.fifo_priority=0".to_string()), "{l:?}");
+        assert_eq!(l.iter().filter(|s| *s == "--set").count(), l.len() / 2);
+    }
+}
