@@ -59,13 +59,7 @@ case "$PLACEMENT" in same|cross) ;; *) die_usage "--placement $PLACEMENT: must b
 mkdir -p "$OUT" 2>/dev/null && [[ -w "$OUT" ]] || die_usage "--out $OUT: cannot create or write directory"
 command -v taskset >/dev/null || die "taskset (util-linux) is needed"
 
-if [[ -n "${RRR_BENCH_BIN:-}" ]]; then
-    BIN="$RRR_BENCH_BIN"
-else
-    cargo build --release --quiet -p rrr-bench -p rrr-plant-sim -p rrr-controller -p rrr-supervisor -p rrr-lab \
-        || die "cargo build failed"
-    BIN="${CARGO_TARGET_DIR:-target}/release"
-fi
+RRR_BIN_DIR="${RRR_BENCH_BIN:-${RRR_BIN_DIR:-}}" release_bins -p rrr-bench
 for b in rrr-bench-pingpong rrr-bench-timer rrr-bench-hgrm rrr-bench-report rrr-plant-sim rrr-controller rrr-supervisor rrr-lab; do
     [[ -x "$BIN/$b" ]] || die "$BIN/$b is not built"
 done

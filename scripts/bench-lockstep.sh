@@ -28,11 +28,5 @@ done
 [[ -f "$CONFIG" ]] || die_usage "--config $CONFIG: no such file"
 mkdir -p "$OUT" 2>/dev/null && [[ -w "$OUT" ]] || die_usage "--out $OUT: cannot create or write directory"
 
-if [[ -n "${RRR_BENCH_BIN:-}" ]]; then
-    BIN="$RRR_BENCH_BIN"
-else
-    cargo build --release --quiet -p rrr-bench -p rrr-plant-sim -p rrr-controller -p rrr-supervisor -p rrr-lab \
-        || die "cargo build failed"
-    BIN="${CARGO_TARGET_DIR:-target}/release"
-fi
+RRR_BIN_DIR="${RRR_BENCH_BIN:-${RRR_BIN_DIR:-}}" release_bins -p rrr-bench
 exec "$BIN/rrr-bench-lockstep" --bin-dir "$BIN" --out "$OUT" --runs "$((10#$RUNS))" --config "$CONFIG"

@@ -20,14 +20,15 @@ need() {
     [[ $# -ge 2 && -n "$2" ]] || die_usage "$1: needs a value"
 }
 
-# BIN: the directory of the four binaries, $RRR_BIN_DIR if set, else
+# BIN: the directory of the four binaries (and of the packages given as
+# extra cargo arguments, e.g. -p rrr-bench), $RRR_BIN_DIR if set, else
 # target/release, built first.
 release_bins() {
     if [[ -n "${RRR_BIN_DIR:-}" ]]; then
         BIN="$RRR_BIN_DIR"
     else
-        BIN=target/release
-        cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor -p rrr-lab \
+        BIN="${CARGO_TARGET_DIR:-target}/release"
+        cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor -p rrr-lab "$@" \
             || die "cargo build failed"
     fi
 }
