@@ -471,6 +471,13 @@ pub fn send<T: Debug + ZeroCopySend + Copy + 'static>(p: &Pub<T>, value: T) -> b
 pub const WATCHDOG_NS: u64 = 50_000_000;
 pub const WATCHDOG: Duration = Duration::from_nanos(WATCHDOG_NS);
 
+/// The controller's "set up: send k = 0", on torque/event once its
+/// real-time set-up is done (mlockall takes 7–10 ms here, more on a loaded
+/// machine). The plant starts its clock on it, not on the controller's
+/// first port: on a cold controller the first samples' τ were all misses,
+/// and at rest with τ = 0 the robot falls (CI: S^rs lost at k = 56).
+pub const CONTROLLER_READY: EventId = EventId::new(1);
+
 /// All the factories of one prefix, with the sizes every process agrees on.
 pub struct Services {
     pub names: Names,

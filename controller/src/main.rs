@@ -53,6 +53,7 @@ fn run(overrides: Overrides) -> CmdResult {
     let mut lp = ControllerLoop::new(&cfg, &node).or_runtime()?;
     lp.wait_for_plant(cfg.timing.peer_timeout).or_runtime()?;
     let _rt = rt::setup(PROGRAM, &cfg.rt.controller);
+    lp.announce_ready().or_runtime()?;
 
     let outcome = lp.run().or_runtime()?;
 

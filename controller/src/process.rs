@@ -5,6 +5,7 @@
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::service::port_factory::PortFactory as _;
 
 use rrr_common::alloc;
@@ -84,12 +85,14 @@ impl ControllerLoop {
         })
     }
 
-    /// Wait until a plant publishes samples.
+    /// Wait until a plant publishes samples and listens for τ.
     pub fn wait_for_plant(&self, timeout: f64) -> Result<(), String> {
         let what = format!("plant publishing on {}", self.services.names.encoder());
-        let encoder = &self.services.encoder;
+        let s = &self.services;
         rt::wait_for(&what, timeout, "timing.peer_timeout", || {
-            encoder.dynamic_config().number_of_publishers() > 0
+            s.encoder.dynamic_config().number_of_publishers() > 0
+                && s.torque.dynamic_config().number_of_subscribers() > 0
+                && s.torque_event.dynamic_config().number_of_listeners() > 0
         })?;
         // Map the plant's data segment now, not in the first receive: cold,
         // under mlockall, that cost k = 0 its deadline.
@@ -97,6 +100,17 @@ impl ControllerLoop {
             let _ = sub.has_samples();
         }
         Ok(())
+    }
+
+    /// Once set up for real time: connect to the plant's τ ports now, not
+    /// in the first send, and let the plant start k = 0.
+    pub fn announce_ready(&self) -> Result<(), String> {
+        let _ = self.torque.update_connections();
+        let _ = self.torque_event.update_connections();
+        self.torque_event
+            .notify_with_custom_event_id(transport::CONTROLLER_READY)
+            .map(|_| ())
+            .map_err(|e| format!("cannot tell the plant it is ready: {e:?}"))
     }
 
     pub fn loop_allocations(&self) -> u64 {

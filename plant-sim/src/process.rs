@@ -5,6 +5,7 @@
 
 use std::time::Duration;
 
+use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::service::port_factory::PortFactory as _;
 use rrr_common::clock::Monotonic;
 use rrr_common::config::{ClockMode, Config};
@@ -123,9 +124,23 @@ impl PlantLoop {
         rt::wait_for(&what, peer_timeout, "timing.peer_timeout", || {
             self.controller_connected()
         })?;
-        // Map the controller's data segment before k = 0, not in its first
-        // receive.
+        let what = format!(
+            "ready signal from the controller on {}",
+            self.services.names.torque_event()
+        );
+        let mut ready = false;
+        rt::wait_for(&what, peer_timeout, "timing.peer_timeout", || {
+            let _ = self
+                .ports
+                .torque_event
+                .try_wait(|a| ready |= a.id == transport::CONTROLLER_READY);
+            ready
+        })?;
+        // Connect to the controller's ports before k = 0, not in the first
+        // send and receive.
         let _ = self.ports.torque.has_samples();
+        let _ = self.ports.encoder.update_connections();
+        let _ = self.ports.encoder_event.update_connections();
         // A heartbeat, not only a subscriber: over a bridge the subscriber
         // is there before the link is, and k = 0 must not be sent into it.
         let heard = || self.supervisor_connected() && self.sidecar.supervisor().heard_ns() != 0;

@@ -369,3 +369,67 @@ fn after_sigkill_of_the_plant_or_a_hung_controller_the_next_run_works() {
         assert_the_next_run_matches(&t, case);
     }
 }
+
+/// The plant's clock starts on the controller's ready signal, sent once the
+/// controller is set up for real time, not on its ports: a stand-in that
+/// holds the controller's ports but never says ready gets no sample, and
+/// the plant names what it waited for. Once it says ready, k = 0 comes.
+#[test]
+fn the_plant_starts_k0_only_on_the_controllers_ready_signal() {
+    use iceoryx2::service::port_factory::PortFactory as _;
+    use rrr_common::transport::{self, Names, Services, CONTROLLER_READY};
+
+    let _g = serial();
+    let t = Trio::new(
+        "ready",
+        &[
+            ("peer_timeout = 10.0", "peer_timeout = 1.0"),
+            ("supervisor_wait = ", "supervisor_wait = 0.0 #"),
+        ],
+    );
+    let names = Names::new(&t.prefix);
+    let node = transport::node(&names, "controller").unwrap();
+    let services =
+        Services::open(&node, &names, default_config().services.telemetry_buffer).unwrap();
+    let ports = services.controller_ports().unwrap();
+
+    let mut silent = t.spawn("plant", &["--mode", "realtime"]);
+    let (_, st, err) = silent.finish(LIMIT);
+    assert_eq!(st.code(), Some(1), "{err}");
+    let line = err
+        .lines()
+        .find(|l| l.contains("ready signal from the controller"))
+        .unwrap_or_else(|| panic!("no line about the ready signal: {err}"));
+    assert!(line.contains("timing.peer_timeout"), "{line}");
+    assert!(
+        transport::take(&ports.encoder).is_none(),
+        "a sample came without ready"
+    );
+
+    let mut plant = t.spawn("plant", &["--mode", "realtime"]);
+    let t0 = std::time::Instant::now();
+    while services.torque_event.dynamic_config().number_of_listeners() == 0 {
+        assert!(t0.elapsed() < LIMIT, "the plant never listened for τ");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(
+        transport::take(&ports.encoder).is_none(),
+        "a sample came without ready"
+    );
+    ports
+        .torque_event
+        .notify_with_custom_event_id(CONTROLLER_READY)
+        .unwrap();
+    let first = loop {
+        if let Some(m) = transport::take(&ports.encoder) {
+            break m;
+        }
+        assert!(t0.elapsed() < LIMIT, "no sample after the ready signal");
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    assert_eq!(first.k, 0);
+    plant.signal(libc::SIGTERM);
+    let (_, st, err) = plant.finish(LIMIT);
+    assert!(st.success(), "{err}");
+}
