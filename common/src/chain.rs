@@ -303,11 +303,11 @@ impl Chain {
     }
 }
 
-/// Solve M x = b for the leading n×n block of a symmetric positive-definite
-/// `m` (Cholesky, in place, allocation-free). None if M is not positive
-/// definite.
+/// Cholesky factor L (M = L Lᵀ, in the lower triangle) of the leading n×n
+/// block of a symmetric positive-definite `m`, allocation-free. None if M
+/// is not positive definite.
 #[inline]
-pub fn solve_spd(mut m: DofMat, b: &DofVec, n: usize) -> Option<DofVec> {
+pub fn cholesky(mut m: DofMat, n: usize) -> Option<DofMat> {
     for j in 0..n {
         let mut d = m[(j, j)];
         for k in 0..j {
@@ -326,20 +326,94 @@ pub fn solve_spd(mut m: DofMat, b: &DofVec, n: usize) -> Option<DofVec> {
             m[(i, j)] = s / d;
         }
     }
+    Some(m)
+}
+
+/// x = M⁻¹ b from the factor L of [`cholesky`].
+#[inline]
+pub fn cholesky_solve(l: &DofMat, b: &DofVec, n: usize) -> DofVec {
     let mut x = DofVec::zeros();
     for i in 0..n {
         let mut s = b[i];
         for k in 0..i {
-            s -= m[(i, k)] * x[k];
+            s -= l[(i, k)] * x[k];
         }
-        x[i] = s / m[(i, i)];
+        x[i] = s / l[(i, i)];
     }
     for i in (0..n).rev() {
         let mut s = x[i];
         for k in i + 1..n {
-            s -= m[(k, i)] * x[k];
+            s -= l[(k, i)] * x[k];
         }
-        x[i] = s / m[(i, i)];
+        x[i] = s / l[(i, i)];
     }
-    Some(x)
+    x
+}
+
+/// (M⁻¹)_jj = |L⁻¹ e_j|² from the factor L of [`cholesky`].
+#[inline]
+pub fn cholesky_inverse_diagonal(l: &DofMat, j: usize, n: usize) -> f64 {
+    let mut y = [0.0; MAX_DOF];
+    y[j] = 1.0 / l[(j, j)];
+    let mut sum = y[j] * y[j];
+    for i in j + 1..n {
+        let mut s = 0.0;
+        for k in j..i {
+            s -= l[(i, k)] * y[k];
+        }
+        y[i] = s / l[(i, i)];
+        sum += y[i] * y[i];
+    }
+    sum
+}
+
+/// Solve M x = b for the leading n×n block of a symmetric positive-definite
+/// `m` (Cholesky, in place, allocation-free). None if M is not positive
+/// definite.
+#[inline]
+pub fn solve_spd(m: DofMat, b: &DofVec, n: usize) -> Option<DofVec> {
+    cholesky(m, n).map(|l| cholesky_solve(&l, b, n))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_cholesky_factor_solves_and_gives_the_inverse_diagonal() {
+        let n = 6;
+        let mut a = DofMat::zeros();
+        for i in 0..n {
+            for j in 0..n {
+                a[(i, j)] = ((i * 7 + j * 3) % 5) as f64 - 2.0 + 0.1 * i as f64;
+            }
+        }
+        // SPD on the leading block, zero beyond it.
+        let mut m = a * a.transpose();
+        for i in 0..MAX_DOF {
+            for j in 0..MAX_DOF {
+                if i >= n || j >= n {
+                    m[(i, j)] = 0.0;
+                }
+            }
+            if i < n {
+                m[(i, i)] += 1.0;
+            }
+        }
+        let b = DofVec::from_fn(|i, _| if i < n { i as f64 - 2.5 } else { 0.0 });
+        let l = cholesky(m, n).unwrap();
+        let x = cholesky_solve(&l, &b, n);
+        assert!((m * x - b).amax() < 1e-12);
+        let inv = m
+            .fixed_view::<6, 6>(0, 0)
+            .into_owned()
+            .try_inverse()
+            .unwrap();
+        for j in 0..n {
+            let d = cholesky_inverse_diagonal(&l, j, n);
+            assert!((d - inv[(j, j)]).abs() < 1e-12 * inv[(j, j)].abs(), "{j}");
+        }
+        m[(2, 2)] = -1.0;
+        assert!(cholesky(m, n).is_none());
+    }
 }

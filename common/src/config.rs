@@ -82,11 +82,19 @@ pub struct FrictionConfig {
     pub sgn_eps: f64,
 }
 
+/// Largest |λ|·h a plant sub-step may take on its stiffest (friction)
+/// eigenvalue: well inside RK4's real-axis stability limit of about 2.8.
+pub const RK4_STIFFNESS_LIMIT: f64 = 2.0;
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantConfig {
-    /// RK4 sub-steps per sample, torque held constant (zero-order hold).
+    /// RK4 sub-steps per sample, torque held constant (zero-order hold),
+    /// where friction is stiffest (at rest).
     pub substeps: u32,
+    /// The fewest sub-steps a sample may take where the joints' speeds keep
+    /// the friction slope low (`plant.substeps` = always that many).
+    pub min_substeps: u32,
     /// True friction = friction_scale × the nominal model's.
     pub friction_scale: f64,
     /// Measurement delay p of the plant's encoder output (eq. 10) \[samples\].
@@ -662,6 +670,11 @@ impl Config {
             "must be in 1..=10000",
         )?;
         check(
+            p.min_substeps >= 1 && p.min_substeps <= p.substeps,
+            "plant.min_substeps",
+            "must be in 1..=plant.substeps",
+        )?;
+        check(
             p.friction_scale.is_finite() && p.friction_scale >= 0.0,
             "plant.friction_scale",
             "must be >= 0",
@@ -712,11 +725,12 @@ impl Config {
             )?;
             // √(k/J) bounds the joint's modes from above: RK4 needs ωh well
             // inside its stability limit of about 2.8.
-            let omega_h = (j.stiffness / j.inertia).sqrt() * ts / p.substeps as f64;
+            // The longest sub-step counts: plant.min_substeps'.
+            let omega_h = (j.stiffness / j.inertia).sqrt() * ts / p.min_substeps as f64;
             check(
                 !p.flex.enabled || omega_h < 1.0,
                 f("stiffness"),
-                &format!("sqrt(k/J) times the RK4 sub-step is {omega_h:.2}: must be < 1 (raise plant.substeps)"),
+                &format!("sqrt(k/J) times the longest RK4 sub-step is {omega_h:.2}: must be < 1 (raise plant.min_substeps)"),
             )?;
         }
         self.check_friction_stiffness()?;
@@ -884,7 +898,8 @@ impl Config {
 
     /// RK4 is stable for λh up to about 2.8. The smoothed Coulomb term has
     /// slope fs/sgn_eps at rest, so the plant's friction ODE has an eigenvalue
-    /// of about that times λmax(M⁻¹); keep it well inside (< 2).
+    /// of about that times λmax(M⁻¹); keep it well inside
+    /// ([`RK4_STIFFNESS_LIMIT`]).
     fn check_friction_stiffness(&self) -> Result<(), ConfigError> {
         let robot = Robot::from_config(&self.robot);
         let friction = robot.friction.scaled(self.plant.friction_scale);
@@ -903,10 +918,10 @@ impl Config {
         let h = self.timing.ts / self.plant.substeps as f64;
         let product = slope * lam_max_minv * h;
         check(
-            product < 2.0,
+            product < RK4_STIFFNESS_LIMIT,
             "robot.friction.sgn_eps",
             &format!(
-                "makes the plant's friction ODE too stiff for RK4: fs/sgn_eps * lambda_max(M^-1) * h = {product:.2} must be < 2 (raise sgn_eps or plant.substeps)"
+                "makes the plant's friction ODE too stiff for RK4: fs/sgn_eps * lambda_max(M^-1) * h = {product:.2} must be < {RK4_STIFFNESS_LIMIT} (raise sgn_eps or plant.substeps)"
             ),
         )
     }

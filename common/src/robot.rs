@@ -79,18 +79,29 @@ impl Friction {
         tau
     }
 
-    /// Largest slope dτf/dq̇ of any joint: at rest, fs/sgn_eps (+ fv).
+    /// Bound of joint i's slope |dτf/dq̇| at every speed |q̇| ≥ `speed`: the
+    /// smoothed Coulomb term's, max(fs, fc)·sech²(q̇/sgn_eps)/sgn_eps, falls with the
+    /// speed; the Stribeck term's is at most (fs − fc)·√(2/e)/vs; plus fv.
+    pub fn slope_bound(&self, i: usize, speed: f64) -> f64 {
+        let coulomb = if self.sgn_eps > 0.0 {
+            // cosh overflows to ∞ at high speed: a slope of exactly 0.
+            let c = (speed / self.sgn_eps).cosh();
+            self.static_[i].abs().max(self.coulomb[i].abs()) / (self.sgn_eps * c * c)
+        } else {
+            f64::INFINITY
+        };
+        let stribeck = if self.stribeck_velocity > 0.0 {
+            (self.static_[i] - self.coulomb[i]).abs() * (2.0 / std::f64::consts::E).sqrt()
+                / self.stribeck_velocity
+        } else {
+            0.0
+        };
+        coulomb + stribeck + self.viscous[i].abs()
+    }
+
+    /// Largest slope dτf/dq̇ of any joint: at rest.
     pub fn max_slope(&self) -> f64 {
-        let mut m: f64 = 0.0;
-        for i in 0..3 {
-            let coulomb_slope = if self.sgn_eps > 0.0 {
-                self.static_[i].abs() / self.sgn_eps
-            } else {
-                f64::INFINITY
-            };
-            m = m.max(coulomb_slope + self.viscous[i].abs());
-        }
-        m
+        (0..3).map(|i| self.slope_bound(i, 0.0)).fold(0.0, f64::max)
     }
 }
 

@@ -13,8 +13,10 @@ pub mod gate;
 pub mod process;
 
 use nalgebra::{DMatrix, SVector, Vector3};
-use rrr_common::chain::{solve_spd, Chain, DofMat, DofVec, Joint, MAX_DOF};
-use rrr_common::config::{Config, FlexConfig, MAX_DELAY};
+use rrr_common::chain::{
+    cholesky, cholesky_inverse_diagonal, cholesky_solve, Chain, DofMat, DofVec, Joint, MAX_DOF,
+};
+use rrr_common::config::{Config, FlexConfig, MAX_DELAY, RK4_STIFFNESS_LIMIT};
 use rrr_common::{Friction, Robot};
 
 /// Plant state: the chain's joint angles θ (actuated and passive), then
@@ -207,6 +209,7 @@ pub struct Plant {
     k: u64,
     ts: f64,
     substeps: u32,
+    min_substeps: u32,
     delay: usize,
     quantize: bool,
     resolution: f64,
@@ -235,6 +238,7 @@ impl Plant {
             k: 0,
             ts: cfg.timing.ts,
             substeps: cfg.plant.substeps,
+            min_substeps: cfg.plant.min_substeps,
             delay: cfg.plant.delay_samples,
             quantize: cfg.plant.encoder.quantize,
             resolution: 2.0 * std::f64::consts::PI / cfg.plant.encoder.counts_per_rev as f64,
@@ -382,10 +386,16 @@ impl Plant {
             tau[i] = t.clamp(-lim, lim);
             saturated[i] = t.abs() > lim || !tau_cmd[i].is_finite();
         }
-        let h = self.ts / self.substeps as f64;
-        for _ in 0..self.substeps {
+        let (first, minv) = self.dynamics(&self.x, &tau, true);
+        let n = self.substeps_for(&first, &minv);
+        let h = self.ts / n as f64;
+        for s in 0..n {
             let x = self.x;
-            let k1 = self.derivative(&x, &tau);
+            let k1 = if s == 0 {
+                first
+            } else {
+                self.derivative(&x, &tau)
+            };
             let k2 = self.derivative(&(x + k1 * (0.5 * h)), &tau);
             let k3 = self.derivative(&(x + k2 * (0.5 * h)), &tau);
             let k4 = self.derivative(&(x + k3 * h), &tau);
@@ -400,10 +410,42 @@ impl Plant {
         }
     }
 
-    /// ẋ of the elastic chain: M(θ)θ̈ + h(θ, θ̇) = τ − τ_f − τ_cog on the
-    /// motors' joints and −k θ − c θ̇ on the passive ones (eq. 1).
+    /// RK4 sub-steps for the sample from the state whose ẋ is `xd`: as few
+    /// as the friction's stiffness allows over the whole sample, between
+    /// `plant.min_substeps` and `plant.substeps`. Each motor's speed is
+    /// bounded from below by |q̇| − 2|q̈|Ts (the factor covers a deceleration
+    /// that grows within the sample), where its friction slope is at most
+    /// `slope_bound`; Σ slope_i (M⁻¹)_ii bounds the friction's eigenvalues
+    /// (the trace of D^½ Mₘ⁻¹ D^½), and h times it stays within
+    /// [`RK4_STIFFNESS_LIMIT`]. A function of the state alone: the same in
+    /// every run mode.
+    #[inline]
+    fn substeps_for(&self, xd: &State, minv: &[f64; 3]) -> u32 {
+        let e = &self.elastic;
+        let mut stiffness = 0.0;
+        for (i, &j) in e.motor.iter().enumerate() {
+            let (v, a) = (xd[j].abs(), xd[MAX_DOF + j].abs());
+            let speed = (v - 2.0 * a * self.ts).max(0.0);
+            stiffness += self.friction.slope_bound(i, speed) * minv[i];
+        }
+        let n = (stiffness * self.ts / RK4_STIFFNESS_LIMIT).ceil();
+        if n.is_finite() {
+            (n as u32).clamp(self.min_substeps, self.substeps)
+        } else {
+            self.substeps
+        }
+    }
+
     #[inline]
     fn derivative(&self, x: &State, tau: &Vector3<f64>) -> State {
+        self.dynamics(x, tau, false).0
+    }
+
+    /// ẋ of the elastic chain: M(θ)θ̈ + h(θ, θ̇) = τ − τ_f − τ_cog on the
+    /// motors' joints and −k θ − c θ̇ on the passive ones (eq. 1). With
+    /// `inverse`, also (M⁻¹)_ii of the motors' joints.
+    #[inline]
+    fn dynamics(&self, x: &State, tau: &Vector3<f64>, inverse: bool) -> (State, [f64; 3]) {
         let e = &self.elastic;
         let n = e.chain.dof();
         let theta: DofVec = x.fixed_rows::<MAX_DOF>(0).into();
@@ -421,12 +463,20 @@ impl Plant {
         for p in e.passive() {
             rhs[p.index] -= p.stiffness * theta[p.index] + p.damping * rate[p.index];
         }
-        let m = e.chain.mass_matrix_in(&frames);
-        let acc = solve_spd(m, &rhs, n).unwrap_or_else(DofVec::zeros);
+        let mut minv = [f64::INFINITY; 3];
+        let acc = match cholesky(e.chain.mass_matrix_in(&frames), n) {
+            Some(l) => {
+                if inverse {
+                    minv = e.motor.map(|j| cholesky_inverse_diagonal(&l, j, n));
+                }
+                cholesky_solve(&l, &rhs, n)
+            }
+            None => DofVec::zeros(),
+        };
         let mut dx = State::zeros();
         dx.fixed_rows_mut::<MAX_DOF>(0).copy_from(&rate);
         dx.fixed_rows_mut::<MAX_DOF>(MAX_DOF).copy_from(&acc);
-        dx
+        (dx, minv)
     }
 }
 
@@ -464,6 +514,7 @@ mod tests {
             cfg.robot.gravity = 0.0;
         }
         cfg.plant.substeps = substeps;
+        cfg.plant.min_substeps = substeps;
         Plant::new(&cfg)
     }
 
@@ -588,6 +639,68 @@ mod tests {
         }
     }
 
+    /// The default plant, computed torque with PD on its true state, the
+    /// whole experiment, with `substeps` and `min_substeps`: q(k) and the
+    /// sub-steps each sample took.
+    fn tracked_run(substeps: u32, min_substeps: u32) -> (Vec<[f64; 3]>, Vec<u32>) {
+        let mut cfg = rrr_common::Config::paper();
+        cfg.plant.substeps = substeps;
+        cfg.plant.min_substeps = min_substeps;
+        let mut plant = Plant::new(&cfg);
+        let robot = Robot::from_config(&cfg.robot);
+        let reference = rrr_common::Reference::from_config(&cfg.reference);
+        let (mut qs, mut ns) = (Vec::new(), Vec::new());
+        for k in 0..cfg.samples() {
+            let r = reference.at(k as f64 * cfg.timing.ts);
+            let (q, qd) = (Vector3::from(plant.q()), Vector3::from(plant.qd()));
+            let u = r.qdd + (r.q - q) * 400.0 + (r.qd - qd) * 40.0;
+            let tau = robot.mass_matrix(&q) * u + robot.h(&q, &qd, &qd);
+            let (xd, minv) = plant.dynamics(&plant.x, &tau, true);
+            ns.push(plant.substeps_for(&xd, &minv));
+            plant.step(&[tau[0], tau[1], tau[2]]);
+            qs.push(plant.q());
+        }
+        (qs, ns)
+    }
+
+    fn worst_difference(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
+        a.iter()
+            .zip(b)
+            .flat_map(|(a, b)| (0..3).map(move |i| (a[i] - b[i]).abs()))
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn fewer_substeps_in_motion_stay_within_a_tenth_of_an_encoder_count() {
+        let cfg = rrr_common::Config::paper();
+        let (most, fewest) = (cfg.plant.substeps, cfg.plant.min_substeps);
+        assert!(fewest < most);
+        let (fixed, fixed_n) = tracked_run(most, most);
+        let (adaptive, n) = tracked_run(most, fewest);
+        let (fine, _) = tracked_run(4 * most, 4 * most);
+        assert!(fixed_n.iter().all(|&m| m == most));
+        // At rest (k = 0, and after the move) friction is stiffest: the most
+        // sub-steps of the run; in motion the fewest.
+        let top = *n.iter().max().unwrap();
+        assert!(top <= most);
+        assert_eq!((n[0], *n.last().unwrap()), (top, top));
+        assert!(n.contains(&fewest));
+        let total: u32 = n.iter().sum();
+        assert!(
+            (total as f64) < 0.5 * (most as usize * n.len()) as f64,
+            "{total} sub-steps against {} fixed",
+            most as usize * n.len()
+        );
+        let e_fixed = worst_difference(&fixed, &fine);
+        let e_adaptive = worst_difference(&adaptive, &fine);
+        eprintln!(
+            "against 4× the sub-steps: fixed {e_fixed:.1e} rad, adaptive {e_adaptive:.1e} rad"
+        );
+        // Against 4× the sub-steps: within a tenth of an encoder count.
+        let count = 2.0 * std::f64::consts::PI / cfg.plant.encoder.counts_per_rev as f64;
+        assert!(e_adaptive < 0.1 * count, "adaptive: {e_adaptive:e} rad");
+    }
+
     #[test]
     fn locked_passive_joints_reproduce_the_rigid_plant() {
         let mut cfg = rrr_common::Config::load(std::path::Path::new(concat!(
@@ -596,6 +709,7 @@ mod tests {
         )))
         .unwrap();
         cfg.plant.encoder.quantize = false;
+        cfg.plant.min_substeps = cfg.plant.substeps;
         assert!(!cfg.plant.flex.enabled && cfg.plant.motor.cogging_amplitude == [0.0; 3]);
         let mut plant = Plant::new(&cfg);
         assert_eq!(plant.elastic().chain.dof(), 3);

@@ -104,6 +104,12 @@ fn each_tuning_rule_is_named() {
             "plant.substeps must be in 1..=10000",
         ),
         (
+            "plant",
+            "min_substeps",
+            "min_substeps = 8",
+            "plant.min_substeps must be in 1..=plant.substeps",
+        ),
+        (
             "robot.friction",
             "sgn_eps",
             "sgn_eps = 0.0001",
@@ -137,7 +143,7 @@ fn each_tuning_rule_is_named() {
             "[plant.flex.joint]",
             "stiffness",
             "stiffness = 1.0e9",
-            "plant.flex.joint[0].stiffness sqrt(k/J) times the RK4 sub-step is 1.43: must be < 1",
+            "plant.flex.joint[0].stiffness sqrt(k/J) times the longest RK4 sub-step is 10.00: must be < 1",
         ),
         (
             "[plant.flex.joint]",
