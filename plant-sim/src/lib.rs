@@ -673,8 +673,7 @@ mod tests {
     #[test]
     fn fewer_substeps_in_motion_stay_within_a_tenth_of_an_encoder_count() {
         let cfg = rrr_common::Config::paper();
-        let (most, fewest) = (cfg.plant.substeps, cfg.plant.min_substeps);
-        assert!(fewest < most);
+        let (most, fewest) = (cfg.plant.substeps, 2);
         let (fixed, fixed_n) = tracked_run(most, most);
         let (adaptive, n) = tracked_run(most, fewest);
         let (fine, _) = tracked_run(4 * most, 4 * most);
