@@ -418,7 +418,9 @@ impl Plant {
     /// `slope_bound`; Σ slope_i (M⁻¹)_ii bounds the friction's eigenvalues
     /// (the trace of D^½ Mₘ⁻¹ D^½), and h times it stays within
     /// [`RK4_STIFFNESS_LIMIT`]. A function of the state alone: the same in
-    /// every run mode.
+    /// every run mode. It ignores the closed loop's high-frequency torque,
+    /// which longer sub-steps damp (at min 2 the β sweep held S^rs up to
+    /// β = 16.5, not 8.6): hence the default min = max, the fixed step.
     #[inline]
     fn substeps_for(&self, xd: &State, minv: &[f64; 3]) -> u32 {
         let e = &self.elastic;
