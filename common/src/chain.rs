@@ -367,14 +367,6 @@ pub fn cholesky_inverse_diagonal(l: &DofMat, j: usize, n: usize) -> f64 {
     sum
 }
 
-/// Solve M x = b for the leading n×n block of a symmetric positive-definite
-/// `m` (Cholesky, in place, allocation-free). None if M is not positive
-/// definite.
-#[inline]
-pub fn solve_spd(m: DofMat, b: &DofVec, n: usize) -> Option<DofVec> {
-    cholesky(m, n).map(|l| cholesky_solve(&l, b, n))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -577,8 +577,8 @@ impl Services {
         Ok((torque, notifier(&self.torque_event, &n.torque_event())?))
     }
 
-    /// The controller's last ports: the plant starts k = 0 once it sees
-    /// this subscriber, so whatever is slow comes before it.
+    /// The controller's last ports, y(k) and its event. The plant starts
+    /// k = 0 only on [`CONTROLLER_READY`], sent once the controller is set up.
     pub fn controller_inbox(&self) -> Result<(Sub<EncoderMsg>, Listener<Svc>), String> {
         let n = &self.names;
         Ok((

@@ -55,8 +55,7 @@ impl ControllerLoop {
     pub fn new(cfg: &Config, node: &iceoryx2::node::Node<Svc>) -> Result<Self, String> {
         let services = Services::of(node, &cfg.services)?;
         let (torque, torque_event) = services.controller_claim()?;
-        // Whatever is slow (the sidecar's segments, populated under
-        // mlockall) before the inbox, whose subscriber starts the plant.
+        // The sidecar's segments exist before mlockall, so it populates them.
         let controller = Controller::new(cfg)?;
         let sidecar = Sidecar::start(
             &services.names,

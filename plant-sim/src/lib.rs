@@ -386,7 +386,9 @@ impl Plant {
             tau[i] = t.clamp(-lim, lim);
             saturated[i] = t.abs() > lim || !tau_cmd[i].is_finite();
         }
-        let (first, minv) = self.dynamics(&self.x, &tau, true);
+        // (M⁻¹)_ii only when the count may vary: the fixed step needs none.
+        let adaptive = self.min_substeps < self.substeps;
+        let (first, minv) = self.dynamics(&self.x, &tau, adaptive);
         let n = self.substeps_for(&first, &minv);
         let h = self.ts / n as f64;
         for s in 0..n {
@@ -423,6 +425,9 @@ impl Plant {
     /// β = 16.5, not 8.6): hence the default min = max, the fixed step.
     #[inline]
     fn substeps_for(&self, xd: &State, minv: &[f64; 3]) -> u32 {
+        if self.min_substeps == self.substeps {
+            return self.substeps;
+        }
         let e = &self.elastic;
         let mut stiffness = 0.0;
         for (i, &j) in e.motor.iter().enumerate() {
