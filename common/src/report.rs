@@ -174,8 +174,10 @@ impl RunInfo {
 /// What reached the disk.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct RecordingReport {
-    /// The first sample k recorded (> 0: the supervisor attached mid-run and
-    /// the run was supervised only from there).
+    /// The first plant sample k recorded, the first row of `trajectory.csv`
+    /// (> 0: the supervisor attached mid-run and the run was supervised only
+    /// from there). A controller sample of an earlier k, caught while the
+    /// plant's stream was still connecting, does not count: it has no row.
     pub first_k: Option<u64>,
     /// false: the supervisor attached mid-run (first_k > 0), so the run was
     /// supervised, and is recorded, only from first_k on.

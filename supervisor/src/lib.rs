@@ -394,7 +394,6 @@ impl Monitor {
         if m.k >= self.samples {
             return;
         }
-        self.first_k.get_or_insert(m.k);
         self.last_controller_k = Some(m.k);
         self.last_ctrl = Some(*m);
         self.timing.wake_latency.record(m.wake_latency_ns as i64);
@@ -539,5 +538,25 @@ mod tests {
             assert_eq!(mon.torques_missing(), missed, "k = {k}");
         }
         assert_eq!(mon.longest_miss_run, 2);
+    }
+
+    /// A supervisor that attaches mid-run may catch the controller's stream
+    /// one sample before the plant's: the record starts at the first row.
+    #[test]
+    fn the_first_recorded_k_is_the_first_plant_sample() {
+        let mut mon = Monitor::new(&Config::paper());
+        let c = ControllerTelemetry {
+            k: 1354,
+            ..Default::default()
+        };
+        mon.ingest_controller(&c);
+        let p = PlantTelemetry {
+            k: 1355,
+            seq: 1355,
+            ..Default::default()
+        };
+        mon.ingest_plant(&p);
+        mon.settle(true);
+        assert_eq!(mon.first_k, Some(1355));
     }
 }
