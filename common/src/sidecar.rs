@@ -127,11 +127,14 @@ impl<T: Telemetry> Sidecar<T> {
     /// its ports exist, so that peers see them before the run begins.
     ///
     /// `wake_on_push`: each [`Sidecar::push`] wakes the thread (a futex
-    /// wake, an inter-processor interrupt on a VM). Lockstep needs it: the
-    /// supervisor's credit waits on the telemetry. A realtime controller
-    /// must not pay it: on a shared core the plant runs only once the
-    /// controller blocks, so every instruction after the torque send is
-    /// round trip. Without it the sidecar drains every [`POLL`].
+    /// wake, an inter-processor interrupt on a VM). The realtime plant takes
+    /// it once τ(k) came, off the round trip. A realtime controller must not
+    /// pay it: on a shared core the plant runs only once the controller
+    /// blocks, so every instruction after the torque send is round trip.
+    /// Nor does lockstep, where the loop runs flat out and each wake costs
+    /// one sample's round trip (the trio's loop took 200 ms with it, 150 ms
+    /// without); the lockstep credit leaves half a telemetry buffer for the
+    /// [`POLL`] lag. Without it the sidecar drains every [`POLL`].
     pub fn start(
         names: &Names,
         role: &str,

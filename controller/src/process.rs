@@ -9,7 +9,7 @@ use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::service::port_factory::PortFactory as _;
 
 use rrr_common::alloc;
-use rrr_common::config::{ClockMode, Config, SupervisorLoss, WakeMode};
+use rrr_common::config::{Config, SupervisorLoss, WakeMode};
 use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns};
@@ -62,7 +62,7 @@ impl ControllerLoop {
             "controller",
             cfg.services.telemetry_buffer,
             &cfg.rt.controller,
-            cfg.timing.mode == ClockMode::Lockstep,
+            false,
         )?;
         Ok(Self {
             controller,

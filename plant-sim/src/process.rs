@@ -84,8 +84,9 @@ impl PlantLoop {
                 "plant",
                 cfg.services.telemetry_buffer,
                 &cfg.rt.plant,
-                // After τ(k) came: off the round trip.
-                true,
+                // Realtime: after τ(k) came, off the round trip. Lockstep:
+                // the sidecar drains each POLL instead.
+                cfg.timing.mode == ClockMode::Realtime,
             )?,
             services,
             seq: 0,
