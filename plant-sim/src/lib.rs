@@ -420,9 +420,10 @@ impl Plant {
     /// `slope_bound`; Σ slope_i (M⁻¹)_ii bounds the friction's eigenvalues
     /// (the trace of D^½ Mₘ⁻¹ D^½), and h times it stays within
     /// [`RK4_STIFFNESS_LIMIT`]. A function of the state alone: the same in
-    /// every run mode. It ignores the closed loop's high-frequency torque,
-    /// which longer sub-steps damp (at min 2 the β sweep held S^rs up to
-    /// β = 16.5, not 8.6): hence the default min = max, the fixed step.
+    /// every run mode. Checked against 4× the fixed sub-steps on what is
+    /// most sensitive, the paper's β sweep (`reproduce-paper.sh`): the
+    /// first β leaving S^rs is 16.5 with 28 sub-steps, 17.6 with this rule
+    /// (min 2), and 9.6 with the fixed 7, whose sweep holes at β = 12.
     #[inline]
     fn substeps_for(&self, xd: &State, minv: &[f64; 3]) -> u32 {
         if self.min_substeps == self.substeps {
@@ -680,7 +681,8 @@ mod tests {
     #[test]
     fn fewer_substeps_in_motion_stay_within_a_tenth_of_an_encoder_count() {
         let cfg = rrr_common::Config::paper();
-        let (most, fewest) = (cfg.plant.substeps, 2);
+        let (most, fewest) = (cfg.plant.substeps, cfg.plant.min_substeps);
+        assert!(fewest < most);
         let (fixed, fixed_n) = tracked_run(most, most);
         let (adaptive, n) = tracked_run(most, fewest);
         let (fine, _) = tracked_run(4 * most, 4 * most);
