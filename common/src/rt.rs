@@ -241,6 +241,17 @@ pub fn setup(program: &str, cfg: &RtConfig) -> RtStatus {
     st
 }
 
+/// [`setup`] for a loop (plant or controller) in `mode`. Lockstep runs off
+/// the clock, with no deadline for a page fault to break: memory stays
+/// unlocked there. mlockall would populate every iceoryx2 segment mapped so
+/// far (11 MB, mostly telemetry buffers the run never fills), 7 ms of each
+/// loop's start on the core both share, before k = 0.
+pub fn setup_loop(program: &str, cfg: &RtConfig, mode: crate::config::ClockMode) -> RtStatus {
+    let mut cfg = cfg.clone();
+    cfg.mlockall &= mode == crate::config::ClockMode::Realtime;
+    setup(program, &cfg)
+}
+
 fn set_fifo(prio: u8) -> Result<(), String> {
     use thread_priority::unix::{
         set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,

@@ -52,7 +52,7 @@ fn run(overrides: Overrides) -> CmdResult {
     let (cfg, node) = start_process(PROGRAM, &overrides, "controller")?;
     let mut lp = ControllerLoop::new(&cfg, &node).or_runtime()?;
     lp.wait_for_plant(cfg.timing.peer_timeout).or_runtime()?;
-    let _rt = rt::setup(PROGRAM, &cfg.rt.controller);
+    let _rt = rt::setup_loop(PROGRAM, &cfg.rt.controller, cfg.timing.mode);
     lp.announce_ready().or_runtime()?;
 
     let outcome = lp.run().or_runtime()?;

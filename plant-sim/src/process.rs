@@ -426,7 +426,7 @@ impl PlantLoop {
     }
 }
 
-/// Set up real time for the plant as its config asks.
+/// Set up real time for the plant as its config and clock mode ask.
 pub fn setup_realtime(cfg: &Config) -> rt::RtStatus {
-    rt::setup("rrr-plant-sim", &cfg.rt.plant)
+    rt::setup_loop("rrr-plant-sim", &cfg.rt.plant, cfg.timing.mode)
 }

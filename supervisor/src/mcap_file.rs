@@ -28,7 +28,10 @@ const OP_STATISTICS: u8 = 0x0B;
 const OP_DATA_END: u8 = 0x0F;
 /// Channels a file may have: the statistics stay fixed-size.
 pub const MAX_CHANNELS: usize = 8;
-const ZSTD_LEVEL: i32 = 3;
+/// zstd's fastest level: in lockstep the writer, not the loop, ended the
+/// run (level 3: 26–32 ms after the last sample, level 1: 15–23 ms), and
+/// the file is 2 % larger.
+const ZSTD_LEVEL: i32 = 1;
 
 fn u16le(b: &mut Vec<u8>, v: u16) {
     b.extend_from_slice(&v.to_le_bytes());
