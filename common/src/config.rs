@@ -93,9 +93,8 @@ pub struct PlantConfig {
     /// where friction is stiffest (at rest).
     pub substeps: u32,
     /// The fewest sub-steps a sample may take where the joints' speeds keep
-    /// the friction slope low (`plant.substeps` = always that many, the
-    /// default: fewer damp the closed loop's fast modes, see the plant's
-    /// `substeps_for`).
+    /// the friction slope low (the plant's `substeps_for`; `plant.substeps`:
+    /// always that many, the fixed step).
     pub min_substeps: u32,
     /// True friction = friction_scale × the nominal model's.
     pub friction_scale: f64,

@@ -55,7 +55,8 @@ impl ControllerLoop {
     pub fn new(cfg: &Config, node: &iceoryx2::node::Node<Svc>) -> Result<Self, String> {
         let services = Services::of(node, &cfg.services)?;
         let (torque, torque_event) = services.controller_claim()?;
-        // The sidecar's segments exist before mlockall, so it populates them.
+        // The sidecar's segments exist before a realtime run's mlockall,
+        // so it populates them.
         let controller = Controller::new(cfg)?;
         let sidecar = Sidecar::start(
             &services.names,
