@@ -28,6 +28,7 @@ pub mod sidecar;
 #[allow(unsafe_code)]
 pub mod transport;
 pub mod urdf;
+pub mod watch;
 
 pub use config::{Config, ConfigError};
 pub use reference::Reference;

@@ -360,19 +360,20 @@ pub enum Served {
     /// The plant stopped early (signal) and said so.
     PeerAborted,
     Terminated,
-    /// No samples for [`WATCHDOG`] and the peer's node is gone.
+    /// No samples for [`WATCHDOG`], and a look at the node list then
+    /// found the peer's node gone (known one [`WATCHDOG`] later).
     PeerLost,
 }
 
 /// The receiving end's loop: wake, hand every queued y(k) to `f` with its
 /// receive time, until the end-of-run marker, a termination signal, or a
-/// silent peer whose node `names`/`peer_role` is gone.
+/// silent peer whose node `peer` finds gone. After each [`WATCHDOG`] of
+/// silence it asks `peer` and reads the answer at the next.
 #[inline]
 pub fn serve(
     waker: &Waker,
     encoder: &Sub<EncoderMsg>,
-    names: &Names,
-    peer_role: &str,
+    peer: &crate::watch::PeerWatch,
     mut f: impl FnMut(&EncoderMsg, u64),
 ) -> Served {
     use crate::msg::{FLAG_ABORTED, FLAG_END_OF_RUN};
@@ -400,9 +401,10 @@ pub fn serve(
             last_sample_ns = now_ns();
         } else if now_ns() - last_sample_ns > WATCHDOG_NS {
             last_sample_ns = now_ns();
-            if liveness(names, peer_role) != Liveness::Alive {
+            if peer.peer_lost() {
                 return Served::PeerLost;
             }
+            peer.ask();
         }
     }
 }
@@ -602,7 +604,8 @@ pub enum Liveness {
     Absent,
 }
 
-/// Look `role`'s node up in iceoryx2's node list (allocates; not for the hot path).
+/// Look `role`'s node up in iceoryx2's node list (allocates; not for the
+/// hot path: a loop asks a [`crate::watch::PeerWatch`]).
 pub fn liveness(names: &Names, role: &str) -> Liveness {
     let want = names.node(role);
     let mut state = Liveness::Absent;

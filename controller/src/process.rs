@@ -15,6 +15,7 @@ use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns};
 use rrr_common::sidecar::Sidecar;
 use rrr_common::transport::{self, Pub, Services, Sub, Svc, Waker, WATCHDOG};
+use rrr_common::watch::PeerWatch;
 
 use crate::Controller;
 
@@ -40,6 +41,9 @@ pub struct ControllerLoop {
     torque_event: Notifier<Svc>,
     /// Publishes the telemetry and reads the supervisor, off the loop thread.
     sidecar: Sidecar<ControllerTelemetry>,
+    /// Looks the plant up when it falls silent, off the loop thread; taken
+    /// by `run`.
+    plant_watch: Option<PeerWatch>,
     faults: FaultPlan,
     expected_k: u64,
     seq: u64,
@@ -65,8 +69,10 @@ impl ControllerLoop {
             &cfg.rt.controller,
             false,
         )?;
+        let plant_watch = PeerWatch::start(&services.names, "plant", &cfg.rt.controller)?;
         Ok(Self {
             controller,
+            plant_watch: Some(plant_watch),
             wake: cfg.timing.controller_wake,
             inbox: Some(services.controller_inbox()?),
             torque,
@@ -122,9 +128,12 @@ impl ControllerLoop {
         let waitset = transport::waitset()?;
         let (encoder, listener) = self.inbox.take().ok_or("the controller loop runs once")?;
         let waker = Waker::new(&waitset, &listener, self.wake, WATCHDOG)?;
-        let names = self.services.names.clone();
+        let watch = self
+            .plant_watch
+            .take()
+            .ok_or("the controller loop runs once")?;
         self.alloc_base = alloc::count();
-        let outcome = transport::serve(&waker, &encoder, &names, "plant", |m, recv_ns| {
+        let outcome = transport::serve(&waker, &encoder, &watch, |m, recv_ns| {
             self.handle(m, recv_ns)
         });
         alloc::disarm();

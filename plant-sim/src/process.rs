@@ -13,7 +13,8 @@ use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
 use rrr_common::sidecar::{Sidecar, SidecarStats};
-use rrr_common::transport::{self, Liveness, PlantPorts, Services, Svc};
+use rrr_common::transport::{self, PlantPorts, Services, Svc};
+use rrr_common::watch::PeerWatch;
 use rrr_common::{alloc, Reference};
 
 use crate::gate::{self, CommandGate, Verdict};
@@ -54,6 +55,8 @@ pub struct PlantLoop {
     torque_fd: i32,
     /// Publishes the telemetry and reads the supervisor, off the loop thread.
     sidecar: Sidecar<PlantTelemetry>,
+    /// Looks a silent lockstep controller up, off the loop thread.
+    controller_watch: PeerWatch,
     services: Services,
     seq: u64,
     alloc_base: u64,
@@ -88,6 +91,7 @@ impl PlantLoop {
                 // the sidecar drains each POLL instead.
                 cfg.timing.mode == ClockMode::Realtime,
             )?,
+            controller_watch: PeerWatch::start(&services.names, "controller", &cfg.rt.plant)?,
             services,
             seq: 0,
             alloc_base: 0,
@@ -346,9 +350,10 @@ impl PlantLoop {
                 if terminated() {
                     return Err(Outcome::Terminated);
                 }
-                if transport::liveness(&self.services.names, "controller") != Liveness::Alive {
+                if self.controller_watch.peer_lost() {
                     return Err(Outcome::ControllerLost);
                 }
+                self.controller_watch.ask();
             }
         }
     }

@@ -433,3 +433,51 @@ fn the_plant_starts_k0_only_on_the_controllers_ready_signal() {
     let (_, st, err) = plant.finish(LIMIT);
     assert!(st.success(), "{err}");
 }
+
+/// A peer paused (SIGSTOP) for 300 ms mid-run: the realtime controller
+/// waits on a silent plant, the lockstep plant on a silent controller.
+/// Each looks its peer up in iceoryx2's node list, which allocates, from a
+/// watch thread and not from its loop: both loops stay free of heap
+/// allocations, and the run completes once the peer resumes.
+#[test]
+fn a_paused_peer_is_looked_up_off_the_loop_thread() {
+    let _g = serial();
+    // Off the clock, 44.5 s of robot time: long enough to pause mid-run.
+    for (mode, role, dwell) in [
+        ("realtime", "plant", "dwell_after = 1.0"),
+        ("lockstep", "controller", "dwell_after = 40.0"),
+    ] {
+        let t = Trio::new(&format!("paused-{mode}"), &[("dwell_after = 1.0", dwell)]);
+        let dir = t.out("paused");
+        let mut trio = t.start(mode, &dir, &[]);
+        let rows = |d: &std::path::Path| {
+            std::fs::read_to_string(d.join("trajectory.csv")).map_or(0, |s| s.lines().count())
+        };
+        let waited = std::time::Instant::now();
+        while rows(&dir) < 500 && waited.elapsed() < LIMIT {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        trio.get(role).signal(libc::SIGSTOP);
+        std::thread::sleep(Duration::from_millis(300));
+        trio.get(role).signal(libc::SIGCONT);
+        let res = trio.wait_all(LIMIT);
+        assert_all_ok(&res, mode);
+        let r = report(&dir);
+        assert_eq!(r.run.samples, r.run.planned_samples, "{mode}");
+        // The pause fell inside the loop: one sample came 300 ms after the last.
+        let timing = rrr_lab::csv::Table::read(&dir.join("timing.csv")).unwrap();
+        let publish = timing.col("publish_ns").unwrap();
+        let gap = publish.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+        assert!(gap > 250e6, "{mode}: longest gap between samples {gap} ns");
+        assert_eq!(
+            r.processes.plant.loop_allocations, 0,
+            "{mode}: {:?}",
+            r.processes
+        );
+        assert_eq!(
+            r.processes.controller.loop_allocations, 0,
+            "{mode}: {:?}",
+            r.processes
+        );
+    }
+}

@@ -21,6 +21,7 @@ use rrr_common::msg::{EncoderMsg, TorqueMsg, FLAG_END_OF_RUN};
 use rrr_common::report::Percentiles;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
 use rrr_common::transport::{self, Names, Served, Services, Svc, Waker, WATCHDOG};
+use rrr_common::watch::PeerWatch;
 use rrr_plant_sim::gate::command_deadline_ns;
 
 #[global_allocator]
@@ -300,17 +301,16 @@ fn pong(o: &Opts) -> Result<(), String> {
     )?;
     let waitset = transport::waitset()?;
     let waker = Waker::new(&waitset, &ports.encoder_event, o.wake, WATCHDOG)?;
-    let st = rt::setup(
-        PROGRAM,
-        &rt_config(o.pong_core, if o.fifo > 0 { o.fifo + 1 } else { 0 }),
-    );
+    let pong_rt = rt_config(o.pong_core, if o.fifo > 0 { o.fifo + 1 } else { 0 });
+    let ping_watch = PeerWatch::start(names, "ping", &pong_rt)?;
+    let st = rt::setup(PROGRAM, &pong_rt);
 
     let (mut answered, mut stale) = (0u64, 0u64);
     let mut expected = 0u64;
     let mut armed = false;
     let mut alloc_base = alloc::count();
     // The controller's loop, minus the control law and the telemetry.
-    let served = transport::serve(&waker, &ports.encoder, names, "ping", |m, recv_ns| {
+    let served = transport::serve(&waker, &ports.encoder, &ping_watch, |m, recv_ns| {
         if m.k < expected {
             stale += 1;
             return;
