@@ -220,7 +220,10 @@ pub struct PingBaseline {
     pub pong_to_ping_ns: Percentiles,
     pub samples: u64,
     pub answered: u64,
+    /// Ticks without a reply taken by the deadline (the plant's rule).
     pub deadline_misses: u64,
+    /// Replies taken after their deadline (misses too) or to an earlier
+    /// tick: the plant's `late_commands`.
     pub late_replies: u64,
     pub loop_allocations: u64,
     pub rt: RtStatus,

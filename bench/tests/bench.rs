@@ -384,3 +384,59 @@ fn bench_lockstep_times_trio_and_in_process_runs() {
         );
     }
 }
+
+/// The baseline judges a reply as the plant's gate judges τ(k): by when it
+/// was taken, not by whether the wait for it timed out. A pong that holds
+/// the shared core for 700 µs of a 500 µs window (FIFO above the ping, as
+/// the controller above the plant) makes every reply late, although the
+/// ping, kept off the core, finds each one waiting when its wait ends.
+#[test]
+fn a_reply_taken_after_its_deadline_is_a_baseline_miss_as_in_the_plant() {
+    use std::process::Stdio;
+    let prefix = format!("rrr-bench-late{}", std::process::id());
+    let flags = [
+        "--prefix",
+        prefix.as_str(),
+        "--seconds",
+        "0.3",
+        "--ping-core",
+        "0",
+        "--pong-core",
+        "0",
+        "--fifo-priority",
+        "10",
+        "--deadline-us",
+        "500",
+        "--pong-stall-us",
+        "700",
+    ];
+    let exe = bin("rrr-bench-pingpong");
+    let mut pong = rrr_lab::trio::Proc {
+        name: "pong".into(),
+        child: Command::new(&exe)
+            .args(["--role", "pong"])
+            .args(flags)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn pong"),
+    };
+    let ping = run_bounded(
+        Command::new(&exe).args(["--role", "ping"]).args(flags),
+        "ping",
+        Duration::from_secs(60),
+    );
+    let (_, st, err) = pong.finish(Duration::from_secs(30));
+    assert!(st.success(), "pong: {err}");
+    assert!(
+        ping.status.success(),
+        "ping: {}",
+        String::from_utf8_lossy(&ping.stderr)
+    );
+    let r: rrr_bench::report::PingResult =
+        serde_json::from_slice(&ping.stdout).expect("the ping's JSON summary");
+    let m = &r.measured;
+    assert_eq!(m.samples, 300, "{m:?}");
+    assert_eq!(m.answered, 0, "replies counted in time: {m:?}");
+    assert_eq!(m.deadline_misses, m.samples, "{m:?}");
+}

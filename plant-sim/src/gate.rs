@@ -103,6 +103,16 @@ pub struct CommandGate<C> {
 pub fn command_deadline_ns(tick_ns: u64, publish_ns: u64, window_ns: u64) -> u64 {
     tick_ns.max(publish_ns) + window_ns
 }
+/// τ(k) taken from the transport at `at_ns` came too late for its
+/// deadline: the one judgement of the plant's gate and of the ping-pong
+/// baseline. It goes by the time the answer was taken, not by whether a
+/// wait for it timed out: a loop that the VM stalls inside that wait finds
+/// the answer there when it resumes, after the deadline.
+#[inline]
+pub fn arrived_late(at_ns: u64, deadline_ns: u64) -> bool {
+    at_ns > deadline_ns
+}
+
 impl<C: Clock> CommandGate<C> {
     pub fn new(cfg: &Config, clock: C) -> Self {
         Self {
@@ -159,7 +169,7 @@ impl<C: Clock> CommandGate<C> {
         let c = &mut self.counters;
         let (verdict, tau) = match input.command {
             None => (Verdict::Missing, None),
-            Some(a) if input.deadline_ns.is_some_and(|d| a.at_ns > d) => {
+            Some(a) if input.deadline_ns.is_some_and(|d| arrived_late(a.at_ns, d)) => {
                 c.late_commands += 1;
                 (Verdict::Late, None)
             }

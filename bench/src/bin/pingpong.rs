@@ -22,7 +22,7 @@ use rrr_common::report::Percentiles;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
 use rrr_common::transport::{self, Names, Served, Services, Svc, Waker, WATCHDOG};
 use rrr_common::watch::PeerWatch;
-use rrr_plant_sim::gate::command_deadline_ns;
+use rrr_plant_sim::gate::{arrived_late, command_deadline_ns};
 
 #[global_allocator]
 static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
@@ -31,7 +31,7 @@ const PROGRAM: &str = "rrr-bench-pingpong";
 const USAGE: &str = "\
 rrr-bench-pingpong --role ping|pong --prefix P [--seconds S] [--wake waitset|event|busy_poll]
                    [--ping-core N] [--pong-core N] [--fifo-priority N] [--out FILE.hgrm]
-                   [--deadline-us D] [--peer-timeout S]
+                   [--deadline-us D] [--pong-stall-us S] [--peer-timeout S]
 Raw iceoryx2 ping-pong at 1 kHz between two processes, with the trio's payloads
 (EncoderMsg ping, TorqueMsg pong), services and wake mechanisms. Start both roles
 with the same flags, in any order. The ping side prints a JSON summary (ns) and
@@ -44,6 +44,8 @@ writes the round-trip distribution to --out (.hgrm, values in us).
                      controller above the plant; 0 = normal scheduling (default 0)
   --deadline-us D    a pong later than D us after the ping is a miss (default 500,
                      timing.command_deadline)
+  --pong-stall-us S  pong busy-waits S us before each reply, as the controller's
+                     faults.stall (default 0)
   --peer-timeout S   start-up wait for the other role (default 10)";
 
 const KNOWN: &[&str] = &[
@@ -56,6 +58,7 @@ const KNOWN: &[&str] = &[
     "--fifo-priority",
     "--out",
     "--deadline-us",
+    "--pong-stall-us",
     "--peer-timeout",
 ];
 
@@ -75,6 +78,7 @@ struct Opts {
     fifo: i32,
     out: Option<PathBuf>,
     deadline_ns: u64,
+    pong_stall_ns: u64,
     peer_timeout_ns: u64,
 }
 
@@ -104,6 +108,7 @@ fn main() {
         fifo: a.i64_in("--fifo-priority", 0, 0, 98) as i32,
         out: a.get("--out").map(PathBuf::from),
         deadline_ns: (a.f64_in("--deadline-us", 500.0, 1.0, 999.0) * 1000.0) as u64,
+        pong_stall_ns: (a.f64_in("--pong-stall-us", 0.0, 0.0, 100_000.0) * 1000.0) as u64,
         peer_timeout_ns: (a.f64_in("--peer-timeout", 10.0, 0.1, 3600.0) * 1e9) as u64,
         prefix,
     };
@@ -206,9 +211,15 @@ fn ping(o: &Opts) -> Result<(), String> {
                 break take_reply(&ports.torque, k, &mut late);
             }
         };
-        match reply {
-            Some(m) => {
-                let recv_ns = now_ns();
+        // Judged as the plant's gate judges τ(k), by when it was taken. A
+        // late reply is a miss, counted late and left out of the RTT, as
+        // the trio reports a late command as none.
+        match reply.map(|m| (m, now_ns())) {
+            Some((_, recv_ns)) if arrived_late(recv_ns, deadline) => {
+                misses += 1;
+                late += 1;
+            }
+            Some((m, recv_ns)) => {
                 answered += 1;
                 record(&mut rtt, recv_ns as i64 - publish_ns as i64);
                 record(&mut there, m.recv_ns as i64 - publish_ns as i64);
@@ -314,6 +325,11 @@ fn pong(o: &Opts) -> Result<(), String> {
         if m.k < expected {
             stale += 1;
             return;
+        }
+        // Held like real work, not slept: on a shared core it keeps the
+        // ping off the CPU, as a stalled controller keeps the plant.
+        while now_ns() < recv_ns + o.pong_stall_ns {
+            std::hint::spin_loop();
         }
         let send_ns = now_ns();
         transport::send(
