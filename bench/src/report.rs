@@ -151,8 +151,9 @@ pub const TARGET_TICK_LATENESS_P99: f64 = 1.1;
 
 /// The one deadline rule of the ping-pong and the plant (the plant's gate,
 /// `CommandGate::deadline_ns`), in words for bench.json.
-pub const MISS_RULE: &str = "a miss: no reply to tick k by max(ideal tick, actual publish) + timing.command_deadline, \
-     so a late wake-up still gets the whole window (the plant's CommandGate::deadline_ns, used by ping and plant alike)";
+pub const MISS_RULE: &str = "a miss: no reply to tick k taken by max(ideal tick, actual publish) + timing.command_deadline, \
+     so a late wake-up still gets the whole window, and a reply found only after a stall inside the wait is late \
+     (the plant's gate::command_deadline_ns and gate::arrived_late, used by ping and plant alike)";
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Machine {
