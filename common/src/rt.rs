@@ -166,6 +166,15 @@ pub fn wait_for(
     })
 }
 
+/// Busy-wait until `t_ns`: an injected stall or transport delay must hold
+/// the CPU like real work would, not sleep.
+#[inline]
+pub fn spin_until(t_ns: u64) {
+    while now_ns() < t_ns {
+        std::hint::spin_loop();
+    }
+}
+
 #[inline]
 pub fn terminated() -> bool {
     TERMINATED.load(Ordering::Relaxed)

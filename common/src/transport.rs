@@ -401,10 +401,9 @@ pub fn serve(
             last_sample_ns = now_ns();
         } else if now_ns() - last_sample_ns > WATCHDOG_NS {
             last_sample_ns = now_ns();
-            if peer.peer_lost() {
+            if peer.silent_peer_gone() {
                 return Served::PeerLost;
             }
-            peer.ask();
         }
     }
 }

@@ -102,6 +102,17 @@ impl PeerWatch {
     pub fn peer_lost(&self) -> bool {
         matches!(self.answer(), Some(Liveness::Dead | Liveness::Absent))
     }
+
+    /// The loops' rule for each watchdog period of silence: gone if the
+    /// last look found the peer's node gone; else look again.
+    #[inline]
+    pub fn silent_peer_gone(&self) -> bool {
+        if self.peer_lost() {
+            return true;
+        }
+        self.ask();
+        false
+    }
 }
 
 impl Drop for PeerWatch {

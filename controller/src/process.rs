@@ -12,7 +12,7 @@ use rrr_common::alloc;
 use rrr_common::config::{Config, SupervisorLoss, WakeMode};
 use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
-use rrr_common::rt::{self, now_ns};
+use rrr_common::rt::{self, now_ns, spin_until};
 use rrr_common::sidecar::Sidecar;
 use rrr_common::transport::{self, Pub, Services, Sub, Svc, Waker, WATCHDOG};
 use rrr_common::watch::PeerWatch;
@@ -231,14 +231,5 @@ impl ControllerLoop {
             alloc::arm();
             self.alloc_base = alloc::count();
         }
-    }
-}
-
-/// Busy-wait: an injected stall or transport delay must hold the CPU like
-/// real work would, not sleep.
-#[inline]
-fn spin_until(t_ns: u64) {
-    while now_ns() < t_ns {
-        std::hint::spin_loop();
     }
 }

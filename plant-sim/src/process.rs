@@ -350,10 +350,9 @@ impl PlantLoop {
                 if terminated() {
                     return Err(Outcome::Terminated);
                 }
-                if self.controller_watch.peer_lost() {
+                if self.controller_watch.silent_peer_gone() {
                     return Err(Outcome::ControllerLost);
                 }
-                self.controller_watch.ask();
             }
         }
     }

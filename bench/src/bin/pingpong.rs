@@ -326,11 +326,9 @@ fn pong(o: &Opts) -> Result<(), String> {
             stale += 1;
             return;
         }
-        // Held like real work, not slept: on a shared core it keeps the
-        // ping off the CPU, as a stalled controller keeps the plant.
-        while now_ns() < recv_ns + o.pong_stall_ns {
-            std::hint::spin_loop();
-        }
+        // On a shared core it keeps the ping off the CPU, as a stalled
+        // controller keeps the plant.
+        rt::spin_until(recv_ns + o.pong_stall_ns);
         let send_ns = now_ns();
         transport::send(
             &ports.torque,
