@@ -70,19 +70,28 @@ impl TrajectoryRow {
         ]
     }
 
-    /// Append this row; f64 in shortest round-trip form, so equal rows are
-    /// equal bytes.
+    /// Append this row; f64 in shortest round-trip form (NaN and inf as
+    /// std writes them), so equal rows are equal bytes. zmij, not `{:?}`:
+    /// std's float formatting was the supervisor's largest cost in lockstep.
     pub fn write_csv(&self, out: &mut String) {
-        let _ = write!(out, "{},{:?}", self.k, self.t);
+        let mut f = zmij::Buffer::new();
+        out.push_str(itoa::Buffer::new().format(self.k));
+        out.push(',');
+        out.push_str(f.format(self.t));
         for (_, g) in self.columns() {
             for v in g {
-                let _ = write!(out, ",{v:?}");
+                out.push(',');
+                out.push_str(f.format(v));
             }
         }
-        for b in self.saturated {
-            let _ = write!(out, ",{}", b as u8);
+        for b in self
+            .saturated
+            .into_iter()
+            .chain([self.deadline_miss, self.measured])
+        {
+            out.push_str(if b { ",1" } else { ",0" });
         }
-        let _ = writeln!(out, ",{},{}", self.deadline_miss as u8, self.measured as u8);
+        out.push('\n');
     }
 
     /// The row of sample k from the two telemetry streams. Without the

@@ -9,6 +9,7 @@ use rrr_common::config::RobotConfig;
 use rrr_common::report::Report;
 use serde_json::json;
 
+use rrr_common::msg::{ControllerTelemetry, PlantTelemetry};
 use rrr_common::record::TrajectoryRow;
 
 use crate::mcap_file::McapFile;
@@ -207,9 +208,22 @@ fn chan_of(topic: &str) -> Option<Chan> {
     }
 }
 
+/// One field's value, in [`FIELDS`] order: what [`encode_cdr`] writes.
+#[derive(Clone, Copy)]
+enum Val {
+    Int(i64),
+    Num(f64),
+    Bool(bool),
+    Joints([f64; 3]),
+}
+
 /// CDR (XCDR1, little endian): a 4-byte encapsulation header, then each
-/// field aligned to its size, counted from the end of the header.
-fn encode_cdr(chan: Chan, v: &serde_json::Value, out: &mut Vec<u8>) {
+/// field aligned to its size, counted from the end of the header. `vals`
+/// are `chan`'s fields in order, each with its name: typed, not a JSON
+/// object, since building one per message was about a third of the
+/// recorder's cost in lockstep. The names and types match the schema:
+/// debug builds assert it here, and a unit test in every build.
+fn encode_cdr(chan: Chan, vals: &[(&str, Val)], out: &mut Vec<u8>) {
     out.clear();
     out.extend_from_slice(&[0, 1, 0, 0]);
     let align = |out: &mut Vec<u8>, n: usize| {
@@ -217,27 +231,62 @@ fn encode_cdr(chan: Chan, v: &serde_json::Value, out: &mut Vec<u8>) {
             out.push(0);
         }
     };
-    let num = |x: &serde_json::Value| x.as_f64().unwrap_or(f64::NAN);
-    for &(_, name, ty, _) in fields(chan) {
-        let x = &v[name];
-        match ty {
-            Ty::Int => {
+    debug_assert_eq!(fields(chan).count(), vals.len());
+    for (&(_, name, ty, _), &(given, v)) in fields(chan).zip(vals) {
+        debug_assert_eq!(name, given);
+        match (ty, v) {
+            (Ty::Int, Val::Int(x)) => {
                 align(out, 8);
-                out.extend_from_slice(&x.as_i64().unwrap_or(0).to_le_bytes());
+                out.extend_from_slice(&x.to_le_bytes());
             }
-            Ty::Num => {
+            (Ty::Num, Val::Num(x)) => {
                 align(out, 8);
-                out.extend_from_slice(&num(x).to_le_bytes());
+                out.extend_from_slice(&x.to_le_bytes());
             }
-            Ty::Bool => out.push(x.as_bool().unwrap_or(false) as u8),
-            Ty::Joints => {
+            (Ty::Bool, Val::Bool(b)) => out.push(b as u8),
+            (Ty::Joints, Val::Joints(x)) => {
                 align(out, 8);
-                for i in 0..3 {
-                    out.extend_from_slice(&num(&x[i]).to_le_bytes());
+                for x in x {
+                    out.extend_from_slice(&x.to_le_bytes());
                 }
             }
+            _ => debug_assert!(false, "{name}: value of the wrong type"),
         }
     }
+}
+
+/// `/rrr/plant`'s fields of sample k, in [`FIELDS`] order.
+#[rustfmt::skip]
+fn plant_vals(p: &PlantTelemetry, c: Option<&ControllerTelemetry>, ts: f64) -> [(&'static str, Val); 14] {
+    use rrr_common::msg::{FLAG_BRAKING, FLAG_DEADLINE_MISS};
+    use Val::*;
+    let row = TrajectoryRow::from_telemetry(p, c, ts);
+    let rtt = if p.cmd_recv_ns != 0 { p.cmd_recv_ns as i64 - p.publish_ns as i64 } else { -1 };
+    let flag = |f: u32| Bool(p.flags & f != 0);
+    [
+        ("k", Int(p.k as i64)), ("t", Num(p.k as f64 * ts)), ("q_r", Joints(row.q_r)),
+        ("y", Joints(p.y)), ("q", Joints(p.q)), ("qd", Joints(p.qd)), ("e", Joints(row.e())),
+        ("tau_cmd", Joints(p.tau_cmd)), ("tau_applied", Joints(p.tau_applied)),
+        ("tick_lateness_ns", Int(p.tick_lateness_ns)), ("rtt_ns", Int(rtt)),
+        ("deadline_miss", flag(FLAG_DEADLINE_MISS)), ("braking", flag(FLAG_BRAKING)),
+        ("flags", Int(p.flags as i64)),
+    ]
+}
+
+/// `/rrr/controller`'s fields of sample k, in [`FIELDS`] order.
+#[rustfmt::skip]
+fn controller_vals(c: &ControllerTelemetry, ts: f64) -> [(&'static str, Val); 14] {
+    use Val::*;
+    let g = &c.signals;
+    let s_ratio: [f64; 3] = core::array::from_fn(|i| g.s[i].abs() / g.s_bound[i]);
+    [
+        ("k", Int(c.k as i64)), ("t", Num(c.k as f64 * ts)), ("e_bar", Joints(g.e_bar)),
+        ("ed_bar", Joints(g.ed_bar)), ("v_bar", Joints(g.v_bar)), ("s", Joints(g.s)),
+        ("s_bound", Joints(g.s_bound)), ("s_ratio", Joints(s_ratio)), ("u_star", Joints(g.u_star)),
+        ("tau", Joints(g.tau)), ("reconstruction", Joints(g.reconstruction)),
+        ("compute_ns", Int(c.compute_ns as i64)), ("wake_latency_ns", Int(c.wake_latency_ns as i64)),
+        ("safe_stop", Bool(c.safe_stop_k >= 0)),
+    ]
 }
 
 /// A `run.mcap` message of `topic` back as a JSON object with the
@@ -280,11 +329,6 @@ pub fn decode_message(topic: &str, data: &[u8]) -> Result<serde_json::Value, Str
         m.insert(name.to_string(), v);
     }
     Ok(serde_json::Value::Object(m))
-}
-
-fn finite(v: [f64; 3]) -> serde_json::Value {
-    // JSON has no NaN: a missing value is null.
-    json!(v.map(|x| if x.is_finite() { Some(x) } else { None }))
 }
 
 /// `run.mcap`, streamed: channels `/rrr/plant` and `/rrr/controller`, one
@@ -399,20 +443,11 @@ impl McapSink {
         let ts_ns = (ts * 1e9).round() as u64;
         match r {
             Record::Row { plant: p, ctrl } => {
-                let row = TrajectoryRow::from_telemetry(p, ctrl.as_ref(), ts);
-                let rtt = if p.cmd_recv_ns != 0 {
-                    p.cmd_recv_ns as i64 - p.publish_ns as i64
-                } else {
-                    -1
-                };
-                let msg = json!({
-                    "k": p.k, "t": p.k as f64 * ts, "q_r": finite(row.q_r), "y": finite(p.y), "q": finite(p.q), "qd": finite(p.qd),
-                    "e": finite(row.e()), "tau_cmd": finite(p.tau_cmd), "tau_applied": finite(p.tau_applied),
-                    "tick_lateness_ns": p.tick_lateness_ns, "rtt_ns": rtt,
-                    "deadline_miss": p.flags & rrr_common::msg::FLAG_DEADLINE_MISS != 0,
-                    "braking": p.flags & rrr_common::msg::FLAG_BRAKING != 0, "flags": p.flags,
-                });
-                encode_cdr(Chan::Plant, &msg, &mut self.buf);
+                encode_cdr(
+                    Chan::Plant,
+                    &plant_vals(p, ctrl.as_ref(), ts),
+                    &mut self.buf,
+                );
                 self.put(self.plant_ch, p.k * ts_ns, p.publish_ns);
                 let tf = fg::FrameTransforms::at(&self.robot, &p.q, p.k * ts_ns);
                 self.buf.clear();
@@ -421,15 +456,7 @@ impl McapSink {
                 }
             }
             Record::Controller(c) => {
-                let g = &c.signals;
-                let s_ratio: [f64; 3] = core::array::from_fn(|i| g.s[i].abs() / g.s_bound[i]);
-                let msg = json!({
-                    "k": c.k, "t": c.k as f64 * ts, "e_bar": finite(g.e_bar), "ed_bar": finite(g.ed_bar), "v_bar": finite(g.v_bar),
-                    "s": finite(g.s), "s_bound": finite(g.s_bound), "s_ratio": finite(s_ratio), "u_star": finite(g.u_star), "tau": finite(g.tau),
-                    "reconstruction": finite(g.reconstruction), "compute_ns": c.compute_ns, "wake_latency_ns": c.wake_latency_ns,
-                    "safe_stop": c.safe_stop_k >= 0,
-                });
-                encode_cdr(Chan::Controller, &msg, &mut self.buf);
+                encode_cdr(Chan::Controller, &controller_vals(c, ts), &mut self.buf);
                 self.put(self.ctrl_ch, c.k * ts_ns, c.send_ns);
             }
             Record::Log { k, level, message } => {
@@ -475,4 +502,62 @@ pub fn write_hgrms(dir: &Path, mon: &Monitor) -> Result<Vec<PathBuf>, String> {
         written.push(path);
     }
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each typed message names the schema's fields in the schema's order,
+    /// each with a value of its type (release builds do not check).
+    #[test]
+    fn the_typed_messages_follow_the_schema() {
+        let p = PlantTelemetry::default();
+        let c = ControllerTelemetry::default();
+        for (chan, vals) in [
+            (Chan::Plant, plant_vals(&p, Some(&c), 1e-3)),
+            (Chan::Controller, controller_vals(&c, 1e-3)),
+        ] {
+            let names: Vec<&str> = fields(chan).map(|f| f.1).collect();
+            let given: Vec<&str> = vals.iter().map(|v| v.0).collect();
+            assert_eq!(names, given);
+            for (f, (_, v)) in fields(chan).zip(vals) {
+                let ok = matches!(
+                    (f.2, v),
+                    (Ty::Int, Val::Int(_))
+                        | (Ty::Num, Val::Num(_))
+                        | (Ty::Bool, Val::Bool(_))
+                        | (Ty::Joints, Val::Joints(_))
+                );
+                assert!(ok, "{}: value of the wrong type", f.1);
+            }
+        }
+    }
+
+    /// What is encoded decodes to the telemetry it came from; NaN as null.
+    #[test]
+    fn a_plant_message_decodes_to_its_telemetry() {
+        let p = PlantTelemetry {
+            k: 42,
+            q: [0.5, -1.25, 3.0],
+            tau_cmd: [1.0, f64::NAN, -2.0],
+            tick_lateness_ns: -7,
+            publish_ns: 1_000,
+            cmd_recv_ns: 1_250,
+            flags: rrr_common::msg::FLAG_DEADLINE_MISS,
+            ..Default::default()
+        };
+        let mut buf = Vec::new();
+        encode_cdr(Chan::Plant, &plant_vals(&p, None, 1e-3), &mut buf);
+        let v = decode_message("/rrr/plant", &buf).unwrap();
+        assert_eq!(v["k"], json!(42));
+        assert_eq!(v["t"], json!(0.042));
+        assert_eq!(v["q"], json!([0.5, -1.25, 3.0]));
+        assert_eq!(v["tau_cmd"], json!([1.0, null, -2.0]));
+        assert_eq!(v["tick_lateness_ns"], json!(-7));
+        assert_eq!(v["rtt_ns"], json!(250));
+        assert_eq!(v["deadline_miss"], json!(true));
+        assert_eq!(v["braking"], json!(false));
+        assert_eq!(v["flags"], json!(rrr_common::msg::FLAG_DEADLINE_MISS));
+    }
 }

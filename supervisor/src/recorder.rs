@@ -40,30 +40,35 @@ pub struct Written {
 /// The header of `timing.csv`.
 pub const TIMING_HEADER: &str = "k,tick_ns,tick_lateness_ns,publish_ns,ctrl_recv_ns,ctrl_send_ns,cmd_recv_ns,rtt_ns,ctrl_compute_ns,wake_latency_ns,deadline_miss\n";
 
-/// One row of `timing.csv`.
+/// One row of `timing.csv` (itoa, not `write!`: the recorder's per-sample cost).
 pub fn timing_row(out: &mut String, p: &PlantTelemetry, c: Option<&ControllerTelemetry>) {
-    use std::fmt::Write as _;
     let rtt = if p.cmd_recv_ns != 0 {
         p.cmd_recv_ns as i64 - p.publish_ns as i64
     } else {
         -1
     };
     let wake = c.map_or(-1, |c| c.wake_latency_ns as i64);
-    let _ = writeln!(
-        out,
-        "{},{},{},{},{},{},{},{},{},{},{}",
-        p.k,
-        p.tick_ns,
-        p.tick_lateness_ns,
-        p.publish_ns,
-        p.ctrl_recv_ns,
-        p.ctrl_send_ns,
-        p.cmd_recv_ns,
+    let mut f = itoa::Buffer::new();
+    out.push_str(f.format(p.k));
+    for v in [
+        p.tick_ns as i64,
+        p.tick_lateness_ns as i64,
+        p.publish_ns as i64,
+        p.ctrl_recv_ns as i64,
+        p.ctrl_send_ns as i64,
+        p.cmd_recv_ns as i64,
         rtt,
-        p.ctrl_compute_ns,
+        p.ctrl_compute_ns as i64,
         wake,
-        (p.flags & FLAG_DEADLINE_MISS != 0) as u8
-    );
+    ] {
+        out.push(',');
+        out.push_str(f.format(v));
+    }
+    out.push_str(if p.flags & FLAG_DEADLINE_MISS != 0 {
+        ",1\n"
+    } else {
+        ",0\n"
+    });
 }
 
 /// An append-only CSV that only ever holds whole rows.
