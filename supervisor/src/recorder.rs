@@ -52,7 +52,7 @@ pub fn timing_row(out: &mut String, p: &PlantTelemetry, c: Option<&ControllerTel
     out.push_str(f.format(p.k));
     for v in [
         p.tick_ns as i64,
-        p.tick_lateness_ns as i64,
+        p.tick_lateness_ns,
         p.publish_ns as i64,
         p.ctrl_recv_ns as i64,
         p.ctrl_send_ns as i64,
