@@ -144,6 +144,15 @@ pub struct PlantTelemetry {
     pub _pad1: u32,
 }
 
+impl PlantTelemetry {
+    /// The round trip of sample k: y(k) published to τ(k) taken \[ns\];
+    /// None when no τ(k) came in time.
+    #[inline]
+    pub fn rtt_ns(&self) -> Option<i64> {
+        (self.cmd_recv_ns != 0).then(|| self.cmd_recv_ns as i64 - self.publish_ns as i64)
+    }
+}
+
 /// What the controller computed at sample k, per joint: one definition for
 /// its output, its telemetry and the record.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

@@ -349,8 +349,8 @@ impl Monitor {
             }
             self.last_wake_ns = Some((m.k, wake as u64));
         }
-        if m.cmd_recv_ns != 0 {
-            t.rtt.record(m.cmd_recv_ns as i64 - m.publish_ns as i64);
+        if let Some(rtt) = m.rtt_ns() {
+            t.rtt.record(rtt);
             t.compute.record(m.ctrl_compute_ns as i64);
             t.plant_to_controller
                 .record(m.ctrl_recv_ns as i64 - m.publish_ns as i64);

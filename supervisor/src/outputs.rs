@@ -261,7 +261,7 @@ fn plant_vals(p: &PlantTelemetry, c: Option<&ControllerTelemetry>, ts: f64) -> [
     use rrr_common::msg::{FLAG_BRAKING, FLAG_DEADLINE_MISS};
     use Val::*;
     let row = TrajectoryRow::from_telemetry(p, c, ts);
-    let rtt = if p.cmd_recv_ns != 0 { p.cmd_recv_ns as i64 - p.publish_ns as i64 } else { -1 };
+    let rtt = p.rtt_ns().unwrap_or(-1);
     let flag = |f: u32| Bool(p.flags & f != 0);
     [
         ("k", Int(p.k as i64)), ("t", Num(p.k as f64 * ts)), ("q_r", Joints(row.q_r)),

@@ -42,11 +42,7 @@ pub const TIMING_HEADER: &str = "k,tick_ns,tick_lateness_ns,publish_ns,ctrl_recv
 
 /// One row of `timing.csv` (itoa, not `write!`: the recorder's per-sample cost).
 pub fn timing_row(out: &mut String, p: &PlantTelemetry, c: Option<&ControllerTelemetry>) {
-    let rtt = if p.cmd_recv_ns != 0 {
-        p.cmd_recv_ns as i64 - p.publish_ns as i64
-    } else {
-        -1
-    };
+    let rtt = p.rtt_ns().unwrap_or(-1);
     let wake = c.map_or(-1, |c| c.wake_latency_ns as i64);
     let mut f = itoa::Buffer::new();
     out.push_str(f.format(p.k));
