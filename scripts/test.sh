@@ -38,7 +38,10 @@ cargo fmt --all -- --check || die "formatting differs from cargo fmt (run cargo 
 cargo clippy --release --workspace --all-targets -- -D warnings || die "clippy reports warnings"
 # The process-level tests launch every binary of the workspace (rrr-lab included),
 # and cargo test builds only the binaries of the package under test: build them all first.
-cargo build --release --workspace --bins || die "the binaries do not build"
+# All targets, not only --bins: the tests' and benches' dev-dependencies change
+# the features of shared dependencies, and a --bins build would compile half the
+# dependency graph a second time for cargo test (on a 2-vCPU CI machine, ~20 min).
+cargo build --release --workspace --all-targets || die "the workspace does not build"
 cargo test --release --workspace --no-fail-fast || die "cargo test failed"
 # The criterion benches must compile (issue 6); running them is a benchmark, not a test.
 cargo bench --no-run -p rrr-controller -p rrr-plant-sim -p rrr-common --bench controller_step --bench plant_step --bench dynamics \
