@@ -40,9 +40,9 @@ cargo clippy --release --workspace --all-targets -- -D warnings || die "clippy r
 # and cargo test builds only the binaries of the package under test: build them all first.
 # All targets, not only --bins: the tests' and benches' dev-dependencies change
 # the features of shared dependencies, and a --bins build would compile half the
-# dependency graph a second time for cargo test (on a 2-vCPU CI machine, ~20 min).
-cargo build --release --workspace --all-targets || die "the workspace does not build"
+# dependency graph a second time for cargo test (on a 2-vCPU CI machine, ~15 min).
+# It also compiles the criterion benches (issue 6) under the release profile,
+# where `cargo bench --no-run` would build the dependencies once more under the
+# bench profile. Running them is a benchmark, not a test.
+cargo build --release --workspace --all-targets || die "the workspace, its tests or its benches do not build"
 cargo test --release --workspace --no-fail-fast || die "cargo test failed"
-# The criterion benches must compile (issue 6); running them is a benchmark, not a test.
-cargo bench --no-run -p rrr-controller -p rrr-plant-sim -p rrr-common --bench controller_step --bench plant_step --bench dynamics \
-    || die "the benches do not compile"
