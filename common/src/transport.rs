@@ -679,11 +679,13 @@ mod tests {
             .to_str()
             .unwrap();
         let parent = std::ffi::CString::new(parent).unwrap();
-        // SAFETY: statfs is plain data; all zeroes is a valid value.
         let mut fs: libc::statfs = unsafe { std::mem::zeroed() };
         // SAFETY: a valid C string and a statfs buffer of the right size.
-        let rc = unsafe { libc::statfs(parent.as_ptr(), &mut fs) };
-        assert_eq!(rc, 0, "{root}");
+        assert_eq!(
+            unsafe { libc::statfs(parent.as_ptr(), &mut fs) },
+            0,
+            "{root}"
+        );
         assert_eq!(fs.f_type, libc::TMPFS_MAGIC, "{root} is not on tmpfs");
     }
 
