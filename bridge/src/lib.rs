@@ -31,7 +31,6 @@ use std::time::Duration;
 
 use zenoh::Wait;
 
-use iceoryx2::config::Config;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
@@ -215,7 +214,7 @@ fn descriptor(name: &str, pattern: MessagingPattern) -> Result<ServiceDescriptio
         .try_into()
         .map_err(|e| format!("service name {name:?}: {e:?}"))?;
     let details =
-        <Svc as iceoryx2::service::Service>::details(&sn, Config::global_config(), pattern)
+        <Svc as iceoryx2::service::Service>::details(&sn, transport::iox2_config(), pattern)
             .map_err(|e| format!("cannot read the details of {name}: {e:?}"))?
             .ok_or_else(|| format!("service {name} does not exist"))?;
     ServiceDescription::try_from(&details.static_details)
@@ -377,6 +376,7 @@ impl Bridge {
 
         // The carrier signals arrivals through an in-process iceoryx2 event.
         let wake_node = NodeBuilder::new()
+            .config(transport::iox2_config())
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<local_threadsafe::Service>()
             .map_err(|e| format!("cannot create the wake node: {e:?}"))?;

@@ -19,6 +19,7 @@ history).
 import argparse
 import ctypes
 import math
+import os
 import signal
 import sys
 import time
@@ -29,6 +30,9 @@ sys.dont_write_bytecode = True
 import rrr_msgs as msgs  # noqa: E402
 
 PROG = "watch.py"
+# The trio's iceoryx2 settings (its root on tmpfs): without them this node
+# would look for the services under iceoryx2's default root.
+IOX2_CONFIG = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "config", "iceoryx2.toml")
 
 # What common/src/transport.rs opens every telemetry service with: a
 # watcher that starts first creates the services, so the trio must find
@@ -231,8 +235,13 @@ class Telemetry:
         self.iox2 = iox2
         iox2.set_log_level(iox2.LogLevel.Error)
         try:
+            config = iox2.config.from_file(iox2.FilePath.new(os.path.normpath(IOX2_CONFIG)))
+        except Exception as e:
+            raise Failure(f"cannot read {os.path.normpath(IOX2_CONFIG)}: {type(e).__name__} {e}")
+        try:
             self.node = (
                 iox2.NodeBuilder.new()
+                .config(config)
                 .name(iox2.NodeName.new(f"{prefix}/watch"))
                 # SIGINT/SIGTERM are ours (signal module): the run ends cleanly.
                 .signal_handling_mode(iox2.SignalHandlingMode.Disabled)

@@ -91,17 +91,30 @@ services!(
     supervisor: "supervisor", supervisor_event: "supervisor/event",
 );
 
+/// iceoryx2's settings for every rrr node: `config/iceoryx2.toml`, compiled
+/// in so that no working directory or user file can split the trio across
+/// two roots. The unit test `the_iceoryx2_settings_parse` guards the file.
+pub fn iox2_config() -> &'static Config {
+    static CONFIG: std::sync::OnceLock<Config> = std::sync::OnceLock::new();
+    CONFIG.get_or_init(|| {
+        toml::from_str(include_str!("../../config/iceoryx2.toml"))
+            .expect("config/iceoryx2.toml parses (the_iceoryx2_settings_parse)")
+    })
+}
+
 /// A node for `role`, with iceoryx2's own signal handling off (the
 /// processes route SIGINT/SIGTERM to [`crate::rt`]). Creating it also
 /// removes the resources of dead nodes left by a SIGKILL.
 pub fn node(names: &Names, role: &str) -> Result<Node<Svc>, String> {
     set_log_level(LogLevel::Error);
+    let config = iox2_config();
     let name: NodeName = names
         .node(role)
         .as_str()
         .try_into()
         .map_err(|e| format!("node name {:?}: {e:?}", names.node(role)))?;
     let node = NodeBuilder::new()
+        .config(config)
         .name(&name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Svc>()
@@ -114,20 +127,42 @@ fn service_name(name: &str) -> Result<ServiceName, String> {
         .map_err(|e| format!("service name {name:?}: {e:?}"))
 }
 
-/// open_or_create races with a peer creating the same service: retry briefly.
-fn retry<T, E: Debug>(what: &str, mut f: impl FnMut() -> Result<T, E>) -> Result<T, String> {
-    let mut last = None;
-    for _ in 0..200 {
-        match f() {
-            Ok(v) => return Ok(v),
-            Err(e) => last = Some(e),
+/// Open a service, or create it if it does not exist yet.
+///
+/// Not iceoryx2's `open_or_create`: when it loses the creation race to a
+/// peer started at the same moment (the trio's usual start) it sleeps a fixed
+/// 25 ms tick before it opens. Opening right after a lost race waits only as
+/// long as the winner takes to finish, so the retry pause here is short.
+fn open_or_create<T, OE: Debug, CE: Debug>(
+    what: &str,
+    mut open: impl FnMut() -> Result<T, OE>,
+    mut create: impl FnMut() -> Result<T, CE>,
+    fatal: impl Fn(&OE) -> Option<String>,
+) -> Result<T, String> {
+    let deadline = std::time::Instant::now() + Duration::from_secs(1);
+    let mut open = || match open() {
+        Ok(v) => Ok(Ok(v)),
+        Err(e) => fatal(&e).map_or(Ok(Err(e)), Err),
+    };
+    loop {
+        if let Ok(v) = open()? {
+            return Ok(v);
         }
-        std::thread::sleep(Duration::from_millis(5));
+        let created = match create() {
+            Ok(v) => return Ok(v),
+            Err(c) => c,
+        };
+        let opened = match open()? {
+            Ok(v) => return Ok(v),
+            Err(e) => e,
+        };
+        if std::time::Instant::now() >= deadline {
+            return Err(format!(
+                "cannot open iceoryx2 service {what}: open: {opened:?}, create: {created:?}"
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(1));
     }
-    Err(format!(
-        "cannot open iceoryx2 service {what}: {:?}",
-        last.unwrap()
-    ))
 }
 
 /// Publishers on the command path (encoder, torque, supervisor): exactly
@@ -147,8 +182,9 @@ pub fn pubsub<T>(
 where
     T: Debug + ZeroCopySend + Copy + 'static,
 {
+    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError as E;
     let sn = service_name(name)?;
-    let r = retry(name, || {
+    let builder = || {
         node.service_builder(&sn)
             .publish_subscribe::<T>()
             .history_size(0)
@@ -157,30 +193,30 @@ where
             .max_publishers(max_publishers)
             .max_subscribers(8)
             .max_nodes(16)
-            .open_or_create()
-    });
-    r.map_err(|e| {
-        if e.contains("IncompatibleTypes") {
-            format!(
+    };
+    open_or_create(
+        name,
+        || builder().open(),
+        || builder().create(),
+        |e| {
+            matches!(e, E::IncompatibleTypes).then(|| format!(
                 "iceoryx2 service {name} carries another message layout than {} (versioned type names differ): the peer comes from another build version",
                 core::any::type_name::<T>()
-            )
-        } else {
-            e
-        }
-    })
+            ))
+        },
+    )
 }
 
 pub fn event(node: &Node<Svc>, name: &str) -> Result<EventFactory<Svc>, String> {
     let sn = service_name(name)?;
-    retry(name, || {
+    let builder = || {
         node.service_builder(&sn)
             .event()
             .max_nodes(16)
             .max_notifiers(8)
             .max_listeners(8)
-            .open_or_create()
-    })
+    };
+    open_or_create(name, || builder().open(), || builder().create(), |_| None)
 }
 
 /// Claim a publisher on `name`. On an exclusive service held by a dead
@@ -210,7 +246,7 @@ pub fn publisher<T: Debug + ZeroCopySend + Copy + 'static>(
 /// Remove what dead nodes left behind (their ports, so a service they held
 /// can be claimed again).
 pub fn cleanup_dead_nodes() {
-    let _ = Node::<Svc>::list(Config::global_config(), |n| {
+    let _ = Node::<Svc>::list(iox2_config(), |n| {
         if let NodeState::Dead(view) = n {
             let _ = view.try_remove_stale_resources();
         }
@@ -226,7 +262,7 @@ fn holders<T: Debug + ZeroCopySend + Copy + 'static>(f: &PubSubFactory<Svc, T, (
         CallbackProgression::Continue
     });
     let mut names = vec![None; ids.len()];
-    let _ = Node::<Svc>::list(Config::global_config(), |n| {
+    let _ = Node::<Svc>::list(iox2_config(), |n| {
         let view = match &n {
             NodeState::Alive(v) => (v.id(), v.details()),
             NodeState::Dead(v) => (v.id(), v.details()),
@@ -608,7 +644,7 @@ pub enum Liveness {
 pub fn liveness(names: &Names, role: &str) -> Liveness {
     let want = names.node(role);
     let mut state = Liveness::Absent;
-    let _ = Node::<Svc>::list(Config::global_config(), |n| {
+    let _ = Node::<Svc>::list(iox2_config(), |n| {
         let (name, s) = match &n {
             NodeState::Alive(v) => (
                 v.details().as_ref().map(|d| d.name().to_string()),
@@ -631,6 +667,25 @@ pub fn liveness(names: &Names, role: &str) -> Liveness {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_iceoryx2_settings_parse() {
+        let root = iox2_config().global.root_path().to_string();
+        assert_ne!(root, Config::default().global.root_path().to_string());
+        // Its records are fsynced: the root must lie on tmpfs, not a disk.
+        let parent = std::path::Path::new(&root)
+            .parent()
+            .unwrap()
+            .to_str()
+            .unwrap();
+        let parent = std::ffi::CString::new(parent).unwrap();
+        // SAFETY: statfs is plain data; all zeroes is a valid value.
+        let mut fs: libc::statfs = unsafe { std::mem::zeroed() };
+        // SAFETY: a valid C string and a statfs buffer of the right size.
+        let rc = unsafe { libc::statfs(parent.as_ptr(), &mut fs) };
+        assert_eq!(rc, 0, "{root}");
+        assert_eq!(fs.f_type, libc::TMPFS_MAGIC, "{root} is not on tmpfs");
+    }
 
     #[test]
     fn iceoryx2_sees_the_versioned_type_names() {

@@ -643,7 +643,10 @@ fn pick<'a>(role: &str, plant: &'a Proc, ctl: &'a Proc, sup: &'a Proc) -> &'a Pr
 fn wrong_layout_publisher(prefix: &str) -> impl Drop {
     use iceoryx2::prelude::*;
     set_log_level(LogLevel::Error);
-    let node = NodeBuilder::new().create::<ipc::Service>().expect("node");
+    let node = NodeBuilder::new()
+        .config(rrr_common::transport::iox2_config())
+        .create::<ipc::Service>()
+        .expect("node");
     let name: ServiceName = format!("{prefix}/encoder").as_str().try_into().unwrap();
     let service = node
         .service_builder(&name)

@@ -249,7 +249,7 @@ fn nodes_with_prefix(prefix: &str) -> usize {
     use iceoryx2::prelude::*;
     set_log_level(LogLevel::Error);
     let mut n = 0;
-    let _ = Node::<ipc::Service>::list(Config::global_config(), |s| {
+    let _ = Node::<ipc::Service>::list(rrr_common::transport::iox2_config(), |s| {
         let name = match &s {
             NodeState::Alive(v) => v.details().as_ref().map(|d| d.name().to_string()),
             NodeState::Dead(v) => v.details().as_ref().map(|d| d.name().to_string()),
