@@ -32,7 +32,9 @@ import rrr_msgs as msgs  # noqa: E402
 PROG = "watch.py"
 # The trio's iceoryx2 settings (its root on tmpfs): without them this node
 # would look for the services under iceoryx2's default root.
-IOX2_CONFIG = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "config", "iceoryx2.toml")
+IOX2_CONFIG = os.path.normpath(
+    os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "config", "iceoryx2.toml")
+)
 
 # What common/src/transport.rs opens every telemetry service with: a
 # watcher that starts first creates the services, so the trio must find
@@ -235,9 +237,9 @@ class Telemetry:
         self.iox2 = iox2
         iox2.set_log_level(iox2.LogLevel.Error)
         try:
-            config = iox2.config.from_file(iox2.FilePath.new(os.path.normpath(IOX2_CONFIG)))
+            config = iox2.config.from_file(iox2.FilePath.new(IOX2_CONFIG))
         except Exception as e:
-            raise Failure(f"cannot read {os.path.normpath(IOX2_CONFIG)}: {type(e).__name__} {e}")
+            raise Failure(f"cannot read {IOX2_CONFIG}: {type(e).__name__} {e}")
         try:
             self.node = (
                 iox2.NodeBuilder.new()
