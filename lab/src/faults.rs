@@ -133,8 +133,9 @@ pub struct Verdict {
     pub max_abs_error_rad: f64,
     pub s_inside_srs: bool,
     pub pass: bool,
-    /// What the system did, without measured numbers (counts, k, times):
-    /// a realtime scenario is judged the same however its timing fell.
+    /// What the system did, without measured numbers (counts, k, times).
+    /// A lockstep scenario's is the same on every run; a realtime one's can
+    /// also name a host stall the supervisor saw (the controller hung).
     pub outcome: String,
 }
 
@@ -752,10 +753,19 @@ pub fn select<'a>(all: &'a [Scenario], which: &str) -> Result<Vec<&'a Scenario>,
     Ok(chosen)
 }
 
-/// Run `chosen` with up to `jobs` at once, into `out`: their verdicts in
-/// `chosen`'s order. The lockstep ones first, then the realtime ones, so
-/// that no realtime run shares the machine with a lockstep run, which keeps
-/// its core busy.
+/// The most realtime trios that run at once: each needs a core for its
+/// loop and one for its supervisor. Two on two cores, one core each, miss
+/// deadlines under the host's load, and a SIGKILLed controller's run then
+/// stops on misses before the supervisor judges it dead: the verdict would
+/// depend on `--jobs`.
+fn realtime_jobs() -> usize {
+    (cores() / 2).max(1)
+}
+
+/// Run `chosen` with up to `jobs` at once (realtime ones: at most
+/// [`realtime_jobs`]), into `out`: their verdicts in `chosen`'s order. The
+/// lockstep ones first, then the realtime ones, so that no realtime run
+/// shares the machine with a lockstep run, which keeps its core busy.
 pub fn run_campaign(
     chosen: &[&Scenario],
     jobs: usize,
@@ -767,7 +777,11 @@ pub fn run_campaign(
         let queue: Vec<usize> = (0..chosen.len())
             .filter(|&i| chosen[i].mode == mode)
             .collect();
-        let n = jobs.min(queue.len());
+        let n = match mode {
+            "realtime" => jobs.min(realtime_jobs()),
+            _ => jobs,
+        }
+        .min(queue.len());
         let next = AtomicUsize::new(0);
         std::thread::scope(|scope| {
             for slot in 0..n {

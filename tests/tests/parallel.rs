@@ -1,7 +1,9 @@
 //! `--jobs N`: the paper's reproduction and the fault campaign give the
 //! results of one job at a time. Lockstep runs are bit-deterministic, so
 //! the β sweep's tables and every sweep run's trajectory.csv are compared
-//! byte for byte; realtime fault scenarios by verdict (pass and outcome).
+//! byte for byte; lockstep fault scenarios by verdict (pass and outcome),
+//! realtime ones by pass: a host stall can add a detection to their outcome
+//! with any number of jobs.
 //! The two long tests take turns: their realtime runs must not share the cores.
 
 use std::path::{Path, PathBuf};
@@ -9,7 +11,7 @@ use std::process::{Command, Output};
 use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
-use rrr_lab::faults::Verdict;
+use rrr_lab::faults::{scenarios, Verdict};
 use rrr_lab::fixtures::repo_root;
 use rrr_lab::trio::{assert_bad_input, bin, bin_dir, report, run_bounded, run_cli};
 
@@ -178,10 +180,15 @@ fn fault_verdicts_with_two_jobs_are_those_with_one() {
             "faults.json in the order asked"
         );
     }
+    let all = scenarios();
     for (x, y) in a.iter().zip(&b) {
+        let lockstep = all
+            .iter()
+            .any(|s| s.name == x.scenario && s.mode == "lockstep");
+        let what = |v: &Verdict| (v.pass, lockstep.then(|| v.outcome.clone()));
         assert_eq!(
-            (x.pass, &x.outcome),
-            (y.pass, &y.outcome),
+            what(x),
+            what(y),
             "{}: --jobs 1 {x:?}\n--jobs 2 {y:?}",
             x.scenario
         );
