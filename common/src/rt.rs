@@ -285,11 +285,20 @@ fn set_fifo(prio: u8) -> Result<(), String> {
 /// that never blocks starves its equals and the supervisor on that core.
 /// Silent where refused: the loop's own set-up already warned.
 pub fn setup_sidecar(loop_cfg: &RtConfig) {
-    // Normal scheduling, whatever the spawning thread had: a FIFO sidecar
-    // woken faster than it parks starves its peers (see sidecar.rs).
+    sidecar_priority();
+    sidecar_core(loop_cfg);
+}
+
+/// Normal scheduling, whatever the spawning thread had: a FIFO sidecar
+/// woken faster than it parks starves its peers (see sidecar.rs).
+pub fn sidecar_priority() {
     let normal = libc::sched_param { sched_priority: 0 };
     // SAFETY: plain syscall on the calling thread with a valid parameter.
     unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &normal) };
+}
+
+/// Off the loop's core, where [`setup_sidecar`] puts a sidecar.
+pub fn sidecar_core(loop_cfg: &RtConfig) {
     let ids = core_affinity::get_core_ids().unwrap_or_default();
     if loop_cfg.core >= 0 {
         if let Some(other) = ids.into_iter().find(|c| c.id != loop_cfg.core as usize) {

@@ -159,7 +159,9 @@ impl<T: Telemetry> Sidecar<T> {
         let join = std::thread::Builder::new()
             .name(format!("{role}-sidecar"))
             .spawn(move || {
-                crate::rt::setup_sidecar(&rt);
+                // Its own core only once its ports are up: meanwhile the
+                // loop waits for it, and the loop's core is the idle one.
+                crate::rt::sidecar_priority();
                 let ports = (|| {
                     let node = transport::node(&names, &format!("{who}/sidecar"))?;
                     let services = Services::open(&node, &names, telemetry_buffer)?;
@@ -170,6 +172,7 @@ impl<T: Telemetry> Sidecar<T> {
                     let supervisor = services.supervisor_subscriber()?;
                     Ok((node, services, publisher, event, supervisor))
                 })();
+                crate::rt::sidecar_core(&rt);
                 let (_node, _services, publisher, event, supervisor) = match ports {
                     Ok(p) => {
                         let _ = ready_tx.send(Ok(()));
