@@ -121,10 +121,67 @@ pub struct Chain {
     n: usize,
     joints: [Joint; MAX_DOF],
     axes: [V3; MAX_DOF],
-    /// Joints whose `fixed` is not the identity (the DH joints).
-    turned: [bool; MAX_DOF],
     /// Joints whose `offset` is not zero.
     shifted: [bool; MAX_DOF],
+    /// Joints whose body has no mass (a passive joint's lumped inertia).
+    massless: [bool; MAX_DOF],
+    /// The axis of a joint whose R_i is Rot(axis, θ) alone (`fixed` = I):
+    /// its products skip the structural zeros. None: R_i is dense.
+    plain: [Option<Axis>; MAX_DOF],
+}
+
+/// R·v for a rotation R about one axis, whose plane is (P, Q): the dense
+/// product's nonzero terms only. At most two per entry, so the sum is the
+/// dense one's to the bit (the zero terms add nothing).
+#[inline(always)]
+fn plane_mul<const P: usize, const Q: usize>(r: &Matrix3<f64>, v: &V3) -> V3 {
+    let mut y = *v;
+    y[P] = r[(P, P)] * v[P] + r[(P, Q)] * v[Q];
+    y[Q] = r[(Q, P)] * v[P] + r[(Q, Q)] * v[Q];
+    y
+}
+
+/// Rᵀ·v for the R of [`plane_mul`].
+#[inline(always)]
+fn plane_mul_t<const P: usize, const Q: usize>(r: &Matrix3<f64>, v: &V3) -> V3 {
+    let mut y = *v;
+    y[P] = r[(P, P)] * v[P] + r[(Q, P)] * v[Q];
+    y[Q] = r[(P, Q)] * v[P] + r[(Q, Q)] * v[Q];
+    y
+}
+
+/// R·J·Rᵀ for the R of [`plane_mul`]: R·J by columns, then (R·J)·Rᵀ by
+/// rows, rounded as the dense product is.
+#[inline(always)]
+fn plane_similar<const P: usize, const Q: usize>(
+    r: &Matrix3<f64>,
+    j: &Matrix3<f64>,
+) -> Matrix3<f64> {
+    let rj = plane_mul_columns::<P, Q>(r, j);
+    let row = |w: usize| plane_mul::<P, Q>(r, &rj.row(w).transpose()).transpose();
+    Matrix3::from_rows(&[row(0), row(1), row(2)])
+}
+
+/// R·J for the R of [`plane_mul`].
+#[inline(always)]
+fn plane_mul_columns<const P: usize, const Q: usize>(
+    r: &Matrix3<f64>,
+    j: &Matrix3<f64>,
+) -> Matrix3<f64> {
+    let column = |c: usize| plane_mul::<P, Q>(r, &j.column(c).into());
+    Matrix3::from_columns(&[column(0), column(1), column(2)])
+}
+
+/// The products of R = Rot(axis, θ), with the planes of [`plane_mul`]:
+/// R·v, Rᵀ·v, R·J·Rᵀ and R·J.
+macro_rules! by_axis {
+    ($axis:expr, $f:ident, $($arg:expr),*) => {
+        match $axis {
+            Axis::X => $f::<1, 2>($($arg),*),
+            Axis::Y => $f::<2, 0>($($arg),*),
+            Axis::Z => $f::<0, 1>($($arg),*),
+        }
+    };
 }
 
 impl Chain {
@@ -137,14 +194,46 @@ impl Chain {
         Self {
             n: joints.len(),
             axes: all.map(|j| j.axis.unit()),
-            turned: all.map(|j| j.fixed != Matrix3::identity()),
             shifted: all.map(|j| j.offset != Vector3::zeros()),
+            massless: all.map(|j| j.body.mass == 0.0 && j.body.com == Vector3::zeros()),
+            plain: all.map(|j| (j.fixed == Matrix3::identity()).then_some(j.axis)),
             joints: all,
         }
     }
 
     pub fn dof(&self) -> usize {
         self.n
+    }
+
+    /// R_i·v. A joint without a constant turn rotates about its axis only,
+    /// and its product skips the structural zeros (the same bits).
+    #[inline(always)]
+    fn turn(&self, frames: &Frames, i: usize, v: &V3) -> V3 {
+        let r = &frames.rot[i];
+        match self.plain[i] {
+            None => r * v,
+            Some(axis) => by_axis!(axis, plane_mul, r, v),
+        }
+    }
+
+    /// R_iᵀ·v, as [`Chain::turn`].
+    #[inline(always)]
+    fn turn_back(&self, frames: &Frames, i: usize, v: &V3) -> V3 {
+        let r = &frames.rot[i];
+        match self.plain[i] {
+            None => r.transpose() * v,
+            Some(axis) => by_axis!(axis, plane_mul_t, r, v),
+        }
+    }
+
+    /// R_i·J·R_iᵀ, as [`Chain::turn`].
+    #[inline(always)]
+    fn similar(&self, frames: &Frames, i: usize, j: &Matrix3<f64>) -> Matrix3<f64> {
+        let r = &frames.rot[i];
+        match self.plain[i] {
+            None => r * j * r.transpose(),
+            Some(axis) => by_axis!(axis, plane_similar, r, j),
+        }
     }
 
     pub fn joint(&self, i: usize) -> &Joint {
@@ -157,8 +246,8 @@ impl Chain {
         for (i, r) in rot.iter_mut().enumerate().take(self.n) {
             let j = &self.joints[i];
             *r = j.axis.rot(theta[i]);
-            if self.turned[i] {
-                *r *= j.fixed;
+            if self.plain[i].is_none() {
+                *r = by_axis!(j.axis, plane_mul_columns, r, &j.fixed);
             }
         }
         Frames { rot }
@@ -168,7 +257,7 @@ impl Chain {
     /// (θ, `qd`) under gravity `g` along −z0, without rotor inertia.
     #[inline]
     pub fn rnea_in(&self, frames: &Frames, qd: &DofVec, qdd: &DofVec, g: f64) -> DofVec {
-        let n = self.n;
+        let n = self.n.min(MAX_DOF);
         let mut force = [Vector3::zeros(); MAX_DOF];
         let mut moment = [Vector3::zeros(); MAX_DOF];
         // Forward pass, each body in its own frame. Gravity enters as an
@@ -177,17 +266,16 @@ impl Chain {
         let mut wd = Vector3::zeros();
         let mut a = Vector3::new(0.0, 0.0, g);
         for i in 0..n {
-            let (rt, p, u) = (
-                frames.rot[i].transpose(),
-                self.joints[i].offset,
-                self.axes[i],
-            );
+            let (p, u) = (self.joints[i].offset, self.axes[i]);
             let w_prev = w;
-            w = rt * (w_prev + u * qd[i]);
-            wd = rt * (wd + u * qdd[i] + w_prev.cross(&u) * qd[i]);
-            a = rt * a + wd.cross(&p) + w.cross(&w.cross(&p));
+            w = self.turn_back(frames, i, &(w_prev + u * qd[i]));
+            wd = self.turn_back(frames, i, &(wd + u * qdd[i] + w_prev.cross(&u) * qd[i]));
+            a = self.turn_back(frames, i, &a);
+            if self.shifted[i] {
+                a = a + wd.cross(&p) + w.cross(&w.cross(&p));
+            }
             let b = &self.joints[i].body;
-            if b.mass != 0.0 {
+            if !self.massless[i] {
                 let a_com = a + wd.cross(&b.com) + w.cross(&w.cross(&b.com));
                 force[i] = a_com * b.mass;
             }
@@ -200,15 +288,23 @@ impl Chain {
         let mut n_next = Vector3::zeros();
         for i in (0..n).rev() {
             let (f_child, n_child) = if i + 1 < n {
-                (frames.rot[i + 1] * f_next, frames.rot[i + 1] * n_next)
+                (
+                    self.turn(frames, i + 1, &f_next),
+                    self.turn(frames, i + 1, &n_next),
+                )
             } else {
                 (Vector3::zeros(), Vector3::zeros())
             };
             let p = self.joints[i].offset;
-            let p_com = p + self.joints[i].body.com;
             let f = f_child + force[i];
-            let m = n_child + moment[i] + p_com.cross(&force[i]) + p.cross(&f_child);
-            tau[i] = m.dot(&(frames.rot[i].transpose() * self.axes[i]));
+            let mut m = n_child + moment[i];
+            if !self.massless[i] {
+                m += (p + self.joints[i].body.com).cross(&force[i]);
+            }
+            if self.shifted[i] {
+                m += p.cross(&f_child);
+            }
+            tau[i] = m.dot(&self.turn_back(frames, i, &self.axes[i]));
             f_next = f;
             n_next = m;
         }
@@ -219,7 +315,7 @@ impl Chain {
     /// algorithm. Entries beyond `n` are zero.
     #[inline]
     pub fn mass_matrix_in(&self, frames: &Frames) -> DofMat {
-        let n = self.n;
+        let n = self.n.min(MAX_DOF);
         // Composite of bodies i.. in the parent frame of joint i, about its
         // origin: mass, first moment, rotational inertia.
         let mut ch = [Vector3::zeros(); MAX_DOF];
@@ -230,16 +326,20 @@ impl Chain {
         for i in (0..n).rev() {
             let b = &self.joints[i].body;
             // Body i, in its own frame about its origin, joins bodies i+1..
-            let c = b.com;
-            m += b.mass;
-            h += c * b.mass;
-            inertia += b.inertia + (Matrix3::identity() * c.dot(&c) - c * c.transpose()) * b.mass;
+            if self.massless[i] {
+                inertia += b.inertia;
+            } else {
+                let c = b.com;
+                m += b.mass;
+                h += c * b.mass;
+                inertia +=
+                    b.inertia + (Matrix3::identity() * c.dot(&c) - c * c.transpose()) * b.mass;
+            }
             // Into the parent frame, about the joint's origin.
-            let r = frames.rot[i];
-            inertia = r * inertia * r.transpose();
-            h = r * h;
+            inertia = self.similar(frames, i, &inertia);
+            h = self.turn(frames, i, &h);
             if self.shifted[i] {
-                let p = r * self.joints[i].offset;
+                let p = self.turn(frames, i, &self.joints[i].offset);
                 pp[i] = p;
                 inertia += (Matrix3::identity() * p.dot(&p) - p * p.transpose()) * m
                     + Matrix3::identity() * (2.0 * p.dot(&h))
@@ -259,9 +359,8 @@ impl Chain {
             out[(j, j)] = mo.dot(&u) + self.joints[j].rotor;
             for i in (0..j).rev() {
                 // From joint i+1's parent frame (body i's frame) into joint i's.
-                let r = frames.rot[i];
-                f = r * f;
-                mo = r * mo;
+                f = self.turn(frames, i, &f);
+                mo = self.turn(frames, i, &mo);
                 if self.shifted[i] {
                     mo += pp[i].cross(&f);
                 }
@@ -308,6 +407,7 @@ impl Chain {
 /// is not positive definite.
 #[inline]
 pub fn cholesky(mut m: DofMat, n: usize) -> Option<DofMat> {
+    let n = n.min(MAX_DOF);
     for j in 0..n {
         let mut d = m[(j, j)];
         for k in 0..j {
@@ -332,6 +432,7 @@ pub fn cholesky(mut m: DofMat, n: usize) -> Option<DofMat> {
 /// x = M⁻¹ b from the factor L of [`cholesky`].
 #[inline]
 pub fn cholesky_solve(l: &DofMat, b: &DofVec, n: usize) -> DofVec {
+    let n = n.min(MAX_DOF);
     let mut x = DofVec::zeros();
     for i in 0..n {
         let mut s = b[i];
@@ -353,6 +454,7 @@ pub fn cholesky_solve(l: &DofMat, b: &DofVec, n: usize) -> DofVec {
 /// (M⁻¹)_jj = |L⁻¹ e_j|² from the factor L of [`cholesky`].
 #[inline]
 pub fn cholesky_inverse_diagonal(l: &DofMat, j: usize, n: usize) -> f64 {
+    let n = n.min(MAX_DOF);
     let mut y = [0.0; MAX_DOF];
     y[j] = 1.0 / l[(j, j)];
     let mut sum = y[j] * y[j];
@@ -407,5 +509,47 @@ mod tests {
         }
         m[(2, 2)] = -1.0;
         assert!(cholesky(m, n).is_none());
+    }
+
+    /// The sparse products of an axis rotation give the dense products'
+    /// bits: the plant's trajectories do not depend on the short cut.
+    #[test]
+    fn axis_rotation_products_are_the_dense_ones_to_the_bit() {
+        let mut x = 0.37_f64;
+        let mut next = || {
+            x = (x * 3.7 + 0.113).fract();
+            4.0 * x - 2.0
+        };
+        let bits = |v: &[f64]| v.iter().map(|e| (e + 0.0).to_bits()).collect::<Vec<_>>();
+        for _ in 0..200 {
+            let (theta, v) = (next(), V3::new(next(), next(), next()));
+            let j = Matrix3::from_fn(|_, _| next());
+            let j = j + j.transpose();
+            for axis in [Axis::X, Axis::Y, Axis::Z] {
+                let r = axis.rot(theta);
+                let same = |a: Matrix3<f64>, b: Matrix3<f64>| {
+                    assert_eq!(bits(a.as_slice()), bits(b.as_slice()))
+                };
+                assert_eq!(
+                    bits(by_axis!(axis, plane_mul, &r, &v).as_slice()),
+                    bits((r * v).as_slice())
+                );
+                assert_eq!(
+                    bits(by_axis!(axis, plane_mul_t, &r, &v).as_slice()),
+                    bits((r.transpose() * v).as_slice())
+                );
+                same(by_axis!(axis, plane_similar, &r, &j), r * j * r.transpose());
+                same(by_axis!(axis, plane_mul_columns, &r, &j), r * j);
+            }
+            // A DH joint's Rot(z, θ)·Rx(α), as frames() forms it.
+            let dh = Joint::dh(next(), next(), next(), Link::NONE, 0.0);
+            let chain = Chain::new(&[dh]);
+            let mut theta_v = DofVec::zeros();
+            theta_v[0] = theta;
+            assert_eq!(
+                bits(chain.frames(&theta_v).rot[0].as_slice()),
+                bits((Axis::Z.rot(theta) * dh.fixed).as_slice())
+            );
+        }
     }
 }
