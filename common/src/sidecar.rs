@@ -22,16 +22,25 @@ use crate::config::RtConfig;
 use crate::msg::{ControllerTelemetry, PlantTelemetry, SupervisorMsg, COMMAND_SAFE_STOP};
 use crate::rt::now_ns;
 use crate::transport::{self, Names, Services, Svc};
+use iceoryx2::node::Node;
 
 /// A telemetry message and the service it goes out on.
 pub trait Telemetry: Debug + ZeroCopySend + Copy + Send + 'static {
-    fn factory(s: &Services) -> &PubSubFactory<Svc, Self, ()>;
+    fn open(
+        node: &Node<Svc>,
+        n: &Names,
+        buffer: usize,
+    ) -> Result<PubSubFactory<Svc, Self, ()>, String>;
     fn service(n: &Names) -> String;
 }
 
 impl Telemetry for PlantTelemetry {
-    fn factory(s: &Services) -> &PubSubFactory<Svc, Self, ()> {
-        &s.telemetry_plant
+    fn open(
+        node: &Node<Svc>,
+        n: &Names,
+        buffer: usize,
+    ) -> Result<PubSubFactory<Svc, Self, ()>, String> {
+        Services::open_telemetry_plant(node, n, buffer)
     }
     fn service(n: &Names) -> String {
         n.telemetry_plant()
@@ -39,8 +48,12 @@ impl Telemetry for PlantTelemetry {
 }
 
 impl Telemetry for ControllerTelemetry {
-    fn factory(s: &Services) -> &PubSubFactory<Svc, Self, ()> {
-        &s.telemetry_controller
+    fn open(
+        node: &Node<Svc>,
+        n: &Names,
+        buffer: usize,
+    ) -> Result<PubSubFactory<Svc, Self, ()>, String> {
+        Services::open_telemetry_controller(node, n, buffer)
     }
     fn service(n: &Names) -> String {
         n.telemetry_controller()
@@ -163,14 +176,21 @@ impl<T: Telemetry> Sidecar<T> {
                 // loop waits for it, and the loop's core is the idle one.
                 crate::rt::sidecar_priority();
                 let ports = (|| {
+                    // Its three services only, not all nine.
                     let node = transport::node(&names, &format!("{who}/sidecar"))?;
-                    let services = Services::open(&node, &names, telemetry_buffer)?;
-                    let publisher =
-                        transport::publisher(T::factory(&services), &T::service(&names))?;
-                    let event =
-                        transport::notifier(&services.telemetry_event, &names.telemetry_event())?;
-                    let supervisor = services.supervisor_subscriber()?;
-                    Ok((node, services, publisher, event, supervisor))
+                    let telemetry = T::open(&node, &names, telemetry_buffer)?;
+                    let publisher = transport::publisher(&telemetry, &T::service(&names))?;
+                    let news = Services::open_telemetry_event(&node, &names)?;
+                    let event = transport::notifier(&news, &names.telemetry_event())?;
+                    let commands = Services::open_supervisor(&node, &names)?;
+                    let supervisor = transport::supervisor_subscriber(&commands, &names)?;
+                    Ok((
+                        node,
+                        (telemetry, news, commands),
+                        publisher,
+                        event,
+                        supervisor,
+                    ))
                 })();
                 crate::rt::sidecar_core(&rt);
                 let (_node, _services, publisher, event, supervisor) = match ports {

@@ -545,24 +545,57 @@ impl Services {
             encoder_event: event(node, &names.encoder_event())?,
             torque: pubsub(node, &names.torque(), CONTROL_BUFFER, EXCLUSIVE)?,
             torque_event: event(node, &names.torque_event())?,
-            telemetry_plant: pubsub(
-                node,
-                &names.telemetry_plant(),
-                telemetry_buffer,
-                TELEMETRY_PUBLISHERS,
-            )?,
-            telemetry_controller: pubsub(
-                node,
-                &names.telemetry_controller(),
-                telemetry_buffer,
-                TELEMETRY_PUBLISHERS,
-            )?,
-            telemetry_event: event(node, &names.telemetry_event())?,
-            supervisor: pubsub(node, &names.supervisor(), CONTROL_BUFFER, EXCLUSIVE)?,
+            telemetry_plant: Self::open_telemetry_plant(node, names, telemetry_buffer)?,
+            telemetry_controller: Self::open_telemetry_controller(node, names, telemetry_buffer)?,
+            telemetry_event: Self::open_telemetry_event(node, names)?,
+            supervisor: Self::open_supervisor(node, names)?,
             supervisor_event: event(node, &names.supervisor_event())?,
             names: names.clone(),
             telemetry_buffer,
         })
+    }
+
+    // One service each, for a process that needs only a few (a sidecar):
+    // every open reads the service's records.
+
+    pub fn open_telemetry_plant(
+        node: &Node<Svc>,
+        names: &Names,
+        telemetry_buffer: usize,
+    ) -> Result<PubSubFactory<Svc, PlantTelemetry, ()>, String> {
+        pubsub(
+            node,
+            &names.telemetry_plant(),
+            telemetry_buffer,
+            TELEMETRY_PUBLISHERS,
+        )
+    }
+
+    pub fn open_telemetry_controller(
+        node: &Node<Svc>,
+        names: &Names,
+        telemetry_buffer: usize,
+    ) -> Result<PubSubFactory<Svc, ControllerTelemetry, ()>, String> {
+        pubsub(
+            node,
+            &names.telemetry_controller(),
+            telemetry_buffer,
+            TELEMETRY_PUBLISHERS,
+        )
+    }
+
+    pub fn open_telemetry_event(
+        node: &Node<Svc>,
+        names: &Names,
+    ) -> Result<EventFactory<Svc>, String> {
+        event(node, &names.telemetry_event())
+    }
+
+    pub fn open_supervisor(
+        node: &Node<Svc>,
+        names: &Names,
+    ) -> Result<PubSubFactory<Svc, SupervisorMsg, ()>, String> {
+        pubsub(node, &names.supervisor(), CONTROL_BUFFER, EXCLUSIVE)
     }
 }
 
@@ -626,8 +659,17 @@ impl Services {
 
     /// The supervisor's commands, as the plant and the controller read them.
     pub fn supervisor_subscriber(&self) -> Result<Sub<SupervisorMsg>, String> {
-        subscriber(&self.supervisor, &self.names.supervisor(), CONTROL_BUFFER)
+        supervisor_subscriber(&self.supervisor, &self.names)
     }
+}
+
+/// A subscriber to the supervisor's commands on `f`, the service of
+/// [`Services::open_supervisor`].
+pub fn supervisor_subscriber(
+    f: &PubSubFactory<Svc, SupervisorMsg, ()>,
+    names: &Names,
+) -> Result<Sub<SupervisorMsg>, String> {
+    subscriber(f, &names.supervisor(), CONTROL_BUFFER)
 }
 
 /// Liveness of the node `<prefix>/<role>` as iceoryx2 sees it.
