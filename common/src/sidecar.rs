@@ -16,45 +16,24 @@ use std::time::Duration;
 
 use crossbeam_queue::ArrayQueue;
 use iceoryx2::prelude::ZeroCopySend;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
 use crate::config::RtConfig;
 use crate::msg::{ControllerTelemetry, PlantTelemetry, SupervisorMsg, COMMAND_SAFE_STOP};
 use crate::rt::now_ns;
-use crate::transport::{self, Names, Services, Svc};
-use iceoryx2::node::Node;
+use crate::transport::{self, Names, Services};
 
 /// A telemetry message and the service it goes out on.
 pub trait Telemetry: Debug + ZeroCopySend + Copy + Send + 'static {
-    fn open(
-        node: &Node<Svc>,
-        n: &Names,
-        buffer: usize,
-    ) -> Result<PubSubFactory<Svc, Self, ()>, String>;
     fn service(n: &Names) -> String;
 }
 
 impl Telemetry for PlantTelemetry {
-    fn open(
-        node: &Node<Svc>,
-        n: &Names,
-        buffer: usize,
-    ) -> Result<PubSubFactory<Svc, Self, ()>, String> {
-        Services::open_telemetry_plant(node, n, buffer)
-    }
     fn service(n: &Names) -> String {
         n.telemetry_plant()
     }
 }
 
 impl Telemetry for ControllerTelemetry {
-    fn open(
-        node: &Node<Svc>,
-        n: &Names,
-        buffer: usize,
-    ) -> Result<PubSubFactory<Svc, Self, ()>, String> {
-        Services::open_telemetry_controller(node, n, buffer)
-    }
     fn service(n: &Names) -> String {
         n.telemetry_controller()
     }
@@ -178,7 +157,11 @@ impl<T: Telemetry> Sidecar<T> {
                 let ports = (|| {
                     // Its three services only, not all nine.
                     let node = transport::node(&names, &format!("{who}/sidecar"))?;
-                    let telemetry = T::open(&node, &names, telemetry_buffer)?;
+                    let telemetry = Services::open_telemetry::<T>(
+                        &node,
+                        &T::service(&names),
+                        telemetry_buffer,
+                    )?;
                     let publisher = transport::publisher(&telemetry, &T::service(&names))?;
                     let news = Services::open_telemetry_event(&node, &names)?;
                     let event = transport::notifier(&news, &names.telemetry_event())?;

@@ -545,8 +545,16 @@ impl Services {
             encoder_event: event(node, &names.encoder_event())?,
             torque: pubsub(node, &names.torque(), CONTROL_BUFFER, EXCLUSIVE)?,
             torque_event: event(node, &names.torque_event())?,
-            telemetry_plant: Self::open_telemetry_plant(node, names, telemetry_buffer)?,
-            telemetry_controller: Self::open_telemetry_controller(node, names, telemetry_buffer)?,
+            telemetry_plant: Self::open_telemetry(
+                node,
+                &names.telemetry_plant(),
+                telemetry_buffer,
+            )?,
+            telemetry_controller: Self::open_telemetry(
+                node,
+                &names.telemetry_controller(),
+                telemetry_buffer,
+            )?,
             telemetry_event: Self::open_telemetry_event(node, names)?,
             supervisor: Self::open_supervisor(node, names)?,
             supervisor_event: event(node, &names.supervisor_event())?,
@@ -558,30 +566,13 @@ impl Services {
     // One service each, for a process that needs only a few (a sidecar):
     // every open reads the service's records.
 
-    pub fn open_telemetry_plant(
+    /// A telemetry service, `name` of [`Names`] for its message `T`.
+    pub fn open_telemetry<T: Debug + ZeroCopySend + Copy + 'static>(
         node: &Node<Svc>,
-        names: &Names,
+        name: &str,
         telemetry_buffer: usize,
-    ) -> Result<PubSubFactory<Svc, PlantTelemetry, ()>, String> {
-        pubsub(
-            node,
-            &names.telemetry_plant(),
-            telemetry_buffer,
-            TELEMETRY_PUBLISHERS,
-        )
-    }
-
-    pub fn open_telemetry_controller(
-        node: &Node<Svc>,
-        names: &Names,
-        telemetry_buffer: usize,
-    ) -> Result<PubSubFactory<Svc, ControllerTelemetry, ()>, String> {
-        pubsub(
-            node,
-            &names.telemetry_controller(),
-            telemetry_buffer,
-            TELEMETRY_PUBLISHERS,
-        )
+    ) -> Result<PubSubFactory<Svc, T, ()>, String> {
+        pubsub(node, name, telemetry_buffer, TELEMETRY_PUBLISHERS)
     }
 
     pub fn open_telemetry_event(
