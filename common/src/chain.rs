@@ -407,6 +407,13 @@ impl Chain {
 /// is not positive definite.
 #[inline]
 pub fn cholesky(mut m: DofMat, n: usize) -> Option<DofMat> {
+    cholesky_in_place(&mut m, n).then_some(m)
+}
+
+/// [`cholesky`] in place: L in the lower triangle of `m` (its upper one
+/// left as it was); false if M is not positive definite.
+#[inline]
+pub fn cholesky_in_place(m: &mut DofMat, n: usize) -> bool {
     let n = n.min(MAX_DOF);
     for j in 0..n {
         let mut d = m[(j, j)];
@@ -414,7 +421,7 @@ pub fn cholesky(mut m: DofMat, n: usize) -> Option<DofMat> {
             d -= m[(j, k)] * m[(j, k)];
         }
         if d <= 0.0 || !d.is_finite() {
-            return None;
+            return false;
         }
         let d = d.sqrt();
         m[(j, j)] = d;
@@ -426,7 +433,7 @@ pub fn cholesky(mut m: DofMat, n: usize) -> Option<DofMat> {
             m[(i, j)] = s / d;
         }
     }
-    Some(m)
+    true
 }
 
 /// x = M⁻¹ b from the factor L of [`cholesky`].

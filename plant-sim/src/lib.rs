@@ -14,7 +14,8 @@ pub mod process;
 
 use nalgebra::{DMatrix, SVector, Vector3};
 use rrr_common::chain::{
-    cholesky, cholesky_inverse_diagonal, cholesky_solve, Chain, DofMat, DofVec, Joint, MAX_DOF,
+    cholesky_in_place, cholesky_inverse_diagonal, cholesky_solve, Chain, DofMat, DofVec, Joint,
+    MAX_DOF,
 };
 use rrr_common::config::{Config, FlexConfig, MAX_DELAY, RK4_STIFFNESS_LIMIT};
 use rrr_common::{Friction, Robot};
@@ -420,10 +421,10 @@ impl Plant {
     /// `slope_bound`; Σ slope_i (M⁻¹)_ii bounds the friction's eigenvalues
     /// (the trace of D^½ Mₘ⁻¹ D^½), and h times it stays within
     /// [`RK4_STIFFNESS_LIMIT`]. A function of the state alone: the same in
-    /// every run mode. Checked against 4× the fixed sub-steps on what is
-    /// most sensitive, the paper's β sweep (`reproduce-paper.sh`): the
-    /// first β leaving S^rs is 16.5 with 28 sub-steps, 17.6 with this rule
-    /// (min 2), and 9.6 with the fixed 7, whose sweep holes at β = 12.
+    /// every run mode. Checked against 4× the fixed sub-steps (the test
+    /// below), and on what is most sensitive, the paper's β sweep: README,
+    /// "The plant's sub-steps". The trace, not the largest eigenvalue: that
+    /// bound alone kept RK4 stable but put the test's error at 0.23 counts.
     #[inline]
     fn substeps_for(&self, xd: &State, minv: &[f64; 3]) -> u32 {
         if self.min_substeps == self.substeps {
@@ -472,14 +473,14 @@ impl Plant {
             rhs[p.index] -= p.stiffness * theta[p.index] + p.damping * rate[p.index];
         }
         let mut minv = [f64::INFINITY; 3];
-        let acc = match cholesky(e.chain.mass_matrix_in(&frames), n) {
-            Some(l) => {
-                if inverse {
-                    minv = e.motor.map(|j| cholesky_inverse_diagonal(&l, j, n));
-                }
-                cholesky_solve(&l, &rhs, n)
+        let mut l = e.chain.mass_matrix_in(&frames);
+        let acc = if cholesky_in_place(&mut l, n) {
+            if inverse {
+                minv = e.motor.map(|j| cholesky_inverse_diagonal(&l, j, n));
             }
-            None => DofVec::zeros(),
+            cholesky_solve(&l, &rhs, n)
+        } else {
+            DofVec::zeros()
         };
         let mut dx = State::zeros();
         dx.fixed_rows_mut::<MAX_DOF>(0).copy_from(&rate);
