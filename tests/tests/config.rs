@@ -143,7 +143,7 @@ fn each_tuning_rule_is_named() {
             "[plant.flex.joint]",
             "stiffness",
             "stiffness = 1.0e9",
-            "plant.flex.joint[0].stiffness sqrt(k/J) times the longest RK4 sub-step is 5.00: must be < 1",
+            "plant.flex.joint[0].stiffness sqrt(k/J) times the longest RK4 sub-step is 10.00: must be < 1",
         ),
         (
             "[plant.flex.joint]",
