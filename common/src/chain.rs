@@ -402,18 +402,12 @@ impl Chain {
     }
 }
 
-/// Cholesky factor L (M = L Lᵀ, in the lower triangle) of the leading n×n
-/// block of a symmetric positive-definite `m`, allocation-free. None if M
-/// is not positive definite.
+/// Cholesky factor L (M = L Lᵀ) of the leading n×n block of a symmetric
+/// positive-definite `m`, in place and allocation-free: L in the lower
+/// triangle of `m`, its upper one left as it was. False if M is not
+/// positive definite.
 #[inline]
-pub fn cholesky(mut m: DofMat, n: usize) -> Option<DofMat> {
-    cholesky_in_place(&mut m, n).then_some(m)
-}
-
-/// [`cholesky`] in place: L in the lower triangle of `m` (its upper one
-/// left as it was); false if M is not positive definite.
-#[inline]
-pub fn cholesky_in_place(m: &mut DofMat, n: usize) -> bool {
+pub fn cholesky(m: &mut DofMat, n: usize) -> bool {
     let n = n.min(MAX_DOF);
     for j in 0..n {
         let mut d = m[(j, j)];
@@ -502,7 +496,8 @@ mod tests {
             }
         }
         let b = DofVec::from_fn(|i, _| if i < n { i as f64 - 2.5 } else { 0.0 });
-        let l = cholesky(m, n).unwrap();
+        let mut l = m;
+        assert!(cholesky(&mut l, n));
         let x = cholesky_solve(&l, &b, n);
         assert!((m * x - b).amax() < 1e-12);
         let inv = m
@@ -515,7 +510,7 @@ mod tests {
             assert!((d - inv[(j, j)]).abs() < 1e-12 * inv[(j, j)].abs(), "{j}");
         }
         m[(2, 2)] = -1.0;
-        assert!(cholesky(m, n).is_none());
+        assert!(!cholesky(&mut m, n));
     }
 
     /// The sparse products of an axis rotation give the dense products'

@@ -14,8 +14,7 @@ pub mod process;
 
 use nalgebra::{DMatrix, SVector, Vector3};
 use rrr_common::chain::{
-    cholesky_in_place, cholesky_inverse_diagonal, cholesky_solve, Chain, DofMat, DofVec, Joint,
-    MAX_DOF,
+    cholesky, cholesky_inverse_diagonal, cholesky_solve, Chain, DofMat, DofVec, Joint, MAX_DOF,
 };
 use rrr_common::config::{Config, FlexConfig, MAX_DELAY, RK4_STIFFNESS_LIMIT};
 use rrr_common::{Friction, Robot};
@@ -474,7 +473,7 @@ impl Plant {
         }
         let mut minv = [f64::INFINITY; 3];
         let mut l = e.chain.mass_matrix_in(&frames);
-        let acc = if cholesky_in_place(&mut l, n) {
+        let acc = if cholesky(&mut l, n) {
             if inverse {
                 minv = e.motor.map(|j| cholesky_inverse_diagonal(&l, j, n));
             }
