@@ -157,12 +157,10 @@ impl<T: Telemetry> Sidecar<T> {
                 let ports = (|| {
                     // Its three services only, not all nine.
                     let node = transport::node(&names, &format!("{who}/sidecar"))?;
-                    let telemetry = Services::open_telemetry::<T>(
-                        &node,
-                        &T::service(&names),
-                        telemetry_buffer,
-                    )?;
-                    let publisher = transport::publisher(&telemetry, &T::service(&names))?;
+                    let service = T::service(&names);
+                    let telemetry =
+                        Services::open_telemetry::<T>(&node, &service, telemetry_buffer)?;
+                    let publisher = transport::publisher(&telemetry, &service)?;
                     let news = Services::open_telemetry_event(&node, &names)?;
                     let event = transport::notifier(&news, &names.telemetry_event())?;
                     let commands = Services::open_supervisor(&node, &names)?;
