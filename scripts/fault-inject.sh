@@ -11,6 +11,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PROGRAM=fault-inject.sh
 source scripts/lib.sh
-cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor -p rrr-lab \
-    || die "cargo build failed"
-exec target/release/rrr-lab faults "$@"
+release_bins
+exec "$BIN/rrr-lab" faults "$@"

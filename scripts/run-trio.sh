@@ -26,8 +26,7 @@ done
 [[ -f "$CONFIG" ]] || die_usage "--config $CONFIG: no such file"
 [[ -n "$PREFIX" ]] && ARGS+=(--prefix "$PREFIX")
 
-cargo build --release --quiet -p rrr-plant-sim -p rrr-controller -p rrr-supervisor -p rrr-lab || die "cargo build failed"
-BIN=target/release
+release_bins
 # A bad flag or config: one line from the binary, before any process starts.
 "$BIN/rrr-lab" config --config "$CONFIG" "${ARGS[@]}" --get timing.ts >/dev/null || exit $?
 mkdir -p "$OUT"

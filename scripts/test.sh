@@ -1,48 +1,47 @@
 #!/usr/bin/env bash
-# Every test, on a fresh machine:  scripts/test.sh
-# Installs what the tests need and the machine lacks (tmux, for the live-view
-# test, through apt-get), checks the formatting and clippy, runs every test of the
-# workspace, and checks that the criterion benches compile.
-# Exit 1 if anything fails.
+# Every test (what CI runs):  scripts/test.sh
+# The quick tier:             scripts/test.sh --quick
+#   formatting, clippy as the workspace builds, the unit tests, the CLI
+#   checks and one lockstep trio (see tests/tests/main.rs).
+# Tools from the registries (tmux, iceoryx2's link tunnel, the Python
+# bindings' venv) and the dependencies' build outputs live in a per-machine
+# cache, $RRR_CACHE (default ~/.cache/rrr); the workspace builds fresh.
+# Exit 1 if anything fails, 2 on a bad flag.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PROGRAM=test.sh
 source scripts/lib.sh
 
-if ! command -v tmux >/dev/null 2>&1; then
-    command -v apt-get >/dev/null 2>&1 || die "tmux is missing (the live-view test needs it) and there is no apt-get"
-    SUDO=()
-    [[ $(id -u) == 0 ]] || SUDO=(sudo)
-    echo "$PROGRAM: installing tmux for the live-view test" >&2
-    { "${SUDO[@]}" apt-get update -qq && "${SUDO[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq tmux; } >/dev/null \
-        || die "cannot install tmux"
-fi
-# The interoperability test runs iceoryx2's own link tunnel (issue 13): built
-# once into target/iox2-tunnel from crates.io.
-TUNNEL=target/iox2-tunnel/bin/iox2-link-tunnel-zenoh
-if [[ ! -x "$TUNNEL" ]]; then
-    echo "$PROGRAM: installing iox2-link-tunnel-zenoh 0.10.0 for the interoperability test" >&2
-    cargo install --quiet --locked iceoryx2-integrations-zenoh-link-tunnel-cli --version 0.10.0 --root target/iox2-tunnel \
-        || die "cannot install iceoryx2-integrations-zenoh-link-tunnel-cli"
-fi
-# The Python client's tests (tests/tests/python.rs) run in a venv with the
-# official iceoryx2 bindings, of the version of our iceoryx2 crate.
-VENV=target/venv
-if ! "$VENV/bin/python" -c 'import importlib.metadata as m, sys; sys.exit(m.version("iceoryx2") != "0.10.0")' 2>/dev/null; then
-    echo "$PROGRAM: creating $VENV with iceoryx2 0.10.0 for the Python client's tests" >&2
-    python3 -m venv "$VENV" || die "python3 -m venv $VENV failed (Debian/Ubuntu: apt-get install python3-venv)"
-    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check iceoryx2==0.10.0 \
-        || die "cannot pip install iceoryx2==0.10.0 into $VENV"
-fi
+QUICK=0
+case "${1:-}" in
+    --quick) QUICK=1 ;;
+    "") ;;
+    -h|--help) sed -n '2,9p' "$0"; exit 0 ;;
+    *) die_usage "unknown argument '$1' (see --help)" ;;
+esac
+export RRR_CACHE=${RRR_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/rrr}
+CACHE=$RRR_CACHE
+export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-$CACHE/target}
+# The suite's profile (Cargo.toml); every script a test runs takes its binaries.
+export RRR_BIN_DIR=$CARGO_TARGET_DIR/ci
+mkdir -p "$CACHE" || die "cannot create the cache $CACHE"
+# clippy-driver compiles the workspace's own crates, lints and all: one
+# build serves clippy, the binaries and the tests (no second, check-only
+# pass over every dependency).
+export RUSTC_WORKSPACE_WRAPPER=${RUSTC_WORKSPACE_WRAPPER:-$(command -v clippy-driver)} \
+    CLIPPY_ARGS=-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__
+[[ -x "$RUSTC_WORKSPACE_WRAPPER" ]] || die "clippy-driver is missing (rustup component add clippy)"
 cargo fmt --all -- --check || die "formatting differs from cargo fmt (run cargo fmt --all)"
-cargo clippy --release --workspace --all-targets -- -D warnings || die "clippy reports warnings"
-# The process-level tests launch every binary of the workspace (rrr-lab included),
-# and cargo test builds only the binaries of the package under test: build them all first.
-# All targets, not only --bins: the tests' and benches' dev-dependencies change
-# the features of shared dependencies, and a --bins build would compile half the
-# dependency graph a second time for cargo test (on a 2-vCPU CI machine, ~15 min).
-# It also compiles the criterion benches (issue 6) under the release profile,
-# where `cargo bench --no-run` would build the dependencies once more under the
-# bench profile. Running them is a benchmark, not a test.
-cargo build --release --workspace --all-targets || die "the workspace, its tests or its benches do not build"
-cargo test --release --workspace --no-fail-fast || die "cargo test failed"
+
+if [[ $QUICK == 1 ]]; then
+    cargo build --profile ci --workspace --lib --bins --tests || die "the workspace or its tests do not build (or clippy warns)"
+    cargo test --profile ci --workspace --lib --no-fail-fast || die "a unit test failed"
+    exec cargo test --profile ci --workspace --test process -- config:: plant_cli:: controller_cli:: monitor:: trio::quick_
+fi
+
+scripts/tools.sh "$CACHE" & TOOLS=$!
+# All targets: the criterion benches compile too
+# (running them is a benchmark, not a test), with the features of one build.
+cargo build --profile ci --workspace --all-targets || die "the workspace, its tests or its benches do not build (or clippy warns)"
+wait "$TOOLS" || die "installing the tests' tools failed (see $CACHE/tools.log)"
+cargo test --profile ci --workspace --no-fail-fast || die "cargo test failed"

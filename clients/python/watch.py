@@ -359,7 +359,7 @@ def run(a):
         import iceoryx2 as iox2
     except ImportError as e:
         raise Failure(
-            f"cannot import iceoryx2 ({e}): run with target/venv/bin/python, which scripts/test.sh creates"
+            f"cannot import iceoryx2 ({e}): run with ~/.cache/rrr/venv-iceoryx2-0.10.0/bin/python, which scripts/test.sh creates"
         )
     stop = {"signal": None}
 

@@ -264,8 +264,14 @@ pub struct TrackingReport {
 
 impl TrackingReport {
     /// max |e_i| over the joints.
+    /// The largest joint's max|e|; NaN if any joint's is NaN (`f64::max`
+    /// alone would drop it, and a NaN error would pass every bound).
     pub fn max_abs_error(&self) -> f64 {
-        self.max_abs_error_rad.iter().copied().fold(0.0, f64::max)
+        let e = &self.max_abs_error_rad;
+        if e.iter().any(|x| x.is_nan()) {
+            return f64::NAN;
+        }
+        e.iter().copied().fold(0.0, f64::max)
     }
 }
 

@@ -265,8 +265,11 @@ pub fn to_csv(run: &[TrajectoryRow]) -> String {
 mod tests {
 
     use super::*;
-    use crate::fixtures::default_config;
     use rrr_common::config::ControlLaw;
+
+    fn default_config() -> Config {
+        Config::load(&crate::launch::default_config_path()).unwrap()
+    }
 
     /// Each joint's `v` is at most its `bound`.
     fn assert_at_most(what: &str, v: &[f64; 3], bound: [f64; 3]) {

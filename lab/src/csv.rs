@@ -85,6 +85,15 @@ impl Table {
     }
 }
 
+/// The k column (the first) of a trajectory.csv, read line by line: a file
+/// that a crash cut mid-row still gives its whole rows' k.
+pub fn k_column(text: &str) -> Vec<u64> {
+    text.lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').next()?.parse().ok())
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -12,7 +12,8 @@ use rrr_common::cli::{CmdResult, Failure};
 use rrr_common::report::{FaultsReport, PeerState, Report};
 use serde::{Deserialize, Serialize};
 
-use crate::trio::{ks, Proc, Trio};
+use crate::csv::{k_column, Table};
+use crate::launch::{cores, placement, Proc, Trio};
 
 /// Something done to a process during the run.
 #[derive(Clone, Copy, Debug)]
@@ -45,13 +46,24 @@ pub struct Scenario {
     pub check: fn(&Run) -> Result<String, String>,
 }
 
+impl Scenario {
+    fn kills_supervisor(&self) -> bool {
+        matches!(self.action, Action::Signal { role: "supervisor", signal, .. } if signal == libc::SIGKILL)
+    }
+}
+
 /// What a scenario run left behind.
+#[derive(Default)]
 pub struct Run {
     /// All zero when the supervisor left no report.
     pub report: Report,
     pub exits: Vec<(String, Option<i32>, String)>,
     pub rows: Vec<u64>,
     pub samples: u64,
+    /// The run's trajectory.csv, where it was written whole.
+    pub trajectory: Option<Table>,
+    /// The run's config, as the three processes read it.
+    pub config: Option<rrr_common::Config>,
 }
 
 impl Run {
@@ -73,14 +85,14 @@ impl Run {
     /// max|e| if it is at most `bound`, else why not.
     fn max_e_within(&self, bound: f64) -> Result<f64, String> {
         match self.max_e() {
-            e if e > bound => Err(format!("max|e| {e:e}")),
-            e => Ok(e),
+            e if e <= bound => Ok(e),
+            e => Err(format!("max|e| {e:e}")),
         }
     }
     /// Each joint's max|e| at most its `bound`, else which one is not.
     fn errors_within(&self, bound: [f64; 3]) -> Result<(), String> {
         let e = self.report.tracking.max_abs_error_rad;
-        match (0..3).find(|&i| e[i] > bound[i]) {
+        match (0..3).find(|&i| e[i].is_nan() || e[i] > bound[i]) {
             Some(i) => Err(format!(
                 "joint {}: max|e| {:e} > {:e}",
                 i + 1,
@@ -353,14 +365,7 @@ pub fn scenarios() -> Vec<Scenario> {
             edits: &[("stall = 0.0 ", "stall = 0.0007 "), ("stall_fraction = 1.0", "stall_fraction = 0.03")],
             action: Action::None,
             expected: "late commands counted and discarded; plant holds tau(k-1)",
-            check: |r| {
-                r.all_ok()?;
-                let (m, late) = (r.misses(), r.report.timing.late_commands);
-                if m == 0 || late == 0 {
-                    return Err(format!("misses {m}, late {late}"));
-                }
-                Ok(format!("{late} late commands discarded"))
-            },
+            check: check_stalls_hold_tau,
         },
         Scenario {
             name: "transport-delay-300us",
@@ -518,6 +523,37 @@ pub fn scenarios() -> Vec<Scenario> {
     ]
 }
 
+/// Every sample the fault plan stalls (700 us, past the 500 us deadline)
+/// is a miss at which the plant held tau(k-1), and each is a late command
+/// counted: the injector's own samples, not the host's noise.
+fn check_stalls_hold_tau(r: &Run) -> Result<String, String> {
+    r.all_ok()?;
+    r.complete()?;
+    let t = r.trajectory.as_ref().ok_or("no whole trajectory.csv")?;
+    let plan = rrr_common::faults::FaultPlan::new(r.config.as_ref().ok_or("no config")?);
+    let (miss, tau) = (t.col("deadline_miss")?, t.joints("tau_applied")?);
+    let mut stalled = 0;
+    for k in 1..t.rows() {
+        if plan.stall_ns(k as u64).is_none() {
+            continue;
+        }
+        stalled += 1;
+        if miss[k] != 1.0 {
+            return Err(format!("k {k}: a stalled sample is not a deadline miss"));
+        }
+        if (0..3).any(|j| tau[j][k] != tau[j][k - 1]) {
+            return Err(format!("k {k}: the plant did not hold tau(k-1)"));
+        }
+    }
+    let late = r.report.timing.late_commands;
+    if stalled == 0 || late < stalled {
+        return Err(format!("{stalled} stalled samples, {late} late commands"));
+    }
+    Ok(format!(
+        "held tau(k-1) at all {stalled} stalled samples; {late} late commands discarded"
+    ))
+}
+
 fn check_bad_torque(r: &Run) -> Result<String, String> {
     r.all_ok()?;
     if r.faults().rejected_commands != 5 || r.faults().watchdog_brake_k.is_some() {
@@ -546,68 +582,10 @@ pub fn run_scenario_placed(
     out: &std::path::Path,
     sets: &[String],
 ) -> Verdict {
-    let trio = Trio::new(&format!("{tag}-{}", s.name), s.edits);
-    let dir = out.join(s.name);
-    let _ = std::fs::remove_dir_all(&dir);
-    let d = dir.to_str().unwrap().to_string();
-    let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
-    let mode = [&["--mode", s.mode][..], &sets].concat();
-    let _layout_guard = if let Action::WrongLayout = s.action {
-        Some(wrong_layout_publisher(&trio.prefix))
-    } else {
-        None
+    let (result, run) = match inject(s, tag, out, sets) {
+        Ok(run) => ((s.check)(&run), run),
+        Err(e) => (Err(e), Run::default()),
     };
-    let mut sup = trio.spawn("supervisor", &[&mode[..], &["--out", &d]].concat());
-    std::thread::sleep(Duration::from_millis(100));
-    let mut ctl = trio.spawn("controller", &mode);
-    let mut plant = trio.spawn("plant", &mode);
-    match s.action {
-        Action::Signal {
-            role,
-            after_ms,
-            signal,
-        } => {
-            std::thread::sleep(Duration::from_millis(after_ms));
-            pick(role, &plant, &ctl, &sup).signal(signal);
-        }
-        Action::Hang {
-            role,
-            after_ms,
-            for_ms,
-        } => {
-            std::thread::sleep(Duration::from_millis(after_ms));
-            pick(role, &plant, &ctl, &sup).signal(libc::SIGSTOP);
-            std::thread::sleep(Duration::from_millis(for_ms));
-            pick(role, &plant, &ctl, &sup).signal(libc::SIGCONT);
-        }
-        Action::None | Action::WrongLayout => {}
-    }
-    if let Action::WrongLayout = s.action {
-        // The plant and supervisor would wait for a controller that never comes.
-        let st = ctl.wait(Duration::from_secs(20));
-        std::thread::sleep(Duration::from_millis(50));
-        plant.signal(libc::SIGTERM);
-        sup.signal(libc::SIGTERM);
-        let _ = st;
-    }
-    let mut exits = Vec::new();
-    for p in [&mut plant, &mut ctl, &mut sup] {
-        let st = p.wait(LIMIT);
-        exits.push((p.name.clone(), st.code(), p.stderr_text()));
-    }
-    let report = Report::read(&dir).unwrap_or_default();
-    let rows = std::fs::read_to_string(dir.join("trajectory.csv"))
-        .map(|t| ks(&t))
-        .unwrap_or_default();
-    let run = Run {
-        report,
-        exits,
-        rows,
-        samples: rrr_common::Config::load(&trio.config)
-            .map(|c| c.samples())
-            .unwrap_or(0),
-    };
-    let result = (s.check)(&run);
     let pass = match &result {
         Ok(_) => true,
         Err(e) => {
@@ -631,6 +609,75 @@ pub fn run_scenario_placed(
     }
 }
 
+/// Run the trio of `s` with its fault: what it left behind.
+fn inject(s: &Scenario, tag: &str, out: &std::path::Path, sets: &[String]) -> Result<Run, String> {
+    let trio = Trio::new(&format!("{tag}-{}", s.name), s.edits)?.placed(sets.to_vec());
+    let dir = out.join(s.name);
+    let _ = std::fs::remove_dir_all(&dir);
+    let d = dir.to_str().ok_or("--out: not UTF-8")?.to_string();
+    let mode = ["--mode", s.mode];
+    let _layout_guard = match s.action {
+        Action::WrongLayout => Some(wrong_layout_publisher(&trio.prefix)?),
+        _ => None,
+    };
+    let mut sup = trio.spawn("supervisor", &[&mode[..], &["--out", &d]].concat())?;
+    std::thread::sleep(Duration::from_millis(100));
+    let mut ctl = trio.spawn("controller", &mode)?;
+    let mut plant = trio.spawn("plant", &mode)?;
+    match s.action {
+        Action::Signal {
+            role,
+            after_ms,
+            signal,
+        } => {
+            std::thread::sleep(Duration::from_millis(after_ms));
+            pick(role, &plant, &ctl, &sup).signal(signal);
+        }
+        Action::Hang {
+            role,
+            after_ms,
+            for_ms,
+        } => {
+            std::thread::sleep(Duration::from_millis(after_ms));
+            pick(role, &plant, &ctl, &sup).signal(libc::SIGSTOP);
+            std::thread::sleep(Duration::from_millis(for_ms));
+            pick(role, &plant, &ctl, &sup).signal(libc::SIGCONT);
+        }
+        Action::None => {}
+        Action::WrongLayout => {
+            // The plant and supervisor would wait for a controller that never comes.
+            ctl.wait(Duration::from_secs(20));
+            std::thread::sleep(Duration::from_millis(50));
+            plant.signal(libc::SIGTERM);
+            sup.signal(libc::SIGTERM);
+        }
+    }
+    let mut exits = Vec::new();
+    for p in [&mut plant, &mut ctl, &mut sup] {
+        let st = p.wait(LIMIT);
+        exits.push((p.name.clone(), st.code(), p.stderr_text()));
+    }
+    // A scenario that SIGKILLs the supervisor leaves no report; any other
+    // must, or its checks would judge a report of zeros.
+    let report = match Report::read(&dir) {
+        Ok(r) => r,
+        Err(_) if s.kills_supervisor() => Report::default(),
+        Err(e) => return Err(format!("no report: {e}")),
+    };
+    let rows = std::fs::read_to_string(dir.join("trajectory.csv"))
+        .map(|t| k_column(&t))
+        .unwrap_or_default();
+    let config = rrr_common::Config::load(&trio.config).ok();
+    Ok(Run {
+        report,
+        exits,
+        rows,
+        samples: config.as_ref().map_or(0, |c| c.samples()),
+        trajectory: Table::read(&dir.join("trajectory.csv")).ok(),
+        config,
+    })
+}
+
 fn pick<'a>(role: &str, plant: &'a Proc, ctl: &'a Proc, sup: &'a Proc) -> &'a Proc {
     match role {
         "plant" => plant,
@@ -641,25 +688,31 @@ fn pick<'a>(role: &str, plant: &'a Proc, ctl: &'a Proc, sup: &'a Proc) -> &'a Pr
 
 /// A service `<prefix>/encoder` with a u64 payload: what an old or foreign
 /// build would leave behind.
-fn wrong_layout_publisher(prefix: &str) -> impl Drop {
+fn wrong_layout_publisher(prefix: &str) -> Result<impl Drop, String> {
     use iceoryx2::prelude::*;
     set_log_level(LogLevel::Error);
     let node = NodeBuilder::new()
         .config(rrr_common::transport::iox2_config())
         .create::<ipc::Service>()
-        .expect("node");
-    let name: ServiceName = format!("{prefix}/encoder").as_str().try_into().unwrap();
+        .map_err(|e| format!("the foreign node: {e:?}"))?;
+    let name: ServiceName = format!("{prefix}/encoder")
+        .as_str()
+        .try_into()
+        .map_err(|e| format!("{prefix}/encoder: {e:?}"))?;
     let service = node
         .service_builder(&name)
         .publish_subscribe::<u64>()
         .open_or_create()
-        .expect("foreign service");
-    let publisher = service.publisher_builder().create().expect("publisher");
+        .map_err(|e| format!("the foreign service: {e:?}"))?;
+    let publisher = service
+        .publisher_builder()
+        .create()
+        .map_err(|e| format!("the foreign publisher: {e:?}"))?;
     struct Guard(#[allow(dead_code)] Box<dyn std::any::Any>);
     impl Drop for Guard {
         fn drop(&mut self) {}
     }
-    Guard(Box::new((publisher, service, node)))
+    Ok(Guard(Box::new((publisher, service, node))))
 }
 
 /// The table a person reads: one row per scenario.
@@ -683,11 +736,6 @@ pub fn table(v: &[Verdict]) -> String {
 /// The most jobs `--jobs` takes: beyond this the trios only queue for cores.
 pub const MAX_JOBS: usize = 64;
 
-/// Cores this process may use (`nproc`).
-fn cores() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
-}
-
 /// The default `--jobs`: the cores, at most `MAX_JOBS`.
 pub fn default_jobs() -> usize {
     cores().min(MAX_JOBS)
@@ -704,33 +752,6 @@ pub fn parse_jobs(arg: Option<&str>) -> Result<usize, Failure> {
             ))),
         },
     }
-}
-
-/// The `--set` flags of job `slot` of `jobs` running at once: its plant,
-/// controller and supervisor on core `slot mod cores` (a wake across cores
-/// costs 2-3x one on the same core), so that concurrent trios share no
-/// core while `jobs` <= cores. A lockstep loop keeps its core busy: at
-/// SCHED_FIFO it would starve the supervisor beside it and the sidecars of
-/// the trio on the next core, so it runs under normal scheduling (its
-/// results do not depend on scheduling). A realtime loop sleeps most of
-/// each period and keeps its priorities. One job keeps the config's layout.
-pub fn placement(slot: usize, jobs: usize, mode: &str) -> Vec<String> {
-    if jobs <= 1 {
-        return Vec::new();
-    }
-    let core = slot % cores();
-    let mut sets: Vec<String> = ["plant", "controller", "supervisor"]
-        .iter()
-        .map(|role| format!("rt.{role}.core={core}"))
-        .collect();
-    if mode == "lockstep" {
-        sets.extend(
-            ["rt.plant.fifo_priority=0", "rt.controller.fifo_priority=0"].map(String::from),
-        );
-    }
-    sets.into_iter()
-        .flat_map(|s| ["--set".to_string(), s])
-        .collect()
 }
 
 /// The scenarios `which` names: `all`, or names separated by commas.
@@ -872,17 +893,5 @@ mod tests {
             panic!("an unknown name was accepted");
         };
         assert!(e.msg.contains("'nope'"), "{e:?}");
-    }
-
-    #[test]
-    fn one_job_keeps_the_layout_more_share_no_core() {
-        assert!(placement(0, 1, "lockstep").is_empty());
-        let p = placement(1, 2, "realtime");
-        let core = 1 % cores();
-        assert!(p.contains(&format!("rt.supervisor.core={core}")), "{p:?}");
-        assert!(!p.iter().any(|s| s.contains("fifo_priority")), "{p:?}");
-        let l = placement(0, 2, "lockstep");
-        assert!(l.contains(&"rt.plant.fifo_priority=0".to_string()), "{l:?}");
-        assert_eq!(l.iter().filter(|s| *s == "--set").count(), l.len() / 2);
     }
 }

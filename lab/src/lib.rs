@@ -1,8 +1,8 @@
 //! Offline work on the rrr system, for the experimenter: the in-process
 //! closed loop (plant and controller libraries stepped in one process),
 //! calibration and β sweeps, the figures of a run, the paper's
-//! reproduction, the fault campaign, and the small trio launcher that the
-//! campaign and the integration tests share.
+//! reproduction, the fault campaign, and the one trio launcher (`launch`) that
+//! every run of the three processes goes through.
 //!
 //! It calls the plant's and the controller's own functions (eq. 21b, the
 //! observer model, the plant) rather than copying them.
@@ -13,7 +13,7 @@ pub mod closed_loop;
 pub mod csv;
 pub mod draw;
 pub mod faults;
-pub mod fixtures;
+pub mod launch;
 pub mod loop_analysis;
 pub mod msg_layout;
 pub mod paper;
@@ -21,6 +21,5 @@ pub mod plot;
 pub mod recover;
 pub mod soak;
 pub mod spectrum;
-pub mod trio;
 
 pub use closed_loop::*;

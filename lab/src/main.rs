@@ -176,20 +176,13 @@ fn soak(
     out: &std::path::Path,
 ) -> CmdResult {
     use rrr_common::cli::Failure;
-    let bin = match std::env::var_os("RRR_BIN_DIR") {
-        Some(d) => PathBuf::from(d),
-        None => std::env::current_exe()
-            .ok()
-            .and_then(|e| e.parent().map(PathBuf::from))
-            .unwrap_or_default(),
-    };
     if !(minutes > 0.0 && minutes <= 1440.0) {
         return Err(Failure::bad_input(format!(
             "--minutes {minutes}: must be > 0 and <= 1440"
         )));
     }
     rrr_common::Config::load(config).or_bad_input()?;
-    let r = rrr_lab::soak::soak(&bin, config, minutes, csv_every, mcap_every, out).or_runtime()?;
+    let r = rrr_lab::soak::soak(config, minutes, csv_every, mcap_every, out).or_runtime()?;
     let json = serde_json::to_string_pretty(&r).unwrap_or_default();
     rrr_common::cli::write_file(&out.join("soak.json"), &json).or_runtime()?;
     println!("{json}");

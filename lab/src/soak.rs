@@ -5,12 +5,12 @@
 //! end, latency percentiles and the recordings' size.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use rrr_common::cli::edit_config_text;
 use rrr_common::report::{ProcessRss, Report, SoakReport};
 use rrr_common::Config;
+
+use crate::launch::{exe_of, Proc, Trio};
 
 /// VmRSS of `pid` \[KiB\], if it still runs.
 fn rss_kib(pid: u32) -> Option<u64> {
@@ -27,15 +27,14 @@ pub fn cycles_for(cfg: &Config, minutes: f64) -> u32 {
 }
 
 struct Watched {
-    child: Child,
+    proc: Proc,
     rss: ProcessRss,
     started: Instant,
 }
 
-/// Run the soak. `bin` holds the three binaries; `config` is the base
+/// Run the soak (the binaries: `launch::bin_dir`). `config` is the base
 /// experiment; `csv_every` thins the CSVs of a long run.
 pub fn soak(
-    bin: &Path,
     config: &Path,
     minutes: f64,
     csv_every: u64,
@@ -49,38 +48,22 @@ pub fn soak(
         .map_err(|e| format!("cannot read {}: {e}", config.display()))?;
     let base = Config::from_toml_str(&text).map_err(|e| e.to_string())?;
     let cycles = cycles_for(&base, minutes);
-    let prefix = format!("rrr-soak-{}", std::process::id());
     let sets = [
         format!("reference.cycles={cycles}"),
         format!("recording.csv_every={csv_every}"),
         format!("recording.mcap_every={mcap_every}"),
         "timing.mode=\"realtime\"".to_string(),
-        format!("services.prefix=\"{prefix}\""),
     ];
-    let text = edit_config_text(&text, &sets)?;
-    let cfg = Config::from_toml_str(&text).map_err(|e| e.to_string())?;
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-    let cfg_path = out.join("soak-config.toml");
-    std::fs::write(&cfg_path, &text)
-        .map_err(|e| format!("cannot write {}: {e}", cfg_path.display()))?;
+    let prefix = format!("rrr-soak-{}", std::process::id());
+    let trio = Trio::from_config(&prefix, out, config, &sets)?;
+    let cfg = Config::load(&trio.config).map_err(|e| e.to_string())?;
     let run_dir = out.join("run");
-    let spawn = |exe: &str, extra: &[&str]| -> Result<Watched, String> {
-        let log =
-            std::fs::File::create(out.join(format!("{exe}.log"))).map_err(|e| e.to_string())?;
-        let child = Command::new(bin.join(exe))
-            .arg("run")
-            .arg("--config")
-            .arg(&cfg_path)
-            .args(extra)
-            .stdin(Stdio::null())
-            .stdout(log.try_clone().map_err(|e| e.to_string())?)
-            .stderr(log)
-            .spawn()
-            .map_err(|e| format!("cannot start {exe}: {e}"))?;
+    let spawn = |role: &str, extra: &[&str]| -> Result<Watched, String> {
+        let log = out.join(format!("{}.log", exe_of(role)));
         Ok(Watched {
-            child,
+            proc: trio.spawn_logged(role, extra, &log)?,
             rss: ProcessRss {
-                process: exe.to_string(),
+                process: exe_of(role).to_string(),
                 ..Default::default()
             },
             started: Instant::now(),
@@ -89,10 +72,10 @@ pub fn soak(
     // SIGINT or SIGTERM to the soak stops its children cleanly, not orphans them.
     rrr_common::rt::install_termination_handler();
     let run_s = run_dir.to_string_lossy().to_string();
-    let mut procs = vec![spawn("rrr-supervisor", &["--out", &run_s])?];
+    let mut procs = vec![spawn("supervisor", &["--out", &run_s])?];
     std::thread::sleep(Duration::from_millis(200));
-    procs.push(spawn("rrr-controller", &[])?);
-    procs.push(spawn("rrr-plant-sim", &[])?);
+    procs.push(spawn("controller", &[])?);
+    procs.push(spawn("plant", &[])?);
     let limit = Duration::from_secs_f64(cfg.samples() as f64 * cfg.timing.ts + 120.0);
     let t0 = Instant::now();
     let mut codes = [None; 3];
@@ -103,11 +86,11 @@ pub fn soak(
             if code.is_some() {
                 continue;
             }
-            if let Ok(Some(st)) = p.child.try_wait() {
+            if let Ok(Some(st)) = p.proc.child.try_wait() {
                 *code = Some(st.code().unwrap_or(-1));
                 continue;
             }
-            if let Some(kib) = rss_kib(p.child.id()) {
+            if let Some(kib) = rss_kib(p.proc.child.id()) {
                 let r = &mut p.rss;
                 if r.start_kib == 0 && p.started.elapsed() > Duration::from_secs(3) {
                     r.start_kib = kib;
@@ -124,13 +107,13 @@ pub fn soak(
         }
         if let Some(sig) = rrr_common::rt::termination_signal() {
             for p in &procs {
-                rrr_common::rt::send_signal(p.child.id() as i32, libc::SIGTERM);
+                rrr_common::rt::send_signal(p.proc.child.id() as i32, libc::SIGTERM);
             }
             for p in &mut procs {
                 let asked = Instant::now();
-                while matches!(p.child.try_wait(), Ok(None)) {
+                while matches!(p.proc.child.try_wait(), Ok(None)) {
                     if asked.elapsed() > Duration::from_secs(10) {
-                        let _ = p.child.kill();
+                        let _ = p.proc.child.kill();
                     }
                     std::thread::sleep(Duration::from_millis(20));
                 }
@@ -142,8 +125,8 @@ pub fn soak(
         }
         if t0.elapsed() > limit {
             for p in &mut procs {
-                let _ = p.child.kill();
-                let _ = p.child.wait();
+                let _ = p.proc.child.kill();
+                let _ = p.proc.child.wait();
             }
             return Err(format!("the soak run did not end within {limit:?}"));
         }

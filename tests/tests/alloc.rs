@@ -8,8 +8,8 @@ use iceoryx2::service::port_factory::PortFactory as _;
 use rrr_common::alloc;
 use rrr_common::msg::{EncoderMsg, PlantTelemetry};
 use rrr_common::transport::{self, Names, Services};
-use rrr_lab::fixtures::default_config;
 use rrr_lab::ClosedLoop;
+use rrr_tests::default_config;
 
 #[global_allocator]
 static GLOBAL: alloc::CountingAllocator = alloc::CountingAllocator;

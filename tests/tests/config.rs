@@ -2,8 +2,8 @@
 //! rule, never a panic.
 
 use rrr_common::Config;
-use rrr_lab::fixtures::default_config_path;
-use rrr_lab::trio::{assert_bad_input, assert_success, bin, run_cli};
+use rrr_tests::default_config_path;
+use rrr_tests::{assert_bad_input, assert_success, bin, run_cli};
 
 fn default_text() -> String {
     std::fs::read_to_string(default_config_path()).unwrap()

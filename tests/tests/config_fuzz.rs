@@ -5,8 +5,8 @@
 //! with one clear line, never a panic.
 
 use proptest::prelude::*;
-use rrr_lab::fixtures::default_config_path;
-use rrr_lab::trio::{bin, run_cli};
+use rrr_tests::default_config_path;
+use rrr_tests::{bin, run_cli};
 use toml::Value;
 
 /// Every leaf of the config: its path of table keys and array indices.

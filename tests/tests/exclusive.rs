@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::service::port_factory::PortFactory as _;
 use rrr_common::transport::{self, Names, Services};
-use rrr_lab::fixtures::default_config;
-use rrr_lab::trio::{assert_all_ok, report, serial, Trio, LIMIT};
+use rrr_tests::default_config;
+use rrr_tests::{assert_all_ok, report, serial, Trio, LIMIT};
 
 /// Wait until `service` of `prefix` has a publisher (its holder claimed it).
 fn wait_until_claimed(prefix: &str, service: fn(&Services) -> usize) {

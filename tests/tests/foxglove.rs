@@ -11,9 +11,9 @@ use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3};
 use rrr_common::lcg::Lcg;
 use rrr_common::robot::Robot;
 use rrr_common::urdf::{BASE, LINKS};
-use rrr_lab::fixtures::{default_config, repo_root};
-use rrr_lab::trio::{bin, run_cli, serial, Trio};
 use rrr_supervisor::foxglove::{FrameTransforms, Log, LogLevel, LOG_TOPIC, TF_TOPIC};
+use rrr_tests::{bin, run_cli, serial, Trio};
+use rrr_tests::{default_config, repo_root};
 
 fn urdf_text() -> String {
     let out = run_cli(
@@ -206,7 +206,7 @@ fn a_runs_mcap_draws_the_robot_where_trajectory_csv_has_it_and_logs_the_stop() {
         .iter()
         .map(|(_, d)| serde_json::from_slice(d).unwrap())
         .collect();
-    let r = rrr_lab::trio::report(&dir);
+    let r = rrr_tests::report(&dir);
     let stop = r.faults.safe_stop.expect("the error limit stops the run");
     assert!(
         logs.iter()

@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 use std::process::Command;
 use std::time::Duration;
 
-use rrr_lab::fixtures::default_config;
-use rrr_lab::trio::{
+use rrr_tests::default_config;
+use rrr_tests::{
     assert_all_ok, assert_exit_2, assert_hgrm, assert_success, bin, ks, read_hgrm, report,
     run_bounded, serial, trajectory, Trio, CLI_LIMIT, LIMIT,
 };
@@ -269,7 +269,7 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
     }
     let empty = t.out("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    let out = rrr_lab::trio::run_cli(bin("rrr-lab"), &["plot", "--run", empty.to_str().unwrap()]);
+    let out = rrr_tests::run_cli(bin("rrr-lab"), &["plot", "--run", empty.to_str().unwrap()]);
     assert!(assert_exit_2(&out, "rrr-lab plot of an empty dir").contains("holds no run"));
 }
 

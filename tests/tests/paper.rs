@@ -8,9 +8,9 @@ use std::process::{Command, Output};
 use std::time::Duration;
 
 use rrr_common::config::{ClockMode, ControlLaw};
-use rrr_lab::fixtures::repo_root;
 use rrr_lab::loop_analysis::LoopReport;
-use rrr_lab::trio::{bin, bin_dir, report, run_bounded};
+use rrr_tests::repo_root;
+use rrr_tests::{bin, bin_dir, report, run_bounded};
 
 /// The script's own bound is a few minutes of child timeouts; this one is the test's.
 const LIMIT: Duration = Duration::from_secs(600);

@@ -12,8 +12,8 @@ use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
 use rrr_lab::faults::{scenarios, Verdict};
-use rrr_lab::fixtures::repo_root;
-use rrr_lab::trio::{assert_bad_input, bin, bin_dir, report, run_bounded, run_cli};
+use rrr_tests::repo_root;
+use rrr_tests::{assert_bad_input, bin, bin_dir, report, run_bounded, run_cli};
 
 /// Per script run; the script bounds its children itself.
 const LIMIT: Duration = Duration::from_secs(300);

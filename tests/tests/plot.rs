@@ -96,7 +96,7 @@ fn synthesize_run(dir: &Path) {
 }
 
 fn lab() -> Command {
-    Command::new(rrr_lab::trio::bin("rrr-lab"))
+    Command::new(rrr_tests::bin("rrr-lab"))
 }
 
 /// Width and height from the PNG's IHDR chunk (bytes 16..24).
@@ -178,7 +178,7 @@ fn plot_writes_every_figure_without_system_fonts() {
     );
     assert!(lat.contains("1 missed") && lat.contains("latency [µs]") && lat.contains("1 in 100"));
     // The built-in font is the only one: the binary links no font library.
-    let bin = std::fs::read(rrr_lab::trio::bin("rrr-lab")).unwrap();
+    let bin = std::fs::read(rrr_tests::bin("rrr-lab")).unwrap();
     for lib in [&b"libfontconfig"[..], b"libfreetype"] {
         assert!(
             !bin.windows(lib.len()).any(|w| w == lib),

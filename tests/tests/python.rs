@@ -1,5 +1,5 @@
 //! The Python client (clients/python) through the official iceoryx2
-//! bindings, in the venv that scripts/test.sh creates at target/venv
+//! bindings, in the venv that scripts/test.sh creates in its cache (venv-iceoryx2-0.10.0)
 //! (`RRR_PYTHON` names another interpreter).
 //!
 //! The layout check keeps the ctypes mirror from drifting from msg.rs; the
@@ -14,22 +14,14 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use rrr_common::msg::{layouts, Layouts};
-use rrr_lab::fixtures::{default_config, repo_root};
-use rrr_lab::trio::{
+use rrr_tests::{
     assert_all_ok, assert_bad_input, bin, run_cli, serial, trajectory, Proc, Trio, LIMIT,
 };
+use rrr_tests::{default_config, repo_root};
 
 /// The venv's interpreter; fail, saying how to get it, when it is missing.
 fn python() -> PathBuf {
-    let p = std::env::var_os("RRR_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo_root().join("target/venv/bin/python"));
-    assert!(
-        p.exists(),
-        "{} is missing: scripts/test.sh creates it (a venv with iceoryx2==0.10.0 from PyPI); or set RRR_PYTHON",
-        p.display()
-    );
-    p
+    rrr_tests::cached_tool("RRR_PYTHON", "venv-iceoryx2-0.10.0/bin/python")
 }
 
 fn script(name: &str) -> String {
@@ -149,10 +141,7 @@ fn watch_py_records_every_sample_as_the_supervisor_does() {
         .spawn()
         .unwrap_or_else(|e| panic!("spawn {}: {e}", py.display()));
     let stderr = child.stderr.take().unwrap();
-    let mut watch = Proc {
-        name: "watch.py".into(),
-        child,
-    };
+    let mut watch = Proc::new("watch.py", child);
     let (tx, rx) = mpsc::channel();
     let reader = std::thread::spawn(move || {
         let mut all = String::new();

@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use rrr_common::report::Report;
 use rrr_common::rt::now_ns;
-use rrr_lab::trio::{assert_success, bin, ks, report, run_cli, serial, trajectory, Trio, LIMIT};
+use rrr_tests::{assert_success, bin, ks, report, run_cli, serial, trajectory, Trio, LIMIT};
 
 /// Every line ends in a newline and has the header's field count.
 fn assert_whole_rows(path: &Path) -> usize {
@@ -104,6 +104,12 @@ fn kill_supervisor_once(name: &str, after_ms: u64) -> Kill {
     assert!(
         gap_ms < 1000.0,
         "the record ends {gap_ms:.1} ms before the kill"
+    );
+    // No row of a sample not yet started (two samples of slack: the kill's
+    // time is read before the signal goes), none lost but the last second's.
+    assert!(
+        rows as u64 <= expected + 2 && rows as u64 + 1000 >= expected,
+        "{rows} rows recovered, {expected} samples started by the kill"
     );
 
     let mk = mcap_plant_ks(&dir.join("run.mcap"));
@@ -201,7 +207,7 @@ fn recover_rebuilds_the_report_of_a_complete_run_from_its_csvs() {
 
 #[test]
 fn a_file_size_limit_is_reported_counted_and_survived() {
-    use rrr_lab::trio::Proc;
+    use rrr_tests::Proc;
     use std::process::{Command, Stdio};
     let _g = serial();
     // Frequent flushes, so that some of them fit under the limit.
@@ -225,10 +231,7 @@ fn a_file_size_limit_is_reported_counted_and_survived() {
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
-    let mut supervisor = Proc {
-        name: "rrr-supervisor (ulimit -f 1024)".into(),
-        child: cmd.spawn().unwrap(),
-    };
+    let mut supervisor = Proc::new("rrr-supervisor (ulimit -f 1024)", cmd.spawn().unwrap());
     std::thread::sleep(Duration::from_millis(100));
     let mut controller = t.spawn("controller", &["--mode", "lockstep"]);
     let mut plant = t.spawn("plant", &["--mode", "lockstep"]);
@@ -298,7 +301,7 @@ fn cycles_run_forward_and_back_deterministically_through_the_trio() {
 fn soak_paths(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
     let out = std::env::temp_dir().join(format!("rrr-t{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let config = rrr_lab::fixtures::default_config_path();
+    let config = rrr_tests::default_config_path();
     let root = config.parent().unwrap().parent().unwrap();
     (out, root.join("scripts/soak.sh"))
 }
@@ -307,10 +310,10 @@ fn soak_paths(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
 fn soak_smoke_run_writes_a_typed_soak_json() {
     let _g = serial();
     let (out, soak_sh) = soak_paths("soak");
-    let res = rrr_lab::trio::run_bounded(
+    let res = rrr_tests::run_bounded(
         std::process::Command::new(&soak_sh)
             .args(["--minutes", "0.15", "--out", out.to_str().unwrap()])
-            .env("RRR_BIN_DIR", rrr_lab::trio::bin_dir()),
+            .env("RRR_BIN_DIR", rrr_tests::bin_dir()),
         "soak.sh",
         LIMIT,
     );
@@ -336,17 +339,17 @@ fn soak_smoke_run_writes_a_typed_soak_json() {
 fn a_sigtermed_soak_stops_its_children_cleanly() {
     let _g = serial();
     let (out, soak_sh) = soak_paths("soak-term");
-    let mut soak = rrr_lab::trio::Proc {
-        name: "soak.sh".into(),
-        child: std::process::Command::new(&soak_sh)
+    let mut soak = rrr_tests::Proc::new(
+        "soak.sh",
+        std::process::Command::new(&soak_sh)
             .args(["--minutes", "1", "--out", out.to_str().unwrap()])
-            .env("RRR_BIN_DIR", rrr_lab::trio::bin_dir())
+            .env("RRR_BIN_DIR", rrr_tests::bin_dir())
             .stdin(std::process::Stdio::null())
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap(),
-    };
+    );
     // Until the run records, then stop the soak (soak.sh execs rrr-lab).
     let csv = out.join("run/trajectory.csv");
     let t0 = std::time::Instant::now();

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use rrr_common::report::Report;
-use rrr_lab::trio::{report, serial, trajectory, Trio};
+use rrr_tests::{report, serial, trajectory, Trio};
 
 fn lockstep_run(t: &Trio) -> PathBuf {
     let _g = serial();

@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 
 use rrr_bridge::BridgeReport;
 use rrr_common::report::{PeerState, Report};
-use rrr_lab::fixtures::{default_config, repo_root};
-use rrr_lab::trio::{assert_success, bin_dir, run_bounded, serial, trajectory, LIMIT};
 use rrr_lab::{run, to_csv};
+use rrr_tests::{assert_success, bin_dir, run_bounded, serial, trajectory, LIMIT};
+use rrr_tests::{default_config, repo_root};
 
 /// `run-split.sh` with `args` into a fresh directory of its own.
 fn split(name: &str, args: &[&str]) -> (PathBuf, String) {
@@ -289,18 +289,14 @@ fn run_split_rejects_bad_flags_with_exit_2() {
 
 /// iceoryx2's own tool on the robot's side: the upstream
 /// `iox2-link-tunnel-zenoh` (installed by scripts/test.sh into
-/// target/iox2-tunnel) bridges the robot's services, rrr-bridge the
+/// its per-machine cache) bridges the robot's services, rrr-bridge the
 /// operator's; the two speak the same link-tunnel wire.
 #[test]
 fn the_upstream_iox2_tunnel_on_the_robot_side_interoperates_with_rrr_bridge() {
     let _g = serial();
-    let tunnel = std::env::var_os("IOX2_TUNNEL")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo_root().join("target/iox2-tunnel/bin/iox2-link-tunnel-zenoh"));
-    assert!(
-        tunnel.exists(),
-        "{} is missing: scripts/test.sh installs it (cargo install iceoryx2-integrations-zenoh-link-tunnel-cli --version 0.10.0 --root target/iox2-tunnel)",
-        tunnel.display()
+    let tunnel = rrr_tests::cached_tool(
+        "IOX2_TUNNEL",
+        "iox2-tunnel-0.10.0/bin/iox2-link-tunnel-zenoh",
     );
     let (out, _) = split_env(
         "upstream",

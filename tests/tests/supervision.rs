@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use rrr_lab::trio::{assert_all_ok, ks, report, serial, trajectory, Trio, LIMIT};
+use rrr_tests::{assert_all_ok, ks, report, serial, trajectory, Trio, LIMIT};
 
 /// Realtime trio with `policy`; SIGKILL to the supervisor 1.5 s in. The
 /// controller's line about the loss, and the k it names.

@@ -7,12 +7,12 @@ use std::time::Duration;
 
 use rrr_common::config::{ClockMode, ControlLaw};
 use rrr_common::report::PeerState;
-use rrr_lab::fixtures::default_config;
-use rrr_lab::trio::{
+use rrr_lab::{run, to_csv};
+use rrr_tests::default_config;
+use rrr_tests::{
     assert_all_ok, assert_bad_input, assert_latencies, assert_success, ks, report, run_bounded,
     serial, trajectory, Running, Trio, LIMIT, ORDER,
 };
-use rrr_lab::{run, to_csv};
 
 fn in_process_csv() -> String {
     to_csv(&run(&default_config()).unwrap())
@@ -65,6 +65,25 @@ fn assert_meets_the_paper(r: &rrr_common::report::Report, what: &str) {
             i + 1
         );
     }
+}
+
+/// The quick tier's trio (`scripts/test.sh --quick`): the three processes
+/// in lockstep are the in-process loop, bit for bit, and meet the paper.
+#[test]
+fn quick_lockstep_trio_is_the_in_process_loop_bit_for_bit() {
+    let _g = serial();
+    let t = Trio::new("quick", &[]);
+    let dir = t.run_ok("lockstep", "lockstep");
+    let r = report(&dir);
+    assert_eq!(r.run.samples, default_config().samples());
+    assert_eq!(r.run.mode, ClockMode::Lockstep);
+    assert_meets_the_paper(&r, "lockstep");
+    assert_eq!(r.faults.lost_telemetry, 0);
+    assert_eq!(r.faults.safe_stop, None);
+    assert!(
+        trajectory(&dir) == in_process_csv(),
+        "lockstep trio and in-process loop differ"
+    );
 }
 
 #[test]
@@ -328,8 +347,8 @@ fn calibrating_from_a_lockstep_pd_run_reproduces_the_default_mu() {
     assert_all_ok(&res, "lockstep pd run");
     assert_eq!(report(&dir).run.controller, ControlLaw::Pd);
     let calibrated = t.dir.join("calibrated.toml");
-    let st = rrr_lab::trio::run_cli(
-        rrr_lab::trio::bin("rrr-controller"),
+    let st = rrr_tests::run_cli(
+        rrr_tests::bin("rrr-controller"),
         &[
             "calibrate",
             "--run",

@@ -7,7 +7,7 @@
 #![forbid(unsafe_code)]
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use rrr_bench::lockstep::{LockstepBench, Side};
@@ -15,6 +15,7 @@ use rrr_bench::Args;
 use rrr_common::cli::Exit;
 use rrr_common::config::Config;
 use rrr_common::report::Report;
+use rrr_lab::launch::{Proc, Trio};
 
 const PROGRAM: &str = "rrr-bench-lockstep";
 const USAGE: &str = "\
@@ -114,48 +115,29 @@ fn main() {
     print!("{md}");
 }
 
-/// A child with its stderr in `log` (a pipe nobody drains could block it).
-fn spawn(bin: &Path, name: &str, args: &[&str], log: &Path) -> Result<(String, Child), String> {
-    let err = std::fs::File::create(log).map_err(|e| format!("{}: {e}", log.display()))?;
-    let child = Command::new(bin.join(name))
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(err)
-        .spawn()
-        .map_err(|e| format!("cannot start {name}: {e}"))?;
-    Ok((log.display().to_string(), child))
-}
-
 /// Wait for every child until `LIMIT` after `start`; kill them all on
-/// overrun or on a failure. Returns the time of the last exit.
-fn wait_all(children: &mut [(String, Child)], start: Instant) -> Result<Instant, String> {
+/// overrun or on a failure (dropping a `Proc` kills it). Returns the time
+/// of the last exit.
+fn wait_all(children: &mut [(PathBuf, Proc)], start: Instant) -> Result<Instant, String> {
     let mut done = vec![false; children.len()];
     loop {
-        let mut failed = None;
-        for (i, (name, c)) in children.iter_mut().enumerate() {
+        for (i, (log, p)) in children.iter_mut().enumerate() {
             if done[i] {
                 continue;
             }
-            if let Some(st) = c.try_wait().map_err(|e| format!("{name}: {e}"))? {
+            if let Some(st) = p.child.try_wait().map_err(|e| format!("{}: {e}", p.name))? {
                 done[i] = true;
                 if !st.success() {
-                    let err = std::fs::read_to_string(&*name).unwrap_or_default();
-                    failed = Some(format!("{name}: {st}: {}", err.trim()));
-                    break;
+                    let err = std::fs::read_to_string(&*log).unwrap_or_default();
+                    return Err(format!("{}: {st}: {}", log.display(), err.trim()));
                 }
             }
-        }
-        if let Some(e) = failed {
-            kill_all(children);
-            return Err(e);
         }
         let now = Instant::now();
         if done.iter().all(|d| *d) {
             return Ok(now);
         }
         if now - start > LIMIT {
-            kill_all(children);
             return Err(format!("the run did not end within {LIMIT:?}"));
         }
         // Short enough not to blur a 0.1 s run, long enough not to compete with it.
@@ -163,35 +145,36 @@ fn wait_all(children: &mut [(String, Child)], start: Instant) -> Result<Instant,
     }
 }
 
-fn kill_all(children: &mut [(String, Child)]) {
-    for (_, c) in children.iter_mut() {
-        let _ = c.kill();
-        let _ = c.wait();
-    }
-}
-
 fn time_trio(bin: &Path, config: &Path, prefix: &str, dir: &Path) -> Result<f64, String> {
-    let cfg = config.to_str().ok_or("--config: not UTF-8")?;
+    let mut trio = Trio::from_config(prefix, dir, config, &[])?;
+    trio.bin_dir = bin.to_path_buf();
     let d = dir.to_str().ok_or("--out: not UTF-8")?;
-    std::fs::create_dir_all(dir).map_err(|e| format!("{d}: {e}"))?;
-    let common = [
-        "run", "--config", cfg, "--mode", "lockstep", "--prefix", prefix,
-    ];
-    let mut sup_args = common.to_vec();
-    sup_args.extend(["--out", d]);
     let log = |n: &str| dir.join(format!("{n}.log"));
     let start = Instant::now();
-    let mut children = vec![spawn(bin, "rrr-supervisor", &sup_args, &log("supervisor"))?];
-    children.push(spawn(bin, "rrr-controller", &common, &log("controller"))?);
-    children.push(spawn(bin, "rrr-plant-sim", &common, &log("plant"))?);
+    let mut children = Vec::new();
+    for (role, extra) in [
+        ("supervisor", &["--mode", "lockstep", "--out", d][..]),
+        ("controller", &["--mode", "lockstep"]),
+        ("plant", &["--mode", "lockstep"]),
+    ] {
+        children.push((log(role), trio.spawn_logged(role, extra, &log(role))?));
+    }
     let end = wait_all(&mut children, start)?;
     Ok((end - start).as_secs_f64())
 }
 
 fn time_in_process(bin: &Path, config: &Path, log: &Path) -> Result<f64, String> {
-    let cfg = config.to_str().ok_or("--config: not UTF-8")?;
+    let err = std::fs::File::create(log).map_err(|e| format!("{}: {e}", log.display()))?;
     let start = Instant::now();
-    let mut children = vec![spawn(bin, "rrr-lab", &["run", "--config", cfg], log)?];
+    let child = Command::new(bin.join("rrr-lab"))
+        .args(["run", "--config"])
+        .arg(config)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(err)
+        .spawn()
+        .map_err(|e| format!("cannot start rrr-lab: {e}"))?;
+    let mut children = vec![(log.to_path_buf(), Proc::new("rrr-lab", child))];
     let end = wait_all(&mut children, start)?;
     Ok((end - start).as_secs_f64())
 }

@@ -8,8 +8,8 @@ use std::process::Command;
 use std::time::Duration;
 
 use rrr_bench::report::BenchReport;
-use rrr_lab::fixtures::repo_root as root;
-use rrr_lab::trio::{
+use rrr_tests::repo_root as root;
+use rrr_tests::{
     assert_hgrm, assert_latencies, assert_percentiles, bin, bin_dir, report, run_bounded, CLI_LIMIT,
 };
 
@@ -164,7 +164,7 @@ fn the_script_runs_end_to_end_and_bench_json_has_every_field() {
 }
 
 fn assert_bad_input(cmd: &mut Command, what: &str, want: &str) {
-    rrr_lab::trio::assert_bad_input(&run_bounded(cmd, what, CLI_LIMIT), what, want);
+    rrr_tests::assert_bad_input(&run_bounded(cmd, what, CLI_LIMIT), what, want);
 }
 
 #[test]
@@ -411,16 +411,16 @@ fn a_reply_taken_after_its_deadline_is_a_baseline_miss_as_in_the_plant() {
         "700",
     ];
     let exe = bin("rrr-bench-pingpong");
-    let mut pong = rrr_lab::trio::Proc {
-        name: "pong".into(),
-        child: Command::new(&exe)
+    let mut pong = rrr_tests::Proc::new(
+        "pong",
+        Command::new(&exe)
             .args(["--role", "pong"])
             .args(flags)
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
             .expect("spawn pong"),
-    };
+    );
     let ping = run_bounded(
         Command::new(&exe).args(["--role", "ping"]).args(flags),
         "ping",

@@ -1,36 +1,60 @@
-//! Driving the real binaries: each test gets its own iceoryx2 prefix and
+//! The test kit (dev-only): the launcher of `rrr_lab::launch` with the
+//! asserts of a test around it. Each test gets its own iceoryx2 prefix and
 //! output directory, and every child is bounded in time and killed when
 //! the test ends, passes or fails.
 
 use std::ffi::OsStr;
-use std::io::Read;
-use std::os::unix::process::CommandExt;
+use std::ops::Deref;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::process::{Command, ExitStatus, Output};
 use std::sync::{Mutex, MutexGuard};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use rrr_common::report::{Percentiles, Report, TimingReport};
+use rrr_common::Config;
+use rrr_lab::launch;
 
-use crate::fixtures::default_config_path;
+pub use rrr_common::lcg::Lcg;
+pub use rrr_lab::launch::{bin_dir, default_config_path, repo_root, Proc, ROLES as ORDER};
 
-/// `target/<profile>/`, where cargo put the binaries of this build.
-pub fn bin_dir() -> PathBuf {
-    let exe = std::env::current_exe().expect("current_exe");
-    let dir = exe.parent().expect("the executable's directory");
-    // Tests live in target/<profile>/deps, binaries one level up.
-    if dir.file_name().is_some_and(|n| n == "deps") {
-        dir.parent().unwrap_or(dir).to_path_buf()
-    } else {
-        dir.to_path_buf()
-    }
+/// `config/default.toml`, the paper's experiment.
+pub fn default_config() -> Config {
+    Config::load(&default_config_path()).expect("config/default.toml must load")
+}
+
+/// The per-machine cache that scripts/test.sh fills: `$RRR_CACHE`, else
+/// `$XDG_CACHE_HOME/rrr`, else `~/.cache/rrr`.
+pub fn tool_cache() -> PathBuf {
+    let var = |v: &str| {
+        std::env::var_os(v)
+            .filter(|s| !s.is_empty())
+            .map(PathBuf::from)
+    };
+    var("RRR_CACHE")
+        .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("rrr")))
+        .or_else(|| var("HOME").map(|d| d.join(".cache/rrr")))
+        .unwrap_or_else(|| repo_root().join("target/rrr-cache"))
+}
+
+/// A tool of the cache: `$env` if set, else `path` under `tool_cache()`;
+/// fail, saying how to get it, when it is missing.
+pub fn cached_tool(env: &str, path: &str) -> PathBuf {
+    let p = std::env::var_os(env)
+        .map(PathBuf::from)
+        .unwrap_or_else(|| tool_cache().join(path));
+    assert!(
+        p.exists(),
+        "{} is missing: scripts/test.sh installs it (scripts/tools.sh); or set {env}",
+        p.display()
+    );
+    p
 }
 
 pub fn bin(name: &str) -> PathBuf {
     let p = bin_dir().join(name);
     assert!(
         p.exists(),
-        "{} is not built: run `cargo test --release --workspace`",
+        "{} is not built: run `cargo build --release --workspace --all-targets`",
         p.display()
     );
     p
@@ -39,123 +63,32 @@ pub fn bin(name: &str) -> PathBuf {
 /// How long a trio test waits for each process of a run.
 pub const LIMIT: Duration = Duration::from_secs(60);
 
-/// The start order of most runs: the supervisor first, the plant (the clock) last.
-pub const ORDER: [&str; 3] = ["supervisor", "controller", "plant"];
-
-/// One trio run at a time in a test binary: realtime runs must not share
+/// One trio run at a time in the test binary: realtime runs must not share
 /// the two cores with each other or with lockstep runs.
 pub fn serial() -> MutexGuard<'static, ()> {
     static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
     ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// A child process that dies with its handle.
-pub struct Proc {
-    pub name: String,
-    pub child: Child,
-}
+/// One trio test: the launcher's trio, whose failures fail the test.
+pub struct Trio(launch::Trio);
 
-impl Proc {
-    /// Wait up to `limit`; kill on overrun and fail.
-    pub fn wait(&mut self, limit: Duration) -> ExitStatus {
-        let start = Instant::now();
-        loop {
-            if let Some(st) = self.child.try_wait().expect("try_wait") {
-                return st;
-            }
-            if start.elapsed() > limit {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-                panic!("{} did not exit within {limit:?}", self.name);
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        }
+impl Deref for Trio {
+    type Target = launch::Trio;
+    fn deref(&self) -> &launch::Trio {
+        &self.0
     }
-
-    pub fn signal(&self, sig: i32) {
-        rrr_common::rt::send_signal(self.child.id() as i32, sig);
-    }
-
-    pub fn stderr_text(&mut self) -> String {
-        let mut s = String::new();
-        if let Some(e) = self.child.stderr.as_mut() {
-            let _ = e.read_to_string(&mut s);
-        }
-        s
-    }
-
-    /// Wait up to `limit` (see `wait`): its name, exit and stderr.
-    pub fn finish(&mut self, limit: Duration) -> (String, ExitStatus, String) {
-        let st = self.wait(limit);
-        (self.name.clone(), st, self.stderr_text())
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
-}
-
-/// One trio test: a private prefix, config and output directory.
-pub struct Trio {
-    pub prefix: String,
-    pub dir: PathBuf,
-    pub config: PathBuf,
 }
 
 impl Trio {
     /// `edits` are (old line, new line) replacements on the default config.
     pub fn new(test: &str, edits: &[(&str, &str)]) -> Self {
-        let prefix = format!("rrr-t{}-{test}", std::process::id());
-        let dir = std::env::temp_dir().join(&prefix);
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let mut text = std::fs::read_to_string(default_config_path()).unwrap();
-        for (old, new) in edits {
-            assert!(text.contains(old), "config has no line {old:?}");
-            text = text.replacen(old, new, 1);
-        }
-        let config = dir.join("config.toml");
-        std::fs::write(&config, text).unwrap();
-        Self {
-            prefix,
-            dir,
-            config,
-        }
-    }
-
-    pub fn out(&self, run: &str) -> PathBuf {
-        self.dir.join(run)
-    }
-
-    /// `run` of `role` ("plant", "controller", "supervisor") on this
-    /// config and prefix, with extra flags.
-    pub fn command(&self, role: &str, extra: &[&str]) -> Command {
-        let mut cmd = Command::new(bin(exe_of(role)));
-        cmd.arg("run")
-            .arg("--config")
-            .arg(&self.config)
-            .arg("--prefix")
-            .arg(&self.prefix)
-            .args(extra);
-        cmd
+        Self(launch::Trio::new(test, edits).unwrap_or_else(|e| panic!("{e}")))
     }
 
     /// Start `role` ("plant", "controller", "supervisor") with extra flags.
     pub fn spawn(&self, role: &str, extra: &[&str]) -> Proc {
-        let exe = exe_of(role);
-        let mut cmd = self.command(role, extra);
-        cmd.stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped());
-        Proc {
-            name: exe.to_string(),
-            child: cmd.spawn().unwrap_or_else(|e| panic!("spawn {exe}: {e}")),
-        }
+        self.0.spawn(role, extra).unwrap_or_else(|e| panic!("{e}"))
     }
 
     /// Start the supervisor in `mode` writing into `out` (with
@@ -219,15 +152,6 @@ impl Trio {
     }
 }
 
-fn exe_of(role: &str) -> &'static str {
-    match role {
-        "plant" => "rrr-plant-sim",
-        "controller" => "rrr-controller",
-        "supervisor" => "rrr-supervisor",
-        other => panic!("unknown role {other}"),
-    }
-}
-
 /// The three processes of one run, as `Trio::start` started them.
 pub struct Running {
     pub supervisor: Proc,
@@ -274,10 +198,7 @@ pub fn trajectory(dir: &Path) -> String {
 
 /// The k column of a trajectory.csv.
 pub fn ks(csv: &str) -> Vec<u64> {
-    csv.lines()
-        .skip(1)
-        .map(|l| l.split(',').next().unwrap().parse().unwrap())
-        .collect()
+    rrr_lab::csv::k_column(csv)
 }
 
 /// {count, p50, p99, p999, max, mean}: samples in it, in order.
@@ -325,63 +246,14 @@ pub fn assert_hgrm(path: &Path) -> String {
 /// How long a one-shot command (a CLI call, not a run) may take.
 pub const CLI_LIMIT: Duration = Duration::from_secs(30);
 
-/// Grace between SIGTERM and SIGKILL of an overrunning command.
-const GRACE: Duration = Duration::from_secs(10);
-
-/// Run `cmd` (`what`) in its own process group, its pipes drained on
-/// threads so a chatty child cannot block. Past `limit`: SIGTERM to the
-/// group (a script's trap stops its children), SIGKILL after a grace, and fail.
+/// `cmd` (`what`) bounded by `limit` (`launch::run_bounded`); an overrun fails.
 pub fn run_bounded(cmd: &mut Command, what: &str, limit: Duration) -> Output {
-    let mut child = cmd
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .process_group(0)
-        .spawn()
-        .unwrap_or_else(|e| panic!("spawn {what}: {e}"));
-    let group = -(child.id() as i32);
-    let stdout = drain(child.stdout.take());
-    let stderr = drain(child.stderr.take());
-    let start = Instant::now();
-    let status = loop {
-        if let Some(st) = child.try_wait().expect("try_wait") {
-            break st;
-        }
-        if start.elapsed() > limit {
-            rrr_common::rt::send_signal(group, libc::SIGTERM);
-            let term = Instant::now();
-            while term.elapsed() < GRACE && matches!(child.try_wait(), Ok(None)) {
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            rrr_common::rt::send_signal(group, libc::SIGKILL);
-            let _ = child.wait();
-            panic!("{what} did not finish within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    };
-    Output {
-        status,
-        stdout: stdout.join().unwrap_or_default(),
-        stderr: stderr.join().unwrap_or_default(),
-    }
-}
-
-/// All of `pipe`, read on a thread.
-fn drain<R: Read + Send + 'static>(pipe: Option<R>) -> std::thread::JoinHandle<Vec<u8>> {
-    std::thread::spawn(move || {
-        let mut s = Vec::new();
-        if let Some(mut p) = pipe {
-            let _ = p.read_to_end(&mut s);
-        }
-        s
-    })
+    launch::run_bounded(cmd, what, limit).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// `exe` with `args`, bounded by `CLI_LIMIT`.
 pub fn run_cli(exe: impl AsRef<OsStr>, args: &[&str]) -> Output {
-    let exe = exe.as_ref();
-    let what = format!("{} {args:?}", Path::new(exe).display());
-    run_bounded(Command::new(exe).args(args), &what, CLI_LIMIT)
+    launch::run_cli_within(exe, args, CLI_LIMIT).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// `what` exited 0; else fail with its stderr.

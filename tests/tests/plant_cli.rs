@@ -4,11 +4,11 @@ use std::process::Output;
 
 use nalgebra::{Matrix3, Vector3};
 use rrr_common::{Config, Robot};
-use rrr_lab::fixtures::default_config_path;
-use rrr_lab::trio::{assert_bad_input, assert_exit_2, run_cli, success_json};
+use rrr_tests::default_config_path;
+use rrr_tests::{assert_bad_input, assert_exit_2, bin, run_cli, success_json};
 
 fn run(args: &[&str]) -> Output {
-    run_cli(env!("CARGO_BIN_EXE_rrr-plant-sim"), args)
+    run_cli(bin("rrr-plant-sim"), args)
 }
 
 /// `model --config <default> <extra>`: its JSON.

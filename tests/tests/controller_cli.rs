@@ -3,11 +3,11 @@
 use std::path::PathBuf;
 use std::process::Output;
 
-use rrr_lab::fixtures::default_config_path;
-use rrr_lab::trio::{assert_bad_input, assert_exit_2, run_cli, success_json};
+use rrr_tests::default_config_path;
+use rrr_tests::{assert_bad_input, assert_exit_2, bin, run_cli, success_json};
 
 fn run(args: &[&str]) -> Output {
-    run_cli(env!("CARGO_BIN_EXE_rrr-controller"), args)
+    run_cli(bin("rrr-controller"), args)
 }
 
 fn temp_config(name: &str, edit: impl Fn(String) -> String) -> PathBuf {
@@ -215,7 +215,7 @@ fn calibrate_takes_set_and_sets_sigma_by_condition_vi_for_the_edited_lambda() {
         "--out",
         out_cfg.to_str().unwrap(),
     ]);
-    rrr_lab::trio::assert_success(&out, "calibrate --set");
+    rrr_tests::assert_success(&out, "calibrate --set");
     let text = std::fs::read_to_string(&out_cfg).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
     assert!(
