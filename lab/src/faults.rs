@@ -47,8 +47,14 @@ pub struct Scenario {
 }
 
 impl Scenario {
-    fn kills_supervisor(&self) -> bool {
-        matches!(self.action, Action::Signal { role: "supervisor", signal, .. } if signal == libc::SIGKILL)
+    /// A run leaves a report unless its supervisor is SIGKILLed or the run
+    /// never starts (the controller refuses a foreign layout).
+    fn leaves_report(&self) -> bool {
+        match self.action {
+            Action::Signal { role, signal, .. } => role != "supervisor" || signal != libc::SIGKILL,
+            Action::WrongLayout => false,
+            Action::None | Action::Hang { .. } => true,
+        }
     }
 }
 
@@ -256,17 +262,17 @@ pub fn scenarios() -> Vec<Scenario> {
             mode: "lockstep",
             edits: &[("drop_samples_rate = 0.0", "drop_samples_rate = 0.2")],
             action: Action::None,
-            expected: "graceful degradation: bounded |e| < 0.05 or a safe stop before it",
+            expected: "graceful degradation: drops counted, |e| < 0.01 rad (a fifth of the safe stop's 0.05), no safe stop",
             check: |r| {
                 r.all_ok()?;
                 r.complete()?;
-                if r.faults().dropped_samples < r.samples / 10 {
-                    return Err("drops not counted".into());
+                NO_SAFE_STOP(r)?;
+                let d = r.faults().dropped_samples;
+                if d < r.samples / 10 || d > 3 * r.samples / 10 {
+                    return Err(format!("{d} drops counted"));
                 }
-                if r.max_e() > 0.05 && r.safe_stop().is_none() {
-                    return Err(format!("max|e| {:e} without a safe stop", r.max_e()));
-                }
-                Ok("bounded".into())
+                let e = r.max_e_within(0.01)?;
+                Ok(format!("bounded, max|e| {e:.2e} rad"))
             },
         },
         Scenario {
@@ -343,19 +349,24 @@ pub fn scenarios() -> Vec<Scenario> {
             mode: "lockstep",
             edits: &[("extra_delay = 0 ", "extra_delay = 8 "), ("extra_delay_at = 0 ", "extra_delay_at = 500 ")],
             action: Action::None,
-            expected: "bounded below 0.05 rad, or a safe stop",
+            expected: "the loop goes unstable: the supervisor's S^rs rule stops it within 200 samples, the controlled stop follows within 100",
             check: |r| {
                 r.all_ok()?;
-                match (r.max_e_within(0.05), r.safe_stop()) {
-                    (Ok(e), _) => Ok(format!("bounded, max|e| {e:.2e}")),
-                    // The controlled stop runs on the same delayed loop: on
-                    // the flexible plant it does not bring the error down.
-                    (Err(_), Some((k, _))) => Ok(format!(
-                        "safe stop at k {k}; max|e| {:.2e} while the delayed loop stops",
-                        r.max_e()
-                    )),
-                    (Err(e), None) => Err(e),
+                let (k, why) = r.safe_stop().ok_or("no safe stop")?;
+                if !(500..=700).contains(&k) || !why.contains("S^rs") {
+                    return Err(format!("safe stop at k {k}: {why}"));
                 }
+                match r.faults().controlled_stop_k {
+                    Some(c) if (k..=k + 100).contains(&c) => {}
+                    other => return Err(format!("controlled stop at k {other:?}, safe stop at {k}")),
+                }
+                // The controlled stop runs on the same delayed loop: on the
+                // flexible plant it does not bring the error down (issue 32).
+                let e = r.max_e();
+                if e.is_nan() {
+                    return Err("max|e| is NaN".into());
+                }
+                Ok(format!("S^rs stop at k {k}; max|e| {e:.2e} while the delayed loop stops"))
             },
         },
         Scenario {
@@ -657,11 +668,10 @@ fn inject(s: &Scenario, tag: &str, out: &std::path::Path, sets: &[String]) -> Re
         let st = p.wait(LIMIT);
         exits.push((p.name.clone(), st.code(), p.stderr_text()));
     }
-    // A scenario that SIGKILLs the supervisor leaves no report; any other
-    // must, or its checks would judge a report of zeros.
+    // Without a report where one is due, the checks would judge zeros.
     let report = match Report::read(&dir) {
         Ok(r) => r,
-        Err(_) if s.kills_supervisor() => Report::default(),
+        Err(_) if !s.leaves_report() => Report::default(),
         Err(e) => return Err(format!("no report: {e}")),
     };
     let rows = std::fs::read_to_string(dir.join("trajectory.csv"))
@@ -857,6 +867,7 @@ pub fn main(which: &str, out: &std::path::Path, jobs: Option<&str>) -> CmdResult
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rrr_common::report::SafeStop;
 
     #[test]
     fn jobs_are_an_integer_from_1_to_64() {
@@ -893,5 +904,123 @@ mod tests {
             panic!("an unknown name was accepted");
         };
         assert!(e.msg.contains("'nope'"), "{e:?}");
+    }
+
+    /// The check of scenario `name`.
+    fn check_of(name: &str) -> fn(&Run) -> Result<String, String> {
+        scenarios()
+            .into_iter()
+            .find(|s| s.name == name)
+            .unwrap()
+            .check
+    }
+
+    /// A whole lockstep run of `n` samples with `report`: every process exited 0.
+    fn run_with(n: u64, report: Report) -> Run {
+        Run {
+            report,
+            rows: (0..n).collect(),
+            samples: n,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_nan_error_fails_every_bound() {
+        let mut report = Report::default();
+        report.tracking.max_abs_error_rad = [1e-4, f64::NAN, 1e-4];
+        let r = run_with(10, report);
+        assert!(r.max_e().is_nan());
+        assert!(r.max_e_within(1.0).is_err());
+        assert!(r.errors_within([1.0; 3]).is_err());
+    }
+
+    #[test]
+    fn only_a_killed_supervisor_or_a_refused_start_may_leave_no_report() {
+        let none: Vec<&str> = scenarios()
+            .into_iter()
+            .filter(|s| !s.leaves_report())
+            .map(|s| s.name)
+            .collect();
+        assert_eq!(none, ["kill-supervisor", "wrong-layout"]);
+    }
+
+    #[test]
+    fn a_diverging_loop_fails_the_degradation_check_even_without_a_stop() {
+        let check = check_of("drop-samples-20pct");
+        let mut report = Report::default();
+        report.faults.dropped_samples = 900;
+        report.tracking.max_abs_error_rad = [4e-3, 1e-3, 1e-3];
+        assert!(check(&run_with(4501, report.clone())).is_ok());
+        // Below the supervisor's 0.05 rad, so no stop would hide it.
+        report.tracking.max_abs_error_rad[0] = 0.04;
+        assert!(check(&run_with(4501, report.clone())).is_err());
+        report.tracking.max_abs_error_rad[0] = 4e-3;
+        report.faults.safe_stop = Some(SafeStop::default());
+        assert!(check(&run_with(4501, report)).is_err());
+    }
+
+    #[test]
+    fn the_delayed_loop_must_be_stopped_by_its_srs_rule_and_then_stop() {
+        let check = check_of("delay-plus-8");
+        let stop = |k, reason: &str| {
+            let mut report = Report::default();
+            report.faults.safe_stop = Some(SafeStop {
+                k,
+                reason: reason.into(),
+                joint: Some(0),
+            });
+            report.faults.controlled_stop_k = Some(k + 39);
+            report
+        };
+        let srs = "s outside S^rs for more than 50 consecutive samples";
+        assert!(check(&run_with(4501, stop(648, srs))).is_ok());
+        assert!(check(&run_with(4501, stop(648, "|e| above 0.05 rad"))).is_err());
+        assert!(check(&run_with(4501, stop(900, srs))).is_err());
+        let mut late = stop(648, srs);
+        late.faults.controlled_stop_k = None;
+        assert!(check(&run_with(4501, late)).is_err());
+        assert!(check(&run_with(4501, Report::default())).is_err());
+    }
+
+    /// A trajectory in which the plant holds τ at every stalled sample of
+    /// `plan`, and where `broken` is, applies another torque.
+    fn stall_run(cfg: &rrr_common::Config, n: u64, mark_miss: bool, broken: Option<u64>) -> Run {
+        let plan = rrr_common::faults::FaultPlan::new(cfg);
+        let mut csv = String::from("k,deadline_miss,tau_applied_1,tau_applied_2,tau_applied_3\n");
+        let mut tau = 0.0;
+        for k in 0..n {
+            let stalled = k > 0 && plan.stall_ns(k).is_some();
+            if !stalled || broken == Some(k) {
+                tau += 1.0;
+            }
+            let miss = u8::from(stalled && mark_miss);
+            csv.push_str(&format!("{k},{miss},{tau},{tau},{tau}\n"));
+        }
+        let mut report = Report::default();
+        report.timing.late_commands = n;
+        Run {
+            trajectory: Some(Table::parse(&csv, "trajectory.csv").unwrap()),
+            config: Some(cfg.clone()),
+            ..run_with(n, report)
+        }
+    }
+
+    #[test]
+    fn the_stall_check_fails_where_the_plant_did_not_hold_tau() {
+        let check = check_of("controller-stall");
+        let mut cfg = rrr_common::Config::load(&crate::launch::default_config_path()).unwrap();
+        (cfg.faults.stall, cfg.faults.stall_fraction) = (700e-6, 0.03);
+        let n = 2000;
+        assert!(check(&stall_run(&cfg, n, true, None)).is_ok());
+        let plan = rrr_common::faults::FaultPlan::new(&cfg);
+        let first = (1..n).find(|&k| plan.stall_ns(k).is_some()).unwrap();
+        let e = check(&stall_run(&cfg, n, true, Some(first))).unwrap_err();
+        assert!(e.contains("did not hold"), "{e}");
+        let e = check(&stall_run(&cfg, n, false, None)).unwrap_err();
+        assert!(e.contains("not a deadline miss"), "{e}");
+        // No stall injected: nothing to show.
+        cfg.faults.stall = 0.0;
+        assert!(check(&stall_run(&cfg, n, true, None)).is_err());
     }
 }

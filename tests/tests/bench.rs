@@ -15,6 +15,7 @@ use rrr_tests::{
 
 #[test]
 fn the_script_runs_end_to_end_and_bench_json_has_every_field() {
+    let _g = rrr_tests::serial();
     for b in [
         "rrr-bench-pingpong",
         "rrr-bench-timer",
@@ -309,6 +310,7 @@ fn bad_flags_exit_2_with_one_line_naming_the_flag() {
 
 #[test]
 fn bench_lockstep_times_trio_and_in_process_runs() {
+    let _g = rrr_tests::serial();
     for b in [
         "rrr-bench-lockstep",
         "rrr-plant-sim",
@@ -392,6 +394,7 @@ fn bench_lockstep_times_trio_and_in_process_runs() {
 /// ping, kept off the core, finds each one waiting when its wait ends.
 #[test]
 fn a_reply_taken_after_its_deadline_is_a_baseline_miss_as_in_the_plant() {
+    let _g = rrr_tests::serial();
     use std::process::Stdio;
     let prefix = format!("rrr-bench-late{}", std::process::id());
     let flags = [

@@ -1,15 +1,12 @@
 //! One test per fault scenario, through the real binaries (lockstep where
-//! timing does not matter, realtime where it does). One at a time: the
-//! realtime ones must not share the cores with another run.
-
-use std::sync::Mutex;
+//! timing does not matter, realtime where it does). One at a time, with
+//! every other trio of the suite (`serial`): the realtime ones must not
+//! share the cores with another run.
 
 use rrr_lab::faults::{run_scenario, scenarios, table};
 
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
 fn check(name: &str) {
-    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = rrr_tests::serial();
     let all = scenarios();
     let s = all
         .iter()

@@ -59,6 +59,7 @@ fn row<'a>(report: &'a str, key: &str) -> Vec<&'a str> {
 
 #[test]
 fn quick_reproduction_writes_every_figure_and_a_measured_report() {
+    let _g = rrr_tests::serial();
     let out = std::env::temp_dir().join(format!("rrr-paper-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let res = run_script(&["--quick", "--out", out.to_str().unwrap()]);

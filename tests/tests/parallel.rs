@@ -4,24 +4,19 @@
 //! byte for byte; lockstep fault scenarios by verdict (pass and outcome),
 //! realtime ones by pass: a host stall can add a detection to their outcome
 //! with any number of jobs.
-//! The two long tests take turns: their realtime runs must not share the cores.
+//! The two long tests take turns with every trio of the suite (`serial`):
+//! their realtime runs must not share the cores.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
 use rrr_lab::faults::{scenarios, Verdict};
 use rrr_tests::repo_root;
-use rrr_tests::{assert_bad_input, bin, bin_dir, report, run_bounded, run_cli};
+use rrr_tests::{assert_bad_input, bin, bin_dir, report, run_bounded, run_cli, serial};
 
 /// Per script run; the script bounds its children itself.
 const LIMIT: Duration = Duration::from_secs(300);
-
-fn one_at_a_time() -> MutexGuard<'static, ()> {
-    static LOCK: Mutex<()> = Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 /// A fresh directory of this test process.
 fn scratch(name: &str) -> PathBuf {
@@ -98,7 +93,7 @@ fn reproduce_with(jobs: &str, out: &Path) {
 
 #[test]
 fn the_sweep_with_two_jobs_is_the_sweep_with_one() {
-    let _g = one_at_a_time();
+    let _g = serial();
     let (one, two) = (scratch("paper-1"), scratch("paper-2"));
     reproduce_with("1", &one);
     reproduce_with("2", &two);
@@ -168,7 +163,7 @@ fn campaign(jobs: &str, out: &Path) -> Vec<Verdict> {
 
 #[test]
 fn fault_verdicts_with_two_jobs_are_those_with_one() {
-    let _g = one_at_a_time();
+    let _g = serial();
     let (one, two) = (scratch("faults-1"), scratch("faults-2"));
     let a = campaign("1", &one);
     let b = campaign("2", &two);
