@@ -31,6 +31,9 @@ mkdir -p "$CACHE" || die "cannot create the cache $CACHE"
 export RUSTC_WORKSPACE_WRAPPER=${RUSTC_WORKSPACE_WRAPPER:-$(command -v clippy-driver)} \
     CLIPPY_ARGS=-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__
 [[ -x "$RUSTC_WORKSPACE_WRAPPER" ]] || die "clippy-driver is missing (rustup component add clippy)"
+# phase NAME: how long the phase that just ended took (the CI log's budget).
+phase() { echo "$PROGRAM: $1: $((SECONDS - T0)) s" >&2; T0=$SECONDS; }
+T0=$SECONDS
 cargo fmt --all -- --check || die "formatting differs from cargo fmt (run cargo fmt --all)"
 
 if [[ $QUICK == 1 ]]; then
@@ -43,5 +46,8 @@ scripts/tools.sh "$CACHE" & TOOLS=$!
 # All targets: the criterion benches compile too
 # (running them is a benchmark, not a test), with the features of one build.
 cargo build --profile ci --workspace --all-targets || die "the workspace, its tests or its benches do not build (or clippy warns)"
+phase "build (clippy included)"
 wait "$TOOLS" || die "installing the tests' tools failed (see $CACHE/tools.log)"
+phase "the tools, after the build"
 cargo test --profile ci --workspace --no-fail-fast || die "cargo test failed"
+phase "tests"
