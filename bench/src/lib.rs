@@ -150,23 +150,13 @@ pub fn check_writable(program: &str, flag: &str, path: &Path) {
 
 /// Now as `YYYY-MM-DDTHH:MM:SS+0000` (UTC), for the reports' `date`.
 pub fn utc_now() -> String {
-    utc_stamp(
-        std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs()),
-    )
+    utc_stamp(std::time::SystemTime::now())
 }
 
-/// Seconds since the epoch as `YYYY-MM-DDTHH:MM:SS+0000` (UTC).
-fn utc_stamp(secs: u64) -> String {
-    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
-    let (y, m, d) = rrr_common::clock::civil_from_days(days);
-    format!(
-        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}+0000",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60
-    )
+/// `t` as `YYYY-MM-DDTHH:MM:SS+0000` (UTC).
+fn utc_stamp(t: std::time::SystemTime) -> String {
+    let s = rrr_common::clock::utc_rfc3339(t);
+    format!("{}+0000", &s[..19])
 }
 
 #[cfg(test)]
@@ -204,9 +194,10 @@ mod tests {
 
     #[test]
     fn utc_stamps_are_civil_dates() {
-        assert_eq!(utc_stamp(0), "1970-01-01T00:00:00+0000");
-        assert_eq!(utc_stamp(1_709_164_800 + 3_723), "2024-02-29T01:02:03+0000");
-        assert_eq!(utc_stamp(951_868_799), "2000-02-29T23:59:59+0000");
+        let at = |s: u64| utc_stamp(std::time::UNIX_EPOCH + std::time::Duration::from_secs(s));
+        assert_eq!(at(0), "1970-01-01T00:00:00+0000");
+        assert_eq!(at(1_709_164_800 + 3_723), "2024-02-29T01:02:03+0000");
+        assert_eq!(at(951_868_799), "2000-02-29T23:59:59+0000");
     }
 
     #[test]

@@ -4,49 +4,20 @@
 use std::path::Path;
 
 use rrr_common::cli::edit_config_text;
+use rrr_common::csv::Table;
 use rrr_common::Config;
 
 use crate::calibrate;
 
 /// v̄ per sample from a `trajectory.csv`.
 pub fn read_vbar(path: &Path) -> Result<Vec<[f64; 3]>, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines
-        .next()
-        .ok_or_else(|| format!("{} is empty", path.display()))?
-        .split(',')
+    let t = Table::read(path)?;
+    let v = t.joints("v_bar")?;
+    // A sample the controller never answered has NaN columns: skip it.
+    let out: Vec<[f64; 3]> = (0..t.rows())
+        .map(|n| [v[0][n], v[1][n], v[2][n]])
+        .filter(|v| v.iter().all(|x| x.is_finite()))
         .collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| *h == name)
-            .ok_or_else(|| format!("{}: no column {name}", path.display()))
-    };
-    let idx = [col("v_bar_1")?, col("v_bar_2")?, col("v_bar_3")?];
-    let mut out = Vec::new();
-    for (n, line) in lines.enumerate() {
-        let f: Vec<&str> = line.split(',').collect();
-        let mut v = [0.0f64; 3];
-        for i in 0..3 {
-            let s = f
-                .get(idx[i])
-                .ok_or_else(|| format!("{} line {}: too few columns", path.display(), n + 2))?;
-            v[i] = s.parse().map_err(|_| {
-                format!(
-                    "{} line {}: v_bar_{} = {s:?} is not a number",
-                    path.display(),
-                    n + 2,
-                    i + 1
-                )
-            })?;
-        }
-        // A sample the controller never answered has NaN columns: skip it.
-        if v.iter().all(|x| x.is_finite()) {
-            out.push(v);
-        }
-    }
     if out.is_empty() {
         return Err(format!("{} holds no samples with v_bar", path.display()));
     }

@@ -168,13 +168,19 @@ impl Trio {
         let text = std::fs::read_to_string(config)
             .map_err(|e| format!("cannot read {}: {e}", config.display()))?;
         let text = edit_config_text(&text, sets)?;
-        Self::in_dir(prefix.to_string(), dir.to_path_buf(), &text)
+        Self::from_text(prefix, dir, &text)
+    }
+
+    /// A trio with prefix `prefix` in `dir`, on the config `config_text`.
+    pub fn from_text(prefix: &str, dir: &Path, config_text: &str) -> Result<Self, String> {
+        Self::in_dir(prefix.to_string(), dir.to_path_buf(), config_text)
     }
 
     fn in_dir(prefix: String, dir: PathBuf, config_text: &str) -> Result<Self, String> {
         std::fs::create_dir_all(&dir)
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-        let config = dir.join("config.toml");
+        // Not config.toml: a supervisor writing into `dir` puts its own there.
+        let config = dir.join("trio.toml");
         std::fs::write(&config, config_text)
             .map_err(|e| format!("cannot write {}: {e}", config.display()))?;
         Ok(Self {
@@ -223,6 +229,55 @@ impl Trio {
         cmd.stdout(file.try_clone().map_err(|e| e.to_string())?)
             .stderr(file);
         start(role, cmd)
+    }
+}
+
+impl Trio {
+    /// The trio's run into `out` as a user starts it: the supervisor first
+    /// (it records from k = 0), the controller, then the plant, with this
+    /// process's stdout and stderr, each bounded by `limit` (then killed),
+    /// a SIGINT or SIGTERM to this process passed on as SIGTERM. Err names
+    /// each process that failed.
+    pub fn run_to_end(&self, out: &Path, limit: Duration) -> Result<(), String> {
+        let d = out.to_str().ok_or("--out: not UTF-8")?;
+        rrr_common::rt::install_termination_handler();
+        let mut procs = Vec::new();
+        for (role, extra) in [
+            ("supervisor", &["--out", d][..]),
+            ("controller", &[]),
+            ("plant", &[]),
+        ] {
+            procs.push(start(role, self.command(role, extra))?);
+        }
+        let t0 = Instant::now();
+        let mut exits: [Option<ExitStatus>; 3] = [None; 3];
+        let mut passed_on = false;
+        while exits.iter().any(Option::is_none) && t0.elapsed() <= limit {
+            for (p, e) in procs.iter_mut().zip(exits.iter_mut()) {
+                if e.is_none() {
+                    *e = p.child.try_wait().ok().flatten();
+                }
+            }
+            if !passed_on && rrr_common::rt::termination_signal().is_some() {
+                procs.iter().for_each(|p| p.signal(libc::SIGTERM));
+                passed_on = true;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let failed: Vec<String> = procs
+            .iter()
+            .zip(exits)
+            .rev()
+            .filter_map(|(p, e)| match e {
+                Some(st) if st.success() => None,
+                Some(st) => Some(format!("{} failed ({st})", p.name)),
+                None => Some(format!("{} did not end within {limit:?}", p.name)),
+            })
+            .collect();
+        match failed.is_empty() {
+            true => Ok(()),
+            false => Err(failed.join("; ")),
+        }
     }
 }
 

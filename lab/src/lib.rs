@@ -10,7 +10,7 @@
 #![forbid(unsafe_code)]
 
 pub mod closed_loop;
-pub mod csv;
+pub use rrr_common::csv;
 pub mod draw;
 pub mod faults;
 pub mod launch;

@@ -109,6 +109,15 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// The trio (supervisor, controller, plant) on one config until the run
+    /// ends: report.json, trajectory.csv, timing.csv and the figures in --out
+    /// (scripts/run-trio.sh). Each process is bounded by $RRR_TRIO_TIMEOUT s (120).
+    Trio {
+        #[command(flatten)]
+        overrides: Overrides,
+        #[arg(long, default_value = "results/run")]
+        out: PathBuf,
+    },
     /// Inject named faults into the real trio and judge the response; writes faults.json.
     Faults {
         /// A scenario name, several separated by commas, `all` or `list`.
@@ -145,6 +154,7 @@ fn main() -> ExitCode {
             jobs,
         } => faults::main(&scenario, &out, jobs.as_deref()),
         Cmd::Recover { run } => recover(&run),
+        Cmd::Trio { overrides, out } => trio(&overrides, &out),
         Cmd::Urdf { config, out } => urdf(&config, out),
         Cmd::Soak {
             minutes,
@@ -166,6 +176,46 @@ fn run(overrides: &Overrides, csv: Option<PathBuf>) -> CmdResult {
     }
     println!("{}", serde_json::to_string_pretty(&s).unwrap_or_default());
     Ok(())
+}
+
+fn trio(overrides: &Overrides, out: &std::path::Path) -> CmdResult {
+    use rrr_common::cli::Failure;
+    let (text, cfg) = overrides.load_text().or_bad_input()?;
+    let limit = match std::env::var("RRR_TRIO_TIMEOUT") {
+        Ok(s) => s.parse::<u64>().ok().filter(|&s| s > 0).ok_or_else(|| {
+            Failure::bad_input(format!(
+                "RRR_TRIO_TIMEOUT={s}: must be a whole number of seconds > 0"
+            ))
+        })?,
+        Err(_) => 120,
+    };
+    std::fs::create_dir_all(out)
+        .map_err(|e| Failure::bad_input(format!("--out {}: {e}", out.display())))?;
+    let scratch = std::env::temp_dir().join(format!("rrr-trio-{}", std::process::id()));
+    let trio =
+        rrr_lab::launch::Trio::from_text(&cfg.services.prefix, &scratch, &text).or_runtime()?;
+    let ran = trio.run_to_end(out, std::time::Duration::from_secs(limit));
+    let _ = std::fs::remove_dir_all(&scratch);
+    let mut failed: Vec<String> = ran.err().into_iter().collect();
+    if !out.join("report.json").is_file() {
+        failed.push(format!("no report in {}", out.display()));
+    }
+    if out.join("trajectory.csv").is_file() {
+        match rrr_lab::plot::plot_run(out) {
+            Ok(_) => println!(
+                "figures: {}/{{reference,errors,torques,sliding,latency}}.png",
+                out.display()
+            ),
+            Err(e) => failed.push(format!("plotting failed: {e}")),
+        }
+    }
+    match failed.is_empty() {
+        true => Ok(()),
+        false => Err(Failure::runtime(format!(
+            "the run failed: {}",
+            failed.join("; ")
+        ))),
+    }
 }
 
 fn soak(

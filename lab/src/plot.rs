@@ -5,10 +5,10 @@
 //! `ab_glyph` backend), so no system font is needed.
 
 use std::path::{Path, PathBuf};
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::time::SystemTime;
 
 use plotters::style::RGBColor;
-use rrr_common::clock::civil_from_days;
+use rrr_common::clock::utc_rfc3339;
 use rrr_common::config::ReferenceConfig;
 use rrr_common::{Config, Reference};
 
@@ -234,14 +234,8 @@ impl Run {
 
 /// "YYYY-MM-DD HH:MM UTC".
 fn utc_stamp(t: SystemTime) -> String {
-    let secs = t.duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs());
-    let (y, m, d) = civil_from_days((secs / 86_400) as i64);
-    let rem = secs % 86_400;
-    format!(
-        "{y:04}-{m:02}-{d:02} {:02}:{:02} UTC",
-        rem / 3600,
-        rem % 3600 / 60
-    )
+    let s = utc_rfc3339(t);
+    format!("{} {} UTC", &s[..10], &s[11..16])
 }
 
 // ---------------------------------------------------------------- panels
@@ -618,7 +612,7 @@ mod tests {
     #[test]
     fn dates() {
         assert_eq!(
-            utc_stamp(UNIX_EPOCH + std::time::Duration::from_secs(86_400 + 3_723)),
+            utc_stamp(std::time::UNIX_EPOCH + std::time::Duration::from_secs(86_400 + 3_723)),
             "1970-01-02 01:02 UTC"
         );
     }

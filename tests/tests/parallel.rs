@@ -180,6 +180,11 @@ fn fault_verdicts_with_two_jobs_are_those_with_one() {
         let lockstep = all
             .iter()
             .any(|s| s.name == x.scenario && s.mode == "lockstep");
+        // A lockstep verdict is deterministic: it must pass, or two campaigns
+        // that fail alike would agree.
+        if lockstep {
+            assert!(x.pass && y.pass, "{}: {x:?}\n{y:?}", x.scenario);
+        }
         let what = |v: &Verdict| (v.pass, lockstep.then(|| v.outcome.clone()));
         assert_eq!(
             what(x),

@@ -500,3 +500,44 @@ fn a_paused_peer_is_looked_up_off_the_loop_thread() {
         );
     }
 }
+
+/// `scripts/run-trio.sh`, the user's door into `rrr-lab trio`: a lockstep
+/// run leaves the report, the CSVs and the figures, its trajectory the
+/// in-process loop's; a bad flag or config is one line and exit 2.
+#[test]
+fn run_trio_sh_runs_the_trio_and_draws_it() {
+    let _g = serial();
+    let out = std::env::temp_dir().join(format!("rrr-run-trio-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let prefix = format!("rrr-t{}-door", std::process::id());
+    let script = rrr_tests::repo_root().join("scripts/run-trio.sh");
+    let run = |args: &[&str]| {
+        run_bounded(
+            std::process::Command::new("bash")
+                .arg(&script)
+                .args(args)
+                .env("RRR_BIN_DIR", rrr_tests::bin_dir()),
+            "run-trio.sh",
+            LIMIT,
+        )
+    };
+    let o = out.to_str().unwrap();
+    let res = run(&["--mode", "lockstep", "--prefix", &prefix, "--out", o]);
+    assert_success(&res, "run-trio.sh --mode lockstep");
+    assert!(String::from_utf8_lossy(&res.stdout).contains("figures: "));
+    let r = report(&out);
+    assert_eq!(r.run.mode, ClockMode::Lockstep);
+    assert!(r.run.complete(), "{:?}", r.run);
+    assert!(trajectory(&out) == in_process_csv());
+    for f in ["timing.csv", "reference.png", "errors.png", "sliding.png"] {
+        assert!(out.join(f).is_file(), "no {f}");
+    }
+    for (args, want) in [
+        (vec!["--mode", "fast", "--out", o], "--mode"),
+        (vec!["--set", "timing.ts=-1", "--out", o], "timing.ts"),
+        (vec!["--config", "/nonexistent.toml"], "/nonexistent.toml"),
+    ] {
+        assert_bad_input(&run(&args), &format!("run-trio.sh {args:?}"), want);
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}

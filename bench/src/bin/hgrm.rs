@@ -8,6 +8,7 @@ use std::path::PathBuf;
 
 use rrr_bench::{histogram, record, write_hgrm, Args};
 use rrr_common::cli::Exit;
+use rrr_common::csv::Table;
 use rrr_common::report::Percentiles;
 
 const PROGRAM: &str = "rrr-bench-hgrm";
@@ -22,41 +23,31 @@ fn main() {
     let csv = PathBuf::from(a.required("--csv"));
     let column = a.required("--column").to_string();
     let out = PathBuf::from(a.required("--out"));
-    let text = std::fs::read_to_string(&csv).unwrap_or_else(|e| {
+    let table = Table::read(&csv)
+        .unwrap_or_else(|e| Exit::BadInput.exit(PROGRAM, format!("--csv {}: {e}", csv.display())));
+    let values = table.col(&column).unwrap_or_else(|_| {
         Exit::BadInput.exit(
             PROGRAM,
-            format!("--csv {}: cannot read: {e}", csv.display()),
+            format!("--column {column}: not in the header of {}", csv.display()),
         )
     });
-    let mut lines = text.lines();
-    let header = lines.next().unwrap_or_default();
-    let Some(col) = header.split(',').position(|h| h.trim() == column) else {
-        Exit::BadInput.exit(
-            PROGRAM,
-            format!(
-                "--column {column}: not in the header of {} ({header})",
-                csv.display()
-            ),
-        )
-    };
     let mut h = histogram();
     let mut skipped = 0u64;
-    for (i, line) in lines.enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let field = line.split(',').nth(col).unwrap_or("").trim();
-        match field.parse::<i64>() {
-            Ok(v) if v < 0 => skipped += 1,
-            Ok(v) => record(&mut h, v),
-            Err(_) => Exit::BadInput.exit(
+    for (i, &v) in values.iter().enumerate() {
+        if !v.is_finite() || v.fract() != 0.0 {
+            Exit::BadInput.exit(
                 PROGRAM,
                 format!(
-                    "--csv {} line {}: column {column} = '{field}' is not an integer",
+                    "--csv {} row {}: column {column} = {v} is not an integer",
                     csv.display(),
-                    i + 2
+                    i + 1
                 ),
-            ),
+            )
+        }
+        if v < 0.0 {
+            skipped += 1;
+        } else {
+            record(&mut h, v as i64);
         }
     }
     if let Err(e) = write_hgrm(&out, &h) {
