@@ -4,9 +4,9 @@
 //! the test ends, passes or fails.
 
 use std::ffi::OsStr;
-use std::ops::Deref;
+use std::ops::{Deref, DerefMut};
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitStatus, Output};
+use std::process::{Child, Command, ExitStatus, Output};
 use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
@@ -15,7 +15,7 @@ use rrr_common::Config;
 use rrr_lab::launch;
 
 pub use rrr_common::lcg::Lcg;
-pub use rrr_lab::launch::{bin_dir, default_config_path, repo_root, Proc, ROLES as ORDER};
+pub use rrr_lab::launch::{bin_dir, default_config_path, repo_root, ROLES as ORDER};
 
 /// `config/default.toml`, the paper's experiment.
 pub fn default_config() -> Config {
@@ -70,6 +70,46 @@ pub fn serial() -> MutexGuard<'static, ()> {
     ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// A child of a test: the launcher's `Proc` (killed when dropped), whose
+/// overrun fails the test.
+pub struct Proc(launch::Proc);
+
+impl Deref for Proc {
+    type Target = launch::Proc;
+    fn deref(&self) -> &launch::Proc {
+        &self.0
+    }
+}
+
+impl DerefMut for Proc {
+    fn deref_mut(&mut self) -> &mut launch::Proc {
+        &mut self.0
+    }
+}
+
+impl Proc {
+    pub fn new(name: &str, child: Child) -> Self {
+        Self(launch::Proc::new(name, child))
+    }
+
+    /// Its exit within `limit`; on overrun it is killed and the test fails.
+    pub fn wait(&mut self, limit: Duration) -> ExitStatus {
+        let st = self.0.wait(limit);
+        assert!(
+            !self.0.timed_out(),
+            "{} did not exit within {limit:?}",
+            self.0.name
+        );
+        st
+    }
+
+    /// Wait up to `limit` (see `wait`): its name, exit and stderr.
+    pub fn finish(&mut self, limit: Duration) -> (String, ExitStatus, String) {
+        let st = self.wait(limit);
+        (self.0.name.clone(), st, self.0.stderr_text())
+    }
+}
+
 /// One trio test: the launcher's trio, whose failures fail the test.
 pub struct Trio(launch::Trio);
 
@@ -88,7 +128,7 @@ impl Trio {
 
     /// Start `role` ("plant", "controller", "supervisor") with extra flags.
     pub fn spawn(&self, role: &str, extra: &[&str]) -> Proc {
-        self.0.spawn(role, extra).unwrap_or_else(|e| panic!("{e}"))
+        Proc(self.0.spawn(role, extra).unwrap_or_else(|e| panic!("{e}")))
     }
 
     /// Start the supervisor in `mode` writing into `out` (with
@@ -306,6 +346,13 @@ mod tests {
             "sleep 30",
             Duration::from_millis(200),
         );
+    }
+
+    #[test]
+    #[should_panic(expected = "sleep did not exit within")]
+    fn an_overrunning_child_fails_the_test() {
+        let child = Command::new("sleep").arg("30").spawn().unwrap();
+        Proc::new("sleep", child).wait(Duration::from_millis(100));
     }
 
     #[test]
