@@ -78,7 +78,8 @@ impl ObserverDesign {
             let change = (&next - &pm).norm() / next.norm().max(f64::MIN_POSITIVE);
             pm = next;
             iterations += 1;
-            if change < 1e-15 || iterations >= max_iter {
+            // A NaN change never shrinks: the iteration overflowed.
+            if change < 1e-15 || change.is_nan() || iterations >= max_iter {
                 break;
             }
         }
@@ -93,17 +94,20 @@ impl ObserverDesign {
         for j in 0..n {
             ikc[(j, 0)] -= gain[j];
         }
-        let closed = &ikc * &e;
-        let spectral_radius = closed
-            .complex_eigenvalues()
-            .iter()
-            .map(|z| z.norm())
-            .fold(0.0, f64::max);
         if !dare_residual.is_finite() || dare_residual > 1e-9 {
             return Err(format!(
                 "observer DARE did not converge (relative residual {dare_residual:.3e} after {iterations} iterations)"
             ));
         }
+        // Bounded: nalgebra's `complex_eigenvalues` iterates without limit,
+        // and never returns on a matrix it cannot reduce.
+        let closed = &ikc * &e;
+        let spectral_radius = nalgebra::linalg::Schur::try_new(closed, f64::EPSILON, 10_000)
+            .ok_or("observer error dynamics: the eigenvalues did not converge")?
+            .complex_eigenvalues()
+            .iter()
+            .map(|z| z.norm())
+            .fold(0.0, f64::max);
         Ok(Self {
             p,
             ts,

@@ -231,3 +231,16 @@ fn calibrate_takes_set_and_sets_sigma_by_condition_vi_for_the_edited_lambda() {
         assert_eq!(d.sigma[i], 1.01 * (0.5 * 0.001 * 50.0 + 1.0) * d.mu[i]);
     }
 }
+
+/// An observer variance the DARE overflows on: a one-line refusal, not a
+/// start-up that never ends (nalgebra's unbounded eigenvalue iteration once
+/// spun forever on it, found by the config fuzz test).
+#[test]
+fn an_overflowing_observer_design_is_refused_not_hung() {
+    let cfg = default_config_path();
+    for z in ["1e300", "1e200"] {
+        let set = format!("observer.zeta_var={z}");
+        let out = run(&["gains", "--config", cfg.to_str().unwrap(), "--set", &set]);
+        assert_bad_input(&out, &format!("gains --set {set}"), "observer");
+    }
+}
