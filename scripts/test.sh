@@ -19,7 +19,7 @@ case "${1:-}" in
     -h|--help) sed -n '2,9p' "$0"; exit 0 ;;
     *) die_usage "unknown argument '$1' (see --help)" ;;
 esac
-export RRR_CACHE=${RRR_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/rrr}
+export RRR_CACHE=${RRR_CACHE:-${XDG_CACHE_HOME:-${HOME:-/tmp}/.cache}/rrr}
 CACHE=$RRR_CACHE
 export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-$CACHE/target}
 # The suite's profile (Cargo.toml); every script a test runs takes its binaries.
