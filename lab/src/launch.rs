@@ -154,7 +154,7 @@ impl Trio {
             text = text.replacen(old, new, 1);
         }
         let _ = std::fs::remove_dir_all(&dir);
-        Self::in_dir(prefix, dir, &text)
+        Self::from_text(&prefix, &dir, &text)
     }
 
     /// A trio with prefix `prefix` in `dir`, on `config` with `sets`
@@ -173,19 +173,15 @@ impl Trio {
 
     /// A trio with prefix `prefix` in `dir`, on the config `config_text`.
     pub fn from_text(prefix: &str, dir: &Path, config_text: &str) -> Result<Self, String> {
-        Self::in_dir(prefix.to_string(), dir.to_path_buf(), config_text)
-    }
-
-    fn in_dir(prefix: String, dir: PathBuf, config_text: &str) -> Result<Self, String> {
-        std::fs::create_dir_all(&dir)
+        std::fs::create_dir_all(dir)
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
         // Not config.toml: a supervisor writing into `dir` puts its own there.
         let config = dir.join("trio.toml");
         std::fs::write(&config, config_text)
             .map_err(|e| format!("cannot write {}: {e}", config.display()))?;
         Ok(Self {
-            prefix,
-            dir,
+            prefix: prefix.to_string(),
+            dir: dir.to_path_buf(),
             config,
             bin_dir: bin_dir(),
             sets: Vec::new(),
@@ -230,9 +226,7 @@ impl Trio {
             .stderr(file);
         start(role, cmd)
     }
-}
 
-impl Trio {
     /// The trio's run into `out` as a user starts it: the supervisor first
     /// (it records from k = 0), the controller, then the plant, with this
     /// process's stdout and stderr, each bounded by `limit` (then killed),
