@@ -6,8 +6,8 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use rrr_common::report::{Percentiles, Report};
 use rrr_common::rt::RtStatus;
+use rrr_common::run_report::{Percentiles, Report};
 use serde::{Deserialize, Serialize};
 
 /// `rrr-bench-pingpong --role ping`'s output.

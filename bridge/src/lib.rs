@@ -118,7 +118,7 @@ pub struct BridgeReport {
     pub wakes: u64,
     /// Time from taking a sample off iceoryx2 to handing it to zenoh,
     /// impairment included \[ns\] (out only).
-    pub hold_ns: rrr_common::report::Percentiles,
+    pub hold_ns: rrr_common::run_report::Percentiles,
     /// Every frame that reached this side on any tunnel channel, by the
     /// prefix's service it belongs to: the audit that encoder and torque
     /// never cross, whatever bridge stands on the other side.
@@ -312,8 +312,8 @@ mod hdr {
         pub fn record(&mut self, ns: u64) {
             rrr_common::hgrm::record(&mut self.0, ns as i64);
         }
-        pub fn percentiles(&self) -> rrr_common::report::Percentiles {
-            rrr_common::report::Percentiles::of(&self.0)
+        pub fn percentiles(&self) -> rrr_common::run_report::Percentiles {
+            rrr_common::run_report::Percentiles::of(&self.0)
         }
     }
 }
@@ -347,6 +347,41 @@ struct Forwarders {
     hold: hdr::Hist,
 }
 
+/// The in-process iceoryx2 event through which the carrier signals arrivals:
+/// its node (kept alive by the bridge), the bridge's listener and the
+/// carrier's notifier.
+type WakeEvent = (
+    Node<local_threadsafe::Service>,
+    Listener<local_threadsafe::Service>,
+    Notifier<local_threadsafe::Service>,
+);
+
+fn wake_event(names: &Names) -> Result<WakeEvent, String> {
+    let wake_node = NodeBuilder::new()
+        .config(transport::iox2_config())
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<local_threadsafe::Service>()
+        .map_err(|e| format!("cannot create the wake node: {e:?}"))?;
+    let wake_name: ServiceName = format!("{}/bridge/wake", names.prefix)
+        .as_str()
+        .try_into()
+        .map_err(|e| format!("wake service name: {e:?}"))?;
+    let wake_service = wake_node
+        .service_builder(&wake_name)
+        .event()
+        .open_or_create()
+        .map_err(|e| format!("cannot create the wake service: {e:?}"))?;
+    let remote_wake = wake_service
+        .listener_builder()
+        .create()
+        .map_err(|e| format!("cannot create the wake listener: {e:?}"))?;
+    let wake_notifier = wake_service
+        .notifier_builder()
+        .create()
+        .map_err(|e| format!("cannot create the wake notifier: {e:?}"))?;
+    Ok((wake_node, remote_wake, wake_notifier))
+}
+
 /// Everything `Bridge::start` needs.
 pub struct BridgeArgs {
     pub side: Side,
@@ -374,29 +409,7 @@ impl Bridge {
         let mut carrier = ZenohCarrier::open(session)
             .map_err(|e| format!("cannot start the link-tunnel carrier: {e}"))?;
 
-        // The carrier signals arrivals through an in-process iceoryx2 event.
-        let wake_node = NodeBuilder::new()
-            .config(transport::iox2_config())
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<local_threadsafe::Service>()
-            .map_err(|e| format!("cannot create the wake node: {e:?}"))?;
-        let wake_name: ServiceName = format!("{}/bridge/wake", names.prefix)
-            .as_str()
-            .try_into()
-            .map_err(|e| format!("wake service name: {e:?}"))?;
-        let wake_service = wake_node
-            .service_builder(&wake_name)
-            .event()
-            .open_or_create()
-            .map_err(|e| format!("cannot create the wake service: {e:?}"))?;
-        let remote_wake = wake_service
-            .listener_builder()
-            .create()
-            .map_err(|e| format!("cannot create the wake listener: {e:?}"))?;
-        let wake_notifier = wake_service
-            .notifier_builder()
-            .create()
-            .map_err(|e| format!("cannot create the wake notifier: {e:?}"))?;
+        let (wake_node, remote_wake, wake_notifier) = wake_event(&names)?;
         iceoryx2_link_backend::Reactive::attach(&mut carrier, WakeHandle::new(wake_notifier));
 
         let mut channel =

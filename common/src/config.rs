@@ -464,24 +464,26 @@ fn finite3(v: &[f64; 3], field: &str) -> Result<(), ConfigError> {
     Ok(())
 }
 
+/// A finite x > 0.
+fn positive(x: f64, field: impl Into<String>) -> Result<(), ConfigError> {
+    check(x.is_finite() && x > 0.0, field, "must be > 0")
+}
+
+/// A finite x >= 0.
+fn nonneg(x: f64, field: impl Into<String>) -> Result<(), ConfigError> {
+    check(x.is_finite() && x >= 0.0, field, "must be >= 0")
+}
+
 fn positive3(v: &[f64; 3], field: &str) -> Result<(), ConfigError> {
     for (i, x) in v.iter().enumerate() {
-        check(
-            x.is_finite() && *x > 0.0,
-            format!("{field}[{i}]"),
-            "must be > 0",
-        )?;
+        positive(*x, format!("{field}[{i}]"))?;
     }
     Ok(())
 }
 
 fn nonneg3(v: &[f64; 3], field: &str) -> Result<(), ConfigError> {
     for (i, x) in v.iter().enumerate() {
-        check(
-            x.is_finite() && *x >= 0.0,
-            format!("{field}[{i}]"),
-            "must be >= 0",
-        )?;
+        nonneg(*x, format!("{field}[{i}]"))?;
     }
     Ok(())
 }
@@ -567,6 +569,17 @@ impl Config {
 
     /// Every rule a runnable experiment obeys.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        self.validate_runtime()?;
+        self.validate_robot()?;
+        self.validate_plant()?;
+        self.validate_reference()?;
+        self.validate_controller()?;
+        self.validate_safety()?;
+        Ok(())
+    }
+
+    /// Timing, services and the real-time layout.
+    fn validate_runtime(&self) -> Result<(), ConfigError> {
         let ts = self.timing.ts;
         check(ts.is_finite() && ts > 0.0, "timing.ts", "= Ts must be > 0")?;
         let t = &self.timing;
@@ -575,16 +588,8 @@ impl Config {
             "timing.command_deadline",
             "must be > 0 and < Ts (the plant integrates after it)",
         )?;
-        check(
-            t.peer_timeout.is_finite() && t.peer_timeout > 0.0,
-            "timing.peer_timeout",
-            "must be > 0",
-        )?;
-        check(
-            t.supervisor_wait.is_finite() && t.supervisor_wait >= 0.0,
-            "timing.supervisor_wait",
-            "must be >= 0",
-        )?;
+        positive(t.peer_timeout, "timing.peer_timeout")?;
+        nonneg(t.supervisor_wait, "timing.supervisor_wait")?;
         let sv = &self.services;
         check(
             !sv.prefix.is_empty()
@@ -621,25 +626,21 @@ impl Config {
                 "must be 0 (normal scheduling) or 1..=99",
             )?;
         }
+        Ok(())
+    }
 
+    /// Table I: the links, the motors' limits and friction (eq. 2).
+    fn validate_robot(&self) -> Result<(), ConfigError> {
         let r = &self.robot;
         finite3(&r.dh_alpha, "robot.dh_alpha")?;
         finite3(&r.dh_a, "robot.dh_a")?;
         finite3(&r.dh_d, "robot.dh_d")?;
-        check(
-            r.gravity.is_finite() && r.gravity >= 0.0,
-            "robot.gravity",
-            "must be >= 0",
-        )?;
+        nonneg(r.gravity, "robot.gravity")?;
         nonneg3(&r.rotor_inertia, "robot.rotor_inertia")?;
         positive3(&r.torque_limit, "robot.torque_limit")?;
         for (i, l) in r.link.iter().enumerate() {
             let f = format!("robot.link[{i}]");
-            check(
-                l.mass.is_finite() && l.mass > 0.0,
-                format!("{f}.mass"),
-                "must be > 0",
-            )?;
+            positive(l.mass, format!("{f}.mass"))?;
             finite3(&l.com, &format!("{f}.com"))?;
             let [ixx, iyy, izz, ixy, ixz, iyz] = l.inertia;
             let m = nalgebra::Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
@@ -663,7 +664,12 @@ impl Config {
             "robot.friction.sgn_eps",
             "must be >= 0 (0 = exact sign)",
         )?;
+        Ok(())
+    }
 
+    /// The simulated plant: integration, encoder, delay p and the flexible joints.
+    fn validate_plant(&self) -> Result<(), ConfigError> {
+        let ts = self.timing.ts;
         let p = &self.plant;
         check(
             p.substeps >= 1 && p.substeps <= 10_000,
@@ -675,11 +681,7 @@ impl Config {
             "plant.min_substeps",
             "must be in 1..=plant.substeps",
         )?;
-        check(
-            p.friction_scale.is_finite() && p.friction_scale >= 0.0,
-            "plant.friction_scale",
-            "must be >= 0",
-        )?;
+        nonneg(p.friction_scale, "plant.friction_scale")?;
         check(
             p.delay_samples <= MAX_DELAY,
             "plant.delay_samples",
@@ -690,11 +692,7 @@ impl Config {
             "plant.encoder.counts_per_rev",
             "must be >= 1",
         )?;
-        check(
-            p.encoder.noise_std.is_finite() && p.encoder.noise_std >= 0.0,
-            "plant.encoder.noise_std",
-            "must be >= 0",
-        )?;
+        nonneg(p.encoder.noise_std, "plant.encoder.noise_std")?;
         nonneg3(&p.motor.cogging_amplitude, "plant.motor.cogging_amplitude")?;
         nonneg3(&p.motor.cogging_periods, "plant.motor.cogging_periods")?;
         check(
@@ -709,21 +707,9 @@ impl Config {
                 f("after_link"),
                 "must be 0 (base), 1 or 2",
             )?;
-            check(
-                j.stiffness.is_finite() && j.stiffness > 0.0,
-                f("stiffness"),
-                "must be > 0",
-            )?;
-            check(
-                j.damping.is_finite() && j.damping >= 0.0,
-                f("damping"),
-                "must be >= 0",
-            )?;
-            check(
-                j.inertia.is_finite() && j.inertia > 0.0,
-                f("inertia"),
-                "must be > 0",
-            )?;
+            positive(j.stiffness, f("stiffness"))?;
+            nonneg(j.damping, f("damping"))?;
+            positive(j.inertia, f("inertia"))?;
             // √(k/J) bounds the joint's modes from above: RK4 needs ωh well
             // inside its stability limit of about 2.8.
             // The longest sub-step counts: plant.min_substeps'.
@@ -735,35 +721,24 @@ impl Config {
             )?;
         }
         self.check_friction_stiffness()?;
+        Ok(())
+    }
 
+    /// The reference motion and its excitation (the identification of Fig. 3).
+    fn validate_reference(&self) -> Result<(), ConfigError> {
+        let ts = self.timing.ts;
         let rf = &self.reference;
         finite3(&rf.start, "reference.start")?;
         finite3(&rf.distance, "reference.distance")?;
-        check(
-            rf.duration.is_finite() && rf.duration > 0.0,
-            "reference.duration",
-            "must be > 0",
-        )?;
-        check(
-            rf.dwell_before.is_finite() && rf.dwell_before >= 0.0,
-            "reference.dwell_before",
-            "must be >= 0",
-        )?;
-        check(
-            rf.dwell_after.is_finite() && rf.dwell_after >= 0.0,
-            "reference.dwell_after",
-            "must be >= 0",
-        )?;
+        positive(rf.duration, "reference.duration")?;
+        nonneg(rf.dwell_before, "reference.dwell_before")?;
+        nonneg(rf.dwell_after, "reference.dwell_after")?;
         check(
             rf.cycles <= 1_000_000,
             "reference.cycles",
             "must be <= 1000000",
         )?;
-        check(
-            rf.excitation_rms.is_finite() && rf.excitation_rms >= 0.0,
-            "reference.excitation_rms",
-            "must be >= 0",
-        )?;
+        nonneg(rf.excitation_rms, "reference.excitation_rms")?;
         check(
             rf.excitation_min_hz.is_finite()
                 && rf.excitation_min_hz > 0.0
@@ -777,7 +752,12 @@ impl Config {
             "reference.excitation_max_hz",
             "must stay below the Nyquist frequency 1/(2Ts), with at most 10^4 lines",
         )?;
+        Ok(())
+    }
 
+    /// The control laws: DSMC (eq. 15-19, 23) and PD (eq. 24), and calibration.
+    fn validate_controller(&self) -> Result<(), ConfigError> {
+        let ts = self.timing.ts;
         let d = &self.controller.dsmc;
         for i in 0..3 {
             let (lp, ld) = (d.lambda_p[i], d.lambda_d[i]);
@@ -817,17 +797,18 @@ impl Config {
         finite3(&pd.kappa_p, "controller.pd.kappa_p")?;
         finite3(&pd.kappa_d, "controller.pd.kappa_d")?;
         let c = &self.controller.calibration;
-        check(
-            c.margin.is_finite() && c.margin > 0.0,
-            "controller.calibration.margin",
-            "must be > 0",
-        )?;
+        positive(c.margin, "controller.calibration.margin")?;
         check(
             c.sigma_factor.is_finite() && c.sigma_factor > 1.0,
             "controller.calibration.sigma_factor",
             "must be > 1 (condition vi needs sigma strictly above the bound)",
         )?;
+        Ok(())
+    }
 
+    /// The stop rules, the recording, the faults and the observer (eq. 12-13).
+    fn validate_safety(&self) -> Result<(), ConfigError> {
+        let ts = self.timing.ts;
         let sf = &self.safety;
         check(
             sf.watchdog_misses >= 1,
@@ -835,36 +816,20 @@ impl Config {
             "must be >= 1",
         )?;
         nonneg3(&sf.brake_damping, "safety.brake_damping")?;
-        check(
-            sf.stop_deceleration.is_finite() && sf.stop_deceleration > 0.0,
-            "safety.stop_deceleration",
-            "must be > 0",
-        )?;
-        check(
-            sf.controller_silence.is_finite() && sf.controller_silence > 0.0,
-            "safety.controller_silence",
-            "must be > 0",
-        )?;
+        positive(sf.stop_deceleration, "safety.stop_deceleration")?;
+        positive(sf.controller_silence, "safety.controller_silence")?;
         check(
             sf.srs_exit_samples >= 1,
             "safety.srs_exit_samples",
             "must be >= 1",
         )?;
-        check(
-            sf.max_error.is_finite() && sf.max_error > 0.0,
-            "safety.max_error",
-            "must be > 0",
-        )?;
+        positive(sf.max_error, "safety.max_error")?;
         check(
             sf.miss_window.is_finite() && sf.miss_window >= ts,
             "safety.miss_window",
             "must be >= Ts",
         )?;
-        check(
-            sf.saturation_time.is_finite() && sf.saturation_time > 0.0,
-            "safety.saturation_time",
-            "must be > 0",
-        )?;
+        positive(sf.saturation_time, "safety.saturation_time")?;
         check(
             sf.supervisor_silence.is_finite() && sf.supervisor_silence >= 2.0 * ts,
             "safety.supervisor_silence",
@@ -889,11 +854,7 @@ impl Config {
             "observer.p",
             &format!("must be <= {MAX_DELAY}"),
         )?;
-        check(
-            o.zeta_var.is_finite() && o.zeta_var > 0.0,
-            "observer.zeta_var",
-            "must be > 0",
-        )?;
+        positive(o.zeta_var, "observer.zeta_var")?;
         Ok(())
     }
 

@@ -19,13 +19,13 @@ pub mod faults;
 pub mod hgrm;
 pub mod lcg;
 pub mod msg;
-pub mod record;
 pub mod reference;
-pub mod report;
 pub mod robot;
 #[allow(unsafe_code)]
 pub mod rt;
+pub mod run_report;
 pub mod sidecar;
+pub mod trajectory_csv;
 #[allow(unsafe_code)]
 pub mod transport;
 pub mod urdf;

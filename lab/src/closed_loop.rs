@@ -5,8 +5,8 @@
 use rrr_common::clock::SimClock;
 use rrr_common::config::ControlLaw;
 use rrr_common::msg::FLAG_DEADLINE_MISS;
-use rrr_common::record::{self, TrajectoryRow};
-use rrr_common::report::TrackingReport;
+use rrr_common::run_report::TrackingReport;
+use rrr_common::trajectory_csv::{self, TrajectoryRow};
 use rrr_common::{Config, Reference};
 use rrr_controller::calibrate;
 use rrr_controller::Controller;
@@ -252,9 +252,9 @@ pub fn beta_sweep(cfg: &Config, betas: &[f64]) -> Result<Vec<BetaPoint>, String>
     Ok(points)
 }
 
-/// The run as `trajectory.csv` (the format of [`rrr_common::record`]).
+/// The run as `trajectory.csv` (the format of [`rrr_common::trajectory_csv`]).
 pub fn to_csv(run: &[TrajectoryRow]) -> String {
-    let mut out = record::header();
+    let mut out = trajectory_csv::header();
     for x in run {
         x.write_csv(&mut out);
     }
@@ -294,7 +294,7 @@ mod tests {
         assert_at_most(
             "max|e|",
             &s.tracking.max_abs_error_rad,
-            rrr_common::report::PAPER_ERROR_BOUND_RAD,
+            rrr_common::run_report::PAPER_ERROR_BOUND_RAD,
         );
         for i in 0..3 {
             assert!(
@@ -324,7 +324,7 @@ mod tests {
         for i in 0..3 {
             let end = last.q[i] - cfg.reference.start[i] - 2.0 * std::f64::consts::PI;
             assert!(
-                end.abs() < rrr_common::report::PAPER_ERROR_BOUND_RAD[i],
+                end.abs() < rrr_common::run_report::PAPER_ERROR_BOUND_RAD[i],
                 "joint {}: {end:e}",
                 i + 1
             );
@@ -426,7 +426,7 @@ mod tests {
             }
         }
         // Degraded but stable, by the fault campaign's rule.
-        let bound = [rrr_common::report::DEGRADED_ERROR_BOUND_RAD; 3];
+        let bound = [rrr_common::run_report::DEGRADED_ERROR_BOUND_RAD; 3];
         assert_at_most("5 % lost samples: max|e|", &max_e, bound);
     }
 
@@ -438,7 +438,7 @@ mod tests {
         let at = |b: f64| points.iter().find(|p| p.beta == b).unwrap();
         assert!(at(5.0).stable && at(5.0).bounded);
         assert!(at(5.0).inside_fraction.iter().all(|f| *f == 1.0));
-        let bound = rrr_common::report::PAPER_ERROR_BOUND_RAD;
+        let bound = rrr_common::run_report::PAPER_ERROR_BOUND_RAD;
         assert!((0..3).all(|i| at(5.0).max_abs_error_rad[i] <= bound[i]));
         // At β = 10^4 the equivalent PD gains (κp ≈ 1.7e6) shake the flexible modes.
         assert!(!at(1e4).stable);

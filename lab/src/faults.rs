@@ -9,7 +9,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 use rrr_common::cli::{CmdResult, Failure};
-use rrr_common::report::{FaultsReport, PeerState, Report};
+use rrr_common::run_report::{FaultsReport, PeerState, Report};
 use serde::{Deserialize, Serialize};
 
 use crate::csv::{k_column, Table};
@@ -252,7 +252,7 @@ pub fn scenarios() -> Vec<Scenario> {
                 if d == 0 || d > r.samples / 50 {
                     return Err(format!("{d} drops counted"));
                 }
-                r.errors_within(rrr_common::report::PAPER_ERROR_BOUND_RAD)?;
+                r.errors_within(rrr_common::run_report::PAPER_ERROR_BOUND_RAD)?;
                 Ok(format!("{d} prediction-only steps"))
             },
         },
@@ -339,7 +339,7 @@ pub fn scenarios() -> Vec<Scenario> {
                         return Err(format!("safe stop: {why}"));
                     }
                 }
-                let e = r.max_e_within(rrr_common::report::DEGRADED_ERROR_BOUND_RAD)?;
+                let e = r.max_e_within(rrr_common::run_report::DEGRADED_ERROR_BOUND_RAD)?;
                 Ok(format!("stable, max|e| {e:.2e} rad"))
             },
         },
@@ -867,7 +867,7 @@ pub fn main(which: &str, out: &std::path::Path, jobs: Option<&str>) -> CmdResult
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rrr_common::report::SafeStop;
+    use rrr_common::run_report::SafeStop;
 
     #[test]
     fn jobs_are_an_integer_from_1_to_64() {

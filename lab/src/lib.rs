@@ -11,15 +11,15 @@
 
 pub mod closed_loop;
 pub use rrr_common::csv;
-pub mod draw;
+pub mod chart;
 pub mod faults;
 pub mod launch;
 pub mod loop_analysis;
 pub mod msg_layout;
 pub mod paper;
-pub mod plot;
 pub mod recover;
+pub mod run_figures;
 pub mod soak;
-pub mod spectrum;
+pub mod welch;
 
 pub use closed_loop::*;

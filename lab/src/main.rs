@@ -142,9 +142,11 @@ fn main() -> ExitCode {
             frf,
             json,
         } => loop_analysis(config, beta_sweep, frf, json),
-        Cmd::Plot { run } => rrr_lab::plot::plot_run(&run).or_bad_input().map(|files| {
-            files.iter().for_each(|f| println!("{}", f.display()));
-        }),
+        Cmd::Plot { run } => rrr_lab::run_figures::plot_run(&run)
+            .or_bad_input()
+            .map(|files| {
+                files.iter().for_each(|f| println!("{}", f.display()));
+            }),
         Cmd::Paper { cmd } => rrr_lab::paper::main(cmd),
         Cmd::Config(c) => config_command(&c),
         Cmd::MsgLayout { json } => rrr_lab::msg_layout::main(json),
@@ -201,7 +203,7 @@ fn trio(overrides: &Overrides, out: &std::path::Path) -> CmdResult {
         failed.push(format!("no report in {}", out.display()));
     }
     if out.join("trajectory.csv").is_file() {
-        match rrr_lab::plot::plot_run(out) {
+        match rrr_lab::run_figures::plot_run(out) {
             Ok(_) => println!(
                 "figures: {}/{{reference,errors,torques,sliding,latency}}.png",
                 out.display()

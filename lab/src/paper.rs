@@ -24,15 +24,15 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::csv::Table;
-use crate::spectrum::{peak_of, Peak};
+use crate::welch::{peak_of, Peak};
 use plotters::prelude::SeriesLabelPosition;
 use realfft::num_complex::Complex64 as C64;
 use rrr_common::config::ReferenceConfig;
-use rrr_common::report::Report;
+use rrr_common::run_report::Report;
 use rrr_common::{Config, Reference};
 use serde_json::{json, Value};
 
-use crate::draw::{self, Layout, Line, Panel, BLUE, GREEN, GREY, JOINT, ORANGE, PURPLE, RED};
+use crate::chart::{self, Layout, Line, Panel, BLUE, GREEN, GREY, JOINT, ORANGE, PURPLE, RED};
 use spectral::{Detrend, ObserverPd, Spectra, Window};
 
 /// An FRF line is used where the coherence from the excitation r to u, or
@@ -362,7 +362,7 @@ pub fn fig1(out: &Path, gains: Option<&Path>, ts: f64) -> Result<Vec<PathBuf>, S
         2,
     ));
     bottom.legend = Some(SeriesLabelPosition::UpperLeft);
-    draw::figure(
+    chart::figure(
         &png,
         (1100, 1300),
         &format!(
@@ -831,7 +831,7 @@ pub fn frf(
     coh.lines.push(Line::new("r → q̄", pts(&coh_rq), ORANGE, 1));
     coh.lines
         .push(Line::new("u → q̄ (of H1)", pts(&coh_uq), GREY, 1).dashed());
-    draw::figure(
+    chart::figure(
         &paths[3],
         (1200, 1300),
         &format!(
@@ -901,7 +901,7 @@ pub fn frf(
     );
     sp.lines
         .push(Line::new("0 dB", vec![(f[0], 0.0), (f_max, 0.0)], RED, 1));
-    draw::figure(
+    chart::figure(
         &paths[4],
         (1200, 700),
         &format!(
@@ -1105,7 +1105,7 @@ pub fn sweep(runs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, String> {
             .lines
             .push(Line::new(label, vec![(b, 0.0), (b, 1.0)], GREY, 2));
     }
-    draw::figure(
+    chart::figure(
         &paths[2],
         (1100, 900),
         &format!(

@@ -12,7 +12,7 @@ use std::path::Path;
 use rrr_common::msg::{
     ControlSignals, ControllerTelemetry, PlantTelemetry, FLAG_DEADLINE_MISS, FLAG_MEASURED,
 };
-use rrr_common::report::{PeerState, ProcessReport, Report};
+use rrr_common::run_report::{PeerState, ProcessReport, Report};
 use rrr_common::Config;
 use rrr_supervisor::Monitor;
 

@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use rrr_common::report::{ProcessRss, Report, SoakReport};
+use rrr_common::run_report::{ProcessRss, Report, SoakReport};
 use rrr_common::Config;
 
 use crate::launch::{exe_of, Proc, Trio};

@@ -14,11 +14,11 @@ pub mod recorder;
 use hdrhistogram::Histogram;
 use rrr_common::config::{ClockMode, ControlLaw, SafetyConfig};
 use rrr_common::msg::*;
-use rrr_common::record::TrajectoryRow;
-use rrr_common::report::{
+use rrr_common::run_report::{
     FaultsReport, JointSliding, ObserverReport, Percentiles, ProcessReport, Processes, Report,
     RunInfo, SafeStop, SlidingReport, TimingReport, TrackingReport,
 };
+use rrr_common::trajectory_csv::TrajectoryRow;
 use rrr_common::{hgrm, Config};
 
 use crate::foxglove::LogLevel;
@@ -53,7 +53,7 @@ pub struct Timing {
 }
 
 impl Timing {
-    /// The histograms of [`rrr_common::report::LATENCIES`], by name.
+    /// The histograms of [`rrr_common::run_report::LATENCIES`], by name.
     pub fn latencies(&self) -> [(&'static str, &Latency); 5] {
         let h = [
             &self.tick_lateness,
@@ -62,7 +62,7 @@ impl Timing {
             &self.plant_to_controller,
             &self.controller_to_plant,
         ];
-        core::array::from_fn(|i| (rrr_common::report::LATENCIES[i], h[i]))
+        core::array::from_fn(|i| (rrr_common::run_report::LATENCIES[i], h[i]))
     }
 }
 
@@ -475,7 +475,7 @@ impl Monitor {
         let recorded = self.recorded();
         Report {
             complete: true,
-            recording: rrr_common::report::RecordingReport {
+            recording: rrr_common::run_report::RecordingReport {
                 first_k: self.first_k,
                 supervised_from_start: self.first_k == Some(0),
                 ..Default::default()

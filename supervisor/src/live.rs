@@ -25,9 +25,9 @@ use ratatui::Terminal;
 
 use rrr_common::config::ClockMode;
 use rrr_common::msg::FLAG_DEADLINE_MISS;
-use rrr_common::record::TrajectoryRow;
-use rrr_common::report::{ControllerDetected, PeerState};
 use rrr_common::rt;
+use rrr_common::run_report::{ControllerDetected, PeerState};
+use rrr_common::trajectory_csv::TrajectoryRow;
 
 use crate::{Monitor, Record};
 

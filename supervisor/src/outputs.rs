@@ -6,11 +6,11 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use rrr_common::config::RobotConfig;
-use rrr_common::report::Report;
+use rrr_common::run_report::Report;
 use serde_json::json;
 
 use rrr_common::msg::{ControllerTelemetry, PlantTelemetry};
-use rrr_common::record::TrajectoryRow;
+use rrr_common::trajectory_csv::TrajectoryRow;
 
 use crate::mcap_file::McapFile;
 use crate::{Monitor, Record};

@@ -8,10 +8,10 @@ use iceoryx2::node::Node;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::service::port_factory::PortFactory as _;
 use rrr_common::msg::*;
-use rrr_common::report::{
+use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated};
+use rrr_common::run_report::{
     ControllerDetected, LinkGap, LinkReport, PeerState, ProcessReport, Report,
 };
-use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated};
 use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
 use rrr_common::Config;
 

@@ -17,7 +17,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use rrr_common::msg::{ControllerTelemetry, PlantTelemetry, FLAG_DEADLINE_MISS};
-use rrr_common::record::{self, TrajectoryRow};
+use rrr_common::trajectory_csv::{self, TrajectoryRow};
 use rrr_common::Config;
 
 use crate::outputs::McapSink;
@@ -242,7 +242,7 @@ impl Recorder {
         };
         let sinks = Sinks {
             every: cfg.csv_every,
-            trajectory: csv("trajectory.csv", &record::header()),
+            trajectory: csv("trajectory.csv", &trajectory_csv::header()),
             timing: csv("timing.csv", TIMING_HEADER),
             mcap_every: cfg.mcap_every,
             mcap: if cfg.mcap_every > 0 {

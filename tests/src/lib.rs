@@ -10,7 +10,7 @@ use std::process::{Child, Command, ExitStatus, Output};
 use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
-use rrr_common::report::{Percentiles, Report, TimingReport};
+use rrr_common::run_report::{Percentiles, Report, TimingReport};
 use rrr_common::Config;
 use rrr_lab::launch;
 

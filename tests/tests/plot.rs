@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use rrr_common::record::{self, TrajectoryRow};
+use rrr_common::trajectory_csv::{self, TrajectoryRow};
 use rrr_common::{Config, Reference};
 
 const FIGURES: [(&str, (u32, u32)); 5] = [
@@ -36,7 +36,7 @@ fn synthesize_run(dir: &Path) {
     let r = Reference::from_config(&cfg.reference);
     let ts = cfg.timing.ts;
     let n = 2500u64;
-    let mut traj = record::header();
+    let mut traj = trajectory_csv::header();
     let mut timing =
         String::from("k,tick_ns,tick_lateness_ns,publish_ns,ctrl_recv_ns,ctrl_send_ns,cmd_recv_ns,rtt_ns,ctrl_compute_ns,wake_latency_ns,deadline_miss\n");
     for k in 0..n {

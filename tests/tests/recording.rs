@@ -6,8 +6,8 @@
 use std::path::Path;
 use std::time::Duration;
 
-use rrr_common::report::Report;
 use rrr_common::rt::now_ns;
+use rrr_common::run_report::Report;
 use rrr_tests::{assert_success, bin, ks, report, run_cli, serial, trajectory, Trio, LIMIT};
 
 /// Every line ends in a newline and has the header's field count.
@@ -318,7 +318,7 @@ fn soak_smoke_run_writes_a_typed_soak_json() {
         LIMIT,
     );
     assert_success(&res, "soak.sh --minutes 0.15");
-    let s: rrr_common::report::SoakReport =
+    let s: rrr_common::run_report::SoakReport =
         serde_json::from_str(&std::fs::read_to_string(out.join("soak.json")).unwrap()).unwrap();
     assert!(s.ok);
     assert_eq!(s.cycles, 1);

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use rrr_common::report::Report;
+use rrr_common::run_report::Report;
 use rrr_tests::{report, serial, trajectory, Trio};
 
 fn lockstep_run(t: &Trio) -> PathBuf {

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use rrr_bridge::BridgeReport;
-use rrr_common::report::{PeerState, Report};
+use rrr_common::run_report::{PeerState, Report};
 use rrr_lab::{run, to_csv};
 use rrr_tests::{assert_success, bin_dir, run_bounded, serial, trajectory, LIMIT};
 use rrr_tests::{default_config, repo_root};

@@ -6,7 +6,7 @@
 use std::time::Duration;
 
 use rrr_common::config::{ClockMode, ControlLaw};
-use rrr_common::report::PeerState;
+use rrr_common::run_report::PeerState;
 use rrr_lab::{run, to_csv};
 use rrr_tests::default_config;
 use rrr_tests::{
@@ -53,10 +53,10 @@ fn compare_until_first_miss(realtime: &str, reference: &str) -> (usize, Option<u
 }
 
 /// The paper's error envelope (Fig. 5), and s inside S^rs throughout (eq. 19).
-fn assert_meets_the_paper(r: &rrr_common::report::Report, what: &str) {
+fn assert_meets_the_paper(r: &rrr_common::run_report::Report, what: &str) {
     for i in 0..3 {
         let e = r.tracking.max_abs_error_rad[i];
-        let bound = rrr_common::report::PAPER_ERROR_BOUND_RAD[i];
+        let bound = rrr_common::run_report::PAPER_ERROR_BOUND_RAD[i];
         assert!(e <= bound, "{what}: joint {}: max|e| {e} > {bound}", i + 1);
         assert_eq!(
             r.sliding.joints[i].inside_fraction,

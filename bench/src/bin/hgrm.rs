@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use rrr_bench::{histogram, record, write_hgrm, Args};
 use rrr_common::cli::Exit;
 use rrr_common::csv::Table;
-use rrr_common::report::Percentiles;
+use rrr_common::run_report::Percentiles;
 
 const PROGRAM: &str = "rrr-bench-hgrm";
 const USAGE: &str = "\

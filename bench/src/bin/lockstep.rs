@@ -14,7 +14,7 @@ use rrr_bench::lockstep::{LockstepBench, Side};
 use rrr_bench::Args;
 use rrr_common::cli::Exit;
 use rrr_common::config::Config;
-use rrr_common::report::Report;
+use rrr_common::run_report::Report;
 use rrr_lab::launch::{Proc, Trio};
 
 const PROGRAM: &str = "rrr-bench-lockstep";

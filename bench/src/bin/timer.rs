@@ -11,8 +11,8 @@ use rrr_bench::report::{TimerBaseline, TimerResult};
 use rrr_bench::{check_writable, histogram, record, write_hgrm, Args};
 use rrr_common::cli::Exit;
 use rrr_common::config::RtConfig;
-use rrr_common::report::Percentiles;
 use rrr_common::rt::{self, now_ns, sleep_until_ns};
+use rrr_common::run_report::Percentiles;
 
 const PROGRAM: &str = "rrr-bench-timer";
 const USAGE: &str = "\

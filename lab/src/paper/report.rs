@@ -12,7 +12,7 @@ use serde_json::Value;
 
 use super::spectral;
 use super::{mkdir, pretty, read_json, write, Run, PAPER_BETA_LIMIT};
-use crate::draw::{self, zip, Layout, Line, Panel, BLUE, GREY, ORANGE, RED};
+use crate::chart::{self, zip, Layout, Line, Panel, BLUE, GREY, ORANGE, RED};
 
 /// High-pass corner and search band of the dominant-frequency measure \[Hz\].
 const HP_CORNER: f64 = 10.0;
@@ -783,7 +783,7 @@ fn draw_fig6(run: &Run, path: &Path) -> Result<(), String> {
         panels.push(left);
         panels.push(right);
     }
-    draw::figure(
+    chart::figure(
         path,
         (1500, 1050),
         &format!(
@@ -834,7 +834,7 @@ fn draw_pd_vs_dsmc(pd: &Run, dsmc: &Run, path: &Path) -> Result<(), String> {
         }
         panels.extend(row.into_iter().map(|p| p.y(-1.1 * peak, 1.1 * peak)));
     }
-    draw::figure(
+    chart::figure(
         path,
         (1500, 1050),
         &format!(

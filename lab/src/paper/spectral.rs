@@ -9,8 +9,8 @@ use std::f64::consts::PI;
 
 pub use realfft::num_complex::Complex64 as C64;
 
-use crate::spectrum;
-pub use crate::spectrum::{Detrend, Spectra, Window};
+use crate::welch;
+pub use crate::welch::{Detrend, Spectra, Window};
 
 /// The FRF estimates of Fig. 3 from the Welch spectra.
 impl Spectra {
@@ -285,11 +285,11 @@ pub fn highpass(x: &[f64], fs: f64, fc: f64) -> Result<Vec<f64>, String> {
 
 /// Welch PSD (Hann) of 1 Hz resolution, or of three covering segments
 /// where the record is shorter than two seconds.
-fn welch_1hz(x: &[f64], fs: f64) -> Result<spectrum::Psd, String> {
+fn welch_1hz(x: &[f64], fs: f64) -> Result<welch::Psd, String> {
     let nperseg = (fs.round() as usize)
-        .min(spectrum::covering_segment(x.len(), 3))
+        .min(welch::covering_segment(x.len(), 3))
         .max(8);
-    spectrum::welch(x, fs, nperseg)
+    welch::welch(x, fs, nperseg)
 }
 
 /// Dominant frequency of a signal: the peak of the Welch PSD (Hann, 1 Hz
@@ -305,7 +305,7 @@ pub fn dominant_frequency(
 ) -> Result<(f64, f64, f64), String> {
     let y = highpass(x, fs, fc)?;
     let psd = welch_1hz(&y, fs)?;
-    let f0 = spectrum::peak_of(&psd.freq, &psd.density, f_lo, f_hi, true)
+    let f0 = welch::peak_of(&psd.freq, &psd.density, f_lo, f_hi, true)
         .ok_or_else(|| format!("no PSD bin within [{f_lo}, {f_hi}] Hz"))?
         .f;
     let total: f64 = psd.density.iter().sum();

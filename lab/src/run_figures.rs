@@ -12,13 +12,13 @@ use rrr_common::clock::utc_rfc3339;
 use rrr_common::config::ReferenceConfig;
 use rrr_common::{Config, Reference};
 
+use crate::chart::{self, zip, Layout, Line, Panel, JOINT};
 use crate::csv::Table;
-use crate::draw::{self, zip, Layout, Line, Panel, JOINT};
-use crate::spectrum;
+use crate::welch;
 
 /// A second quantity and limits, after the joints' colours.
-const SECOND: RGBColor = draw::ORANGE;
-const LIMIT: RGBColor = draw::RED;
+const SECOND: RGBColor = chart::ORANGE;
+const LIMIT: RGBColor = chart::RED;
 /// Welch segments that cover an error record, for its CPS.
 const CPS_SEGMENTS: usize = 3;
 
@@ -91,7 +91,7 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>, String> {
         };
         for ext in ["png", "svg"] {
             let path = dir.join(format!("{}.{ext}", fig.stem()));
-            draw::figure(&path, fig.size(), &title, layout, &panels)?;
+            chart::figure(&path, fig.size(), &title, layout, &panels)?;
             written.push(path);
         }
     }
@@ -205,7 +205,9 @@ impl Run {
 
         // Mode and controller from report.json, else from the config.
         let report_path = dir.join("report.json");
-        let run = rrr_common::report::Report::read(dir).ok().map(|r| r.run);
+        let run = rrr_common::run_report::Report::read(dir)
+            .ok()
+            .map(|r| r.run);
         let mode = run
             .as_ref()
             .map_or(cfg.mode.clone(), |r| r.mode.name().into());
@@ -245,8 +247,8 @@ fn utc_stamp(t: SystemTime) -> String {
 fn panel(caption: impl Into<String>, x_desc: &str, y_desc: &str, x: (f64, f64)) -> Panel {
     let mut p = Panel::new(caption, x_desc, y_desc).x(x.0, x.1);
     p.legend = None;
-    p.x_fmt = |v, _, _| draw::plain_tick(v);
-    p.y_fmt = draw::span_tick;
+    p.x_fmt = |v, _, _| chart::plain_tick(v);
+    p.y_fmt = chart::span_tick;
     p
 }
 
@@ -324,7 +326,7 @@ fn longest_finite(x: &[f64]) -> &[f64] {
 
 /// CPS line of one error signal on a log frequency axis (bin 0 left out).
 fn cps_line(name: &str, x: &[f64], fs: f64, color: RGBColor, width: u32) -> Line {
-    match spectrum::cps(x, fs, CPS_SEGMENTS) {
+    match welch::cps(x, fs, CPS_SEGMENTS) {
         Ok((f, c)) => {
             // Welch's Hann weighting makes the total differ from the variance
             // of a non-stationary record: show both.
@@ -372,7 +374,7 @@ fn error_panels(run: &Run) -> Result<Vec<Panel>, String> {
         panels.push(left);
 
         let len = e.len();
-        let df = fs / spectrum::covering_segment(len, CPS_SEGMENTS).max(1) as f64;
+        let df = fs / welch::covering_segment(len, CPS_SEGMENTS).max(1) as f64;
         let mut right = panel(
             format!("joint {}: cumulative power spectrum", i + 1),
             "f [Hz]",
@@ -568,7 +570,7 @@ fn latency_panels(run: &Run) -> Result<(Panel, Panel), String> {
         SECOND,
         1,
     ));
-    let (lo, hi) = draw::pad_range(
+    let (lo, hi) = chart::pad_range(
         late.iter()
             .copied()
             .filter(|v| v.is_finite())
@@ -654,9 +656,9 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(dir.join("config.toml"), default_toml()).unwrap();
         // Three samples, the controller never answered, no timing rows, no report.json.
-        let mut traj = rrr_common::record::header();
+        let mut traj = rrr_common::trajectory_csv::header();
         for k in 0..3u64 {
-            let row = rrr_common::record::TrajectoryRow {
+            let row = rrr_common::trajectory_csv::TrajectoryRow {
                 k,
                 t: k as f64 * 1e-3,
                 ctrl: rrr_common::msg::ControlSignals::NAN,
