@@ -2,12 +2,12 @@
 //! one line naming the flag, the latency histogram (the supervisor's
 //! bounds and percentiles, so baseline and trio numbers compare 1:1), the
 //! classic HdrHistogram percentile-distribution (.hgrm) writer, and the
-//! typed results (`report`).
+//! typed results (`results`).
 
 #![forbid(unsafe_code)]
 
 pub mod lockstep;
-pub mod report;
+pub mod results;
 
 use std::path::Path;
 

@@ -7,7 +7,7 @@
 use std::process::Command;
 use std::time::Duration;
 
-use rrr_bench::report::BenchReport;
+use rrr_bench::results::BenchReport;
 use rrr_tests::repo_root as root;
 use rrr_tests::{
     assert_hgrm, assert_latencies, assert_percentiles, bin, bin_dir, report, run_bounded, CLI_LIMIT,
@@ -436,7 +436,7 @@ fn a_reply_taken_after_its_deadline_is_a_baseline_miss_as_in_the_plant() {
         "ping: {}",
         String::from_utf8_lossy(&ping.stderr)
     );
-    let r: rrr_bench::report::PingResult =
+    let r: rrr_bench::results::PingResult =
         serde_json::from_slice(&ping.stdout).expect("the ping's JSON summary");
     let m = &r.measured;
     assert_eq!(m.samples, 300, "{m:?}");

@@ -12,7 +12,7 @@ use std::path::PathBuf;
 
 use iceoryx2::prelude::Node;
 use iceoryx2::service::port_factory::PortFactory as _;
-use rrr_bench::report::{PingBaseline, PingResult, PongResult};
+use rrr_bench::results::{PingBaseline, PingResult, PongResult};
 use rrr_bench::{check_writable, histogram, record, write_hgrm, Args};
 use rrr_common::alloc;
 use rrr_common::cli::Exit;

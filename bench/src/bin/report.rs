@@ -7,7 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
-use rrr_bench::report::{side_dir, BenchReport, Machine, Settings, Skipped, Variant, VariantRun};
+use rrr_bench::results::{side_dir, BenchReport, Machine, Settings, Skipped, Variant, VariantRun};
 use rrr_bench::Args;
 use rrr_common::cli::Exit;
 use rrr_common::run_report::Report;

@@ -7,7 +7,7 @@
 
 use std::path::PathBuf;
 
-use rrr_bench::report::{TimerBaseline, TimerResult};
+use rrr_bench::results::{TimerBaseline, TimerResult};
 use rrr_bench::{check_writable, histogram, record, write_hgrm, Args};
 use rrr_common::cli::Exit;
 use rrr_common::config::RtConfig;
