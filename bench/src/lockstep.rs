@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 
 use serde::{Deserialize, Serialize};
 
-use crate::report::Spread;
+use crate::results::Spread;
 
 /// What `scripts/bench-lockstep.sh` (`rrr-bench-lockstep`) writes.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
