@@ -1,6 +1,6 @@
 //! The benchmark's results, typed: what the baselines print
 //! (`pingpong.json`, `timer.json`) and `bench.json`, which
-//! `rrr-bench-report` assembles from them and the trio's `report.json`,
+//! `rrr-bench-latency` assembles from them and the trio's `report.json`,
 //! with `bench.md` as the table a person reads.
 
 use std::collections::BTreeMap;

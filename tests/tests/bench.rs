@@ -19,8 +19,7 @@ fn the_script_runs_end_to_end_and_bench_json_has_every_field() {
     for b in [
         "rrr-bench-pingpong",
         "rrr-bench-timer",
-        "rrr-bench-hgrm",
-        "rrr-bench-report",
+        "rrr-bench-latency",
         "rrr-plant-sim",
         "rrr-controller",
         "rrr-supervisor",
@@ -174,17 +173,33 @@ fn bad_flags_exit_2_with_one_line_naming_the_flag() {
     for (args, want) in [
         (
             vec!["--seconds", "soon"],
-            "--seconds soon: must be a number",
+            "--seconds soon: must be a number in [1, 3600]",
         ),
-        (vec!["--seconds", "0"], "--seconds 0: must be a number"),
+        (
+            vec!["--seconds", "0"],
+            "--seconds 0: must be a number in [1, 3600]",
+        ),
         (
             vec!["--rounds", "0"],
             "--rounds 0: must be an integer in [1, 100]",
         ),
         (vec!["--rounds", "2.5"], "--rounds 2.5: must be an integer"),
-        (vec!["--wake", "spin"], "--wake spin: must be"),
-        (vec!["--load", "heavy"], "--load heavy: must be"),
-        (vec!["--placement", "far"], "--placement far: must be"),
+        (
+            vec!["--wake", "spin"],
+            "--wake spin: must be waitset, event or busy_poll",
+        ),
+        (
+            vec!["--load", "heavy"],
+            "--load heavy: must be idle or stress",
+        ),
+        (
+            vec!["--placement", "far"],
+            "--placement far: must be same or cross",
+        ),
+        (
+            vec!["--prefix", "bad prefix"],
+            "--prefix bad prefix: must be 1-36 characters of [A-Za-z0-9-_./]",
+        ),
         (
             vec!["--wake", "busy_poll", "--placement", "same"],
             "--wake busy_poll needs --placement cross",
@@ -211,7 +226,7 @@ fn bad_flags_exit_2_with_one_line_naming_the_flag() {
         (vec!["--role", "ping"], "--prefix: required"),
         (
             vec!["--role", "ping", "--prefix", "x", "--wake", "spin"],
-            "--wake spin: must be one of",
+            "--wake spin: must be waitset, event or busy_poll",
         ),
         (
             vec!["--role", "ping", "--prefix", "x", "--seconds", "-1"],
@@ -260,52 +275,25 @@ fn bad_flags_exit_2_with_one_line_naming_the_flag() {
     );
     let _ = std::fs::remove_file(&csv);
 
-    let dir = std::env::temp_dir().join(format!("rrr-bench-t{}-report", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("report dir");
-    let status = dir.join("status.tsv");
-    std::fs::write(&status, "waitset-same-idle\twaitset\tsame\n").expect("write status");
-    std::fs::write(dir.join("skipped.tsv"), "").expect("write skipped");
-    let report = |extra: &[&str]| {
-        let mut c = Command::new(bin("rrr-bench-report"));
-        c.arg("--out").arg(&dir).args(extra);
-        c
-    };
-    let full = [
-        "--status",
-        status.to_str().unwrap(),
-        "--skipped",
-        dir.join("skipped.tsv").to_str().unwrap(),
-        "--load-hog",
-        "builtin",
-        "--prefix",
-        "x",
-        "--rounds",
-        "1",
-        "--seconds",
-        "2",
-        "--trio-seconds",
-        "4.5",
-    ]
-    .map(String::from);
-    let full: Vec<&str> = full.iter().map(String::as_str).collect();
-    assert_bad_input(
-        &mut report(&[]),
-        "report without --status",
-        "--status: required",
-    );
-    assert_bad_input(
-        &mut report(&full),
-        "report with a short status line",
-        "line 1: 3 tab-separated fields, must be 14",
-    );
-    let mut seconds = full.clone();
-    seconds.extend(["--seconds", "-2"]);
-    assert_bad_input(
-        &mut report(&seconds),
-        "report --seconds -2",
-        "--seconds -2: must be a number",
-    );
-    let _ = std::fs::remove_dir_all(&dir);
+    // The command behind the script checks its flags itself.
+    let latency = bin("rrr-bench-latency");
+    for (args, want) in [
+        (vec!["--seconds", "-2"], "--seconds -2: must be a number"),
+        (
+            vec!["--rounds", "101"],
+            "--rounds 101: must be an integer in [1, 100]",
+        ),
+        (
+            vec!["--out", "/proc/rrr-no"],
+            "--out /proc/rrr-no: cannot create or write directory",
+        ),
+    ] {
+        assert_bad_input(
+            Command::new(&latency).args(&args),
+            &format!("latency {args:?}"),
+            want,
+        );
+    }
 }
 
 #[test]

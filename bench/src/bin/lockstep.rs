@@ -10,34 +10,50 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use clap::Parser;
+use rrr_bench::cli::{existing_file, int_in, prefix_of};
 use rrr_bench::lockstep::{LockstepBench, Side};
-use rrr_bench::Args;
 use rrr_common::cli::Exit;
 use rrr_common::config::Config;
 use rrr_common::run_report::Report;
-use rrr_lab::launch::{Proc, Trio};
+use rrr_lab::launch::{bin_dir, Proc, Trio};
 
 const PROGRAM: &str = "rrr-bench-lockstep";
-const USAGE: &str = "\
-rrr-bench-lockstep --bin-dir DIR --out DIR [--runs N] [--config F] [--prefix P]
-Runs the lockstep trio and the in-process loop N times each (default 5), interleaved,
-timing each as whole processes, and writes DIR/lockstep.json and DIR/lockstep.md (printed).
-Exit 2 on bad flags, 1 if a run failed.";
-const KNOWN: &[&str] = &["--bin-dir", "--out", "--runs", "--config", "--prefix"];
+
+/// Runs the lockstep trio and the in-process loop N times each,
+/// interleaved, timing each as whole processes, and writes
+/// DIR/lockstep.json and DIR/lockstep.md (printed). Exit 2 on bad flags,
+/// 1 if a run failed.
+#[derive(Parser)]
+#[command(name = PROGRAM)]
+struct Cli {
+    /// The binaries (default: $RRR_BIN_DIR, else beside this one).
+    #[arg(long)]
+    bin_dir: Option<PathBuf>,
+    /// Where lockstep.json and lockstep.md go (beside bench.json).
+    #[arg(long, default_value = "results/bench")]
+    out: PathBuf,
+    /// Runs of each side.
+    #[arg(long, default_value = "5", value_parser = int_in::<u32>(1, 1000))]
+    runs: u32,
+    /// The experiment.
+    #[arg(long, default_value = "config/default.toml", value_parser = existing_file)]
+    config: PathBuf,
+    /// iceoryx2 service prefix of the trios (a run number is appended).
+    #[arg(long, value_parser = prefix_of(48))]
+    prefix: Option<String>,
+}
 
 /// A run that takes longer has hung: kill it, fail.
 const LIMIT: Duration = Duration::from_secs(120);
 
 fn main() {
-    let a = Args::parse(PROGRAM, KNOWN, USAGE);
-    let bin = PathBuf::from(a.required("--bin-dir"));
-    let out = PathBuf::from(a.required("--out"));
-    let runs = a.i64_in("--runs", 5, 1, 1000) as u32;
-    let config = PathBuf::from(a.get("--config").unwrap_or("config/default.toml"));
-    let prefix = a.get("--prefix").map_or_else(
-        || format!("rrr-lockstep-{}", std::process::id()),
-        String::from,
-    );
+    let cli: Cli = rrr_bench::cli::parse(PROGRAM);
+    let bin = cli.bin_dir.unwrap_or_else(bin_dir);
+    let (out, runs, config) = (cli.out, cli.runs, cli.config);
+    let prefix = cli
+        .prefix
+        .unwrap_or_else(|| format!("rrr-lockstep-{}", std::process::id()));
     let cfg = Config::load(&config)
         .unwrap_or_else(|e| Exit::BadInput.exit(PROGRAM, format!("--config: {e}")));
     for b in [

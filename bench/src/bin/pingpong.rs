@@ -10,10 +10,13 @@
 
 use std::path::PathBuf;
 
+use clap::Parser;
 use iceoryx2::prelude::Node;
 use iceoryx2::service::port_factory::PortFactory as _;
+use rrr_bench::cli::{int_in, number_in, prefix_of};
+use rrr_bench::latency::Wake;
 use rrr_bench::results::{PingBaseline, PingResult, PongResult};
-use rrr_bench::{check_writable, histogram, record, write_hgrm, Args};
+use rrr_bench::{check_writable, histogram, record, write_hgrm};
 use rrr_common::alloc;
 use rrr_common::cli::Exit;
 use rrr_common::config::{RtConfig, WakeMode};
@@ -28,39 +31,55 @@ use rrr_plant_sim::gate::{arrived_late, command_deadline_ns};
 static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
 
 const PROGRAM: &str = "rrr-bench-pingpong";
-const USAGE: &str = "\
-rrr-bench-pingpong --role ping|pong --prefix P [--seconds S] [--wake waitset|event|busy_poll]
-                   [--ping-core N] [--pong-core N] [--fifo-priority N] [--out FILE.hgrm]
-                   [--deadline-us D] [--pong-stall-us S] [--peer-timeout S]
-Raw iceoryx2 ping-pong at 1 kHz between two processes, with the trio's payloads
-(EncoderMsg ping, TorqueMsg pong), services and wake mechanisms. Start both roles
-with the same flags, in any order. The ping side prints a JSON summary (ns) and
-writes the round-trip distribution to --out (.hgrm, values in us).
-  --seconds S        run length (default 10)
-  --wake W           how pong waits for a ping, as timing.controller_wake (default waitset)
-  --ping-core N      core of the ping process, -1 unpinned (default -1)
-  --pong-core N      core of the pong process, -1 unpinned (default -1)
-  --fifo-priority N  SCHED_FIFO priority of ping; pong runs at N+1 like the
-                     controller above the plant; 0 = normal scheduling (default 0)
-  --deadline-us D    a pong later than D us after the ping is a miss (default 500,
-                     timing.command_deadline)
-  --pong-stall-us S  pong busy-waits S us before each reply, as the controller's
-                     faults.stall (default 0)
-  --peer-timeout S   start-up wait for the other role (default 10)";
 
-const KNOWN: &[&str] = &[
-    "--role",
-    "--prefix",
-    "--seconds",
-    "--wake",
-    "--ping-core",
-    "--pong-core",
-    "--fifo-priority",
-    "--out",
-    "--deadline-us",
-    "--pong-stall-us",
-    "--peer-timeout",
-];
+/// Raw iceoryx2 ping-pong at 1 kHz between two processes, with the trio's
+/// payloads (EncoderMsg ping, TorqueMsg pong), services and wake
+/// mechanisms. Start both roles with the same flags, in any order. The
+/// ping side prints a JSON summary (ns) and writes the round-trip
+/// distribution to --out (.hgrm, values in us).
+#[derive(Parser)]
+#[command(name = PROGRAM, allow_negative_numbers = true)]
+struct Cli {
+    #[arg(long, value_enum)]
+    role: Role,
+    /// iceoryx2 service prefix (both roles the same).
+    #[arg(long, value_parser = prefix_of(64))]
+    prefix: String,
+    /// Run length [s].
+    #[arg(long, default_value = "10", value_parser = number_in(0.001, 86_400.0))]
+    seconds: f64,
+    /// How pong waits for a ping, as timing.controller_wake.
+    #[arg(long, value_enum, default_value_t = Wake::Waitset)]
+    wake: Wake,
+    /// Core of the ping process, -1 unpinned.
+    #[arg(long, default_value = "-1", value_parser = int_in::<i32>(-1, 1023))]
+    ping_core: i32,
+    /// Core of the pong process, -1 unpinned.
+    #[arg(long, default_value = "-1", value_parser = int_in::<i32>(-1, 1023))]
+    pong_core: i32,
+    /// SCHED_FIFO priority of ping; pong runs at N+1 like the controller
+    /// above the plant (98 at most); 0 = normal scheduling.
+    #[arg(long, default_value = "0", value_parser = int_in::<i32>(0, 98))]
+    fifo_priority: i32,
+    /// The round-trip distribution (.hgrm, values in us; ping only).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// A pong later than D us after the ping is a miss (timing.command_deadline).
+    #[arg(long, default_value = "500", value_parser = number_in(1.0, 999.0))]
+    deadline_us: f64,
+    /// Pong busy-waits S us before each reply, as the controller's faults.stall.
+    #[arg(long, default_value = "0", value_parser = number_in(0.0, 100_000.0))]
+    pong_stall_us: f64,
+    /// Start-up wait for the other role [s].
+    #[arg(long, default_value = "10", value_parser = number_in(0.1, 3600.0))]
+    peer_timeout: f64,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Role {
+    Ping,
+    Pong,
+}
 
 /// The trio's Ts.
 const TS_NS: u64 = 1_000_000;
@@ -83,56 +102,28 @@ struct Opts {
 }
 
 fn main() {
-    let a = Args::parse(PROGRAM, KNOWN, USAGE);
-    let role = a
-        .get("--role")
-        .unwrap_or_else(|| Exit::BadInput.exit(PROGRAM, "--role: required (ping or pong)"));
-    if role != "ping" && role != "pong" {
-        Exit::BadInput.exit(PROGRAM, format!("--role {role}: must be ping or pong"));
-    }
-    let prefix = a.required("--prefix").to_string();
-    let wake_name = a
-        .choice("--wake", "waitset", &["waitset", "event", "busy_poll"])
-        .to_string();
+    let cli: Cli = rrr_bench::cli::parse(PROGRAM);
     let o = Opts {
-        seconds: a.f64_in("--seconds", 10.0, 0.001, 86_400.0),
-        wake: match wake_name.as_str() {
-            "event" => WakeMode::Event,
-            "busy_poll" => WakeMode::BusyPoll,
-            _ => WakeMode::Waitset,
-        },
-        wake_name,
-        ping_core: a.i64_in("--ping-core", -1, -1, 1023) as i32,
-        pong_core: a.i64_in("--pong-core", -1, -1, 1023) as i32,
-        // 98 at most: pong takes one above.
-        fifo: a.i64_in("--fifo-priority", 0, 0, 98) as i32,
-        out: a.get("--out").map(PathBuf::from),
-        deadline_ns: (a.f64_in("--deadline-us", 500.0, 1.0, 999.0) * 1000.0) as u64,
-        pong_stall_ns: (a.f64_in("--pong-stall-us", 0.0, 0.0, 100_000.0) * 1000.0) as u64,
-        peer_timeout_ns: (a.f64_in("--peer-timeout", 10.0, 0.1, 3600.0) * 1e9) as u64,
-        prefix,
+        prefix: cli.prefix,
+        seconds: cli.seconds,
+        wake: cli.wake.mode(),
+        wake_name: cli.wake.name().into(),
+        ping_core: cli.ping_core,
+        pong_core: cli.pong_core,
+        fifo: cli.fifo_priority,
+        out: cli.out,
+        deadline_ns: (cli.deadline_us * 1000.0) as u64,
+        pong_stall_ns: (cli.pong_stall_us * 1000.0) as u64,
+        peer_timeout_ns: (cli.peer_timeout * 1e9) as u64,
     };
-    // The prefix becomes iceoryx2 service names: the trio's rule.
-    if o.prefix.is_empty()
-        || o.prefix.len() > 64
-        || !o
-            .prefix
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || "-_./".contains(c))
-    {
-        Exit::BadInput.exit(
-            PROGRAM,
-            format!(
-                "--prefix {}: must be 1-64 characters of [A-Za-z0-9-_./]",
-                o.prefix
-            ),
-        );
-    }
     if let Some(p) = &o.out {
         check_writable(PROGRAM, "--out", p);
     }
     rt::install_termination_handler();
-    let r = if role == "ping" { ping(&o) } else { pong(&o) };
+    let r = match cli.role {
+        Role::Ping => ping(&o),
+        Role::Pong => pong(&o),
+    };
     if let Err(e) = r {
         Exit::Runtime.exit(PROGRAM, e);
     }

@@ -7,33 +7,41 @@
 
 use std::path::PathBuf;
 
+use clap::Parser;
+use rrr_bench::cli::{int_in, number_in};
 use rrr_bench::results::{TimerBaseline, TimerResult};
-use rrr_bench::{check_writable, histogram, record, write_hgrm, Args};
+use rrr_bench::{check_writable, histogram, record, write_hgrm};
 use rrr_common::cli::Exit;
 use rrr_common::config::RtConfig;
 use rrr_common::rt::{self, now_ns, sleep_until_ns};
 use rrr_common::run_report::Percentiles;
 
 const PROGRAM: &str = "rrr-bench-timer";
-const USAGE: &str = "\
-rrr-bench-timer [--seconds S] [--core N] [--fifo-priority N] [--out FILE.hgrm]
-A bare 1 kHz absolute-deadline clock_nanosleep loop; prints a JSON summary of the
-tick lateness (ns) and writes its distribution to --out (.hgrm, values in us).
-  --seconds S        run length (default 10)
-  --core N           core to pin to, -1 unpinned (default -1; the plant uses 0)
-  --fifo-priority N  SCHED_FIFO priority, 0 = normal scheduling (default 0; the plant uses 80)";
 const TS_NS: u64 = 1_000_000;
 
+/// A bare 1 kHz absolute-deadline clock_nanosleep loop; prints a JSON
+/// summary of the tick lateness (ns) and writes its distribution to --out
+/// (.hgrm, values in us).
+#[derive(Parser)]
+#[command(name = PROGRAM, allow_negative_numbers = true)]
+struct Cli {
+    /// Run length [s].
+    #[arg(long, default_value = "10", value_parser = number_in(0.001, 86_400.0))]
+    seconds: f64,
+    /// Core to pin to, -1 unpinned (the plant uses 0).
+    #[arg(long, default_value = "-1", value_parser = int_in::<i32>(-1, 1023))]
+    core: i32,
+    /// SCHED_FIFO priority, 0 = normal scheduling (the plant uses 80).
+    #[arg(long, default_value = "0", value_parser = int_in::<i32>(0, 99))]
+    fifo_priority: i32,
+    /// The tick lateness distribution (.hgrm, values in us).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
 fn main() {
-    let a = Args::parse(
-        PROGRAM,
-        &["--seconds", "--core", "--fifo-priority", "--out"],
-        USAGE,
-    );
-    let seconds = a.f64_in("--seconds", 10.0, 0.001, 86_400.0);
-    let core = a.i64_in("--core", -1, -1, 1023) as i32;
-    let fifo = a.i64_in("--fifo-priority", 0, 0, 99) as i32;
-    let out = a.get("--out").map(PathBuf::from);
+    let cli: Cli = rrr_bench::cli::parse(PROGRAM);
+    let (seconds, core, fifo, out) = (cli.seconds, cli.core, cli.fifo_priority, cli.out);
     if let Some(p) = &out {
         check_writable(PROGRAM, "--out", p);
     }

@@ -1,0 +1,157 @@
+//! The bench binaries' command lines: clap derive, with clap's errors cut
+//! to the workspace's one line (the flag, the value, the rule broken;
+//! exit 2), and the value rules every bench flag is checked by.
+
+use std::error::Error as _;
+
+use clap::error::{ContextKind, ContextValue, ErrorKind};
+use rrr_common::cli::Exit;
+
+/// Parse this process's arguments into `P`; `--help` prints and exits 0,
+/// anything wrong is one line and exit 2.
+pub fn parse<P: clap::Parser>(program: &str) -> P {
+    P::try_parse().unwrap_or_else(|e| match e.kind() {
+        ErrorKind::DisplayHelp
+        | ErrorKind::DisplayVersion
+        | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => e.exit(),
+        _ => Exit::BadInput.exit(program, one_line(&e)),
+    })
+}
+
+/// A clap error as `FLAG VALUE: RULE`, `FLAG: needs a value`,
+/// `FLAG: required` or `unknown argument 'X' (see --help)`.
+pub fn one_line(e: &clap::Error) -> String {
+    let ctx = |k| match e.get(k) {
+        Some(ContextValue::String(s)) => vec![s.clone()],
+        Some(ContextValue::Strings(v)) => v.clone(),
+        _ => Vec::new(),
+    };
+    // "--rounds <R>" is the flag "--rounds".
+    let flags: Vec<String> = ctx(ContextKind::InvalidArg)
+        .iter()
+        .map(|a| a.split([' ', '=']).next().unwrap_or_default().to_string())
+        .collect();
+    let flag = flags.first().cloned().unwrap_or_default();
+    let value = ctx(ContextKind::InvalidValue).concat();
+    match e.kind() {
+        ErrorKind::ValueValidation => {
+            let rule = e.source().map_or("invalid".into(), |s| s.to_string());
+            format!("{flag} {value}: {rule}")
+        }
+        ErrorKind::InvalidValue if value.is_empty() => format!("{flag}: needs a value"),
+        ErrorKind::InvalidValue => {
+            format!(
+                "{flag} {value}: must be {}",
+                or_list(&ctx(ContextKind::ValidValue))
+            )
+        }
+        ErrorKind::UnknownArgument => format!("unknown argument '{flag}' (see --help)"),
+        ErrorKind::MissingRequiredArgument => format!("{}: required", flags.join(", ")),
+        _ => {
+            let text = e.render().to_string();
+            let first = text.lines().next().unwrap_or_default();
+            first.trim_start_matches("error: ").to_string()
+        }
+    }
+}
+
+/// "a", "a or b", "a, b or c".
+fn or_list(v: &[String]) -> String {
+    match v {
+        [] => String::new(),
+        [one] => one.clone(),
+        [init @ .., last] => format!("{} or {last}", init.join(", ")),
+    }
+}
+
+/// A value parser: a finite number in `[min, max]`.
+pub fn number_in(min: f64, max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone {
+    move |s| {
+        s.parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite() && (min..=max).contains(x))
+            .ok_or_else(|| format!("must be a number in [{min}, {max}]"))
+    }
+}
+
+/// A value parser: an integer in `[min, max]`.
+pub fn int_in<T: TryFrom<i64>>(min: i64, max: i64) -> impl Fn(&str) -> Result<T, String> + Clone {
+    move |s| {
+        s.parse::<i64>()
+            .ok()
+            .filter(|x| (min..=max).contains(x))
+            .and_then(|x| T::try_from(x).ok())
+            .ok_or_else(|| format!("must be an integer in [{min}, {max}]"))
+    }
+}
+
+/// A value parser: an iceoryx2 service prefix of at most `max` characters
+/// (it becomes service names, so the trio's character rule).
+pub fn prefix_of(max: usize) -> impl Fn(&str) -> Result<String, String> + Clone {
+    move |s| {
+        let ok = (1..=max).contains(&s.len())
+            && s.chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_./".contains(c));
+        ok.then(|| s.to_string())
+            .ok_or_else(|| format!("must be 1-{max} characters of [A-Za-z0-9-_./]"))
+    }
+}
+
+/// A value parser: a file that exists.
+pub fn existing_file(s: &str) -> Result<std::path::PathBuf, String> {
+    let p = std::path::PathBuf::from(s);
+    p.is_file()
+        .then_some(p)
+        .ok_or_else(|| "no such file".into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser, Debug)]
+    #[command(allow_negative_numbers = true)]
+    struct T {
+        #[arg(long, value_parser = number_in(1.0, 3600.0))]
+        seconds: Option<f64>,
+        #[arg(long, value_parser = int_in::<u32>(1, 100))]
+        rounds: Option<u32>,
+        #[arg(long, value_parser = ["same", "cross"])]
+        placement: Option<String>,
+        #[arg(long, value_parser = prefix_of(36))]
+        prefix: Option<String>,
+        #[arg(long)]
+        role: String,
+    }
+
+    fn err(args: &[&str]) -> String {
+        let argv = ["t", "--role", "x"].iter().chain(args);
+        one_line(&T::try_parse_from(argv).unwrap_err())
+    }
+
+    #[test]
+    fn clap_errors_are_one_line_naming_flag_value_and_rule() {
+        assert_eq!(
+            err(&["--seconds", "-1"]),
+            "--seconds -1: must be a number in [1, 3600]"
+        );
+        assert_eq!(
+            err(&["--rounds", "2.5"]),
+            "--rounds 2.5: must be an integer in [1, 100]"
+        );
+        assert_eq!(
+            err(&["--placement", "far"]),
+            "--placement far: must be same or cross"
+        );
+        assert_eq!(
+            err(&["--prefix", "a b"]),
+            "--prefix a b: must be 1-36 characters of [A-Za-z0-9-_./]"
+        );
+        assert_eq!(err(&["--seconds"]), "--seconds: needs a value");
+        assert_eq!(err(&["--fast"]), "unknown argument '--fast' (see --help)");
+        let missing = one_line(&T::try_parse_from(["t"]).unwrap_err());
+        assert_eq!(missing, "--role: required");
+        assert_eq!(or_list(&["a".into(), "b".into(), "c".into()]), "a, b or c");
+    }
+}
