@@ -132,24 +132,28 @@ mod tests {
 
     #[test]
     fn clap_errors_are_one_line_naming_flag_value_and_rule() {
-        assert_eq!(
-            err(&["--seconds", "-1"]),
-            "--seconds -1: must be a number in [1, 3600]"
-        );
-        assert_eq!(
-            err(&["--rounds", "2.5"]),
-            "--rounds 2.5: must be an integer in [1, 100]"
-        );
-        assert_eq!(
-            err(&["--placement", "far"]),
-            "--placement far: must be same or cross"
-        );
-        assert_eq!(
-            err(&["--prefix", "a b"]),
-            "--prefix a b: must be 1-36 characters of [A-Za-z0-9-_./]"
-        );
-        assert_eq!(err(&["--seconds"]), "--seconds: needs a value");
-        assert_eq!(err(&["--fast"]), "unknown argument '--fast' (see --help)");
+        for (args, want) in [
+            (
+                &["--seconds", "-1"][..],
+                "--seconds -1: must be a number in [1, 3600]",
+            ),
+            (
+                &["--rounds", "2.5"],
+                "--rounds 2.5: must be an integer in [1, 100]",
+            ),
+            (
+                &["--placement", "far"],
+                "--placement far: must be same or cross",
+            ),
+            (
+                &["--prefix", "a b"],
+                "--prefix a b: must be 1-36 characters of [A-Za-z0-9-_./]",
+            ),
+            (&["--seconds"], "--seconds: needs a value"),
+            (&["--fast"], "unknown argument '--fast' (see --help)"),
+        ] {
+            assert_eq!(err(args), want);
+        }
         let missing = one_line(&T::try_parse_from(["t"]).unwrap_err());
         assert_eq!(missing, "--role: required");
         assert_eq!(or_list(&["a".into(), "b".into(), "c".into()]), "a, b or c");

@@ -217,11 +217,16 @@ fn run_round(plan: &Plan, spec: &Spec, round: u32) -> Result<VariantRun, Failure
         Load::Stress => Hogs::start(plan.hog, 2.0 * plan.seconds + plan.trio_seconds + 60.0)?,
         Load::Idle => Hogs(Vec::new()),
     };
+    let sides = Round {
+        plan,
+        spec,
+        n: round,
+    };
     let mut codes = Vec::new();
     for trio in [first, !first] {
         match trio {
-            true => codes.extend(trio_side(plan, spec, round, &tdir)?),
-            false => codes.extend(baseline_side(plan, spec, round, &bdir)?),
+            true => codes.extend(sides.trio(&tdir)?),
+            false => codes.extend(sides.baseline(&bdir)?),
         }
         if let Some(sig) = rrr_common::rt::termination_signal() {
             return Err(Failure::runtime(format!("stopped by {sig}")));
@@ -249,91 +254,92 @@ fn run_round(plan: &Plan, spec: &Spec, round: u32) -> Result<VariantRun, Failure
     })
 }
 
-/// The ping-pong (both roles at once), then the timer: their exit codes.
-fn baseline_side(
-    plan: &Plan,
-    spec: &Spec,
-    round: u32,
-    dir: &Path,
-) -> Result<Vec<(String, i32)>, Failure> {
-    let c = spec.cores();
-    let limit = Duration::from_secs_f64(plan.seconds + 30.0);
-    let pp = [
-        "--prefix".to_string(),
-        format!("{}-{}-r{round}-pp", plan.prefix, spec.name()),
-        "--seconds".into(),
-        plan.seconds.to_string(),
-        "--wake".into(),
-        spec.wake.name().into(),
-        "--ping-core".into(),
-        c.plant.to_string(),
-        "--pong-core".into(),
-        c.controller.to_string(),
-        "--fifo-priority".into(),
-        plan.plant_priority.to_string(),
-    ];
-    let exe = plan.bins.join("rrr-bench-pingpong");
-    let mut pong = Command::new(&exe);
-    pong.args(["--role", "pong"]).args(&pp);
-    let mut ping = Command::new(&exe);
-    ping.args(["--role", "ping"])
-        .args(&pp)
-        .arg("--out")
-        .arg(dir.join("rtt.hgrm"));
-    let mut procs = vec![
-        spawn("pong", &mut pong, dir, "pong.json", "pong.log")?,
-        spawn("ping", &mut ping, dir, "pingpong.json", "ping.log")?,
-    ];
-    let mut codes = named(["pong", "ping"], wait_all(&mut procs, limit));
-    let mut timer = Command::new(plan.bins.join("rrr-bench-timer"));
-    timer
-        .args(["--seconds", &plan.seconds.to_string()])
-        .args(["--core", &c.plant.to_string()])
-        .args(["--fifo-priority", &plan.plant_priority.to_string()])
-        .arg("--out")
-        .arg(dir.join("tick_lateness.hgrm"));
-    let mut procs = vec![spawn("timer", &mut timer, dir, "timer.json", "timer.log")?];
-    codes.extend(named(["timer"], wait_all(&mut procs, limit)));
-    Ok(codes)
+/// One round of one variant, as its two sides see it.
+struct Round<'a> {
+    plan: &'a Plan,
+    spec: &'a Spec,
+    n: u32,
 }
 
-/// The trio in realtime on the variant's wake and cores, through the one
-/// launcher, as run-trio.sh starts it (supervisor first): its exit codes.
-fn trio_side(
-    plan: &Plan,
-    spec: &Spec,
-    round: u32,
-    dir: &Path,
-) -> Result<Vec<(String, i32)>, Failure> {
-    let c = spec.cores();
-    let sets = [
-        "timing.mode=\"realtime\"".to_string(),
-        format!("timing.controller_wake=\"{}\"", spec.wake.name()),
-        format!("rt.plant.core={}", c.plant),
-        format!("rt.controller.core={}", c.controller),
-        format!("rt.supervisor.core={}", c.supervisor),
-        format!("reference.dwell_after={:?}", plan.trio_dwell_after),
-    ];
-    let prefix = format!("{}-{}-r{round}", plan.prefix, spec.name());
-    let mut trio = Trio::from_config(&prefix, dir, &plan.config, &sets).or_runtime()?;
-    trio.bin_dir = plan.bins.clone();
-    let d = dir
-        .to_str()
-        .ok_or_else(|| Failure::runtime("--out: not UTF-8"))?;
-    let mut procs = Vec::new();
-    for (role, extra) in [
-        ("supervisor", &["--out", d][..]),
-        ("controller", &[]),
-        ("plant", &[]),
-    ] {
-        let log = dir.join(format!("{role}.log"));
-        procs.push(trio.spawn_logged(role, extra, &log).or_runtime()?);
+impl Round<'_> {
+    /// The ping-pong (both roles at once), then the timer: their exit codes.
+    fn baseline(&self, dir: &Path) -> Result<Vec<(String, i32)>, Failure> {
+        let (plan, spec, round) = (self.plan, self.spec, self.n);
+        let c = spec.cores();
+        let limit = Duration::from_secs_f64(plan.seconds + 30.0);
+        let pp = [
+            "--prefix".to_string(),
+            format!("{}-{}-r{round}-pp", plan.prefix, spec.name()),
+            "--seconds".into(),
+            plan.seconds.to_string(),
+            "--wake".into(),
+            spec.wake.name().into(),
+            "--ping-core".into(),
+            c.plant.to_string(),
+            "--pong-core".into(),
+            c.controller.to_string(),
+            "--fifo-priority".into(),
+            plan.plant_priority.to_string(),
+        ];
+        let exe = plan.bins.join("rrr-bench-pingpong");
+        let mut pong = Command::new(&exe);
+        pong.args(["--role", "pong"]).args(&pp);
+        let mut ping = Command::new(&exe);
+        ping.args(["--role", "ping"])
+            .args(&pp)
+            .arg("--out")
+            .arg(dir.join("rtt.hgrm"));
+        let mut procs = vec![
+            spawn("pong", &mut pong, dir, "pong.json", "pong.log")?,
+            spawn("ping", &mut ping, dir, "pingpong.json", "ping.log")?,
+        ];
+        let mut codes = named(["pong", "ping"], wait_all(&mut procs, limit));
+        let mut timer = Command::new(plan.bins.join("rrr-bench-timer"));
+        timer
+            .args(["--seconds", &plan.seconds.to_string()])
+            .args(["--core", &c.plant.to_string()])
+            .args(["--fifo-priority", &plan.plant_priority.to_string()])
+            .arg("--out")
+            .arg(dir.join("tick_lateness.hgrm"));
+        let mut procs = vec![spawn("timer", &mut timer, dir, "timer.json", "timer.log")?];
+        codes.extend(named(["timer"], wait_all(&mut procs, limit)));
+        Ok(codes)
     }
-    let limit = Duration::from_secs_f64(plan.trio_seconds + 60.0);
-    Ok(named(
-        ["supervisor", "controller", "plant"],
-        wait_all(&mut procs, limit),
-    ))
+
+    /// The trio in realtime on the variant's wake and cores, through the one
+    /// launcher, as run-trio.sh starts it (supervisor first): its exit codes.
+    fn trio(&self, dir: &Path) -> Result<Vec<(String, i32)>, Failure> {
+        let (plan, spec, round) = (self.plan, self.spec, self.n);
+        let c = spec.cores();
+        let sets = [
+            "timing.mode=\"realtime\"".to_string(),
+            format!("timing.controller_wake=\"{}\"", spec.wake.name()),
+            format!("rt.plant.core={}", c.plant),
+            format!("rt.controller.core={}", c.controller),
+            format!("rt.supervisor.core={}", c.supervisor),
+            format!("reference.dwell_after={:?}", plan.trio_dwell_after),
+        ];
+        let prefix = format!("{}-{}-r{round}", plan.prefix, spec.name());
+        let mut trio = Trio::from_config(&prefix, dir, &plan.config, &sets).or_runtime()?;
+        trio.bin_dir = plan.bins.clone();
+        let d = dir
+            .to_str()
+            .ok_or_else(|| Failure::runtime("--out: not UTF-8"))?;
+        let mut procs = Vec::new();
+        for (role, extra) in [
+            ("supervisor", &["--out", d][..]),
+            ("controller", &[]),
+            ("plant", &[]),
+        ] {
+            let log = dir.join(format!("{role}.log"));
+            procs.push(trio.spawn_logged(role, extra, &log).or_runtime()?);
+        }
+        let limit = Duration::from_secs_f64(plan.trio_seconds + 60.0);
+        Ok(named(
+            ["supervisor", "controller", "plant"],
+            wait_all(&mut procs, limit),
+        ))
+    }
 }
 
 /// Start `cmd` as `name`, its stdout into `dir/stdout`, its stderr into `dir/stderr`.
