@@ -233,16 +233,6 @@ fn run_round(plan: &Plan, spec: &Spec, round: u32) -> Result<VariantRun, Failure
         }
     }
     drop(hogs);
-    // The trio's .hgrm files from its timing.csv, recorded as the supervisor records.
-    let csv = tdir.join("timing.csv");
-    if csv.is_file() {
-        for col in ["tick_lateness", "rtt"] {
-            let hgrm = tdir.join(format!("{col}.hgrm"));
-            if let Err(e) = rrr_bench::hgrm_of_column(&csv, &format!("{col}_ns"), &hgrm) {
-                eprintln!("{PROGRAM}: warning: {}: {}", hgrm.display(), e.msg);
-            }
-        }
-    }
     Ok(VariantRun {
         variant: spec.variant(),
         round,
