@@ -98,20 +98,7 @@ fn run(cli: &Cli) -> CmdResult {
         return Err(Failure::runtime("taskset (util-linux) is needed"));
     }
     let bins = launch::bin_dir();
-    for b in [
-        "rrr-bench-pingpong",
-        "rrr-bench-timer",
-        "rrr-plant-sim",
-        "rrr-controller",
-        "rrr-supervisor",
-    ] {
-        if !bins.join(b).is_file() {
-            return Err(Failure::runtime(format!(
-                "{} is not built",
-                bins.join(b).display()
-            )));
-        }
-    }
+    built(&bins)?;
     let config = launch::default_config_path();
     let cfg = Config::load(&config).or_runtime()?;
     let (plant_prio, ctl_prio) = (cfg.rt.plant.fifo_priority, cfg.rt.controller.fifo_priority);
@@ -157,25 +144,7 @@ fn run(cli: &Cli) -> CmdResult {
             runs.push(run_round(&plan, spec, round)?);
         }
     }
-    let settings = Settings {
-        rounds: plan.rounds,
-        seconds: plan.seconds,
-        trio_seconds: plan.trio_seconds,
-        rate_hz: (1.0 / cfg.timing.ts).round() as u32,
-        command_deadline_ns: (cfg.timing.command_deadline * 1e9).round() as u64,
-        plant_fifo_priority: plant_prio,
-        controller_fifo_priority: ctl_prio,
-        pingpong_fifo_priority: [plant_prio, if plant_prio > 0 { plant_prio + 1 } else { 0 }],
-        load_hog: plan.hog.into(),
-        prefix: plan.prefix.clone(),
-        hgrm_value_unit: rrr_bench::HGRM_UNIT.into(),
-        percentiles: "hdrhistogram value_at_quantile, 3 significant digits (the supervisor's)"
-            .into(),
-        // Filled in by assemble, from the one definition.
-        miss_rule: String::new(),
-        date: rrr_bench::utc_now(),
-        variants: specs.iter().map(Spec::variant).collect(),
-    };
+    let settings = settings(&plan, &cfg, &specs);
     let doc = BenchReport::assemble(latency::machine(fifo_ok, rivals), settings, &runs, skipped);
     let md = doc.markdown();
     for (name, text) in [("bench.json", doc.to_json()), ("bench.md", md.clone())] {
@@ -187,6 +156,49 @@ fn run(cli: &Cli) -> CmdResult {
         n => Err(Failure::runtime(format!(
             "{n} round(s) failed: see bench.md"
         ))),
+    }
+}
+
+/// The binaries a round runs are in `bins`.
+fn built(bins: &Path) -> CmdResult {
+    for b in [
+        "rrr-bench-pingpong",
+        "rrr-bench-timer",
+        "rrr-plant-sim",
+        "rrr-controller",
+        "rrr-supervisor",
+    ] {
+        if !bins.join(b).is_file() {
+            return Err(Failure::runtime(format!(
+                "{} is not built",
+                bins.join(b).display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// bench.json's settings: the plan, the config's rate, deadline and priorities.
+fn settings(plan: &Plan, cfg: &Config, specs: &[Spec]) -> Settings {
+    let ping = cfg.rt.plant.fifo_priority;
+    Settings {
+        rounds: plan.rounds,
+        seconds: plan.seconds,
+        trio_seconds: plan.trio_seconds,
+        rate_hz: (1.0 / cfg.timing.ts).round() as u32,
+        command_deadline_ns: (cfg.timing.command_deadline * 1e9).round() as u64,
+        plant_fifo_priority: ping,
+        controller_fifo_priority: cfg.rt.controller.fifo_priority,
+        pingpong_fifo_priority: [ping, if ping > 0 { ping + 1 } else { 0 }],
+        load_hog: plan.hog.into(),
+        prefix: plan.prefix.clone(),
+        hgrm_value_unit: rrr_bench::HGRM_UNIT.into(),
+        percentiles: "hdrhistogram value_at_quantile, 3 significant digits (the supervisor's)"
+            .into(),
+        // Filled in by assemble, from the one definition.
+        miss_rule: String::new(),
+        date: rrr_bench::utc_now(),
+        variants: specs.iter().map(Spec::variant).collect(),
     }
 }
 
