@@ -14,9 +14,7 @@ pub mod results;
 use std::path::Path;
 
 use hdrhistogram::Histogram;
-use rrr_common::cli::{Exit, Failure};
-use rrr_common::csv::Table;
-use rrr_common::run_report::Percentiles;
+use rrr_common::cli::Exit;
 
 pub use rrr_common::hgrm::{
     hgrm_text, histogram, record, HGRM_SCALE, HGRM_UNIT, HIST_MAX_NS, HIST_SIGFIG,
@@ -28,38 +26,6 @@ pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> Result<(), String> {
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     }
     std::fs::write(path, hgrm_text(h)).map_err(|e| format!("cannot write {}: {e}", path.display()))
-}
-
-/// Integer column `column` of `csv` (a trio's timing.csv) into the .hgrm
-/// `out`, recorded as the supervisor records it; negative values (-1: no
-/// command that tick) are skipped. Its percentiles and the skipped count.
-pub fn hgrm_of_column(csv: &Path, column: &str, out: &Path) -> Result<(Percentiles, u64), Failure> {
-    let table = Table::read(csv)
-        .map_err(|e| Failure::bad_input(format!("--csv {}: {e}", csv.display())))?;
-    let values = table.col(column).map_err(|_| {
-        Failure::bad_input(format!(
-            "--column {column}: not in the header of {}",
-            csv.display()
-        ))
-    })?;
-    let mut h = histogram();
-    let mut skipped = 0u64;
-    for (i, &v) in values.iter().enumerate() {
-        if !v.is_finite() || v.fract() != 0.0 {
-            return Err(Failure::bad_input(format!(
-                "--csv {} row {}: column {column} = {v} is not an integer",
-                csv.display(),
-                i + 1
-            )));
-        }
-        if v < 0.0 {
-            skipped += 1;
-        } else {
-            record(&mut h, v as i64);
-        }
-    }
-    write_hgrm(out, &h).map_err(|e| Failure::bad_input(format!("--out {}: {e}", out.display())))?;
-    Ok((Percentiles::of(&h), skipped))
 }
 
 /// Check up front that `--out` can be written, so a bad path fails before

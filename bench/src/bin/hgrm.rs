@@ -4,12 +4,14 @@
 
 #![forbid(unsafe_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Parser;
-use rrr_bench::hgrm_of_column;
-use rrr_common::cli::conclude;
+use rrr_bench::{histogram, record, write_hgrm};
+use rrr_common::cli::{conclude, Failure};
+use rrr_common::csv::Table;
+use rrr_common::run_report::Percentiles;
 
 const PROGRAM: &str = "rrr-bench-hgrm";
 
@@ -36,7 +38,7 @@ struct Summary<'a> {
     tool: &'a str,
     column: &'a str,
     skipped_negative: u64,
-    summary_ns: rrr_common::run_report::Percentiles,
+    summary_ns: Percentiles,
 }
 
 fn main() -> ExitCode {
@@ -53,4 +55,36 @@ fn main() -> ExitCode {
             println!("{}", serde_json::to_string(&s).unwrap_or_default());
         }),
     )
+}
+
+/// Integer column `column` of `csv` (a trio's timing.csv) into the .hgrm
+/// `out`, recorded as the supervisor records it; negative values (-1: no
+/// command that tick) are skipped. Its percentiles and the skipped count.
+fn hgrm_of_column(csv: &Path, column: &str, out: &Path) -> Result<(Percentiles, u64), Failure> {
+    let table = Table::read(csv)
+        .map_err(|e| Failure::bad_input(format!("--csv {}: {e}", csv.display())))?;
+    let values = table.col(column).map_err(|_| {
+        Failure::bad_input(format!(
+            "--column {column}: not in the header of {}",
+            csv.display()
+        ))
+    })?;
+    let mut h = histogram();
+    let mut skipped = 0u64;
+    for (i, &v) in values.iter().enumerate() {
+        if !v.is_finite() || v.fract() != 0.0 {
+            return Err(Failure::bad_input(format!(
+                "--csv {} row {}: column {column} = {v} is not an integer",
+                csv.display(),
+                i + 1
+            )));
+        }
+        if v < 0.0 {
+            skipped += 1;
+        } else {
+            record(&mut h, v as i64);
+        }
+    }
+    write_hgrm(out, &h).map_err(|e| Failure::bad_input(format!("--out {}: {e}", out.display())))?;
+    Ok((Percentiles::of(&h), skipped))
 }
