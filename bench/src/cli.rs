@@ -1,68 +1,8 @@
-//! The bench binaries' command lines: clap derive, with clap's errors cut
-//! to the workspace's one line (the flag, the value, the rule broken;
-//! exit 2), and the value rules every bench flag is checked by.
+//! The bench binaries' command lines: clap derive through
+//! [`rrr_common::cli::parse`] (one line, exit 2), and the value rules every
+//! bench flag is checked by.
 
-use std::error::Error as _;
-
-use clap::error::{ContextKind, ContextValue, ErrorKind};
-use rrr_common::cli::Exit;
-
-/// Parse this process's arguments into `P`; `--help` prints and exits 0,
-/// anything wrong is one line and exit 2.
-pub fn parse<P: clap::Parser>(program: &str) -> P {
-    P::try_parse().unwrap_or_else(|e| match e.kind() {
-        ErrorKind::DisplayHelp
-        | ErrorKind::DisplayVersion
-        | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => e.exit(),
-        _ => Exit::BadInput.exit(program, one_line(&e)),
-    })
-}
-
-/// A clap error as `FLAG VALUE: RULE`, `FLAG: needs a value`,
-/// `FLAG: required` or `unknown argument 'X' (see --help)`.
-pub fn one_line(e: &clap::Error) -> String {
-    let ctx = |k| match e.get(k) {
-        Some(ContextValue::String(s)) => vec![s.clone()],
-        Some(ContextValue::Strings(v)) => v.clone(),
-        _ => Vec::new(),
-    };
-    // "--rounds <R>" is the flag "--rounds".
-    let flags: Vec<String> = ctx(ContextKind::InvalidArg)
-        .iter()
-        .map(|a| a.split([' ', '=']).next().unwrap_or_default().to_string())
-        .collect();
-    let flag = flags.first().cloned().unwrap_or_default();
-    let value = ctx(ContextKind::InvalidValue).concat();
-    match e.kind() {
-        ErrorKind::ValueValidation => {
-            let rule = e.source().map_or("invalid".into(), |s| s.to_string());
-            format!("{flag} {value}: {rule}")
-        }
-        ErrorKind::InvalidValue if value.is_empty() => format!("{flag}: needs a value"),
-        ErrorKind::InvalidValue => {
-            format!(
-                "{flag} {value}: must be {}",
-                or_list(&ctx(ContextKind::ValidValue))
-            )
-        }
-        ErrorKind::UnknownArgument => format!("unknown argument '{flag}' (see --help)"),
-        ErrorKind::MissingRequiredArgument => format!("{}: required", flags.join(", ")),
-        _ => {
-            let text = e.render().to_string();
-            let first = text.lines().next().unwrap_or_default();
-            first.trim_start_matches("error: ").to_string()
-        }
-    }
-}
-
-/// "a", "a or b", "a, b or c".
-fn or_list(v: &[String]) -> String {
-    match v {
-        [] => String::new(),
-        [one] => one.clone(),
-        [init @ .., last] => format!("{} or {last}", init.join(", ")),
-    }
-}
+pub use rrr_common::cli::{one_line, parse};
 
 /// A value parser: a finite number in `[min, max]`.
 pub fn number_in(min: f64, max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone {
@@ -156,6 +96,5 @@ mod tests {
         }
         let missing = one_line(&T::try_parse_from(["t"]).unwrap_err());
         assert_eq!(missing, "--role: required");
-        assert_eq!(or_list(&["a".into(), "b".into(), "c".into()]), "a, b or c");
     }
 }

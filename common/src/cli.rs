@@ -3,6 +3,7 @@
 //! config text so that comments survive, then checked by
 //! [`Config::from_toml_str`]).
 
+use std::error::Error as _;
 use std::fmt::Display;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -109,14 +110,79 @@ struct Cli<C: clap::Subcommand> {
 }
 
 /// Parse the command line of binary `name` into its subcommand; a bad one
-/// ends the process with clap's message and exit code 2.
+/// is one line (see [`one_line`]) and exit code 2.
 pub fn parse_command<C: clap::Subcommand>(name: &'static str, about: &'static str) -> C {
     use clap::{CommandFactory, FromArgMatches};
     let mut cmd = Cli::<C>::command().name(name).bin_name(name).about(about);
-    let matches = cmd.get_matches_mut();
-    match Cli::<C>::from_arg_matches(&matches) {
+    let parsed = cmd
+        .try_get_matches_from_mut(std::env::args_os())
+        .and_then(|m| Cli::<C>::from_arg_matches(&m));
+    match parsed {
         Ok(cli) => cli.cmd,
-        Err(e) => e.format(&mut cmd).exit(),
+        Err(e) => bad_command_line(name, e.format(&mut cmd)),
+    }
+}
+
+/// Parse this process's arguments into `P` (binaries without subcommands).
+pub fn parse<P: clap::Parser>(program: &str) -> P {
+    P::try_parse().unwrap_or_else(|e| bad_command_line(program, e))
+}
+
+/// `--help` and `--version` print and exit 0; anything else is one line, exit 2.
+fn bad_command_line(program: &str, e: clap::Error) -> ! {
+    use clap::error::ErrorKind;
+    match e.kind() {
+        ErrorKind::DisplayHelp
+        | ErrorKind::DisplayVersion
+        | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => e.exit(),
+        _ => Exit::BadInput.exit(program, one_line(&e)),
+    }
+}
+
+/// A clap error as `FLAG VALUE: RULE`, `FLAG: needs a value`,
+/// `FLAG: required` or `unknown argument 'X' (see --help)`.
+pub fn one_line(e: &clap::Error) -> String {
+    use clap::error::{ContextKind, ContextValue, ErrorKind};
+    let ctx = |k| match e.get(k) {
+        Some(ContextValue::String(s)) => vec![s.clone()],
+        Some(ContextValue::Strings(v)) => v.clone(),
+        _ => Vec::new(),
+    };
+    // "--rounds <R>" is the flag "--rounds".
+    let flags: Vec<String> = ctx(ContextKind::InvalidArg)
+        .iter()
+        .map(|a| a.split([' ', '=']).next().unwrap_or_default().to_string())
+        .collect();
+    let flag = flags.first().cloned().unwrap_or_default();
+    let value = ctx(ContextKind::InvalidValue).concat();
+    match e.kind() {
+        ErrorKind::ValueValidation => {
+            let rule = e.source().map_or("invalid".into(), |s| s.to_string());
+            format!("{flag} {value}: {rule}")
+        }
+        ErrorKind::InvalidValue if value.is_empty() => format!("{flag}: needs a value"),
+        ErrorKind::InvalidValue => {
+            format!(
+                "{flag} {value}: must be {}",
+                or_list(&ctx(ContextKind::ValidValue))
+            )
+        }
+        ErrorKind::UnknownArgument => format!("unknown argument '{flag}' (see --help)"),
+        ErrorKind::MissingRequiredArgument => format!("{}: required", flags.join(", ")),
+        _ => {
+            let text = e.render().to_string();
+            let first = text.lines().next().unwrap_or_default();
+            first.trim_start_matches("error: ").to_string()
+        }
+    }
+}
+
+/// "a", "a or b", "a, b or c".
+fn or_list(v: &[String]) -> String {
+    match v {
+        [] => String::new(),
+        [one] => one.clone(),
+        [init @ .., last] => format!("{} or {last}", init.join(", ")),
     }
 }
 
@@ -506,6 +572,13 @@ fn set(root: &mut Item, e: &Edit) -> Result<(), String> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn or_list_joins_the_last_with_or() {
+        let v = |s: &[&str]| s.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        assert_eq!(super::or_list(&v(&["a"])), "a");
+        assert_eq!(super::or_list(&v(&["a", "b", "c"])), "a, b or c");
+    }
+
     use super::*;
 
     fn default_text() -> String {
