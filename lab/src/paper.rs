@@ -16,6 +16,7 @@
 //!   statements beside the measured values.
 
 pub mod report;
+pub mod reproduce;
 pub mod spectral;
 
 use rrr_common::cli::{CmdResult, OrFail};
@@ -107,6 +108,15 @@ pub enum PaperCmd {
         #[arg(long)]
         compare: Option<PathBuf>,
     },
+    /// The whole reproduction (scripts/reproduce-paper.sh): 1 the PD run
+    /// (eq. 24, realtime) and the μ calibration; 2 the DSMC run (realtime);
+    /// 3 Fig. 1; 4 Fig. 3 from a lockstep identification run; 5 the
+    /// sensitivity; 6 Figs. 4-6; 7 a β sweep of lockstep runs; 8 REPORT.md
+    /// (paper vs measured), all under --out.
+    Reproduce {
+        #[command(flatten)]
+        args: reproduce::Args,
+    },
 }
 
 /// Run one `paper` subcommand: the files written on stdout; any error is the input's.
@@ -129,6 +139,7 @@ pub fn main(cmd: PaperCmd) -> CmdResult {
             quick,
             compare,
         } => report::report(&pd, &dsmc, &out, quick, compare.as_deref()),
+        PaperCmd::Reproduce { args } => return reproduce::main(&args),
     };
     res.or_bad_input()?
         .iter()

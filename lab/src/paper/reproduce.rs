@@ -1,0 +1,907 @@
+//! `rrr-lab paper reproduce`: van der Zalm, Kostić, de Jager (CDC 2004)
+//! reproduced with the trio, in eight steps: 1 the PD run (eq. 24) and
+//! the μ calibration; 2 the DSMC run; 3 Fig. 1; 4 Fig. 3 from a lockstep
+//! identification run; 5 the sensitivity; 6 Figs. 4–6; 7 a β sweep of
+//! lockstep runs; 8 REPORT.md. Steps 1–2 keep the machine to themselves;
+//! from then on up to `--jobs` lockstep trios and tool calls run at once
+//! (`pool`), and the comparison plant's pipeline runs as a second
+//! `Pipeline` beside this one: its realtime runs after ours, its lockstep
+//! jobs in the same slots. Lockstep results do not depend on the slots.
+
+mod pool;
+
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::sync::{Arc, Mutex};
+use std::thread::{Scope, ScopedJoinHandle};
+use std::time::{Duration, Instant};
+
+use rrr_common::cli::{edit_config_text, CmdResult, Failure, OrFail};
+use rrr_common::Config;
+
+use super::{mkdir, report, write};
+use crate::launch::{bin_dir, cores, placement, Trio, ROLES};
+use crate::loop_analysis::LoopReport;
+use pool::{Job, Pool};
+
+/// The reproduction's flags (scripts/reproduce-paper.sh is its door).
+#[derive(clap::Args, Debug, Clone)]
+pub struct Args {
+    /// Everything goes under DIR.
+    #[arg(long, value_name = "DIR", default_value = "results/paper")]
+    pub out: PathBuf,
+    /// The experiment (config/rigid.toml for the rigid plant).
+    #[arg(long, value_name = "FILE", default_value = "config/default.toml")]
+    pub config: PathBuf,
+    /// The same pipeline on a second plant into DIR/compare, its verdicts
+    /// beside FILE's in REPORT.md; `none`: no comparison.
+    #[arg(long, value_name = "FILE|none", default_value = "config/rigid.toml")]
+    pub compare: String,
+    /// A shortened reference and fewer β values (for the test suite).
+    #[arg(long)]
+    pub quick: bool,
+    /// Steps 1–2 (PD, DSMC) in lockstep too: the whole reproduction is then
+    /// deterministic (the μ calibration with it); the default runs them realtime.
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Lockstep runs and tool calls at once after the two realtime runs
+    /// (1 to 64; default: the cores), each trio on a core of its own. The
+    /// results are those of --jobs 1.
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
+    pub jobs: Option<String>,
+}
+
+/// How long the shortened and the whole experiment take.
+struct Plan {
+    realtime_limit: Duration,
+    lockstep_limit: Duration,
+    betas: &'static [&'static str],
+    bisections: usize,
+    id_duration: &'static str,
+}
+
+const QUICK: Plan = Plan {
+    realtime_limit: Duration::from_secs(30),
+    lockstep_limit: Duration::from_secs(30),
+    betas: &["0.5", "5", "50", "10000"],
+    bisections: 1,
+    id_duration: "6.0",
+};
+
+const FULL: Plan = Plan {
+    realtime_limit: Duration::from_secs(60),
+    lockstep_limit: Duration::from_secs(60),
+    betas: &[
+        "0.5", "1", "2", "5", "12", "20", "30", "50", "100", "1000", "10000",
+    ],
+    bisections: 3,
+    id_duration: "60.0",
+};
+
+/// The identification run (Fig. 3): a slow move, so that friction stays on
+/// one branch, with a Schroeder multisine on q_r small enough to keep s_1
+/// inside S^rs (the loop stays the linear PD (21)).
+const ID_RMS: &str = "1.0e-5";
+const ID_DISTANCE: &str = "6.283185307179586";
+
+/// The quick reference: a quarter turn of every joint in 1 s.
+const QUICK_BASE: [&str; 4] = [
+    "reference.distance=[0.7853981633974483, 0.7853981633974483, 0.7853981633974483]",
+    "reference.duration=1.0",
+    "reference.dwell_before=0.2",
+    "reference.dwell_after=0.3",
+];
+
+/// A tool call (not a trio process) is bounded too.
+const TOOL_LIMIT: Duration = Duration::from_secs(120);
+
+// ------------------------------------------------------ results read back
+// Exactly the fields used here, from the step functions' JSON files (the
+// shared typed results replace these when they exist).
+
+#[derive(serde::Deserialize)]
+struct Fig1Json {
+    crossing_beta_from_table: Option<f64>,
+}
+
+#[derive(serde::Deserialize)]
+struct PeakJson {
+    f_hz: f64,
+    value: f64,
+}
+
+#[derive(serde::Deserialize)]
+#[allow(non_snake_case)]
+struct SensitivityJson {
+    S_obs: Option<PeakJson>,
+    S_meas: Option<PeakJson>,
+    S_pd: Option<PeakJson>,
+}
+
+#[derive(serde::Deserialize)]
+struct FrfJson {
+    sensitivity: SensitivityJson,
+}
+
+#[derive(serde::Deserialize)]
+struct SweepJson {
+    stable_max: Option<f64>,
+    unstable_min: Option<f64>,
+}
+
+fn read_as<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+// ------------------------------------------------------ Python's formats
+// The script printed these with Python; `g` names the bisection's
+// directories (beta_<β>), so it must be Python's `{:.Ng}` to the byte.
+
+/// Python's `{x:.{p}g}`: fixed for exponents −4 ≤ X < p, else scientific,
+/// trailing zeros dropped.
+fn py_g(x: f64, p: usize) -> String {
+    let sci = format!("{x:.*e}", p.max(1) - 1);
+    let (mantissa, exp) = sci.split_once('e').unwrap_or((&sci, "0"));
+    let exp: i32 = exp.parse().unwrap_or(0);
+    if (-4..p as i32).contains(&exp) {
+        let fixed = format!("{x:.*}", (p as i32 - 1 - exp).max(0) as usize);
+        trim_zeros(&fixed).to_string()
+    } else {
+        format!("{}{}", trim_zeros(mantissa), py_exp(exp))
+    }
+}
+
+fn trim_zeros(s: &str) -> &str {
+    match s.contains('.') {
+        true => s.trim_end_matches('0').trim_end_matches('.'),
+        false => s,
+    }
+}
+
+/// Python's exponent: `e+04`, `e-05`.
+fn py_exp(exp: i32) -> String {
+    format!("e{}{:02}", if exp < 0 { '-' } else { '+' }, exp.abs())
+}
+
+/// Python's `str(x)` of a float: the shortest repr, scientific below 1e-4 and from 1e16.
+fn py_str(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-4..1e16).contains(&x.abs()) {
+        let s = format!("{x:e}");
+        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+        return format!("{m}{}", py_exp(e.parse().unwrap_or(0)));
+    }
+    format!("{x:?}")
+}
+
+/// Python's `str(round(x, 2))`.
+fn py_round2(x: f64) -> String {
+    py_str(format!("{x:.2}").parse().unwrap_or(x))
+}
+
+fn py_opt(x: Option<f64>) -> String {
+    x.map_or("None".into(), py_str)
+}
+
+// ------------------------------------------------------ the command
+
+/// `rrr-lab paper reproduce`: bad flags exit 2, a failed step or job 1.
+pub fn main(args: &Args) -> CmdResult {
+    let jobs = crate::faults::parse_jobs(args.jobs.as_deref())?;
+    let compare = match args.compare.as_str() {
+        "none" => None,
+        c => Some(PathBuf::from(c)),
+    };
+    for (flag, path) in [
+        ("--config", Some(&args.config)),
+        ("--compare", compare.as_ref()),
+    ] {
+        if let Some(p) = path {
+            Config::load(p).map_err(|e| Failure::bad_input(format!("{flag}: {e}")))?;
+        }
+    }
+    rrr_common::rt::install_termination_handler();
+    let setup = Setup {
+        src: args.config.clone(),
+        quick: args.quick,
+        lockstep: args.lockstep,
+        prefix: format!("rrr-paper-{}", std::process::id()),
+        who: String::new(),
+    };
+    let ours = Arc::new(Pipeline::new(setup, &args.out, Box::new(std::io::stdout())).or_runtime()?);
+    let pool = Pool::new(jobs);
+    let ran = std::thread::scope(|s| {
+        for slot in 0..jobs {
+            let pool = &pool;
+            s.spawn(move || pool.work(slot));
+        }
+        let r = ours.run(&pool, s, None, compare.as_deref());
+        if let Err(e) = &r {
+            pool.fail(e.clone());
+        }
+        pool.close();
+        r
+    });
+    ran.map_err(|e| Failure::runtime(pool.failure().unwrap_or(e)))
+}
+
+/// What a pipeline reproduces, and as whom.
+struct Setup {
+    src: PathBuf,
+    quick: bool,
+    lockstep: bool,
+    /// The iceoryx2 prefix of its trios (`<prefix>-<run>`).
+    prefix: String,
+    /// "" for ours, "the comparison run (FILE): " for the comparison's.
+    who: String,
+}
+
+/// One reproduction into `out` (`--out` or DIR/compare).
+struct Pipeline {
+    out: PathBuf,
+    src: PathBuf,
+    quick: bool,
+    lockstep: bool,
+    plan: &'static Plan,
+    prefix: String,
+    who: String,
+    t0: Instant,
+    /// The step table of REPORT.md.
+    times: Mutex<Vec<String>>,
+    /// Where the step lines go: stdout, or DIR/logs/compare.log.
+    sink: Mutex<Box<dyn std::io::Write + Send>>,
+}
+
+/// One trio run of a pipeline.
+struct RunSpec<'a> {
+    config: &'a Path,
+    mode: &'static str,
+    law: &'static str,
+    /// Its directory under DIR, and its name (prefix, logs).
+    dir: &'a str,
+    name: String,
+    limit: Duration,
+    /// The job slot it runs in (placed), or none (the config's layout).
+    slot: Option<usize>,
+}
+
+impl Pipeline {
+    fn new(s: Setup, out: &Path, sink: Box<dyn std::io::Write + Send>) -> Result<Self, String> {
+        mkdir(&out.join("config"))?;
+        mkdir(&out.join("logs"))?;
+        let out = out
+            .canonicalize()
+            .map_err(|e| format!("--out {}: {e}", out.display()))?;
+        Ok(Self {
+            out,
+            src: s.src,
+            quick: s.quick,
+            lockstep: s.lockstep,
+            plan: if s.quick { &QUICK } else { &FULL },
+            prefix: s.prefix,
+            who: s.who,
+            t0: Instant::now(),
+            times: Mutex::default(),
+            sink: Mutex::new(sink),
+        })
+    }
+
+    fn who(&self) -> &str {
+        &self.who
+    }
+
+    fn path(&self, rel: &str) -> PathBuf {
+        self.out.join(rel)
+    }
+
+    fn elapsed(&self) -> String {
+        format!("{:.1}", self.t0.elapsed().as_secs_f64())
+    }
+
+    fn say(&self, line: &str) {
+        let mut sink = self.sink.lock().unwrap_or_else(|e| e.into_inner());
+        let _ = writeln!(sink, "{line}");
+        let _ = sink.flush();
+    }
+
+    /// A step line (`[  12.3 s] step 1: …`) and its row of REPORT.md's table.
+    fn step(&self, n: u32, what: &str) {
+        let e = self.elapsed();
+        self.times
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(format!("| {n} | {what} | {e} |"));
+        self.say(&format!("[{e:>6} s] step {n}: {what}"));
+    }
+
+    /// The whole pipeline; with `compare`, the comparison's beside it.
+    /// `cue` hears when steps 1–2 (the realtime runs) are done.
+    fn run<'s, 'e>(
+        self: &Arc<Self>,
+        pool: &'e Pool,
+        s: &'s Scope<'s, 'e>,
+        cue: Option<mpsc::Sender<()>>,
+        compare: Option<&Path>,
+    ) -> Result<(), String> {
+        let base = self.path("config/base.toml");
+        match self.quick {
+            true => config(&self.src, &base, &QUICK_BASE.map(String::from))?,
+            false => std::fs::copy(&self.src, &base)
+                .map(drop)
+                .map_err(|e| format!("cannot read --config {}: {e}", self.src.display()))?,
+        }
+        self.realtime_steps(pool, &base)?;
+        if let Some(c) = cue {
+            let _ = c.send(());
+        }
+        // With more than one job the comparison starts now: its realtime
+        // runs keep the machine to themselves, after ours.
+        let mut beside = match compare {
+            Some(c) if pool.jobs > 1 => Some(self.start_compare(pool, s, c)?),
+            _ => None,
+        };
+        self.start_jobs(pool)?;
+        self.await_steps_3_to_6(pool)?;
+        self.sweep_step(pool, &base)?;
+        if let Some(c) = compare {
+            match beside.take() {
+                Some(h) => h.join().unwrap_or_else(|_| Err("panicked".into())),
+                None => self.compare(c).and_then(|p| p.run(pool, s, None, None)),
+            }
+            .map_err(|e| format!("the comparison run ({}) failed: {e}", c.display()))?;
+        }
+        self.report_step(compare)
+    }
+
+    /// The comparison's pipeline: DIR/compare, its step lines in DIR/logs/compare.log.
+    fn compare(&self, src: &Path) -> Result<Arc<Pipeline>, String> {
+        let log = self.path("logs/compare.log");
+        let sink = std::fs::File::create(&log)
+            .map_err(|e| format!("cannot write {}: {e}", log.display()))?;
+        let setup = Setup {
+            src: src.to_path_buf(),
+            quick: self.quick,
+            lockstep: self.lockstep,
+            prefix: format!("{}c", self.prefix),
+            who: format!("the comparison run ({}): ", src.display()),
+        };
+        Ok(Arc::new(Pipeline::new(
+            setup,
+            &self.path("compare"),
+            Box::new(sink),
+        )?))
+    }
+
+    /// Start the comparison on its own thread; return once its realtime runs are done.
+    fn start_compare<'s, 'e>(
+        &self,
+        pool: &'e Pool,
+        s: &'s Scope<'s, 'e>,
+        src: &Path,
+    ) -> Result<ScopedJoinHandle<'s, Result<(), String>>, String> {
+        let cmp = self.compare(src)?;
+        let (tx, rx) = mpsc::channel();
+        let h = s.spawn(move || cmp.run(pool, s, Some(tx), None));
+        loop {
+            match rx.recv_timeout(Duration::from_millis(50)) {
+                Ok(()) => return Ok(h),
+                Err(RecvTimeoutError::Timeout) if !pool.stopped() => {}
+                Err(RecvTimeoutError::Timeout) => return Err(pool.failure().unwrap_or_default()),
+                Err(RecvTimeoutError::Disconnected) => {
+                    let e = h.join().unwrap_or_else(|_| Err("panicked".into()));
+                    return Err(format!(
+                        "the comparison run ({}) failed: {}",
+                        src.display(),
+                        e.err().unwrap_or_default()
+                    ));
+                }
+            }
+        }
+    }
+
+    fn mode(&self) -> &'static str {
+        match self.lockstep {
+            true => "lockstep",
+            false => "realtime",
+        }
+    }
+
+    /// Steps 1–2: the PD run and the μ calibration, then the DSMC run.
+    fn realtime_steps(&self, pool: &Pool, base: &Path) -> Result<(), String> {
+        let (mode, limit) = (self.mode(), self.plan.realtime_limit);
+        let pd = RunSpec {
+            config: base,
+            mode,
+            law: "pd",
+            dir: "pd",
+            name: "pd".into(),
+            limit,
+            slot: None,
+        };
+        self.trio(pool, &pd)
+            .map_err(|e| format!("the PD run failed: {e}"))?;
+        let dsmc_cfg = self.path("config/dsmc.toml");
+        self.calibrate(base, &dsmc_cfg, &[], "calibrate")
+            .map_err(|e| format!("calibration failed: {e}"))?;
+        self.step(
+            1,
+            &format!(
+                "PD experiment (eq. 24, {mode}) in {}; μ calibrated into {}",
+                self.path("pd").display(),
+                dsmc_cfg.display()
+            ),
+        );
+        let dsmc = RunSpec {
+            config: &dsmc_cfg,
+            law: "dsmc",
+            dir: "dsmc",
+            name: "dsmc".into(),
+            ..pd
+        };
+        self.trio(pool, &dsmc)
+            .map_err(|e| format!("the DSMC run failed: {e}"))?;
+        self.step(
+            2,
+            &format!(
+                "DSMC experiment (λp = 5, λd = 1, ρ = 0, {mode}) in {}",
+                self.path("dsmc").display()
+            ),
+        );
+        Ok(())
+    }
+
+    /// The identification run's config, then every job of steps 3–7; the
+    /// longest (the identification run) first.
+    fn start_jobs(self: &Arc<Self>, pool: &Pool) -> Result<(), String> {
+        let d = ID_DISTANCE;
+        config(
+            &self.path("config/dsmc.toml"),
+            &self.path("config/ident.toml"),
+            &[
+                format!("reference.excitation_rms={ID_RMS}"),
+                format!("reference.distance=[{d}, {d}, {d}]"),
+                format!("reference.duration={}", self.plan.id_duration),
+                "reference.dwell_before=0.5".into(),
+                "reference.dwell_after=0.5".into(),
+                "safety.supervisor_policy=false".into(),
+            ],
+        )?;
+        for job in [Job::Ident, Job::Fig6, Job::PlotPd, Job::Fig1] {
+            pool.submit(self, job);
+        }
+        let sweep = self.path("sweep");
+        let _ = std::fs::remove_dir_all(&sweep);
+        mkdir(&sweep)?;
+        for b in self.plan.betas {
+            pool.submit(self, Job::Sweep(b.to_string()));
+        }
+        Ok(())
+    }
+
+    /// Steps 3–6 as their jobs end.
+    fn await_steps_3_to_6(&self, pool: &Pool) -> Result<(), String> {
+        pool.wait_for(self, &[Job::Fig1])?;
+        let fig1: Fig1Json = read_as(&self.path("fig1.json"))?;
+        let crossing = fig1
+            .crossing_beta_from_table
+            .map_or("None".into(), py_round2);
+        self.step(
+            3,
+            &format!("Fig. 1: fig1.png, fig1.csv (crossing κd = 2√κp at β = {crossing})"),
+        );
+        pool.wait_for(self, &[Job::Ident])?;
+        self.step(
+            4,
+            &format!(
+                "Fig. 3: FRF of joint 1 from the identification run (lockstep, multisine {ID_RMS} rad rms, {} s move) in {}",
+                self.plan.id_duration,
+                self.path("ident").display()
+            ),
+        );
+        let s = read_as::<FrfJson>(&self.path("frf.json"))?.sensitivity;
+        // In frf.json's key order (sorted): S_meas, S_obs, S_pd.
+        let peaks: Vec<String> = [("S_meas", s.S_meas), ("S_obs", s.S_obs), ("S_pd", s.S_pd)]
+            .into_iter()
+            .filter_map(|(k, p)| p.map(|p| format!("{k} peak {:.2} at {:.0} Hz", p.value, p.f_hz)))
+            .collect();
+        self.step(5, &format!("sensitivity.png: {}", peaks.join("; ")));
+        pool.wait_for(self, &[Job::Fig6, Job::PlotPd])?;
+        self.step(
+            6,
+            "Figs. 4, 5, 6 of the DSMC run: fig4.png, fig5.png, fig6.png",
+        );
+        Ok(())
+    }
+
+    /// The sweep's runs so far, summarized (beta_sweep.*).
+    fn summarize(&self) -> Result<SweepJson, String> {
+        let mut runs = self.sweep_runs()?;
+        runs.sort();
+        super::sweep(&runs, &self.out).map_err(|e| format!("summarizing the sweep failed: {e}"))?;
+        read_as(&self.path("beta_sweep.json"))
+    }
+
+    fn sweep_runs(&self) -> Result<Vec<PathBuf>, String> {
+        let dir = self.path("sweep");
+        let entries =
+            std::fs::read_dir(&dir).map_err(|e| format!("cannot read {}: {e}", dir.display()))?;
+        Ok(entries
+            .filter_map(Result::ok)
+            .filter(|e| e.file_name().to_string_lossy().starts_with("beta_"))
+            .map(|e| e.path())
+            .collect())
+    }
+
+    /// Step 7: the sweep's jobs, the bisection (each β from the runs
+    /// before it, one run at a time: the geometric mean of the last β
+    /// inside S^rs and the first out), and the linear loop's prediction.
+    fn sweep_step(self: &Arc<Self>, pool: &Pool, base: &Path) -> Result<(), String> {
+        let all: Vec<Job> = self
+            .plan
+            .betas
+            .iter()
+            .map(|b| Job::Sweep(b.to_string()))
+            .collect();
+        pool.wait_for(self, &all)?;
+        for _ in 0..self.plan.bisections {
+            let s = self.summarize()?;
+            let next = match (s.stable_max, s.unstable_min) {
+                (Some(a), Some(b)) if a != 0.0 && b != 0.0 => py_g((a * b).sqrt(), 4),
+                _ => break,
+            };
+            if self.path(&format!("sweep/beta_{next}")).exists() {
+                break;
+            }
+            pool.submit(self, Job::Sweep(next.clone()));
+            pool.wait_for(self, &[Job::Sweep(next)])?;
+        }
+        let s = self.summarize()?;
+        let out = self
+            .tool(
+                lab_cmd("loop")
+                    .arg("--config")
+                    .arg(base)
+                    .args(["--beta-sweep", "--frf"])
+                    .arg(self.path("frf.csv"))
+                    .arg("--json"),
+                "rrr-lab loop",
+            )
+            .map_err(|e| format!("the loop analysis failed: {e}"))?;
+        write(
+            &self.path("loop.json"),
+            &String::from_utf8_lossy(&out.stdout),
+        )?;
+        let lp: LoopReport = read_as(&self.path("loop.json"))?;
+        self.step(
+            7,
+            &format!(
+                "β sweep ({} lockstep runs): inside S^rs up to β = {}, first out at {}; linear loop: unstable from β = {}",
+                self.sweep_runs()?.len(),
+                py_opt(s.stable_max),
+                py_opt(s.unstable_min),
+                lp.predicted_unstable_min.map_or("none".into(), |v| py_g(v, 3))
+            ),
+        );
+        Ok(())
+    }
+
+    /// Step 8: REPORT.md (beside the comparison's), then the step table.
+    fn report_step(&self, compare: Option<&Path>) -> Result<(), String> {
+        let cmp_out = compare.map(|_| self.path("compare"));
+        report::report(
+            &self.path("pd"),
+            &self.path("dsmc"),
+            &self.out,
+            self.quick,
+            cmp_out.as_deref(),
+        )?;
+        let md_path = self.path("REPORT.md");
+        let md = std::fs::read_to_string(&md_path)
+            .map_err(|e| format!("cannot read {}: {e}", md_path.display()))?;
+        let holds = md
+            .lines()
+            .filter_map(|l| l.strip_suffix('.'))
+            .find(|l| is_holds_line(l))
+            .unwrap_or_default();
+        let beside = compare.map_or(String::new(), |c| format!(" (beside {})", c.display()));
+        self.step(8, &format!("REPORT.md: {holds}{beside}"));
+        let mut table = String::from(
+            "\n## Steps and elapsed time\n\n| step | what | elapsed [s] |\n|---|---|---|\n",
+        );
+        for row in self.times.lock().unwrap_or_else(|e| e.into_inner()).iter() {
+            let _ = writeln!(table, "{row}");
+        }
+        let _ = write!(
+            table,
+            "\nTotal: {} s on {} cores.\n",
+            self.elapsed(),
+            cores()
+        );
+        write(&md_path, &(md + &table))?;
+        self.say(&format!(
+            "done in {} s: {}",
+            self.elapsed(),
+            md_path.display()
+        ));
+        Ok(())
+    }
+
+    /// A lockstep DSMC run in job slot `slot`.
+    fn lockstep_run<'a>(
+        &self,
+        config: &'a Path,
+        dir: &'a str,
+        name: String,
+        slot: usize,
+    ) -> RunSpec<'a> {
+        RunSpec {
+            config,
+            mode: "lockstep",
+            law: "dsmc",
+            dir,
+            name,
+            limit: self.plan.lockstep_limit,
+            slot: Some(slot),
+        }
+    }
+
+    /// One job of the pool, in job slot `slot`.
+    fn run_job(&self, job: &Job, slot: usize, pool: &Pool) -> Result<(), String> {
+        match job {
+            Job::Ident => {
+                let cfg = self.path("config/ident.toml");
+                let spec = self.lockstep_run(&cfg, "ident", "ident".into(), slot);
+                self.trio(pool, &spec)
+                    .map_err(|e| format!("the identification run failed: {e}"))?;
+                let ident = self.path("ident");
+                let gains = ident.join("gains.json");
+                let out = self.tool(
+                    controller_cmd("gains")
+                        .arg("--config")
+                        .arg(ident.join("config.toml")),
+                    "rrr-controller gains",
+                )?;
+                write(&gains, &String::from_utf8_lossy(&out.stdout))?;
+                super::frf(&ident, &gains, &self.out, 1, 0.3).map(drop)
+            }
+            Job::Fig6 => {
+                let dsmc = self.path("dsmc");
+                plot(&dsmc)?;
+                for (from, to) in [("reference.png", "fig4.png"), ("errors.png", "fig5.png")] {
+                    std::fs::copy(dsmc.join(from), self.path(to))
+                        .map_err(|e| format!("cannot copy {from} to {to}: {e}"))?;
+                }
+                report::fig6(&dsmc, &self.out).map(drop)
+            }
+            Job::PlotPd => plot(&self.path("pd")),
+            Job::Fig1 => {
+                let gains = self.path("fig1_gains.json");
+                let out = self.tool(
+                    controller_cmd("gains").args(["--beta-sweep", "--json"]),
+                    "rrr-controller gains --beta-sweep",
+                )?;
+                write(&gains, &String::from_utf8_lossy(&out.stdout))?;
+                super::fig1(&self.out, Some(&gains), 0.001).map(drop)
+            }
+            Job::Sweep(b) => {
+                let cfg = self.path(&format!("config/sweep_beta_{b}.toml"));
+                // λp = β, λd = 1, the supervisor only watches; μ from the
+                // PD run again and σ_i = factor·(0.5Ts·β + 1)·μ_i by
+                // condition (vi): the calibration of step 1 for these λ.
+                let sets = [
+                    format!("controller.dsmc.lambda_p=[{b}, {b}, {b}]"),
+                    "controller.dsmc.lambda_d=[1.0, 1.0, 1.0]".into(),
+                    "safety.supervisor_policy=false".into(),
+                ];
+                self.calibrate(
+                    &self.path("config/dsmc.toml"),
+                    &cfg,
+                    &sets,
+                    &format!("sweep_config_{b}"),
+                )
+                .map_err(|e| format!("cannot write {}: {e}", cfg.display()))?;
+                let dir = format!("sweep/beta_{b}");
+                let spec = self.lockstep_run(&cfg, &dir, format!("sweep-{b}"), slot);
+                self.trio(pool, &spec)
+                    .map_err(|e| format!("the sweep run β = {b} failed: {e}"))
+            }
+        }
+    }
+
+    /// `rrr-controller calibrate` from the PD run: `dst` = `src` with `sets`
+    /// and the calibrated μ, σ; its output in logs/`log`.log.
+    fn calibrate(&self, src: &Path, dst: &Path, sets: &[String], log: &str) -> Result<(), String> {
+        let mut cmd = controller_cmd("calibrate");
+        cmd.arg("--run")
+            .arg(self.path("pd"))
+            .arg("--config")
+            .arg(src)
+            .arg("--out")
+            .arg(dst);
+        for s in sets {
+            cmd.args(["--set", s]);
+        }
+        let log = self.path(&format!("logs/{log}.log"));
+        let r = launch_tool(&mut cmd, "rrr-controller calibrate");
+        if let Ok(out) = &r {
+            let _ = std::fs::write(&log, [&out.stdout[..], &out.stderr[..]].concat());
+        }
+        checked(r, "rrr-controller calibrate")
+            .map(drop)
+            .map_err(|e| format!("{e}, see {}", log.display()))
+    }
+
+    /// A bounded tool call that must succeed.
+    fn tool(&self, cmd: &mut Command, what: &str) -> Result<Output, String> {
+        checked(launch_tool(cmd, what), what)
+    }
+
+    /// The three processes of `r` through the launcher, their output in
+    /// logs/NAME.ROLE.log, each bounded by `r.limit`; they are killed as
+    /// soon as the run stops (`Pool::stopped`).
+    fn trio(&self, pool: &Pool, r: &RunSpec) -> Result<(), String> {
+        let dir = self.path(r.dir);
+        mkdir(&dir)?;
+        let _ = std::fs::remove_file(dir.join("report.json"));
+        let prefix = format!("{}-{}", self.prefix, r.name);
+        let scratch = std::env::temp_dir().join(&prefix);
+        let place = r
+            .slot
+            .map_or_else(Vec::new, |s| placement(s, pool.jobs, r.mode));
+        let trio = Trio::from_config(&prefix, &scratch, r.config, &[])?.placed(place);
+        let ran = self.wait_trio(&trio, pool, r, &dir);
+        let _ = std::fs::remove_dir_all(&scratch);
+        ran?;
+        match dir.join("report.json").is_file() {
+            true => Ok(()),
+            false => Err(format!("{}: no report.json in {}", r.name, dir.display())),
+        }
+    }
+
+    fn wait_trio(&self, trio: &Trio, pool: &Pool, r: &RunSpec, dir: &Path) -> Result<(), String> {
+        let d = dir.to_str().ok_or("--out: not UTF-8")?;
+        let log = |role: &str| self.path(&format!("logs/{}.{role}.log", r.name));
+        let mut procs = Vec::new();
+        for role in ROLES {
+            let mut extra = vec!["--mode", r.mode, "--controller", r.law];
+            if role == "supervisor" {
+                extra.extend(["--out", d]);
+            }
+            procs.push((role, trio.spawn_logged(role, &extra, &log(role))?));
+        }
+        let t0 = Instant::now();
+        let mut exits = [None; 3];
+        while exits.iter().any(Option::is_none) && t0.elapsed() <= r.limit {
+            if pool.stopped() {
+                return Err("stopped".into());
+            }
+            for ((_, p), e) in procs.iter_mut().zip(exits.iter_mut()) {
+                if e.is_none() {
+                    *e = p.child.try_wait().ok().flatten();
+                }
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let failed: Vec<String> = procs
+            .iter()
+            .zip(exits)
+            .rev()
+            .filter_map(|((role, p), e)| {
+                let why = match e {
+                    Some(st) if st.success() => return None,
+                    Some(st) => format!("failed ({st})"),
+                    None => format!("did not end within {:?}", r.limit),
+                };
+                Some(format!(
+                    "{}: {} {why}, see {}",
+                    r.name,
+                    p.name,
+                    log(role).display()
+                ))
+            })
+            .collect();
+        match failed.is_empty() {
+            true => Ok(()),
+            false => Err(failed.join("; ")),
+        }
+    }
+}
+
+/// "N of M statements hold" (REPORT.md's summary line, without its period).
+fn is_holds_line(l: &str) -> bool {
+    let w: Vec<&str> = l.split(' ').collect();
+    w.len() == 5
+        && [w[0], w[2]]
+            .iter()
+            .all(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+        && w[1] == "of"
+        && w[3..] == ["statements", "hold"]
+}
+
+/// `dst` = `src` with `sets` applied (comments kept) and checked.
+fn config(src: &Path, dst: &Path, sets: &[String]) -> Result<(), String> {
+    let text =
+        std::fs::read_to_string(src).map_err(|e| format!("cannot read {}: {e}", src.display()))?;
+    let text = edit_config_text(&text, sets).map_err(|e| format!("{}: {e}", src.display()))?;
+    write(dst, &text)
+}
+
+fn plot(dir: &Path) -> Result<(), String> {
+    crate::run_figures::plot_run(dir)
+        .map(drop)
+        .map_err(|e| format!("plotting {} failed: {e}", dir.display()))
+}
+
+fn controller_cmd(sub: &str) -> Command {
+    let mut c = Command::new(bin_dir().join("rrr-controller"));
+    c.arg(sub);
+    c
+}
+
+fn lab_cmd(sub: &str) -> Command {
+    let mut c = Command::new(bin_dir().join("rrr-lab"));
+    c.arg(sub);
+    c
+}
+
+fn launch_tool(cmd: &mut Command, what: &str) -> Result<Output, String> {
+    crate::launch::run_bounded(cmd, what, TOOL_LIMIT)
+}
+
+/// A tool's output, or why it failed (its last stderr line).
+fn checked(r: Result<Output, String>, what: &str) -> Result<Output, String> {
+    let out = r?;
+    if out.status.success() {
+        return Ok(out);
+    }
+    let err = String::from_utf8_lossy(&out.stderr);
+    Err(format!(
+        "{what} failed ({}): {}",
+        out.status,
+        err.trim().lines().last().unwrap_or_default()
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn formats_are_pythons() {
+        // f"{x:.4g}", as the script named the bisection's directories.
+        for (x, want) in [
+            (15.811388300841896, "15.81"),
+            (2.23606797749979, "2.236"),
+            (158.11388300841898, "158.1"),
+            (1581.1388300841897, "1581"),
+            (15811.388300841898, "1.581e+04"),
+            (0.5, "0.5"),
+            (5.0, "5"),
+            (0.00012345678, "0.0001235"),
+            (0.000012345678, "1.235e-05"),
+            (9999.6, "1e+04"),
+        ] {
+            assert_eq!(py_g(x, 4), want, "{x}");
+        }
+        assert_eq!(py_g(22.36, 3), "22.4");
+        assert_eq!(py_str(5.0), "5.0");
+        assert_eq!(py_str(15.81), "15.81");
+        assert_eq!(py_str(10000.0), "10000.0");
+        assert_eq!(py_str(1e-5), "1e-05");
+        assert_eq!(py_str(1.5e20), "1.5e+20");
+        assert_eq!(py_round2(414.2135623730951), "414.21");
+        assert_eq!(py_round2(414.2), "414.2");
+        assert_eq!(py_opt(None), "None");
+    }
+
+    #[test]
+    fn the_summary_line_of_the_report() {
+        assert!(is_holds_line("9 of 11 statements hold"));
+        assert!(!is_holds_line("nine of 11 statements hold"));
+        assert!(!is_holds_line("9 of 11 statements hold here"));
+    }
+}
