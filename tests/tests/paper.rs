@@ -1,4 +1,5 @@
-//! `scripts/reproduce-paper.sh --quick` end to end (issue 7): every file is
+//! `scripts/reproduce-paper.sh --quick` (the door of `rrr-lab paper
+//! reproduce`) end to end (issue 7): every file is
 //! written, REPORT.md holds a measured value for every statement of the
 //! paper, and Fig. 1's data cross at β = (√2 − 1)/Ts ≈ 414.21. Alone in its
 //! file, so no other trio runs in this binary while its realtime runs go.
@@ -80,6 +81,19 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
             .unwrap_or_else(|| panic!("no progress line for step {n}:\n{stdout}"));
         assert!(line.starts_with('[') && line.contains(" s] "), "{line}");
     }
+    // Values the steps read back from the results, formatted as the script
+    // (Python) did: the bisection's β = √(5·50) names its directory.
+    assert!(
+        stdout.contains("(crossing κd = 2√κp at β = 414.21)"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains(
+            "inside S^rs up to β = 5.0, first out at 15.81; linear loop: unstable from β = 8.66"
+        ),
+        "{stdout}"
+    );
+    assert!(out.join("sweep/beta_15.81/trajectory.csv").is_file());
 
     // Every file.
     for f in [
@@ -134,17 +148,30 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
     }
 
     // REPORT.md: every statement with a measured value and a verdict.
+    // Statements measured on the two realtime runs (PD, DSMC: rows 1-4, 8,
+    // 10) may go either way on a loaded machine (a missed deadline is felt
+    // as a real robot would feel it): their verdict is only `yes|no`. The
+    // others hold by construction or come from lockstep runs (Fig. 1's
+    // algebra, the β sweep, the identification run's FRF), bit-identical
+    // for the same config: their exact verdict, here and on the rigid plant.
+    const EITHER: Option<(&str, &str)> = None;
     let report = read(&out.join("REPORT.md"));
-    for key in [
-        "Errors of joints 1 and 2",
-        "Joint 3's error peaks",
-        "State reconstruction",
-        "remains within S_i^rs",
-        "κd > 2√κp",
-        "β_i ≤ 12",
-        "Oscillation around 20 Hz",
-        "peaking around 20 Hz of the sensitivity",
-        "chattering",
+    for (key, exact) in [
+        ("Errors of joints 1 and 2", EITHER),
+        ("Joint 3's error peaks", EITHER),
+        ("State reconstruction", EITHER),
+        ("remains within S_i^rs", EITHER),
+        ("κd > 2√κp", Some(("yes", "yes"))),
+        ("κp < κd for β < 1", Some(("yes", "yes"))),
+        ("β_i ≤ 12", Some(("yes", "**no**"))),
+        ("Oscillation around 20 Hz", EITHER),
+        (
+            "peaking around 20 Hz of the sensitivity",
+            Some(("**no**", "**no**")),
+        ),
+        ("chattering", EITHER),
+        ("A resonance around 28 Hz", Some(("**no**", "**no**"))),
+        ("time delay ψ = 2Ts", Some(("yes", "yes"))),
     ] {
         let cells = row(&report, key);
         // #, statement, where, measured and verdict here, then the same two
@@ -152,8 +179,7 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         assert_eq!(cells.len(), 7, "row '{key}': {cells:?}");
         let (measured, holds) = (cells[3], cells[4]);
         assert!(
-            cells[5].chars().any(|c| c.is_ascii_digit())
-                && (cells[6] == "yes" || cells[6] == "**no**"),
+            cells[5].chars().any(|c| c.is_ascii_digit()),
             "row '{key}' has no comparison: {cells:?}"
         );
         assert!(
@@ -161,11 +187,31 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
             "row '{key}' has no measured value: {measured}"
         );
         assert!(!measured.contains("missing"), "row '{key}': {measured}");
-        assert!(
-            holds == "yes" || holds == "**no**",
-            "row '{key}' has no verdict: {holds}"
-        );
+        match exact {
+            Some(want) => assert_eq!((holds, cells[6]), want, "row '{key}': {cells:?}"),
+            None => assert!(
+                [holds, cells[6]]
+                    .iter()
+                    .all(|h| *h == "yes" || *h == "**no**"),
+                "row '{key}' has no verdict: {cells:?}"
+            ),
+        }
     }
+    let statements = report
+        .split("## Discussion")
+        .next()
+        .unwrap_or_default()
+        .lines()
+        .filter(|l| {
+            l.split('|')
+                .nth(1)
+                .is_some_and(|c| c.trim().parse::<u32>().is_ok())
+        })
+        .count();
+    assert_eq!(
+        statements, 12,
+        "a new statement needs its verdict rule above"
+    );
     assert!(
         report.contains("## Discussion") && report.contains("Quick mode"),
         "{report}"
@@ -180,11 +226,8 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         row(&report, "β_i ≤ 12")[3].contains("the linear loop at q0"),
         "the predicted limit beside the measured one"
     );
-    // Exact algebra holds in any run; the DSMC's error bound in any run
-    // whose realtime loops met their deadlines. A loaded CI machine once
-    // missed some, which a real robot would have felt too: then the report
-    // must still give a verdict, checked above, but need not be "yes".
-    assert_eq!(row(&report, "κd > 2√κp")[4], "yes");
+    // The DSMC's error bound holds in any run whose realtime loops met
+    // their deadlines.
     if misses == [0, 0] {
         assert_eq!(row(&report, "Errors of joints 1 and 2")[4], "yes");
     } else {
@@ -290,7 +333,7 @@ fn bad_arguments_exit_2() {
         "{}",
         String::from_utf8_lossy(&res.stderr)
     );
-    assert!(String::from_utf8_lossy(&res.stderr).contains("unknown argument"));
+    assert!(String::from_utf8_lossy(&res.stderr).contains("'--bogus'"));
     let res = run_script(&["--out"]);
     assert_eq!(res.status.code(), Some(2));
 }

@@ -1,7 +1,8 @@
 //! `--jobs N`: the paper's reproduction and the fault campaign give the
 //! results of one job at a time. Lockstep runs are bit-deterministic, so
-//! the β sweep's tables and every sweep run's trajectory.csv are compared
-//! byte for byte; lockstep fault scenarios by verdict (pass and outcome),
+//! the reproduction with `--lockstep` (PD and DSMC runs too) is compared
+//! byte for byte: the calibration, the β sweep's tables and every run's
+//! trajectory.csv; lockstep fault scenarios by verdict (pass and outcome),
 //! realtime ones by pass: a host stall can add a detection to their outcome
 //! with any number of jobs.
 //! The two long tests take turns with every trio of the suite (`serial`):
@@ -11,6 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::Duration;
 
+use rrr_common::config::ClockMode;
 use rrr_lab::faults::{scenarios, Verdict};
 use rrr_tests::repo_root;
 use rrr_tests::{assert_bad_input, bin, bin_dir, report, run_bounded, run_cli, serial};
@@ -59,11 +61,12 @@ fn sweep_runs(dir: &Path) -> Vec<String> {
     v
 }
 
-/// `--quick --compare none --jobs N` into `out`; it succeeded and printed
-/// the eight step lines in order.
+/// `--quick --lockstep --compare none --jobs N` into `out`; it succeeded
+/// and printed the eight step lines in order.
 fn reproduce_with(jobs: &str, out: &Path) {
     let res = reproduce(&[
         "--quick",
+        "--lockstep",
         "--compare",
         "none",
         "--jobs",
@@ -97,26 +100,22 @@ fn the_sweep_with_two_jobs_is_the_sweep_with_one() {
     let (one, two) = (scratch("paper-1"), scratch("paper-2"));
     reproduce_with("1", &one);
     reproduce_with("2", &two);
-
-    // The sweep's configs come from the realtime PD run's calibration: the
-    // same when both PD runs met every deadline (then their trajectories
-    // are equal). A miss changes μ, and every sweep run with it.
-    let misses: Vec<u64> = [&one, &two]
-        .iter()
-        .map(|d| report(&d.join("pd")).timing.deadline_misses)
-        .collect();
-    let same_mu = read(&one.join("config/dsmc.toml")) == read(&two.join("config/dsmc.toml"));
-    if !same_mu {
-        assert!(
-            misses.iter().any(|m| *m > 0),
-            "no deadline miss in either PD run, yet their calibrations differ"
-        );
-        eprintln!("PD runs missed {misses:?} deadlines: calibrations differ, sweeps not compared");
-        let _ = std::fs::remove_dir_all(&one);
-        let _ = std::fs::remove_dir_all(&two);
-        return;
+    for d in [&one, &two] {
+        for run in ["pd", "dsmc"] {
+            assert_eq!(report(&d.join(run)).run.mode, ClockMode::Lockstep, "{run}");
+        }
     }
-    for f in ["beta_sweep.json", "beta_sweep.csv", "ident/trajectory.csv"] {
+
+    for f in [
+        "pd/trajectory.csv",
+        "config/dsmc.toml",
+        "dsmc/trajectory.csv",
+        "beta_sweep.json",
+        "beta_sweep.csv",
+        "ident/trajectory.csv",
+        "frf.json",
+        "loop.json",
+    ] {
         assert!(
             read(&one.join(f)) == read(&two.join(f)),
             "{f} differs between --jobs 1 and --jobs 2"
