@@ -37,6 +37,11 @@ impl Job {
     }
 }
 
+/// SIGINT or SIGTERM came: the run stops, its children killed.
+fn signalled() -> Option<String> {
+    rrr_common::rt::termination_signal().map(|s| format!("interrupted ({s})"))
+}
+
 #[derive(Default)]
 struct State {
     queue: VecDeque<(Arc<Pipeline>, Job)>,
@@ -73,16 +78,16 @@ impl Pool {
         self.wake.notify_all();
     }
 
-    /// The first failure wins; later ones are its consequences.
+    /// The first failure wins; later ones are its consequences (a signal
+    /// is the cause of every failure after it).
     pub(super) fn fail(&self, msg: String) {
-        self.lock().failed.get_or_insert(msg);
+        self.lock().failed.get_or_insert(signalled().unwrap_or(msg));
         self.wake.notify_all();
     }
 
     /// Why the run stops: the first failure, or a signal.
     pub(super) fn failure(&self) -> Option<String> {
-        let signal = rrr_common::rt::termination_signal().map(|s| format!("interrupted ({s})"));
-        self.lock().failed.clone().or(signal)
+        self.lock().failed.clone().or_else(signalled)
     }
 
     /// A job failed or a signal came: every wait ends now.
@@ -103,8 +108,8 @@ impl Pool {
             if let Some(e) = st.failed.clone() {
                 return Err(e);
             }
-            if let Some(s) = rrr_common::rt::termination_signal() {
-                return Err(format!("interrupted ({s})"));
+            if let Some(s) = signalled() {
+                return Err(s);
             }
             if jobs
                 .iter()
@@ -126,7 +131,7 @@ impl Pool {
             let (p, job) = {
                 let mut st = self.lock();
                 loop {
-                    if st.failed.is_some() || rrr_common::rt::termination_signal().is_some() {
+                    if st.failed.is_some() || signalled().is_some() {
                         return;
                     }
                     if let Some(next) = st.queue.pop_front() {
