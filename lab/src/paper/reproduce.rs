@@ -9,11 +9,12 @@
 //! jobs in the same slots. Lockstep results do not depend on the slots.
 
 mod pool;
+mod pyfmt;
+mod trio;
 
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::mpsc::{self, RecvTimeoutError};
 use std::sync::{Arc, Mutex};
 use std::thread::{Scope, ScopedJoinHandle};
@@ -23,9 +24,11 @@ use rrr_common::cli::{edit_config_text, CmdResult, Failure, OrFail};
 use rrr_common::Config;
 
 use super::{mkdir, report, write};
-use crate::launch::{bin_dir, cores, placement, Trio, ROLES};
+use crate::launch::cores;
 use crate::loop_analysis::LoopReport;
 use pool::{Job, Pool};
+use pyfmt::{py_g, py_opt, py_round2};
+use trio::{controller_cmd, lab_cmd, RunSpec};
 
 /// The reproduction's flags (scripts/reproduce-paper.sh is its door).
 #[derive(clap::Args, Debug, Clone)]
@@ -95,9 +98,6 @@ const QUICK_BASE: [&str; 4] = [
     "reference.dwell_after=0.3",
 ];
 
-/// A tool call (not a trio process) is bounded too.
-const TOOL_LIMIT: Duration = Duration::from_secs(120);
-
 // ------------------------------------------------------ results read back
 // Exactly the fields used here, from the step functions' JSON files (the
 // shared typed results replace these when they exist).
@@ -136,55 +136,6 @@ fn read_as<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, String> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
     serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
-}
-
-// ------------------------------------------------------ Python's formats
-// The script printed these with Python; `g` names the bisection's
-// directories (beta_<β>), so it must be Python's `{:.Ng}` to the byte.
-
-/// Python's `{x:.{p}g}`: fixed for exponents −4 ≤ X < p, else scientific,
-/// trailing zeros dropped.
-fn py_g(x: f64, p: usize) -> String {
-    let sci = format!("{x:.*e}", p.max(1) - 1);
-    let (mantissa, exp) = sci.split_once('e').unwrap_or((&sci, "0"));
-    let exp: i32 = exp.parse().unwrap_or(0);
-    if (-4..p as i32).contains(&exp) {
-        let fixed = format!("{x:.*}", (p as i32 - 1 - exp).max(0) as usize);
-        trim_zeros(&fixed).to_string()
-    } else {
-        format!("{}{}", trim_zeros(mantissa), py_exp(exp))
-    }
-}
-
-fn trim_zeros(s: &str) -> &str {
-    match s.contains('.') {
-        true => s.trim_end_matches('0').trim_end_matches('.'),
-        false => s,
-    }
-}
-
-/// Python's exponent: `e+04`, `e-05`.
-fn py_exp(exp: i32) -> String {
-    format!("e{}{:02}", if exp < 0 { '-' } else { '+' }, exp.abs())
-}
-
-/// Python's `str(x)` of a float: the shortest repr, scientific below 1e-4 and from 1e16.
-fn py_str(x: f64) -> String {
-    if x != 0.0 && x.is_finite() && !(1e-4..1e16).contains(&x.abs()) {
-        let s = format!("{x:e}");
-        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
-        return format!("{m}{}", py_exp(e.parse().unwrap_or(0)));
-    }
-    format!("{x:?}")
-}
-
-/// Python's `str(round(x, 2))`.
-fn py_round2(x: f64) -> String {
-    py_str(format!("{x:.2}").parse().unwrap_or(x))
-}
-
-fn py_opt(x: Option<f64>) -> String {
-    x.map_or("None".into(), py_str)
 }
 
 // ------------------------------------------------------ the command
@@ -254,19 +205,6 @@ struct Pipeline {
     times: Mutex<Vec<String>>,
     /// Where the step lines go: stdout, or DIR/logs/compare.log.
     sink: Mutex<Box<dyn std::io::Write + Send>>,
-}
-
-/// One trio run of a pipeline.
-struct RunSpec<'a> {
-    config: &'a Path,
-    mode: &'static str,
-    law: &'static str,
-    /// Its directory under DIR, and its name (prefix, logs).
-    dir: &'a str,
-    name: String,
-    limit: Duration,
-    /// The job slot it runs in (placed), or none (the config's layout).
-    slot: Option<usize>,
 }
 
 impl Pipeline {
@@ -630,25 +568,6 @@ impl Pipeline {
         Ok(())
     }
 
-    /// A lockstep DSMC run in job slot `slot`.
-    fn lockstep_run<'a>(
-        &self,
-        config: &'a Path,
-        dir: &'a str,
-        name: String,
-        slot: usize,
-    ) -> RunSpec<'a> {
-        RunSpec {
-            config,
-            mode: "lockstep",
-            law: "dsmc",
-            dir,
-            name,
-            limit: self.plan.lockstep_limit,
-            slot: Some(slot),
-        }
-    }
-
     /// One job of the pool, in job slot `slot`.
     fn run_job(&self, job: &Job, slot: usize, pool: &Pool) -> Result<(), String> {
         match job {
@@ -711,104 +630,6 @@ impl Pipeline {
             }
         }
     }
-
-    /// `rrr-controller calibrate` from the PD run: `dst` = `src` with `sets`
-    /// and the calibrated μ, σ; its output in logs/`log`.log.
-    fn calibrate(&self, src: &Path, dst: &Path, sets: &[String], log: &str) -> Result<(), String> {
-        let mut cmd = controller_cmd("calibrate");
-        cmd.arg("--run")
-            .arg(self.path("pd"))
-            .arg("--config")
-            .arg(src)
-            .arg("--out")
-            .arg(dst);
-        for s in sets {
-            cmd.args(["--set", s]);
-        }
-        let log = self.path(&format!("logs/{log}.log"));
-        let r = launch_tool(&mut cmd, "rrr-controller calibrate");
-        if let Ok(out) = &r {
-            let _ = std::fs::write(&log, [&out.stdout[..], &out.stderr[..]].concat());
-        }
-        checked(r, "rrr-controller calibrate")
-            .map(drop)
-            .map_err(|e| format!("{e}, see {}", log.display()))
-    }
-
-    /// A bounded tool call that must succeed.
-    fn tool(&self, cmd: &mut Command, what: &str) -> Result<Output, String> {
-        checked(launch_tool(cmd, what), what)
-    }
-
-    /// The three processes of `r` through the launcher, their output in
-    /// logs/NAME.ROLE.log, each bounded by `r.limit`; they are killed as
-    /// soon as the run stops (`Pool::stopped`).
-    fn trio(&self, pool: &Pool, r: &RunSpec) -> Result<(), String> {
-        let dir = self.path(r.dir);
-        mkdir(&dir)?;
-        let _ = std::fs::remove_file(dir.join("report.json"));
-        let prefix = format!("{}-{}", self.prefix, r.name);
-        let scratch = std::env::temp_dir().join(&prefix);
-        let place = r
-            .slot
-            .map_or_else(Vec::new, |s| placement(s, pool.jobs, r.mode));
-        let trio = Trio::from_config(&prefix, &scratch, r.config, &[])?.placed(place);
-        let ran = self.wait_trio(&trio, pool, r, &dir);
-        let _ = std::fs::remove_dir_all(&scratch);
-        ran?;
-        match dir.join("report.json").is_file() {
-            true => Ok(()),
-            false => Err(format!("{}: no report.json in {}", r.name, dir.display())),
-        }
-    }
-
-    fn wait_trio(&self, trio: &Trio, pool: &Pool, r: &RunSpec, dir: &Path) -> Result<(), String> {
-        let d = dir.to_str().ok_or("--out: not UTF-8")?;
-        let log = |role: &str| self.path(&format!("logs/{}.{role}.log", r.name));
-        let mut procs = Vec::new();
-        for role in ROLES {
-            let mut extra = vec!["--mode", r.mode, "--controller", r.law];
-            if role == "supervisor" {
-                extra.extend(["--out", d]);
-            }
-            procs.push((role, trio.spawn_logged(role, &extra, &log(role))?));
-        }
-        let t0 = Instant::now();
-        let mut exits = [None; 3];
-        while exits.iter().any(Option::is_none) && t0.elapsed() <= r.limit {
-            if pool.stopped() {
-                return Err("stopped".into());
-            }
-            for ((_, p), e) in procs.iter_mut().zip(exits.iter_mut()) {
-                if e.is_none() {
-                    *e = p.child.try_wait().ok().flatten();
-                }
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let failed: Vec<String> = procs
-            .iter()
-            .zip(exits)
-            .rev()
-            .filter_map(|((role, p), e)| {
-                let why = match e {
-                    Some(st) if st.success() => return None,
-                    Some(st) => format!("failed ({st})"),
-                    None => format!("did not end within {:?}", r.limit),
-                };
-                Some(format!(
-                    "{}: {} {why}, see {}",
-                    r.name,
-                    p.name,
-                    log(role).display()
-                ))
-            })
-            .collect();
-        match failed.is_empty() {
-            true => Ok(()),
-            false => Err(failed.join("; ")),
-        }
-    }
 }
 
 /// "N of M statements hold" (REPORT.md's summary line, without its period).
@@ -836,67 +657,9 @@ fn plot(dir: &Path) -> Result<(), String> {
         .map_err(|e| format!("plotting {} failed: {e}", dir.display()))
 }
 
-fn controller_cmd(sub: &str) -> Command {
-    let mut c = Command::new(bin_dir().join("rrr-controller"));
-    c.arg(sub);
-    c
-}
-
-fn lab_cmd(sub: &str) -> Command {
-    let mut c = Command::new(bin_dir().join("rrr-lab"));
-    c.arg(sub);
-    c
-}
-
-fn launch_tool(cmd: &mut Command, what: &str) -> Result<Output, String> {
-    crate::launch::run_bounded(cmd, what, TOOL_LIMIT)
-}
-
-/// A tool's output, or why it failed (its last stderr line).
-fn checked(r: Result<Output, String>, what: &str) -> Result<Output, String> {
-    let out = r?;
-    if out.status.success() {
-        return Ok(out);
-    }
-    let err = String::from_utf8_lossy(&out.stderr);
-    Err(format!(
-        "{what} failed ({}): {}",
-        out.status,
-        err.trim().lines().last().unwrap_or_default()
-    ))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn formats_are_pythons() {
-        // f"{x:.4g}", as the script named the bisection's directories.
-        for (x, want) in [
-            (15.811388300841896, "15.81"),
-            (2.23606797749979, "2.236"),
-            (158.11388300841898, "158.1"),
-            (1581.1388300841897, "1581"),
-            (15811.388300841898, "1.581e+04"),
-            (0.5, "0.5"),
-            (5.0, "5"),
-            (0.00012345678, "0.0001235"),
-            (0.000012345678, "1.235e-05"),
-            (9999.6, "1e+04"),
-        ] {
-            assert_eq!(py_g(x, 4), want, "{x}");
-        }
-        assert_eq!(py_g(22.36, 3), "22.4");
-        assert_eq!(py_str(5.0), "5.0");
-        assert_eq!(py_str(15.81), "15.81");
-        assert_eq!(py_str(10000.0), "10000.0");
-        assert_eq!(py_str(1e-5), "1e-05");
-        assert_eq!(py_str(1.5e20), "1.5e+20");
-        assert_eq!(py_round2(414.2135623730951), "414.21");
-        assert_eq!(py_round2(414.2), "414.2");
-        assert_eq!(py_opt(None), "None");
-    }
 
     #[test]
     fn the_summary_line_of_the_report() {
