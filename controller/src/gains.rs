@@ -2,11 +2,13 @@
 //! observer design.
 
 use rrr_common::Config;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::dsmc::{critical_damping_beta, equivalent_pd, Dsmc};
 
-#[derive(Clone, Debug, Serialize)]
+/// One joint's gains in `rrr-controller gains` (gains.json of the paper's
+/// identification run, read by `rrr-lab paper frf`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct JointGains {
     pub beta: f64,
     pub kappa_p: f64,
@@ -25,11 +27,12 @@ pub struct JointGains {
     pub observer_dare_residual: f64,
 }
 
-#[derive(Clone, Debug, Serialize)]
+/// `rrr-controller gains`'s JSON.
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Gains {
     #[serde(rename = "Ts")]
     pub ts: f64,
-    pub law: &'static str,
+    pub law: String,
     pub joints: Vec<JointGains>,
 }
 
@@ -68,18 +71,28 @@ pub fn gains(cfg: &Config) -> Result<Gains, String> {
         .collect();
     Ok(Gains {
         ts,
-        law: cfg.controller.law.name(),
+        law: cfg.controller.law.name().to_string(),
         joints,
     })
 }
 
 /// One row of Fig. 1.
-#[derive(Clone, Copy, Debug, Serialize)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub struct SweepRow {
     pub beta: f64,
     pub kappa_p: f64,
     pub kappa_d: f64,
     pub two_sqrt_kappa_p: f64,
+}
+
+/// `rrr-controller gains --beta-sweep --json` (fig1_gains.json, read by
+/// `rrr-lab paper fig1`): the rows of Fig. 1 and the crossing κd = 2√κp.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct BetaSweep {
+    #[serde(rename = "Ts")]
+    pub ts: f64,
+    pub crossing_beta: f64,
+    pub rows: Vec<SweepRow>,
 }
 
 /// The β grid of Fig. 1: fine over 0 ≤ β ≤ 1.5 (middle panel), then

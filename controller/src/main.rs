@@ -127,8 +127,11 @@ fn gains_cmd(config: ConfigArgs, beta_sweep: bool, json: bool) -> CmdResult {
     if beta_sweep {
         let (rows, crossing) = gains::beta_sweep(cfg.timing.ts);
         if json {
-            let out =
-                serde_json::json!({ "Ts": cfg.timing.ts, "rows": rows, "crossing_beta": crossing });
+            let out = gains::BetaSweep {
+                ts: cfg.timing.ts,
+                crossing_beta: crossing,
+                rows,
+            };
             println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
         } else {
             println!("# Fig. 1 at Ts = {} s: eq. (21b)", cfg.timing.ts);

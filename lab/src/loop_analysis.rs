@@ -16,7 +16,7 @@ use rrr_controller::observer::{model_matrices, ObserverDesign};
 use rrr_plant_sim::Plant;
 use serde::{Deserialize, Serialize};
 
-use crate::paper::spectral::{ObserverPd, C64};
+use crate::paper::frf_estimate::{ObserverPd, C64};
 
 /// The plant part of the loop: x(k+1) = Φx(k) + Γτ(k), q(k) = C x(k),
 /// x = [δθ; δθ̇] of the chain, τ the three motor torques.
