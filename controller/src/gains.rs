@@ -76,12 +76,12 @@ pub fn gains(cfg: &Config) -> Result<Gains, String> {
     })
 }
 
-/// One row of Fig. 1.
+/// One row of Fig. 1. Fields in the order fig1_gains.json has them.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub struct SweepRow {
     pub beta: f64,
-    pub kappa_p: f64,
     pub kappa_d: f64,
+    pub kappa_p: f64,
     pub two_sqrt_kappa_p: f64,
 }
 
@@ -120,8 +120,8 @@ pub fn beta_sweep(ts: f64) -> (Vec<SweepRow>, f64) {
             let (kappa_p, kappa_d) = equivalent_pd(beta, ts);
             SweepRow {
                 beta,
-                kappa_p,
                 kappa_d,
+                kappa_p,
                 two_sqrt_kappa_p: 2.0 * kappa_p.sqrt(),
             }
         })
