@@ -7,6 +7,8 @@
 
 use std::f64::consts::PI;
 
+use nalgebra::{DMatrix, DVector};
+
 pub use realfft::num_complex::Complex64 as C64;
 
 use crate::welch;
@@ -175,56 +177,28 @@ impl ObserverPd {
 
     /// K(e^{jωTs}) with u*(k) = −K·y'(k): K = gᵀ (zI − A)⁻¹ k z.
     pub fn k_eff(&self, f_hz: f64) -> Result<C64, String> {
-        let n = self.p + 3;
-        let a = self.matrix();
         let z = C64::from_polar(1.0, 2.0 * PI * f_hz * self.ts);
-        let mut m: Vec<Vec<C64>> = (0..n)
-            .map(|i| {
-                (0..n)
-                    .map(|j| {
-                        if i == j {
-                            z - a[i][j]
-                        } else {
-                            C64::new(-a[i][j], 0.0)
-                        }
-                    })
-                    .collect()
-            })
-            .collect();
-        let mut rhs: Vec<C64> = self.gain.iter().map(|k| z * k).collect();
-        let x =
-            solve(&mut m, &mut rhs).ok_or_else(|| format!("zI − A is singular at {f_hz} Hz"))?;
+        let x = self
+            .resolvent_k(z)
+            .ok_or_else(|| format!("zI − A is singular at {f_hz} Hz"))?;
         Ok(x[self.p] * self.kappa_p + x[self.p + 1] * self.kappa_d)
     }
-}
 
-/// Solve m·x = rhs by Gaussian elimination with partial pivoting.
-#[allow(clippy::needless_range_loop)]
-fn solve(m: &mut [Vec<C64>], rhs: &mut [C64]) -> Option<Vec<C64>> {
-    let n = rhs.len();
-    for col in 0..n {
-        let piv = (col..n).max_by(|&a, &b| m[a][col].norm().total_cmp(&m[b][col].norm()))?;
-        if m[piv][col].norm() < 1e-300 {
-            return None;
-        }
-        m.swap(col, piv);
-        rhs.swap(col, piv);
-        for row in col + 1..n {
-            let factor = m[row][col] / m[col][col];
-            for j in col..n {
-                let v = m[col][j];
-                m[row][j] -= factor * v;
+    /// x = (zI − A)⁻¹ k z, by LU with partial pivoting; None where zI − A
+    /// is singular.
+    fn resolvent_k(&self, z: C64) -> Option<DVector<C64>> {
+        let n = self.p + 3;
+        let a = self.matrix();
+        let m = DMatrix::from_fn(n, n, |i, j| {
+            if i == j {
+                z - a[i][j]
+            } else {
+                C64::new(-a[i][j], 0.0)
             }
-            let v = rhs[col];
-            rhs[row] -= factor * v;
-        }
+        });
+        let rhs = DVector::from_iterator(n, self.gain.iter().map(|k| z * k));
+        m.lu().solve(&rhs)
     }
-    let mut x = vec![C64::new(0.0, 0.0); n];
-    for i in (0..n).rev() {
-        let s: C64 = (i + 1..n).map(|j| m[i][j] * x[j]).sum();
-        x[i] = (rhs[i] - s) / m[i][i];
-    }
-    Some(x)
 }
 
 /// The PD law (21a) as a discrete controller on the error alone, ē̇ taken
@@ -626,6 +600,52 @@ mod tests {
             );
         }
         assert!(ObserverPd::new(2, ts, vec![1.0; 4], kp, kd).is_err());
+    }
+
+    /// The LU solve of (zI − A) x = k z meets its equation, and nalgebra's
+    /// complex LU gives a known solution.
+    #[test]
+    fn resolvent_solves_its_system() {
+        let a = DMatrix::from_row_slice(
+            3,
+            3,
+            &[
+                C64::new(2.0, 1.0),
+                C64::new(0.0, -1.0),
+                C64::new(1.0, 0.0),
+                C64::new(1.0, 0.0),
+                C64::new(3.0, 0.0),
+                C64::new(0.0, 2.0),
+                C64::new(0.0, 1.0),
+                C64::new(1.0, 1.0),
+                C64::new(4.0, -1.0),
+            ],
+        );
+        let x = DVector::from_vec(vec![
+            C64::new(1.0, -2.0),
+            C64::new(0.5, 0.0),
+            C64::new(-1.0, 3.0),
+        ]);
+        let b = &a * &x;
+        let got = a.lu().solve(&b).unwrap();
+        assert!((got - x).norm() < 1e-12);
+
+        let gain = vec![0.39, 0.50, 0.62, 123.2, 12317.9];
+        let ts = 1e-3;
+        let (kp, kd) = rrr_controller::dsmc::equivalent_pd(5.0, ts);
+        let c = ObserverPd::new(2, ts, gain.clone(), kp, kd).unwrap();
+        let z = C64::from_polar(1.0, 2.0 * PI * 20.0 * ts);
+        let x = c.resolvent_k(z).unwrap();
+        let am = c.matrix();
+        for (i, k) in gain.iter().enumerate() {
+            let row: C64 = (0..5)
+                .map(|j| (if i == j { z } else { C64::new(0.0, 0.0) } - am[i][j]) * x[j])
+                .sum();
+            assert!(
+                (row - z * k).norm() < 1e-9 * k.abs().max(1.0),
+                "row {i}: {row}"
+            );
+        }
     }
 
     #[test]
