@@ -308,9 +308,14 @@ pub fn assert_success(out: &Output, what: &str) {
 
 /// `what` exited 0 and printed JSON: the JSON.
 pub fn success_json(out: &Output, what: &str) -> serde_json::Value {
+    typed(out, what)
+}
+
+/// The command succeeded and its stdout is a `T` (a result read as its type).
+pub fn typed<T: serde::de::DeserializeOwned>(out: &Output, what: &str) -> T {
     assert_success(out, what);
     serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("{what}: stdout is not JSON: {e}"))
+        .unwrap_or_else(|e| panic!("{what}: stdout is not its JSON: {e}"))
 }
 
 /// Exit code 2 (bad input) without a panic: the stderr.

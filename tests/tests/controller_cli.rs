@@ -3,8 +3,9 @@
 use std::path::PathBuf;
 use std::process::Output;
 
+use rrr_controller::gains::{BetaSweep, Gains};
 use rrr_tests::default_config_path;
-use rrr_tests::{assert_bad_input, assert_exit_2, bin, run_cli, success_json};
+use rrr_tests::{assert_bad_input, assert_exit_2, bin, run_cli, typed};
 
 fn run(args: &[&str]) -> Output {
     run_cli(bin("rrr-controller"), args)
@@ -23,37 +24,18 @@ fn temp_config(name: &str, edit: impl Fn(String) -> String) -> PathBuf {
 #[test]
 fn gains_prints_every_field_per_joint() {
     let cfg = default_config_path();
-    let v = success_json(&run(&["gains", "--config", cfg.to_str().unwrap()]), "gains");
-    assert_eq!(v["Ts"], 0.001);
-    let joints = v["joints"].as_array().unwrap();
-    assert_eq!(joints.len(), 3);
-    for j in joints {
-        for key in [
-            "beta",
-            "kappa_p",
-            "kappa_d",
-            "lambda_p",
-            "lambda_d",
-            "sigma",
-            "rho",
-            "mu",
-            "s_bound",
-            "p",
-            "zeta_var",
-            "eta_var",
-            "observer_gain",
-            "observer_spectral_radius",
-        ] {
-            assert!(!j[key].is_null(), "missing {key}");
-        }
-        assert!((j["kappa_p"].as_f64().unwrap() - 4987.53).abs() < 0.01);
-        assert!((j["kappa_d"].as_f64().unwrap() - 1002.49).abs() < 0.01);
-        assert_eq!(j["observer_gain"].as_array().unwrap().len(), 2 + 3);
-        assert!(j["observer_spectral_radius"].as_f64().unwrap() < 1.0);
-        let (sigma, mu) = (j["sigma"].as_f64().unwrap(), j["mu"].as_f64().unwrap());
-        assert!((j["s_bound"].as_f64().unwrap() - sigma * 1e-3).abs() < 1e-15);
-        assert!(sigma > 1.0025 * mu);
-        let eta = j["eta_var"].as_f64().unwrap();
+    // Typed: a missing or mistyped field fails the parse.
+    let v: Gains = typed(&run(&["gains", "--config", cfg.to_str().unwrap()]), "gains");
+    assert_eq!(v.ts, 0.001);
+    assert_eq!(v.joints.len(), 3);
+    for j in &v.joints {
+        assert!((j.kappa_p - 4987.53).abs() < 0.01);
+        assert!((j.kappa_d - 1002.49).abs() < 0.01);
+        assert_eq!(j.observer_gain.len(), 2 + 3);
+        assert!(j.observer_spectral_radius < 1.0);
+        assert!((j.s_bound - j.sigma * 1e-3).abs() < 1e-15);
+        assert!(j.sigma > 1.0025 * j.mu);
+        let eta = j.eta_var;
         let delta = 2.0 * std::f64::consts::PI / 524288.0;
         assert!((eta - delta * delta / 12.0).abs() < 1e-20);
     }
@@ -64,14 +46,14 @@ fn beta_sweep_prints_fig1_with_the_crossing_at_414() {
     let cfg = default_config_path();
     let cfg = cfg.to_str().unwrap();
     let out = run(&["gains", "--config", cfg, "--beta-sweep", "--json"]);
-    let v = success_json(&out, "gains --beta-sweep --json");
-    assert!((v["crossing_beta"].as_f64().unwrap() - 414.2136).abs() < 1e-3);
-    let rows = v["rows"].as_array().unwrap();
+    let v: BetaSweep = typed(&out, "gains --beta-sweep --json");
+    assert!((v.crossing_beta - 414.2136).abs() < 1e-3);
+    let rows = v.rows;
     assert!(rows.len() > 50);
     // κd − 2√κp changes sign exactly once, at the crossing.
     let signs: Vec<bool> = rows
         .iter()
-        .map(|r| r["kappa_d"].as_f64().unwrap() >= r["two_sqrt_kappa_p"].as_f64().unwrap() - 1e-9)
+        .map(|r| r.kappa_d >= r.two_sqrt_kappa_p - 1e-9)
         .collect();
     assert_eq!(signs.windows(2).filter(|w| w[0] != w[1]).count(), 1);
     let text = run(&["gains", "--config", cfg, "--beta-sweep"]);
@@ -131,10 +113,10 @@ fn set_changes_the_gains_and_a_bad_set_exits_2_naming_it() {
         "--set",
         "controller.dsmc.lambda_d=[1.0, 1.0, 1.0]",
     ]);
-    let v = success_json(&out, "gains --set");
-    for j in v["joints"].as_array().unwrap() {
-        assert_eq!(j["beta"], 7.0);
-        assert_eq!(j["lambda_p"], 7.0);
+    let v: Gains = typed(&out, "gains --set");
+    for j in &v.joints {
+        assert_eq!(j.beta, 7.0);
+        assert_eq!(j.lambda_p, 7.0);
     }
     let out = run(&[
         "gains",
@@ -145,8 +127,8 @@ fn set_changes_the_gains_and_a_bad_set_exits_2_naming_it() {
         "--beta-sweep",
         "--json",
     ]);
-    let v = success_json(&out, "gains --set timing.ts --beta-sweep --json");
-    assert_eq!(v["Ts"], 0.0008);
+    let v: BetaSweep = typed(&out, "gains --set timing.ts --beta-sweep --json");
+    assert_eq!(v.ts, 0.0008);
 
     for (set, want) in [
         (

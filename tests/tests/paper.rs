@@ -10,6 +10,8 @@ use std::time::Duration;
 
 use rrr_common::config::{ClockMode, ControlLaw};
 use rrr_lab::loop_analysis::LoopReport;
+use rrr_lab::paper::frf::FrfSummary;
+use rrr_lab::paper::sweep::SweepSummary;
 use rrr_tests::repo_root;
 use rrr_tests::{bin, bin_dir, report, run_bounded};
 
@@ -269,13 +271,12 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
     );
 
     // The FRF found a resonance and the delay's phase lag; the sweep ran.
-    let frf: serde_json::Value = serde_json::from_str(&read(&out.join("frf.json"))).unwrap();
-    assert!(frf["resonance"]["f_hz"].as_f64().is_some(), "{frf}");
-    let d = frf["delay_samples_y"].as_f64().unwrap();
+    let frf: FrfSummary = serde_json::from_str(&read(&out.join("frf.json"))).unwrap();
+    assert!(frf.resonance.is_some(), "{frf:?}");
+    let d = frf.delay_samples_y.unwrap();
     assert!(d > 1.5 && d < 3.5, "delay {d} samples");
-    let sweep: serde_json::Value =
-        serde_json::from_str(&read(&out.join("beta_sweep.json"))).unwrap();
-    assert!(sweep["runs"].as_u64().unwrap() >= 4, "{sweep}");
+    let sweep: SweepSummary = serde_json::from_str(&read(&out.join("beta_sweep.json"))).unwrap();
+    assert!(sweep.runs >= 4, "{sweep:?}");
 
     // The linear loop analysis on both plants, with each one's identified FRF.
     let analyse = |config: &str, frf: &Path| -> LoopReport {

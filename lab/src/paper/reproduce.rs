@@ -23,7 +23,10 @@ use std::time::{Duration, Instant};
 use rrr_common::cli::{edit_config_text, CmdResult, Failure, OrFail};
 use rrr_common::Config;
 
-use super::{mkdir, report, write};
+use super::fig1::Fig1Summary;
+use super::frf::FrfSummary;
+use super::sweep::SweepSummary;
+use super::{fig6, mkdir, read_json as read_as, report_md, write};
 use crate::launch::cores;
 use crate::loop_analysis::LoopReport;
 use pool::{Job, Pool};
@@ -97,46 +100,6 @@ const QUICK_BASE: [&str; 4] = [
     "reference.dwell_before=0.2",
     "reference.dwell_after=0.3",
 ];
-
-// ------------------------------------------------------ results read back
-// Exactly the fields used here, from the step functions' JSON files (the
-// shared typed results replace these when they exist).
-
-#[derive(serde::Deserialize)]
-struct Fig1Json {
-    crossing_beta_from_table: Option<f64>,
-}
-
-#[derive(serde::Deserialize)]
-struct PeakJson {
-    f_hz: f64,
-    value: f64,
-}
-
-#[derive(serde::Deserialize)]
-#[allow(non_snake_case)]
-struct SensitivityJson {
-    S_obs: Option<PeakJson>,
-    S_meas: Option<PeakJson>,
-    S_pd: Option<PeakJson>,
-}
-
-#[derive(serde::Deserialize)]
-struct FrfJson {
-    sensitivity: SensitivityJson,
-}
-
-#[derive(serde::Deserialize)]
-struct SweepJson {
-    stable_max: Option<f64>,
-    unstable_min: Option<f64>,
-}
-
-fn read_as<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
-}
 
 // ------------------------------------------------------ the command
 
@@ -423,7 +386,7 @@ impl Pipeline {
     /// Steps 3–6 as their jobs end.
     fn await_steps_3_to_6(&self, pool: &Pool) -> Result<(), String> {
         pool.wait_for(self, &[Job::Fig1])?;
-        let fig1: Fig1Json = read_as(&self.path("fig1.json"))?;
+        let fig1: Fig1Summary = read_as(&self.path("fig1.json"))?;
         let crossing = fig1
             .crossing_beta_from_table
             .map_or("None".into(), py_round2);
@@ -440,7 +403,7 @@ impl Pipeline {
                 self.path("ident").display()
             ),
         );
-        let s = read_as::<FrfJson>(&self.path("frf.json"))?.sensitivity;
+        let s = read_as::<FrfSummary>(&self.path("frf.json"))?.sensitivity;
         // In frf.json's key order (sorted): S_meas, S_obs, S_pd.
         let peaks: Vec<String> = [("S_meas", s.S_meas), ("S_obs", s.S_obs), ("S_pd", s.S_pd)]
             .into_iter()
@@ -456,10 +419,11 @@ impl Pipeline {
     }
 
     /// The sweep's runs so far, summarized (beta_sweep.*).
-    fn summarize(&self) -> Result<SweepJson, String> {
+    fn summarize(&self) -> Result<SweepSummary, String> {
         let mut runs = self.sweep_runs()?;
         runs.sort();
-        super::sweep(&runs, &self.out).map_err(|e| format!("summarizing the sweep failed: {e}"))?;
+        super::sweep::sweep(&runs, &self.out)
+            .map_err(|e| format!("summarizing the sweep failed: {e}"))?;
         read_as(&self.path("beta_sweep.json"))
     }
 
@@ -530,7 +494,7 @@ impl Pipeline {
     /// Step 8: REPORT.md (beside the comparison's), then the step table.
     fn report_step(&self, compare: Option<&Path>) -> Result<(), String> {
         let cmp_out = compare.map(|_| self.path("compare"));
-        report::report(
+        report_md::report(
             &self.path("pd"),
             &self.path("dsmc"),
             &self.out,
@@ -585,7 +549,7 @@ impl Pipeline {
                     "rrr-controller gains",
                 )?;
                 write(&gains, &String::from_utf8_lossy(&out.stdout))?;
-                super::frf(&ident, &gains, &self.out, 1, 0.3).map(drop)
+                super::frf::frf(&ident, &gains, &self.out, 1, 0.3).map(drop)
             }
             Job::Fig6 => {
                 let dsmc = self.path("dsmc");
@@ -594,7 +558,7 @@ impl Pipeline {
                     std::fs::copy(dsmc.join(from), self.path(to))
                         .map_err(|e| format!("cannot copy {from} to {to}: {e}"))?;
                 }
-                report::fig6(&dsmc, &self.out).map(drop)
+                fig6::fig6(&dsmc, &self.out).map(drop)
             }
             Job::PlotPd => plot(&self.path("pd")),
             Job::Fig1 => {
@@ -604,7 +568,7 @@ impl Pipeline {
                     "rrr-controller gains --beta-sweep",
                 )?;
                 write(&gains, &String::from_utf8_lossy(&out.stdout))?;
-                super::fig1(&self.out, Some(&gains), 0.001).map(drop)
+                super::fig1::fig1(&self.out, Some(&gains), 0.001).map(drop)
             }
             Job::Sweep(b) => {
                 let cfg = self.path(&format!("config/sweep_beta_{b}.toml"));
