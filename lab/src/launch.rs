@@ -380,6 +380,20 @@ pub fn run_cli_within(
     run_bounded(Command::new(exe).args(args), &what, limit)
 }
 
+/// How long a user-started trio's processes may run: $RRR_TRIO_TIMEOUT
+/// seconds, 120 if unset.
+pub fn trio_timeout() -> Result<Duration, String> {
+    match std::env::var("RRR_TRIO_TIMEOUT") {
+        Ok(s) => s
+            .parse::<u64>()
+            .ok()
+            .filter(|&s| s > 0)
+            .map(Duration::from_secs)
+            .ok_or_else(|| format!("RRR_TRIO_TIMEOUT={s}: must be a whole number of seconds > 0")),
+        Err(_) => Ok(Duration::from_secs(120)),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -20,6 +20,7 @@ pub mod paper;
 pub mod recover;
 pub mod run_figures;
 pub mod soak;
+pub mod split;
 pub mod welch;
 
 pub use closed_loop::*;

@@ -118,6 +118,14 @@ enum Cmd {
         #[arg(long, default_value = "results/run")]
         out: PathBuf,
     },
+    /// The trio as two hosts on one machine (root): robot and operator
+    /// namespaces joined by rrr-bridge over zenoh (scripts/run-split.sh;
+    /// its flags: `rrr-lab split --help`).
+    #[command(disable_help_flag = true)]
+    Split {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Inject named faults into the real trio and judge the response; writes faults.json.
     Faults {
         /// A scenario name, several separated by commas, `all` or `list`.
@@ -157,6 +165,7 @@ fn main() -> ExitCode {
         } => faults::main(&scenario, &out, jobs.as_deref()),
         Cmd::Recover { run } => recover(&run),
         Cmd::Trio { overrides, out } => trio(&overrides, &out),
+        Cmd::Split { args } => rrr_lab::split::main(&args),
         Cmd::Urdf { config, out } => urdf(&config, out),
         Cmd::Soak {
             minutes,
