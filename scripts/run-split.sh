@@ -9,8 +9,6 @@
 # `rrr-lab split --help`. Exit 2 on bad flags, 1 if a process failed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-PROGRAM=run-split.sh
 source scripts/lib.sh
 release_bins -p rrr-bridge
-[[ -x "$BIN/rrr-bridge" ]] || { cargo build --release --quiet -p rrr-bridge || die "cargo build failed"; }
 exec "$BIN/rrr-lab" split "$@"

@@ -24,5 +24,6 @@ mod python;
 mod recording;
 mod report;
 mod split;
+mod split_ns;
 mod supervision;
 mod trio;
