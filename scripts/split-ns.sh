@@ -88,7 +88,7 @@ down() { # every step checks what exists, so any partial state is fine
     local p i side ns ifc sig
     for sig in TERM KILL; do
         for ((i = 0; i < 20; i++)); do
-            p=$(pids) && [[ -z $p ]] && break
+            p=$(pids); [[ -z $p ]] && break
             ((i == 0)) && kill "-$sig" $p 2>/dev/null
             sleep 0.1
         done
