@@ -154,45 +154,53 @@ fn one_run_carries_tcp_keeps_shm_per_side_cuts_its_link_and_leaves_nothing() {
     let shm = format!("rrr-split-ns-{}", std::process::id());
     let host_file = format!("/dev/shm/{shm}.host");
     std::fs::write(&host_file, "host").unwrap();
-    assert!(sh(
-        &h,
-        Side::Robot,
-        &format!("echo robot > /dev/shm/{shm} && echo robot > /tmp/iceoryx2/{shm}")
-    ));
-    assert!(sh(
-        &h,
-        Side::Robot,
-        &format!("grep -qx robot /dev/shm/{shm} && grep -qx robot /tmp/iceoryx2/{shm}")
-    ));
-    assert!(sh(
-        &h,
-        Side::Operator,
-        &format!("! test -e /dev/shm/{shm} && ! test -e /tmp/iceoryx2/{shm}")
-    ));
-    assert!(!std::path::Path::new(&format!("/dev/shm/{shm}")).exists());
-    assert!(!std::path::Path::new(&format!("/tmp/iceoryx2/{shm}")).exists());
-    assert!(sh(&h, Side::Robot, &format!("! test -e {host_file}")));
-    std::fs::remove_file(&host_file).unwrap();
-    for d in ["/dev/shm", "/tmp/iceoryx2"] {
-        assert!(
-            sh(
-                &h,
-                Side::Robot,
-                &format!("findmnt -n -o FSTYPE {d} | grep -qx tmpfs")
-            ),
-            "{d}"
-        );
+    let (r, o) = (Side::Robot, Side::Operator);
+    let tmpfs = |d: &str| format!("findmnt -n -o FSTYPE {d} | grep -qx tmpfs");
+    // (side, a script that must succeed, what it shows), in order.
+    let checks = [
+        (
+            r,
+            format!("echo robot > /dev/shm/{shm} && echo robot > /tmp/iceoryx2/{shm}"),
+            "the robot writes",
+        ),
+        (
+            r,
+            format!("grep -qx robot /dev/shm/{shm} && grep -qx robot /tmp/iceoryx2/{shm}"),
+            "a second robot command sees it",
+        ),
+        (
+            o,
+            format!("! test -e /dev/shm/{shm} && ! test -e /tmp/iceoryx2/{shm}"),
+            "the operator does not",
+        ),
+        (
+            r,
+            format!("! test -e {host_file}"),
+            "the robot does not see the host's /dev/shm",
+        ),
+        (
+            r,
+            format!("{} && {}", tmpfs("/dev/shm"), tmpfs("/tmp/iceoryx2")),
+            "both are tmpfs",
+        ),
+        (
+            o,
+            format!("echo operator > /dev/shm/{shm}"),
+            "the operator writes its own",
+        ),
+        (
+            r,
+            format!("grep -qx robot /dev/shm/{shm}"),
+            "which stays on its side",
+        ),
+    ];
+    for (side, script, what) in &checks {
+        assert!(sh(&h, *side, script), "{what}: {script}");
     }
-    assert!(sh(
-        &h,
-        Side::Operator,
-        &format!("echo operator > /dev/shm/{shm}")
-    ));
-    assert!(sh(
-        &h,
-        Side::Robot,
-        &format!("grep -qx robot /dev/shm/{shm}")
-    ));
+    for f in [format!("/dev/shm/{shm}"), format!("/tmp/iceoryx2/{shm}")] {
+        assert!(!std::path::Path::new(&f).exists(), "the host sees {f}");
+    }
+    std::fs::remove_file(&host_file).unwrap();
 
     // The link cut and restored.
     h.link(false).unwrap();
