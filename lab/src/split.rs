@@ -357,6 +357,7 @@ pub fn main(args: &[String]) -> CmdResult {
         Trio::from_text(&prefix, &scratch.0.join("operator"), &operator_text).or_runtime()?;
     let robot = Trio::from_text(&prefix, &scratch.0.join("robot"), &robot_text).or_runtime()?;
 
+    rrr_common::rt::install_termination_handler();
     let hosts = Hosts::up(&format!("s{pid}").chars().take(10).collect::<String>())
         .map_err(|e| Failure::runtime(format!("cannot create the namespaces: {e}")))?;
     let (bridge_impair, link) = impairment(&a, &hosts);
@@ -585,12 +586,33 @@ impl Run<'_> {
             }
         };
         let (bridges, trio) = procs.split_at_mut(2);
+        let deadline = t0 + limit;
+        let signalled = || rrr_common::rt::termination_signal();
         for p in trio.iter_mut().rev() {
-            check(p, limit.saturating_sub(t0.elapsed()));
+            // A SIGINT or SIGTERM to us is passed on, and the teardown still runs.
+            while Instant::now() < deadline
+                && matches!(p.child.try_wait(), Ok(None))
+                && signalled().is_none()
+            {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            if signalled().is_some() {
+                break;
+            }
+            check(p, deadline.saturating_duration_since(Instant::now()));
+        }
+        if signalled().is_some() {
+            for p in trio.iter_mut() {
+                p.signal(libc::SIGTERM);
+                p.wait(Duration::from_secs(10));
+            }
         }
         bridges.iter().for_each(|b| b.signal(libc::SIGTERM));
         for b in bridges.iter_mut() {
             check(b, Duration::from_secs(10));
+        }
+        if let Some(sig) = signalled() {
+            failed.push(format!("stopped by {sig}"));
         }
         failed
     }
