@@ -28,7 +28,7 @@ mkdir -p "$CACHE" || die "cannot create the cache $CACHE"
 # clippy-driver compiles the workspace's own crates, lints and all: one
 # build serves clippy, the binaries and the tests (no second, check-only
 # pass over every dependency).
-export RUSTC_WORKSPACE_WRAPPER=${RUSTC_WORKSPACE_WRAPPER:-$(command -v clippy-driver)} \
+export RUSTC_WORKSPACE_WRAPPER=$(command -v "${RUSTC_WORKSPACE_WRAPPER:-clippy-driver}" || true) \
     CLIPPY_ARGS=-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__
 [[ -x "$RUSTC_WORKSPACE_WRAPPER" ]] || die "clippy-driver is missing (rustup component add clippy)"
 # phase NAME: how long the phase that just ended took (the CI log's budget).

@@ -74,6 +74,19 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         res.status
     );
 
+    assert_step_lines(&stdout);
+    assert!(out.join("sweep/beta_15.81/trajectory.csv").is_file());
+    assert_every_file(&out);
+    let misses = assert_runs_are_the_papers(&out);
+    assert_statements(&out, &misses);
+    assert_fig1_data(&out);
+    assert_frf_and_sweep(&out);
+    assert_loop_analysis(&out);
+
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+fn assert_step_lines(stdout: &str) {
     // One progress line per step, with the elapsed time.
     for n in 1..=8 {
         let prefix = format!("step {n}: ");
@@ -95,8 +108,9 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         ),
         "{stdout}"
     );
-    assert!(out.join("sweep/beta_15.81/trajectory.csv").is_file());
+}
 
+fn assert_every_file(out: &Path) {
     // Every file.
     for f in [
         "REPORT.md",
@@ -138,7 +152,9 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
             );
         }
     }
+}
 
+fn assert_runs_are_the_papers(out: &Path) -> Vec<u64> {
     // The runs are the paper's: PD realtime, DSMC realtime, complete.
     let mut misses = Vec::new();
     for (dir, law) in [("pd", ControlLaw::Pd), ("dsmc", ControlLaw::Dsmc)] {
@@ -148,7 +164,10 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         assert_eq!(r.run.controller, law, "{dir}");
         assert!(r.run.complete(), "{dir}: {:?}", r.run);
     }
+    misses
+}
 
+fn assert_statements(out: &Path, misses: &[u64]) {
     // REPORT.md: every statement with a measured value and a verdict.
     // Statements measured on the two realtime runs (PD, DSMC: rows 1-4, 8,
     // 10) may go either way on a loaded machine (a missed deadline is felt
@@ -235,7 +254,9 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
     } else {
         eprintln!("deadline misses (pd, dsmc) {misses:?}: the error bound is not asserted");
     }
+}
 
+fn assert_fig1_data(out: &Path) {
     // Fig. 1's data: κd − 2√κp changes sign at β ≈ 414.21.
     let csv = read(&out.join("fig1.csv"));
     let mut lines = csv.lines();
@@ -269,7 +290,9 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
         rows.iter().any(|r| r[0] <= 1.5) && rows.iter().any(|r| r[0] >= 1e4 * 0.999),
         "the three panels' ranges"
     );
+}
 
+fn assert_frf_and_sweep(out: &Path) {
     // The FRF found a resonance and the delay's phase lag; the sweep ran.
     let frf: FrfSummary = serde_json::from_str(&read(&out.join("frf.json"))).unwrap();
     assert!(frf.resonance.is_some(), "{frf:?}");
@@ -277,7 +300,9 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
     assert!(d > 1.5 && d < 3.5, "delay {d} samples");
     let sweep: SweepSummary = serde_json::from_str(&read(&out.join("beta_sweep.json"))).unwrap();
     assert!(sweep.runs >= 4, "{sweep:?}");
+}
 
+fn assert_loop_analysis(out: &Path) {
     // The linear loop analysis on both plants, with each one's identified FRF.
     let analyse = |config: &str, frf: &Path| -> LoopReport {
         let res = run_bounded(
@@ -321,8 +346,6 @@ fn quick_reproduction_writes_every_figure_and_a_measured_report() {
             "{p:?}"
         );
     }
-
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
