@@ -192,20 +192,13 @@ fn run(overrides: &Overrides, csv: Option<PathBuf>) -> CmdResult {
 fn trio(overrides: &Overrides, out: &std::path::Path) -> CmdResult {
     use rrr_common::cli::Failure;
     let (text, cfg) = overrides.load_text().or_bad_input()?;
-    let limit = match std::env::var("RRR_TRIO_TIMEOUT") {
-        Ok(s) => s.parse::<u64>().ok().filter(|&s| s > 0).ok_or_else(|| {
-            Failure::bad_input(format!(
-                "RRR_TRIO_TIMEOUT={s}: must be a whole number of seconds > 0"
-            ))
-        })?,
-        Err(_) => 120,
-    };
+    let limit = rrr_lab::launch::trio_timeout().or_bad_input()?;
     std::fs::create_dir_all(out)
         .map_err(|e| Failure::bad_input(format!("--out {}: {e}", out.display())))?;
     let scratch = std::env::temp_dir().join(format!("rrr-trio-{}", std::process::id()));
     let trio =
         rrr_lab::launch::Trio::from_text(&cfg.services.prefix, &scratch, &text).or_runtime()?;
-    let ran = trio.run_to_end(out, std::time::Duration::from_secs(limit));
+    let ran = trio.run_to_end(out, limit);
     let _ = std::fs::remove_dir_all(&scratch);
     let mut failed: Vec<String> = ran.err().into_iter().collect();
     if !out.join("report.json").is_file() {
