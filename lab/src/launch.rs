@@ -243,21 +243,11 @@ impl Trio {
         ] {
             procs.push(start(role, self.command(role, extra))?);
         }
-        let t0 = Instant::now();
-        let mut exits: [Option<ExitStatus>; 3] = [None; 3];
-        let mut passed_on = false;
-        while exits.iter().any(Option::is_none) && t0.elapsed() <= limit {
-            for (p, e) in procs.iter_mut().zip(exits.iter_mut()) {
-                if e.is_none() {
-                    *e = p.child.try_wait().ok().flatten();
-                }
-            }
-            if !passed_on && rrr_common::rt::termination_signal().is_some() {
-                procs.iter().for_each(|p| p.signal(libc::SIGTERM));
-                passed_on = true;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        await_all(&mut procs, limit);
+        let exits: Vec<Option<ExitStatus>> = procs
+            .iter_mut()
+            .map(|p| p.child.try_wait().ok().flatten())
+            .collect();
         let failed: Vec<String> = procs
             .iter()
             .zip(exits)
@@ -378,6 +368,33 @@ pub fn run_cli_within(
     let exe = exe.as_ref();
     let what = format!("{} {args:?}", Path::new(exe).display());
     run_bounded(Command::new(exe).args(args), &what, limit)
+}
+
+/// How long a stopping child may take once a SIGINT or SIGTERM is passed on.
+pub const STOP_GRACE: Duration = Duration::from_secs(10);
+
+/// Wait until every child has ended, for at most `limit`. A SIGINT or
+/// SIGTERM to this process (rrr_common::rt's handler) is passed on to them
+/// as SIGTERM, and they get [`STOP_GRACE`] more; the signal is returned.
+/// Children still running at the end are left to the caller.
+pub fn await_all(procs: &mut [Proc], limit: Duration) -> Option<&'static str> {
+    let mut deadline = Instant::now() + limit;
+    let mut signal = None;
+    while Instant::now() < deadline
+        && procs
+            .iter_mut()
+            .any(|p| matches!(p.child.try_wait(), Ok(None)))
+    {
+        if signal.is_none() {
+            signal = rrr_common::rt::termination_signal();
+            if signal.is_some() {
+                procs.iter().for_each(|p| p.signal(libc::SIGTERM));
+                deadline = deadline.min(Instant::now() + STOP_GRACE);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    signal.or_else(rrr_common::rt::termination_signal)
 }
 
 /// How long a user-started trio's processes may run: $RRR_TRIO_TIMEOUT

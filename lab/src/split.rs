@@ -95,11 +95,7 @@ pub fn parse(args: &[String]) -> Result<Option<SplitArgs>, Failure> {
             print!("{e}");
             Ok(None)
         }
-        Err(e) => {
-            let text = e.to_string();
-            let line = text.lines().next().unwrap_or_default();
-            Err(Failure::bad_input(line.trim_start_matches("error: ")))
-        }
+        Err(e) => Err(Failure::bad_input(rrr_common::cli::one_line(&e))),
     }
 }
 
@@ -586,32 +582,19 @@ impl Run<'_> {
             }
         };
         let (bridges, trio) = procs.split_at_mut(2);
-        let deadline = t0 + limit;
-        let signalled = || rrr_common::rt::termination_signal();
+        // A SIGINT or SIGTERM to us is passed on, and the teardown still runs.
+        let signal = crate::launch::await_all(trio, limit.saturating_sub(t0.elapsed()));
         for p in trio.iter_mut().rev() {
-            // A SIGINT or SIGTERM to us is passed on, and the teardown still runs.
-            while Instant::now() < deadline
-                && matches!(p.child.try_wait(), Ok(None))
-                && signalled().is_none()
-            {
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            if signalled().is_some() {
-                break;
-            }
-            check(p, deadline.saturating_duration_since(Instant::now()));
-        }
-        if signalled().is_some() {
-            for p in trio.iter_mut() {
-                p.signal(libc::SIGTERM);
-                p.wait(Duration::from_secs(10));
+            match signal {
+                None => check(p, Duration::ZERO),
+                Some(_) => drop(p.wait(Duration::ZERO)),
             }
         }
         bridges.iter().for_each(|b| b.signal(libc::SIGTERM));
         for b in bridges.iter_mut() {
             check(b, Duration::from_secs(10));
         }
-        if let Some(sig) = signalled() {
+        if let Some(sig) = signal {
             failed.push(format!("stopped by {sig}"));
         }
         failed

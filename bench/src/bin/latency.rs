@@ -9,7 +9,7 @@
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode, ExitStatus, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use clap::Parser;
 use rrr_bench::cli::{int_in, number_in, prefix_of};
@@ -368,21 +368,7 @@ fn spawn(
 /// Every child's exit code, each waited for up to `limit` from now (then
 /// killed); a SIGINT or SIGTERM to this process is passed on as SIGTERM.
 fn wait_all(procs: &mut [Proc], limit: Duration) -> Vec<i32> {
-    let t0 = Instant::now();
-    let mut passed_on = false;
-    while t0.elapsed() <= limit {
-        if procs
-            .iter_mut()
-            .all(|p| matches!(p.child.try_wait(), Ok(Some(_))))
-        {
-            break;
-        }
-        if !passed_on && rrr_common::rt::termination_signal().is_some() {
-            procs.iter().for_each(|p| p.signal(libc::SIGTERM));
-            passed_on = true;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    rrr_lab::launch::await_all(procs, limit);
     procs
         .iter_mut()
         .map(|p| code(p.wait(Duration::ZERO)))
