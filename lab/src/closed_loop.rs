@@ -454,3 +454,50 @@ mod tests {
         );
     }
 }
+
+/// The golden trajectories: every law that moved onto the law interface
+/// (issue 30) keeps the bits it had before, on the rigid plant and on the
+/// default flexible one.
+#[cfg(test)]
+mod golden {
+    use super::*;
+
+    /// FNV-1a, 64 bit: enough to pin a byte stream, and no dependency.
+    fn fnv1a(bytes: &[u8]) -> u64 {
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+            (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3)
+        })
+    }
+
+    fn trajectory_hash(config: &str, law: &str) -> u64 {
+        let path = crate::launch::default_config_path()
+            .with_file_name(config);
+        let mut cfg = Config::load(&path).unwrap();
+        cfg.controller.law = match law {
+            "pd" => rrr_common::config::ControlLaw::Pd,
+            _ => rrr_common::config::ControlLaw::Dsmc,
+        };
+        fnv1a(to_csv(&run(&cfg).unwrap()).as_bytes())
+    }
+
+    #[test]
+    fn dsmc_and_pd_keep_their_golden_trajectories() {
+        let got = [
+            ("rigid.toml", "dsmc"),
+            ("rigid.toml", "pd"),
+            ("default.toml", "dsmc"),
+            ("default.toml", "pd"),
+        ]
+        .map(|(c, l)| (c, l, trajectory_hash(c, l)));
+        eprintln!("{got:x?}");
+        let want: [u64; 4] = [
+            0x070a_de3c_cee8_015b,
+            0x1f8d_b93c_8068_3ab4,
+            0x6253_11ad_4011_19ee,
+            0x1912_0569_8c82_4a99,
+        ];
+        for ((c, l, h), w) in got.iter().zip(want) {
+            assert_eq!(*h, w, "{c} {l}: {h:#x}");
+        }
+    }
+}

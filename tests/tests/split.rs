@@ -152,9 +152,16 @@ fn over_a_clean_link_the_operator_sees_every_k_of_the_single_host_trajectory() {
     assert_the_loop_stayed_home(&robot);
     assert_the_loop_stayed_home(&operator);
     assert_eq!(wire(&operator, "telemetry/plant"), n + 1);
-    assert_eq!(
+    // The audit and the forwarder are two zenoh subscribers, so a heartbeat
+    // that lands while the bridge stops may be counted by one of them only
+    // (CI once saw 4522 on the wire, 4521 forwarded).
+    let (on_wire, forwarded) = (
         wire(&robot, "supervisor"),
-        frames(&robot, "supervisor", "in")
+        frames(&robot, "supervisor", "in"),
+    );
+    assert!(
+        on_wire.abs_diff(forwarded) <= 2,
+        "{on_wire} heartbeats on the wire, {forwarded} forwarded"
     );
 }
 
