@@ -283,7 +283,7 @@ pub struct Overrides {
     /// Override timing.mode: realtime or lockstep (= --set timing.mode="…").
     #[arg(long)]
     pub mode: Option<String>,
-    /// Override controller.law: dsmc or pd (= --set controller.law="…").
+    /// Override controller.law: a registered law, e.g. dsmc or pd (= --set controller.law="…").
     #[arg(long)]
     pub controller: Option<String>,
     /// Override services.prefix, each test uses its own (= --set services.prefix="…").
@@ -756,7 +756,7 @@ mod tests {
         .load()
         .unwrap();
         assert_eq!(cfg.timing.mode, crate::config::ClockMode::Realtime);
-        assert_eq!(cfg.controller.law, crate::config::ControlLaw::Pd);
+        assert_eq!(cfg.controller.law, "pd");
         assert_eq!(cfg.services.prefix, "rrr-unit");
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -202,24 +202,6 @@ impl ReferenceConfig {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ControlLaw {
-    /// Discrete-time sliding mode, eq. (15)–(19).
-    Dsmc,
-    /// PD baseline, eq. (24).
-    Pd,
-}
-
-impl ControlLaw {
-    pub fn name(self) -> &'static str {
-        match self {
-            ControlLaw::Dsmc => "dsmc",
-            ControlLaw::Pd => "pd",
-        }
-    }
-}
-
 /// Which speed the friction part of h in eq. (2) is evaluated at.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -230,14 +212,21 @@ pub enum FrictionVelocity {
     Estimate,
 }
 
+/// `[controller]`. Its unknown keys are not refused here but collected in
+/// `laws`: the sections of the laws beyond the paper's two, which the
+/// controller's law registry reads and checks (`rrr_controller::laws`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct ControllerConfig {
-    pub law: ControlLaw,
+    /// The control law, by its registered name: "dsmc" (eq. 15-19), "pd"
+    /// (eq. 24), or a law of `rrr_controller::laws`.
+    pub law: String,
     pub friction_velocity: FrictionVelocity,
     pub dsmc: DsmcConfig,
     pub pd: PdConfig,
     pub calibration: CalibrationConfig,
+    /// `[controller.<section>]` of every other law, as written.
+    #[serde(flatten)]
+    pub laws: toml::Table,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -791,6 +780,18 @@ impl Config {
                     d.sigma[i],
                     lb * d.mu[i]
                 ),
+            )?;
+        }
+        check(
+            !self.controller.law.is_empty(),
+            "controller.law",
+            "must name a control law",
+        )?;
+        for (key, value) in &self.controller.laws {
+            check(
+                value.is_table(),
+                format!("controller.{key}"),
+                "is no key of [controller] (a law's parameters are a table)",
             )?;
         }
         let pd = &self.controller.pd;

@@ -16,7 +16,7 @@ use std::path::Path;
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Deserializer, Serialize};
 
-use crate::config::{ClockMode, ControlLaw};
+use crate::config::ClockMode;
 use crate::N_JOINTS;
 
 /// Percentiles of one latency distribution \[ns\].
@@ -143,7 +143,8 @@ pub struct LinkGap {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunInfo {
     pub mode: ClockMode,
-    pub controller: ControlLaw,
+    /// The control law by its registered name (`controller.law`).
+    pub controller: String,
     /// Samples recorded.
     pub samples: u64,
     /// Samples the experiment has.
@@ -156,7 +157,7 @@ impl Default for RunInfo {
     fn default() -> Self {
         Self {
             mode: ClockMode::Lockstep,
-            controller: ControlLaw::Dsmc,
+            controller: "dsmc".into(),
             samples: 0,
             planned_samples: 0,
             ts: 0.0,

@@ -71,7 +71,7 @@ pub fn gains(cfg: &Config) -> Result<Gains, String> {
         .collect();
     Ok(Gains {
         ts,
-        law: cfg.controller.law.name().to_string(),
+        law: cfg.controller.law.clone(),
         joints,
     })
 }

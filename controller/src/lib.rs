@@ -1,5 +1,6 @@
-//! The controller of the paper: Kalman observer (eq. 12–13), DSMC
-//! (eq. 15–19) or the PD baseline (eq. 24), and computed torque (eq. 2, 5).
+//! The controller of the paper: Kalman observer (eq. 12–13), a control law
+//! from the registry in [`laws`] (the DSMC of eq. 15–19, the PD baseline of
+//! eq. 24, and the laws beyond the paper), and computed torque (eq. 2, 5).
 //!
 //! [`Controller::step`] is the per-sample critical path: allocation-free,
 //! lock-free and without IO.
@@ -10,16 +11,20 @@ pub mod calibrate;
 pub mod calibrate_cli;
 pub mod dsmc;
 pub mod gains;
+pub mod law;
+pub mod laws;
 pub mod observer;
 pub mod process;
 
 use nalgebra::Vector3;
-use rrr_common::config::{Config, ControlLaw, FrictionVelocity};
+use rrr_common::config::{Config, FrictionVelocity};
 use rrr_common::msg::ControlSignals;
 use rrr_common::reference::RefPoint;
 use rrr_common::{Reference, Robot};
 
 pub use dsmc::{equivalent_pd, Dsmc, Pd};
+pub use law::{JointLaw, LawInput, LawOutput};
+pub use laws::Law;
 pub use observer::{JointObserver, ObserverDesign};
 
 /// Everything the controller computed at sample k.
@@ -70,13 +75,13 @@ impl StopProfile {
 pub struct Controller {
     robot: Robot,
     reference: Reference,
-    law: ControlLaw,
+    law: Law,
     friction_velocity: FrictionVelocity,
     ts: f64,
     p: usize,
     observers: [JointObserver; 3],
-    dsmc: [Dsmc; 3],
-    pd: [Pd; 3],
+    /// z(k) = y(k) − q_r(k−p) of the last update, for the law.
+    z: [f64; 3],
     /// u*(k−1): what the plant is assumed to apply when τ(k) is not sent.
     last_u_star: [f64; 3],
     stop: Option<StopProfile>,
@@ -100,31 +105,20 @@ pub fn observer_design(cfg: &Config) -> Result<ObserverDesign, String> {
 }
 
 impl Controller {
-    /// Design the observer and set up the control law. Allocates; call once.
+    /// Design the observer and the control law `controller.law` names.
+    /// Allocates; call once.
     pub fn new(cfg: &Config) -> Result<Self, String> {
-        let ts = cfg.timing.ts;
         let design = observer_design(cfg)?;
-        let d = &cfg.controller.dsmc;
-        let pd = &cfg.controller.pd;
+        let law = Law::new(cfg, &design).map_err(|e| e.to_string())?;
         Ok(Self {
             robot: Robot::from_config(&cfg.robot),
             reference: Reference::from_config(&cfg.reference),
-            law: cfg.controller.law,
+            law,
             friction_velocity: cfg.controller.friction_velocity,
-            ts,
+            ts: cfg.timing.ts,
             p: cfg.observer.p,
             observers: [JointObserver::new(&design); 3],
-            dsmc: core::array::from_fn(|i| Dsmc {
-                lambda_p: d.lambda_p[i],
-                lambda_d: d.lambda_d[i],
-                sigma: d.sigma[i],
-                rho: d.rho[i],
-                ts,
-            }),
-            pd: core::array::from_fn(|i| Pd {
-                kappa_p: pd.kappa_p[i],
-                kappa_d: pd.kappa_d[i],
-            }),
+            z: [0.0; 3],
             last_u_star: [0.0; 3],
             stop: None,
             stop_deceleration: cfg.safety.stop_deceleration,
@@ -158,12 +152,8 @@ impl Controller {
         self.stop.as_ref()
     }
 
-    pub fn law(&self) -> ControlLaw {
-        self.law
-    }
-
-    pub fn dsmc(&self) -> &[Dsmc; 3] {
-        &self.dsmc
+    pub fn law(&self) -> &Law {
+        &self.law
     }
 
     /// τ(k) from y(k): eq. (13) update, the feedback law, eq. (2) and (5),
@@ -172,7 +162,8 @@ impl Controller {
     pub fn step(&mut self, k: u64, y: &[f64; 3]) -> ControlOutput {
         let delayed = self.reference_at(k as i64 - self.p as i64);
         for i in 0..3 {
-            self.observers[i].update(y[i] - delayed.q[i]);
+            self.z[i] = y[i] - delayed.q[i];
+            self.observers[i].update(self.z[i]);
         }
         let mut out = self.control(k, true);
         for i in 0..3 {
@@ -199,38 +190,27 @@ impl Controller {
             self.observers[i].skip_update();
             self.observers[i].predict(self.last_u_star[i]);
         }
+        self.law.coast(&self.last_u_star);
     }
 
     #[inline]
     fn control(&mut self, k: u64, measured: bool) -> ControlOutput {
         let r = self.reference_at(k as i64);
-        let mut out = ControlOutput {
+        let obs = &self.observers;
+        let law = self.law.step(&LawInput {
             k,
             measured,
-            signals: ControlSignals {
-                q_r: [r.q[0], r.q[1], r.q[2]],
-                ..Default::default()
-            },
-        };
-        let sig = &mut out.signals;
-        let mut u_star = Vector3::zeros();
-        for i in 0..3 {
-            let obs = &self.observers[i];
-            let (e, ed) = (obs.e_bar(), obs.ed_bar());
-            let dsmc = self.dsmc[i].step(e, ed);
-            u_star[i] = match self.law {
-                ControlLaw::Dsmc => dsmc.u_star,
-                ControlLaw::Pd => self.pd[i].step(e, ed),
-            };
-            sig.e_bar[i] = e;
-            sig.ed_bar[i] = ed;
-            sig.v_bar[i] = obs.v_bar();
-            sig.s[i] = dsmc.s;
-            sig.s_bound[i] = self.dsmc[i].s_bound();
-        }
+            z: self.z,
+            e_bar: core::array::from_fn(|i| obs[i].e_bar()),
+            ed_bar: core::array::from_fn(|i| obs[i].ed_bar()),
+            v_bar: core::array::from_fn(|i| obs[i].v_bar()),
+            r,
+            ts: self.ts,
+        });
+        let u_star = Vector3::from(law.u_star);
         // eq. (2) with u = q̈_r + u* (eq. 5), at q̄ = q_r + ē, q̄̇ = q̇_r + ē̇.
-        let q_bar = r.q + Vector3::from(sig.e_bar);
-        let qd_bar = r.qd + Vector3::from(sig.ed_bar);
+        let q_bar = r.q + Vector3::from(law.e_bar);
+        let qd_bar = r.qd + Vector3::from(law.ed_bar);
         let qd_friction = match self.friction_velocity {
             FrictionVelocity::Reference => r.qd,
             FrictionVelocity::Estimate => qd_bar,
@@ -238,11 +218,24 @@ impl Controller {
         let tau = self.robot.mass_matrix(&q_bar) * (r.qdd + u_star)
             + self.robot.h(&q_bar, &qd_bar, &qd_friction);
         for i in 0..3 {
-            sig.u_star[i] = u_star[i];
-            sig.tau[i] = tau[i];
-            self.observers[i].predict(u_star[i]);
-            self.last_u_star[i] = u_star[i];
+            self.observers[i].predict(law.u_star[i]);
         }
-        out
+        self.law.predict(&law.u_star);
+        self.last_u_star = law.u_star;
+        ControlOutput {
+            k,
+            measured,
+            signals: ControlSignals {
+                q_r: [r.q[0], r.q[1], r.q[2]],
+                e_bar: law.e_bar,
+                ed_bar: law.ed_bar,
+                v_bar: law.v_bar,
+                s: law.s,
+                s_bound: law.s_bound,
+                u_star: law.u_star,
+                tau: [tau[0], tau[1], tau[2]],
+                ..Default::default()
+            },
+        }
     }
 }

@@ -11,7 +11,7 @@ use rrr_common::cli::{
 };
 use rrr_common::rt;
 use rrr_controller::process::{ControllerLoop, Outcome};
-use rrr_controller::{calibrate_cli, gains};
+use rrr_controller::{calibrate_cli, gains, laws};
 
 #[global_allocator]
 static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
@@ -50,6 +50,7 @@ enum Cmd {
 
 fn run(overrides: Overrides) -> CmdResult {
     let (cfg, node) = start_process(PROGRAM, &overrides, "controller")?;
+    laws::check(&cfg).map_err(|e| Failure::bad_input(e.to_string()))?;
     let mut lp = ControllerLoop::new(&cfg, &node).or_runtime()?;
     lp.wait_for_plant(cfg.timing.peer_timeout).or_runtime()?;
     let _rt = rt::setup_loop(PROGRAM, &cfg.rt.controller, cfg.timing.mode);
@@ -61,7 +62,7 @@ fn run(overrides: Overrides) -> CmdResult {
     eprintln!(
         "{PROGRAM}: answered {} samples ({}), {} gaps, {} stale, {} loop allocations",
         s.answered,
-        cfg.controller.law.name(),
+        cfg.controller.law,
         s.gaps,
         s.stale,
         lp.loop_allocations()

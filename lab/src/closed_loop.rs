@@ -3,7 +3,6 @@
 //! physics and the control law are testable without IO.
 
 use rrr_common::clock::SimClock;
-use rrr_common::config::ControlLaw;
 use rrr_common::msg::FLAG_DEADLINE_MISS;
 use rrr_common::run_report::TrackingReport;
 use rrr_common::trajectory_csv::{self, TrajectoryRow};
@@ -126,7 +125,7 @@ pub fn run(cfg: &Config) -> Result<Vec<TrajectoryRow>, String> {
 
 pub fn summarize(cfg: &Config, run: &[TrajectoryRow]) -> Summary {
     let mut s = Summary {
-        law: cfg.controller.law.name().into(),
+        law: cfg.controller.law.clone(),
         samples: run.len(),
         ..Default::default()
     };
@@ -169,17 +168,17 @@ pub fn summarize(cfg: &Config, run: &[TrajectoryRow]) -> Summary {
     s
 }
 
-/// The config with the PD law of eq. (24).
-pub fn with_law(cfg: &Config, law: ControlLaw) -> Config {
+/// The config with the law called `law`.
+pub fn with_law(cfg: &Config, law: &str) -> Config {
     let mut c = cfg.clone();
-    c.controller.law = law;
+    c.controller.law = law.into();
     c
 }
 
 /// Section IV: run the PD experiment, then set μ_i = margin × max|v̄_i|
 /// and σ_i from condition (vi). Returns the calibrated config and the PD run.
 pub fn calibrate_in_process(cfg: &Config) -> Result<(Config, Vec<TrajectoryRow>), String> {
-    let pd = with_law(cfg, ControlLaw::Pd);
+    let pd = with_law(cfg, "pd");
     let run = run(&pd)?;
     let c = &cfg.controller.calibration;
     let dsmc = calibrate::calibrate(
@@ -225,7 +224,7 @@ pub fn beta_limit(points: &[BetaPoint]) -> Option<f64> {
 pub fn beta_sweep(cfg: &Config, betas: &[f64]) -> Result<Vec<BetaPoint>, String> {
     let mut points = Vec::with_capacity(betas.len());
     for &beta in betas {
-        let mut c = with_law(cfg, ControlLaw::Dsmc);
+        let mut c = with_law(cfg, "dsmc");
         let d = &mut c.controller.dsmc;
         d.lambda_p = [beta; 3];
         d.lambda_d = [1.0; 3];
@@ -265,7 +264,6 @@ pub fn to_csv(run: &[TrajectoryRow]) -> String {
 mod tests {
 
     use super::*;
-    use rrr_common::config::ControlLaw;
 
     fn default_config() -> Config {
         Config::load(&crate::launch::default_config_path()).unwrap()
@@ -286,7 +284,7 @@ mod tests {
     #[test]
     fn nominal_dsmc_tracks_within_1e_3_and_stays_inside_srs() {
         let cfg = default_config();
-        assert_eq!(cfg.controller.law, ControlLaw::Dsmc);
+        assert_eq!(cfg.controller.law, "dsmc");
         let r = run(&cfg).unwrap();
         assert_eq!(r.len() as u64, cfg.samples());
         let s = summarize(&cfg, &r);
@@ -333,12 +331,12 @@ mod tests {
 
     #[test]
     fn observer_reconstruction_is_within_2e_4_as_in_section_iv() {
-        for law in [ControlLaw::Pd, ControlLaw::Dsmc] {
+        for law in ["pd", "dsmc"] {
             let cfg = with_law(&default_config(), law);
             let s = summarize(&cfg, &run(&cfg).unwrap());
-            let what = format!("{law:?} max|y(k) − q̄(k−p)|");
+            let what = format!("{law} max|y(k) − q̄(k−p)|");
             assert_at_most(&what, &s.max_abs_reconstruction_rad, [2e-4; 3]);
-            let what = format!("{law:?} max|ē − e|");
+            let what = format!("{law} max|ē − e|");
             assert_at_most(&what, &s.max_abs_estimation_error_rad, [2e-4; 3]);
         }
     }
@@ -346,7 +344,7 @@ mod tests {
     #[test]
     fn pd_baseline_tracks_and_dsmc_beats_it() {
         let cfg = default_config();
-        let pd_cfg = with_law(&cfg, ControlLaw::Pd);
+        let pd_cfg = with_law(&cfg, "pd");
         let pd = summarize(&pd_cfg, &run(&pd_cfg).unwrap());
         let dsmc = summarize(&cfg, &run(&cfg).unwrap());
         eprintln!("max|e| PD   = {:?} rad", pd.tracking.max_abs_error_rad);
@@ -470,13 +468,9 @@ mod golden {
     }
 
     fn trajectory_hash(config: &str, law: &str) -> u64 {
-        let path = crate::launch::default_config_path()
-            .with_file_name(config);
+        let path = crate::launch::default_config_path().with_file_name(config);
         let mut cfg = Config::load(&path).unwrap();
-        cfg.controller.law = match law {
-            "pd" => rrr_common::config::ControlLaw::Pd,
-            _ => rrr_common::config::ControlLaw::Dsmc,
-        };
+        cfg.controller.law = law.into();
         fnv1a(to_csv(&run(&cfg).unwrap()).as_bytes())
     }
 

@@ -224,10 +224,10 @@ impl Run {
         let (mode, law) = self
             .report
             .as_ref()
-            .map_or((self.cfg.timing.mode, self.cfg.controller.law), |r| {
-                (r.run.mode, r.run.controller)
+            .map_or((self.cfg.timing.mode, &self.cfg.controller.law), |r| {
+                (r.run.mode, &r.run.controller)
             });
-        format!("run {}: {}, {}", self.name, mode.name(), law.name())
+        format!("run {}: {}, {law}", self.name, mode.name())
     }
 }
 

@@ -122,7 +122,7 @@ impl Settings {
                 return Ok(Self {
                     ts: c.timing.ts,
                     mode: c.timing.mode.name().into(),
-                    law: c.controller.law.name().into(),
+                    law: c.controller.law.clone(),
                     command_deadline: Some(c.timing.command_deadline),
                     torque_limit: c.robot.torque_limit,
                     reference: c.reference,
@@ -211,7 +211,7 @@ impl Run {
         let mode = run
             .as_ref()
             .map_or(cfg.mode.clone(), |r| r.mode.name().into());
-        let controller = run.map_or(cfg.law.clone(), |r| r.controller.name().into());
+        let controller = run.map_or(cfg.law.clone(), |r| r.controller.clone());
         let when = std::fs::metadata(&report_path)
             .and_then(|m| m.modified())
             .unwrap_or_else(|_| SystemTime::now());

@@ -12,7 +12,7 @@ pub mod process;
 pub mod recorder;
 
 use hdrhistogram::Histogram;
-use rrr_common::config::{ClockMode, ControlLaw, SafetyConfig};
+use rrr_common::config::{ClockMode, SafetyConfig};
 use rrr_common::msg::*;
 use rrr_common::run_report::{
     FaultsReport, JointSliding, ObserverReport, Percentiles, ProcessReport, Processes, Report,
@@ -110,7 +110,10 @@ pub struct Monitor {
     pub config_toml: String,
     pub ts: f64,
     pub mode: ClockMode,
-    pub law: ControlLaw,
+    /// The control law's registered name, and whether it is a sliding law
+    /// whose s must stay inside S^rs.
+    pub law: &'static str,
+    pub sliding_law: bool,
     pub samples: u64,
     /// Joined samples and controller messages for the recorder to take.
     pub out: Vec<Record>,
@@ -154,7 +157,9 @@ impl Monitor {
             config_toml: cfg.to_toml_string(),
             ts: cfg.timing.ts,
             mode: cfg.timing.mode,
-            law: cfg.controller.law,
+            law: rrr_controller::laws::entry(&cfg.controller.law).map_or("?", |e| e.name),
+            sliding_law: rrr_controller::laws::entry(&cfg.controller.law)
+                .is_some_and(|e| e.sliding),
             samples: cfg.samples(),
             out: Vec::with_capacity(256),
             pending: std::collections::VecDeque::with_capacity(JOIN_LAG + 1),
@@ -280,8 +285,8 @@ impl Monitor {
     }
 
     fn police_controller(&mut self, m: &ControllerTelemetry) {
-        if m.safe_stop_k >= 0 || self.law != ControlLaw::Dsmc {
-            // S^rs belongs to the DSMC; the stop profile is not the experiment.
+        if m.safe_stop_k >= 0 || !self.sliding_law {
+            // S^rs belongs to the sliding laws; the stop profile is not the experiment.
             return;
         }
         let limit = self.safety.srs_exit_samples;
@@ -482,7 +487,7 @@ impl Monitor {
             },
             run: RunInfo {
                 mode: self.mode,
-                controller: self.law,
+                controller: self.law.into(),
                 samples: recorded,
                 planned_samples: self.samples,
                 ts: self.ts,

@@ -522,7 +522,7 @@ impl LiveView {
         f.epoch = self.epoch;
         (f.run, f.plant, f.controller) = (self.run, self.plant, self.controller);
         f.mode = mon.mode.name();
-        f.law = mon.law.name();
+        f.law = mon.law;
         f.realtime = mon.mode == ClockMode::Realtime;
         f.k_done = mon.last_plant_k.map_or(0, |k| k + 1);
         f.samples = mon.samples;

@@ -66,6 +66,7 @@ fn run(args: RunArgs) -> CmdResult {
         remote,
     } = args;
     let (cfg, node) = start_process(PROGRAM, &overrides, "supervisor")?;
+    rrr_controller::laws::check(&cfg).map_err(|e| Failure::bad_input(e.to_string()))?;
     std::fs::create_dir_all(&out).map_err(|e| {
         Failure::bad_input(format!(
             "--out {}: cannot create directory: {e}",

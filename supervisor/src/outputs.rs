@@ -44,7 +44,7 @@ pub fn summary(r: &Report, out: &Path) -> String {
         s,
         "rrr run: {} {} , {} of {} samples, Ts = {} s",
         r.run.mode.name(),
-        r.run.controller.name(),
+        r.run.controller,
         r.run.samples,
         r.run.planned_samples,
         r.run.ts

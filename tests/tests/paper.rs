@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::Duration;
 
-use rrr_common::config::{ClockMode, ControlLaw};
+use rrr_common::config::ClockMode;
 use rrr_lab::loop_analysis::LoopReport;
 use rrr_lab::paper::frf::FrfSummary;
 use rrr_lab::paper::sweep::SweepSummary;
@@ -157,11 +157,11 @@ fn assert_every_file(out: &Path) {
 fn assert_runs_are_the_papers(out: &Path) -> Vec<u64> {
     // The runs are the paper's: PD realtime, DSMC realtime, complete.
     let mut misses = Vec::new();
-    for (dir, law) in [("pd", ControlLaw::Pd), ("dsmc", ControlLaw::Dsmc)] {
+    for dir in ["pd", "dsmc"] {
         let r = report(&out.join(dir));
         misses.push(r.timing.deadline_misses);
         assert_eq!(r.run.mode, ClockMode::Realtime, "{dir}");
-        assert_eq!(r.run.controller, law, "{dir}");
+        assert_eq!(r.run.controller, dir);
         assert!(r.run.complete(), "{dir}: {:?}", r.run);
     }
     misses

@@ -5,7 +5,7 @@
 
 use std::time::Duration;
 
-use rrr_common::config::{ClockMode, ControlLaw};
+use rrr_common::config::ClockMode;
 use rrr_common::run_report::PeerState;
 use rrr_lab::{run, to_csv};
 use rrr_tests::default_config;
@@ -345,7 +345,7 @@ fn calibrating_from_a_lockstep_pd_run_reproduces_the_default_mu() {
     }
     let res: Vec<_> = procs.iter_mut().map(|p| p.finish(LIMIT)).collect();
     assert_all_ok(&res, "lockstep pd run");
-    assert_eq!(report(&dir).run.controller, ControlLaw::Pd);
+    assert_eq!(report(&dir).run.controller, "pd");
     let calibrated = t.dir.join("calibrated.toml");
     let st = rrr_tests::run_cli(
         rrr_tests::bin("rrr-controller"),

@@ -88,7 +88,7 @@ pub(crate) fn draw_pd_vs_dsmc(pd: &Run, dsmc: &Run, path: &Path) -> Result<(), S
                 format!(
                     "joint {}, {}: max|e| {:.2e} rad",
                     i + 1,
-                    run.cfg.controller.law.name().to_uppercase(),
+                    run.cfg.controller.law.to_uppercase(),
                     finite_max_abs(e.iter().copied())
                 ),
                 "t [s]",
