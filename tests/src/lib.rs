@@ -335,6 +335,31 @@ pub fn assert_bad_input(out: &Output, what: &str, want: &str) -> String {
     err
 }
 
+/// Rows identical up to the first realtime deadline miss (there are none
+/// on an idle machine); the test reports any miss and never skips.
+pub fn compare_until_first_miss(realtime: &str, reference: &str) -> (usize, Option<u64>) {
+    let header_and_rows: Vec<&str> = realtime.lines().collect();
+    let reference: Vec<&str> = reference.lines().collect();
+    let miss_col = header_and_rows[0]
+        .split(',')
+        .position(|c| c == "deadline_miss")
+        .unwrap();
+    let mut compared = 0;
+    for (i, line) in header_and_rows.iter().enumerate() {
+        if i > 0 && line.split(',').nth(miss_col) == Some("1") {
+            let k = ks(&format!("h\n{line}"))[0];
+            eprintln!(
+                "realtime run missed a deadline at k = {k}: compared {compared} rows before it"
+            );
+            return (compared, Some(k));
+        }
+        assert_eq!(Some(line), reference.get(i), "row {i} differs");
+        compared += 1;
+    }
+    assert_eq!(header_and_rows.len(), reference.len());
+    (compared, None)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

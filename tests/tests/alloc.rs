@@ -28,35 +28,45 @@ fn the_counter_sees_an_allocation() {
     assert_eq!(after - before, 1);
 }
 
+/// The plant and the controller with every registered law, through a whole
+/// run with a lost sample every 50.
 #[test]
 fn plant_and_controller_steps_allocate_nothing() {
     let _g = SERIAL.lock().unwrap();
-    let cfg = default_config();
-    let mut lp = ClosedLoop::new(&cfg).unwrap();
-    lp.tick();
-    alloc::arm();
-    let (heap, pooled) = (alloc::count(), alloc::pooled());
-    let mut checksum = 0.0;
-    for k in 1..cfg.samples() {
-        checksum += if k % 50 == 0 {
-            let k = lp.plant.k();
-            let c = lp.controller.step_without_sample(k);
-            lp.plant.step(&c.signals.tau);
-            c.signals.tau[0]
-        } else {
-            lp.tick().tau_applied[0]
-        };
+    for law in rrr_controller::laws::LAWS {
+        let mut cfg = default_config();
+        cfg.controller.law = law.name.into();
+        let mut lp = ClosedLoop::new(&cfg).unwrap();
+        lp.tick();
+        alloc::arm();
+        let (heap, pooled) = (alloc::count(), alloc::pooled());
+        let mut checksum = 0.0;
+        for k in 1..cfg.samples() {
+            checksum += if k % 50 == 0 {
+                let k = lp.plant.k();
+                let c = lp.controller.step_without_sample(k);
+                lp.plant.step(&c.signals.tau);
+                c.signals.tau[0]
+            } else {
+                lp.tick().tau_applied[0]
+            };
+        }
+        let (heap, pooled) = (alloc::count() - heap, alloc::pooled() - pooled);
+        alloc::disarm();
+        assert!(checksum.is_finite(), "{}", law.name);
+        assert_eq!(
+            heap,
+            0,
+            "{}: {heap} heap allocations in {} cycles",
+            law.name,
+            cfg.samples() - 1
+        );
+        assert_eq!(
+            pooled, 0,
+            "{}: the pure computation needs no pool either",
+            law.name
+        );
     }
-    let (heap, pooled) = (alloc::count() - heap, alloc::pooled() - pooled);
-    alloc::disarm();
-    assert!(checksum.is_finite());
-    assert_eq!(
-        heap,
-        0,
-        "{heap} heap allocations in {} cycles",
-        cfg.samples() - 1
-    );
-    assert_eq!(pooled, 0, "the pure computation needs no pool either");
 }
 
 #[test]

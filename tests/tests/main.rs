@@ -14,6 +14,7 @@ mod controller_cli;
 mod exclusive;
 mod faults;
 mod foxglove;
+mod laws;
 mod monitor;
 mod observability;
 mod paper;

@@ -10,8 +10,8 @@ use rrr_common::run_report::PeerState;
 use rrr_lab::{run, to_csv};
 use rrr_tests::default_config;
 use rrr_tests::{
-    assert_all_ok, assert_bad_input, assert_latencies, assert_success, ks, report, run_bounded,
-    serial, trajectory, Running, Trio, LIMIT, ORDER,
+    assert_all_ok, assert_bad_input, assert_latencies, assert_success, compare_until_first_miss,
+    ks, report, run_bounded, serial, trajectory, Running, Trio, LIMIT, ORDER,
 };
 
 fn in_process_csv() -> String {
@@ -25,31 +25,6 @@ fn assert_the_next_run_matches(t: &Trio, what: &str) {
         trajectory(&again) == in_process_csv(),
         "{what}: the next run differs"
     );
-}
-
-/// Rows identical up to the first realtime deadline miss (there are none
-/// on an idle machine); the test reports any miss and never skips.
-fn compare_until_first_miss(realtime: &str, reference: &str) -> (usize, Option<u64>) {
-    let header_and_rows: Vec<&str> = realtime.lines().collect();
-    let reference: Vec<&str> = reference.lines().collect();
-    let miss_col = header_and_rows[0]
-        .split(',')
-        .position(|c| c == "deadline_miss")
-        .unwrap();
-    let mut compared = 0;
-    for (i, line) in header_and_rows.iter().enumerate() {
-        if i > 0 && line.split(',').nth(miss_col) == Some("1") {
-            let k = ks(&format!("h\n{line}"))[0];
-            eprintln!(
-                "realtime run missed a deadline at k = {k}: compared {compared} rows before it"
-            );
-            return (compared, Some(k));
-        }
-        assert_eq!(Some(line), reference.get(i), "row {i} differs");
-        compared += 1;
-    }
-    assert_eq!(header_and_rows.len(), reference.len());
-    (compared, None)
 }
 
 /// The paper's error envelope (Fig. 5), and s inside S^rs throughout (eq. 19).
