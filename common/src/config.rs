@@ -189,7 +189,22 @@ pub struct ReferenceConfig {
     /// Its lines are at every multiple of `excitation_min_hz` up to `excitation_max_hz` \[Hz\].
     pub excitation_min_hz: f64,
     pub excitation_max_hz: f64,
+    /// The multisine's amplitude per band: a line below `excitation_band_hz[0]`
+    /// has `excitation_band_gain[0]` times the flat level, one from edge b−1
+    /// up to edge b `excitation_band_gain[b]`, ... (`excitation_rms` is the
+    /// RMS with every gain 1). Closed loop, the loop's disturbances swamp the
+    /// low lines: the excitation is shaped after them, so that each line gets
+    /// a like signal-to-noise ratio (Pintelon & Schoukens, System
+    /// Identification, ch. 5). `[]` and `[1.0]`: flat.
+    pub excitation_band_hz: Vec<f64>,
+    pub excitation_band_gain: Vec<f64>,
+    /// The multisine fades in over this long from t = 0 (raised cosine), so
+    /// that the large low lines start without a jump in q_r \[s\]; 0 = none.
+    pub excitation_fade_s: f64,
 }
+
+/// At most this many band edges in `reference.excitation_band_hz`.
+pub const EXCITATION_MAX_BANDS: usize = 8;
 
 impl ReferenceConfig {
     /// Moves in the run: the paper's one, or forward and back `cycles` times.
@@ -752,6 +767,24 @@ impl Config {
             "reference.excitation_max_hz",
             "must stay below the Nyquist frequency 1/(2Ts), with at most 10^4 lines",
         )?;
+        let edges = &rf.excitation_band_hz;
+        check(
+            edges.len() <= EXCITATION_MAX_BANDS
+                && edges.iter().all(|e| e.is_finite() && *e > 0.0)
+                && edges.windows(2).all(|w| w[0] < w[1]),
+            "reference.excitation_band_hz",
+            "must be at most 8 band edges, each finite and > 0, strictly ascending [Hz]",
+        )?;
+        check(
+            rf.excitation_band_gain.len() == edges.len() + 1
+                && rf
+                    .excitation_band_gain
+                    .iter()
+                    .all(|g| g.is_finite() && *g > 0.0 && *g <= 1e6),
+            "reference.excitation_band_gain",
+            "must hold one gain more than excitation_band_hz has edges, each > 0 and <= 1e6",
+        )?;
+        nonneg(rf.excitation_fade_s, "reference.excitation_fade_s")?;
         Ok(())
     }
 

@@ -5,7 +5,7 @@
 
 use nalgebra::Vector3;
 
-use crate::config::ReferenceConfig;
+use crate::config::{ReferenceConfig, EXCITATION_MAX_BANDS};
 
 /// q_r(t), q̇_r(t), q̈_r(t), exact at any t (rest at q0 for t < dwell).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -21,30 +21,74 @@ pub struct Reference {
     excitation: Option<Multisine>,
 }
 
-/// Σ a·sin(2π f_i t + φ_i) with Schroeder phases φ_i = −π i(i−1)/N (low
-/// crest factor, no random generator), shifted per joint to decorrelate them.
+/// Σ a_i·sin(2π f_i t + φ_i) with Schroeder phases φ_i = −π i(i−1)/N (low
+/// crest factor, no random generator), shifted per joint to decorrelate them;
+/// a_i is the flat `amplitude` times the gain of f_i's band.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Multisine {
     amplitude: f64,
     f0: f64,
     lines: usize,
+    /// Band edges \[Hz\] (the first `bands`) and the gain of each band.
+    edges: [f64; EXCITATION_MAX_BANDS],
+    gains: [f64; EXCITATION_MAX_BANDS + 1],
+    bands: usize,
+    fade: f64,
 }
 
 impl Multisine {
+    fn new(c: &ReferenceConfig) -> Self {
+        let lines = (c.excitation_max_hz / c.excitation_min_hz).floor().max(1.0) as usize;
+        let (mut edges, mut gains) = ([0.0; EXCITATION_MAX_BANDS], [1.0; EXCITATION_MAX_BANDS + 1]);
+        let bands = c.excitation_band_hz.len().min(EXCITATION_MAX_BANDS);
+        edges[..bands].copy_from_slice(&c.excitation_band_hz[..bands]);
+        for (g, &x) in gains.iter_mut().zip(&c.excitation_band_gain) {
+            *g = x;
+        }
+        Self {
+            amplitude: c.excitation_rms * (2.0 / lines as f64).sqrt(),
+            f0: c.excitation_min_hz,
+            lines,
+            edges,
+            gains,
+            bands,
+            fade: c.excitation_fade_s,
+        }
+    }
+
+    /// Line i's amplitude \[rad\].
+    #[inline]
+    fn line_amplitude(&self, i: usize) -> f64 {
+        let f = self.f0 * i as f64;
+        let band = self.edges[..self.bands].iter().filter(|&&e| f >= e).count();
+        self.amplitude * self.gains[band]
+    }
+
     #[inline]
     fn at(&self, t: f64) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
         let (mut q, mut qd, mut qdd) = (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
         let n = self.lines as f64;
         for i in 1..=self.lines {
             let w = 2.0 * std::f64::consts::PI * self.f0 * i as f64;
+            let a = self.line_amplitude(i);
             for j in 0..3 {
                 let m = (i + 7 * j) as f64;
                 let phi = -std::f64::consts::PI * m * (m - 1.0) / n;
                 let (s, c) = (w * t + phi).sin_cos();
-                q[j] += self.amplitude * s;
-                qd[j] += self.amplitude * w * c;
-                qdd[j] -= self.amplitude * w * w * s;
+                q[j] += a * s;
+                qd[j] += a * w * c;
+                qdd[j] -= a * w * w * s;
             }
+        }
+        if self.fade > 0.0 && t < self.fade {
+            // x·h with h = (1 − cos(πt/T))/2, 0 before t = 0, and its derivatives.
+            let k = std::f64::consts::PI / self.fade;
+            let (sn, cs) = (k * t.max(0.0)).sin_cos();
+            let (h, hd, hdd) = (0.5 * (1.0 - cs), 0.5 * k * sn, 0.5 * k * k * cs);
+            if t <= 0.0 {
+                return (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
+            }
+            return (q * h, qd * h + q * hd, qdd * h + qd * (2.0 * hd) + q * hdd);
         }
         (q, qd, qdd)
     }
@@ -67,14 +111,7 @@ impl Reference {
             t_begin: c.dwell_before,
             moves: c.moves(),
             period: c.duration + c.dwell_after,
-            excitation: (c.excitation_rms > 0.0).then(|| {
-                let lines = (c.excitation_max_hz / c.excitation_min_hz).floor().max(1.0) as usize;
-                Multisine {
-                    amplitude: c.excitation_rms * (2.0 / lines as f64).sqrt(),
-                    f0: c.excitation_min_hz,
-                    lines,
-                }
-            }),
+            excitation: (c.excitation_rms > 0.0).then(|| Multisine::new(c)),
         }
     }
 
@@ -163,6 +200,86 @@ mod tests {
         cfg.reference.cycles = 2;
         let total = c.dwell_before + 4.0 * period;
         assert_eq!(cfg.samples(), (total / cfg.timing.ts).round() as u64 + 1);
+    }
+
+    #[test]
+    fn band_gains_scale_each_line_and_gain_one_is_the_flat_multisine() {
+        let mut c = Config::paper().reference;
+        c.excitation_rms = 1e-5;
+        let flat = Multisine::new(&c);
+        c.excitation_band_hz = vec![3.0, 13.0];
+        c.excitation_band_gain = vec![1.0, 1.0, 1.0];
+        let ones = Multisine::new(&c);
+        c.excitation_band_gain = vec![40.0, 5.0, 1.0];
+        let shaped = Multisine::new(&c);
+        for i in 1..=100 {
+            assert_eq!(ones.line_amplitude(i), flat.line_amplitude(i));
+            let want =
+                flat.line_amplitude(i) * [40.0, 5.0, 1.0][(i >= 3) as usize + (i >= 13) as usize];
+            assert_eq!(shaped.line_amplitude(i), want, "line {i}");
+        }
+        for k in 0..200 {
+            let t = k as f64 * 1.3e-3;
+            assert_eq!(ones.at(t), flat.at(t));
+        }
+        // One line alone: its amplitude comes out of the sum.
+        c.excitation_max_hz = 1.0;
+        c.excitation_band_gain = vec![7.0, 1.0, 1.0];
+        let one = Multisine::new(&c);
+        let peak = (0..1000)
+            .map(|k| one.at(k as f64 * 1e-3).0[0].abs())
+            .fold(0.0, f64::max);
+        assert!(
+            (peak - 7.0 * c.excitation_rms * 2f64.sqrt()).abs() < 1e-9,
+            "{peak}"
+        );
+    }
+
+    #[test]
+    fn the_fade_in_starts_at_rest_and_ends_on_the_multisine() {
+        let mut c = Config::paper().reference;
+        c.excitation_rms = 1e-5;
+        let plain = Multisine::new(&c);
+        c.excitation_fade_s = 0.5;
+        let faded = Multisine::new(&c);
+        let (q, qd, qdd) = faded.at(0.0);
+        assert_eq!((q, qd), (Vector3::zeros(), Vector3::zeros()));
+        assert_eq!(qdd, Vector3::zeros());
+        for t in [0.5, 0.7, 3.0] {
+            assert_eq!(faded.at(t), plain.at(t));
+        }
+        // Its speed is the derivative of its position.
+        let (h, t) = (1e-6, 0.2);
+        let dq = (faded.at(t + h).0 - faded.at(t - h).0) / (2.0 * h);
+        let ddq = (faded.at(t + h).1 - faded.at(t - h).1) / (2.0 * h);
+        assert!((dq - faded.at(t).1).norm() < 1e-6 * faded.at(t).1.norm().max(1e-9));
+        assert!((ddq - faded.at(t).2).norm() < 1e-5 * faded.at(t).2.norm().max(1e-9));
+    }
+
+    #[test]
+    fn band_rules_are_checked() {
+        let bad = |edges: Vec<f64>, gains: Vec<f64>| {
+            let mut cfg = Config::paper();
+            cfg.reference.excitation_band_hz = edges;
+            cfg.reference.excitation_band_gain = gains;
+            cfg.validate().err().map(|e| e.field)
+        };
+        assert_eq!(bad(vec![], vec![1.0]), None);
+        assert_eq!(bad(vec![2.0, 13.0], vec![9.0, 3.0, 1.0]), None);
+        for (edges, gains, field) in [
+            (
+                vec![13.0, 2.0],
+                vec![1.0; 3],
+                "reference.excitation_band_hz",
+            ),
+            (vec![0.0], vec![1.0; 2], "reference.excitation_band_hz"),
+            (vec![1.0; 9], vec![1.0; 10], "reference.excitation_band_hz"),
+            (vec![2.0], vec![1.0], "reference.excitation_band_gain"),
+            (vec![2.0], vec![0.0, 1.0], "reference.excitation_band_gain"),
+            (vec![], vec![f64::NAN], "reference.excitation_band_gain"),
+        ] {
+            assert_eq!(bad(edges, gains).as_deref(), Some(field));
+        }
     }
 
     #[test]
