@@ -298,6 +298,14 @@ fn assert_frf_and_sweep(out: &Path) {
     assert!(frf.resonance.is_some(), "{frf:?}");
     let d = frf.delay_samples_y.unwrap();
     assert!(d > 1.5 && d < 3.5, "delay {d} samples");
+    // Every line of the multisine, 1 to 100 Hz, passes the reliability rule
+    // (the shaped excitation reaches the loop below the crossover too).
+    assert_eq!(frf.lines, 100, "{frf:?}");
+    assert_eq!(
+        frf.reliable_lines, frf.lines,
+        "unreliable lines: {:?} Hz",
+        frf.unreliable_hz
+    );
     let sweep: SweepSummary = serde_json::from_str(&read(&out.join("beta_sweep.json"))).unwrap();
     assert!(sweep.runs >= 4, "{sweep:?}");
 }

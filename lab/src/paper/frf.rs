@@ -23,6 +23,22 @@ const RELIABLE_R_U: f64 = 0.1;
 const RELIABLE_R_Q: f64 = 0.5;
 /// Statement 11's band where the FRF must follow the double integrator [Hz].
 const RIGID_BAND_HZ: f64 = 15.0;
+/// frf.json's coherence bands split here [Hz]: below, the loop rejects the
+/// excitation (|S| small), above it passes.
+const LOW_BAND_HZ: f64 = 13.0;
+
+/// The least coherence from r over the lines of one band.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct BandCoherence {
+    pub from_hz: f64,
+    /// Lines below this (the last band: up to and with it).
+    pub to_hz: f64,
+    pub lines: usize,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub min_r_u: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub min_r_qbar: f64,
+}
 
 /// A peak in frf.json.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -70,9 +86,14 @@ pub struct FrfSummary {
     pub analysed_seconds: [f64; 2],
     pub antiresonance: Option<PeakSummary>,
     pub beta: f64,
+    /// Per band (below and above 13 Hz), the least coherence from r.
+    pub coherence_by_band: Vec<BandCoherence>,
     pub delay_band_hz: [f64; 2],
     pub delay_samples_qbar: Option<f64>,
     pub delay_samples_y: Option<f64>,
+    /// Each band's amplitude gain and the multisine's band edges \[Hz\].
+    pub excitation_band_gain: Vec<f64>,
+    pub excitation_band_hz: Vec<f64>,
     pub excitation_rms_rad: f64,
     #[serde(deserialize_with = "nan_if_null")]
     pub gain_above_half_band: f64,
@@ -95,6 +116,8 @@ pub struct FrfSummary {
     pub segment_samples: usize,
     pub segments: usize,
     pub sensitivity: SensitivityPeaks,
+    /// The lines that fail the rule \[Hz\].
+    pub unreliable_hz: Vec<f64>,
     pub window: String,
 }
 
@@ -209,6 +232,7 @@ fn record(run: &Run, i: usize, min_speed: f64, period: usize) -> Result<Record, 
             .iter()
             .all(|v| v.is_finite())
             && (vmax == 0.0 || speeds[k] >= min_speed * vmax)
+            && t[k] >= rc.excitation_fade_s
     };
     let best = longest_stretch(n, usable, vmax > 0.0, period);
     let segments = (best.1 - best.0) / period;
@@ -478,9 +502,15 @@ fn summary(su: &Setup, rec: &Record, l: &Lines, a: &Analysis) -> Result<FrfSumma
         analysed_seconds: [t[rec.k0], t[rec.k1 - 1]],
         antiresonance: PeakSummary::of(&a.antiresonance, "|P|·ω²"),
         beta: su.law.beta,
+        coherence_by_band: vec![
+            band_coherence(l, 0.0, LOW_BAND_HZ),
+            band_coherence(l, LOW_BAND_HZ, f64::INFINITY),
+        ],
         delay_band_hz: [0.5 * a.f_max, a.f_max],
         delay_samples_qbar: a.delay_q,
         delay_samples_y: a.delay_y,
+        excitation_band_gain: su.run.cfg.reference.excitation_band_gain.clone(),
+        excitation_band_hz: su.run.cfg.reference.excitation_band_hz.clone(),
         excitation_rms_rad: su.run.cfg.reference.excitation_rms,
         gain_above_half_band: a.gain_above,
         joint: su.joint,
@@ -509,6 +539,12 @@ fn summary(su: &Setup, rec: &Record, l: &Lines, a: &Analysis) -> Result<FrfSumma
             S_obs_15_25_hz: s20(&a.s_obs_m),
             S_pd: s(&a.peaks[2]),
         },
+        unreliable_hz: f
+            .iter()
+            .zip(&a.reliable)
+            .filter(|(_, ok)| !**ok)
+            .map(|(&x, _)| x)
+            .collect(),
         window: "rectangular, one excitation period per segment, no overlap".into(),
     })
 }
@@ -815,6 +851,30 @@ fn draw_sensitivity(png: &Path, su: &Setup, l: &Lines, a: &Analysis) -> Result<(
         Layout::Grid(1, 1),
         &[sp],
     )
+}
+
+/// The least coherences over the lines in [from, to).
+fn band_coherence(l: &Lines, from: f64, to: f64) -> BandCoherence {
+    let idx: Vec<usize> = (0..l.f.len())
+        .filter(|&j| l.f[j] >= from && l.f[j] < to)
+        .collect();
+    let least = |v: &[f64]| {
+        idx.iter()
+            .map(|&j| v[j])
+            .reduce(f64::min)
+            .unwrap_or(f64::NAN)
+    };
+    BandCoherence {
+        from_hz: idx.first().map_or(from, |&j| l.f[j]),
+        to_hz: if to.is_finite() {
+            to
+        } else {
+            l.f.last().copied().unwrap_or(from)
+        },
+        lines: idx.len(),
+        min_r_u: least(&l.coh_ru),
+        min_r_qbar: least(&l.coh_rq),
+    }
 }
 
 fn median(v: &[f64]) -> f64 {

@@ -74,7 +74,7 @@ const QUICK: Plan = Plan {
     lockstep_limit: Duration::from_secs(30),
     betas: &["0.5", "5", "50", "10000"],
     bisections: 1,
-    id_duration: "6.0",
+    id_duration: "60.0",
 };
 
 const FULL: Plan = Plan {
@@ -91,6 +91,15 @@ const FULL: Plan = Plan {
 /// one branch, with a Schroeder multisine on q_r small enough to keep s_1
 /// inside S^rs (the loop stays the linear PD (21)).
 const ID_RMS: &str = "1.0e-5";
+/// Its amplitude per band, raised below the crossover where the loop's own
+/// disturbances (friction, cogging of motors 1 and 3 at 0.4–1.3 Hz during
+/// the move) swamp the flat multisine in u: each line's acceleration about
+/// twice the disturbance's there, so that every line from 1 to 100 Hz passes
+/// the coherence rule (Pintelon & Schoukens, ch. 5: shape the excitation's
+/// spectrum after the disturbance's). The lines stay far inside S^rs: at low
+/// frequency |S| is small, so a large q_r line makes a small s.
+const ID_BAND_HZ: &str = "[1.5, 2.5, 3.5, 4.5, 6.5, 9.5, 16.5, 40.5]";
+const ID_BAND_GAIN: &str = "[8000.0, 2000.0, 500.0, 200.0, 80.0, 40.0, 15.0, 3.0, 1.0]";
 const ID_DISTANCE: &str = "6.283185307179586";
 
 /// The quick reference: a quarter turn of every joint in 1 s.
@@ -364,6 +373,9 @@ impl Pipeline {
             &self.path("config/ident.toml"),
             &[
                 format!("reference.excitation_rms={ID_RMS}"),
+                format!("reference.excitation_band_hz={ID_BAND_HZ}"),
+                format!("reference.excitation_band_gain={ID_BAND_GAIN}"),
+                "reference.excitation_fade_s=0.5".into(),
                 format!("reference.distance=[{d}, {d}, {d}]"),
                 format!("reference.duration={}", self.plan.id_duration),
                 "reference.dwell_before=0.5".into(),

@@ -377,6 +377,15 @@ fn base_resonance(x: &Inputs) -> Row {
         .frf
         .map(|f| f.gain_above_half_band)
         .filter(|g| g.is_finite());
+    let reliable = x.frf.map_or(String::new(), |f| {
+        let f_max = f.delay_band_hz[1];
+        format!(
+            "{} of its {} lines (every {} Hz up to {f_max} Hz) pass the coherence rule: the multisine on q_r is raised below the crossover (reference.excitation_band_gain), where the loop rejects it and its own disturbances would swamp it",
+            f.reliable_lines,
+            f.lines,
+            f_max / f.lines.max(1) as f64,
+        )
+    });
     Row {
         statement: "A resonance around 28 Hz (base mounting) in joint 1's FRF; rigid-body dynamics dominate up to about 20 Hz",
         source: "Fig. 3, sec. III",
@@ -394,10 +403,10 @@ fn base_resonance(x: &Inputs) -> Row {
         }),
         discussion: match &res {
             Some(r) if !(26.0..=30.0).contains(&r.0) || !band_db.is_some_and(|d| d <= 3.0) => format!(
-                "The identified FRF of joint 1 (from u: computed torque divides by the model's M11) resonates at {:.0} Hz. Our plant has {extras}. Below the anti-resonance the FRF follows the ideal double integrator, as in the paper, but only above ~8 Hz is it well excited: the Schroeder multisine on q_r is flat in position, so its acceleration (and coherence) grows with ω².",
+                "The identified FRF of joint 1 (from u: computed torque divides by the model's M11) resonates at {:.0} Hz. Our plant has {extras}. Below the anti-resonance the FRF follows the ideal double integrator, as in the paper; {reliable}.",
                 r.0
             ),
-            Some(_) => "Holds (criterion: resonance at 28 ± 2 Hz, and within ±3 dB of the double integrator up to 15 Hz on the reliable lines). Below ~14 Hz few lines are reliable: the multisine on q_r is flat in position, so its acceleration (and coherence) grows with ω².".into(),
+            Some(_) => format!("Holds (criterion: resonance at 28 ± 2 Hz, and within ±3 dB of the double integrator up to 15 Hz on the reliable lines). {}{}.", reliable[..1].to_uppercase(), &reliable[1..]),
             None => "Not measured.".into(),
         },
     }
