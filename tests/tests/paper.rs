@@ -191,7 +191,9 @@ fn assert_statements(out: &Path, misses: &[u64]) {
             Some(("**no**", "**no**")),
         ),
         ("chattering", EITHER),
-        ("A resonance around 28 Hz", Some(("**no**", "**no**"))),
+        // The identification run is the full one's (60 s), so its FRF shows
+        // the base mode; the rigid plant has none.
+        ("A resonance around 28 Hz", Some(("yes", "**no**"))),
         ("time delay ψ = 2Ts", Some(("yes", "yes"))),
     ] {
         let cells = row(&report, key);
