@@ -101,6 +101,9 @@ const ID_RMS: &str = "1.0e-5";
 const ID_BAND_HZ: &str = "[1.5, 2.5, 3.5, 4.5, 6.5, 9.5, 16.5, 40.5]";
 const ID_BAND_GAIN: &str = "[8000.0, 2000.0, 500.0, 200.0, 80.0, 40.0, 15.0, 3.0, 1.0]";
 const ID_DISTANCE: &str = "6.283185307179586";
+/// Its bound: 61 s of simulated time, about 7 s of lockstep here unloaded
+/// (the plans' lockstep bound is sized for the sweep's 5 s runs).
+const ID_LIMIT: Duration = Duration::from_secs(120);
 
 /// The quick reference: a quarter turn of every joint in 1 s.
 const QUICK_BASE: [&str; 4] = [
@@ -410,7 +413,7 @@ impl Pipeline {
         self.step(
             4,
             &format!(
-                "Fig. 3: FRF of joint 1 from the identification run (lockstep, multisine {ID_RMS} rad rms, {} s move) in {}",
+                "Fig. 3: FRF of joint 1 from the identification run (lockstep, multisine {ID_RMS} rad rms raised per band below the crossover, {} s move) in {}",
                 self.plan.id_duration,
                 self.path("ident").display()
             ),
@@ -549,7 +552,10 @@ impl Pipeline {
         match job {
             Job::Ident => {
                 let cfg = self.path("config/ident.toml");
-                let spec = self.lockstep_run(&cfg, "ident", "ident".into(), slot);
+                let spec = RunSpec {
+                    limit: ID_LIMIT,
+                    ..self.lockstep_run(&cfg, "ident", "ident".into(), slot)
+                };
                 self.trio(pool, &spec)
                     .map_err(|e| format!("the identification run failed: {e}"))?;
                 let ident = self.path("ident");
