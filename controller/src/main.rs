@@ -1,4 +1,4 @@
-//! `rrr-controller`: observer + DSMC/PD + computed torque.
+//! `rrr-controller`: observer + a registered control law + computed torque.
 
 #![forbid(unsafe_code)]
 
@@ -16,12 +16,13 @@ use rrr_controller::{calibrate_cli, gains, laws};
 #[global_allocator]
 static ALLOC: rrr_common::alloc::CountingAllocator = rrr_common::alloc::CountingAllocator;
 
-const ABOUT: &str = "DSMC / PD controller of the rrr system";
+const ABOUT: &str =
+    "The controller of the rrr system: observer, a control law (dsmc, pd, …) and computed torque";
 const PROGRAM: &str = "rrr-controller";
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Run as the controller process of the trio: observer + DSMC/PD + computed torque.
+    /// Run as the controller process of the trio: observer + the control law of controller.law + computed torque.
     Run(Overrides),
     /// Section IV: mu_i = margin * max|vbar_i| from a PD run's trajectory.csv,
     /// sigma_i from condition (vi); writes the config with both set.
