@@ -567,6 +567,11 @@ impl Pipeline {
                     "rrr-controller gains",
                 )?;
                 write(&gains, &String::from_utf8_lossy(&out.stdout))?;
+                // Joints 2 and 3 from the same run, for the laws designed
+                // on each joint's identified mode (dsmc-flex, pid-notch).
+                for j in [2, 3] {
+                    super::frf::frf(&ident, &gains, &self.path(&format!("joint{j}")), j, 0.3)?;
+                }
                 super::frf::frf(&ident, &gains, &self.out, 1, 0.3).map(drop)
             }
             Job::Fig6 => {
