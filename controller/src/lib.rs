@@ -10,6 +10,7 @@
 pub mod calibrate;
 pub mod calibrate_cli;
 pub mod dsmc;
+pub mod flex;
 pub mod gains;
 pub mod law;
 pub mod laws;

@@ -13,6 +13,7 @@ pub mod closed_loop;
 pub use rrr_common::csv;
 pub mod chart;
 pub mod faults;
+pub mod flex_fit;
 pub mod launch;
 pub mod loop_analysis;
 pub mod margins;

@@ -55,6 +55,23 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// dsmc-flex's mode per joint: the two-mass fit to each identified FRF
+    /// (`paper frf`'s frf.csv), written as [controller.dsmc_flex] into a copy of the config.
+    FlexFit {
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// Joint 1's identified FRF u* → y.
+        #[arg(long)]
+        frf: PathBuf,
+        /// Joint 2's and 3's; a joint without one keeps the config's values.
+        #[arg(long)]
+        frf2: Option<PathBuf>,
+        #[arg(long)]
+        frf3: Option<PathBuf>,
+        /// The config with the section written.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Draw the figures of a run directory (PNG and SVG, written into it).
     Plot {
         /// A directory written by `rrr-supervisor run --out`.
@@ -150,6 +167,13 @@ fn main() -> ExitCode {
             frf,
             json,
         } => loop_analysis(config, beta_sweep, frf, json),
+        Cmd::FlexFit {
+            config,
+            frf,
+            frf2,
+            frf3,
+            out,
+        } => flex_fit(config, [Some(frf), frf2, frf3], out),
         Cmd::Plot { run } => rrr_lab::run_figures::plot_run(&run)
             .or_bad_input()
             .map(|files| {
@@ -279,6 +303,14 @@ fn recover(dir: &std::path::Path) -> CmdResult {
             String::new()
         }
     );
+    Ok(())
+}
+
+fn flex_fit(config: ConfigArgs, frf: [Option<PathBuf>; 3], out: PathBuf) -> CmdResult {
+    let (text, cfg) = config.load().or_bad_input()?;
+    let (text, fit) = rrr_lab::flex_fit::fit(&text, &cfg, frf).or_bad_input()?;
+    rrr_common::cli::write_file(&out, &text).or_runtime()?;
+    print!("{}", rrr_lab::flex_fit::table(&fit));
     Ok(())
 }
 

@@ -8,6 +8,7 @@ use crate::law::{JointLaw, LawInput, LawOutput, ObserverInfo, Parameter};
 use crate::observer::ObserverDesign;
 
 pub mod dsmc;
+pub mod dsmc_flex;
 pub mod pd;
 
 /// Builds [`Law`], one variant per registered law, dispatched by `match`:
@@ -77,6 +78,7 @@ macro_rules! registry {
 registry! {
     Dsmc => dsmc::DsmcLaw,
     Pd => pd::PdLaw,
+    DsmcFlex => dsmc_flex::DsmcFlexLaw,
 }
 
 /// A registered law as the config and the supervisor know it.
