@@ -331,12 +331,11 @@ mod tests {
     /// law's observer and its control inside the boundary layer, as one
     /// matrix: its state is [x, q(k−p) … q(k−1), x̂], one column per unit
     /// state stepped through the law's own code.
-    fn loop_matrix(mode: &Mode, joint: &FlexJoint) -> DMatrix<f64> {
+    fn loop_matrix(joint: &FlexJoint) -> DMatrix<f64> {
         let (p, n) = (joint.design.p, joint.design.states());
         let (phi, gamma) = (joint.design.phi, joint.design.gamma);
         let dim = MODEL + p + n;
         let mut m = DMatrix::zeros(dim, dim);
-        let _ = mode;
         for c in 0..dim {
             let mut x0 = vec![0.0; dim];
             x0[c] = 1.0;
@@ -381,7 +380,7 @@ mod tests {
             want.extend([Complex::new(0.0, 0.0); 3]);
             want.extend(eigenvalues(&(&f * ikc)).unwrap());
             let joint = FlexJoint::new(d, 1e12, 0.0);
-            let mut got = eigenvalues(&loop_matrix(&mode, &joint)).unwrap();
+            let mut got = eigenvalues(&loop_matrix(&joint)).unwrap();
             assert_eq!(got.len(), want.len());
             for w in &want {
                 let (i, dist) = got
