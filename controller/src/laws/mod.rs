@@ -9,14 +9,17 @@ use crate::observer::ObserverDesign;
 
 pub mod dsmc;
 pub mod pd;
+pub mod pid_notch;
 
 /// Builds [`Law`], one variant per registered law, dispatched by `match`:
 /// no heap and no vtable on the 1 kHz path, and `Clone` like the rest of
 /// the controller.
 macro_rules! registry {
     ($($variant:ident => $ty:ty),+ $(,)?) => {
-        /// One of the registered laws.
+        /// One of the registered laws, inline: a law's state is fixed-size
+        /// and lives in the controller, not on the heap.
         #[derive(Clone, Debug)]
+        #[allow(clippy::large_enum_variant)]
         pub enum Law {
             $($variant($ty)),+
         }
@@ -77,6 +80,7 @@ macro_rules! registry {
 registry! {
     Dsmc => dsmc::DsmcLaw,
     Pd => pd::PdLaw,
+    PidNotch => pid_notch::PidNotchLaw,
 }
 
 /// A registered law as the config and the supervisor know it.
