@@ -15,6 +15,7 @@ pub mod chart;
 pub mod faults;
 pub mod launch;
 pub mod loop_analysis;
+pub mod loop_shape;
 pub mod margins;
 pub mod msg_layout;
 pub mod paper;

@@ -55,6 +55,10 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Tune `pid-notch` on identified FRFs u* → y at a crossover (PM >= 35°,
+    /// GM >= 6 dB, ||S||inf <= 6 dB): prints the margins per joint, writes
+    /// --config with [controller.pid_notch] replaced to --out.
+    LoopShape(rrr_lab::loop_shape::LoopShapeArgs),
     /// Draw the figures of a run directory (PNG and SVG, written into it).
     Plot {
         /// A directory written by `rrr-supervisor run --out`.
@@ -150,6 +154,7 @@ fn main() -> ExitCode {
             frf,
             json,
         } => loop_analysis(config, beta_sweep, frf, json),
+        Cmd::LoopShape(a) => rrr_lab::loop_shape::main(&a),
         Cmd::Plot { run } => rrr_lab::run_figures::plot_run(&run)
             .or_bad_input()
             .map(|files| {
