@@ -73,12 +73,16 @@ fn magnitude_at(frf: &Frf, f: f64) -> Option<f64> {
     Some((a.norm().ln() * (1.0 - t) + b.norm().ln() * t).exp())
 }
 
-/// The line where |P|·ω² (1 for a rigid double integrator) peaks.
-fn mode_hz(frf: &Frf) -> Option<f64> {
+/// The line above 1.5 fc where |P|·ω² (≈ 1 for a rigid double integrator)
+/// peaks, and whether it rises there to twice its level at the first line:
+/// a mode worth a notch.
+fn mode_hz(frf: &Frf, fc: f64) -> Option<(f64, bool)> {
     let rise = |&(f, h): &(f64, C64)| h.norm() * (2.0 * std::f64::consts::PI * f).powi(2);
+    let base = rise(frf.first()?);
     frf.iter()
+        .filter(|x| x.0 > 1.5 * fc)
         .max_by(|a, b| rise(a).total_cmp(&rise(b)))
-        .map(|x| x.0)
+        .map(|x| (x.0, rise(x) > 2.0 * base))
 }
 
 /// The phase margin with ∠L unwrapped along the lines, which `margins`
@@ -161,10 +165,12 @@ pub fn design_joint(frf: &Frf, ts: f64, fc: f64, integral_max: f64) -> Result<Jo
     }
     let p_fc = magnitude_at(frf, fc)
         .ok_or_else(|| format!("--crossover-hz = {fc} is outside the FRF's reliable lines"))?;
-    let mode = mode_hz(frf).ok_or("the FRF has no reliable line")?;
+    let (mode, resonant) = mode_hz(frf, fc).ok_or("the FRF has no reliable line above 1.5 fc")?;
     let wc = 2.0 * std::f64::consts::PI * fc;
     let mut best: Option<(bool, f64, f64, JointDesign)> = None;
     for [alpha, centre, ti, lp, zeta, depth] in shapes() {
+        // No mode: no notch (depth 1), one shape per other parameters.
+        let depth = if resonant { depth } else { 1.0 };
         let td = alpha.sqrt() / (centre * wc);
         let lowpass_hz = lp * fc;
         if lowpass_hz >= 0.9 * nyquist || alpha / td >= 2.0 * std::f64::consts::PI * 0.9 * nyquist {
