@@ -16,6 +16,7 @@ pub mod faults;
 pub mod flex_fit;
 pub mod launch;
 pub mod loop_analysis;
+pub mod loop_shape;
 pub mod margins;
 pub mod msg_layout;
 pub mod paper;

@@ -72,6 +72,10 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Tune `pid-notch` on identified FRFs u* → y at a crossover (PM >= 35°,
+    /// GM >= 6 dB, ||S||inf <= 6 dB): prints the margins per joint, writes
+    /// --config with [controller.pid_notch] replaced to --out.
+    LoopShape(rrr_lab::loop_shape::LoopShapeArgs),
     /// Draw the figures of a run directory (PNG and SVG, written into it).
     Plot {
         /// A directory written by `rrr-supervisor run --out`.
@@ -174,6 +178,7 @@ fn main() -> ExitCode {
             frf3,
             out,
         } => flex_fit(config, [Some(frf), frf2, frf3], out),
+        Cmd::LoopShape(a) => rrr_lab::loop_shape::main(&a),
         Cmd::Plot { run } => rrr_lab::run_figures::plot_run(&run)
             .or_bad_input()
             .map(|files| {
