@@ -10,6 +10,7 @@
 #![forbid(unsafe_code)]
 
 pub mod closed_loop;
+pub mod compare;
 pub use rrr_common::csv;
 pub mod chart;
 pub mod faults;

@@ -126,6 +126,13 @@ enum Cmd {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// Every control law through the trio side by side: errors, band
+    /// energies, torques, compute time, the knob's stability limit measured
+    /// and predicted from the FRF; COMPARE.md and compare.json in --out.
+    Compare {
+        #[command(flatten)]
+        args: rrr_lab::compare::Args,
+    },
     /// Inject named faults into the real trio and judge the response; writes faults.json.
     Faults {
         /// A scenario name, several separated by commas, `all` or `list`.
@@ -156,6 +163,7 @@ fn main() -> ExitCode {
                 files.iter().for_each(|f| println!("{}", f.display()));
             }),
         Cmd::Paper { cmd } => rrr_lab::paper::main(cmd),
+        Cmd::Compare { args } => rrr_lab::compare::main(&args),
         Cmd::Config(c) => config_command(&c),
         Cmd::MsgLayout { json } => rrr_lab::msg_layout::main(json),
         Cmd::Faults {

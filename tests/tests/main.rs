@@ -8,6 +8,7 @@
 
 mod alloc;
 mod bench;
+mod compare;
 mod config;
 mod config_fuzz;
 mod controller_cli;
