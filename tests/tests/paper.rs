@@ -123,6 +123,9 @@ fn assert_every_file(out: &Path) {
         "frf.json",
         "sensitivity.png",
         "sensitivity.csv",
+        "compare.png",
+        "laws/COMPARE.md",
+        "laws/compare.json",
         "fig4.png",
         "fig5.png",
         "fig6.png",
@@ -177,6 +180,10 @@ fn assert_statements(out: &Path, misses: &[u64]) {
     // for the same config: their exact verdict, here and on the rigid plant.
     const EITHER: Option<(&str, &str)> = None;
     let report = read(&out.join("REPORT.md"));
+    assert!(
+        report.contains("\n## Beyond the paper\n") && report.contains("| dsmc | beta [rad/s] |"),
+        "{report}"
+    );
     for (key, exact) in [
         ("Errors of joints 1 and 2", EITHER),
         ("Joint 3's error peaks", EITHER),

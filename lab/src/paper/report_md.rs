@@ -378,3 +378,27 @@ fn figures() -> String {
     }
     md
 }
+
+/// REPORT.md's "Beyond the paper": the laws compared (`rrr-lab compare`
+/// into `laws`, its compare.json rendered again one heading level down),
+/// or None if the comparison did not run.
+pub fn beyond_the_paper(laws: &Path) -> Result<Option<String>, String> {
+    let json = laws.join("compare.json");
+    if !json.is_file() {
+        return Ok(None);
+    }
+    let c: crate::compare::types::Compare = super::read_json(&json)?;
+    let body = crate::compare::render::compare_md(&c);
+    let mut md = String::from(
+        "\n## Beyond the paper\n\nThe paper's DSMC beside the other registered control laws on the same plant (`rrr-lab compare`, into laws/; the joint-1 errors and their cumulative power spectra in compare.png).\n",
+    );
+    for line in body.lines().skip(1) {
+        md.push_str(match line.starts_with("## ") {
+            true => "#",
+            false => "",
+        });
+        md.push_str(line);
+        md.push('\n');
+    }
+    Ok(Some(md))
+}

@@ -255,6 +255,9 @@ impl Pipeline {
             }
             .map_err(|e| format!("the comparison run ({}) failed: {e}", c.display()))?;
         }
+        if self.who.is_empty() {
+            self.laws_step(pool, &base)?;
+        }
         self.report_step(compare)
     }
 
@@ -491,6 +494,30 @@ impl Pipeline {
         Ok(())
     }
 
+    /// Beyond the paper: every registered law through `rrr-lab compare`
+    /// on the same experiment and the identified FRF, into laws/ (its
+    /// figure as compare.png); after the paper's runs, which it leaves as they are.
+    fn laws_step(&self, pool: &Pool, base: &Path) -> Result<(), String> {
+        let args = crate::compare::Args {
+            quick: self.quick,
+            out: self.path("laws"),
+            laws: None,
+            jobs: Some(pool.jobs.to_string()),
+            frf: Some(self.path("frf.csv")),
+            config: base.to_path_buf(),
+            prefix: Some(format!("{}-laws", self.prefix)),
+        };
+        crate::compare::run(&args).map_err(|e| format!("rrr-lab compare failed: {}", e.msg))?;
+        std::fs::copy(self.path("laws/compare.png"), self.path("compare.png"))
+            .map_err(|e| format!("cannot copy compare.png: {e}"))?;
+        self.say(&format!(
+            "[{:>6} s] beyond the paper: the laws compared in {}",
+            self.elapsed(),
+            self.path("laws/COMPARE.md").display()
+        ));
+        Ok(())
+    }
+
     /// Step 8: REPORT.md (beside the comparison's), then the step table.
     fn report_step(&self, compare: Option<&Path>) -> Result<(), String> {
         let cmp_out = compare.map(|_| self.path("compare"));
@@ -503,13 +530,15 @@ impl Pipeline {
         )?;
         let md_path = self.path("REPORT.md");
         let md = std::fs::read_to_string(&md_path)
-            .map_err(|e| format!("cannot read {}: {e}", md_path.display()))?;
+            .map_err(|e| format!("cannot read {}: {e}", md_path.display()))?
+            + &report_md::beyond_the_paper(&self.path("laws"))?.unwrap_or_default();
         let holds = md
             .lines()
             .filter_map(|l| l.strip_suffix('.'))
             .find(|l| is_holds_line(l))
             .unwrap_or_default();
         let beside = compare.map_or(String::new(), |c| format!(" (beside {})", c.display()));
+
         self.step(8, &format!("REPORT.md: {holds}{beside}"));
         let mut table = String::from(
             "\n## Steps and elapsed time\n\n| step | what | elapsed [s] |\n|---|---|---|\n",
