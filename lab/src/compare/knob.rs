@@ -72,10 +72,10 @@ impl Knob {
             }
             Knob::FlexBeta => vec![format!("controller.dsmc_flex.beta={b:?}")],
             Knob::Crossover => {
-                let _ = frf.ok_or("pid-notch's crossover needs --frf")?;
-                // Once loop_shape lands (the pid-notch branch), this arm is:
-                // crate::loop_shape::design(frf, cfg.timing.ts, v)?.sets()
-                return Err("rrr_lab::loop_shape::design is not on this branch".into());
+                let frf = frf.ok_or("pid-notch's crossover needs --frf")?;
+                // Joint 1's FRF for every joint, as compare predicts on it.
+                let mu = cfg.controller.dsmc.mu;
+                crate::loop_shape::design([frf; 3], cfg.timing.ts, v, mu)?.sets()
             }
         };
         sets.push("safety.supervisor_policy=false".into());
