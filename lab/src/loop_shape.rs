@@ -378,29 +378,20 @@ pub fn main(a: &LoopShapeArgs) -> CmdResult {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::loop_analysis::LinearPlant;
-    use rrr_common::{Config, Robot};
     use std::f64::consts::PI;
 
-    /// The rigid plant under computed torque, u* → y: the double integrator
-    /// Ts²/2 (z+1)/(z−1)² with the p = 2 delay, from the linearized
-    /// config/rigid.toml (no gravity, no friction), on 0.1 Hz lines.
+    /// The rigid joint under computed torque as the tuner sees it: the
+    /// double integrator Ts²/2·(z + 1)/(z − 1)² with the p = 2 delay, u* → y.
     fn rigid_frf() -> (Frf, f64) {
-        let mut cfg = Config::load(std::path::Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../config/rigid.toml"
-        )))
-        .unwrap();
-        cfg.robot.gravity = 0.0;
-        cfg.plant.friction_scale = 0.0;
-        let plant = LinearPlant::new(&cfg).unwrap();
-        let m11 = Robot::from_config(&cfg.robot)
-            .mass_matrix(&nalgebra::Vector3::from(cfg.reference.start))[(0, 0)];
-        let ts = cfg.timing.ts;
+        let ts = 1e-3;
         let frf = (10..=2000)
             .map(|i| {
                 let f = 0.1 * i as f64;
-                (f, plant.frf(f, ts, 2)[(0, 0)] * m11)
+                let z = C64::from_polar(1.0, 2.0 * PI * f * ts);
+                (
+                    f,
+                    (z + 1.0) / ((z - 1.0) * (z - 1.0)) * (0.5 * ts * ts) * z.powi(-2),
+                )
             })
             .collect();
         (frf, ts)

@@ -279,8 +279,13 @@ fn missing_unknown_and_mistyped_fields_are_named() {
         e.contains("timing.ts is invalid") && e.contains("line"),
         "{e}"
     );
-    let e = err(&set(&t, "controller", "law", "law = \"bang-bang\""));
-    assert!(e.contains("bang-bang"), "{e}");
+    // Any name parses; the law registry, which every process asks, refuses it.
+    let cfg = Config::from_toml_str(&set(&t, "controller", "law", "law = \"bang-bang\"")).unwrap();
+    let e = rrr_controller::laws::check(&cfg).unwrap_err().to_string();
+    assert!(
+        e.contains("controller.law") && e.contains("bang-bang"),
+        "{e}"
+    );
     let e = err(&set(&t, "reference", "start", "start = [0.0, 0.3]"));
     assert!(e.contains("invalid length 2"), "{e}");
     let e = err(&t.replace("[observer]", "[observer_typo]"));

@@ -122,6 +122,13 @@ proptest! {
                 prop_assert!(!line.is_empty() && !line.contains('\n'), "{line:?}");
                 prop_assert!(!e.field.is_empty(), "no field named: {line:?}");
             }
+            // The laws' sections are the law registry's to check.
+            Ok(cfg) if rrr_controller::laws::check(&cfg).is_err() => {
+                let e = rrr_controller::laws::check(&cfg).unwrap_err();
+                let line = e.to_string();
+                prop_assert!(!line.is_empty() && !line.contains('\n'), "{line:?}");
+                prop_assert!(!e.field.is_empty(), "no field named: {line:?}");
+            }
             Ok(cfg) => {
                 // A config that loads runs: plant and controller build and step.
                 let mut plant = rrr_plant_sim::Plant::new(&cfg);

@@ -290,7 +290,7 @@ fn bad_flags_exit_2_with_one_clear_line() {
         (
             "controller",
             vec!["--controller", "lqr"],
-            "--controller lqr: must be dsmc or pd",
+            "controller.law = \"lqr\" is no registered law",
         ),
         (
             "supervisor",

@@ -388,7 +388,10 @@ mod tests {
                     .enumerate()
                     .map(|(i, z)| (i, (z - w).norm()))
                     .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
-                assert!(dist < 1e-4, "beta {beta}: {w} not among {got:?}");
+                // The dead-beat poles at 0 (reaching law, delay line) form a nilpotent
+                // block: rounding splits an m-fold 0 by about ε^(1/m) ≈ 1e-3.
+                let tol = if w.norm() < 1e-3 { 5e-3 } else { 1e-4 };
+                assert!(dist < tol, "beta {beta}: {w} not among {got:?}");
                 got.remove(i);
             }
         }
