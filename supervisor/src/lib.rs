@@ -153,13 +153,13 @@ pub struct Monitor {
 
 impl Monitor {
     pub fn new(cfg: &Config) -> Self {
+        let law = rrr_controller::laws::entry(&cfg.controller.law);
         Self {
             config_toml: cfg.to_toml_string(),
             ts: cfg.timing.ts,
             mode: cfg.timing.mode,
-            law: rrr_controller::laws::entry(&cfg.controller.law).map_or("?", |e| e.name),
-            sliding_law: rrr_controller::laws::entry(&cfg.controller.law)
-                .is_some_and(|e| e.sliding),
+            law: law.map_or("?", |e| e.name),
+            sliding_law: law.is_some_and(|e| e.sliding),
             samples: cfg.samples(),
             out: Vec::with_capacity(256),
             pending: std::collections::VecDeque::with_capacity(JOIN_LAG + 1),
