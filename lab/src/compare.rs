@@ -54,7 +54,10 @@ pub struct Args {
     /// Lockstep trios at once (1 to 64; default: the cores).
     #[arg(long, value_name = "N", allow_hyphen_values = true)]
     pub jobs: Option<String>,
-    /// Joint 1's identified FRF (`paper frf`'s frf.csv): the predicted margins.
+    /// Joint 1's identified FRF (`paper frf`'s frf.csv): the predicted
+    /// margins. pid-notch's designs take joints 2–3's from DIR/joint2/frf.csv
+    /// and DIR/joint3/frf.csv beside it (`paper reproduce` writes them), or
+    /// joint 1's when absent.
     #[arg(long, value_name = "DIR/frf.csv")]
     pub frf: Option<PathBuf>,
     /// The experiment.
@@ -70,6 +73,8 @@ struct Setup {
     laws: Vec<&'static laws::Entry>,
     notes: Vec<String>,
     frf: Option<Frf>,
+    /// Each joint's FRF (`sibling_frfs`), for the designs the knob runs.
+    frfs: Option<[Frf; 3]>,
     base_text: String,
     cfg: Config,
     jobs: usize,
@@ -104,6 +109,21 @@ fn pick_laws(
     Ok((picked, notes))
 }
 
+/// The three joints' FRFs for the designs: joint 1's, and joints 2–3's
+/// where `paper reproduce` writes them beside it (DIR/joint2/frf.csv,
+/// DIR/joint3/frf.csv), else joint 1's.
+fn sibling_frfs(joint1: &Path, f1: &Frf) -> Result<[Frf; 3], String> {
+    let dir = joint1.parent().unwrap_or(Path::new("."));
+    let other = |j: usize| -> Result<Frf, String> {
+        let p = dir.join(format!("joint{j}")).join("frf.csv");
+        match p.is_file() {
+            true => read_frf_csv(&p).map_err(|e| format!("{}: {e}", p.display())),
+            false => Ok(f1.clone()),
+        }
+    };
+    Ok([f1.clone(), other(2)?, other(3)?])
+}
+
 fn setup(a: &Args) -> Result<Setup, Failure> {
     let jobs = crate::faults::parse_jobs(a.jobs.as_deref())?;
     let (laws, notes) = pick_laws(a.laws.as_deref())?;
@@ -124,10 +144,15 @@ fn setup(a: &Args) -> Result<Setup, Failure> {
     if frf.as_ref().is_some_and(Vec::is_empty) {
         return Err(Failure::bad_input("--frf: no reliable line"));
     }
+    let frfs = match (&a.frf, &frf) {
+        (Some(p), Some(f1)) => Some(sibling_frfs(p, f1).map_err(Failure::bad_input)?),
+        _ => None,
+    };
     Ok(Setup {
         laws,
         notes,
         frf,
+        frfs,
         base_text,
         cfg,
         jobs,
@@ -288,7 +313,7 @@ fn sweep(
         for (w, v) in todo.drain(..) {
             let (i, k, _) = &work[w];
             let law = &results[*i].name;
-            match k.sets(&s.cfg, v, s.frf.as_ref()) {
+            match k.sets(&s.cfg, v, s.frfs.as_ref()) {
                 Ok(sets) => {
                     specs.push(Spec {
                         name: format!("{law}-{}-{v}", k.name()),
@@ -320,7 +345,7 @@ fn sweep(
     for (i, k, pts) in work {
         let mut grid = Vec::new();
         for v in k.prediction_grid(quick) {
-            let sets = k.sets(&s.cfg, v, s.frf.as_ref());
+            let sets = k.sets(&s.cfg, v, s.frfs.as_ref());
             if let (Ok(sets), Some(_)) = (sets, &s.frf) {
                 if let Some(p) = predicted(s, &results[i].name, &sets)? {
                     grid.push((v, p));

@@ -15,7 +15,7 @@ use rrr_controller::laws::pid_notch::{JointParams, PidNotchJoint, KEYS};
 use serde::{Deserialize, Serialize};
 
 use crate::loop_analysis::{read_frf_csv, Frf};
-use crate::margins::{margins, Margins};
+use crate::margins::{margins, with_rigid_extension, Margins};
 use crate::paper::frf_estimate::C64;
 
 /// The targets of issue 30: PM \[deg\], GM \[dB\], ‖S‖∞ \[dB\].
@@ -85,43 +85,12 @@ fn mode_hz(frf: &Frf, fc: f64) -> Option<(f64, bool)> {
         .map(|x| (x.0, rise(x) > 2.0 * base))
 }
 
-/// The phase margin with ∠L unwrapped along the lines, which `margins`
-/// (principal ∠L) cannot tell from a loop lagging by more than 180°: ∠P
-/// starts on the branch nearest −180° (the rigid body), ∠C on its
-/// principal one. `None` when, once ∠L has risen above −180° with |L| > 1,
-/// it falls back below while |L| > 1 (the Bode–Nyquist condition for this
-/// type-3 loop: a stable closed loop needs exactly one such rise).
-fn unwrapped_phase_margin(l: &[(f64, C64)], first_deg: f64) -> Option<f64> {
-    let mut phase = Vec::with_capacity(l.len());
-    let (mut acc, mut prev) = (first_deg, l.first()?.1.arg().to_degrees());
-    for &(_, x) in l {
-        let a = x.arg().to_degrees();
-        acc += (a - prev + 540.0).rem_euclid(360.0) - 180.0;
-        prev = a;
-        phase.push(acc);
-    }
-    let mut risen = false;
-    for (&(_, x), &ph) in l.iter().zip(&phase) {
-        risen |= ph > -180.0 && x.norm() > 1.0;
-        if risen && x.norm() > 1.0 && ph <= -180.0 {
-            return None;
-        }
-    }
-    let mut pm: Option<f64> = None;
-    for (w, ph) in l.windows(2).zip(phase.windows(2)) {
-        let (ga, gb) = (w[0].1.norm().ln(), w[1].1.norm().ln());
-        if (ga > 0.0) != (gb > 0.0) {
-            let t = ga / (ga - gb);
-            let m = 180.0 + ph[0] + t * (ph[1] - ph[0]);
-            pm = Some(pm.map_or(m, |p| p.min(m)));
-        }
-    }
-    pm.filter(|_| risen)
-}
-
 /// How far `m` is from the targets (0: it meets them), and whether its
 /// crossover is the one asked.
 fn shortfall(m: &Margins, fc: f64) -> f64 {
+    if m.unstable_poles != Some(0) {
+        return 10.0;
+    }
     let pm = m.phase_margin_deg.unwrap_or(-180.0);
     let gm = m.gain_margin_db.unwrap_or(f64::INFINITY);
     let off = m.crossover_hz.map_or(1.0, |f| (f / fc - 1.0).abs());
@@ -135,9 +104,9 @@ fn shortfall(m: &Margins, fc: f64) -> f64 {
 /// lead's centre over ωc, ti·ωc, the low-pass over fc, the notch's damping
 /// and depth.
 fn shapes() -> impl Iterator<Item = [f64; 6]> {
-    let alpha = [3.0, 4.0, 6.0, 8.0, 10.0, 13.0, 16.0, 20.0];
+    let alpha = [3.0, 4.0, 6.0, 8.0, 10.0, 13.0, 16.0, 20.0, 25.0, 32.0];
     let centre = [0.8, 1.0, 1.25, 1.5];
-    let ti = [1.5, 2.0, 3.0, 4.0, 6.0, 10.0, 20.0];
+    let ti = [1.0, 1.25, 1.5, 2.0, 3.0, 4.0, 6.0, 10.0, 20.0];
     let lowpass = [3.0, 4.0, 6.0, 8.0, 12.0];
     let zeta = [0.1, 0.2, 0.35, 0.5, 0.7];
     let depth = [0.02, 0.05, 0.1, 0.3];
@@ -153,8 +122,8 @@ fn shapes() -> impl Iterator<Item = [f64; 6]> {
     })
 }
 
-/// One joint's design at crossover `fc` \[Hz\]: the strongest integral
-/// (smallest ti) that meets the targets, then the smallest ‖S‖∞; when none
+/// One joint's design at crossover `fc` \[Hz\]: the largest integral gain
+/// kp/ti that meets the targets, then the smallest ‖S‖∞; when none
 /// does, the shape closest to them (`meets_targets` false).
 pub fn design_joint(frf: &Frf, ts: f64, fc: f64, integral_max: f64) -> Result<JointDesign, String> {
     let nyquist = 0.5 / ts;
@@ -167,6 +136,7 @@ pub fn design_joint(frf: &Frf, ts: f64, fc: f64, integral_max: f64) -> Result<Jo
         .ok_or_else(|| format!("--crossover-hz = {fc} is outside the FRF's reliable lines"))?;
     let (mode, resonant) = mode_hz(frf, fc).ok_or("the FRF has no reliable line above 1.5 fc")?;
     let wc = 2.0 * std::f64::consts::PI * fc;
+    let extended = with_rigid_extension(frf);
     let mut best: Option<(bool, f64, f64, JointDesign)> = None;
     for [alpha, centre, ti, lp, zeta, depth] in shapes() {
         // No mode: no notch (depth 1), one shape per other parameters.
@@ -189,22 +159,15 @@ pub fn design_joint(frf: &Frf, ts: f64, fc: f64, integral_max: f64) -> Result<Jo
         };
         let unit = PidNotchJoint::new(&params, ts).response(fc, ts).norm() * p_fc;
         params.kp = 1.0 / unit;
-        let l = loop_gain(&params, frf, ts);
-        let mut m = margins(&l);
-        let c0 = PidNotchJoint::new(&params, ts).response(frf[0].0, ts).arg();
-        let p0 = frf[0].1.arg();
-        let p0 = if p0 > 0.0 {
-            p0 - 2.0 * std::f64::consts::PI
-        } else {
-            p0
-        };
-        m.phase_margin_deg = unwrapped_phase_margin(&l, (c0 + p0).to_degrees());
+        let m = margins(&loop_gain(&params, &extended, ts));
         let miss = shortfall(&m, fc);
         let meets = miss == 0.0;
-        // Feasible first; among them the smallest ti, then ‖S‖∞; else the
-        // smallest shortfall.
+        // Feasible first; among them the largest integral gain kp/ti (the
+        // low-frequency disturbance rejection: Åström, Panagopoulos &
+        // Hägglund's MIGO rule, max ki subject to the robustness bounds),
+        // then ‖S‖∞; else the smallest shortfall.
         let (k1, k2) = if meets {
-            (ti, m.s_peak_db)
+            (-params.kp / params.ti, m.s_peak_db)
         } else {
             (miss, 0.0)
         };

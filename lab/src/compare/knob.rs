@@ -56,7 +56,12 @@ impl Knob {
     }
 
     /// The `--set` edits of value `v` on `cfg` (the supervisor only watches).
-    pub fn sets(self, cfg: &Config, v: f64, frf: Option<&Frf>) -> Result<Vec<String>, String> {
+    pub fn sets(
+        self,
+        cfg: &Config,
+        v: f64,
+        frfs: Option<&[Frf; 3]>,
+    ) -> Result<Vec<String>, String> {
         let b = [v; 3];
         let mut sets = match self {
             Knob::DsmcBeta => {
@@ -72,10 +77,9 @@ impl Knob {
             }
             Knob::FlexBeta => vec![format!("controller.dsmc_flex.beta={b:?}")],
             Knob::Crossover => {
-                let frf = frf.ok_or("pid-notch's crossover needs --frf")?;
-                // Joint 1's FRF for every joint, as compare predicts on it.
+                let [a, b, c] = frfs.ok_or("pid-notch's crossover needs --frf")?;
                 let mu = cfg.controller.dsmc.mu;
-                crate::loop_shape::design([frf; 3], cfg.timing.ts, v, mu)?.sets()
+                crate::loop_shape::design([a, b, c], cfg.timing.ts, v, mu)?.sets()
             }
         };
         sets.push("safety.supervisor_policy=false".into());
@@ -102,16 +106,16 @@ pub fn bisect(points: &[KnobPoint]) -> Option<f64> {
     (!points.iter().any(near)).then_some(next)
 }
 
-/// (largest value below which every point is stable, first unstable value),
-/// of points in ascending order.
+/// (the top of the first run of stable points, the first unstable value
+/// above it), of points in ascending order. Points below the first stable
+/// one do not end the run: the limit is where raising the knob breaks the
+/// loop, not where a low value leaves the error bound (a 2 Hz crossover is
+/// sluggish, not unstable).
 pub fn bounds(points: &[KnobPoint]) -> (Option<f64>, Option<f64>) {
-    let stable = points
-        .iter()
-        .take_while(|p| p.stable)
-        .last()
-        .map(|p| p.value);
-    let unstable = points.iter().find(|p| !p.stable).map(|p| p.value);
-    (stable, unstable)
+    let mut above = points.iter().skip_while(|p| !p.stable);
+    let stable = above.by_ref().take_while(|p| p.stable).last();
+    let unstable = stable.and_then(|s| points.iter().find(|p| !p.stable && p.value > s.value));
+    (stable.map(|p| p.value), unstable.map(|p| p.value))
 }
 
 /// The limit of `knob` from its measured points and the predictions on the grid.
@@ -157,6 +161,14 @@ mod tests {
         let pts = [pt(4.0, true), pt(8.0, true), pt(16.0, false)];
         assert!((bisect(&pts).unwrap() - 128f64.sqrt()).abs() < 1e-12);
         assert_eq!(bisect(&[pt(4.0, true)]), None);
+        let pts = [
+            pt(2.0, false),
+            pt(4.0, true),
+            pt(8.0, true),
+            pt(16.0, false),
+        ];
+        assert_eq!(bounds(&pts), (Some(8.0), Some(16.0)));
+        assert_eq!(bounds(&[pt(2.0, false)]), (None, None));
         assert_eq!(knob("dsmc"), Some(Knob::DsmcBeta));
         assert_eq!(knob("pd"), None);
     }

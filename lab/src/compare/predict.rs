@@ -10,7 +10,7 @@ use rrr_controller::Controller;
 
 use super::types::Prediction;
 use crate::loop_analysis::Frf;
-use crate::margins::margins;
+use crate::margins::{margins, with_rigid_extension};
 use crate::paper::frf_estimate::C64;
 
 /// Samples of the impulse response: 4 s at 1 kHz, long past the observer's
@@ -57,7 +57,7 @@ pub fn dtft(h: &[f64], f_hz: f64, ts: f64) -> C64 {
 pub fn predict(cfg: &Config, frf: &Frf) -> Result<Prediction, String> {
     let (h, linear) = impulse_response(cfg)?;
     let ts = cfg.timing.ts;
-    let l: Vec<(f64, C64)> = frf
+    let l: Vec<(f64, C64)> = with_rigid_extension(frf)
         .iter()
         .map(|&(f, p)| (f, -dtft(&h, f, ts) * p))
         .collect();

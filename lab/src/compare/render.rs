@@ -14,13 +14,15 @@ fn opt(v: Option<f64>) -> String {
 }
 
 fn margins(p: &Option<Prediction>) -> String {
-    p.map_or("- | - | -".into(), |p| {
+    p.map_or("- | - | - | - | -".into(), |p| {
         let m = p.margins;
         format!(
-            "{} | {} | {}",
+            "{} | {} | {} | {} | {}",
             opt(m.phase_margin_deg),
             opt(m.gain_margin_db),
-            num(m.s_peak_db)
+            opt(m.gain_reduction_margin_db),
+            num(m.s_peak_db),
+            m.unstable_poles.map_or("-".into(), |z| z.to_string())
         )
     })
 }
@@ -79,10 +81,10 @@ pub fn compare_md(c: &Compare) -> String {
     md.push_str("\n## Stability limits\n\n");
     let _ = writeln!(
         md,
-        "Measured: lockstep trio runs over the knob (stable = complete, no safe stop, max|e| bounded, inside S^rs after first entry for sliding laws). Predicted: L = −C·P on the identified FRF of joint 1 ({}), C the law's impulse response z → u*; unstable where PM ≤ 0 or GM ≤ 0.\n",
+        "Measured: lockstep trio runs over the knob (stable = complete, no safe stop, max|e| bounded, inside S^rs after first entry for sliding laws). Predicted: L = −C·P on the identified FRF of joint 1 ({}), C the law's impulse response z → u*; unstable where the Nyquist count of 1 + L finds closed-loop poles outside the unit circle.\n",
         c.frf.as_deref().unwrap_or("none given")
     );
-    md.push_str("| law | knob | stable up to | first unstable | predicted unstable from | PM at limit [deg] | GM at limit [dB] | S peak at limit [dB] | runs |\n|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| law | knob | stable up to | first unstable | predicted unstable from | PM at limit [deg] | GM at limit [dB] | GM down at limit [dB] | S peak at limit [dB] | poles outside | runs |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     for l in &c.laws {
         if let Some(k) = &l.limit {
             let _ = writeln!(
@@ -99,7 +101,7 @@ pub fn compare_md(c: &Compare) -> String {
             );
         }
     }
-    md.push_str("\n## Predicted loop at the config's parameters (joint 1)\n\n| law | PM [deg] | GM [dB] | S peak [dB] |\n|---|---|---|---|\n");
+    md.push_str("\n## Predicted loop at the config's parameters (joint 1)\n\n| law | PM [deg] | GM [dB] | GM down [dB] | S peak [dB] | poles outside |\n|---|---|---|---|---|---|\n");
     for l in &c.laws {
         let _ = writeln!(md, "| {} | {} |", l.name, margins(&l.predicted));
     }

@@ -64,10 +64,10 @@ pub struct Prediction {
 }
 
 impl Prediction {
-    /// Unstable on the FRF: a phase or gain margin ≤ 0.
+    /// Unstable on the FRF: the Nyquist count of L finds closed-loop poles
+    /// outside the unit circle.
     pub fn unstable(&self) -> bool {
-        let m = &self.margins;
-        m.phase_margin_deg.is_some_and(|p| p <= 0.0) || m.gain_margin_db.is_some_and(|g| g <= 0.0)
+        self.margins.unstable()
     }
 }
 
