@@ -83,6 +83,28 @@ fn a_law_is_chosen_by_a_registered_name_and_its_section_by_a_registered_law() {
         &["--config", cfg, "--set", "controller.lwa=\"pd\""],
     );
     assert_bad_input(&out, "a misspelt key", "controller.lwa");
+    // Each law's own rules, one line naming the field, whichever law runs.
+    for (set, field) in [
+        (
+            "controller.pid_notch.lead_ratio=[0.5, 1.0, 1.0]",
+            "controller.pid_notch.lead_ratio[0]",
+        ),
+        (
+            "controller.pid_notch.notch_hz=[28.0, 600.0, 70.0]",
+            "controller.pid_notch.notch_hz[1]",
+        ),
+        (
+            "controller.dsmc_flex.mode_zeta=[0.6, 0.95, 1.0]",
+            "controller.dsmc_flex.mode_zeta[2]",
+        ),
+        (
+            "controller.dsmc_flex.ratio=[0.49, -0.1, 0.37]",
+            "controller.dsmc_flex.ratio[1]",
+        ),
+    ] {
+        let out = run_cli(&controller, &["--config", cfg, "--set", set]);
+        assert_bad_input(&out, set, field);
+    }
     let supervisor = bin("rrr-supervisor");
     let out = run_cli(&supervisor, &["--config", cfg, "--controller", "nope"]);
     assert_bad_input(&out, "the supervisor, an unknown law", "controller.law");

@@ -173,3 +173,53 @@ pub fn check(cfg: &Config) -> Result<(), ConfigError> {
     let observer = crate::observer_design(cfg).map_err(|e| ConfigError::new("observer", e))?;
     Law::new(cfg, &observer).map(|_| ())
 }
+
+/// The README's "Adding a control law" example, word for word: compiled and
+/// run by the test below, not registered.
+#[cfg(test)]
+mod p_only;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rrr_common::Reference;
+
+    fn with_kappa(cfg: &mut Config, kappa: &str) {
+        let table: toml::Table = toml::from_str(&format!("kappa = {kappa}")).unwrap();
+        cfg.controller
+            .laws
+            .insert("p_only".into(), toml::Value::Table(table));
+    }
+
+    #[test]
+    fn the_readmes_example_law_is_this_file_and_does_what_it_says() {
+        let readme = include_str!("../../../README.md");
+        let file = include_str!("p_only.rs");
+        assert!(
+            readme.contains(&format!("```rust\n{file}```")),
+            "README.md's example law and controller/src/laws/p_only.rs differ"
+        );
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/default.toml");
+        let mut cfg = Config::load(std::path::Path::new(path)).unwrap();
+        let design = ObserverDesign::new(2, cfg.timing.ts, 1e4, 1e-11).unwrap();
+        with_kappa(&mut cfg, "[400.0, 400.0, 400.0]");
+        let mut law = <p_only::POnly as JointLaw>::new(&cfg, &design).unwrap();
+        let x = LawInput {
+            k: 0,
+            measured: true,
+            z: [0.0; 3],
+            e_bar: [1e-3, -2e-3, 0.0],
+            ed_bar: [0.0; 3],
+            v_bar: [0.0; 3],
+            r: Reference::from_config(&cfg.reference).at_sample(0, cfg.timing.ts),
+            ts: cfg.timing.ts,
+        };
+        let u = law.step(&x).u_star;
+        for (u, want) in u.iter().zip([-0.4, 0.8, 0.0]) {
+            assert!((u - want).abs() < 1e-12, "{u} vs {want}");
+        }
+        with_kappa(&mut cfg, "[400.0, -1.0, 400.0]");
+        let e = <p_only::POnly as JointLaw>::new(&cfg, &design).unwrap_err();
+        assert_eq!(e.to_string(), "controller.p_only.kappa[1] must be > 0");
+    }
+}

@@ -49,7 +49,7 @@ impl Knob {
     pub fn grid(self, quick: bool) -> (&'static [f64], usize) {
         match (self, quick) {
             (Knob::Crossover, true) => (&[4.0, 16.0], 0),
-            (Knob::Crossover, false) => (&[2.0, 4.0, 8.0, 16.0, 32.0], 3),
+            (Knob::Crossover, false) => (&[2.0, 4.0, 8.0, 16.0, 32.0, 64.0], 3),
             (_, true) => (&[4.0, 16.0, 64.0], 1),
             (_, false) => (&[2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0], 3),
         }
