@@ -27,6 +27,8 @@ const PERIOD_NS: u64 = 1_000_000;
 const SILENCE_NS: u64 = 20_000_000;
 /// After end-of-run, wait this long for the controller's last telemetry.
 const DRAIN_NS: u64 = 200_000_000;
+/// Messages between two heartbeats inside one drain (see `drain`).
+const DRAIN_BEAT: u32 = 256;
 
 /// How the watch ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -331,7 +333,18 @@ impl SupervisorLoop {
     /// other and samples join (see [`Monitor::settle`]) without waiting.
     fn drain(&mut self, now: u64) {
         let heard_before = self.last_plant_ns;
+        let mut taken = 0u32;
         loop {
+            // Inside a long backlog, a heartbeat (and the rows so far, to the
+            // recorder) every DRAIN_BEAT messages: a lockstep plant that
+            // hears nothing for 100 ms counts us lost and stops waiting for
+            // our credit, and the overflow that follows loses telemetry
+            // (the 60 s identification run lost 14358 messages that way).
+            taken += 1;
+            if taken.is_multiple_of(DRAIN_BEAT) {
+                self.hand_over();
+                self.send_heartbeat(now_ns());
+            }
             let mut any = false;
             if let Ok(Some(s)) = self.plant_sub.receive() {
                 let m = s.payload();
@@ -363,6 +376,11 @@ impl SupervisorLoop {
             self.resume(now);
         }
         self.view.observe(&self.mon);
+        self.hand_over();
+    }
+
+    /// The monitor's new records, to the recorder.
+    fn hand_over(&mut self) {
         match self.recorder.as_mut() {
             Some(r) => r.take(&mut self.mon.out),
             None => self.mon.out.clear(),
