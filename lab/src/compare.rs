@@ -72,8 +72,8 @@ pub struct Args {
 struct Setup {
     laws: Vec<&'static laws::Entry>,
     notes: Vec<String>,
-    frf: Option<Frf>,
-    /// Each joint's FRF (`sibling_frfs`), for the designs the knob runs.
+    /// Each joint's FRF (`sibling_frfs`): joint 1's for the predictions,
+    /// all three for the designs the knob runs.
     frfs: Option<[Frf; 3]>,
     base_text: String,
     cfg: Config,
@@ -151,7 +151,6 @@ fn setup(a: &Args) -> Result<Setup, Failure> {
     Ok(Setup {
         laws,
         notes,
-        frf,
         frfs,
         base_text,
         cfg,
@@ -209,11 +208,7 @@ fn compare(a: &Args, mut s: Setup) -> Result<Compare, String> {
             .report
             .ok_or("the realtime run has no report")?;
         let p = &rep.timing.controller_compute_ns;
-        let predicted = s
-            .frf
-            .as_ref()
-            .map(|f| predict::predict(&law_cfg(&s.base_text, e.name, &[])?, f))
-            .transpose()?;
+        let predicted = predicted(&s, e.name, &[])?;
         results.push(LawResult {
             name: e.name.into(),
             sliding: e.sliding,
@@ -346,7 +341,7 @@ fn sweep(
         let mut grid = Vec::new();
         for v in k.prediction_grid(quick) {
             let sets = k.sets(&s.cfg, v, s.frfs.as_ref());
-            if let (Ok(sets), Some(_)) = (sets, &s.frf) {
+            if let (Ok(sets), Some(_)) = (sets, &s.frfs) {
                 if let Some(p) = predicted(s, &results[i].name, &sets)? {
                     grid.push((v, p));
                 }
@@ -361,9 +356,9 @@ fn sweep(
 
 /// The prediction of `law` with `sets` on the FRF, if there is one.
 fn predicted(s: &Setup, law: &str, sets: &[String]) -> Result<Option<Prediction>, String> {
-    s.frf
+    s.frfs
         .as_ref()
-        .map(|f| predict::predict(&law_cfg(&s.base_text, law, sets)?, f))
+        .map(|[f, ..]| predict::predict(&law_cfg(&s.base_text, law, sets)?, f))
         .transpose()
 }
 

@@ -4,8 +4,8 @@
 //! margins are those of what the controller computes. Per joint: the notch
 //! at the line where P rises most above the rigid body 1/ω², the lead
 //! centred near the crossover, kp setting |L| = 1 there; the rest by a grid
-//! search for the strongest integral action that keeps PM ≥ 35°,
-//! GM ≥ 6 dB and ‖S‖∞ ≤ 6 dB.
+//! search for the largest integral gain kp/ti that keeps PM ≥ 35°,
+//! GM ≥ 6 dB, ‖S‖∞ ≤ 6 dB and a stable Nyquist count (`margins`).
 
 use std::path::PathBuf;
 

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::paper::frf_estimate::C64;
+use crate::paper::frf_estimate::{wrap_deg, C64};
 
 /// The classical margins of one loop, the peak of its sensitivity
 /// S = 1/(1 + L), and its stability by the Nyquist criterion.
@@ -93,7 +93,7 @@ pub fn nyquist_unstable_poles(l: &[(f64, C64)]) -> Option<u32> {
     let mut prev = first;
     for &(_, x) in &l[1..] {
         let ph = (one + x).arg().to_degrees();
-        acc += (ph - prev + 540.0).rem_euclid(360.0) - 180.0;
+        acc += wrap_deg(ph - prev, -180.0);
         prev = ph;
     }
     let turns = (acc / 360.0).round();

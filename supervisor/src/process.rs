@@ -27,7 +27,8 @@ const PERIOD_NS: u64 = 1_000_000;
 const SILENCE_NS: u64 = 20_000_000;
 /// After end-of-run, wait this long for the controller's last telemetry.
 const DRAIN_NS: u64 = 200_000_000;
-/// Messages between two heartbeats inside one drain (see `drain`).
+/// Rounds (a plant and a controller message each) between two heartbeats
+/// inside one drain (see `drain`).
 const DRAIN_BEAT: u32 = 256;
 
 /// How the watch ended.
@@ -336,7 +337,7 @@ impl SupervisorLoop {
         let mut taken = 0u32;
         loop {
             // Inside a long backlog, a heartbeat (and the rows so far, to the
-            // recorder) every DRAIN_BEAT messages: a lockstep plant that
+            // recorder) every DRAIN_BEAT rounds: a lockstep plant that
             // hears nothing for 100 ms counts us lost and stops waiting for
             // our credit, and the overflow that follows loses telemetry
             // (the 60 s identification run lost 14358 messages that way).
