@@ -176,10 +176,12 @@ fn an_impaired_link_loses_counted_telemetry_and_the_operators_stop_reaches_the_l
     );
     let r = Report::read(&out).unwrap();
     let n = default_config().samples();
-    // The loop waits on nothing across the network: no miss is caused
-    // (the trio's own tolerance for a loaded VM).
+    // The loop waits on nothing across the network. A loop that waited on
+    // this link (5 ms each way) would miss nearly every sample; five
+    // processes on a loaded 2-core VM miss a few percent at worst (CI once
+    // counted 52 misses in one run, over 1 %).
     assert!(
-        (r.timing.deadline_misses as f64) < 0.01 * n as f64,
+        (r.timing.deadline_misses as f64) < 0.1 * n as f64,
         "{} deadline misses",
         r.timing.deadline_misses
     );
