@@ -25,6 +25,19 @@ fn timespec(ns: u64) -> libc::timespec {
     }
 }
 
+/// This process's CPU time (user + system, every thread) \[s\] and peak
+/// resident set \[KiB\], from `getrusage(RUSAGE_SELF)`.
+pub fn self_usage() -> (f64, u64) {
+    // SAFETY: rusage is plain integers, for which zero is valid.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: getrusage only writes the struct it is given.
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } != 0 {
+        return (0.0, 0);
+    }
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    (s(u.ru_utime) + s(u.ru_stime), u.ru_maxrss.max(0) as u64)
+}
+
 /// Sleep until the absolute CLOCK_MONOTONIC time `deadline_ns`
 /// (clock_nanosleep with TIMER_ABSTIME: no drift). Returns false if a
 /// termination signal arrived first.

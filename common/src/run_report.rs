@@ -323,6 +323,20 @@ pub struct ControllerDetected {
 pub struct Processes {
     pub plant: ProcessReport,
     pub controller: ProcessReport,
+    #[serde(default)]
+    pub supervisor: SupervisorUsage,
+}
+
+/// What the supervisor itself used, every thread (the recorder's too),
+/// start and report included.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SupervisorUsage {
+    /// User + system CPU \[s\].
+    pub cpu_s: f64,
+    /// `cpu_s` over the samples it joined and recorded \[ns\].
+    pub cpu_per_sample_ns: f64,
+    /// Peak resident set \[KiB\]: flat in the run's length.
+    pub peak_rss_kib: u64,
 }
 
 /// What the supervisor knows of one process at the end.

@@ -15,6 +15,16 @@ pub const TF_TOPIC: &str = "/tf";
 pub const LOG_TOPIC: &str = "/log";
 /// The URDF as `std_msgs/String`, where Foxglove's 3D panel looks for it.
 pub const ROBOT_DESCRIPTION_TOPIC: &str = "/robot_description";
+/// The 3D panel's rate: a robot drawn at 50 Hz looks smooth, and `/tf` at
+/// every sample was half of the recorder's cost and of `run.mcap`.
+pub const TF_RATE_HZ: f64 = 50.0;
+
+/// `/tf` goes out at every `tf_every(ts, every)`-th sample: [`TF_RATE_HZ`],
+/// as a multiple of the recording's own decimation `every`.
+pub fn tf_every(ts: f64, every: u64) -> u64 {
+    let every = every.max(1);
+    every * ((1.0 / (TF_RATE_HZ * ts * every as f64)).round() as u64).max(1)
+}
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Time {
@@ -163,6 +173,14 @@ pub fn log_schema() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn transforms_go_at_50_hz_on_recorded_samples() {
+        assert_eq!(tf_every(1e-3, 1), 20);
+        assert_eq!(tf_every(1e-3, 3), 21);
+        assert_eq!(tf_every(1e-3, 50), 50);
+        assert_eq!(tf_every(0.05, 1), 1);
+    }
 
     #[test]
     fn schemas_are_json_and_messages_round_trip() {

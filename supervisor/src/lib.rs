@@ -521,7 +521,11 @@ impl Monitor {
                     + self.faults.lost_controller_telemetry,
                 ..self.faults.clone()
             },
-            processes: Processes { plant, controller },
+            processes: Processes {
+                plant,
+                controller,
+                supervisor: Default::default(),
+            },
             link: Default::default(),
         }
     }

@@ -28,10 +28,11 @@ const OP_STATISTICS: u8 = 0x0B;
 const OP_DATA_END: u8 = 0x0F;
 /// Channels a file may have: the statistics stay fixed-size.
 pub const MAX_CHANNELS: usize = 8;
-/// zstd's fastest level: in lockstep the writer, not the loop, ended the
-/// run (level 3: 26–32 ms after the last sample, level 1: 15–23 ms), and
-/// the file is 2 % larger.
-const ZSTD_LEVEL: i32 = 1;
+/// zstd's first negative ("fast") level: the writer's largest cost.
+/// Against level 1 it takes 1.5× less time on this telemetry (176 against
+/// 114 MB/s here) for a file 4 % larger; level 3 made the lockstep run end
+/// later (26–32 ms after the last sample, level 1: 15–23 ms).
+const ZSTD_LEVEL: i32 = -1;
 
 fn u16le(b: &mut Vec<u8>, v: u16) {
     b.extend_from_slice(&v.to_le_bytes());
@@ -205,6 +206,11 @@ impl McapFile {
         self.append(&b)?;
         self.defs.extend_from_slice(&b);
         Ok(channel_id)
+    }
+
+    /// Bytes in the open chunk, uncompressed.
+    pub fn buffered_bytes(&self) -> usize {
+        self.chunk.len()
     }
 
     /// One message into the open chunk.

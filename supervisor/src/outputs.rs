@@ -304,8 +304,7 @@ pub fn decode_message(topic: &str, data: &[u8]) -> Result<serde_json::Value, Str
 /// one flush interval. No message indexes: the chunk indexes locate time.
 /// For Foxglove's 3D panel: the URDF as the attachment `robot.urdf` and on
 /// `/robot_description` (`std_msgs/String`, once, at t = 0), the links'
-/// frames at every recorded plant sample on `/tf`
-/// (`foxglove.FrameTransforms`), and faults and the safe stop on `/log`
+/// frames at 50 Hz on `/tf` (`foxglove.FrameTransforms`), and faults and the safe stop on `/log`
 /// (`foxglove.Log`), both JSON.
 pub struct McapSink {
     path: PathBuf,
@@ -314,6 +313,8 @@ pub struct McapSink {
     plant_ch: u16,
     ctrl_ch: u16,
     tf_ch: u16,
+    /// `/tf` at k a multiple of this ([`crate::foxglove::tf_every`]).
+    tf_every: u64,
     log_ch: u16,
     /// Per-channel sequence numbers, by channel id.
     seq: [u32; crate::mcap_file::MAX_CHANNELS],
@@ -322,7 +323,12 @@ pub struct McapSink {
 }
 
 impl McapSink {
-    pub fn create(path: &Path, robot: &RobotConfig, urdf: &str) -> Result<Self, String> {
+    pub fn create(
+        path: &Path,
+        robot: &RobotConfig,
+        urdf: &str,
+        tf_every: u64,
+    ) -> Result<Self, String> {
         use crate::foxglove as fg;
         let err = |e: std::io::Error| format!("cannot write {}: {e}", path.display());
         let mut w = McapFile::create(path).map_err(err)?;
@@ -376,6 +382,7 @@ impl McapSink {
             plant_ch,
             ctrl_ch,
             tf_ch,
+            tf_every,
             log_ch,
             seq: [0; crate::mcap_file::MAX_CHANNELS],
             buf: Vec::with_capacity(512),
@@ -415,6 +422,9 @@ impl McapSink {
                     &mut self.buf,
                 );
                 self.put(self.plant_ch, p.k * ts_ns, p.publish_ns);
+                if p.k % self.tf_every != 0 {
+                    return;
+                }
                 let tf = fg::FrameTransforms::at(&self.robot, &p.q, p.k * ts_ns);
                 self.buf.clear();
                 if serde_json::to_writer(&mut self.buf, &tf).is_ok() {
@@ -440,6 +450,11 @@ impl McapSink {
                 }
             }
         }
+    }
+
+    /// Bytes in the open chunk, uncompressed.
+    pub fn buffered_bytes(&self) -> usize {
+        self.w.as_ref().map_or(0, McapFile::buffered_bytes)
     }
 
     /// Close the current chunk and push it to the file.

@@ -10,7 +10,7 @@ use iceoryx2::service::port_factory::PortFactory as _;
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated};
 use rrr_common::run_report::{
-    ControllerDetected, LinkGap, LinkReport, PeerState, ProcessReport, Report,
+    ControllerDetected, LinkGap, LinkReport, PeerState, ProcessReport, Report, SupervisorUsage,
 };
 use rrr_common::transport::{self, Liveness, Names, Pub, Services, Sub, Svc};
 use rrr_common::Config;
@@ -30,6 +30,10 @@ const DRAIN_NS: u64 = 200_000_000;
 /// Rounds (a plant and a controller message each) between two heartbeats
 /// inside one drain (see `drain`).
 const DRAIN_BEAT: u32 = 256;
+/// Rounds between two batches to the recorder inside one drain: batches
+/// of at most 64 records keep one allocation size, where growing ones
+/// fragmented the heap (the supervisor's memory crept over long runs).
+const HAND_OVER_ROUNDS: u32 = 32;
 
 /// How the watch ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -202,6 +206,9 @@ impl SupervisorLoop {
                 RunState::Running
             };
             self.view.update(&self.mon, &self.state, now, false);
+            if self.writer_behind() {
+                end_seen_ns = None; // the backlog waits for the writer, not for the peers
+            }
             if let Some(e) = &self.mon.end {
                 let t = *end_seen_ns.get_or_insert(now);
                 let caught_up =
@@ -281,6 +288,10 @@ impl SupervisorLoop {
     /// view and build the report.
     pub fn finish(&mut self, end: End) -> Report {
         self.drain(now_ns());
+        while self.writer_behind() {
+            sleep_until_ns(now_ns() + PERIOD_NS);
+            self.drain(now_ns());
+        }
         self.mon.settle(true);
         self.view.observe(&self.mon);
         let written = self
@@ -315,6 +326,12 @@ impl SupervisorLoop {
             written.errors,
         );
         r.csv_every = self.csv_every;
+        let (cpu_s, peak_rss_kib) = rt::self_usage();
+        report.processes.supervisor = SupervisorUsage {
+            cpu_s,
+            cpu_per_sample_ns: cpu_s * 1e9 / self.mon.recorded().max(1) as f64,
+            peak_rss_kib,
+        };
         let gaps = self
             .remote
             .as_ref()
@@ -336,15 +353,20 @@ impl SupervisorLoop {
         let heard_before = self.last_plant_ns;
         let mut taken = 0u32;
         loop {
-            // Inside a long backlog, a heartbeat (and the rows so far, to the
-            // recorder) every DRAIN_BEAT rounds: a lockstep plant that
-            // hears nothing for 100 ms counts us lost and stops waiting for
-            // our credit, and the overflow that follows loses telemetry
-            // (the 60 s identification run lost 14358 messages that way).
+            // Inside a long backlog, a heartbeat every DRAIN_BEAT rounds: a
+            // lockstep plant that hears nothing for 100 ms counts us lost
+            // and stops waiting for our credit, and the overflow that
+            // follows loses telemetry (the 60 s identification run lost
+            // 14358 messages that way).
             taken += 1;
-            if taken.is_multiple_of(DRAIN_BEAT) {
+            if taken.is_multiple_of(HAND_OVER_ROUNDS) {
                 self.hand_over();
+            }
+            if taken.is_multiple_of(DRAIN_BEAT) {
                 self.send_heartbeat(now_ns());
+            }
+            if self.writer_behind() {
+                break;
             }
             let mut any = false;
             if let Ok(Some(s)) = self.plant_sub.receive() {
@@ -378,6 +400,13 @@ impl SupervisorLoop {
         }
         self.view.observe(&self.mon);
         self.hand_over();
+    }
+
+    /// In lockstep a writer that fell behind holds the drain back, and with
+    /// it our credit to the plant: the run slows down and loses nothing,
+    /// and the queue stays bounded. A realtime run never waits for it.
+    fn writer_behind(&self) -> bool {
+        self.recorder.as_ref().is_some_and(Recorder::holds_back)
     }
 
     /// The monitor's new records, to the recorder.

@@ -12,10 +12,13 @@
 use std::fs::File;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use rrr_common::config::ClockMode;
 use rrr_common::msg::{ControllerTelemetry, PlantTelemetry, FLAG_DEADLINE_MISS};
 use rrr_common::trajectory_csv::{self, TrajectoryRow};
 use rrr_common::Config;
@@ -24,9 +27,18 @@ use crate::outputs::McapSink;
 use crate::process::PROGRAM as PROGRAM_NAME;
 use crate::Record;
 
-/// Batches the writer may hold back before the ingest path drops them
-/// (about 4 s at one batch per supervisor period).
-const QUEUE_BATCHES: usize = 4096;
+/// Records (a row and a controller message per sample) the writer may
+/// hold back: about 4 s at 1 kHz. Beyond it a realtime run drops rows
+/// (counted).
+const QUEUE_RECORDS: usize = 8192;
+/// A lockstep run stops draining at this many instead, so that the plant
+/// waits for the supervisor's credit and nothing is lost: off the clock a
+/// queue buys no slack, and its peak was the supervisor's memory growth.
+const LOCKSTEP_HOLD_RECORDS: usize = 512;
+/// A flush also once this much waits in the buffers: a writer that runs
+/// behind then writes as much per flush as one that keeps up, and its
+/// buffers stay this size.
+const FLUSH_BYTES: usize = 1 << 16;
 
 /// What the writer achieved; part of the report's `recording`.
 #[derive(Clone, Debug, Default)]
@@ -182,6 +194,14 @@ impl Sinks {
         self.last_k = Some(plant.k);
     }
 
+    fn buffered_bytes(&self) -> usize {
+        let csv = [&self.trajectory, &self.timing]
+            .into_iter()
+            .flatten()
+            .map(|c| c.buf.len());
+        csv.sum::<usize>() + self.mcap.as_ref().map_or(0, McapSink::buffered_bytes)
+    }
+
     fn flush(&mut self) {
         for csv in [&mut self.trajectory, &mut self.timing]
             .into_iter()
@@ -214,12 +234,48 @@ impl Sinks {
     }
 }
 
+/// The writer thread: batches into the files, a flush at least every
+/// `flush`, until the ingest side hangs up.
+fn write_until_closed(
+    mut sinks: Sinks,
+    rx: &Receiver<Vec<Record>>,
+    queued: &AtomicUsize,
+    flush: Duration,
+) -> Written {
+    let mut last = Instant::now();
+    loop {
+        match rx.recv_timeout(flush.saturating_sub(last.elapsed())) {
+            Ok(batch) => {
+                for r in &batch {
+                    sinks.write(r);
+                    if sinks.buffered_bytes() >= FLUSH_BYTES {
+                        sinks.flush();
+                        last = Instant::now();
+                    }
+                }
+                queued.fetch_sub(batch.len(), Ordering::Relaxed);
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => break,
+        }
+        if last.elapsed() >= flush {
+            sinks.flush();
+            last = Instant::now();
+        }
+    }
+    sinks.finish()
+}
+
 /// The ingest side: collects the monitor's records into batches and hands
 /// them to the writer thread without ever waiting for it.
 pub struct Recorder {
     tx: Option<SyncSender<Vec<Record>>>,
     thread: Option<JoinHandle<Written>>,
     batch: Vec<Record>,
+    /// Records handed over and not yet written.
+    queued: Arc<AtomicUsize>,
+    /// Lockstep: [`LOCKSTEP_HOLD_RECORDS`]; realtime never holds.
+    hold_at: Option<usize>,
     /// Rows dropped because the writer's queue was full.
     dropped_rows: u64,
 }
@@ -250,6 +306,7 @@ impl Recorder {
                     &dir.join("run.mcap"),
                     &config.robot,
                     &urdf,
+                    crate::foxglove::tf_every(ts, cfg.mcap_every),
                 )?)
             } else {
                 None
@@ -258,32 +315,30 @@ impl Recorder {
             last_k: None,
         };
         let flush = Duration::from_secs_f64(cfg.flush_interval);
-        let (tx, rx) = mpsc::sync_channel::<Vec<Record>>(QUEUE_BATCHES);
+        // Every batch holds at least one record: the queue's bound in
+        // records bounds the channel as well.
+        let (tx, rx) = mpsc::sync_channel::<Vec<Record>>(QUEUE_RECORDS);
+        let queued = Arc::new(AtomicUsize::new(0));
+        let written = queued.clone();
         let thread = std::thread::Builder::new()
             .name("recorder".into())
-            .spawn(move || {
-                let mut sinks = sinks;
-                let mut last = Instant::now();
-                loop {
-                    match rx.recv_timeout(flush.saturating_sub(last.elapsed())) {
-                        Ok(batch) => batch.iter().for_each(|r| sinks.write(r)),
-                        Err(RecvTimeoutError::Timeout) => {}
-                        Err(RecvTimeoutError::Disconnected) => break,
-                    }
-                    if last.elapsed() >= flush {
-                        sinks.flush();
-                        last = Instant::now();
-                    }
-                }
-                sinks.finish()
-            })
+            .spawn(move || write_until_closed(sinks, &rx, &written, flush))
             .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
         Ok(Self {
             tx: Some(tx),
             thread: Some(thread),
             batch: Vec::with_capacity(64),
+            queued,
+            hold_at: (config.timing.mode == ClockMode::Lockstep).then_some(LOCKSTEP_HOLD_RECORDS),
             dropped_rows: 0,
         })
+    }
+
+    /// A lockstep writer is [`LOCKSTEP_HOLD_RECORDS`] behind: the drain
+    /// waits for it.
+    pub fn holds_back(&self) -> bool {
+        self.hold_at
+            .is_some_and(|n| self.queued.load(Ordering::Relaxed) >= n)
     }
 
     /// Take the monitor's new records; hand them over.
@@ -294,7 +349,16 @@ impl Recorder {
         }
         let Some(tx) = &self.tx else { return };
         let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(64));
-        match tx.try_send(batch) {
+        let n = batch.len();
+        let sent = if self.queued.load(Ordering::Relaxed) < QUEUE_RECORDS {
+            self.queued.fetch_add(n, Ordering::Relaxed);
+            tx.try_send(batch).inspect_err(|_| {
+                self.queued.fetch_sub(n, Ordering::Relaxed);
+            })
+        } else {
+            Err(TrySendError::Full(batch))
+        };
+        match sent {
             Ok(()) => {}
             Err(TrySendError::Full(b) | TrySendError::Disconnected(b)) => {
                 self.dropped_rows +=

@@ -138,7 +138,7 @@ fn read_mcap(path: &Path) -> Mcap {
 }
 
 /// A lockstep run whose tiny error limit forces a safe stop: robot.urdf
-/// beside it, the URDF in its MCAP, the transforms at every k equal to
+/// beside it, the URDF in its MCAP, the transforms (50 Hz) equal to
 /// FK(q(k)) of trajectory.csv, and the stop in the log.
 #[test]
 fn a_runs_mcap_draws_the_robot_where_trajectory_csv_has_it_and_logs_the_stop() {
@@ -173,16 +173,15 @@ fn a_runs_mcap_draws_the_robot_where_trajectory_csv_has_it_and_logs_the_stop() {
         let k: u64 = v[0].parse().unwrap();
         q_of_k.insert(k, q_cols.map(|c| v[c].parse::<f64>().unwrap()));
     }
+    // 50 Hz at Ts = 1 ms: k = 0, 20, 40, … of the recorded samples.
     let tf = &m.topics[TF_TOPIC];
-    assert_eq!(
-        tf.len(),
-        q_of_k.len(),
-        "one transform message per recorded sample"
-    );
+    let at_50_hz = q_of_k.keys().filter(|k| *k % 20 == 0).count();
+    assert_eq!(tf.len(), at_50_hz, "one transform message every 20 ms");
     let mut worst: f64 = 0.0;
     for (log_time, data) in tf {
         let msg: FrameTransforms = serde_json::from_slice(data).unwrap();
         let k = log_time / ts_ns;
+        assert_eq!(k % 20, 0, "/tf at k = {k}");
         let q = q_of_k[&k];
         let fk = robot.forward_kinematics(&Vector3::from(q));
         let world = in_base(&msg);

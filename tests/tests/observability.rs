@@ -231,7 +231,8 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
     assert!(!dir.join(".run.mcap.index").exists());
     assert_eq!(per_channel["/rrr/plant"], n);
     assert_eq!(per_channel["/rrr/controller"], n);
-    assert_eq!(per_channel["/tf"], n, "{per_channel:?}");
+    // The 3D panel's 50 Hz: every 20th k from k = 0.
+    assert_eq!(per_channel["/tf"], n.div_ceil(20), "{per_channel:?}");
     assert_eq!(per_channel["/robot_description"], 1);
 
     // .hgrm: HdrHistogram's percentile format, one per latency (lockstep

@@ -8,7 +8,9 @@ use std::time::Duration;
 
 use rrr_common::rt::now_ns;
 use rrr_common::run_report::Report;
-use rrr_tests::{assert_success, bin, ks, report, run_cli, serial, trajectory, Trio, LIMIT};
+use rrr_tests::{
+    assert_all_ok, assert_success, bin, ks, report, run_cli, serial, trajectory, Trio, LIMIT, ORDER,
+};
 
 /// Every line ends in a newline and has the header's field count.
 fn assert_whole_rows(path: &Path) -> usize {
@@ -364,4 +366,44 @@ fn a_sigtermed_soak_stops_its_children_cleanly() {
     // The supervisor was stopped, not orphaned: it wrote its report.
     let r = report(&out.join("run"));
     assert!(r.run.samples > 0 && r.run.samples < r.run.planned_samples);
+}
+
+/// The supervisor's memory is flat in the run's length: its peak RSS over
+/// 80 forward-and-back cycles (640 501 samples in lockstep, every file at
+/// full rate) is at most 1.2× that of one cycle. Before the writer's queue
+/// was bounded in records and held the lockstep drain back, and `/tf` went
+/// to 50 Hz, the writer fell behind and the queue grew: 20.5 MB for one
+/// cycle, 101.9 MB for 80.
+#[test]
+fn the_supervisors_memory_stays_flat_over_80_cycles() {
+    let _g = serial();
+    let peak = |cycles: u32| {
+        let t = Trio::new(
+            &format!("rss-{cycles}"),
+            &[("cycles = 0 ", &format!("cycles = {cycles} "))],
+        );
+        let out = t.out("run");
+        let res = t.run(
+            &ORDER,
+            Duration::from_millis(100),
+            "lockstep",
+            &out,
+            Duration::from_secs(400),
+        );
+        assert_all_ok(&res, "lockstep");
+        let r = report(&out);
+        assert_eq!(r.run.samples, 8000 * cycles as u64 + 501);
+        assert_eq!(r.recording.rows_unwritten, 0, "{:?}", r.recording);
+        assert_eq!(r.faults.lost_telemetry, 0);
+        let usage = r.processes.supervisor.clone();
+        eprintln!("{cycles} cycles: {usage:?}");
+        // 600 MB of files at 80 cycles.
+        let _ = std::fs::remove_dir_all(&out);
+        usage.peak_rss_kib
+    };
+    let (one, eighty) = (peak(1), peak(80));
+    assert!(
+        eighty as f64 <= 1.2 * one as f64,
+        "peak RSS {eighty} KiB over 80 cycles, {one} KiB over one"
+    );
 }
