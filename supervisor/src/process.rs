@@ -207,7 +207,10 @@ impl SupervisorLoop {
             };
             self.view.update(&self.mon, &self.state, now, false);
             if self.writer_behind() {
-                end_seen_ns = None; // the backlog waits for the writer, not for the peers
+                // The backlog waits for the writer, not for the peers: their
+                // silence is ours (a node list read each period cost 6 %).
+                end_seen_ns = None;
+                (self.last_plant_ns, self.last_ctrl_ns) = (now, now);
             }
             if let Some(e) = &self.mon.end {
                 let t = *end_seen_ns.get_or_insert(now);

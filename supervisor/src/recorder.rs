@@ -13,7 +13,7 @@ use std::fs::File;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError, TrySendError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -39,6 +39,9 @@ const LOCKSTEP_HOLD_RECORDS: usize = 512;
 /// behind then writes as much per flush as one that keeps up, and its
 /// buffers stay this size.
 const FLUSH_BYTES: usize = 1 << 16;
+/// The writer's own period: at lockstep's pace (about 40 records a
+/// millisecond) it finds a few hundred records waiting, within the hold.
+const WRITER_POLL: Duration = Duration::from_millis(2);
 
 /// What the writer achieved; part of the report's `recording`.
 #[derive(Clone, Debug, Default)]
@@ -235,7 +238,10 @@ impl Sinks {
 }
 
 /// The writer thread: batches into the files, a flush at least every
-/// `flush`, until the ingest side hangs up.
+/// `flush`, until the ingest side hangs up. It wakes on its own every
+/// [`WRITER_POLL`] and takes what waits: a writer blocked in `recv` made
+/// each hand-over a futex wake-up and a context switch, a quarter of the
+/// ingest loop's CPU in lockstep.
 fn write_until_closed(
     mut sinks: Sinks,
     rx: &Receiver<Vec<Record>>,
@@ -244,24 +250,30 @@ fn write_until_closed(
 ) -> Written {
     let mut last = Instant::now();
     loop {
-        match rx.recv_timeout(flush.saturating_sub(last.elapsed())) {
-            Ok(batch) => {
-                for r in &batch {
-                    sinks.write(r);
-                    if sinks.buffered_bytes() >= FLUSH_BYTES {
-                        sinks.flush();
-                        last = Instant::now();
+        let open = loop {
+            match rx.try_recv() {
+                Ok(batch) => {
+                    for r in &batch {
+                        sinks.write(r);
+                        if sinks.buffered_bytes() >= FLUSH_BYTES {
+                            sinks.flush();
+                            last = Instant::now();
+                        }
                     }
+                    queued.fetch_sub(batch.len(), Ordering::Relaxed);
                 }
-                queued.fetch_sub(batch.len(), Ordering::Relaxed);
+                Err(TryRecvError::Empty) => break true,
+                Err(TryRecvError::Disconnected) => break false,
             }
-            Err(RecvTimeoutError::Timeout) => {}
-            Err(RecvTimeoutError::Disconnected) => break,
+        };
+        if !open {
+            break;
         }
         if last.elapsed() >= flush {
             sinks.flush();
             last = Instant::now();
         }
+        std::thread::sleep(WRITER_POLL);
     }
     sinks.finish()
 }
