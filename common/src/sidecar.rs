@@ -125,8 +125,9 @@ impl<T: Telemetry> Sidecar<T> {
     /// blocks, so every instruction after the torque send is round trip.
     /// Nor does lockstep, where the loop runs flat out and each wake costs
     /// one sample's round trip (the trio's loop took 200 ms with it, 150 ms
-    /// without); the lockstep credit leaves half a telemetry buffer for the
-    /// [`POLL`] lag. Without it the sidecar drains every [`POLL`].
+    /// without); the lockstep credit (512 samples, at most half a
+    /// telemetry buffer) covers the [`POLL`] lag. Without it the sidecar
+    /// drains every [`POLL`].
     pub fn start(
         names: &Names,
         role: &str,

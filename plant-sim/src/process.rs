@@ -20,6 +20,13 @@ use rrr_common::{alloc, Reference};
 use crate::gate::{self, CommandGate, Verdict};
 use crate::Plant;
 
+/// How far a lockstep plant may run ahead of the supervisor's
+/// acknowledgement, in samples: about 25 ms of lockstep, ten times the
+/// ack's round trip (two 1 ms polls). Half the telemetry buffer (2048) let
+/// a supervisor that fell behind read from 4096 distinct pool slots, and
+/// its RSS grew by their pages over a long run.
+const LOCKSTEP_CREDIT: u64 = 512;
+
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Outcome {
@@ -357,11 +364,12 @@ impl PlantLoop {
         }
     }
 
-    /// Lockstep backpressure: never run more than half a telemetry buffer
-    /// ahead of what the supervisor acknowledged, so nothing overflows. A
-    /// supervisor silent for 0.5 s no longer holds the loop back.
+    /// Lockstep backpressure: never run more than [`LOCKSTEP_CREDIT`]
+    /// samples (at most half a telemetry buffer) ahead of what the
+    /// supervisor acknowledged, so nothing overflows. A supervisor silent
+    /// for 0.5 s no longer holds the loop back.
     fn await_supervisor_credit(&mut self, k: u64) -> Result<(), Outcome> {
-        let limit = self.telemetry_buffer / 2;
+        let limit = LOCKSTEP_CREDIT.min(self.telemetry_buffer / 2);
         let mut waited = false;
         let since = now_ns();
         while (k as i64 - self.sidecar.supervisor().ack_plant_k()) as u64 > limit {
