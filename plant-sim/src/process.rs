@@ -21,10 +21,10 @@ use crate::gate::{self, CommandGate, Verdict};
 use crate::Plant;
 
 /// How far a lockstep plant may run ahead of the supervisor's
-/// acknowledgement, in samples: about 25 ms of lockstep, ten times the
-/// ack's round trip (two 1 ms polls). Half the telemetry buffer (2048) let
-/// a supervisor that fell behind read from 4096 distinct pool slots, and
-/// its RSS grew by their pages over a long run.
+/// acknowledgement, in samples: about 25 ms of lockstep, over ten times
+/// the ack's round trip (two 1 ms polls). Half the telemetry buffer (2048)
+/// let a supervisor that fell behind read from up to 2048 distinct pool
+/// slots of each stream, and its RSS grew by their pages over a long run.
 const LOCKSTEP_CREDIT: u64 = 512;
 
 /// How a run ended.

@@ -16,7 +16,7 @@ pub const LOG_TOPIC: &str = "/log";
 /// The URDF as `std_msgs/String`, where Foxglove's 3D panel looks for it.
 pub const ROBOT_DESCRIPTION_TOPIC: &str = "/robot_description";
 /// The 3D panel's rate: a robot drawn at 50 Hz looks smooth, and `/tf` at
-/// every sample was half of the recorder's cost and of `run.mcap`.
+/// every sample was a quarter of the supervisor's CPU and of `run.mcap`.
 pub const TF_RATE_HZ: f64 = 50.0;
 
 /// `/tf` goes out at every `tf_every(ts, every)`-th sample: [`TF_RATE_HZ`],

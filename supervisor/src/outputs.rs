@@ -301,11 +301,12 @@ pub fn decode_message(topic: &str, data: &[u8]) -> Result<serde_json::Value, Str
 /// message per sample k on each, log time = k·Ts. Messages are CDR with
 /// `ros2msg` schemas (binary, as Foxglove reads them); chunks are
 /// zstd-compressed, and each flush closes one, so a chunk holds at most
-/// one flush interval. No message indexes: the chunk indexes locate time.
+/// one flush interval or 64 KiB. No message indexes: the chunk indexes
+/// locate time.
 /// For Foxglove's 3D panel: the URDF as the attachment `robot.urdf` and on
 /// `/robot_description` (`std_msgs/String`, once, at t = 0), the links'
-/// frames at 50 Hz on `/tf` (`foxglove.FrameTransforms`), and faults and the safe stop on `/log`
-/// (`foxglove.Log`), both JSON.
+/// frames at 50 Hz on `/tf` (`foxglove.FrameTransforms`), and faults and
+/// the safe stop on `/log` (`foxglove.Log`), both JSON.
 pub struct McapSink {
     path: PathBuf,
     w: Option<McapFile>,
