@@ -17,7 +17,7 @@ import json
 import sys
 
 # Bumped with LAYOUT_VERSION in msg.rs; the type names are built from it.
-LAYOUT_VERSION = 2
+LAYOUT_VERSION = 3
 
 FLAG_END_OF_RUN = 1 << 0
 FLAG_DEADLINE_MISS = 1 << 1
@@ -29,6 +29,7 @@ FLAG_BRAKING = 1 << 6
 FLAG_SAMPLE_DROPPED = 1 << 7
 FLAG_COMMAND_REJECTED = 1 << 8
 FLAG_COMMAND_DROPPED = 1 << 9
+FLAG_SAFE_STOP = 1 << 10
 
 MODE_TRACKING = 0
 MODE_SAFE_STOP = 1
@@ -47,6 +48,7 @@ CONSTANTS = [
     "FLAG_SAMPLE_DROPPED",
     "FLAG_COMMAND_REJECTED",
     "FLAG_COMMAND_DROPPED",
+    "FLAG_SAFE_STOP",
     "MODE_TRACKING",
     "MODE_SAFE_STOP",
     "COMMAND_RUN",
@@ -175,6 +177,7 @@ class SupervisorMsg(Message):
         ("heartbeat_ns", u64),
         ("ack_plant_k", i64),
         ("ack_controller_k", i64),
+        ("stop_k", i64),
         ("command", u32),
         ("joint", u32),
     ]

@@ -12,7 +12,7 @@
 /// type names are built from it by `concat!`, which takes only literals.
 macro_rules! layout_version {
     () => {
-        2
+        3
     };
 }
 
@@ -54,6 +54,9 @@ pub const FLAG_SAMPLE_DROPPED: u32 = 1 << 7;
 pub const FLAG_COMMAND_REJECTED: u32 = 1 << 8;
 /// `PlantTelemetry::flags`: τ(k) was dropped by fault injection.
 pub const FLAG_COMMAND_DROPPED: u32 = 1 << 9;
+/// `EncoderMsg::flags`: the supervisor commanded a safe stop; the plant
+/// passes it on with y(k), and the controlled stop begins at this k.
+pub const FLAG_SAFE_STOP: u32 = 1 << 10;
 
 /// Controller mode reported in `TorqueMsg::mode`.
 pub const MODE_TRACKING: u32 = 0;
@@ -222,6 +225,10 @@ pub struct SupervisorMsg {
     /// supervisor's buffers hold.
     pub ack_plant_k: i64,
     pub ack_controller_k: i64,
+    /// The sample at which the supervisor latched its safe stop, −1 for
+    /// none. A lockstep plant passes the stop on a fixed number of samples
+    /// later (its credit), so that lockstep stops are deterministic.
+    pub stop_k: i64,
     pub command: u32,
     /// Joint that triggered a safe stop (or u32::MAX).
     pub joint: u32,
@@ -232,7 +239,7 @@ layout!(TorqueMsg, size 72, align 8);
 layout!(PlantTelemetry, size 288, align 8);
 layout!(ControllerTelemetry, size 296, align 8);
 const _: () = assert!(core::mem::size_of::<ControlSignals>() == 9 * 24);
-layout!(SupervisorMsg, size 40, align 8);
+layout!(SupervisorMsg, size 48, align 8);
 
 /// Layout of one field, as `rrr-lab msg-layout --json` and the Python
 /// mirror (`clients/python/rrr_msgs.py --layout-json`) print it.
@@ -351,7 +358,7 @@ pub fn layouts() -> Layouts {
             gaps, loop_allocations, mode, flags,
         ]),
         describe!(SupervisorMsg, Some(SupervisorMsg::TYPE_NAME), [
-            seq, heartbeat_ns, ack_plant_k, ack_controller_k, command, joint,
+            seq, heartbeat_ns, ack_plant_k, ack_controller_k, stop_k, command, joint,
         ]),
     ];
     macro_rules! constants {
@@ -370,6 +377,7 @@ pub fn layouts() -> Layouts {
         FLAG_SAMPLE_DROPPED,
         FLAG_COMMAND_REJECTED,
         FLAG_COMMAND_DROPPED,
+        FLAG_SAFE_STOP,
         MODE_TRACKING,
         MODE_SAFE_STOP,
         COMMAND_RUN,
@@ -446,7 +454,7 @@ mod tests {
         assert_eq!(ctrl.fields[6].kind, "ControlSignals");
         assert_eq!(ctrl.fields[6].size, 9 * 24);
         assert_eq!(l.constants["FLAG_END_OF_RUN"], FLAG_END_OF_RUN);
-        assert_eq!(l.constants.len(), 14);
+        assert_eq!(l.constants.len(), 15);
     }
 
     #[test]

@@ -9,7 +9,7 @@
 //! does the iceoryx2 work, allocations and all, off the critical path.
 
 use std::fmt::Debug;
-use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU32, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::thread::{JoinHandle, Thread};
 use std::time::Duration;
@@ -39,29 +39,58 @@ impl Telemetry for ControllerTelemetry {
     }
 }
 
+/// How far a lockstep plant may run ahead of the supervisor's
+/// acknowledgement, in samples, and so how late it passes a safe stop on
+/// (`credit + 1` samples after the supervisor's verdict, every run).
+/// Under the 100 samples the fault scenarios allow a stop; about 5 ms of
+/// lockstep, twice the ack's round trip (two [`POLL`]s and the
+/// supervisor's period), and no slower than 512 was. 512 let a stop come
+/// up to 512 samples late, at a k that changed from run to run. At most
+/// half the telemetry buffer, so that nothing overflows.
+pub fn lockstep_credit(telemetry_buffer: usize) -> u64 {
+    const LOCKSTEP_CREDIT: u64 = 96;
+    LOCKSTEP_CREDIT.min(telemetry_buffer as u64 / 2)
+}
+
 /// The supervisor's last word, as the sidecar heard it.
-#[derive(Default)]
 pub struct SupervisorView {
     /// Local receive time of the latest message (0: never heard): the
     /// sender's clock is another host's when the supervisor is remote.
     heard_ns: AtomicU64,
     ack_plant_k: AtomicI64,
     ack_controller_k: AtomicI64,
-    /// Latched: a safe stop once commanded stays commanded.
-    safe_stop: AtomicBool,
-    joint: AtomicU32,
+    /// Latched: a safe stop once commanded stays commanded. Its k, or
+    /// [`STOP_NONE`] (`i64::MAX`); a stop no sample triggered is 0.
+    stop_k: AtomicI64,
     received: AtomicU64,
 }
 
-impl SupervisorView {
-    fn take(&self, m: &SupervisorMsg, now: u64) {
-        self.ack_plant_k.store(m.ack_plant_k, Ordering::Relaxed);
-        self.ack_controller_k
-            .store(m.ack_controller_k, Ordering::Relaxed);
-        if m.command == COMMAND_SAFE_STOP {
-            self.joint.store(m.joint, Ordering::Relaxed);
-            self.safe_stop.store(true, Ordering::Relaxed);
+/// [`SupervisorView::stop_k`] while no safe stop was commanded.
+const STOP_NONE: i64 = i64::MAX;
+
+impl Default for SupervisorView {
+    fn default() -> Self {
+        Self {
+            heard_ns: AtomicU64::new(0),
+            ack_plant_k: AtomicI64::new(-1),
+            ack_controller_k: AtomicI64::new(-1),
+            stop_k: AtomicI64::new(STOP_NONE),
+            received: AtomicU64::new(0),
         }
+    }
+}
+
+impl SupervisorView {
+    /// The stop is stored before the acknowledgements, and they release
+    /// it: a loop that reads an ack of k also sees a stop triggered at k
+    /// (the supervisor sends no ack of k before it judged sample k).
+    fn take(&self, m: &SupervisorMsg, now: u64) {
+        if m.command == COMMAND_SAFE_STOP && self.stop_k.load(Ordering::Relaxed) == STOP_NONE {
+            self.stop_k.store(m.stop_k.max(0), Ordering::Relaxed);
+        }
+        self.ack_controller_k
+            .store(m.ack_controller_k, Ordering::Release);
+        self.ack_plant_k.store(m.ack_plant_k, Ordering::Release);
         self.received.fetch_add(1, Ordering::Relaxed);
         self.heard_ns.store(now, Ordering::Release);
     }
@@ -70,16 +99,27 @@ impl SupervisorView {
     pub fn heard_ns(&self) -> u64 {
         self.heard_ns.load(Ordering::Acquire)
     }
+    /// The last sample the supervisor judged in both streams, −1 for none.
+    #[inline]
+    pub fn ack_k(&self) -> i64 {
+        if self.heard_ns() == 0 {
+            return -1;
+        }
+        let p = self.ack_plant_k.load(Ordering::Acquire);
+        p.min(self.ack_controller_k.load(Ordering::Acquire))
+    }
     #[inline]
     pub fn ack_plant_k(&self) -> i64 {
         if self.heard_ns() == 0 {
             return -1;
         }
-        self.ack_plant_k.load(Ordering::Relaxed)
+        self.ack_plant_k.load(Ordering::Acquire)
     }
+    /// The k of the commanded safe stop, if one was commanded.
     #[inline]
-    pub fn safe_stop_commanded(&self) -> bool {
-        self.safe_stop.load(Ordering::Relaxed)
+    pub fn safe_stop_k(&self) -> Option<u64> {
+        let k = self.stop_k.load(Ordering::Relaxed);
+        (k != STOP_NONE).then_some(k as u64)
     }
     pub fn received(&self) -> u64 {
         self.received.load(Ordering::Relaxed)
@@ -125,8 +165,7 @@ impl<T: Telemetry> Sidecar<T> {
     /// blocks, so every instruction after the torque send is round trip.
     /// Nor does lockstep, where the loop runs flat out and each wake costs
     /// one sample's round trip (the trio's loop took 200 ms with it, 150 ms
-    /// without); the lockstep credit (512 samples, at most half a
-    /// telemetry buffer) covers the [`POLL`] lag. Without it the sidecar
+    /// without); the [`lockstep_credit`] covers the [`POLL`] lag. Without it the sidecar
     /// drains every [`POLL`].
     pub fn start(
         names: &Names,

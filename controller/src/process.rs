@@ -141,12 +141,14 @@ impl ControllerLoop {
         Ok(outcome)
     }
 
-    /// A safe-stop command from the supervisor starts the controlled stop;
-    /// so does its silence, with `safety.on_supervisor_loss = "stop"`.
+    /// The supervisor's safe stop, which the plant passes on with y(k)
+    /// (so that a lockstep stop falls on the same k every run), starts the
+    /// controlled stop; so does the supervisor's silence, with
+    /// `safety.on_supervisor_loss = "stop"`.
     #[inline]
-    fn read_supervisor(&mut self, k: u64, now_ns: u64) {
-        let view = self.sidecar.supervisor();
-        if view.safe_stop_commanded() {
+    fn read_supervisor(&mut self, m: &EncoderMsg, now_ns: u64) {
+        let k = m.k;
+        if m.flags & FLAG_SAFE_STOP != 0 {
             self.safe_stop(k);
         }
         let heard = self.sidecar.supervisor().heard_ns();
@@ -180,7 +182,7 @@ impl ControllerLoop {
             self.expected_k += 1;
             self.stats.gaps += 1;
         }
-        self.read_supervisor(m.k, recv_ns);
+        self.read_supervisor(m, recv_ns);
         let mut out = self.controller.step(m.k, &m.y);
         if let Some(stall_ns) = self.faults.stall_ns(m.k) {
             spin_until(recv_ns + stall_ns);

@@ -349,16 +349,25 @@ pub fn scenarios() -> Vec<Scenario> {
             mode: "lockstep",
             edits: &[("extra_delay = 0 ", "extra_delay = 8 "), ("extra_delay_at = 0 ", "extra_delay_at = 500 ")],
             action: Action::None,
-            expected: "the loop goes unstable: the supervisor's S^rs rule stops it within 200 samples, the controlled stop follows within 100",
+            expected: "the loop goes unstable: the supervisor's S^rs rule stops it within 200 samples, the controlled stop follows the lockstep credit + 1 (97) samples later",
             check: |r| {
                 r.all_ok()?;
                 let (k, why) = r.safe_stop().ok_or("no safe stop")?;
                 if !(500..=700).contains(&k) || !why.contains("S^rs") {
                     return Err(format!("safe stop at k {k}: {why}"));
                 }
+                // In lockstep the plant passes the stop on at exactly
+                // credit + 1 samples: the same k in every run.
+                let buffer = r.config.as_ref().ok_or("no config")?.services.telemetry_buffer;
+                let lag = rrr_common::sidecar::lockstep_credit(buffer) + 1;
                 match r.faults().controlled_stop_k {
-                    Some(c) if (k..=k + 100).contains(&c) => {}
-                    other => return Err(format!("controlled stop at k {other:?}, safe stop at {k}")),
+                    Some(c) if c == k + lag && lag <= 100 => {}
+                    other => {
+                        return Err(format!(
+                            "controlled stop at k {other:?}, safe stop at {k}: expected {} (the lockstep credit + 1)",
+                            k + lag
+                        ))
+                    }
                 }
                 // The controlled stop runs on the same delayed loop: on the
                 // flexible plant it does not bring the error down (issue 32).
@@ -970,16 +979,24 @@ mod tests {
                 reason: reason.into(),
                 joint: Some(0),
             });
-            report.faults.controlled_stop_k = Some(k + 39);
-            report
+            report.faults.controlled_stop_k = Some(k + 97);
+            Run {
+                config: Some(
+                    rrr_common::Config::load(&crate::launch::default_config_path()).unwrap(),
+                ),
+                ..run_with(4501, report)
+            }
         };
         let srs = "s outside S^rs for more than 50 consecutive samples";
-        assert!(check(&run_with(4501, stop(648, srs))).is_ok());
-        assert!(check(&run_with(4501, stop(648, "|e| above 0.05 rad"))).is_err());
-        assert!(check(&run_with(4501, stop(900, srs))).is_err());
+        assert!(check(&stop(648, srs)).is_ok());
+        let mut early = stop(648, srs);
+        early.report.faults.controlled_stop_k = Some(648 + 39);
+        assert!(check(&early).is_err(), "a lockstep stop off its fixed lag");
+        assert!(check(&stop(648, "|e| above 0.05 rad")).is_err());
+        assert!(check(&stop(900, srs)).is_err());
         let mut late = stop(648, srs);
-        late.faults.controlled_stop_k = None;
-        assert!(check(&run_with(4501, late)).is_err());
+        late.report.faults.controlled_stop_k = None;
+        assert!(check(&late).is_err());
         assert!(check(&run_with(4501, Report::default())).is_err());
     }
 

@@ -12,20 +12,13 @@ use rrr_common::config::{ClockMode, Config};
 use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns, sleep_until_ns, terminated, wait_readable_until};
-use rrr_common::sidecar::{Sidecar, SidecarStats};
+use rrr_common::sidecar::{lockstep_credit, Sidecar, SidecarStats};
 use rrr_common::transport::{self, PlantPorts, Services, Svc};
 use rrr_common::watch::PeerWatch;
 use rrr_common::{alloc, Reference};
 
 use crate::gate::{self, CommandGate, Verdict};
 use crate::Plant;
-
-/// How far a lockstep plant may run ahead of the supervisor's
-/// acknowledgement, in samples: about 25 ms of lockstep, over ten times
-/// the ack's round trip (two 1 ms polls). Half the telemetry buffer (2048)
-/// let a supervisor that fell behind read from up to 2048 distinct pool
-/// slots of each stream, and its RSS grew by their pages over a long run.
-const LOCKSTEP_CREDIT: u64 = 512;
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -57,7 +50,7 @@ pub struct PlantLoop {
     mode: ClockMode,
     ts_ns: u64,
     samples: u64,
-    telemetry_buffer: u64,
+    telemetry_buffer: usize,
     ports: PlantPorts,
     torque_fd: i32,
     /// Publishes the telemetry and reads the supervisor, off the loop thread.
@@ -71,6 +64,8 @@ pub struct PlantLoop {
     sidecar_stats: SidecarStats,
     /// The torque publisher paired with at start: the only one obeyed.
     paired: Option<iceoryx2::identifiers::UniquePublisherId>,
+    /// The supervisor's safe stop went out with a y(k) (latched).
+    stop_passed: bool,
 }
 
 impl PlantLoop {
@@ -86,7 +81,7 @@ impl PlantLoop {
             mode: cfg.timing.mode,
             ts_ns: (cfg.timing.ts * 1e9).round() as u64,
             samples: cfg.samples(),
-            telemetry_buffer: cfg.services.telemetry_buffer as u64,
+            telemetry_buffer: cfg.services.telemetry_buffer,
             torque_fd: transport::listener_fd(&ports.torque_event),
             ports,
             sidecar: Sidecar::start(
@@ -105,6 +100,7 @@ impl PlantLoop {
             stats: Stats::default(),
             sidecar_stats: SidecarStats::default(),
             paired: None,
+            stop_passed: false,
         })
     }
 
@@ -245,6 +241,7 @@ impl PlantLoop {
             flags |= FLAG_SAMPLE_DROPPED;
             (None, None)
         } else {
+            let stop = self.pass_on_stop(k);
             transport::send(
                 &self.ports.encoder,
                 EncoderMsg {
@@ -254,7 +251,7 @@ impl PlantLoop {
                     y: y.y,
                     counts: y.counts,
                     resolution: y.resolution,
-                    flags: 0,
+                    flags: stop,
                     _pad: 0,
                 },
             );
@@ -364,15 +361,39 @@ impl PlantLoop {
         }
     }
 
-    /// Lockstep backpressure: never run more than [`LOCKSTEP_CREDIT`]
-    /// samples (at most half a telemetry buffer) ahead of what the
-    /// supervisor acknowledged, so nothing overflows. A supervisor silent
-    /// for 0.5 s no longer holds the loop back.
+    #[inline]
+    fn credit(&self) -> u64 {
+        lockstep_credit(self.telemetry_buffer)
+    }
+
+    /// [`FLAG_SAFE_STOP`] once the supervisor commanded a safe stop. In
+    /// realtime at once. In lockstep at exactly `stop_k + credit + 1`: the
+    /// plant at k never runs ahead of an acknowledgement of
+    /// k − 1 − credit, and an ack of `stop_k` carries the stop, so every
+    /// run stops at the same k whatever the processes' timing.
+    #[inline]
+    fn pass_on_stop(&mut self, k: u64) -> u32 {
+        if !self.stop_passed {
+            if let Some(s) = self.sidecar.supervisor().safe_stop_k() {
+                self.stop_passed =
+                    self.mode == ClockMode::Realtime || k > s.saturating_add(self.credit());
+            }
+        }
+        if self.stop_passed {
+            FLAG_SAFE_STOP
+        } else {
+            0
+        }
+    }
+
+    /// Lockstep backpressure: never run more than [`Self::credit`] samples
+    /// ahead of what the supervisor judged in both streams. A supervisor
+    /// silent for 0.5 s no longer holds the loop back.
     fn await_supervisor_credit(&mut self, k: u64) -> Result<(), Outcome> {
-        let limit = LOCKSTEP_CREDIT.min(self.telemetry_buffer / 2);
+        let limit = self.credit();
         let mut waited = false;
         let since = now_ns();
-        while (k as i64 - self.sidecar.supervisor().ack_plant_k()) as u64 > limit {
+        while (k as i64 - self.sidecar.supervisor().ack_k()) as u64 > limit {
             let heard = self.sidecar.supervisor().heard_ns().max(since);
             if now_ns() - heard > 500_000_000 || !self.supervisor_connected() {
                 break;

@@ -436,6 +436,7 @@ impl SupervisorLoop {
                 heartbeat_ns: now,
                 ack_plant_k,
                 ack_controller_k: mon.last_controller_k.map_or(-1, |k| k as i64),
+                stop_k: mon.faults.safe_stop.as_ref().map_or(-1, |s| s.k as i64),
                 command: if mon.faults.safe_stop.is_some() {
                     COMMAND_SAFE_STOP
                 } else {

@@ -373,7 +373,7 @@ fn a_sigtermed_soak_stops_its_children_cleanly() {
 /// full rate) is at most 1.2× that of one cycle. Before the writer's queue
 /// was bounded in records and held the lockstep drain back, and `/tf` went
 /// to 50 Hz, the writer fell behind and the queue grew: 20.5 MB for one
-/// cycle, 101.9 MB for 80. The lockstep credit (512 samples) bounds the
+/// cycle, 101.9 MB for 80. The lockstep credit (96 samples) bounds the
 /// pages of the peers' pools it reads.
 #[test]
 fn the_supervisors_memory_stays_flat_over_80_cycles() {
