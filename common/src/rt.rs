@@ -188,6 +188,32 @@ pub fn spin_until(t_ns: u64) {
     }
 }
 
+/// How long a lockstep loop yields for its input before it sleeps on the
+/// peer's event: ten times the plant's longest step here, so that a peer
+/// on the same core always answers within it, and a peer placed on
+/// another core costs a bounded spin, not a stall.
+pub const LOCKSTEP_YIELD_NS: u64 = 200_000;
+
+/// Lockstep's hand-over between the two loops on one core: until `ready`
+/// or `deadline_ns`, give the core to whoever else is runnable there
+/// (sched_yield), which is the peer computing our input. A round trip
+/// costs about 3.7 µs this way on this 2-vCPU VM, against about 30 µs for
+/// two event wake-ups. Past the deadline (a peer on another core, or
+/// gone) the caller sleeps on its event as before. Allocation-free.
+#[inline]
+pub fn yield_until(deadline_ns: u64, mut ready: impl FnMut() -> bool) -> bool {
+    loop {
+        if ready() {
+            return true;
+        }
+        if now_ns() >= deadline_ns || terminated() {
+            return false;
+        }
+        // SAFETY: no arguments; it cannot fail on Linux.
+        unsafe { libc::sched_yield() };
+    }
+}
+
 #[inline]
 pub fn terminated() -> bool {
     TERMINATED.load(Ordering::Relaxed)
@@ -268,9 +294,19 @@ pub fn setup(program: &str, cfg: &RtConfig) -> RtStatus {
 /// unlocked there. mlockall would populate every iceoryx2 segment mapped so
 /// far (11 MB, mostly telemetry buffers the run never fills), 7 ms of each
 /// loop's start on the core both share, before k = 0.
+///
+/// Nor does lockstep run the loops SCHED_FIFO: they hand the core to each
+/// other by [`yield_until`], which yields only to equals, and a FIFO
+/// controller above the plant would spin its whole yield budget away each
+/// sample. Under normal scheduling the hand-over also costs half as much
+/// (3.7 µs a round trip here, against 8.2 µs between two FIFO equals).
 pub fn setup_loop(program: &str, cfg: &RtConfig, mode: crate::config::ClockMode) -> RtStatus {
     let mut cfg = cfg.clone();
-    cfg.mlockall &= mode == crate::config::ClockMode::Realtime;
+    let realtime = mode == crate::config::ClockMode::Realtime;
+    cfg.mlockall &= realtime;
+    if !realtime {
+        cfg.fifo_priority = 0;
+    }
     setup(program, &cfg)
 }
 

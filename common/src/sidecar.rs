@@ -17,7 +17,7 @@ use std::time::Duration;
 use crossbeam_queue::ArrayQueue;
 use iceoryx2::prelude::ZeroCopySend;
 
-use crate::config::RtConfig;
+use crate::config::{ClockMode, RtConfig};
 use crate::msg::{ControllerTelemetry, PlantTelemetry, SupervisorMsg, COMMAND_SAFE_STOP};
 use crate::rt::now_ns;
 use crate::transport::{self, Names, Services};
@@ -43,8 +43,8 @@ impl Telemetry for ControllerTelemetry {
 /// acknowledgement, in samples, and so how late it passes a safe stop on
 /// (`credit + 1` samples after the supervisor's verdict, every run).
 /// Under the 100 samples the fault scenarios allow a stop; about 5 ms of
-/// lockstep, twice the ack's round trip (two [`POLL`]s and the
-/// supervisor's period), and no slower than 512 was. 512 let a stop come
+/// lockstep, twice the ack's round trip (two sidecar [`poll`]s and
+/// the supervisor's period), and no slower than 512 was. 512 let a stop come
 /// up to 512 samples late, at a k that changed from run to run. At most
 /// half the telemetry buffer, so that nothing overflows.
 pub fn lockstep_credit(telemetry_buffer: usize) -> u64 {
@@ -153,6 +153,19 @@ pub struct Sidecar<T: Telemetry> {
 /// The sidecar wakes at least this often to read the supervisor.
 const POLL: Duration = Duration::from_millis(1);
 
+/// How often a sidecar (and the supervisor) wakes in `mode`. A lockstep
+/// loop that hands over by yielding runs a sample in about 17 µs, so the
+/// credit's 96 samples last under 2 ms: with 1 ms polls on both ends of
+/// the ack's round trip the plant waited for its credit on a third of its
+/// samples. A quarter of it keeps the round trip under 1 ms, for about
+/// 4 000 wake-ups a second per thread on the supervisor's core.
+pub fn poll(mode: ClockMode) -> Duration {
+    match mode {
+        ClockMode::Realtime => POLL,
+        ClockMode::Lockstep => POLL / 4,
+    }
+}
+
 impl<T: Telemetry> Sidecar<T> {
     /// Start the sidecar of `role` on `names`: its own iceoryx2 node, the
     /// telemetry publisher and the supervisor subscriber. Returns once
@@ -165,14 +178,15 @@ impl<T: Telemetry> Sidecar<T> {
     /// blocks, so every instruction after the torque send is round trip.
     /// Nor does lockstep, where the loop runs flat out and each wake costs
     /// one sample's round trip (the trio's loop took 200 ms with it, 150 ms
-    /// without); the [`lockstep_credit`] covers the [`POLL`] lag. Without it the sidecar
-    /// drains every [`POLL`].
+    /// without); the [`lockstep_credit`] covers the lag of its [`poll`].
+    /// Without it the sidecar drains every `poll`.
     pub fn start(
         names: &Names,
         role: &str,
         telemetry_buffer: usize,
         loop_rt: &RtConfig,
         wake_on_push: bool,
+        poll: Duration,
     ) -> Result<Self, String> {
         let queue = Arc::new(ArrayQueue::new(telemetry_buffer.max(64)));
         let shared = Arc::new(Shared {
@@ -240,7 +254,7 @@ impl<T: Telemetry> Sidecar<T> {
                     if stopping {
                         return;
                     }
-                    std::thread::park_timeout(POLL);
+                    std::thread::park_timeout(poll);
                 }
             })
             .map_err(|e| format!("cannot start the {role} sidecar thread: {e}"))?;

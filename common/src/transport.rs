@@ -404,19 +404,28 @@ pub enum Served {
 /// The receiving end's loop: wake, hand every queued y(k) to `f` with its
 /// receive time, until the end-of-run marker, a termination signal, or a
 /// silent peer whose node `peer` finds gone. After each [`WATCHDOG`] of
-/// silence it asks `peer` and reads the answer at the next.
+/// silence it asks `peer` and reads the answer at the next. With a
+/// `yield_ns` budget (lockstep) it first yields the core to the plant for
+/// up to that long ([`crate::rt::yield_until`]) and sleeps only past it.
 #[inline]
 pub fn serve(
     waker: &Waker,
     encoder: &Sub<EncoderMsg>,
     peer: &crate::watch::PeerWatch,
+    yield_ns: u64,
     mut f: impl FnMut(&EncoderMsg, u64),
 ) -> Served {
     use crate::msg::{FLAG_ABORTED, FLAG_END_OF_RUN};
-    use crate::rt::{now_ns, terminated};
+    use crate::rt::{now_ns, terminated, yield_until};
     let mut last_sample_ns = now_ns();
     loop {
-        waker.wait();
+        let ready = || encoder.has_samples().unwrap_or(false);
+        // Found by yielding, the plant's event is left pending: while it
+        // is, iceoryx2 makes the plant's notify a no-op, so neither side
+        // pays a socket syscall per sample. The next sleep drains it.
+        if yield_ns == 0 || !yield_until(now_ns() + yield_ns, ready) {
+            waker.wait();
+        }
         if terminated() {
             return Served::Terminated;
         }

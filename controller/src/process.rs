@@ -9,7 +9,7 @@ use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::service::port_factory::PortFactory as _;
 
 use rrr_common::alloc;
-use rrr_common::config::{Config, SupervisorLoss, WakeMode};
+use rrr_common::config::{ClockMode, Config, SupervisorLoss, WakeMode};
 use rrr_common::faults::FaultPlan;
 use rrr_common::msg::*;
 use rrr_common::rt::{self, now_ns, spin_until};
@@ -34,6 +34,8 @@ pub struct Stats {
 pub struct ControllerLoop {
     controller: Controller,
     wake: WakeMode,
+    /// Lockstep: yield to the plant this long before sleeping (0: realtime).
+    yield_ns: u64,
     services: Services,
     /// y(k) and its event, taken by `run`, which lends them to the WaitSet.
     inbox: Option<(Sub<EncoderMsg>, Listener<Svc>)>,
@@ -68,12 +70,17 @@ impl ControllerLoop {
             cfg.services.telemetry_buffer,
             &cfg.rt.controller,
             false,
+            rrr_common::sidecar::poll(cfg.timing.mode),
         )?;
         let plant_watch = PeerWatch::start(&services.names, "plant", &cfg.rt.controller)?;
         Ok(Self {
             controller,
             plant_watch: Some(plant_watch),
             wake: cfg.timing.controller_wake,
+            yield_ns: match cfg.timing.mode {
+                ClockMode::Lockstep => rt::LOCKSTEP_YIELD_NS,
+                ClockMode::Realtime => 0,
+            },
             inbox: Some(services.controller_inbox()?),
             torque,
             torque_event,
@@ -133,7 +140,7 @@ impl ControllerLoop {
             .take()
             .ok_or("the controller loop runs once")?;
         self.alloc_base = alloc::count();
-        let outcome = transport::serve(&waker, &encoder, &watch, |m, recv_ns| {
+        let outcome = transport::serve(&waker, &encoder, &watch, self.yield_ns, |m, recv_ns| {
             self.handle(m, recv_ns)
         });
         alloc::disarm();

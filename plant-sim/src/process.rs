@@ -92,6 +92,7 @@ impl PlantLoop {
                 // Realtime: after τ(k) came, off the round trip. Lockstep:
                 // the sidecar drains each POLL instead.
                 cfg.timing.mode == ClockMode::Realtime,
+                rrr_common::sidecar::poll(cfg.timing.mode),
             )?,
             controller_watch: PeerWatch::start(&services.names, "controller", &cfg.rt.plant)?,
             services,
@@ -331,13 +332,25 @@ impl PlantLoop {
     }
 
     /// Wait for τ(k) until `deadline_ns` (realtime), or for as long as it
-    /// takes (lockstep: None). Whether it came in time the gate judges.
+    /// takes (lockstep: None, yielding the core to the controller first).
+    /// Whether it came in time the gate judges.
     #[inline]
     fn await_command(
         &mut self,
         k: u64,
         deadline_ns: Option<u64>,
     ) -> Result<Option<(TorqueMsg, gate::Arrival)>, Outcome> {
+        if deadline_ns.is_none() {
+            let torque = &self.ports.torque;
+            let ready = || torque.has_samples().unwrap_or(false);
+            // As the controller's serve: the event stays pending, and the
+            // controller's notifies cost no syscall while it does.
+            if rt::yield_until(now_ns() + rt::LOCKSTEP_YIELD_NS, ready) {
+                if let Some(found) = self.take_command(k) {
+                    return Ok(Some(found));
+                }
+            }
+        }
         loop {
             let _ = self.ports.torque_event.try_wait(|_| {});
             if let Some(found) = self.take_command(k) {

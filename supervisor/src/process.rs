@@ -21,8 +21,8 @@ use crate::{Latency, Monitor};
 
 pub const PROGRAM: &str = "rrr-supervisor";
 
-/// The loop's period: it wakes on absolute deadlines.
-const PERIOD_NS: u64 = 1_000_000;
+/// The longest we oversleep before we stop catching up, in periods.
+const CATCH_UP_PERIODS: u64 = 100;
 /// A plant silent this long is looked up in iceoryx2's node list.
 const SILENCE_NS: u64 = 20_000_000;
 /// After end-of-run, wait this long for the controller's last telemetry.
@@ -55,6 +55,8 @@ pub struct SupervisorLoop {
     ctrl_sub: Sub<ControllerTelemetry>,
     heartbeat: Pub<SupervisorMsg>,
     peer_timeout: f64,
+    /// The loop wakes on absolute deadlines this far apart.
+    period_ns: u64,
     controller_silence_ns: u64,
     pub mon: Monitor,
     recorder: Option<Recorder>,
@@ -106,6 +108,8 @@ impl SupervisorLoop {
             ctrl_sub,
             heartbeat,
             peer_timeout: cfg.timing.peer_timeout,
+            // As the peers' sidecars poll: the ack's round trip is three of them.
+            period_ns: rrr_common::sidecar::poll(cfg.timing.mode).as_nanos() as u64,
             controller_silence_ns: (cfg.safety.controller_silence * 1e9) as u64,
             mon: Monitor::new(cfg),
             recorder: None,
@@ -185,12 +189,12 @@ impl SupervisorLoop {
         let mut end_seen_ns = None;
         let mut next = start;
         loop {
-            next += PERIOD_NS;
+            next += self.period_ns;
             if !sleep_until_ns(next) || terminated() {
                 return End::Terminated;
             }
             let now = now_ns();
-            if now > next + 100 * PERIOD_NS {
+            if now > next + CATCH_UP_PERIODS * self.period_ns {
                 next = now; // we were stopped: do not try to catch up
             }
             self.drain(now);
@@ -292,7 +296,7 @@ impl SupervisorLoop {
     pub fn finish(&mut self, end: End) -> Report {
         self.drain(now_ns());
         while self.writer_behind() {
-            sleep_until_ns(now_ns() + PERIOD_NS);
+            sleep_until_ns(now_ns() + self.period_ns);
             self.drain(now_ns());
         }
         self.mon.settle(true);

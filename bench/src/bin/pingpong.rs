@@ -312,7 +312,7 @@ fn pong(o: &Opts) -> Result<(), String> {
     let mut armed = false;
     let mut alloc_base = alloc::count();
     // The controller's loop, minus the control law and the telemetry.
-    let served = transport::serve(&waker, &ports.encoder, &ping_watch, |m, recv_ns| {
+    let served = transport::serve(&waker, &ports.encoder, &ping_watch, 0, |m, recv_ns| {
         if m.k < expected {
             stale += 1;
             return;
