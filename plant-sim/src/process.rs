@@ -90,7 +90,7 @@ impl PlantLoop {
                 cfg.services.telemetry_buffer,
                 &cfg.rt.plant,
                 // Realtime: after τ(k) came, off the round trip. Lockstep:
-                // the sidecar drains each POLL instead.
+                // the sidecar drains at each of its polls instead.
                 cfg.timing.mode == ClockMode::Realtime,
                 rrr_common::sidecar::poll(cfg.timing.mode),
             )?,
