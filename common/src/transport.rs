@@ -406,13 +406,15 @@ pub enum Served {
 /// silent peer whose node `peer` finds gone. After each [`WATCHDOG`] of
 /// silence it asks `peer` and reads the answer at the next. With a
 /// `yield_ns` budget (lockstep) it first yields the core to the plant for
-/// up to that long ([`crate::rt::yield_until`]) and sleeps only past it.
+/// up to that long ([`crate::rt::yield_until`]) and sleeps only past it;
+/// `sleeps` counts the sleeps.
 #[inline]
 pub fn serve(
     waker: &Waker,
     encoder: &Sub<EncoderMsg>,
     peer: &crate::watch::PeerWatch,
     yield_ns: u64,
+    sleeps: &mut u64,
     mut f: impl FnMut(&EncoderMsg, u64),
 ) -> Served {
     use crate::msg::{FLAG_ABORTED, FLAG_END_OF_RUN};
@@ -424,6 +426,7 @@ pub fn serve(
         // is, iceoryx2 makes the plant's notify a no-op, so neither side
         // pays a socket syscall per sample. The next sleep drains it.
         if yield_ns == 0 || !yield_until(now_ns() + yield_ns, ready) {
+            *sleeps += 1;
             waker.wait();
         }
         if terminated() {

@@ -9,6 +9,7 @@ use clap::Subcommand;
 use rrr_common::cli::{
     conclude, parse_command, start_process, CmdResult, ConfigArgs, Failure, OrFail, Overrides,
 };
+use rrr_common::config::ClockMode;
 use rrr_common::rt;
 use rrr_controller::process::{ControllerLoop, Outcome};
 use rrr_controller::{calibrate_cli, gains, laws};
@@ -68,6 +69,12 @@ fn run(overrides: Overrides) -> CmdResult {
         s.stale,
         lp.loop_allocations()
     );
+    if cfg.timing.mode == ClockMode::Lockstep {
+        eprintln!(
+            "{PROGRAM}: lockstep: slept on the plant's event {} times",
+            s.sleeps
+        );
+    }
     if let Some(k) = s.supervisor_lost_k {
         eprintln!(
             "{PROGRAM}: supervisor lost at k = {k} (no heartbeat for {} s): {}",

@@ -29,6 +29,9 @@ pub struct Stats {
     pub last_k: Option<u64>,
     /// k at which the supervisor's heartbeat was found lost.
     pub supervisor_lost_k: Option<u64>,
+    /// Times the loop slept on the plant's event (lockstep: its yield
+    /// budget ran out; realtime: every sample).
+    pub sleeps: u64,
 }
 
 pub struct ControllerLoop {
@@ -140,9 +143,16 @@ impl ControllerLoop {
             .take()
             .ok_or("the controller loop runs once")?;
         self.alloc_base = alloc::count();
-        let outcome = transport::serve(&waker, &encoder, &watch, self.yield_ns, |m, recv_ns| {
-            self.handle(m, recv_ns)
-        });
+        let mut sleeps = 0;
+        let outcome = transport::serve(
+            &waker,
+            &encoder,
+            &watch,
+            self.yield_ns,
+            &mut sleeps,
+            |m, recv_ns| self.handle(m, recv_ns),
+        );
+        self.stats.sleeps = sleeps;
         alloc::disarm();
         self.sidecar.finish();
         Ok(outcome)

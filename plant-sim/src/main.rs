@@ -12,6 +12,7 @@ use rrr_common::cli::{
     conclude, parse_command, parse_vec3, start_process, CmdResult, ConfigArgs, Failure, OrFail,
     Overrides,
 };
+use rrr_common::config::ClockMode;
 use rrr_common::{rt, Robot};
 use rrr_plant_sim::process::{self, Outcome, PlantLoop};
 use serde_json::json;
@@ -100,6 +101,12 @@ fn run(overrides: Overrides) -> CmdResult {
         lp.loop_allocations(),
         s.max_lateness_ns / 1000
     );
+    if cfg.timing.mode == ClockMode::Lockstep {
+        eprintln!(
+            "{PROGRAM}: lockstep: slept for τ on {} samples, waited for the supervisor's credit on {}",
+            s.command_sleeps, s.supervisor_waits
+        );
+    }
     if s.dropped_samples + s.commands.dropped_commands + s.commands.rejected_commands > 0 {
         eprintln!(
             "{PROGRAM}: faults: {} samples dropped, {} commands dropped, {} commands rejected",

@@ -35,6 +35,8 @@ pub enum Outcome {
 pub struct Stats {
     pub ticks: u64,
     pub max_lateness_ns: i64,
+    /// Lockstep samples whose τ did not come within the yield budget.
+    pub command_sleeps: u64,
     pub supervisor_waits: u64,
     pub dropped_samples: u64,
     pub unsupervised_ticks: u64,
@@ -350,6 +352,7 @@ impl PlantLoop {
                     return Ok(Some(found));
                 }
             }
+            self.stats.command_sleeps += 1;
         }
         loop {
             let _ = self.ports.torque_event.try_wait(|_| {});

@@ -312,34 +312,41 @@ fn pong(o: &Opts) -> Result<(), String> {
     let mut armed = false;
     let mut alloc_base = alloc::count();
     // The controller's loop, minus the control law and the telemetry.
-    let served = transport::serve(&waker, &ports.encoder, &ping_watch, 0, |m, recv_ns| {
-        if m.k < expected {
-            stale += 1;
-            return;
-        }
-        // On a shared core it keeps the ping off the CPU, as a stalled
-        // controller keeps the plant.
-        rt::spin_until(recv_ns + o.pong_stall_ns);
-        let send_ns = now_ns();
-        transport::send(
-            &ports.torque,
-            TorqueMsg {
-                k: m.k,
-                recv_ns,
-                send_ns,
-                sample_publish_ns: m.publish_ns,
-                ..Default::default()
-            },
-        );
-        let _ = ports.torque_event.notify();
-        expected = m.k + 1;
-        answered += 1;
-        if !armed {
-            armed = true;
-            alloc::arm();
-            alloc_base = alloc::count();
-        }
-    });
+    let served = transport::serve(
+        &waker,
+        &ports.encoder,
+        &ping_watch,
+        0,
+        &mut 0,
+        |m, recv_ns| {
+            if m.k < expected {
+                stale += 1;
+                return;
+            }
+            // On a shared core it keeps the ping off the CPU, as a stalled
+            // controller keeps the plant.
+            rt::spin_until(recv_ns + o.pong_stall_ns);
+            let send_ns = now_ns();
+            transport::send(
+                &ports.torque,
+                TorqueMsg {
+                    k: m.k,
+                    recv_ns,
+                    send_ns,
+                    sample_publish_ns: m.publish_ns,
+                    ..Default::default()
+                },
+            );
+            let _ = ports.torque_event.notify();
+            expected = m.k + 1;
+            answered += 1;
+            if !armed {
+                armed = true;
+                alloc::arm();
+                alloc_base = alloc::count();
+            }
+        },
+    );
     if served == Served::PeerLost {
         alloc::disarm();
         return Err(format!("the ping process is gone after {answered} answers"));
