@@ -211,6 +211,34 @@ pub fn rival_processes() -> u64 {
         .count() as u64
 }
 
+/// The machine's CPU time so far, all CPUs, in clock ticks: (total,
+/// steal), from the first line of /proc/stat. None where it cannot be read.
+pub fn cpu_ticks() -> Option<(u64, u64)> {
+    cpu_ticks_of(&proc_text("/proc/stat")?)
+}
+
+/// (total, steal) of a /proc/stat text: the `cpu` line's fields are user,
+/// nice, system, idle, iowait, irq, softirq, steal, guest, guest_nice, and
+/// guest time is already counted in user.
+fn cpu_ticks_of(stat: &str) -> Option<(u64, u64)> {
+    let line = stat.lines().find(|l| l.starts_with("cpu "))?;
+    let f: Vec<u64> = line
+        .split_whitespace()
+        .skip(1)
+        .take(8)
+        .map(|x| x.parse().ok())
+        .collect::<Option<_>>()?;
+    (f.len() == 8).then(|| (f.iter().sum(), f[7]))
+}
+
+/// The share of CPU time the hypervisor stole between two [`cpu_ticks`]
+/// readings, in percent (`vmstat`'s `st`).
+pub fn steal_pct(before: Option<(u64, u64)>, after: Option<(u64, u64)>) -> Option<f64> {
+    let ((t0, s0), (t1, s1)) = (before?, after?);
+    let total = t1.checked_sub(t0).filter(|t| *t > 0)?;
+    Some(((s1.saturating_sub(s0)) as f64 / total as f64 * 1000.0).round() / 10.0)
+}
+
 fn proc_text(path: &str) -> Option<String> {
     std::fs::read_to_string(path)
         .ok()
@@ -253,6 +281,19 @@ pub fn machine(fifo_permitted: bool, rivals: u64) -> Machine {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn steal_is_the_share_of_stolen_ticks_between_two_readings() {
+        let a = cpu_ticks_of("cpu  100 0 50 800 0 0 0 50 0 0\ncpu0 1 2 3 4 5 6 7 8 9 10\n");
+        let b = cpu_ticks_of("cpu  200 0 100 1500 0 0 0 200 30 0\n");
+        assert_eq!(a, Some((1000, 50)));
+        assert_eq!(b, Some((2000, 200)));
+        assert_eq!(steal_pct(a, b), Some(15.0));
+        assert_eq!(steal_pct(b, a), None, "time does not run back");
+        assert_eq!(steal_pct(a, a), None, "no time passed");
+        assert_eq!(cpu_ticks_of("cpu  1 2 3\n"), None, "a short line");
+        assert!(cpu_ticks().is_some(), "this machine's /proc/stat");
+    }
 
     #[test]
     fn all_runs_eleven_variants_and_skips_busy_poll_on_a_shared_core() {

@@ -75,6 +75,10 @@ pub struct RoundResult {
     /// Which side ran first: rounds alternate, so that a drift of the
     /// machine favours neither.
     pub trio_first: bool,
+    /// The hypervisor's steal over the round, both sides, in percent of
+    /// all CPU time (`vmstat`'s `st`); None where /proc/stat was unreadable.
+    #[serde(default)]
+    pub steal_pct: Option<f64>,
     pub baseline: Baseline,
     /// None: the trio left no report.
     pub trio: Option<TrioResult>,
@@ -312,6 +316,7 @@ pub struct VariantRun {
     pub variant: Variant,
     pub round: u32,
     pub trio_first: bool,
+    pub steal_pct: Option<f64>,
     /// (process, exit code) for every process the round ran.
     pub exit_codes: Vec<(String, i32)>,
     pub ping: Option<PingResult>,
@@ -385,6 +390,7 @@ impl RoundResult {
         Self {
             round: run.round,
             trio_first: run.trio_first,
+            steal_pct: run.steal_pct,
             baseline,
             trio,
             ratios,
@@ -548,8 +554,8 @@ impl BenchReport {
                 "cross-core"
             };
             let _ = writeln!(md, "## {}, {cores}, {}\n", v.wake, v.load);
-            md.push_str("| round | RTT p50 | RTT p99 | RTT max | tick late p99 | tick late max | misses ping-pong / trio |\n");
-            md.push_str("|---|---|---|---|---|---|---|\n");
+            md.push_str("| round | steal | RTT p50 | RTT p99 | RTT max | tick late p99 | tick late max | misses ping-pong / trio |\n");
+            md.push_str("|---|---|---|---|---|---|---|---|\n");
             for r in &res.rounds {
                 let (pp, tm, t) = (
                     r.baseline.pingpong.as_ref(),
@@ -563,9 +569,10 @@ impl BenchReport {
                 );
                 let _ = writeln!(
                     md,
-                    "| {}{} | {} | {} | {} | {} | {} | {} / {} |",
+                    "| {}{} | {} | {} | {} | {} | {} | {} | {} / {} |",
                     r.round,
                     if r.trio_first { " (trio first)" } else { "" },
+                    r.steal_pct.map_or("–".into(), |x| format!("{x:.1} %")),
                     cell(pp_rtt, t_rtt, |p| p.p50, r.ratios.rtt_p50),
                     cell(pp_rtt, t_rtt, |p| p.p99, r.ratios.rtt_p99),
                     cell(pp_rtt, t_rtt, |p| p.max, None),
@@ -578,7 +585,7 @@ impl BenchReport {
             let sum = &res.summary;
             let _ = writeln!(
                 md,
-                "| **median (range)** | {} | {} | | {} | {} / {} / {} | {} / {} |\n",
+                "| **median (range)** | | {} | {} | | {} | {} / {} / {} | {} / {} |\n",
                 spread(&sum.rtt_p50),
                 spread(&sum.rtt_p99),
                 spread(&sum.tick_lateness_p99),
@@ -712,6 +719,7 @@ mod tests {
             variant: variant(name),
             round,
             trio_first: round.is_multiple_of(2),
+            steal_pct: Some(1.5),
             exit_codes: vec![("ping".into(), 0), ("plant".into(), 0)],
             ping: Some(PingResult {
                 measured: PingBaseline {
@@ -802,13 +810,13 @@ mod tests {
         let back: BenchReport = serde_json::from_str(&doc.to_json()).unwrap();
         assert_eq!(back, doc);
         let md = doc.markdown();
-        assert!(md.contains("| 1 | 10.0 → 30.0 (3.00×) |"), "{md}");
+        assert!(md.contains("| 1 | 1.5 % | 10.0 → 30.0 (3.00×) |"), "{md}");
         assert!(
-            md.contains("| 2 (trio first) | 10.0 → 11.0 (1.10×) |"),
+            md.contains("| 2 (trio first) | 1.5 % | 10.0 → 11.0 (1.10×) |"),
             "{md}"
         );
         assert!(
-            md.contains("| **median (range)** | 1.20× (1.10–3.00) |"),
+            md.contains("| **median (range)** | | 1.20× (1.10–3.00) |"),
             "{md}"
         );
         assert!(md.contains("**b round 1 failed**"), "{md}");

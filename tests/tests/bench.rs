@@ -117,6 +117,11 @@ fn the_script_runs_end_to_end_and_bench_json_has_every_field() {
             "round {n} trio.{v} in bench.json"
         );
         assert_eq!(trio.samples, 4501);
+        assert!(
+            round.steal_pct.is_some_and(|x| (0.0..=100.0).contains(&x)),
+            "round {n} steal_pct = {:?}",
+            round.steal_pct
+        );
         let r = &round.ratios;
         for (k, x) in [
             ("rtt_p50", r.rtt_p50),
@@ -153,7 +158,7 @@ fn the_script_runs_end_to_end_and_bench_json_has_every_field() {
     let md = std::fs::read_to_string(out.join("bench.md")).expect("bench.md");
     for want in [
         "## waitset, same core, idle",
-        "| round | RTT p50 |",
+        "| round | steal | RTT p50 |",
         "| 2 (trio first) |",
         "| **median (range)** |",
         "Targets, judged on the medians",

@@ -235,6 +235,7 @@ fn run_round(plan: &Plan, spec: &Spec, round: u32) -> Result<VariantRun, Failure
         n: round,
     };
     let mut codes = Vec::new();
+    let ticks = latency::cpu_ticks();
     for trio in [first, !first] {
         match trio {
             true => codes.extend(sides.trio(&tdir)?),
@@ -244,11 +245,13 @@ fn run_round(plan: &Plan, spec: &Spec, round: u32) -> Result<VariantRun, Failure
             return Err(Failure::runtime(format!("stopped by {sig}")));
         }
     }
+    let steal_pct = latency::steal_pct(ticks, latency::cpu_ticks());
     drop(hogs);
     Ok(VariantRun {
         variant: spec.variant(),
         round,
         trio_first: first,
+        steal_pct,
         exit_codes: codes,
         ping: read_json(&bdir.join("pingpong.json")),
         timer: read_json(&bdir.join("timer.json")),
