@@ -25,8 +25,11 @@ fn timespec(ns: u64) -> libc::timespec {
     }
 }
 
-/// This process's CPU time (user + system, every thread) \[s\] and peak
-/// resident set \[KiB\], from `getrusage(RUSAGE_SELF)`.
+/// This process's CPU time (user + system, every thread) \[s\], from
+/// `getrusage(RUSAGE_SELF)`, and peak resident set \[KiB\], from
+/// /proc/self/status's VmHWM. Not `ru_maxrss`: Linux carries that over
+/// execve from the forked parent's memory, so a supervisor spawned by a
+/// 128 MB test process reported 128 MB.
 pub fn self_usage() -> (f64, u64) {
     // SAFETY: rusage is plain integers, for which zero is valid.
     let mut u: libc::rusage = unsafe { std::mem::zeroed() };
@@ -35,7 +38,17 @@ pub fn self_usage() -> (f64, u64) {
         return (0.0, 0);
     }
     let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    (s(u.ru_utime) + s(u.ru_stime), u.ru_maxrss.max(0) as u64)
+    let hwm = std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|st| vm_hwm_kib(&st))
+        .unwrap_or(u.ru_maxrss.max(0) as u64);
+    (s(u.ru_utime) + s(u.ru_stime), hwm)
+}
+
+/// VmHWM of a /proc/<pid>/status text \[KiB\].
+fn vm_hwm_kib(status: &str) -> Option<u64> {
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 /// Sleep until the absolute CLOCK_MONOTONIC time `deadline_ns`
@@ -365,4 +378,18 @@ fn prefault_stack() {
         unsafe { std::ptr::write_volatile(&mut buf[i], 1) };
     }
     std::hint::black_box(&buf);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn peak_rss_is_this_processs_vm_hwm() {
+        let st = "Name:\trrr\nVmPeak:\t  200000 kB\nVmHWM:\t   12544 kB\nVmRSS:\t   12000 kB\n";
+        assert_eq!(vm_hwm_kib(st), Some(12544));
+        assert_eq!(vm_hwm_kib("Name:\trrr\n"), None);
+        let (_, hwm) = self_usage();
+        assert!(hwm > 0, "this process has a resident set");
+    }
 }

@@ -410,8 +410,18 @@ impl PlantLoop {
         let mut waited = false;
         let since = now_ns();
         while (k as i64 - self.sidecar.supervisor().ack_k()) as u64 > limit {
+            // Silence alone ends the wait, after 0.5 s, not the realtime
+            // rule's 100 ms: a supervisor starved that long on a busy host
+            // let the plant run ahead and lose telemetry (398 samples in a
+            // loaded full suite). A port gone ends it at once.
             let heard = self.sidecar.supervisor().heard_ns().max(since);
-            if now_ns() - heard > 500_000_000 || !self.supervisor_connected() {
+            let port = self
+                .services
+                .telemetry_plant
+                .dynamic_config()
+                .number_of_subscribers()
+                > 0;
+            if now_ns() - heard > 500_000_000 || !port {
                 break;
             }
             if terminated() {
