@@ -121,12 +121,16 @@ impl PlantLoop {
     /// SIGKILLed supervisor leaves its port behind until someone cleans up.
     fn supervisor_connected(&self) -> bool {
         let heard = self.sidecar.supervisor().heard_ns();
+        self.supervisor_port() && (heard == 0 || now_ns().saturating_sub(heard) < 100_000_000)
+    }
+
+    /// A supervisor's subscriber is on our telemetry.
+    fn supervisor_port(&self) -> bool {
         self.services
             .telemetry_plant
             .dynamic_config()
             .number_of_subscribers()
             > 0
-            && (heard == 0 || now_ns().saturating_sub(heard) < 100_000_000)
     }
 
     /// Wait for the controller (required) and the supervisor (optional).
@@ -415,13 +419,7 @@ impl PlantLoop {
             // let the plant run ahead and lose telemetry (398 samples in a
             // loaded full suite). A port gone ends it at once.
             let heard = self.sidecar.supervisor().heard_ns().max(since);
-            let port = self
-                .services
-                .telemetry_plant
-                .dynamic_config()
-                .number_of_subscribers()
-                > 0;
-            if now_ns() - heard > 500_000_000 || !port {
+            if now_ns() - heard > 500_000_000 || !self.supervisor_port() {
                 break;
             }
             if terminated() {
