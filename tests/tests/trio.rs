@@ -178,7 +178,12 @@ fn the_loop_runs_without_a_supervisor_and_one_can_join_late() {
     // The supervisor counts only the misses it saw; the plant counts all.
     let plant_missed_none = res[0].2.contains(" samples (realtime), 0 deadline misses,");
     let r = report(&dir);
-    assert!(r.faults.safe_stop.is_none(), "{:?}", r.faults);
+    // A host that stalls the loop for `safety.watchdog_misses` samples makes
+    // the plant brake and the supervisor stop on S^rs, rightly (CI once did,
+    // 2.1 s after the join): only a run without misses must not stop.
+    if plant_missed_none {
+        assert!(r.faults.safe_stop.is_none(), "{:?}", r.faults);
+    }
     let n = default_config().samples();
     let got = r.run.samples;
     assert!(
