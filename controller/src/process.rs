@@ -67,15 +67,16 @@ impl ControllerLoop {
         // The sidecar's segments exist before a realtime run's mlockall,
         // so it populates them.
         let controller = Controller::new(cfg)?;
+        let off = cfg.rt.controller_threads_off(cfg.timing.mode);
         let sidecar = Sidecar::start(
             &services.names,
             "controller",
             cfg.services.telemetry_buffer,
-            &cfg.rt.controller,
+            off,
             false,
             rrr_common::sidecar::poll(cfg.timing.mode),
         )?;
-        let plant_watch = PeerWatch::start(&services.names, "plant", &cfg.rt.controller)?;
+        let plant_watch = PeerWatch::start(&services.names, "plant", off)?;
         Ok(Self {
             controller,
             plant_watch: Some(plant_watch),

@@ -362,10 +362,21 @@ impl Plant {
 
     /// y(k) of eq. (10): the position of sample k − p (q0 before the start).
     pub fn output(&self) -> EncoderSample {
-        let j = self.k.saturating_sub(self.delay as u64);
+        self.sample_of(self.k)
+    }
+
+    /// y(k + 1) before step k is integrated, when p ≥ 1: eq. (10) reads
+    /// q(k + 1 − p), already in the delay line, so τ(k) cannot change it.
+    /// The pipelined lockstep publishes it while it integrates. None for p = 0.
+    pub fn output_ahead(&self) -> Option<EncoderSample> {
+        (self.delay >= 1).then(|| self.sample_of(self.k + 1))
+    }
+
+    fn sample_of(&self, k: u64) -> EncoderSample {
+        let j = k.saturating_sub(self.delay as u64);
         let m = self.history[(j % HISTORY as u64) as usize];
         EncoderSample {
-            k: self.k,
+            k,
             y: m.y,
             counts: m.counts,
             resolution: self.resolution,
@@ -492,6 +503,32 @@ impl Plant {
 mod tests {
     use super::*;
     use rrr_common::config::{Axis, PassiveJointConfig};
+
+    /// What the pipelined lockstep publishes before step k is what the
+    /// plant reads after it, bit for bit, for every delay but 0, and across
+    /// a delay that changes mid-run; with noise on, so the encoder draws too.
+    #[test]
+    fn the_sample_ahead_is_the_next_sample_for_p_at_least_1() {
+        for p in 0..4 {
+            let mut cfg = rrr_common::Config::paper();
+            cfg.plant.delay_samples = p;
+            cfg.plant.encoder.noise_std = 1e-5;
+            let mut plant = Plant::new(&cfg);
+            for k in 0..300u64 {
+                if k == 150 {
+                    plant.set_delay(p + 1);
+                }
+                let ahead = plant.output_ahead();
+                let tau = [40.0 * (k as f64 * 0.05).sin(), 20.0, -5.0];
+                plant.step(&tau);
+                let next = plant.output();
+                match ahead {
+                    Some(a) => assert_eq!((a.k, a.y, a.counts), (next.k, next.y, next.counts)),
+                    None => assert_eq!(plant.delay(), 0, "k = {k}"),
+                }
+            }
+        }
+    }
 
     /// The flexible default plus a lumped compliance in links 1 and 2, with
     /// every loss and disturbance off.

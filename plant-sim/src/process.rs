@@ -18,7 +18,7 @@ use rrr_common::watch::PeerWatch;
 use rrr_common::{alloc, Reference};
 
 use crate::gate::{self, CommandGate, Verdict};
-use crate::Plant;
+use crate::{EncoderSample, Plant};
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -68,6 +68,16 @@ pub struct PlantLoop {
     paired: Option<iceoryx2::identifiers::UniquePublisherId>,
     /// The supervisor's safe stop went out with a y(k) (latched).
     stop_passed: bool,
+    /// y(k+1), published ahead by the pipelined lockstep.
+    ahead: Option<Sent>,
+}
+
+/// A sample as the loop published it (or, by the fault plan, dropped it).
+#[derive(Clone, Copy, Debug)]
+struct Sent {
+    y: EncoderSample,
+    publish_ns: u64,
+    dropped: bool,
 }
 
 impl PlantLoop {
@@ -104,6 +114,7 @@ impl PlantLoop {
             sidecar_stats: SidecarStats::default(),
             paired: None,
             stop_passed: false,
+            ahead: None,
         })
     }
 
@@ -220,7 +231,8 @@ impl PlantLoop {
     }
 
     /// Tick k: publish y(k), wait for τ(k) until the command deadline,
-    /// integrate [k, k+1], report.
+    /// integrate [k, k+1], report. Pipelined in lockstep: y(k+1) goes out
+    /// before [k, k+1] is integrated ([`Self::publish_ahead`]).
     #[inline]
     fn tick(&mut self, k: u64, ideal_ns: u64) -> Result<(), Outcome> {
         let lateness = if self.mode == ClockMode::Realtime {
@@ -234,13 +246,17 @@ impl PlantLoop {
         if terminated() {
             return Err(Outcome::Terminated);
         }
-        if let Some(p) = self.faults.delay_change(k) {
-            self.plant.set_delay(p);
-        }
-        let drop_sample = self.faults.drop_sample(k);
-
-        let y = self.plant.output();
-        let publish_ns = now_ns();
+        let sent = match self.ahead.take() {
+            Some(a) if a.y.k == k => a,
+            _ => {
+                if let Some(p) = self.faults.delay_change(k) {
+                    self.plant.set_delay(p);
+                }
+                let y = self.plant.output();
+                self.publish(y, ideal_ns)
+            }
+        };
+        let (y, publish_ns, drop_sample) = (sent.y, sent.publish_ns, sent.dropped);
         let mut flags = 0;
         let (cmd, deadline_ns) = if drop_sample {
             // Not published: the controller never sees y(k), so no τ(k) comes.
@@ -248,21 +264,6 @@ impl PlantLoop {
             flags |= FLAG_SAMPLE_DROPPED;
             (None, None)
         } else {
-            let stop = self.pass_on_stop(k);
-            transport::send(
-                &self.ports.encoder,
-                EncoderMsg {
-                    k,
-                    tick_ns: ideal_ns,
-                    publish_ns,
-                    y: y.y,
-                    counts: y.counts,
-                    resolution: y.resolution,
-                    flags: stop,
-                    _pad: 0,
-                },
-            );
-            let _ = self.ports.encoder_event.notify();
             let deadline_ns = (self.mode == ClockMode::Realtime)
                 .then(|| self.gate.deadline_ns(ideal_ns, publish_ns));
             (self.await_command(k, deadline_ns)?, deadline_ns)
@@ -278,11 +279,19 @@ impl PlantLoop {
         });
         flags |= gated.flags;
         let tau = gated.tau;
+        let supervised = self.supervisor_connected();
+        if self.mode == ClockMode::Lockstep {
+            if supervised {
+                self.await_supervisor_credit(k)?;
+            }
+            if k + 1 < self.samples {
+                self.ahead = self.publish_ahead(k + 1, ideal_ns + self.ts_ns);
+            }
+        }
         let applied = self.plant.step(&tau);
         if applied.saturated.iter().any(|s| *s) {
             flags |= FLAG_SATURATED;
         }
-        let supervised = self.supervisor_connected();
         if !supervised {
             flags |= FLAG_NO_SUPERVISOR;
             self.stats.unsupervised_ticks += 1;
@@ -314,10 +323,51 @@ impl PlantLoop {
         });
         self.stats.ticks = k + 1;
         self.stats.max_lateness_ns = self.stats.max_lateness_ns.max(lateness);
-        if self.mode == ClockMode::Lockstep && supervised {
-            self.await_supervisor_credit(k)?;
-        }
         Ok(())
+    }
+
+    /// Publish y(k) (`y.k`) with its tick and the stop flag, unless the
+    /// fault plan drops it.
+    #[inline]
+    fn publish(&mut self, y: EncoderSample, ideal_ns: u64) -> Sent {
+        let dropped = self.faults.drop_sample(y.k);
+        let publish_ns = now_ns();
+        if !dropped {
+            let stop = self.pass_on_stop(y.k);
+            transport::send(
+                &self.ports.encoder,
+                EncoderMsg {
+                    k: y.k,
+                    tick_ns: ideal_ns,
+                    publish_ns,
+                    y: y.y,
+                    counts: y.counts,
+                    resolution: y.resolution,
+                    flags: stop,
+                    _pad: 0,
+                },
+            );
+            let _ = self.ports.encoder_event.notify();
+        }
+        Sent {
+            y,
+            publish_ns,
+            dropped,
+        }
+    }
+
+    /// The pipelined lockstep (issue 31): y(k+1) = quantize(q(k+1−p))
+    /// (eq. 10) does not depend on τ(k) when p ≥ 1, so it goes out as soon
+    /// as τ(k) is taken, and the controller computes τ(k+1) on its own core
+    /// while the plant integrates [k, k+1]. The delay fault of k+1 applies
+    /// first, as at tick k+1. None for p = 0: tick k+1 publishes in order.
+    #[inline]
+    fn publish_ahead(&mut self, k: u64, ideal_ns: u64) -> Option<Sent> {
+        if let Some(p) = self.faults.delay_change(k) {
+            self.plant.set_delay(p);
+        }
+        let y = self.plant.output_ahead()?;
+        Some(self.publish(y, ideal_ns))
     }
 
     /// Drain the torque subscriber: τ(k), stamped on arrival, once it is
@@ -387,10 +437,11 @@ impl PlantLoop {
     }
 
     /// [`FLAG_SAFE_STOP`] once the supervisor commanded a safe stop. In
-    /// realtime at once. In lockstep at exactly `stop_k + credit + 1`: the
-    /// plant at k never runs ahead of an acknowledgement of
-    /// k − 1 − credit, and an ack of `stop_k` carries the stop, so every
-    /// run stops at the same k whatever the processes' timing.
+    /// realtime at once. In lockstep at exactly `stop_k + credit + 1`: y(k)
+    /// never goes out before an acknowledgement of k − 1 − credit (the
+    /// credit wait of tick k − 1 comes first), and an ack of `stop_k`
+    /// carries the stop, so every run stops at the same k whatever the
+    /// processes' timing.
     #[inline]
     fn pass_on_stop(&mut self, k: u64) -> u32 {
         if !self.stop_passed {
@@ -406,9 +457,10 @@ impl PlantLoop {
         }
     }
 
-    /// Lockstep backpressure: never run more than [`Self::credit`] samples
-    /// ahead of what the supervisor judged in both streams. A supervisor
-    /// silent for 0.5 s no longer holds the loop back.
+    /// Lockstep backpressure, once τ(k) is taken and before y(k+1) goes
+    /// out: never run more than [`Self::credit`] samples ahead of what the
+    /// supervisor judged in both streams. A supervisor silent for 0.5 s no
+    /// longer holds the loop back.
     fn await_supervisor_credit(&mut self, k: u64) -> Result<(), Outcome> {
         let limit = self.credit();
         let mut waited = false;

@@ -20,6 +20,7 @@ mod monitor;
 mod observability;
 mod paper;
 mod parallel;
+mod pipeline;
 mod plant_cli;
 mod plot;
 mod python;
