@@ -363,32 +363,6 @@ pub struct RtSection {
     pub supervisor: RtConfig,
 }
 
-impl RtSection {
-    /// Where the controller's loop runs. Realtime: `rt.controller`, beside
-    /// the plant, where a wake-up is cheapest. Lockstep: on the
-    /// supervisor's core, so that it computes τ(k+1) while the plant
-    /// integrates step k (the pipelined lockstep).
-    pub fn controller_in(&self, mode: ClockMode) -> RtConfig {
-        match mode {
-            ClockMode::Realtime => self.controller.clone(),
-            ClockMode::Lockstep => RtConfig {
-                core: self.supervisor.core,
-                ..self.controller.clone()
-            },
-        }
-    }
-
-    /// The loop the controller's own threads (sidecar, peer watch) keep
-    /// off: its own in realtime; the plant's in lockstep, whose loop is then
-    /// the critical path.
-    pub fn controller_threads_off(&self, mode: ClockMode) -> &RtConfig {
-        match mode {
-            ClockMode::Realtime => &self.controller,
-            ClockMode::Lockstep => &self.plant,
-        }
-    }
-}
-
 /// Watchdogs and the supervisor's safe-stop policy.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -162,8 +162,11 @@ pub enum Unready {
     TimedOut,
 }
 
-/// Poll `ready` every 2 ms until it holds, for at most `timeout` s;
-/// SIGINT or SIGTERM end the wait early. For set-up, never the loop.
+/// Poll `ready` every 250 µs until it holds, for at most `timeout` s;
+/// SIGINT or SIGTERM end the wait early. For set-up, never the loop: a
+/// trio's start chains several such waits (the plant's for the
+/// controller, its ready signal and the supervisor), each of which found
+/// its peer half a poll late on average.
 pub fn wait_until(timeout: f64, mut ready: impl FnMut() -> bool) -> Result<(), Unready> {
     let start = now_ns();
     while !ready() {
@@ -173,7 +176,7 @@ pub fn wait_until(timeout: f64, mut ready: impl FnMut() -> bool) -> Result<(), U
         if now_ns() - start > (timeout * 1e9) as u64 {
             return Err(Unready::TimedOut);
         }
-        std::thread::sleep(std::time::Duration::from_millis(2));
+        std::thread::sleep(std::time::Duration::from_micros(250));
     }
     Ok(())
 }

@@ -55,11 +55,7 @@ fn run(overrides: Overrides) -> CmdResult {
     laws::check(&cfg).map_err(|e| Failure::bad_input(e.to_string()))?;
     let mut lp = ControllerLoop::new(&cfg, &node).or_runtime()?;
     lp.wait_for_plant(cfg.timing.peer_timeout).or_runtime()?;
-    let _rt = rt::setup_loop(
-        PROGRAM,
-        &cfg.rt.controller_in(cfg.timing.mode),
-        cfg.timing.mode,
-    );
+    let _rt = rt::setup_loop(PROGRAM, &cfg.rt.controller, cfg.timing.mode);
     lp.announce_ready().or_runtime()?;
 
     let outcome = lp.run().or_runtime()?;

@@ -67,16 +67,15 @@ impl ControllerLoop {
         // The sidecar's segments exist before a realtime run's mlockall,
         // so it populates them.
         let controller = Controller::new(cfg)?;
-        let off = cfg.rt.controller_threads_off(cfg.timing.mode);
         let sidecar = Sidecar::start(
             &services.names,
             "controller",
             cfg.services.telemetry_buffer,
-            off,
+            &cfg.rt.controller,
             false,
             rrr_common::sidecar::poll(cfg.timing.mode),
         )?;
-        let plant_watch = PeerWatch::start(&services.names, "plant", off)?;
+        let plant_watch = PeerWatch::start(&services.names, "plant", &cfg.rt.controller)?;
         Ok(Self {
             controller,
             plant_watch: Some(plant_watch),

@@ -358,9 +358,10 @@ impl PlantLoop {
 
     /// The pipelined lockstep (issue 31): y(k+1) = quantize(q(k+1−p))
     /// (eq. 10) does not depend on τ(k) when p ≥ 1, so it goes out as soon
-    /// as τ(k) is taken, and the controller computes τ(k+1) on its own core
-    /// while the plant integrates [k, k+1]. The delay fault of k+1 applies
-    /// first, as at tick k+1. None for p = 0: tick k+1 publishes in order.
+    /// as τ(k) is taken, and a controller on a core of its own computes
+    /// τ(k+1) while the plant integrates [k, k+1]. The delay fault of k+1
+    /// applies first, as at tick k+1. None for p = 0: tick k+1 publishes in
+    /// order.
     #[inline]
     fn publish_ahead(&mut self, k: u64, ideal_ns: u64) -> Option<Sent> {
         if let Some(p) = self.faults.delay_change(k) {
