@@ -232,6 +232,19 @@ pub fn report(dir: &Path) -> Report {
     Report::read(dir).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// No safe stop, unless the plant braked first: a realtime loop that a
+/// loaded host stalls for `safety.watchdog_misses` samples brakes, rightly,
+/// and the supervisor then stops on S^rs (CI once stalled a late-join run
+/// that long). Lockstep has no deadline, so it never brakes: there this is
+/// "no safe stop".
+pub fn assert_no_safe_stop_unless_braked(r: &Report, what: &str) {
+    assert!(
+        r.faults.safe_stop.is_none() || r.faults.watchdog_brake_k.is_some(),
+        "{what}: {:?}",
+        r.faults
+    );
+}
+
 pub fn trajectory(dir: &Path) -> String {
     std::fs::read_to_string(dir.join("trajectory.csv")).unwrap()
 }
@@ -363,6 +376,17 @@ pub fn compare_until_first_miss(realtime: &str, reference: &str) -> (usize, Opti
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_safe_stop_passes_only_after_the_plants_brake() {
+        let mut r = Report::default();
+        assert_no_safe_stop_unless_braked(&r, "clean");
+        r.faults.safe_stop = Some(rrr_common::run_report::SafeStop::default());
+        let unbraked = std::panic::catch_unwind(|| assert_no_safe_stop_unless_braked(&r, "x"));
+        assert!(unbraked.is_err(), "a safe stop without a brake must fail");
+        r.faults.watchdog_brake_k = Some(3625);
+        assert_no_safe_stop_unless_braked(&r, "braked");
+    }
 
     fn sh(script: &str) -> Output {
         run_cli("sh", &["-c", script])

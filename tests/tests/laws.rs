@@ -7,8 +7,8 @@ use rrr_common::Config;
 use rrr_controller::laws::LAWS;
 use rrr_lab::{run, to_csv};
 use rrr_tests::{
-    assert_bad_input, bin, compare_until_first_miss, default_config, report, run_cli, serial,
-    trajectory, Trio,
+    assert_bad_input, assert_no_safe_stop_unless_braked, bin, compare_until_first_miss,
+    default_config, report, run_cli, serial, trajectory, Trio,
 };
 
 fn with_law(law: &str) -> Config {
@@ -45,7 +45,7 @@ fn every_law_gives_the_same_bits_in_process_in_lockstep_and_in_realtime() {
             let r = report(dir);
             assert_eq!(r.run.controller, e.name);
             assert!(r.run.complete(), "{}: {:?}", e.name, r.run);
-            assert_eq!(r.faults.safe_stop, None, "{}: {:?}", e.name, r.faults);
+            assert_no_safe_stop_unless_braked(&r, e.name);
             for (role, p) in [
                 ("plant", &r.processes.plant),
                 ("controller", &r.processes.controller),

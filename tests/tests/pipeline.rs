@@ -4,7 +4,10 @@
 //! to the first deadline miss) for `dsmc` and `pd` at p = 2, 1 and 0.
 
 use rrr_lab::{run, to_csv};
-use rrr_tests::{compare_until_first_miss, default_config, report, serial, trajectory, Trio};
+use rrr_tests::{
+    assert_no_safe_stop_unless_braked, compare_until_first_miss, default_config, report, serial,
+    trajectory, Trio,
+};
 
 const OBSERVER_P: &str = "p = 2                             # delay the observer assumes";
 
@@ -41,10 +44,13 @@ fn lockstep_gives_the_in_process_bits_at_every_delay_for_dsmc_and_pd() {
                 compared > 1 || miss == Some(0),
                 "{law}, p = {p}: {compared} rows, first miss {miss:?}"
             );
-            let r = report(&lockstep);
-            assert!(r.run.complete(), "{law}, p = {p}: {:?}", r.run);
-            assert_eq!(r.faults.safe_stop, None, "{law}, p = {p}");
-            assert_eq!(r.faults.lost_telemetry, 0, "{law}, p = {p}");
+            for dir in [&lockstep, &realtime] {
+                let r = report(dir);
+                let what = format!("{law}, p = {p}, {}", r.run.mode.name());
+                assert!(r.run.complete(), "{what}: {:?}", r.run);
+                assert_no_safe_stop_unless_braked(&r, &what);
+                assert_eq!(r.faults.lost_telemetry, 0, "{what}");
+            }
         }
     }
 }
