@@ -91,10 +91,13 @@ impl Axis {
         }
     }
 
-    fn unit(self) -> V3 {
-        let mut u = Vector3::zeros();
-        u[self.index()] = 1.0;
-        u
+    /// The plane (P, Q) this axis turns, with P × Q = the axis.
+    fn plane(self) -> (usize, usize) {
+        match self {
+            Axis::X => (1, 2),
+            Axis::Y => (2, 0),
+            Axis::Z => (0, 1),
+        }
     }
 
     /// Rotation by θ about this axis.
@@ -120,7 +123,6 @@ pub struct Frames {
 pub struct Chain {
     n: usize,
     joints: [Joint; MAX_DOF],
-    axes: [V3; MAX_DOF],
     /// Joints whose `offset` is not zero.
     shifted: [bool; MAX_DOF],
     /// Joints whose body has no mass (a passive joint's lumped inertia).
@@ -128,6 +130,13 @@ pub struct Chain {
     /// The axis of a joint whose R_i is Rot(axis, θ) alone (`fixed` = I):
     /// its products skip the structural zeros. None: R_i is dense.
     plain: [Option<Axis>; MAX_DOF],
+    /// R_iᵀ·u_i, the joint's axis in its child frame: row `axis` of
+    /// `fixed`, whatever θ (Rot(axis, θ) leaves that row as it is).
+    axis_in_child: [V3; MAX_DOF],
+    /// Body i about its own origin: J_C + m(c·c I − c cᵀ), and m·c (the
+    /// composite algorithm's terms that do not depend on θ).
+    about_origin: [Matrix3<f64>; MAX_DOF],
+    first_moment: [V3; MAX_DOF],
 }
 
 /// R·v for a rotation R about one axis, whose plane is (P, Q): the dense
@@ -193,10 +202,15 @@ impl Chain {
         all[..joints.len()].copy_from_slice(joints);
         Self {
             n: joints.len(),
-            axes: all.map(|j| j.axis.unit()),
             shifted: all.map(|j| j.offset != Vector3::zeros()),
             massless: all.map(|j| j.body.mass == 0.0 && j.body.com == Vector3::zeros()),
             plain: all.map(|j| (j.fixed == Matrix3::identity()).then_some(j.axis)),
+            axis_in_child: all.map(|j| j.fixed.row(j.axis.index()).transpose()),
+            about_origin: all.map(|j| {
+                let (b, c) = (&j.body, j.body.com);
+                b.inertia + (Matrix3::identity() * c.dot(&c) - c * c.transpose()) * b.mass
+            }),
+            first_moment: all.map(|j| j.body.com * j.body.mass),
             joints: all,
         }
     }
@@ -262,14 +276,23 @@ impl Chain {
         let mut moment = [Vector3::zeros(); MAX_DOF];
         // Forward pass, each body in its own frame. Gravity enters as an
         // upward acceleration of the base.
-        let mut w = Vector3::zeros();
-        let mut wd = Vector3::zeros();
+        let mut w = V3::zeros();
+        let mut wd = V3::zeros();
         let mut a = Vector3::new(0.0, 0.0, g);
         for i in 0..n {
-            let (p, u) = (self.joints[i].offset, self.axes[i]);
+            let (p, axis) = (self.joints[i].offset, self.joints[i].axis);
             let w_prev = w;
-            w = self.turn_back(frames, i, &(w_prev + u * qd[i]));
-            wd = self.turn_back(frames, i, &(wd + u * qdd[i] + w_prev.cross(&u) * qd[i]));
+            // ω + u·q̇ and ω̇ + u·q̈ + (ω × u)·q̇, u a unit axis: only its
+            // nonzero terms (the zero ones add nothing to the bits).
+            let mut wu = w_prev;
+            wu[axis.index()] += qd[i];
+            let mut wdu = wd;
+            wdu[axis.index()] += qdd[i];
+            let (pl, ql) = axis.plane();
+            wdu[pl] += w_prev[ql] * qd[i];
+            wdu[ql] += -w_prev[pl] * qd[i];
+            w = self.turn_back(frames, i, &wu);
+            wd = self.turn_back(frames, i, &wdu);
             a = self.turn_back(frames, i, &a);
             if self.shifted[i] {
                 a = a + wd.cross(&p) + w.cross(&w.cross(&p));
@@ -304,7 +327,7 @@ impl Chain {
             if self.shifted[i] {
                 m += p.cross(&f_child);
             }
-            tau[i] = m.dot(&self.turn_back(frames, i, &self.axes[i]));
+            tau[i] = m.dot(&self.axis_in_child[i]);
             f_next = f;
             n_next = m;
         }
@@ -329,11 +352,9 @@ impl Chain {
             if self.massless[i] {
                 inertia += b.inertia;
             } else {
-                let c = b.com;
                 m += b.mass;
-                h += c * b.mass;
-                inertia +=
-                    b.inertia + (Matrix3::identity() * c.dot(&c) - c * c.transpose()) * b.mass;
+                h += self.first_moment[i];
+                inertia += self.about_origin[i];
             }
             // Into the parent frame, about the joint's origin.
             inertia = self.similar(frames, i, &inertia);
@@ -353,10 +374,14 @@ impl Chain {
         for j in 0..n {
             // Unit acceleration of joint j at rest: the wrench it takes,
             // carried down the chain to every joint i ≤ j.
-            let u = self.axes[j];
-            let mut f = u.cross(&ch[j]);
-            let mut mo = ci[j] * u;
-            out[(j, j)] = mo.dot(&u) + self.joints[j].rotor;
+            // u × h and J·u for the unit axis u: a column and two entries.
+            let axis = self.joints[j].axis.index();
+            let (p, q) = self.joints[j].axis.plane();
+            let mut f = V3::zeros();
+            f[p] = -ch[j][q];
+            f[q] = ch[j][p];
+            let mut mo: V3 = ci[j].column(axis).into();
+            out[(j, j)] = mo[axis] + self.joints[j].rotor;
             for i in (0..j).rev() {
                 // From joint i+1's parent frame (body i's frame) into joint i's.
                 f = self.turn(frames, i, &f);
@@ -364,7 +389,7 @@ impl Chain {
                 if self.shifted[i] {
                     mo += pp[i].cross(&f);
                 }
-                out[(i, j)] = mo.dot(&self.axes[i]);
+                out[(i, j)] = mo[self.joints[i].axis.index()];
                 out[(j, i)] = out[(i, j)];
             }
         }

@@ -1,6 +1,8 @@
-//! One plant sample on the default config: saturation, RK4 over Ts with the
-//! configured sub-steps (7), the elastic chain (three passive base joints),
-//! cogging and the encoder.
+//! One plant sample on the default config: saturation, RK4 over Ts with as
+//! many sub-steps as the friction's stiffness asks (`substeps_for`), the
+//! elastic chain (three passive base joints), cogging and the encoder. At
+//! top speed it takes one sub-step; at rest, where the run spends a third of
+//! its samples and most of its time, it takes five.
 
 use std::hint::black_box;
 
@@ -22,16 +24,21 @@ fn plant_step(c: &mut Criterion) {
     );
     let g = Robot::from_config(&cfg.robot).gravity_torque(&mid.q);
     let tau = [g[0], g[1], g[2]];
-    c.bench_function(
-        &format!("plant_step_rk4_{}_substeps", cfg.plant.substeps),
-        |b| {
+    let mut bench = |name: &str, plant: &Plant, tau: [f64; 3]| {
+        c.bench_function(name, |b| {
             b.iter_batched_ref(
                 || plant.clone(),
                 |p| black_box(p.step(black_box(&tau))),
                 BatchSize::SmallInput,
             )
-        },
-    );
+        });
+    };
+    bench("plant_step_at_top_speed", &plant, tau);
+    // At rest at the start, held against gravity.
+    let rest = Plant::new(&cfg);
+    let g0 = Robot::from_config(&cfg.robot)
+        .gravity_torque(&nalgebra::Vector3::from(cfg.reference.start));
+    bench("plant_step_at_rest", &rest, [g0[0], g0[1], g0[2]]);
 }
 
 criterion_group!(benches, plant_step);
