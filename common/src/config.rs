@@ -373,6 +373,24 @@ pub struct SafetyConfig {
     pub brake_damping: [f64; 3],
     /// Controlled stop: the reference comes to rest with at most this deceleration \[rad/s²\].
     pub stop_deceleration: f64,
+    /// What follows a controlled stop that reached rest (IEC 60204-1): 1, the
+    /// plant brakes; 2, the controller holds the position.
+    pub stop_category: u8,
+    /// The plant escalates to category 0 (braking, latched) when a
+    /// controlled stop has not brought every joint to standstill this long
+    /// after its deceleration allows \[s\] ...
+    pub stop_timeout: f64,
+    /// ... when some |e_i| against the stop's reference exceeds this \[rad\] ...
+    pub stop_max_error: f64,
+    /// ... or when some |q̇_i| above `rest_speed` rises this many samples in a
+    /// row once its reference is at rest.
+    pub stop_rising_samples: u32,
+    /// The rising rule ignores a joint at most this fast \[rad/s\].
+    pub rest_speed: f64,
+    /// Standstill: every joint within this of where the stop's reference
+    /// came to rest \[rad\] (a position window, as IEC 61800-5-2's safe
+    /// operating stop monitors it).
+    pub standstill_window: f64,
     /// Supervisor policy on/off (off: it only watches and reports).
     pub supervisor_policy: bool,
     /// Controller dead or hung: no controller telemetry for this long while the plant runs \[s\].
@@ -851,6 +869,25 @@ impl Config {
         )?;
         nonneg3(&sf.brake_damping, "safety.brake_damping")?;
         positive(sf.stop_deceleration, "safety.stop_deceleration")?;
+        check(
+            matches!(sf.stop_category, 1 | 2),
+            "safety.stop_category",
+            "must be 1 (brake at rest) or 2 (hold under control)",
+        )?;
+        positive(sf.stop_timeout, "safety.stop_timeout")?;
+        positive(sf.stop_max_error, "safety.stop_max_error")?;
+        check(
+            sf.stop_rising_samples >= 1,
+            "safety.stop_rising_samples",
+            "must be >= 1",
+        )?;
+        positive(sf.rest_speed, "safety.rest_speed")?;
+        positive(sf.standstill_window, "safety.standstill_window")?;
+        check(
+            sf.standstill_window < sf.stop_max_error,
+            "safety.standstill_window",
+            "must be < safety.stop_max_error",
+        )?;
         positive(sf.controller_silence, "safety.controller_silence")?;
         check(
             sf.srs_exit_samples >= 1,

@@ -57,6 +57,16 @@ pub const FLAG_COMMAND_DROPPED: u32 = 1 << 9;
 /// `EncoderMsg::flags`: the supervisor commanded a safe stop; the plant
 /// passes it on with y(k), and the controlled stop begins at this k.
 pub const FLAG_SAFE_STOP: u32 = 1 << 10;
+/// `PlantTelemetry::flags`: the controlled stop reached rest, and the stop
+/// category of `safety.stop_category` holds (1: braking, 2: holding).
+pub const FLAG_STOP_AT_REST: u32 = 1 << 11;
+/// `PlantTelemetry::flags`: the plant escalated the controlled stop to
+/// braking (category 0), latched: not at rest in time, ...
+pub const FLAG_STOP_TIMEOUT: u32 = 1 << 12;
+/// ... some |e_i| beyond `safety.stop_max_error`, ...
+pub const FLAG_STOP_ERROR: u32 = 1 << 13;
+/// ... or some |q̇_i| rising at rest.
+pub const FLAG_STOP_RISING: u32 = 1 << 14;
 
 /// Controller mode reported in `TorqueMsg::mode`.
 pub const MODE_TRACKING: u32 = 0;
@@ -378,6 +388,10 @@ pub fn layouts() -> Layouts {
         FLAG_COMMAND_REJECTED,
         FLAG_COMMAND_DROPPED,
         FLAG_SAFE_STOP,
+        FLAG_STOP_AT_REST,
+        FLAG_STOP_TIMEOUT,
+        FLAG_STOP_ERROR,
+        FLAG_STOP_RISING,
         MODE_TRACKING,
         MODE_SAFE_STOP,
         COMMAND_RUN,
@@ -454,7 +468,7 @@ mod tests {
         assert_eq!(ctrl.fields[6].kind, "ControlSignals");
         assert_eq!(ctrl.fields[6].size, 9 * 24);
         assert_eq!(l.constants["FLAG_END_OF_RUN"], FLAG_END_OF_RUN);
-        assert_eq!(l.constants.len(), 15);
+        assert_eq!(l.constants.len(), 19);
     }
 
     #[test]

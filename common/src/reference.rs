@@ -168,6 +168,47 @@ impl Reference {
     }
 }
 
+/// The controlled stop: from the reference state at k0, every joint's speed
+/// goes to zero at a bounded deceleration, then the position is held. The
+/// controller tracks it; the plant's stop monitor (`plant-sim` `stop`)
+/// judges the stop against the same profile.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StopProfile {
+    pub k0: u64,
+    pub q0: Vector3<f64>,
+    pub qd0: Vector3<f64>,
+    pub deceleration: f64,
+}
+
+impl StopProfile {
+    /// (q_r, q̇_r, q̈_r) at t seconds after k0.
+    #[inline]
+    pub fn at(&self, t: f64) -> RefPoint {
+        let mut r = RefPoint {
+            q: self.q0,
+            qd: Vector3::zeros(),
+            qdd: Vector3::zeros(),
+        };
+        for i in 0..3 {
+            let v0 = self.qd0[i];
+            let a = -v0.signum() * self.deceleration;
+            let t_stop = v0.abs() / self.deceleration;
+            let tt = t.clamp(0.0, t_stop);
+            r.q[i] = self.q0[i] + v0 * tt + 0.5 * a * tt * tt;
+            if t < t_stop {
+                r.qd[i] = v0 + a * t;
+                r.qdd[i] = a;
+            }
+        }
+        r
+    }
+
+    /// When the last joint's reference comes to rest, after k0 \[s\].
+    pub fn duration(&self) -> f64 {
+        self.qd0.abs().max() / self.deceleration
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -292,6 +292,9 @@ pub struct FaultsReport {
     pub watchdog_brake_k: Option<u64>,
     /// First k of the controller's controlled stop.
     pub controlled_stop_k: Option<u64>,
+    /// The stop category the plant's stop monitor reached, and when.
+    #[serde(default)]
+    pub stop: Option<StopReached>,
     /// Plant and controller telemetry lost together.
     pub lost_telemetry: u64,
     pub lost_plant_telemetry: u64,
@@ -299,6 +302,46 @@ pub struct FaultsReport {
     pub unsupervised_ticks: u64,
     pub safe_stop: Option<SafeStop>,
     pub controller_detected: Option<ControllerDetected>,
+}
+
+/// Where a controlled stop ended (IEC 60204-1), as the plant judged it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StopReached {
+    /// 0: escalated to braking; 1: braking at rest; 2: holding at rest.
+    pub category: u8,
+    /// First k of that category.
+    pub k: u64,
+    pub escalation: Option<StopEscalation>,
+}
+
+/// Why the plant escalated a controlled stop to braking (category 0).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopEscalation {
+    /// Not at rest `safety.stop_timeout` after the deceleration allows.
+    Timeout,
+    /// Some |e_i| against the stop's reference above `safety.stop_max_error`.
+    Error,
+    /// Some |q̇_i| rising `safety.stop_rising_samples` in a row at rest.
+    Rising,
+}
+
+impl StopEscalation {
+    /// Its `PlantTelemetry::flags` bit.
+    pub fn flag(self) -> u32 {
+        match self {
+            Self::Timeout => crate::msg::FLAG_STOP_TIMEOUT,
+            Self::Error => crate::msg::FLAG_STOP_ERROR,
+            Self::Rising => crate::msg::FLAG_STOP_RISING,
+        }
+    }
+
+    /// The escalation a telemetry sample's flags carry, if any.
+    pub fn from_flags(flags: u32) -> Option<Self> {
+        [Self::Timeout, Self::Error, Self::Rising]
+            .into_iter()
+            .find(|e| flags & e.flag() != 0)
+    }
 }
 
 /// The supervisor's safe-stop command: the first reason, latched.

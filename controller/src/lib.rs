@@ -20,7 +20,7 @@ pub mod process;
 use nalgebra::Vector3;
 use rrr_common::config::{Config, FrictionVelocity};
 use rrr_common::msg::ControlSignals;
-use rrr_common::reference::RefPoint;
+use rrr_common::reference::{RefPoint, StopProfile};
 use rrr_common::{Reference, Robot};
 
 pub use dsmc::{equivalent_pd, Dsmc, Pd};
@@ -35,40 +35,6 @@ pub struct ControlOutput {
     /// Whether y(k) arrived (false: prediction-only observer step).
     pub measured: bool,
     pub signals: ControlSignals,
-}
-
-/// The controlled stop: from the reference state at k0, every joint's speed
-/// goes to zero at a bounded deceleration, then the position is held.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StopProfile {
-    pub k0: u64,
-    pub q0: Vector3<f64>,
-    pub qd0: Vector3<f64>,
-    pub deceleration: f64,
-}
-
-impl StopProfile {
-    /// (q_r, q̇_r, q̈_r) at t seconds after k0.
-    #[inline]
-    pub fn at(&self, t: f64) -> RefPoint {
-        let mut r = RefPoint {
-            q: self.q0,
-            qd: Vector3::zeros(),
-            qdd: Vector3::zeros(),
-        };
-        for i in 0..3 {
-            let v0 = self.qd0[i];
-            let a = -v0.signum() * self.deceleration;
-            let t_stop = v0.abs() / self.deceleration;
-            let tt = t.clamp(0.0, t_stop);
-            r.q[i] = self.q0[i] + v0 * tt + 0.5 * a * tt * tt;
-            if t < t_stop {
-                r.qd[i] = v0 + a * t;
-                r.qdd[i] = a;
-            }
-        }
-        r
-    }
 }
 
 /// The controller of all three joints.

@@ -80,7 +80,9 @@ impl ClosedLoop {
             deadline_ns: Some(self.gate.deadline_ns(tick_ns, tick_ns)),
             sample_dropped: false,
             drop_command: false,
+            q,
             qd,
+            stop_from: self.controller.safe_stop().map(|s| s.k0),
         });
         let Applied { tau, saturated } = self.plant.step(&gated.tau);
         let r = self.reference.at_sample(k as i64, self.ts);

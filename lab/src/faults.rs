@@ -349,34 +349,8 @@ pub fn scenarios() -> Vec<Scenario> {
             mode: "lockstep",
             edits: &[("extra_delay = 0 ", "extra_delay = 8 "), ("extra_delay_at = 0 ", "extra_delay_at = 500 ")],
             action: Action::None,
-            expected: "the loop goes unstable: the supervisor's S^rs rule stops it within 200 samples, the controlled stop follows the lockstep credit + 1 (97) samples later",
-            check: |r| {
-                r.all_ok()?;
-                let (k, why) = r.safe_stop().ok_or("no safe stop")?;
-                if !(500..=700).contains(&k) || !why.contains("S^rs") {
-                    return Err(format!("safe stop at k {k}: {why}"));
-                }
-                // In lockstep the plant passes the stop on at exactly
-                // credit + 1 samples: the same k in every run.
-                let buffer = r.config.as_ref().ok_or("no config")?.services.telemetry_buffer;
-                let lag = rrr_common::sidecar::lockstep_credit(buffer) + 1;
-                match r.faults().controlled_stop_k {
-                    Some(c) if c == k + lag && lag <= 100 => {}
-                    other => {
-                        return Err(format!(
-                            "controlled stop at k {other:?}, safe stop at {k}: expected {} (the lockstep credit + 1)",
-                            k + lag
-                        ))
-                    }
-                }
-                // The controlled stop runs on the same delayed loop: on the
-                // flexible plant it does not bring the error down (issue 32).
-                let e = r.max_e();
-                if e.is_nan() {
-                    return Err("max|e| is NaN".into());
-                }
-                Ok(format!("S^rs stop at k {k}; max|e| {e:.2e} while the delayed loop stops"))
-            },
+            expected: "the loop goes unstable: the supervisor's S^rs rule stops it within 200 samples, the controlled stop follows the lockstep credit + 1 (97) samples later, does not stop on the delayed loop, and the plant escalates it to braking (category 0) before any |e| reaches 0.05 rad",
+            check: check_delayed_loop_stops,
         },
         Scenario {
             name: "controller-stall",
@@ -499,6 +473,32 @@ pub fn scenarios() -> Vec<Scenario> {
             },
         },
         Scenario {
+            name: "supervisor-lost-stop-category-1",
+            fault: "SIGKILL to the supervisor at 1.5 s, with on_supervisor_loss = \"stop\" and stop_category = 1",
+            mode: "realtime",
+            edits: &[
+                ("on_supervisor_loss = \"continue\"", "on_supervisor_loss = \"stop\""),
+                ("stop_category = 2 ", "stop_category = 1 "),
+            ],
+            action: Action::Signal { role: "supervisor", after_ms: 1500, signal: libc::SIGKILL },
+            expected: "the controller stops on its own, the plant judges the stop from the controller's mode and brakes once it is at rest (category 1), with no escalation",
+            check: |r| {
+                for p in ["rrr-plant-sim", "rrr-controller"] {
+                    if r.exit(p) != Some(0) {
+                        return Err(format!("{p} exited {:?}", r.exit(p)));
+                    }
+                }
+                // The supervisor is gone, so there is no report: the plant's own summary.
+                let plant = r.stderr("rrr-plant-sim");
+                match plant.lines().find(|l| l.contains("controlled stop: category")) {
+                    Some(l) if l.contains("category 1 ") && l.contains("braking from") && !l.contains("escalated") => {
+                        Ok(l.split("controlled stop: ").nth(1).unwrap_or(l).to_string())
+                    }
+                    other => Err(format!("plant: {other:?}")),
+                }
+            },
+        },
+        Scenario {
             name: "bad-torque-nan",
             fault: "5 NaN torque commands at k = 1000",
             mode: "lockstep",
@@ -541,6 +541,65 @@ pub fn scenarios() -> Vec<Scenario> {
             },
         },
     ]
+}
+
+/// delay-plus-8: the S^rs rule stops the unstable loop, the controlled
+/// stop follows at the lockstep's fixed lag, and, as it runs on the same
+/// unstable loop, the plant's stop monitor escalates it to braking
+/// (category 0) before any |e_i| reaches 0.05 rad.
+fn check_delayed_loop_stops(r: &Run) -> Result<String, String> {
+    r.all_ok()?;
+    let (k, why) = r.safe_stop().ok_or("no safe stop")?;
+    if !(500..=700).contains(&k) || !why.contains("S^rs") {
+        return Err(format!("safe stop at k {k}: {why}"));
+    }
+    // In lockstep the plant passes the stop on at exactly credit + 1
+    // samples: the same k in every run.
+    let cfg = r.config.as_ref().ok_or("no config")?;
+    let lag = rrr_common::sidecar::lockstep_credit(cfg.services.telemetry_buffer) + 1;
+    match r.faults().controlled_stop_k {
+        Some(c) if c == k + lag && lag <= 100 => {}
+        other => {
+            return Err(format!(
+                "controlled stop at k {other:?}, safe stop at {k}: expected {} (the lockstep credit + 1)",
+                k + lag
+            ))
+        }
+    }
+    let stop = r
+        .faults()
+        .stop
+        .ok_or("the plant reached no stop category")?;
+    let brake = r.faults().watchdog_brake_k;
+    if stop.category != 0 || brake != Some(stop.k) {
+        return Err(format!(
+            "stop {stop:?}, braking from {brake:?}: expected category 0"
+        ));
+    }
+    let e = max_e_before(r, stop.k)?;
+    // The supervisor's safe-stop bound, safety.max_error (0.05 rad).
+    if e >= cfg.safety.max_error {
+        return Err(format!(
+            "max|e| {e:.3} rad before the plant braked at k {}",
+            stop.k
+        ));
+    }
+    Ok(format!(
+        "S^rs stop at k {k}; controlled stop at k {}; escalated ({:?}) to braking at k {}, max|e| {e:.2e} rad before",
+        k + lag,
+        stop.escalation.ok_or("no escalation")?,
+        stop.k
+    ))
+}
+
+/// max_i |q_r,i − q_i| over the samples before k, from trajectory.csv.
+fn max_e_before(r: &Run, k: u64) -> Result<f64, String> {
+    let t = r.trajectory.as_ref().ok_or("no whole trajectory.csv")?;
+    let (q_r, q) = (t.joints("q_r")?, t.joints("q")?);
+    let end = (k as usize).min(t.rows());
+    Ok((0..end)
+        .flat_map(|i| (0..3).map(move |j| (q_r[j][i] - q[j][i]).abs()))
+        .fold(0.0, f64::max))
 }
 
 /// Every sample the fault plan stalls (700 us, past the 500 us deadline)
@@ -877,6 +936,7 @@ pub fn main(which: &str, out: &std::path::Path, jobs: Option<&str>) -> CmdResult
 mod tests {
     use super::*;
     use rrr_common::run_report::SafeStop;
+    use rrr_common::run_report::{StopEscalation, StopReached};
 
     #[test]
     fn jobs_are_an_integer_from_1_to_64() {
@@ -951,7 +1011,14 @@ mod tests {
             .filter(|s| !s.leaves_report())
             .map(|s| s.name)
             .collect();
-        assert_eq!(none, ["kill-supervisor", "wrong-layout"]);
+        assert_eq!(
+            none,
+            [
+                "kill-supervisor",
+                "supervisor-lost-stop-category-1",
+                "wrong-layout"
+            ]
+        );
     }
 
     #[test]
@@ -969,6 +1036,17 @@ mod tests {
         assert!(check(&run_with(4501, report)).is_err());
     }
 
+    /// A trajectory.csv of 2000 samples with |e_1| = 0.01 rad, and 0.06 at
+    /// `peak`.
+    fn errors_with_one_peak(peak: usize) -> Table {
+        let mut csv = String::from("k,q_r_1,q_r_2,q_r_3,q_1,q_2,q_3\n");
+        for k in 0..2000 {
+            let e = if k == peak { 0.06 } else { 0.01 };
+            csv += &format!("{k},{e},0,0,0,0,0\n");
+        }
+        Table::parse(&csv, "trajectory.csv").unwrap()
+    }
+
     #[test]
     fn the_delayed_loop_must_be_stopped_by_its_srs_rule_and_then_stop() {
         let check = check_of("delay-plus-8");
@@ -980,15 +1058,38 @@ mod tests {
                 joint: Some(0),
             });
             report.faults.controlled_stop_k = Some(k + 97);
+            report.faults.stop = Some(StopReached {
+                category: 0,
+                k: 1300,
+                escalation: Some(StopEscalation::Timeout),
+            });
+            report.faults.watchdog_brake_k = Some(1300);
             Run {
                 config: Some(
                     rrr_common::Config::load(&crate::launch::default_config_path()).unwrap(),
                 ),
+                trajectory: Some(errors_with_one_peak(1400)),
                 ..run_with(4501, report)
             }
         };
         let srs = "s outside S^rs for more than 50 consecutive samples";
         assert!(check(&stop(648, srs)).is_ok());
+        let mut late_brake = stop(648, srs);
+        late_brake.trajectory = Some(errors_with_one_peak(1299));
+        assert!(
+            check(&late_brake).is_err(),
+            "|e| reached 0.05 before braking"
+        );
+        let mut held = stop(648, srs);
+        held.report.faults.stop = Some(StopReached {
+            category: 2,
+            k: 1300,
+            escalation: None,
+        });
+        assert!(check(&held).is_err(), "a stop that holds is not escalated");
+        let mut never = stop(648, srs);
+        never.report.faults.watchdog_brake_k = None;
+        assert!(check(&never).is_err(), "no braking");
         let mut early = stop(648, srs);
         early.report.faults.controlled_stop_k = Some(648 + 39);
         assert!(check(&early).is_err(), "a lockstep stop off its fixed lag");

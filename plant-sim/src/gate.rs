@@ -6,7 +6,9 @@
 //! τ(k−1) is held and, unless y(k) was never published, a deadline miss is
 //! flagged. After `safety.watchdog_misses` consecutive samples without a
 //! usable τ the plant brakes, τ = −b·q̇ saturated, latched to the end of
-//! the run.
+//! the run. It brakes the same way when its stop monitor ([`crate::stop`])
+//! finds that a controlled stop does not stop (category 0), or, in
+//! category 1, once the stop has reached rest.
 //!
 //! Deadlines are inclusive: a command taken exactly at the deadline is in
 //! time, one nanosecond later it is late. Arrival times come from the
@@ -17,7 +19,10 @@ use rrr_common::clock::Clock;
 use rrr_common::msg::{
     FLAG_BRAKING, FLAG_COMMAND_DROPPED, FLAG_COMMAND_REJECTED, FLAG_DEADLINE_MISS,
 };
+use rrr_common::run_report::StopReached;
 use rrr_common::Config;
+
+use crate::stop::StopMonitor;
 
 /// τ(k) as the plant took it from the transport.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -40,8 +45,11 @@ pub struct Input {
     pub sample_dropped: bool,
     /// Fault injection loses τ(k) on arrival.
     pub drop_command: bool,
-    /// q̇(k), for the braking torque.
+    /// True q(k) and q̇(k): the stop monitor's, and q̇ for the braking torque.
+    pub q: [f64; 3],
     pub qd: [f64; 3],
+    /// The k at which the controller's controlled stop began, once it did.
+    pub stop_from: Option<u64>,
 }
 
 /// What became of τ(k).
@@ -81,6 +89,8 @@ pub struct Counters {
     pub rejected_commands: u64,
     /// First k of dynamic braking.
     pub brake_k: Option<u64>,
+    /// The category a controlled stop reached, and when.
+    pub stop: Option<StopReached>,
 }
 
 pub struct CommandGate<C> {
@@ -93,6 +103,7 @@ pub struct CommandGate<C> {
     consecutive_missing: u32,
     last_tau: [f64; 3],
     counters: Counters,
+    stop: StopMonitor,
 }
 
 /// The deadline of τ(k): `window_ns` (`timing.command_deadline`) after the
@@ -124,6 +135,7 @@ impl<C: Clock> CommandGate<C> {
             consecutive_missing: 0,
             last_tau: [0.0; 3],
             counters: Counters::default(),
+            stop: StopMonitor::new(cfg),
         }
     }
 
@@ -199,7 +211,13 @@ impl<C: Clock> CommandGate<C> {
                 self.last_tau
             }
         };
-        if c.brake_k.is_none() && self.consecutive_missing >= self.watchdog_misses {
+        let stop_brakes = self
+            .stop
+            .step(input.k, input.stop_from, &input.q, &input.qd);
+        c.stop = self.stop.outcome();
+        flags |= self.stop.flags(input.k);
+        if c.brake_k.is_none() && (self.consecutive_missing >= self.watchdog_misses || stop_brakes)
+        {
             c.brake_k = Some(input.k);
         }
         let tau = if c.brake_k.is_some() {
@@ -253,7 +271,9 @@ mod tests {
             deadline_ns: Some(deadline),
             sample_dropped: false,
             drop_command: false,
+            q: [0.0; 3],
             qd: [1.0, -2.0, 100.0],
+            stop_from: None,
         })
     }
 
@@ -315,7 +335,9 @@ mod tests {
             deadline_ns: None,
             sample_dropped: false,
             drop_command: false,
+            q: [0.0; 3],
             qd: [0.0; 3],
+            stop_from: None,
         });
         assert_eq!(out.verdict, Verdict::Accepted);
     }
@@ -358,7 +380,9 @@ mod tests {
             deadline_ns: Some(g.deadline_ns(TS_NS, TS_NS)),
             sample_dropped: false,
             drop_command: true,
+            q: [0.0; 3],
             qd: [0.0; 3],
+            stop_from: None,
         });
         assert_eq!(out.verdict, Verdict::Dropped);
         assert_eq!(out.tau, T1);
@@ -376,7 +400,9 @@ mod tests {
             deadline_ns: None,
             sample_dropped: true,
             drop_command: false,
+            q: [0.0; 3],
             qd: [0.0; 3],
+            stop_from: None,
         });
         assert_eq!((out.verdict, out.tau, out.flags), (Verdict::Missing, T1, 0));
         assert_eq!(g.counters().deadline_misses, 0);

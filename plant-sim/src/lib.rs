@@ -11,6 +11,7 @@
 
 pub mod gate;
 pub mod process;
+pub mod stop;
 
 use nalgebra::{DMatrix, SVector, Vector3};
 use rrr_common::chain::{

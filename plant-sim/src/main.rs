@@ -113,11 +113,22 @@ fn run(overrides: Overrides) -> CmdResult {
             s.dropped_samples, s.commands.dropped_commands, s.commands.rejected_commands
         );
     }
-    if let Some(k) = s.commands.brake_k {
-        eprintln!(
+    match (s.commands.stop, s.commands.brake_k) {
+        (Some(stop), brake) => {
+            let why = stop
+                .escalation
+                .map_or(String::new(), |e| format!(", escalated: {e:?}"));
+            let braking = brake.map_or(String::new(), |b| format!("; braking from k = {b}"));
+            eprintln!(
+                "{PROGRAM}: controlled stop: category {} from k = {}{why}{braking}",
+                stop.category, stop.k
+            );
+        }
+        (None, Some(k)) => eprintln!(
             "{PROGRAM}: watchdog: dynamic braking from k = {k} ({} consecutive missing commands)",
             cfg.safety.watchdog_misses
-        );
+        ),
+        (None, None) => {}
     }
     if s.unsupervised_ticks > 0 {
         eprintln!(

@@ -68,6 +68,10 @@ pub struct PlantLoop {
     paired: Option<iceoryx2::identifiers::UniquePublisherId>,
     /// The supervisor's safe stop went out with a y(k) (latched).
     stop_passed: bool,
+    /// Where the controlled stop began: the first y(k) that carried the
+    /// supervisor's stop, or the first τ(k) in the controller's stop mode
+    /// (its own, on a lost supervisor). The gate's stop monitor judges it.
+    stop_from: Option<u64>,
     /// y(k+1), published ahead by the pipelined lockstep.
     ahead: Option<Sent>,
 }
@@ -114,6 +118,7 @@ impl PlantLoop {
             sidecar_stats: SidecarStats::default(),
             paired: None,
             stop_passed: false,
+            stop_from: None,
             ahead: None,
         })
     }
@@ -269,13 +274,18 @@ impl PlantLoop {
             (self.await_command(k, deadline_ns)?, deadline_ns)
         };
         let (q, qd) = (self.plant.q(), self.plant.qd());
+        if cmd.is_some_and(|(m, _)| m.mode == MODE_SAFE_STOP) {
+            self.stop_from.get_or_insert(k);
+        }
         let gated = self.gate.step(&gate::Input {
             k,
             command: cmd.map(|(_, a)| a),
             deadline_ns,
             sample_dropped: drop_sample,
             drop_command: self.faults.drop_command(k),
+            q,
             qd,
+            stop_from: self.stop_from,
         });
         flags |= gated.flags;
         let tau = gated.tau;
@@ -449,6 +459,9 @@ impl PlantLoop {
             if let Some(s) = self.sidecar.supervisor().safe_stop_k() {
                 self.stop_passed =
                     self.mode == ClockMode::Realtime || k > s.saturating_add(self.credit());
+                if self.stop_passed {
+                    self.stop_from.get_or_insert(k);
+                }
             }
         }
         if self.stop_passed {

@@ -16,7 +16,7 @@ use rrr_common::config::{ClockMode, SafetyConfig};
 use rrr_common::msg::*;
 use rrr_common::run_report::{
     FaultsReport, JointSliding, ObserverReport, Percentiles, ProcessReport, Processes, Report,
-    RunInfo, SafeStop, SlidingReport, TimingReport, TrackingReport,
+    RunInfo, SafeStop, SlidingReport, StopEscalation, StopReached, TimingReport, TrackingReport,
 };
 use rrr_common::trajectory_csv::TrajectoryRow;
 use rrr_common::{hgrm, Config};
@@ -115,6 +115,8 @@ pub struct Monitor {
     pub law: &'static str,
     pub sliding_law: bool,
     pub samples: u64,
+    /// `safety.stop_category`: what a controlled stop at rest reached.
+    pub stop_category: u8,
     /// Joined samples and controller messages for the recorder to take.
     pub out: Vec<Record>,
     pending: std::collections::VecDeque<PlantTelemetry>,
@@ -161,6 +163,7 @@ impl Monitor {
             law: law.map_or("?", |e| e.name),
             sliding_law: law.is_some_and(|e| e.sliding),
             samples: cfg.samples(),
+            stop_category: cfg.safety.stop_category,
             out: Vec::with_capacity(256),
             pending: std::collections::VecDeque::with_capacity(JOIN_LAG + 1),
             ctrl_ring: vec![None; JOIN_RING].into_boxed_slice(),
@@ -236,7 +239,13 @@ impl Monitor {
             }
         }
         if let Some(b) = self.faults.watchdog_brake_k.filter(|_| !braking) {
-            let m = format!("watchdog: dynamic braking from k = {b}");
+            let m = match self.faults.stop {
+                Some(s) if s.k == b => match s.escalation {
+                    Some(e) => format!("the controlled stop does not stop ({e:?}): the plant brakes from k = {b} (category 0)"),
+                    None => format!("the controlled stop reached rest: the plant brakes from k = {b} (category 1)"),
+                },
+                _ => format!("watchdog: dynamic braking from k = {b}"),
+            };
             self.log(k, LogLevel::Error, m);
         }
         if self.miss_run == 1 {
@@ -319,6 +328,27 @@ impl Monitor {
         lost
     }
 
+    /// The stop category the plant's stop monitor reached: the first
+    /// sample that carries it (a hold that escalates later replaces it).
+    fn ingest_stop(&mut self, m: &PlantTelemetry) {
+        let reached = match StopEscalation::from_flags(m.flags) {
+            Some(e) => (0, Some(e)),
+            None if m.flags & FLAG_STOP_AT_REST != 0 => (self.stop_category, None),
+            None => return,
+        };
+        if self
+            .faults
+            .stop
+            .is_none_or(|s| s.escalation.is_none() && reached.1.is_some())
+        {
+            self.faults.stop = Some(StopReached {
+                category: reached.0,
+                k: m.k,
+                escalation: reached.1,
+            });
+        }
+    }
+
     pub fn ingest_plant(&mut self, m: &PlantTelemetry) {
         let (before, braking) = (
             self.plant_fault_counts(),
@@ -334,6 +364,7 @@ impl Monitor {
         if m.brake_k >= 0 && self.faults.watchdog_brake_k.is_none() {
             self.faults.watchdog_brake_k = Some(m.brake_k as u64);
         }
+        self.ingest_stop(m);
         if m.flags & FLAG_END_OF_RUN != 0 {
             self.end = Some(*m);
             return;

@@ -105,6 +105,11 @@ fn kill_supervisor() {
 }
 
 #[test]
+fn supervisor_lost_stop_category_1() {
+    check("supervisor-lost-stop-category-1");
+}
+
+#[test]
 fn bad_torque_nan() {
     check("bad-torque-nan");
 }
