@@ -25,6 +25,8 @@ pub enum Action {
         after_ms: u64,
         signal: i32,
     },
+    /// SIGKILL each `(role, at_ms)` in turn, `at_ms` after the plant started.
+    Kills(&'static [(&'static str, u64)]),
     /// SIGSTOP `role`, SIGCONT it `for_ms` later.
     Hang {
         role: &'static str,
@@ -52,6 +54,7 @@ impl Scenario {
     fn leaves_report(&self) -> bool {
         match self.action {
             Action::Signal { role, signal, .. } => role != "supervisor" || signal != libc::SIGKILL,
+            Action::Kills(kills) => kills.iter().all(|&(role, _)| role != "supervisor"),
             Action::WrongLayout => false,
             Action::None | Action::Hang { .. } => true,
         }
@@ -499,6 +502,34 @@ pub fn scenarios() -> Vec<Scenario> {
             },
         },
         Scenario {
+            name: "kill-controller-in-stop",
+            fault: "SIGKILL to the supervisor at 1.5 s (on_supervisor_loss = \"stop\"), then to the controller at 1.6 s, in its controlled stop",
+            mode: "realtime",
+            edits: &[("on_supervisor_loss = \"continue\"", "on_supervisor_loss = \"stop\"")],
+            action: Action::Kills(&[("supervisor", 1500), ("controller", 1600)]),
+            expected: "the controller begins its controlled stop, dies in it, and the plant's watchdog brakes within watchdog_misses samples: the stop ends braking",
+            check: |r| {
+                if r.exit("rrr-plant-sim") != Some(0) {
+                    return Err(format!("plant exited {:?}: {}", r.exit("rrr-plant-sim"), r.stderr("rrr-plant-sim")));
+                }
+                // The supervisor is gone, so there is no report: the plant's own summary.
+                let plant = r.stderr("rrr-plant-sim");
+                let line = plant.lines().find(|l| l.contains("watchdog: dynamic braking from k = "));
+                let at = |l: &str, key: &str| -> Option<u64> {
+                    l.split(key).nth(1)?.split(|c: char| !c.is_ascii_digit()).next()?.parse().ok()
+                };
+                match line.and_then(|l| Some((at(l, "braking from k = ")?, at(l, "controlled stop from k = ")?))) {
+                    // The stop began after the supervisor's loss (1.5 s + 50 ms) and the
+                    // brakes came before it could have ended (a stop from top speed
+                    // lasts about 0.2 s).
+                    Some((brake, from)) if from >= 1500 && brake > from && brake < from + 300 => {
+                        Ok(format!("controlled stop from k {from}, cut short: the watchdog brakes from k {brake}"))
+                    }
+                    _ => Err(format!("plant: {plant}")),
+                }
+            },
+        },
+        Scenario {
             name: "bad-torque-nan",
             fault: "5 NaN torque commands at k = 1000",
             mode: "lockstep",
@@ -711,6 +742,13 @@ fn inject(s: &Scenario, tag: &str, out: &std::path::Path, sets: &[String]) -> Re
         } => {
             std::thread::sleep(Duration::from_millis(after_ms));
             pick(role, &plant, &ctl, &sup).signal(signal);
+        }
+        Action::Kills(kills) => {
+            let start = std::time::Instant::now();
+            for &(role, at_ms) in kills {
+                std::thread::sleep(Duration::from_millis(at_ms).saturating_sub(start.elapsed()));
+                pick(role, &plant, &ctl, &sup).signal(libc::SIGKILL);
+            }
         }
         Action::Hang {
             role,
@@ -1016,6 +1054,7 @@ mod tests {
             [
                 "kill-supervisor",
                 "supervisor-lost-stop-category-1",
+                "kill-controller-in-stop",
                 "wrong-layout"
             ]
         );

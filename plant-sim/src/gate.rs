@@ -104,6 +104,7 @@ pub struct CommandGate<C> {
     last_tau: [f64; 3],
     counters: Counters,
     stop: StopMonitor,
+    watchdog_braked: bool,
 }
 
 /// The deadline of τ(k): `window_ns` (`timing.command_deadline`) after the
@@ -136,6 +137,7 @@ impl<C: Clock> CommandGate<C> {
             last_tau: [0.0; 3],
             counters: Counters::default(),
             stop: StopMonitor::new(cfg),
+            watchdog_braked: false,
         }
     }
 
@@ -145,6 +147,11 @@ impl<C: Clock> CommandGate<C> {
 
     pub fn counters(&self) -> &Counters {
         &self.counters
+    }
+
+    /// The k at which the controlled stop the stop monitor judges began.
+    pub fn stop_began(&self) -> Option<u64> {
+        self.stop.began()
     }
 
     /// The deadline of τ(k): [`command_deadline_ns`].
@@ -211,15 +218,21 @@ impl<C: Clock> CommandGate<C> {
                 self.last_tau
             }
         };
-        let stop_brakes = self
-            .stop
-            .step(input.k, input.stop_from, &input.q, &input.qd);
-        c.stop = self.stop.outcome();
-        flags |= self.stop.flags(input.k);
-        if c.brake_k.is_none() && (self.consecutive_missing >= self.watchdog_misses || stop_brakes)
-        {
+        if c.brake_k.is_none() && self.consecutive_missing >= self.watchdog_misses {
             c.brake_k = Some(input.k);
+            self.watchdog_braked = true;
         }
+        // Once the watchdog brakes, a stop it cut short is no longer judged.
+        if !self.watchdog_braked {
+            let stop_brakes = self
+                .stop
+                .step(input.k, input.stop_from, &input.q, &input.qd);
+            c.stop = self.stop.outcome();
+            if stop_brakes {
+                c.brake_k.get_or_insert(input.k);
+            }
+        }
+        flags |= self.stop.flags(input.k);
         let tau = if c.brake_k.is_some() {
             flags |= FLAG_BRAKING;
             core::array::from_fn(|i| {

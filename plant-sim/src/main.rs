@@ -124,10 +124,15 @@ fn run(overrides: Overrides) -> CmdResult {
                 stop.category, stop.k
             );
         }
-        (None, Some(k)) => eprintln!(
-            "{PROGRAM}: watchdog: dynamic braking from k = {k} ({} consecutive missing commands)",
-            cfg.safety.watchdog_misses
-        ),
+        (None, Some(k)) => {
+            let cut = lp.stop_began().map_or(String::new(), |k0| {
+                format!("; it cut short the controlled stop from k = {k0}")
+            });
+            eprintln!(
+                "{PROGRAM}: watchdog: dynamic braking from k = {k} ({} consecutive missing commands){cut}",
+                cfg.safety.watchdog_misses
+            )
+        }
         (None, None) => {}
     }
     if s.unsupervised_ticks > 0 {

@@ -224,6 +224,11 @@ impl PlantLoop {
         }
     }
 
+    /// The k at which the controlled stop the gate judges began.
+    pub fn stop_began(&self) -> Option<u64> {
+        self.gate.stop_began()
+    }
+
     pub fn loop_allocations(&self) -> u64 {
         alloc::count() - self.alloc_base
     }

@@ -69,6 +69,11 @@ impl StopMonitor {
         self.outcome
     }
 
+    /// The k at which the stop it judges began.
+    pub fn began(&self) -> Option<u64> {
+        self.profile.map(|p| p.k0)
+    }
+
     /// The outcome's `PlantTelemetry::flags`: `FLAG_STOP_AT_REST` or the
     /// escalation's bit, from its k on.
     pub fn flags(&self, k: u64) -> u32 {

@@ -110,6 +110,11 @@ fn supervisor_lost_stop_category_1() {
 }
 
 #[test]
+fn kill_controller_in_stop() {
+    check("kill-controller-in-stop");
+}
+
+#[test]
 fn bad_torque_nan() {
     check("bad-torque-nan");
 }
