@@ -4,7 +4,9 @@
 # tmux (the live-view test) from apt; iceoryx2's own link tunnel (the
 # interoperability test) built from crates.io into CACHE/iox2-tunnel-0.10.0;
 # a venv with the iceoryx2 0.10.0 bindings from PyPI (the Python client's
-# tests) in CACHE/venv-iceoryx2-0.10.0. Each is keyed by its version: a
+# tests) in CACHE/venv-iceoryx2-0.10.0, and one with the reference MCAP
+# reader, PyPI mcap 1.6.0 (the recovered recording's test), in
+# CACHE/venv-mcap-1.6.0. Each is keyed by its version: a
 # second clone on this machine builds none of them again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,4 +37,12 @@ if [[ ! -x "$VENV/bin/python" ]]; then
         && "$VENV.part/bin/python" -m pip install --quiet --disable-pip-version-check iceoryx2==0.10.0 \
         && mv "$VENV.part" "$VENV" \
         || die "cannot create a venv with iceoryx2==0.10.0 (Debian: apt-get install python3-venv)"
+fi
+MCAP_VENV=$CACHE/venv-mcap-1.6.0
+if [[ ! -x "$MCAP_VENV/bin/python" ]]; then
+    rm -rf "$MCAP_VENV.part"
+    python3 -m venv "$MCAP_VENV.part" \
+        && "$MCAP_VENV.part/bin/python" -m pip install --quiet --disable-pip-version-check mcap==1.6.0 \
+        && mv "$MCAP_VENV.part" "$MCAP_VENV" \
+        || die "cannot create a venv with mcap==1.6.0 (Debian: apt-get install python3-venv)"
 fi

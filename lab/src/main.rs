@@ -316,6 +316,14 @@ fn recover(dir: &std::path::Path) -> CmdResult {
             String::new()
         }
     );
+    match r.mcap {
+        Some(m) if m.already_complete => println!("run.mcap: already complete"),
+        Some(m) => println!(
+            "run.mcap: finished with its summary and footer: {} chunks, {} messages; {} bytes of a torn last record cut",
+            m.chunks, m.messages, m.cut_bytes
+        ),
+        None => {}
+    }
     Ok(())
 }
 

@@ -5,7 +5,9 @@
 //! `report.json`. This rebuilds one from the CSVs by feeding their rows,
 //! as telemetry, through the supervisor's own [`Monitor`]: the statistics
 //! are computed by the one code that computes them live. The result is
-//! marked `"complete": false`; process exits are unknown.
+//! marked `"complete": false`; process exits are unknown. `run.mcap` is
+//! finished too: cut back to its last whole chunk, with the summary and
+//! footer written (`mcap_file::recover`), so that readers that seek open it.
 
 use std::path::Path;
 
@@ -24,6 +26,8 @@ pub struct Recovered {
     pub report: Report,
     /// Bytes of an unterminated last row cut from each CSV (a kill mid-write).
     pub trimmed_bytes: u64,
+    /// What finishing `run.mcap` did, if the run has one.
+    pub mcap: Option<rrr_supervisor::mcap_file::Recovery>,
 }
 
 /// Read `name` in `dir` and cut an unterminated last line off the file.
@@ -152,6 +156,15 @@ pub fn recover(dir: &Path) -> Result<Recovered, String> {
     r.supervised_from_start = r.first_k == Some(0);
     r.rows_written = n as u64;
     r.csv_every = cfg.recording.csv_every;
+    // The summary and footer a killed writer never wrote, before the
+    // report: the report's presence means the other files are complete.
+    let mcap = dir.join("run.mcap");
+    if mcap.exists() {
+        out.mcap = Some(
+            rrr_supervisor::mcap_file::recover(&mcap)
+                .map_err(|e| format!("cannot finish {}: {e}", mcap.display()))?,
+        );
+    }
     rrr_supervisor::outputs::write_report(dir, &report)?;
     out.report = report;
     Ok(out)

@@ -285,27 +285,13 @@ impl McapFile {
     /// statistics, chunk indexes) and the footer; the side file goes.
     pub fn finish(mut self) -> std::io::Result<()> {
         self.flush()?;
-        let mut tail = Vec::new();
-        record(&mut tail, OP_DATA_END, |b| u32le(b, 0));
-        let summary_start = self.len + tail.len() as u64;
-        tail.extend_from_slice(&self.defs);
-        let c = &self.counts;
-        record(&mut tail, OP_STATISTICS, |b| {
-            u64le(b, c.messages);
-            u16le(b, self.schemas);
-            u32le(b, self.channels as u32);
-            u32le(b, self.attachment_count);
-            u32le(b, 0);
-            u32le(b, c.chunks);
-            u64le(b, c.start.unwrap_or(0));
-            u64le(b, c.end);
-            u32le(b, self.channels as u32 * 10);
-            for (id, n) in c.per_channel[..self.channels as usize].iter().enumerate() {
-                u16le(b, id as u16);
-                u64le(b, *n);
-            }
-        });
-        tail.extend_from_slice(&self.attachments);
+        let (tail, summary_start) = summary_head(
+            self.len,
+            &self.defs,
+            &self.counts,
+            (self.schemas, self.channels),
+            (self.attachment_count, &self.attachments),
+        );
         self.append(&tail)?;
         self.index.seek(SeekFrom::Start(0))?;
         let copied = std::io::copy(&mut self.index, &mut self.file);
@@ -316,17 +302,271 @@ impl McapFile {
                 return Err(e);
             }
         }
-        let mut foot = Vec::new();
-        record(&mut foot, OP_FOOTER, |b| {
-            u64le(b, summary_start);
-            u64le(b, 0);
-            u32le(b, 0);
-        });
-        foot.extend_from_slice(MAGIC);
-        self.append(&foot)?;
+        self.append(&footer(summary_start))?;
         let _ = std::fs::remove_file(&self.index_path);
         Ok(())
     }
+}
+
+/// The data end, then the summary's schemas, channels, statistics and
+/// attachment indexes, for a file whose records end at `len`; and where
+/// the summary starts. The chunk indexes and the footer follow it.
+fn summary_head(
+    len: u64,
+    defs: &[u8],
+    c: &Counts,
+    (schemas, channels): (u16, u16),
+    (attachment_count, attachments): (u32, &[u8]),
+) -> (Vec<u8>, u64) {
+    let mut tail = Vec::new();
+    record(&mut tail, OP_DATA_END, |b| u32le(b, 0));
+    let summary_start = len + tail.len() as u64;
+    tail.extend_from_slice(defs);
+    record(&mut tail, OP_STATISTICS, |b| {
+        u64le(b, c.messages);
+        u16le(b, schemas);
+        u32le(b, channels as u32);
+        u32le(b, attachment_count);
+        u32le(b, 0);
+        u32le(b, c.chunks);
+        u64le(b, c.start.unwrap_or(0));
+        u64le(b, c.end);
+        u32le(b, channels as u32 * 10);
+        for (id, n) in c.per_channel[..channels as usize].iter().enumerate() {
+            u16le(b, id as u16);
+            u64le(b, *n);
+        }
+    });
+    tail.extend_from_slice(attachments);
+    (tail, summary_start)
+}
+
+fn footer(summary_start: u64) -> Vec<u8> {
+    let mut foot = Vec::new();
+    record(&mut foot, OP_FOOTER, |b| {
+        u64le(b, summary_start);
+        u64le(b, 0);
+        u32le(b, 0);
+    });
+    foot.extend_from_slice(MAGIC);
+    foot
+}
+
+/// What [`recover`] did to a file.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Recovery {
+    /// It had its summary and footer already: left as it was.
+    pub already_complete: bool,
+    /// Bytes cut off after the last whole record.
+    pub cut_bytes: u64,
+    pub chunks: u32,
+    pub messages: u64,
+}
+
+/// A little-endian reader over one record's body.
+struct Body<'a>(&'a [u8]);
+
+impl<'a> Body<'a> {
+    fn take(&mut self, n: usize) -> std::io::Result<&'a [u8]> {
+        if self.0.len() < n {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                "short record",
+            ));
+        }
+        let (head, rest) = self.0.split_at(n);
+        self.0 = rest;
+        Ok(head)
+    }
+    fn u16(&mut self) -> std::io::Result<u16> {
+        Ok(u16::from_le_bytes(
+            self.take(2)?.try_into().unwrap_or_default(),
+        ))
+    }
+    fn u32(&mut self) -> std::io::Result<u32> {
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().unwrap_or_default(),
+        ))
+    }
+    fn u64(&mut self) -> std::io::Result<u64> {
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().unwrap_or_default(),
+        ))
+    }
+    fn string(&mut self) -> std::io::Result<&'a str> {
+        let n = self.u32()? as usize;
+        std::str::from_utf8(self.take(n)?)
+            .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidData, "bad string"))
+    }
+}
+
+/// The summary of a file as its records so far give it: what [`McapFile`]
+/// keeps while it writes, rebuilt by a scan.
+#[derive(Default)]
+struct Scan {
+    defs: Vec<u8>,
+    schemas: u16,
+    channels: u16,
+    attachments: Vec<u8>,
+    attachment_count: u32,
+    chunk_indexes: Vec<u8>,
+    counts: Counts,
+}
+
+impl Scan {
+    /// One whole record at `offset`; false: it ends the data (a data end,
+    /// an unknown record, a chunk that does not decompress).
+    fn record(&mut self, offset: u64, op: u8, body: &[u8]) -> bool {
+        let whole = |b: &mut Vec<u8>| record(b, op, |r| r.extend_from_slice(body));
+        match op {
+            OP_HEADER => true,
+            OP_SCHEMA => {
+                whole(&mut self.defs);
+                self.schemas += 1;
+                true
+            }
+            OP_CHANNEL if self.channels < MAX_CHANNELS as u16 => {
+                whole(&mut self.defs);
+                self.channels += 1;
+                true
+            }
+            OP_ATTACHMENT => self.attachment(offset, body).is_ok(),
+            OP_CHUNK => self.chunk(offset, body).is_ok(),
+            _ => false,
+        }
+    }
+
+    fn attachment(&mut self, offset: u64, body: &[u8]) -> std::io::Result<()> {
+        let mut b = Body(body);
+        let (_log, _create) = (b.u64()?, b.u64()?);
+        let (name, media_type) = (b.string()?, b.string()?);
+        let size = b.u64()?;
+        record(&mut self.attachments, OP_ATTACHMENT_INDEX, |i| {
+            u64le(i, offset);
+            u64le(i, 9 + body.len() as u64);
+            u64le(i, 0);
+            u64le(i, 0);
+            u64le(i, size);
+            string(i, name);
+            string(i, media_type);
+        });
+        self.attachment_count += 1;
+        Ok(())
+    }
+
+    /// Decompress the chunk, count its messages, and index it as
+    /// [`McapFile::flush`] does.
+    fn chunk(&mut self, offset: u64, body: &[u8]) -> std::io::Result<()> {
+        let mut b = Body(body);
+        let (start, end, size, _crc) = (b.u64()?, b.u64()?, b.u64()?, b.u32()?);
+        let compression = b.string()?;
+        let n = b.u64()? as usize;
+        let compressed = b.take(n)?;
+        let records = match compression {
+            "zstd" => zstd::bulk::decompress(compressed, size as usize)?,
+            "" => compressed.to_vec(),
+            other => return Err(std::io::Error::other(format!("compression {other}"))),
+        };
+        let mut counted = Counts::default();
+        let mut r = Body(&records);
+        while !r.0.is_empty() {
+            let op = r.take(1)?[0];
+            let len = r.u64()? as usize;
+            let mut m = Body(r.take(len)?);
+            if op == OP_MESSAGE {
+                let channel = m.u16()? as usize;
+                let (_seq, log_time) = (m.u32()?, m.u64()?);
+                *counted
+                    .per_channel
+                    .get_mut(channel)
+                    .ok_or_else(|| std::io::Error::other("unknown channel"))? += 1;
+                counted.messages += 1;
+                counted.start = Some(counted.start.map_or(log_time, |s| s.min(log_time)));
+                counted.end = counted.end.max(log_time);
+            }
+        }
+        let c = &mut self.counts;
+        c.messages += counted.messages;
+        if let Some(s) = counted.start {
+            c.start = Some(c.start.map_or(s, |t| t.min(s)));
+        }
+        c.end = c.end.max(counted.end);
+        for (all, n) in c.per_channel.iter_mut().zip(counted.per_channel) {
+            *all += n;
+        }
+        c.chunks += 1;
+        record(&mut self.chunk_indexes, OP_CHUNK_INDEX, |i| {
+            u64le(i, start);
+            u64le(i, end);
+            u64le(i, offset);
+            u64le(i, 9 + body.len() as u64);
+            u32le(i, 0);
+            u64le(i, 0);
+            string(i, compression);
+            u64le(i, n as u64);
+            u64le(i, size);
+        });
+        Ok(())
+    }
+}
+
+/// Finish a file whose writer never did (a SIGKILLed supervisor): cut it
+/// back to its last whole record, then write the data end, the summary
+/// (schemas, channels, statistics, attachment and chunk indexes, rebuilt by
+/// a scan of the chunks) and the footer, so that readers that seek to the
+/// summary open it too. A file with its footer is left as it is, so it can
+/// be run again; the messages are the same before and after.
+pub fn recover(path: &Path) -> std::io::Result<Recovery> {
+    let bytes = std::fs::read(path)?;
+    let footer_len = 9 + 20 + MAGIC.len();
+    let tail = bytes.len().checked_sub(footer_len).map(|i| &bytes[i..]);
+    if tail.is_some_and(|t| t[0] == OP_FOOTER && t.ends_with(MAGIC)) {
+        return Ok(Recovery {
+            already_complete: true,
+            ..Recovery::default()
+        });
+    }
+    if !bytes.starts_with(MAGIC) {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("{}: not an MCAP file", path.display()),
+        ));
+    }
+    let mut scan = Scan::default();
+    let mut at = MAGIC.len();
+    while let Some(head) = bytes.get(at..at + 9) {
+        let op = head[0];
+        let len = u64::from_le_bytes(head[1..9].try_into().unwrap_or_default()) as usize;
+        let Some(body) = bytes.get(at + 9..(at + 9).saturating_add(len)) else {
+            break;
+        };
+        if !scan.record(at as u64, op, body) {
+            break;
+        }
+        at += 9 + len;
+    }
+    let (head, summary_start) = summary_head(
+        at as u64,
+        &scan.defs,
+        &scan.counts,
+        (scan.schemas, scan.channels),
+        (scan.attachment_count, &scan.attachments),
+    );
+    let mut file = File::options().write(true).open(path)?;
+    file.set_len(at as u64)?;
+    file.seek(SeekFrom::End(0))?;
+    file.write_all(&head)?;
+    file.write_all(&scan.chunk_indexes)?;
+    file.write_all(&footer(summary_start))?;
+    file.sync_all()?;
+    let name = path.file_name().unwrap_or_default().to_string_lossy();
+    let _ = std::fs::remove_file(path.with_file_name(format!(".{name}.index")));
+    Ok(Recovery {
+        already_complete: false,
+        cut_bytes: (bytes.len() - at) as u64,
+        chunks: scan.counts.chunks,
+        messages: scan.counts.messages,
+    })
 }
 
 #[cfg(test)]
@@ -417,6 +657,57 @@ mod tests {
                 got.len()
             );
             assert!(got.iter().enumerate().all(|(i, k)| *k == i as u64));
+        }
+    }
+
+    /// A killed writer's file, cut at several points: recovered, the
+    /// seeking reader opens it (summary, statistics, chunk indexes), the
+    /// messages are those of the cut file, and a second recover changes
+    /// nothing.
+    #[test]
+    fn a_cut_file_is_finished_for_the_seeking_reader_and_keeps_its_messages() {
+        let dir = std::env::temp_dir().join(format!("rrr-mcaprec-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("run.mcap");
+        let mut f = write(&path, 6, 30);
+        f.attachment("config.toml", "application/toml", b"x = 1")
+            .unwrap();
+        drop(f);
+        let killed = std::fs::read(&path).unwrap();
+        for cut in [
+            killed.len(),
+            killed.len() - 1,
+            killed.len() - 300,
+            killed.len() / 2,
+            200,
+        ] {
+            std::fs::write(&path, &killed[..cut]).unwrap();
+            let before = ks(&killed[..cut], "/a");
+            let r = recover(&path).unwrap();
+            assert!(!r.already_complete);
+            let bytes = std::fs::read(&path).unwrap();
+            assert_eq!(ks(&bytes, "/a"), before, "cut at {cut}");
+            let s = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+            let stats = s.stats.as_ref().unwrap();
+            assert_eq!(stats.message_count, 2 * before.len() as u64, "cut at {cut}");
+            assert_eq!(s.chunk_indexes.len() as u32, stats.chunk_count);
+            assert_eq!(r.messages, stats.message_count);
+            let indexed: usize = s
+                .chunk_indexes
+                .iter()
+                .map(|i| s.stream_chunk(&bytes, i).unwrap().count())
+                .sum();
+            assert_eq!(indexed as u64, stats.message_count);
+            if !before.is_empty() {
+                assert_eq!(s.channels.len(), 2);
+            }
+            let again = recover(&path).unwrap();
+            assert!(again.already_complete);
+            assert_eq!(
+                std::fs::read(&path).unwrap(),
+                bytes,
+                "a second recover changes nothing"
+            );
         }
     }
 }

@@ -1,5 +1,6 @@
 //! Nothing recorded is lost: the supervisor streams its recordings, so a
 //! SIGKILL leaves whole CSV rows and a readable MCAP, `rrr-lab recover`
+//! finishes the MCAP for the seeking readers (Rust and PyPI mcap),
 //! rebuilds the report, and a write error is reported, counted and
 //! survived.
 
@@ -49,6 +50,50 @@ fn mcap_plant_ks(path: &Path) -> Vec<u64> {
         }
     }
     k
+}
+
+/// What the reference Python reader (`clients/python/mcap_read.py`, PyPI
+/// mcap through its seeking reader) found in a file.
+#[derive(serde::Deserialize)]
+struct McapRead {
+    message_count: u64,
+    chunk_count: u64,
+    chunk_indexes: u64,
+    statistics_per_topic: std::collections::BTreeMap<String, u64>,
+    read_per_topic: std::collections::BTreeMap<String, u64>,
+}
+
+fn python_mcap_read(path: &Path) -> std::process::Output {
+    let python = rrr_tests::cached_tool("RRR_MCAP_PYTHON", "venv-mcap-1.6.0/bin/python");
+    let script = rrr_tests::repo_root().join("clients/python/mcap_read.py");
+    run_cli(python, &[script.to_str().unwrap(), path.to_str().unwrap()])
+}
+
+/// `rrr-lab recover` finished `path`: the Rust and the Python seeking
+/// readers open it through its summary, and it holds the plant messages
+/// `plant` that the killed file held.
+fn assert_recovered_mcap(path: &Path, plant: &[u64]) {
+    assert_eq!(mcap_plant_ks(path), plant, "the same plant messages");
+    let bytes = std::fs::read(path).unwrap();
+    let s = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("a summary after recover");
+    let stats = s.stats.as_ref().unwrap();
+    let out = python_mcap_read(path);
+    assert_success(&out, "mcap_read.py on the recovered run.mcap");
+    let py: McapRead = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(py.message_count, stats.message_count);
+    assert_eq!(py.chunk_count, u64::from(stats.chunk_count));
+    assert_eq!(py.chunk_indexes, py.chunk_count);
+    // The statistics count every channel, those without messages too.
+    let mut counted = py.statistics_per_topic.clone();
+    counted.retain(|_, n| *n > 0);
+    assert_eq!(py.read_per_topic, counted);
+    assert_eq!(
+        py.read_per_topic.get("/rrr/plant"),
+        Some(&(plant.len() as u64))
+    );
+    assert_eq!(py.read_per_topic.values().sum::<u64>(), py.message_count);
 }
 
 fn contiguous_from_0(k: &[u64]) -> bool {
@@ -125,8 +170,18 @@ fn kill_supervisor_once(name: &str, after_ms: u64) -> Kill {
         mk.len()
     );
 
+    // A reader that seeks to the summary cannot open what the kill left.
+    let killed = python_mcap_read(&dir.join("run.mcap"));
+    assert_eq!(
+        killed.status.code(),
+        Some(1),
+        "the seeking reader on the killed file: {}",
+        String::from_utf8_lossy(&killed.stderr)
+    );
+
     let out = run_cli(bin("rrr-lab"), &["recover", "--run", dir.to_str().unwrap()]);
     assert_success(&out, "rrr-lab recover");
+    assert_recovered_mcap(&dir.join("run.mcap"), &mk);
     let r = report(&dir);
     assert!(!r.complete);
     assert_eq!(r.run.samples, rows as u64);
