@@ -30,19 +30,15 @@ if [[ ! -x "$TUNNEL/bin/iox2-link-tunnel-zenoh" ]]; then
         && rm -rf "$TUNNEL" && mv "$TUNNEL.part" "$TUNNEL" \
         || die "cannot install iceoryx2-integrations-zenoh-link-tunnel-cli"
 fi
-VENV=$CACHE/venv-iceoryx2-0.10.0
-if [[ ! -x "$VENV/bin/python" ]]; then
-    rm -rf "$VENV.part"
-    python3 -m venv "$VENV.part" \
-        && "$VENV.part/bin/python" -m pip install --quiet --disable-pip-version-check iceoryx2==0.10.0 \
-        && mv "$VENV.part" "$VENV" \
-        || die "cannot create a venv with iceoryx2==0.10.0 (Debian: apt-get install python3-venv)"
-fi
-MCAP_VENV=$CACHE/venv-mcap-1.6.0
-if [[ ! -x "$MCAP_VENV/bin/python" ]]; then
-    rm -rf "$MCAP_VENV.part"
-    python3 -m venv "$MCAP_VENV.part" \
-        && "$MCAP_VENV.part/bin/python" -m pip install --quiet --disable-pip-version-check mcap==1.6.0 \
-        && mv "$MCAP_VENV.part" "$MCAP_VENV" \
-        || die "cannot create a venv with mcap==1.6.0 (Debian: apt-get install python3-venv)"
-fi
+# venv DIR PACKAGE==VERSION: a venv holding one PyPI package, made once.
+venv() {
+    local dir=$1 pkg=$2
+    [[ -x "$dir/bin/python" ]] && return 0
+    rm -rf "$dir.part"
+    python3 -m venv "$dir.part" \
+        && "$dir.part/bin/python" -m pip install --quiet --disable-pip-version-check "$pkg" \
+        && mv "$dir.part" "$dir" \
+        || die "cannot create a venv with $pkg (Debian: apt-get install python3-venv)"
+}
+venv "$CACHE/venv-iceoryx2-0.10.0" iceoryx2==0.10.0
+venv "$CACHE/venv-mcap-1.6.0" mcap==1.6.0
