@@ -124,7 +124,11 @@ impl Run {
         self.report.timing.deadline_misses
     }
     fn all_ok(&self) -> Result<(), String> {
-        for (n, c, e) in &self.exits {
+        self.exited_0(|_| true)
+    }
+    /// Each process `named` exited 0, else which did not and its last line.
+    fn exited_0(&self, named: impl Fn(&str) -> bool) -> Result<(), String> {
+        for (n, c, e) in self.exits.iter().filter(|x| named(&x.0)) {
             if *c != Some(0) {
                 return Err(format!(
                     "{n} exited {c:?}: {}",
@@ -403,9 +407,7 @@ pub fn scenarios() -> Vec<Scenario> {
             action: Action::Signal { role: "controller", after_ms: 1500, signal: libc::SIGKILL },
             expected: "supervisor detects it within 50 ms, plant brakes, report says so",
             check: |r| {
-                if r.exit("rrr-plant-sim") != Some(0) || r.exit("rrr-supervisor") != Some(0) {
-                    return Err(format!("plant {:?}, supervisor {:?}", r.exit("rrr-plant-sim"), r.exit("rrr-supervisor")));
-                }
+                r.exited_0(|p| p != "rrr-controller")?;
                 let c = &r.faults().controller_detected;
                 if !c.as_ref().is_some_and(|c| c.state == PeerState::Dead && c.silence_ms <= 50.0) {
                     return Err(format!("detected {c:?}"));
@@ -464,11 +466,7 @@ pub fn scenarios() -> Vec<Scenario> {
             action: Action::Signal { role: "supervisor", after_ms: 1500, signal: libc::SIGKILL },
             expected: "plant and controller go on to the end and note the missing supervisor",
             check: |r| {
-                for p in ["rrr-plant-sim", "rrr-controller"] {
-                    if r.exit(p) != Some(0) {
-                        return Err(format!("{p} exited {:?}", r.exit(p)));
-                    }
-                }
+                r.exited_0(|p| p != "rrr-supervisor")?;
                 if !r.stderr("rrr-plant-sim").contains("without a supervisor") || !r.stderr("rrr-plant-sim").contains("4501 of 4501") {
                     return Err(r.stderr("rrr-plant-sim").to_string());
                 }
@@ -486,11 +484,7 @@ pub fn scenarios() -> Vec<Scenario> {
             action: Action::Signal { role: "supervisor", after_ms: 1500, signal: libc::SIGKILL },
             expected: "the controller stops on its own, the plant judges the stop from the controller's mode and brakes once it is at rest (category 1), with no escalation",
             check: |r| {
-                for p in ["rrr-plant-sim", "rrr-controller"] {
-                    if r.exit(p) != Some(0) {
-                        return Err(format!("{p} exited {:?}", r.exit(p)));
-                    }
-                }
+                r.exited_0(|p| p != "rrr-supervisor")?;
                 // The supervisor is gone, so there is no report: the plant's own summary.
                 let plant = r.stderr("rrr-plant-sim");
                 match plant.lines().find(|l| l.contains("controlled stop: category")) {
@@ -509,9 +503,7 @@ pub fn scenarios() -> Vec<Scenario> {
             action: Action::Kills(&[("supervisor", 1500), ("controller", 1600)]),
             expected: "the controller begins its controlled stop, dies in it, and the plant's watchdog brakes within watchdog_misses samples: the stop ends braking",
             check: |r| {
-                if r.exit("rrr-plant-sim") != Some(0) {
-                    return Err(format!("plant exited {:?}: {}", r.exit("rrr-plant-sim"), r.stderr("rrr-plant-sim")));
-                }
+                r.exited_0(|p| p == "rrr-plant-sim")?;
                 // The supervisor is gone, so there is no report: the plant's own summary.
                 let plant = r.stderr("rrr-plant-sim");
                 let line = plant.lines().find(|l| l.contains("watchdog: dynamic braking from k = "));

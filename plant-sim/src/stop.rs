@@ -25,9 +25,6 @@ use rrr_common::reference::StopProfile;
 use rrr_common::run_report::{StopEscalation as Escalation, StopReached};
 use rrr_common::{Config, Reference};
 
-/// The category a stop reached, and from which k.
-pub type StopOutcome = StopReached;
-
 #[derive(Clone, Debug)]
 pub struct StopMonitor {
     reference: Reference,
@@ -42,7 +39,7 @@ pub struct StopMonitor {
     profile: Option<StopProfile>,
     last_speed: [f64; 3],
     rising: [u32; 3],
-    outcome: Option<StopOutcome>,
+    outcome: Option<StopReached>,
 }
 
 impl StopMonitor {
@@ -65,7 +62,7 @@ impl StopMonitor {
         }
     }
 
-    pub fn outcome(&self) -> Option<StopOutcome> {
+    pub fn outcome(&self) -> Option<StopReached> {
         self.outcome
     }
 
@@ -128,7 +125,7 @@ impl StopMonitor {
             escalation.get_or_insert(Escalation::Timeout);
         }
         if let Some(e) = escalation {
-            self.outcome = Some(StopOutcome {
+            self.outcome = Some(StopReached {
                 category: 0,
                 k,
                 escalation: Some(e),
@@ -136,7 +133,7 @@ impl StopMonitor {
             return true;
         }
         if standstill && self.outcome.is_none() {
-            self.outcome = Some(StopOutcome {
+            self.outcome = Some(StopReached {
                 category: self.category,
                 k,
                 escalation: None,

@@ -58,6 +58,52 @@ fn record(b: &mut Vec<u8>, op: u8, body: impl FnOnce(&mut Vec<u8>)) {
     b[at..at + 8].copy_from_slice(&len.to_le_bytes());
 }
 
+/// Where one chunk is, for the summary (no message indexes: readers scan
+/// the chunk): the one layout of [`McapFile::flush`] and [`recover`].
+struct ChunkIndex<'a> {
+    start: u64,
+    end: u64,
+    offset: u64,
+    length: u64,
+    compression: &'a str,
+    compressed: u64,
+    uncompressed: u64,
+}
+
+fn chunk_index(b: &mut Vec<u8>, c: &ChunkIndex) {
+    record(b, OP_CHUNK_INDEX, |b| {
+        u64le(b, c.start);
+        u64le(b, c.end);
+        u64le(b, c.offset);
+        u64le(b, c.length);
+        u32le(b, 0);
+        u64le(b, 0);
+        string(b, c.compression);
+        u64le(b, c.compressed);
+        u64le(b, c.uncompressed);
+    });
+}
+
+/// Where one attachment is (log and create time 0), for the summary.
+fn attachment_index(
+    b: &mut Vec<u8>,
+    offset: u64,
+    length: u64,
+    size: u64,
+    name: &str,
+    media_type: &str,
+) {
+    record(b, OP_ATTACHMENT_INDEX, |i| {
+        u64le(i, offset);
+        u64le(i, length);
+        u64le(i, 0);
+        u64le(i, 0);
+        u64le(i, size);
+        string(i, name);
+        string(i, media_type);
+    });
+}
+
 /// The open chunk's bounds and what the summary's statistics count.
 #[derive(Default)]
 struct Counts {
@@ -159,15 +205,14 @@ impl McapFile {
         });
         let offset = self.len;
         self.append(&b)?;
-        record(&mut self.attachments, OP_ATTACHMENT_INDEX, |i| {
-            u64le(i, offset);
-            u64le(i, b.len() as u64);
-            u64le(i, 0);
-            u64le(i, 0);
-            u64le(i, data.len() as u64);
-            string(i, name);
-            string(i, media_type);
-        });
+        attachment_index(
+            &mut self.attachments,
+            offset,
+            b.len() as u64,
+            data.len() as u64,
+            name,
+            media_type,
+        );
         self.attachment_count += 1;
         Ok(())
     }
@@ -264,17 +309,18 @@ impl McapFile {
         self.out = out;
         written?;
         let mut idx = Vec::with_capacity(80);
-        record(&mut idx, OP_CHUNK_INDEX, |b| {
-            u64le(b, start);
-            u64le(b, end);
-            u64le(b, offset);
-            u64le(b, chunk_length);
-            u32le(b, 0);
-            u64le(b, 0);
-            string(b, "zstd");
-            u64le(b, compressed.len() as u64);
-            u64le(b, self.chunk.len() as u64);
-        });
+        chunk_index(
+            &mut idx,
+            &ChunkIndex {
+                start,
+                end,
+                offset,
+                length: chunk_length,
+                compression: "zstd",
+                compressed: compressed.len() as u64,
+                uncompressed: self.chunk.len() as u64,
+            },
+        );
         self.index.write_all(&idx)?;
         self.chunk.clear();
         self.counts.chunks += 1;
@@ -441,15 +487,15 @@ impl Scan {
         let (_log, _create) = (b.u64()?, b.u64()?);
         let (name, media_type) = (b.string()?, b.string()?);
         let size = b.u64()?;
-        record(&mut self.attachments, OP_ATTACHMENT_INDEX, |i| {
-            u64le(i, offset);
-            u64le(i, 9 + body.len() as u64);
-            u64le(i, 0);
-            u64le(i, 0);
-            u64le(i, size);
-            string(i, name);
-            string(i, media_type);
-        });
+        let length = 9 + body.len() as u64;
+        attachment_index(
+            &mut self.attachments,
+            offset,
+            length,
+            size,
+            name,
+            media_type,
+        );
         self.attachment_count += 1;
         Ok(())
     }
@@ -495,17 +541,18 @@ impl Scan {
             *all += n;
         }
         c.chunks += 1;
-        record(&mut self.chunk_indexes, OP_CHUNK_INDEX, |i| {
-            u64le(i, start);
-            u64le(i, end);
-            u64le(i, offset);
-            u64le(i, 9 + body.len() as u64);
-            u32le(i, 0);
-            u64le(i, 0);
-            string(i, compression);
-            u64le(i, n as u64);
-            u64le(i, size);
-        });
+        chunk_index(
+            &mut self.chunk_indexes,
+            &ChunkIndex {
+                start,
+                end,
+                offset,
+                length: 9 + body.len() as u64,
+                compression,
+                compressed: n as u64,
+                uncompressed: size,
+            },
+        );
         Ok(())
     }
 }
