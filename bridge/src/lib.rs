@@ -22,11 +22,12 @@
 
 #![forbid(unsafe_code)]
 
+pub mod check;
 pub mod impair;
 
 use std::fmt::Debug;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{mpsc, Arc};
 use std::time::Duration;
 
 use zenoh::Wait;
@@ -105,6 +106,11 @@ pub struct ServiceCount {
     pub malformed: u64,
     /// Samples the local publisher could not take (in only).
     pub unpublished: u64,
+    /// Arrivals dropped because the bridge fell `INBOX` frames behind (in only).
+    pub overflowed: u64,
+    /// Dropped by the robot's check of what reaches the supervisor service
+    /// (`check::SupervisorCheck`; in only), by rule.
+    pub rejected: check::Rejected,
 }
 
 /// `rrr-bridge`'s report, printed as JSON at the end (`--report`).
@@ -236,15 +242,92 @@ struct Outbound<T: Debug + ZeroCopySend + Copy + 'static> {
     impairer: Impairer,
 }
 
+/// Frames one inbound service may hold before the bridge takes them: 4 s
+/// of a 1 kHz stream (the carrier's own channel holds 64, and a bridge
+/// descheduled for 64 ms on a loaded host would lose heartbeats).
+const INBOX: usize = 4096;
+
+/// What zenoh brings for one service, queued by its callback: the bridge's
+/// own subscriber on the tunnel's channel key, so that an arrival is either
+/// taken or counted as overflowed.
+struct Arrivals {
+    rx: mpsc::Receiver<zenoh::bytes::ZBytes>,
+    overflowed: Arc<AtomicU64>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+impl Arrivals {
+    /// Frames from other peers on `d`'s channel key (any type
+    /// fingerprint: `Frame::parse` judges the frame).
+    fn open(
+        session: &zenoh::Session,
+        d: &ServiceDescription,
+        wake: WakeHandle,
+    ) -> Result<Self, String> {
+        let key = format!("iox2/v1/channel/{}/*", d.hash().as_str());
+        let (tx, rx) = mpsc::sync_channel(INBOX);
+        let overflowed = Arc::new(AtomicU64::new(0));
+        let o = overflowed.clone();
+        let subscriber = session
+            .declare_subscriber(key.clone())
+            .allowed_origin(zenoh::sample::Locality::Remote)
+            .callback(move |sample| {
+                if tx.try_send(sample.payload().clone()).is_err() {
+                    o.fetch_add(1, Ordering::Relaxed);
+                }
+                wake.signal();
+            })
+            .wait()
+            .map_err(|e| format!("cannot subscribe to {key}: {e}"))?;
+        Ok(Self {
+            rx,
+            overflowed,
+            _subscriber: subscriber,
+        })
+    }
+}
+
 /// zenoh → iceoryx2 for one service.
 struct Inbound<T: Debug + ZeroCopySend + Copy + 'static> {
     count: ServiceCount,
     publisher: Pub<T>,
-    channel: ZenohChannel,
+    arrivals: Arrivals,
     types: PublishSubscribeTypes,
 }
 
+fn count(service: &str, direction: &str) -> ServiceCount {
+    ServiceCount {
+        service: service.into(),
+        direction: direction.into(),
+        ..Default::default()
+    }
+}
+
 impl<T: Debug + ZeroCopySend + Copy + 'static> Outbound<T> {
+    /// Offer `name` on zenoh and open its channel.
+    fn open(
+        carrier: &mut ZenohCarrier,
+        name: &str,
+        sub: Sub<T>,
+        impairer: Impairer,
+    ) -> Result<Self, String> {
+        let desc = ServiceDescriptor::from(&descriptor(name, MessagingPattern::PublishSubscribe)?);
+        carrier
+            .announce(Announcement::Offered {
+                descriptor: desc.clone(),
+            })
+            .map_err(|e| format!("cannot announce {name}: {e}"))?;
+        let channel = carrier
+            .open_channel(&desc)
+            .map_err(|e| format!("cannot open the zenoh channel of {name}: {e}"))?;
+        Ok(Self {
+            count: count(name, "out"),
+            sub,
+            channel,
+            impairer,
+        })
+    }
+
     /// Take what iceoryx2 holds into the impairer, then send what is due.
     fn pump(&mut self, h: &mut hdr::Hist) -> bool {
         let now = now_ns();
@@ -275,29 +358,48 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outbound<T> {
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Inbound<T> {
-    /// Publish every frame zenoh holds. True if any was published.
-    fn pump(&mut self) -> bool {
+    /// Subscribe to `name`'s frames from other peers.
+    fn open(
+        session: &zenoh::Session,
+        name: &str,
+        publisher: Pub<T>,
+        wake: WakeHandle,
+    ) -> Result<Self, String> {
+        let d = descriptor(name, MessagingPattern::PublishSubscribe)?;
+        let arrivals = Arrivals::open(session, &d, wake)?;
+        let types = pubsub_types(&d)?;
+        Ok(Self {
+            count: count(name, "in"),
+            publisher,
+            arrivals,
+            types,
+        })
+    }
+
+    /// Publish every frame zenoh holds that `admit` lets through (it may
+    /// stamp the message). True if any was published.
+    fn pump(&mut self, admit: &mut dyn FnMut(&mut T) -> bool) -> bool {
         let mut any = false;
-        loop {
-            let types = &self.types;
-            let got = self.channel.receive(|bytes| {
-                Frame::parse(bytes, types)
-                    .ok()
-                    .and_then(|f| transport::from_bytes::<T>(f.payload))
-            });
-            match got {
-                Ok(Some(Some(m))) => {
-                    if transport::send(&self.publisher, m) {
-                        self.count.frames += 1;
-                        any = true;
-                    } else {
-                        self.count.unpublished += 1;
-                    }
-                }
-                Ok(Some(None)) => self.count.malformed += 1,
-                Ok(None) | Err(_) => return any,
+        while let Ok(bytes) = self.arrivals.rx.try_recv() {
+            let got = Frame::parse(&bytes.to_bytes(), &self.types)
+                .ok()
+                .and_then(|f| transport::from_bytes::<T>(f.payload));
+            let Some(mut m) = got else {
+                self.count.malformed += 1;
+                continue;
+            };
+            if !admit(&mut m) {
+                continue;
+            }
+            if transport::send(&self.publisher, m) {
+                self.count.frames += 1;
+                any = true;
+            } else {
+                self.count.unpublished += 1;
             }
         }
+        self.count.overflowed = self.arrivals.overflowed.load(Ordering::Relaxed);
+        any
     }
 }
 
@@ -329,6 +431,9 @@ pub struct Bridge {
     remote_wake: Listener<local_threadsafe::Service>,
     _wake_node: Node<local_threadsafe::Service>,
     fwd: Forwarders,
+    /// Closed before the last pass, so that the audit and the inbound
+    /// subscribers stop together and every frame either counts is counted.
+    session: zenoh::Session,
     _carrier: ZenohCarrier,
     _services: Services,
     _node: Node<Svc>,
@@ -343,6 +448,8 @@ struct Forwarders {
     in_controller: Option<Inbound<ControllerTelemetry>>,
     in_supervisor: Option<Inbound<SupervisorMsg>>,
     telemetry_event: Notifier<Svc>,
+    /// The robot's judge of what reaches its supervisor service.
+    check: check::SupervisorCheck,
     report: BridgeReport,
     hold: hdr::Hist,
 }
@@ -406,34 +513,13 @@ impl Bridge {
             .wait()
             .map_err(|e| format!("cannot open the zenoh session on {:?}: {e}", args.endpoint))?;
         let audit = WireAudit::start(&session, &names)?;
-        let mut carrier = ZenohCarrier::open(session)
+        let mut carrier = ZenohCarrier::open(session.clone())
             .map_err(|e| format!("cannot start the link-tunnel carrier: {e}"))?;
 
         let (wake_node, remote_wake, wake_notifier) = wake_event(&names)?;
-        iceoryx2_link_backend::Reactive::attach(&mut carrier, WakeHandle::new(wake_notifier));
+        let wake = WakeHandle::new(wake_notifier);
+        iceoryx2_link_backend::Reactive::attach(&mut carrier, wake.clone());
 
-        let mut channel =
-            |name: &str, announce: bool| -> Result<(ZenohChannel, PublishSubscribeTypes), String> {
-                let d = descriptor(name, MessagingPattern::PublishSubscribe)?;
-                let types = pubsub_types(&d)?;
-                let desc = ServiceDescriptor::from(&d);
-                if announce {
-                    carrier
-                        .announce(Announcement::Offered {
-                            descriptor: desc.clone(),
-                        })
-                        .map_err(|e| format!("cannot announce {name}: {e}"))?;
-                }
-                let ch = carrier
-                    .open_channel(&desc)
-                    .map_err(|e| format!("cannot open the zenoh channel of {name}: {e}"))?;
-                Ok((ch, types))
-            };
-        let count = |service: String, direction: &str| ServiceCount {
-            service,
-            direction: direction.into(),
-            ..Default::default()
-        };
         let impairer = |n: u64| Impairer::new(args.impairment, args.seed.wrapping_add(n));
 
         let mut b = (None, None, None, None, None, None);
@@ -447,55 +533,21 @@ impl Bridge {
                 // The claim first: a local supervisor already commanding
                 // this prefix refuses the bridge (exactly one commander).
                 let publisher = transport::publisher(&services.supervisor, &sv)?;
-                let (ch, types) = channel(&sv, false)?;
-                b.5 = Some(Inbound {
-                    count: count(sv.clone(), "in"),
-                    publisher,
-                    channel: ch,
-                    types,
-                });
-                let (ch, _) = channel(&tp, true)?;
-                b.0 = Some(Outbound {
-                    count: count(tp.clone(), "out"),
-                    sub: transport::subscriber(&services.telemetry_plant, &tp, buffer)?,
-                    channel: ch,
-                    impairer: impairer(1),
-                });
-                let (ch, _) = channel(&tc, true)?;
-                b.1 = Some(Outbound {
-                    count: count(tc.clone(), "out"),
-                    sub: transport::subscriber(&services.telemetry_controller, &tc, buffer)?,
-                    channel: ch,
-                    impairer: impairer(2),
-                });
+                b.5 = Some(Inbound::open(&session, &sv, publisher, wake.clone())?);
+                let sub = transport::subscriber(&services.telemetry_plant, &tp, buffer)?;
+                b.0 = Some(Outbound::open(&mut carrier, &tp, sub, impairer(1))?);
+                let sub = transport::subscriber(&services.telemetry_controller, &tc, buffer)?;
+                b.1 = Some(Outbound::open(&mut carrier, &tc, sub, impairer(2))?);
                 transport::listener(&services.telemetry_event, &names.telemetry_event())?
             }
             Side::Operator => {
-                let (ch, _) = channel(&sv, true)?;
-                b.2 = Some(Outbound {
-                    count: count(sv.clone(), "out"),
-                    sub: transport::subscriber(
-                        &services.supervisor,
-                        &sv,
-                        transport::CONTROL_BUFFER,
-                    )?,
-                    channel: ch,
-                    impairer: impairer(3),
-                });
-                let (ch, types) = channel(&tp, false)?;
-                b.3 = Some(Inbound {
-                    count: count(tp.clone(), "in"),
-                    publisher: transport::publisher(&services.telemetry_plant, &tp)?,
-                    channel: ch,
-                    types,
-                });
-                let (ch, types) = channel(&tc, false)?;
-                b.4 = Some(Inbound {
-                    count: count(tc.clone(), "in"),
-                    publisher: transport::publisher(&services.telemetry_controller, &tc)?,
-                    channel: ch,
-                    types,
-                });
+                let sub =
+                    transport::subscriber(&services.supervisor, &sv, transport::CONTROL_BUFFER)?;
+                b.2 = Some(Outbound::open(&mut carrier, &sv, sub, impairer(3))?);
+                let publisher = transport::publisher(&services.telemetry_plant, &tp)?;
+                b.3 = Some(Inbound::open(&session, &tp, publisher, wake.clone())?);
+                let publisher = transport::publisher(&services.telemetry_controller, &tc)?;
+                b.4 = Some(Inbound::open(&session, &tc, publisher, wake.clone())?);
                 transport::listener(&services.supervisor_event, &names.supervisor_event())?
             }
         };
@@ -515,6 +567,7 @@ impl Bridge {
             in_controller: b.4,
             in_supervisor: b.5,
             telemetry_event,
+            check: check::SupervisorCheck::default(),
             hold: hdr::Hist::new(),
         };
         Ok(Self {
@@ -525,6 +578,7 @@ impl Bridge {
             remote_wake,
             _wake_node: wake_node,
             fwd,
+            session,
             _carrier: carrier,
             _services: services,
             _node: node,
@@ -580,6 +634,8 @@ impl Bridge {
             fwd.report.wakes += 1;
         }
         fwd.pump();
+        let _ = self.session.close().wait();
+        fwd.pump();
         Ok(())
     }
 
@@ -606,13 +662,15 @@ impl Forwarders {
         }
         let mut telemetry = false;
         if let Some(i) = self.in_plant.as_mut() {
-            telemetry |= i.pump();
+            telemetry |= i.pump(&mut |_| true);
         }
         if let Some(i) = self.in_controller.as_mut() {
-            telemetry |= i.pump();
+            telemetry |= i.pump(&mut |_| true);
         }
         if let Some(i) = self.in_supervisor.as_mut() {
-            i.pump();
+            let check = &mut self.check;
+            i.pump(&mut |m| check.step(m, now_ns()).is_ok());
+            i.count.rejected = check.rejected;
         }
         if telemetry {
             let _ = self.telemetry_event.notify();

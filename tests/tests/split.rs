@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use rrr_bridge::BridgeReport;
+use rrr_bridge::{BridgeReport, ServiceCount};
 use rrr_common::run_report::{PeerState, Report};
 use rrr_lab::{run, to_csv};
 use rrr_tests::{assert_success, bin_dir, run_bounded, serial, trajectory, LIMIT};
@@ -38,13 +38,16 @@ fn bridge(dir: &Path, side: &str) -> BridgeReport {
     serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap()
 }
 
-/// Frames of `service` (a leaf under the prefix) in a bridge report.
-fn frames(b: &BridgeReport, leaf: &str, direction: &str) -> u64 {
+/// The counts of `service` (a leaf under the prefix) in a bridge report.
+fn service<'a>(b: &'a BridgeReport, leaf: &str, direction: &str) -> &'a ServiceCount {
     b.services
         .iter()
         .find(|s| s.service.ends_with(&format!("/{leaf}")) && s.direction == direction)
         .unwrap_or_else(|| panic!("no {direction} {leaf} in {:?}", b.services))
-        .frames
+}
+
+fn frames(b: &BridgeReport, leaf: &str, direction: &str) -> u64 {
+    service(b, leaf, direction).frames
 }
 
 fn frames_dropped(b: &BridgeReport, leaf: &str) -> u64 {
@@ -152,17 +155,19 @@ fn over_a_clean_link_the_operator_sees_every_k_of_the_single_host_trajectory() {
     assert_the_loop_stayed_home(&robot);
     assert_the_loop_stayed_home(&operator);
     assert_eq!(wire(&operator, "telemetry/plant"), n + 1);
-    // The audit and the forwarder are two zenoh subscribers, so a heartbeat
-    // that lands while the bridge stops may be counted by one of them only
-    // (CI once saw 4522 on the wire, 4521 forwarded).
-    let (on_wire, forwarded) = (
-        wire(&robot, "supervisor"),
-        frames(&robot, "supervisor", "in"),
-    );
+    // The audit and the forwarder are two zenoh subscribers, stopped
+    // together when the bridge closes its session: every heartbeat on the
+    // wire was forwarded or counted, give or take one caught between the
+    // two callbacks (CI once saw 4606 on the wire and 4578 forwarded, with
+    // the carrier's 64-frame inbox overflowing uncounted).
+    let sv = service(&robot, "supervisor", "in");
+    let accounted = sv.frames + sv.overflowed + sv.malformed + sv.unpublished + sv.rejected.total();
+    let on_wire = wire(&robot, "supervisor");
     assert!(
-        on_wire.abs_diff(forwarded) <= 2,
-        "{on_wire} heartbeats on the wire, {forwarded} forwarded"
+        on_wire.abs_diff(accounted) <= 1,
+        "{on_wire} heartbeats on the wire, {accounted} accounted for: {sv:?}"
     );
+    assert_eq!(sv.rejected.total(), 0, "{sv:?}");
 }
 
 /// Delay, jitter and loss on the link (rrr-bridge's own, no netem here),
