@@ -24,6 +24,8 @@
 
 pub mod check;
 pub mod impair;
+pub mod intrude;
+pub mod tls;
 
 use std::fmt::Debug;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -70,9 +72,15 @@ pub enum Endpoint {
     Connect(String),
 }
 
-/// The zenoh session: peer mode, one explicit endpoint, multicast
-/// scouting only when asked for.
-pub fn zenoh_config(endpoint: &Endpoint, scouting: bool) -> Result<zenoh::Config, String> {
+/// The zenoh session: peer mode, one explicit endpoint, scouting
+/// (multicast and gossip) only when asked for; over mutual TLS with `tls`,
+/// and then with `acl`, zenoh's access control as JSON.
+pub fn zenoh_config(
+    endpoint: &Endpoint,
+    scouting: bool,
+    tls: Option<&tls::Identity>,
+    acl: Option<&str>,
+) -> Result<zenoh::Config, String> {
     let mut c = zenoh::Config::default();
     let set = |c: &mut zenoh::Config, key: &str, value: String| {
         c.insert_json5(key, &value)
@@ -80,6 +88,7 @@ pub fn zenoh_config(endpoint: &Endpoint, scouting: bool) -> Result<zenoh::Config
     };
     set(&mut c, "mode", "\"peer\"".into())?;
     set(&mut c, "scouting/multicast/enabled", scouting.to_string())?;
+    set(&mut c, "scouting/gossip/enabled", scouting.to_string())?;
     match endpoint {
         Endpoint::Listen(e) => set(&mut c, "listen/endpoints", format!("[\"{e}\"]"))?,
         Endpoint::Connect(e) => {
@@ -89,6 +98,14 @@ pub fn zenoh_config(endpoint: &Endpoint, scouting: bool) -> Result<zenoh::Config
             set(&mut c, "connect/timeout_ms", "-1".into())?;
             set(&mut c, "listen/endpoints", "[]".into())?;
         }
+    }
+    if let Some(id) = tls {
+        for (k, v) in tls::settings(id, matches!(endpoint, Endpoint::Listen(_))) {
+            set(&mut c, &k, v)?;
+        }
+    }
+    if let Some(acl) = acl {
+        set(&mut c, "access_control", acl.to_string())?;
     }
     Ok(c)
 }
@@ -215,7 +232,10 @@ impl WireAudit {
 
 /// A message type the bridge carries, with its descriptor as the tunnel
 /// announces it.
-fn descriptor(name: &str, pattern: MessagingPattern) -> Result<ServiceDescription, String> {
+pub(crate) fn descriptor(
+    name: &str,
+    pattern: MessagingPattern,
+) -> Result<ServiceDescription, String> {
     let sn: ServiceName = name
         .try_into()
         .map_err(|e| format!("service name {name:?}: {e:?}"))?;
@@ -493,6 +513,8 @@ fn wake_event(names: &Names) -> Result<WakeEvent, String> {
 pub struct BridgeArgs {
     pub side: Side,
     pub endpoint: Endpoint,
+    /// Mutual TLS with this identity, and the access control by common name.
+    pub tls: Option<tls::Identity>,
     pub scouting: bool,
     pub impairment: Impairment,
     pub seed: u64,
@@ -508,7 +530,16 @@ impl Bridge {
         let node = transport::node(&names, "bridge")?;
         let services = Services::of(&node, &cfg.services)?;
         let buffer = cfg.services.telemetry_buffer;
-        let zc = zenoh_config(&args.endpoint, args.scouting)?;
+        let acl = match args.tls {
+            Some(_) => Some(tls::access_control(args.side, &names, &cfg.bridge)?),
+            None => None,
+        };
+        let zc = zenoh_config(
+            &args.endpoint,
+            args.scouting,
+            args.tls.as_ref(),
+            acl.as_deref(),
+        )?;
         let session = zenoh::open(zc)
             .wait()
             .map_err(|e| format!("cannot open the zenoh session on {:?}: {e}", args.endpoint))?;

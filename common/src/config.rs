@@ -31,6 +31,10 @@ pub struct Config {
     pub safety: SafetyConfig,
     pub recording: RecordingConfig,
     pub faults: FaultConfig,
+    /// Absent from the run directories of earlier versions: their runs
+    /// never crossed a network with it.
+    #[serde(default)]
+    pub bridge: BridgeConfig,
 }
 
 /// The text of `config/default.toml`.
@@ -439,6 +443,48 @@ pub struct RecordingConfig {
     pub mcap_every: u64,
 }
 
+/// `rrr-bridge`'s identity on a `quic/…` link (QUIC's TLS 1.3) (mutual TLS: each host shows
+/// a certificate the other's CA signed) and the access control it grants
+/// by certificate common name. Paths are PEM files; empty: not given.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeConfig {
+    /// The CA that signed both hosts' certificates.
+    pub ca: String,
+    /// This host's certificate and its private key.
+    pub certificate: String,
+    pub private_key: String,
+    /// The common name of the robot's host: it may publish only the
+    /// prefix's telemetry.
+    pub robot_name: String,
+    /// The common name of the operator's host: it may publish only the
+    /// prefix's supervisor key.
+    pub operator_name: String,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        Self {
+            ca: String::new(),
+            certificate: String::new(),
+            private_key: String::new(),
+            robot_name: "rrr-robot".into(),
+            operator_name: "rrr-operator".into(),
+        }
+    }
+}
+
+/// The PEM files `rrr-bridge certs` writes (and prints as JSON): a CA,
+/// and the robot's and the operator's certificate and key it signed.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct BridgeCertFiles {
+    pub ca: std::path::PathBuf,
+    pub robot_certificate: std::path::PathBuf,
+    pub robot_private_key: std::path::PathBuf,
+    pub operator_certificate: std::path::PathBuf,
+    pub operator_private_key: std::path::PathBuf,
+}
+
 /// A config that cannot run: the field, and the rule it breaks.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ConfigError {
@@ -597,7 +643,28 @@ impl Config {
         self.validate_reference()?;
         self.validate_controller()?;
         self.validate_safety()?;
+        self.validate_bridge()?;
         Ok(())
+    }
+
+    /// The access control tells the hosts apart by these names alone.
+    fn validate_bridge(&self) -> Result<(), ConfigError> {
+        let b = &self.bridge;
+        for (name, field) in [
+            (&b.robot_name, "bridge.robot_name"),
+            (&b.operator_name, "bridge.operator_name"),
+        ] {
+            check(
+                !name.is_empty() && name.len() <= 64 && !name.contains(['*', '"', '\\']),
+                field,
+                "must be 1 to 64 characters, with no * \" or \\",
+            )?;
+        }
+        check(
+            b.robot_name != b.operator_name,
+            "bridge.operator_name",
+            "must differ from bridge.robot_name",
+        )
     }
 
     /// Timing, services and the real-time layout.

@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use rrr_common::cli::{config_values, CmdResult, ConfigArgs, Failure, OrFail, Overrides};
+use rrr_common::config::BridgeCertFiles;
 
 use crate::launch::{bin_dir, repo_root, run_bounded, trio_timeout, Proc, Trio};
 
@@ -51,6 +52,65 @@ pub struct SplitArgs {
     /// Pass --live to the supervisor.
     #[arg(long)]
     pub live: bool,
+    /// Join the bridges over plain TCP, not mutual TLS with throw-away
+    /// certificates (anyone who reaches the robot's endpoint joins).
+    #[arg(long)]
+    pub insecure: bool,
+    /// A stranger dials the robot's bridge from the operator's host S
+    /// seconds after the plant starts (repeatable): `anonymous` (no
+    /// certificate) or `foreign` (another CA's) try to command a stop;
+    /// `operator-telemetry` (the operator's certificate) forges telemetry;
+    /// `forged-supervisor` (the same) sends messages the robot's check
+    /// drops. Each leaves intruder-KIND.json.
+    #[arg(long, value_name = "KIND@S", value_parser = parse_intrusion)]
+    pub intrude: Vec<Intrusion>,
+}
+
+/// Who dials in, as `--intrude` names them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Intruder {
+    Anonymous,
+    Foreign,
+    OperatorTelemetry,
+    ForgedSupervisor,
+}
+
+impl Intruder {
+    pub const ALL: [(&'static str, Intruder); 4] = [
+        ("anonymous", Intruder::Anonymous),
+        ("foreign", Intruder::Foreign),
+        ("operator-telemetry", Intruder::OperatorTelemetry),
+        ("forged-supervisor", Intruder::ForgedSupervisor),
+    ];
+
+    pub fn name(self) -> &'static str {
+        Self::ALL
+            .iter()
+            .find(|(_, k)| *k == self)
+            .map_or("", |(n, _)| n)
+    }
+}
+
+/// `--intrude KIND@S`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Intrusion {
+    pub kind: Intruder,
+    pub at: f64,
+}
+
+fn parse_intrusion(s: &str) -> Result<Intrusion, String> {
+    let names: Vec<_> = Intruder::ALL.iter().map(|(n, _)| *n).collect();
+    let rule = || format!("must be KIND@S, KIND one of {}", names.join(", "));
+    let (kind, at) = s.split_once('@').ok_or_else(rule)?;
+    let kind = Intruder::ALL
+        .iter()
+        .find(|(n, _)| *n == kind)
+        .map(|(_, k)| *k)
+        .ok_or_else(rule)?;
+    Ok(Intrusion {
+        kind,
+        at: parse_secs(at).map_err(|_| rule())?,
+    })
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -361,17 +421,35 @@ pub fn main(args: &[String]) -> CmdResult {
         "{PROGRAM}: robot {}, operator {}, prefix {prefix}, {link}",
         hosts.robot_ip, hosts.operator_ip
     );
+    let certs = match a.insecure {
+        true => None,
+        false => Some(Certs::make(&scratch.0, &hosts, &operator)?),
+    };
     let run = Run {
         hosts: &hosts,
         out: &out,
         prefix: &prefix,
-        endpoint: format!("tcp/{}:7447", hosts.robot_ip),
+        endpoint: format!(
+            "{}/{}:7447",
+            if certs.is_some() { "quic" } else { "tcp" },
+            hosts.robot_ip
+        ),
+        certs: certs.as_ref(),
+        config: &operator.config,
     };
     let mut procs = run.start(&a, &operator, &robot, tunnel.as_deref(), &bridge_impair)?;
     let t0 = Instant::now();
     let timers = run.timers(&a, procs[2].child.id() as i32);
+    let intruders = run.intruders(&a)?;
     let mut failed = run.wait(&mut procs, t0, limit);
     drop(timers);
+    for i in intruders {
+        match i.join() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => failed.push(e),
+            Err(_) => failed.push("an intruder's thread panicked".into()),
+        }
+    }
     if !out.join("report.json").is_file() {
         failed.push(format!("no report in {}", out.display()));
     }
@@ -409,12 +487,71 @@ fn impairment(a: &SplitArgs, hosts: &Hosts) -> (Vec<String>, String) {
     }
 }
 
-/// One split run's places: its hosts, output directory, prefix and zenoh endpoint.
+/// One split run's places: its hosts, output directory, prefix and zenoh
+/// endpoint, its certificates (none: plain TCP), and the config the
+/// bridges read.
 struct Run<'a> {
     hosts: &'a Hosts,
     out: &'a Path,
     prefix: &'a str,
     endpoint: String,
+    certs: Option<&'a Certs>,
+    config: &'a Path,
+}
+
+/// A run's throw-away certificates (`rrr-bridge certs`): the robot's and
+/// the operator's, and another CA's set, for the `foreign` intruder.
+struct Certs {
+    own: BridgeCertFiles,
+    foreign: BridgeCertFiles,
+}
+
+impl Certs {
+    /// Both sets in `dir`, the robot's naming its address in `hosts`.
+    fn make(dir: &Path, hosts: &Hosts, cfg: &Trio) -> Result<Self, Failure> {
+        let make = |leaf: &str| -> Result<BridgeCertFiles, Failure> {
+            let mut c = Command::new(bin_dir().join("rrr-bridge"));
+            c.arg("certs")
+                .arg("--config")
+                .arg(&cfg.config)
+                .arg("--out")
+                .arg(dir.join(leaf))
+                .args(["--robot-host", &hosts.robot_ip]);
+            let out =
+                run_bounded(&mut c, "rrr-bridge certs", NS_LIMIT).map_err(Failure::runtime)?;
+            if !out.status.success() {
+                return Err(Failure::runtime(format!(
+                    "rrr-bridge certs failed: {}",
+                    String::from_utf8_lossy(&out.stderr).trim()
+                )));
+            }
+            serde_json::from_slice(&out.stdout).map_err(|e| {
+                Failure::runtime(format!("rrr-bridge certs printed no file list: {e}"))
+            })
+        };
+        Ok(Self {
+            own: make("certs")?,
+            foreign: make("foreign")?,
+        })
+    }
+
+    /// The `--set`s that give one side's bridge its identity.
+    fn sets(&self, side: Side) -> Vec<String> {
+        let c = &self.own;
+        let (cert, key) = match side {
+            Side::Robot => (&c.robot_certificate, &c.robot_private_key),
+            Side::Operator => (&c.operator_certificate, &c.operator_private_key),
+        };
+        [("ca", &c.ca), ("certificate", cert), ("private_key", key)]
+            .into_iter()
+            .flat_map(|(k, p)| {
+                [
+                    "--set".to_string(),
+                    format!("bridge.{k}={:?}", p.display().to_string()),
+                ]
+            })
+            .collect()
+    }
 }
 
 /// Names of the five processes, in the order `Run::start` starts them.
@@ -451,20 +588,28 @@ impl Run<'_> {
         tunnel: Option<&Path>,
         impair: &[String],
     ) -> Result<Vec<Proc>, Failure> {
-        let bridge = |side: &str, flag: &str| {
+        let bridge = |side: Side, flag: &str| {
+            let name = match side {
+                Side::Robot => "robot",
+                Side::Operator => "operator",
+            };
             let mut c = Command::new(bin_dir().join("rrr-bridge"));
-            c.args(["--side", side, flag, &self.endpoint])
+            c.args(["--side", name, flag, &self.endpoint])
                 .arg("--config")
                 .arg(&operator.config)
                 .args(["--prefix", self.prefix])
                 .args(impair)
                 .arg("--report")
-                .arg(self.out.join(format!("bridge-{side}.json")));
+                .arg(self.out.join(format!("bridge-{name}.json")));
+            match self.certs {
+                Some(certs) => c.args(certs.sets(side)),
+                None => c.arg("--insecure"),
+            };
             c
         };
         let robot_bridge = match tunnel {
             Some(t) => self.upstream(t)?,
-            None => bridge("robot", "--listen"),
+            None => bridge(Side::Robot, "--listen"),
         };
         let out = self
             .out
@@ -476,7 +621,7 @@ impl Run<'_> {
         }
         let cmds = [
             (Side::Robot, robot_bridge),
-            (Side::Operator, bridge("operator", "--connect")),
+            (Side::Operator, bridge(Side::Operator, "--connect")),
             (Side::Operator, operator.command("supervisor", &sup)),
             (Side::Robot, robot.command("controller", &[])),
             (Side::Robot, robot.command("plant", &[])),
@@ -491,8 +636,19 @@ impl Run<'_> {
     /// the operator's rrr-bridge connects.
     fn upstream(&self, tunnel: &Path) -> Result<Command, Failure> {
         let conf = self.out.join("zenoh-robot.json5");
+        // Mutual TLS as rrr-bridge's robot side has it (not its access
+        // control: the upstream tunnel forwards what it is told to).
+        let tls = match self.certs {
+            Some(c) => format!(
+                ", transport: {{ link: {{ tls: {{ root_ca_certificate: {:?}, listen_certificate: {:?}, listen_private_key: {:?}, enable_mtls: true }} }} }}",
+                c.own.ca.display().to_string(),
+                c.own.robot_certificate.display().to_string(),
+                c.own.robot_private_key.display().to_string()
+            ),
+            None => String::new(),
+        };
         let text = format!(
-            "{{ mode: \"peer\", listen: {{ endpoints: [\"{}\"] }}, scouting: {{ multicast: {{ enabled: false }} }} }}\n",
+            "{{ mode: \"peer\", listen: {{ endpoints: [\"{}\"] }}, scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }}{tls} }}\n",
             self.endpoint
         );
         std::fs::write(&conf, text)
@@ -511,6 +667,68 @@ impl Run<'_> {
             "10",
         ]);
         Ok(c)
+    }
+
+    /// Each `--intrude` on the operator's host at its time from now (the
+    /// plant's start), bounded; its report and log in the output directory.
+    fn intruders(
+        &self,
+        a: &SplitArgs,
+    ) -> Result<Vec<std::thread::JoinHandle<Result<(), String>>>, Failure> {
+        let mut threads = Vec::new();
+        let certs = match (self.certs, a.intrude.is_empty()) {
+            (_, true) => return Ok(threads),
+            (Some(c), false) => c,
+            (None, false) => {
+                return Err(Failure::bad_input(
+                    "--intrude: the link has no TLS to test (drop --insecure)",
+                ))
+            }
+        };
+        let t0 = Instant::now();
+        for i in &a.intrude {
+            let name = i.kind.name();
+            let mut c = Command::new(bin_dir().join("rrr-bridge"));
+            c.arg("intrude")
+                .arg("--config")
+                .arg(self.config)
+                .args(["--prefix", self.prefix, "--connect", &self.endpoint])
+                .arg("--ca")
+                .arg(&certs.own.ca)
+                .arg("--report")
+                .arg(self.out.join(format!("intruder-{name}.json")));
+            let (who, forge) = match i.kind {
+                Intruder::Anonymous => (None, "supervisor"),
+                Intruder::Foreign => (Some(&certs.foreign), "supervisor"),
+                Intruder::OperatorTelemetry => (Some(&certs.own), "telemetry"),
+                Intruder::ForgedSupervisor => (Some(&certs.own), "supervisor"),
+            };
+            if let Some(f) = who {
+                c.arg("--certificate")
+                    .arg(&f.operator_certificate)
+                    .arg("--private-key")
+                    .arg(&f.operator_private_key);
+            }
+            c.args(["--forge", forge]);
+            let mut cmd = self.hosts.enter(Side::Operator, &c);
+            let (at, log) = (i.at, self.out.join(format!("intruder-{name}.log")));
+            threads.push(std::thread::spawn(move || {
+                std::thread::sleep(Duration::from_secs_f64(at).saturating_sub(t0.elapsed()));
+                let what = format!("intruder {name}");
+                let out = run_bounded(&mut cmd, &what, Duration::from_secs(30))?;
+                let text = [out.stdout, out.stderr].concat();
+                let _ = std::fs::write(&log, &text);
+                match out.status.success() {
+                    true => Ok(()),
+                    false => Err(format!(
+                        "{what} failed ({}), see {}",
+                        out.status,
+                        log.display()
+                    )),
+                }
+            }));
+        }
+        Ok(threads)
     }
 
     /// The link cut and restore, and the operator's stop (SIGUSR1 to the
