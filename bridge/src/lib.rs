@@ -700,7 +700,13 @@ impl Forwarders {
         }
         if let Some(i) = self.in_supervisor.as_mut() {
             let check = &mut self.check;
-            i.pump(&mut |m| check.step(m, now_ns()).is_ok());
+            i.pump(&mut |m| {
+                let now = now_ns();
+                let through = check.step(m, now).is_ok();
+                m.link_rejected = check.rejected.total();
+                m.relay_ns = now;
+                through
+            });
             i.count.rejected = check.rejected;
         }
         if telemetry {

@@ -17,7 +17,7 @@ import json
 import sys
 
 # Bumped with LAYOUT_VERSION in msg.rs; the type names are built from it.
-LAYOUT_VERSION = 3
+LAYOUT_VERSION = 4
 
 FLAG_END_OF_RUN = 1 << 0
 FLAG_DEADLINE_MISS = 1 << 1
@@ -137,6 +137,9 @@ class PlantTelemetry(Message):
         ("rejected_commands", u64),
         ("brake_k", i64),
         ("loop_allocations", u64),
+        ("link_rejected", u64),
+        ("heartbeat_echo_ns", u64),
+        ("heartbeat_held_ns", u64),
         ("flags", u32),
         ("_pad1", u32),
     ]
@@ -188,6 +191,8 @@ class SupervisorMsg(Message):
         ("stop_k", i64),
         ("command", u32),
         ("joint", u32),
+        ("link_rejected", u64),
+        ("relay_ns", u64),
     ]
 
 

@@ -12,7 +12,7 @@
 /// type names are built from it by `concat!`, which takes only literals.
 macro_rules! layout_version {
     () => {
-        3
+        4
     };
 }
 
@@ -153,6 +153,14 @@ pub struct PlantTelemetry {
     pub brake_k: i64,
     /// Heap allocations the plant loop made since it started (must stay 0).
     pub loop_allocations: u64,
+    /// Stamped by the sidecar as it publishes, from the latest
+    /// `SupervisorMsg`: its `link_rejected`, its `heartbeat_ns` (the
+    /// supervisor's clock), and how long ago the robot's bridge forwarded
+    /// it (or, on one host, the sidecar took it) \[ns\]. The supervisor
+    /// takes the heartbeat's round trip from them.
+    pub link_rejected: u64,
+    pub heartbeat_echo_ns: u64,
+    pub heartbeat_held_ns: u64,
     pub flags: u32,
     pub _pad1: u32,
 }
@@ -242,14 +250,19 @@ pub struct SupervisorMsg {
     pub command: u32,
     /// Joint that triggered a safe stop (or u32::MAX).
     pub joint: u32,
+    /// Stamped by the robot's bridge on each message it forwards (0 on one
+    /// host): the messages it dropped so far, and when it forwarded this
+    /// one (the robot's clock), where the heartbeat's round trip is cut.
+    pub link_rejected: u64,
+    pub relay_ns: u64,
 }
 
 layout!(EncoderMsg, size 88, align 8);
 layout!(TorqueMsg, size 72, align 8);
-layout!(PlantTelemetry, size 288, align 8);
+layout!(PlantTelemetry, size 312, align 8);
 layout!(ControllerTelemetry, size 296, align 8);
 const _: () = assert!(core::mem::size_of::<ControlSignals>() == 9 * 24);
-layout!(SupervisorMsg, size 48, align 8);
+layout!(SupervisorMsg, size 64, align 8);
 
 /// Layout of one field, as `rrr-lab msg-layout --json` and the Python
 /// mirror (`clients/python/rrr_msgs.py --layout-json`) print it.
@@ -358,7 +371,8 @@ pub fn layouts() -> Layouts {
             seq, k, tick_ns, tick_lateness_ns, publish_ns, cmd_recv_ns, ctrl_recv_ns,
             ctrl_send_ns, ctrl_compute_ns, y, q_r, q, qd, tau_cmd, tau_applied, saturated,
             _pad0, deadline_misses, late_commands, dropped_samples, dropped_commands,
-            rejected_commands, brake_k, loop_allocations, flags, _pad1,
+            rejected_commands, brake_k, loop_allocations, link_rejected, heartbeat_echo_ns,
+            heartbeat_held_ns, flags, _pad1,
         ]),
         describe!(ControlSignals, None::<&str>, [
             e_bar, ed_bar, v_bar, s, s_bound, u_star, tau, reconstruction, q_r,
@@ -369,6 +383,7 @@ pub fn layouts() -> Layouts {
         ]),
         describe!(SupervisorMsg, Some(SupervisorMsg::TYPE_NAME), [
             seq, heartbeat_ns, ack_plant_k, ack_controller_k, stop_k, command, joint,
+            link_rejected, relay_ns,
         ]),
     ];
     macro_rules! constants {

@@ -121,6 +121,15 @@ pub struct LinkReport {
     /// to the sample received here (CLOCK_MONOTONIC of both: one host, or
     /// two whose clocks agree) \[ns\].
     pub telemetry_age_ns: Percentiles,
+    /// A heartbeat's round trip: sent here, echoed in the plant's
+    /// telemetry, received here, less the time it waited at the plant
+    /// (one clock, this host's) \[ns\].
+    #[serde(default)]
+    pub heartbeat_rtt_ns: Percentiles,
+    /// Supervisor messages the robot's bridge dropped (a stale `seq`, an
+    /// unknown command, an implausible heartbeat), as the plant reported.
+    #[serde(default)]
+    pub rejected_supervisor_msgs: u64,
     /// Plant and controller telemetry lost on the way (sequence gaps).
     pub lost_telemetry: u64,
     /// Silences longer than `safety.remote_silence` (remote only).

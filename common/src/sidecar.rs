@@ -25,11 +25,28 @@ use crate::transport::{self, Names, Services};
 /// A telemetry message and the service it goes out on.
 pub trait Telemetry: Debug + ZeroCopySend + Copy + Send + 'static {
     fn service(n: &Names) -> String;
+    /// What the sidecar adds as it publishes at `now`, off the loop thread.
+    fn stamp(&mut self, _view: &SupervisorView, _now: u64) {}
 }
 
 impl Telemetry for PlantTelemetry {
     fn service(n: &Names) -> String {
         n.telemetry_plant()
+    }
+
+    /// The latest supervisor message echoed back, and how long it sat on
+    /// this host since the robot's bridge forwarded it (since the sidecar
+    /// took it, on one host): the supervisor's heartbeat round trip then
+    /// holds the link alone, not the wait for the next sample.
+    fn stamp(&mut self, view: &SupervisorView, now: u64) {
+        let heard = view.heard_ns();
+        if heard != 0 {
+            let relay = view.relay_ns.load(Ordering::Relaxed);
+            let since = if relay != 0 { relay } else { heard };
+            self.heartbeat_echo_ns = view.heartbeat_ns.load(Ordering::Relaxed);
+            self.heartbeat_held_ns = now.saturating_sub(since);
+        }
+        self.link_rejected = view.link_rejected.load(Ordering::Relaxed);
     }
 }
 
@@ -63,6 +80,11 @@ pub struct SupervisorView {
     /// [`STOP_NONE`] (`i64::MAX`); a stop no sample triggered is 0.
     stop_k: AtomicI64,
     received: AtomicU64,
+    /// The latest message's `heartbeat_ns` (the supervisor's clock),
+    /// `link_rejected` and `relay_ns`.
+    heartbeat_ns: AtomicU64,
+    link_rejected: AtomicU64,
+    relay_ns: AtomicU64,
 }
 
 /// [`SupervisorView::stop_k`] while no safe stop was commanded.
@@ -76,6 +98,9 @@ impl Default for SupervisorView {
             ack_controller_k: AtomicI64::new(-1),
             stop_k: AtomicI64::new(STOP_NONE),
             received: AtomicU64::new(0),
+            heartbeat_ns: AtomicU64::new(0),
+            link_rejected: AtomicU64::new(0),
+            relay_ns: AtomicU64::new(0),
         }
     }
 }
@@ -92,6 +117,9 @@ impl SupervisorView {
             .store(m.ack_controller_k, Ordering::Release);
         self.ack_plant_k.store(m.ack_plant_k, Ordering::Release);
         self.received.fetch_add(1, Ordering::Relaxed);
+        self.heartbeat_ns.store(m.heartbeat_ns, Ordering::Relaxed);
+        self.link_rejected.store(m.link_rejected, Ordering::Relaxed);
+        self.relay_ns.store(m.relay_ns, Ordering::Relaxed);
         self.heard_ns.store(now, Ordering::Release);
     }
     /// When the latest message arrived (0: never).
@@ -123,6 +151,10 @@ impl SupervisorView {
     }
     pub fn received(&self) -> u64 {
         self.received.load(Ordering::Relaxed)
+    }
+    /// Supervisor messages the robot's bridge dropped, as it last said.
+    pub fn link_rejected(&self) -> u64 {
+        self.link_rejected.load(Ordering::Relaxed)
     }
 }
 
@@ -188,7 +220,7 @@ impl<T: Telemetry> Sidecar<T> {
         wake_on_push: bool,
         poll: Duration,
     ) -> Result<Self, String> {
-        let queue = Arc::new(ArrayQueue::new(telemetry_buffer.max(64)));
+        let queue = Arc::new(ArrayQueue::<T>::new(telemetry_buffer.max(64)));
         let shared = Arc::new(Shared {
             view: SupervisorView::default(),
             stop: AtomicBool::new(false),
@@ -240,16 +272,17 @@ impl<T: Telemetry> Sidecar<T> {
                 };
                 loop {
                     let stopping = s.stop.load(Ordering::Acquire);
+                    while let Some(m) = transport::take(&supervisor) {
+                        s.view.take(&m, now_ns());
+                    }
                     let mut sent = 0;
-                    while let Some(m) = q.pop() {
+                    while let Some(mut m) = q.pop() {
+                        m.stamp(&s.view, now_ns());
                         sent += transport::send(&publisher, m) as u64;
                     }
                     if sent > 0 {
                         s.sent.fetch_add(sent, Ordering::Relaxed);
                         let _ = event.notify();
-                    }
-                    while let Some(m) = transport::take(&supervisor) {
-                        s.view.take(&m, now_ns());
                     }
                     if stopping {
                         return;

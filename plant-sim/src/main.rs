@@ -135,6 +135,12 @@ fn run(overrides: Overrides) -> CmdResult {
         }
         (None, None) => {}
     }
+    if lp.link_rejected() > 0 {
+        eprintln!(
+            "{PROGRAM}: link: the robot's bridge dropped {} supervisor messages (stale seq, unknown command or implausible heartbeat)",
+            lp.link_rejected()
+        );
+    }
     if s.unsupervised_ticks > 0 {
         eprintln!(
             "{PROGRAM}: note: {} ticks ran without a supervisor",

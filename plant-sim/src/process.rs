@@ -549,6 +549,12 @@ impl PlantLoop {
         self.sidecar_stats
     }
 
+    /// Supervisor messages the robot's bridge dropped before they reached
+    /// this host's supervisor service, as its last message said.
+    pub fn link_rejected(&self) -> u64 {
+        self.sidecar.supervisor().link_rejected()
+    }
+
     pub fn samples(&self) -> u64 {
         self.samples
     }

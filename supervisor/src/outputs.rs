@@ -70,6 +70,16 @@ pub fn summary(r: &Report, out: &Path) -> String {
         "  deadline misses {} (longest run {}), late commands {}, lost telemetry {}",
         t.deadline_misses, t.longest_miss_run, t.late_commands, r.faults.lost_telemetry
     );
+    if r.link.remote {
+        let h = &r.link.heartbeat_rtt_ns;
+        let _ = writeln!(
+            s,
+            "  link: heartbeat round trip p50 {} us, p99 {} us; {} supervisor messages dropped by the robot's bridge",
+            us(h.p50),
+            us(h.p99),
+            r.link.rejected_supervisor_msgs
+        );
+    }
     for (i, j) in r.sliding.joints.iter().enumerate() {
         let _ = writeln!(
             s,

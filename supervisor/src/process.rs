@@ -71,6 +71,12 @@ pub struct SupervisorLoop {
     remote: Option<Remote>,
     /// y(k) published → received here.
     telemetry_age: Latency,
+    /// A heartbeat sent → echoed in the plant's telemetry → received here,
+    /// less its wait at the plant; and the last echo counted.
+    heartbeat_rtt: Latency,
+    last_echo_ns: u64,
+    /// Supervisor messages the robot's bridge dropped, as the plant last said.
+    link_rejected: u64,
 }
 
 /// A remote supervisor's view of the link: liveness from telemetry
@@ -122,6 +128,9 @@ impl SupervisorLoop {
             heartbeat_event,
             remote: None,
             telemetry_age: Latency::default(),
+            heartbeat_rtt: Latency::default(),
+            last_echo_ns: 0,
+            link_rejected: 0,
         })
     }
 
@@ -347,6 +356,8 @@ impl SupervisorLoop {
         report.link = LinkReport {
             remote: self.remote.is_some(),
             telemetry_age_ns: self.telemetry_age.percentiles(),
+            heartbeat_rtt_ns: self.heartbeat_rtt.percentiles(),
+            rejected_supervisor_msgs: self.link_rejected,
             lost_telemetry: report.faults.lost_telemetry,
             supervised_throughout: report.recording.supervised_from_start && gaps.is_empty(),
             gaps,
@@ -382,6 +393,12 @@ impl SupervisorLoop {
                     self.telemetry_age
                         .record(now_ns() as i64 - m.publish_ns as i64);
                 }
+                if m.heartbeat_echo_ns != 0 && m.heartbeat_echo_ns != self.last_echo_ns {
+                    self.last_echo_ns = m.heartbeat_echo_ns;
+                    let rtt = now_ns() as i64 - m.heartbeat_echo_ns as i64;
+                    self.heartbeat_rtt.record(rtt - m.heartbeat_held_ns as i64);
+                }
+                self.link_rejected = self.link_rejected.max(m.link_rejected);
                 if self.mon.last_plant_k.is_none() && self.mon.last_controller_k.is_none() {
                     // Before k = 0 a controller has nothing to say: its
                     // silence counts from the loop's first sample, not from
@@ -452,6 +469,8 @@ impl SupervisorLoop {
                     .as_ref()
                     .and_then(|s| s.joint)
                     .map_or(u32::MAX, |j| j as u32),
+                link_rejected: 0,
+                relay_ns: 0,
             },
         );
         let _ = self.heartbeat_event.notify();
