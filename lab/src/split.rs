@@ -386,6 +386,11 @@ pub fn main(args: &[String]) -> CmdResult {
     let Some(a) = parse(args)? else {
         return Ok(());
     };
+    if a.insecure && !a.intrude.is_empty() {
+        return Err(Failure::bad_input(
+            "--intrude: an --insecure link has no TLS to test",
+        ));
+    }
     if !is_root() {
         return Err(Failure::runtime(
             "needs root (network and mount namespaces)",
@@ -440,7 +445,7 @@ pub fn main(args: &[String]) -> CmdResult {
     let mut procs = run.start(&a, &operator, &robot, tunnel.as_deref(), &bridge_impair)?;
     let t0 = Instant::now();
     let timers = run.timers(&a, procs[2].child.id() as i32);
-    let intruders = run.intruders(&a)?;
+    let intruders = run.intruders(&a);
     let mut failed = run.wait(&mut procs, t0, limit);
     drop(timers);
     for i in intruders {
@@ -671,19 +676,10 @@ impl Run<'_> {
 
     /// Each `--intrude` on the operator's host at its time from now (the
     /// plant's start), bounded; its report and log in the output directory.
-    fn intruders(
-        &self,
-        a: &SplitArgs,
-    ) -> Result<Vec<std::thread::JoinHandle<Result<(), String>>>, Failure> {
+    fn intruders(&self, a: &SplitArgs) -> Vec<std::thread::JoinHandle<Result<(), String>>> {
         let mut threads = Vec::new();
-        let certs = match (self.certs, a.intrude.is_empty()) {
-            (_, true) => return Ok(threads),
-            (Some(c), false) => c,
-            (None, false) => {
-                return Err(Failure::bad_input(
-                    "--intrude: the link has no TLS to test (drop --insecure)",
-                ))
-            }
+        let Some(certs) = self.certs.filter(|_| !a.intrude.is_empty()) else {
+            return threads;
         };
         let t0 = Instant::now();
         for i in &a.intrude {
@@ -728,7 +724,7 @@ impl Run<'_> {
                 }
             }));
         }
-        Ok(threads)
+        threads
     }
 
     /// The link cut and restore, and the operator's stop (SIGUSR1 to the

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use rrr_bridge::intrude::IntruderReport;
 use rrr_bridge::{BridgeReport, ServiceCount};
 use rrr_common::run_report::{PeerState, Report};
 use rrr_lab::{run, to_csv};
@@ -87,29 +88,10 @@ fn assert_loops_allocated_nothing(r: &Report) {
     );
 }
 
-/// No impairment: the operator's report holds every k, the trajectory is
-/// the single-host one (in-process = lockstep = realtime trio, bit for
-/// bit), and nothing of the loop's own traffic crossed.
-#[test]
-fn over_a_clean_link_the_operator_sees_every_k_of_the_single_host_trajectory() {
-    let _g = serial();
-    let (out, _) = split("clean", &[]);
-    let r = Report::read(&out).unwrap();
-    let n = default_config().samples();
-    assert!(
-        r.link.remote && r.link.supervised_throughout,
-        "{:?}",
-        r.link
-    );
-    assert_eq!(r.run.samples, n);
-    assert_eq!(r.recording.first_k, Some(0));
-    assert_eq!(r.link.lost_telemetry, 0);
-    assert!(r.link.gaps.is_empty());
-    assert_eq!(r.link.telemetry_age_ns.count, n);
-    assert_eq!(r.processes.plant.exit, PeerState::EndOfRun);
-    assert_loops_allocated_nothing(&r);
-
-    let split_csv = trajectory(&out);
+/// The split run's trajectory is the single-host one (in-process =
+/// lockstep = realtime trio, bit for bit), up to its first missed sample.
+fn assert_the_single_host_trajectory(out: &Path, r: &Report) {
+    let split_csv = trajectory(out);
     let reference = to_csv(&run(&default_config()).unwrap());
     if r.timing.deadline_misses == 0 {
         assert!(split_csv == reference, "the split run's trajectory differs");
@@ -139,6 +121,31 @@ fn over_a_clean_link_the_operator_sees_every_k_of_the_single_host_trajectory() {
             "row {first}: {row}"
         );
     }
+}
+
+/// No impairment: the operator's report holds every k, the trajectory is
+/// the single-host one (in-process = lockstep = realtime trio, bit for
+/// bit), and nothing of the loop's own traffic crossed.
+#[test]
+fn over_a_clean_link_the_operator_sees_every_k_of_the_single_host_trajectory() {
+    let _g = serial();
+    let (out, _) = split("clean", &[]);
+    let r = Report::read(&out).unwrap();
+    let n = default_config().samples();
+    assert!(
+        r.link.remote && r.link.supervised_throughout,
+        "{:?}",
+        r.link
+    );
+    assert_eq!(r.run.samples, n);
+    assert_eq!(r.recording.first_k, Some(0));
+    assert_eq!(r.link.lost_telemetry, 0);
+    assert!(r.link.gaps.is_empty());
+    assert_eq!(r.link.telemetry_age_ns.count, n);
+    assert_eq!(r.processes.plant.exit, PeerState::EndOfRun);
+    assert_loops_allocated_nothing(&r);
+
+    assert_the_single_host_trajectory(&out, &r);
 
     let (robot, operator) = (bridge(&out, "robot"), bridge(&out, "operator"));
     // k = 0 … n − 1 and the end-of-run marker.
@@ -254,7 +261,15 @@ fn a_cut_link_is_a_supervisor_loss_on_the_robot_and_a_gap_at_the_operator() {
             );
         }
         let g = &r.link.gaps[0];
-        assert!(r.link.lost_telemetry > 0);
+        // What the cut held back is late or lost, and counted: QUIC
+        // delivers the backlog after 0.5 s (nothing lost), zenoh over TCP
+        // dropped what its queue could not hold.
+        assert!(
+            r.run.samples + r.link.lost_telemetry >= default_config().samples(),
+            "{policy}: {} samples, {} lost",
+            r.run.samples,
+            r.link.lost_telemetry
+        );
         assert_loops_allocated_nothing(&r);
         let controller = std::fs::read_to_string(out.join("controller.log")).unwrap();
         assert!(
@@ -287,6 +302,9 @@ fn run_split_rejects_bad_flags_with_exit_2() {
         &["--robot-bridge", "ros"][..],
         &["--cut-at", "soon"],
         &["--bogus"],
+        &["--intrude", "burglar@1"],
+        &["--intrude", "anonymous"],
+        &["--insecure", "--intrude", "anonymous@1"],
     ] {
         let res = run_bounded(
             std::process::Command::new(repo_root().join("scripts/run-split.sh"))
@@ -298,6 +316,34 @@ fn run_split_rejects_bad_flags_with_exit_2() {
         assert_eq!(res.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&res.stderr);
         assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+    }
+}
+
+/// Off loopback the bridge joins only over mutual TLS: plain TCP needs
+/// --insecure, QUIC needs every file, and zenoh's tls/ link is refused.
+/// One line naming the flag or key, exit 2, before any port opens.
+#[test]
+fn rrr_bridge_refuses_an_unauthenticated_link_off_loopback_with_exit_2() {
+    for (args, names) in [
+        (&["--listen", "10.0.0.1:7447"][..], "bridge.ca"),
+        (&["--listen", "tcp/10.0.0.1:7447"], "--insecure"),
+        (&["--connect", "tls/10.0.0.1:7447"], "quic/10.0.0.1:7447"),
+        (&["--connect", "10.0.0.1"], "--connect"),
+    ] {
+        let res = run_bounded(
+            std::process::Command::new(bin_dir().join("rrr-bridge"))
+                .args(["--side", "robot", "--prefix", "noport"])
+                .args(args)
+                .current_dir(repo_root()),
+            "rrr-bridge",
+            LIMIT,
+        );
+        let err = String::from_utf8_lossy(&res.stderr);
+        assert_eq!(res.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.lines().count() == 1 && err.contains(names),
+            "{args:?}: {err}"
+        );
     }
 }
 
@@ -332,4 +378,91 @@ fn the_upstream_iox2_tunnel_on_the_robot_side_interoperates_with_rrr_bridge() {
     let operator = bridge(&out, "operator");
     assert!(frames(&operator, "telemetry/plant", "in") >= r.run.samples);
     assert_the_loop_stayed_home(&operator);
+}
+
+/// Strangers on the robot's endpoint while the loop runs (the split's
+/// mutual TLS and access control, in its namespaces): no certificate and
+/// another CA's certificate cannot join; the operator's certificate joins
+/// but its forged telemetry is denied, and its forged supervisor messages
+/// (each asking for a safe stop) are dropped by the robot's check and
+/// counted, in the bridge's, the plant's and the supervisor's reports.
+/// The loop runs on, and its trajectory is the undisturbed one.
+#[test]
+fn strangers_are_refused_denied_or_dropped_and_the_loop_runs_on() {
+    let _g = serial();
+    let (out, _) = split(
+        "intruders",
+        &[
+            "--intrude",
+            "anonymous@0.5",
+            "--intrude",
+            "foreign@1",
+            "--intrude",
+            "operator-telemetry@1.5",
+            "--intrude",
+            "forged-supervisor@2",
+        ],
+    );
+    let intruder = |kind: &str| -> IntruderReport {
+        let p = out.join(format!("intruder-{kind}.json"));
+        serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap()
+    };
+    for kind in ["anonymous", "foreign"] {
+        let i = intruder(kind);
+        assert!(
+            !i.joined && i.endpoint.starts_with("quic/"),
+            "{kind}: {i:?}"
+        );
+    }
+    let (telemetry, supervisor) = (
+        intruder("operator-telemetry"),
+        intruder("forged-supervisor"),
+    );
+    assert!(telemetry.joined && telemetry.sent > 0, "{telemetry:?}");
+    assert!(supervisor.joined && supervisor.sent > 0, "{supervisor:?}");
+
+    let robot = bridge(&out, "robot");
+    // Denied at the robot's door: nobody but the robot publishes telemetry.
+    assert_eq!(wire(&robot, "telemetry/plant"), 0, "{:?}", robot.wire);
+    assert_the_loop_stayed_home(&robot);
+    // Every forged supervisor message reached the check and none got
+    // through: each rule dropped its share, and what was forwarded is the
+    // operator's stream.
+    let sv = service(&robot, "supervisor", "in");
+    let rejected = sv.rejected;
+    assert!(
+        rejected.seq > 0 && rejected.command > 0 && rejected.heartbeat > 0,
+        "{sv:?}"
+    );
+    assert!(
+        rejected.total() <= supervisor.sent,
+        "{sv:?} of {supervisor:?}"
+    );
+    let operator = bridge(&out, "operator");
+    assert!(
+        sv.frames <= frames(&operator, "supervisor", "out"),
+        "forwarded {sv:?}, sent {:?}",
+        operator.services
+    );
+    let accounted = sv.frames + sv.overflowed + sv.malformed + sv.unpublished + rejected.total();
+    assert!(
+        wire(&robot, "supervisor").abs_diff(accounted) <= 1,
+        "{sv:?}"
+    );
+
+    let r = Report::read(&out).unwrap();
+    assert!(r.faults.safe_stop.is_none(), "{:?}", r.faults.safe_stop);
+    assert_eq!(r.link.rejected_supervisor_msgs, rejected.total());
+    let plant = std::fs::read_to_string(out.join("plant.log")).unwrap();
+    assert!(
+        plant.contains(&format!(
+            "the robot's bridge dropped {} supervisor messages",
+            rejected.total()
+        )),
+        "{plant}"
+    );
+    assert_eq!(r.run.samples, default_config().samples());
+    assert_eq!(r.link.lost_telemetry, 0);
+    assert_loops_allocated_nothing(&r);
+    assert_the_single_host_trajectory(&out, &r);
 }
