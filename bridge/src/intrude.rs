@@ -98,7 +98,8 @@ pub fn intrude(
         Forge::Supervisor => names.supervisor(),
     };
     let d = crate::descriptor(&service, MessagingPattern::PublishSubscribe)?;
-    let key = format!("iox2/v1/channel/{}/forged", d.hash().as_str());
+    // Any fingerprint matches the channel key's `*`.
+    let key = crate::channel_key(&d).replace('*', "forged");
     let mut report = IntruderReport {
         endpoint: endpoint.into(),
         certificate: claim.identity.is_some(),

@@ -230,6 +230,13 @@ impl WireAudit {
     }
 }
 
+/// The link tunnel's key of a service's frames, for any type fingerprint:
+/// `iox2/v1/channel/<service hash>/*` (the carrier's `keys::channel`,
+/// which is private to it).
+pub(crate) fn channel_key(d: &ServiceDescription) -> String {
+    format!("iox2/v1/channel/{}/*", d.hash().as_str())
+}
+
 /// A message type the bridge carries, with its descriptor as the tunnel
 /// announces it.
 pub(crate) fn descriptor(
@@ -284,7 +291,7 @@ impl Arrivals {
         d: &ServiceDescription,
         wake: WakeHandle,
     ) -> Result<Self, String> {
-        let key = format!("iox2/v1/channel/{}/*", d.hash().as_str());
+        let key = channel_key(d);
         let (tx, rx) = mpsc::sync_channel(INBOX);
         let overflowed = Arc::new(AtomicU64::new(0));
         let o = overflowed.clone();

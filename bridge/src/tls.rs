@@ -101,13 +101,10 @@ pub fn security(
     }
 }
 
-/// The channel key of one service, any type fingerprint.
+/// The channel key of one publish-subscribe service.
 fn channel_key(service: &str) -> Result<String, String> {
-    let d = crate::descriptor(
-        service,
-        iceoryx2::service::messaging_pattern::MessagingPattern::PublishSubscribe,
-    )?;
-    Ok(format!("iox2/v1/channel/{}/*", d.hash().as_str()))
+    use iceoryx2::service::messaging_pattern::MessagingPattern;
+    crate::descriptor(service, MessagingPattern::PublishSubscribe).map(|d| crate::channel_key(&d))
 }
 
 /// zenoh's access control for `side`, as JSON: the other host (by its
