@@ -18,6 +18,8 @@ use rrr_common::msg::{PlantTelemetry, SupervisorMsg, COMMAND_SAFE_STOP};
 use rrr_common::rt::now_ns;
 use rrr_common::transport::{self, Names};
 
+use crate::tls;
+
 /// What the intruder publishes once it has tried to join.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -61,24 +63,27 @@ pub fn intrude(
     forge: Forge,
     duration: Duration,
 ) -> Result<IntruderReport, String> {
-    let mut c = zenoh::Config::default();
-    let tls = "transport/link/tls";
-    let path = |p: &PathBuf| serde_json::Value::String(p.display().to_string()).to_string();
+    // The bridge's own session, dialling once for a while rather than
+    // forever, and trusting any name the CA signed: it wants to get in.
+    let mut c = crate::zenoh_config(
+        &crate::Endpoint::Connect(endpoint.into()),
+        false,
+        None,
+        None,
+    )?;
     let mut sets = vec![
-        ("mode".to_string(), "\"peer\"".to_string()),
-        ("scouting/multicast/enabled".into(), "false".into()),
-        ("scouting/gossip/enabled".into(), "false".into()),
-        ("connect/endpoints".into(), format!("[\"{endpoint}\"]")),
-        ("connect/timeout_ms".into(), "2000".into()),
+        ("connect/timeout_ms".to_string(), "2000".to_string()),
         ("connect/exit_on_failure".into(), "false".into()),
-        ("listen/endpoints".into(), "[]".into()),
-        (format!("{tls}/root_ca_certificate"), path(&claim.ca)),
-        (format!("{tls}/verify_name_on_connect"), "false".into()),
+        (
+            tls::key_of("root_ca_certificate"),
+            tls::json_path(&claim.ca),
+        ),
+        (tls::key_of("verify_name_on_connect"), "false".into()),
     ];
     if let Some((cert, key)) = &claim.identity {
-        sets.push((format!("{tls}/connect_certificate"), path(cert)));
-        sets.push((format!("{tls}/connect_private_key"), path(key)));
-        sets.push((format!("{tls}/enable_mtls"), "true".into()));
+        sets.push((tls::key_of("connect_certificate"), tls::json_path(cert)));
+        sets.push((tls::key_of("connect_private_key"), tls::json_path(key)));
+        sets.push((tls::key_of("enable_mtls"), "true".into()));
     }
     for (k, v) in sets {
         c.insert_json5(&k, &v)

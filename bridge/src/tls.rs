@@ -144,21 +144,29 @@ pub fn access_control(side: Side, names: &Names, cfg: &BridgeConfig) -> Result<S
 /// connecting side. The connecting side checks that the listener's
 /// certificate names the address it dialled.
 pub fn settings(id: &Identity, listen: bool) -> Vec<(String, String)> {
-    let path = |p: &Path| serde_json::Value::String(p.display().to_string()).to_string();
     let (cert, key) = match listen {
         true => ("listen_certificate", "listen_private_key"),
         false => ("connect_certificate", "connect_private_key"),
     };
-    let tls = "transport/link/tls";
     [
-        ("root_ca_certificate", path(&id.ca)),
-        (cert, path(&id.certificate)),
-        (key, path(&id.private_key)),
+        ("root_ca_certificate", json_path(&id.ca)),
+        (cert, json_path(&id.certificate)),
+        (key, json_path(&id.private_key)),
         ("enable_mtls", "true".into()),
         ("verify_name_on_connect", "true".into()),
     ]
-    .map(|(k, v)| (format!("{tls}/{k}"), v))
+    .map(|(k, v)| (key_of(k), v))
     .to_vec()
+}
+
+/// The zenoh config key of one TLS setting (QUIC's link reads them too).
+pub(crate) fn key_of(setting: &str) -> String {
+    format!("transport/link/tls/{setting}")
+}
+
+/// A path as a zenoh config value (a JSON string).
+pub(crate) fn json_path(p: &Path) -> String {
+    serde_json::Value::String(p.display().to_string()).to_string()
 }
 
 /// A throw-away CA and a robot and an operator certificate it signs, in
