@@ -280,7 +280,25 @@ fn a_cut_link_is_a_supervisor_loss_on_the_robot_and_a_gap_at_the_operator() {
             "stop" => {
                 assert!(controller.contains("controlled stop"), "{controller}");
                 let k = r.faults.controlled_stop_k.expect("a controlled stop");
-                assert!(g.last_k.is_some_and(|last| k > last), "{g:?} {k}");
+                // The controller judged the supervisor lost after the link
+                // went down.
+                let lost: u64 = controller
+                    .split("supervisor lost at k = ")
+                    .nth(1)
+                    .and_then(|t| t.split_whitespace().next())
+                    .and_then(|n| n.parse().ok())
+                    .unwrap_or_else(|| panic!("no lost k: {controller}"));
+                assert!(g.last_k.is_some_and(|last| lost > last), "{g:?} {lost}");
+                // Its stop began then, unless the supervisor had already
+                // stopped the robot (CI: a loaded host missed 154 deadlines
+                // and the miss rule stopped it at k 1231, before the cut).
+                match &r.faults.safe_stop {
+                    None => assert!(g.last_k.is_some_and(|last| k > last), "{g:?} {k}"),
+                    Some(s) => {
+                        assert!(k >= s.k, "{s:?} {k}");
+                        eprintln!("the supervisor stopped first: {s:?}");
+                    }
+                }
             }
             _ => {
                 assert!(
