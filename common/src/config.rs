@@ -439,8 +439,16 @@ pub struct RecordingConfig {
     /// `trajectory.csv` and `timing.csv` keep every n-th sample (k % n == 0); 0: no CSV.
     pub csv_every: u64,
     /// `run.mcap` keeps every n-th sample (zstd-compressed chunks, one per
-    /// flush); 0: no MCAP. At full rate it takes about 1.1 GB an hour.
+    /// flush); 0: no MCAP. At full rate it takes about 0.55 GB an hour.
     pub mcap_every: u64,
+    /// `rrr-supervisor --foxglove` sends the telemetry of every n-th sample
+    /// (k % n == 0) to a live viewer; its `/tf` goes at 50 Hz. At least 1.
+    #[serde(default = "default_foxglove_every")]
+    pub foxglove_every: u64,
+}
+
+fn default_foxglove_every() -> u64 {
+    10
 }
 
 /// `rrr-bridge`'s identity on a `quic/…` link (QUIC's TLS 1.3) (mutual TLS: each host shows
@@ -983,6 +991,11 @@ impl Config {
             r.flush_interval.is_finite() && r.flush_interval > 0.0 && r.flush_interval <= 10.0,
             "recording.flush_interval",
             "must be > 0 and <= 10 s",
+        )?;
+        check(
+            r.foxglove_every >= 1,
+            "recording.foxglove_every",
+            "must be >= 1 (1: every sample)",
         )?;
         self.faults.validate(self.plant.delay_samples)?;
 

@@ -110,6 +110,33 @@ pub struct Report {
     /// How the telemetry reached the supervisor.
     #[serde(default)]
     pub link: LinkReport,
+    /// The live Foxglove server (`rrr-supervisor --foxglove`), if it ran.
+    #[serde(default)]
+    pub viewer: Option<ViewerReport>,
+}
+
+/// `rrr-supervisor --foxglove ADDR`: what each viewer that connected was
+/// sent and what was dropped for it, so that it never held back the run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ViewerReport {
+    /// The address it listened on, `HOST:PORT`.
+    pub address: String,
+    /// Telemetry went out at every `every`-th sample (`recording.foxglove_every`).
+    pub every: u64,
+    pub viewers: Vec<ViewerStats>,
+}
+
+/// One viewer's connection.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ViewerStats {
+    pub peer: String,
+    /// Topics it was subscribed to when it left or the run ended.
+    pub subscribed: Vec<String>,
+    /// Messages written to its socket.
+    pub sent: u64,
+    /// Messages dropped because its queue was full: it read slower than
+    /// the run published.
+    pub dropped: u64,
 }
 
 /// The path from the loop to the supervisor: the same host's shared

@@ -1,9 +1,14 @@
-//! Foxglove's well-known messages in `run.mcap`, JSON-encoded with their
-//! JSON schemas (<https://docs.foxglove.dev/docs/visualization/message-schemas>):
-//! `foxglove.FrameTransforms` puts the URDF's links where q(k) has them,
-//! `foxglove.Log` tells the faults and the safe stop. Readers (the tests)
-//! decode them back into these same types.
+//! Foxglove's well-known messages, as the official SDK (`foxglove`)
+//! defines and encodes them (protobuf, with its schemas), in `run.mcap`
+//! and to a live viewer: `foxglove.FrameTransforms` puts the URDF's links
+//! where q(k) has them, `foxglove.Log` tells the faults and the safe stop.
+//! Readers (the tests) decode them with the same SDK.
 
+use foxglove::messages::log::Level;
+pub use foxglove::messages::{
+    FrameTransform, FrameTransforms, Log, Quaternion, Timestamp, Vector3,
+};
+use foxglove::{Encode, Schema};
 use serde::{Deserialize, Serialize};
 
 use rrr_common::config::RobotConfig;
@@ -26,73 +31,32 @@ pub fn tf_every(ts: f64, every: u64) -> u64 {
     every * ((1.0 / (TF_RATE_HZ * ts * every as f64)).round() as u64).max(1)
 }
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Time {
-    pub sec: u32,
-    pub nsec: u32,
+/// `foxglove.Time` of `ns` nanoseconds.
+pub fn time(ns: u64) -> Timestamp {
+    Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
 }
 
-impl Time {
-    pub fn from_ns(ns: u64) -> Self {
-        Self {
-            sec: (ns / 1_000_000_000) as u32,
-            nsec: (ns % 1_000_000_000) as u32,
-        }
-    }
-}
-
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Vector3 {
-    pub x: f64,
-    pub y: f64,
-    pub z: f64,
-}
-
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Quaternion {
-    pub x: f64,
-    pub y: f64,
-    pub z: f64,
-    pub w: f64,
-}
-
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct FrameTransform {
-    pub timestamp: Time,
-    pub parent_frame_id: String,
-    pub child_frame_id: String,
-    pub translation: Vector3,
-    pub rotation: Quaternion,
-}
-
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct FrameTransforms {
-    pub transforms: Vec<FrameTransform>,
-}
-
-impl FrameTransforms {
-    /// Every joint of the URDF at joint positions `q` and time `ns`.
-    pub fn at(robot: &RobotConfig, q: &[f64; 3], ns: u64) -> Self {
-        let timestamp = Time::from_ns(ns);
-        Self {
-            transforms: urdf::frames(robot)
-                .iter()
-                .map(|f| {
-                    let (t, [x, y, z, w]) = f.pose(q);
-                    FrameTransform {
-                        timestamp,
-                        parent_frame_id: f.parent.into(),
-                        child_frame_id: f.child.into(),
-                        translation: Vector3 {
-                            x: t[0],
-                            y: t[1],
-                            z: t[2],
-                        },
-                        rotation: Quaternion { x, y, z, w },
-                    }
-                })
-                .collect(),
-        }
+/// Every joint of the URDF at joint positions `q` and time `ns`.
+pub fn frame_transforms(robot: &RobotConfig, q: &[f64; 3], ns: u64) -> FrameTransforms {
+    let timestamp = Some(time(ns));
+    FrameTransforms {
+        transforms: urdf::frames(robot)
+            .iter()
+            .map(|f| {
+                let (t, [x, y, z, w]) = f.pose(q);
+                FrameTransform {
+                    timestamp,
+                    parent_frame_id: f.parent.into(),
+                    child_frame_id: f.child.into(),
+                    translation: Some(Vector3 {
+                        x: t[0],
+                        y: t[1],
+                        z: t[2],
+                    }),
+                    rotation: Some(Quaternion { x, y, z, w }),
+                }
+            })
+            .collect(),
     }
 }
 
@@ -123,93 +87,71 @@ impl TryFrom<u8> for LogLevel {
     }
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Log {
-    pub timestamp: Time,
-    pub level: LogLevel,
-    pub message: String,
-    pub name: String,
-    pub file: String,
-    pub line: u32,
+/// A `foxglove.Log` from rrr's supervisor at time `ns`.
+pub fn log(level: LogLevel, message: &str, ns: u64) -> Log {
+    Log {
+        timestamp: Some(time(ns)),
+        level: match level {
+            LogLevel::Info => Level::Info,
+            LogLevel::Warning => Level::Warning,
+            LogLevel::Error => Level::Error,
+        } as i32,
+        message: message.into(),
+        name: crate::process::PROGRAM.into(),
+        file: String::new(),
+        line: 0,
+    }
 }
 
-/// JSON schema of `foxglove.Time`, used by both messages.
-const TIME: &str = r#"{"type":"object","title":"time","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}}"#;
-
-/// `foxglove.FrameTransforms`' JSON schema.
-pub fn frame_transforms_schema() -> String {
-    let xyz = |title: &str, w: bool| {
-        let mut props =
-            String::from(r#""x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}"#);
-        let mut req = String::from(r#""x","y","z""#);
-        if w {
-            props.push_str(r#","w":{"type":"number"}"#);
-            req.push_str(r#","w""#);
-        }
-        format!(
-            r#"{{"title":"{title}","type":"object","properties":{{{props}}},"required":[{req}]}}"#
-        )
-    };
-    format!(
-        r#"{{"title":"foxglove.FrameTransforms","description":"An array of FrameTransform messages","type":"object","properties":{{"transforms":{{"type":"array","items":{{"title":"foxglove.FrameTransform","description":"The child frame's pose in the parent frame: translation first, then rotation","type":"object","properties":{{"timestamp":{TIME},"parent_frame_id":{{"type":"string"}},"child_frame_id":{{"type":"string"}},"translation":{},"rotation":{}}},"required":["timestamp","parent_frame_id","child_frame_id","translation","rotation"]}}}}}},"required":["transforms"]}}"#,
-        xyz("foxglove.Vector3", false),
-        xyz("foxglove.Quaternion", true)
-    )
+/// A message's protobuf bytes into `out` (cleared first).
+pub fn encode(msg: &impl Encode, out: &mut Vec<u8>) {
+    out.clear();
+    // A Vec grows as needed: encoding into it cannot run out of room.
+    let _ = msg.encode(out);
 }
 
-/// `foxglove.Log`'s JSON schema.
-pub fn log_schema() -> String {
-    let levels = ["UNKNOWN", "DEBUG", "INFO", "WARNING", "ERROR", "FATAL"]
-        .iter()
-        .enumerate()
-        .map(|(i, t)| format!(r#"{{"title":"{t}","const":{i}}}"#))
-        .collect::<Vec<_>>()
-        .join(",");
-    format!(
-        r#"{{"title":"foxglove.Log","description":"A log message","type":"object","properties":{{"timestamp":{TIME},"level":{{"title":"foxglove.LogLevel","oneOf":[{levels}]}},"message":{{"type":"string"}},"name":{{"type":"string"}},"file":{{"type":"string"}},"line":{{"type":"integer","minimum":0}}}},"required":["timestamp","level","message","name","file","line"]}}"#
-    )
+/// The SDK's schema of `T`: name, encoding ("protobuf") and its
+/// FileDescriptorSet.
+pub fn schema<T: Encode>() -> Schema {
+    T::get_schema().unwrap_or_else(|| Schema::new("", "", &[][..]))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use foxglove::Decode as _;
 
     #[test]
     fn transforms_go_at_50_hz_on_recorded_samples() {
         assert_eq!(tf_every(1e-3, 1), 20);
         assert_eq!(tf_every(1e-3, 3), 21);
+        assert_eq!(tf_every(1e-3, 10), 20);
         assert_eq!(tf_every(1e-3, 50), 50);
         assert_eq!(tf_every(0.05, 1), 1);
     }
 
     #[test]
-    fn schemas_are_json_and_messages_round_trip() {
-        for s in [frame_transforms_schema(), log_schema()] {
-            serde_json::from_str::<serde_json::Value>(&s).unwrap();
-        }
+    fn messages_round_trip_through_the_sdk_and_carry_its_schemas() {
         let cfg = rrr_common::Config::paper();
-        let tf = FrameTransforms::at(&cfg.robot, &[0.1, 0.2, 0.3], 1_500_000_000);
+        let tf = frame_transforms(&cfg.robot, &[0.1, 0.2, 0.3], 1_500_000_000);
         assert_eq!(tf.transforms.len(), 6);
         assert_eq!(
             tf.transforms[0].timestamp,
-            Time {
-                sec: 1,
-                nsec: 500_000_000
-            }
+            Some(Timestamp::new(1, 500_000_000))
         );
-        let back: FrameTransforms =
-            serde_json::from_str(&serde_json::to_string(&tf).unwrap()).unwrap();
-        assert_eq!(back, tf);
-        let log = Log {
-            timestamp: Time::default(),
-            level: LogLevel::Error,
-            message: "safe stop".into(),
-            name: "rrr-supervisor".into(),
-            file: String::new(),
-            line: 0,
-        };
-        let json = serde_json::to_string(&log).unwrap();
-        assert!(json.contains(r#""level":4"#), "{json}");
-        assert_eq!(serde_json::from_str::<Log>(&json).unwrap(), log);
+        let mut buf = Vec::new();
+        encode(&tf, &mut buf);
+        assert_eq!(FrameTransforms::decode(&buf[..]).unwrap(), tf);
+        let l = log(LogLevel::Error, "safe stop", 0);
+        encode(&l, &mut buf);
+        let back = Log::decode(&buf[..]).unwrap();
+        assert_eq!((back.level, back.message.as_str()), (4, "safe stop"));
+        let s = schema::<FrameTransforms>();
+        assert_eq!(
+            (s.name.as_str(), s.encoding.as_str()),
+            (FRAME_TRANSFORMS, "protobuf")
+        );
+        assert!(!s.data.is_empty());
+        assert_eq!(schema::<Log>().name, LOG);
     }
 }

@@ -10,6 +10,9 @@ pub mod mcap_file;
 pub mod outputs;
 pub mod process;
 pub mod recorder;
+pub mod topics;
+#[cfg(feature = "live-viewer")]
+pub mod viewer;
 
 use hdrhistogram::Histogram;
 use rrr_common::config::{ClockMode, SafetyConfig};
@@ -558,6 +561,7 @@ impl Monitor {
                 supervisor: Default::default(),
             },
             link: Default::default(),
+            viewer: None,
         }
     }
 }

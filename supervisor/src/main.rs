@@ -38,6 +38,11 @@ struct RunArgs {
     /// liveness from telemetry silence (safety.remote_silence) only.
     #[arg(long)]
     remote: bool,
+    /// Serve the run live to Foxglove (its WebSocket protocol) on ADDR
+    /// (default 127.0.0.1:8765): the topics of run.mcap, the config as
+    /// parameters, the URDF. Telemetry at every recording.foxglove_every-th sample.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    foxglove: Option<String>,
 }
 
 #[derive(Subcommand)]
@@ -64,7 +69,18 @@ fn run(args: RunArgs) -> CmdResult {
         out,
         live,
         remote,
+        foxglove,
     } = args;
+    let foxglove = foxglove
+        .as_deref()
+        .map(|a| {
+            a.parse::<std::net::SocketAddr>().map_err(|e| {
+                Failure::bad_input(format!(
+                    "--foxglove {a}: must be HOST:PORT, an IP address and a port ({e})"
+                ))
+            })
+        })
+        .transpose()?;
     let (cfg, node) = start_process(PROGRAM, &overrides, "supervisor")?;
     rrr_controller::laws::check(&cfg).map_err(|e| Failure::bad_input(e.to_string()))?;
     std::fs::create_dir_all(&out).map_err(|e| {
@@ -79,7 +95,7 @@ fn run(args: RunArgs) -> CmdResult {
     }
     rt::ignore_file_size_signal();
     rt::install_operator_stop_handler();
-    sup.record_to(&out, &cfg).or_runtime()?;
+    sup.record_to(&out, &cfg, foxglove).or_runtime()?;
     let _rt = rt::setup(PROGRAM, &cfg.rt.supervisor);
     sup.open_live_view(live);
     if !sup.wait_for_plant().or_runtime()? {

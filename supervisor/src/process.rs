@@ -145,8 +145,14 @@ impl SupervisorLoop {
     }
 
     /// Stream the recordings into `dir` from now on (writer thread).
-    pub fn record_to(&mut self, dir: &std::path::Path, cfg: &Config) -> Result<(), String> {
-        self.recorder = Some(Recorder::start(dir, cfg, &self.mon.config_toml)?);
+    /// Record into `dir`; serve live viewers on `foxglove` if given.
+    pub fn record_to(
+        &mut self,
+        dir: &std::path::Path,
+        cfg: &Config,
+        foxglove: Option<std::net::SocketAddr>,
+    ) -> Result<(), String> {
+        self.recorder = Some(Recorder::start(dir, cfg, &self.mon.config_toml, foxglove)?);
         Ok(())
     }
 
@@ -342,6 +348,7 @@ impl SupervisorLoop {
             written.errors,
         );
         r.csv_every = self.csv_every;
+        report.viewer = written.viewer;
         let (cpu_s, peak_rss_kib) = rt::self_usage();
         report.processes.supervisor = SupervisorUsage {
             cpu_s,

@@ -50,6 +50,8 @@ pub struct Written {
     pub rows_unwritten: u64,
     pub last_k: Option<u64>,
     pub errors: Vec<String>,
+    /// The live viewers' server, if it ran: the report's `viewer`.
+    pub viewer: Option<rrr_common::run_report::ViewerReport>,
 }
 
 /// The header of `timing.csv`.
@@ -167,6 +169,8 @@ struct Sinks {
     timing: Option<Csv>,
     mcap: Option<McapSink>,
     ts: f64,
+    #[cfg(feature = "live-viewer")]
+    viewer: Option<crate::viewer::LiveServer>,
     last_k: Option<u64>,
 }
 
@@ -178,7 +182,11 @@ impl Sinks {
             Record::Log { .. } => 0,
         };
         if let Some(m) = self.mcap.as_mut().filter(|_| k % self.mcap_every == 0) {
-            m.write(r, self.ts);
+            m.write(r);
+        }
+        #[cfg(feature = "live-viewer")]
+        if let Some(v) = self.viewer.as_mut().filter(|v| k % v.every() == 0) {
+            v.offer(r);
         }
         let Record::Row { plant, ctrl } = r else {
             return;
@@ -232,6 +240,10 @@ impl Sinks {
         }
         if let Some(m) = self.mcap.take() {
             w.errors.extend(m.finish());
+        }
+        #[cfg(feature = "live-viewer")]
+        {
+            w.viewer = self.viewer.take().map(crate::viewer::LiveServer::finish);
         }
         w
     }
@@ -293,9 +305,15 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Create the run's files in `dir` (config.toml at once) and start the
-    /// writer thread.
-    pub fn start(dir: &Path, config: &Config, config_toml: &str) -> Result<Self, String> {
+    /// Create the run's files in `dir` (config.toml at once), start the
+    /// live viewers' server on `foxglove` if given, and start the writer
+    /// thread.
+    pub fn start(
+        dir: &Path,
+        config: &Config,
+        config_toml: &str,
+        foxglove: Option<std::net::SocketAddr>,
+    ) -> Result<Self, String> {
         let (cfg, ts) = (&config.recording, config.timing.ts);
         let urdf = rrr_common::urdf::urdf(&config.robot);
         for (name, text) in [("config.toml", config_toml), ("robot.urdf", &urdf)] {
@@ -318,14 +336,25 @@ impl Recorder {
                     &dir.join("run.mcap"),
                     &config.robot,
                     &urdf,
+                    ts,
                     crate::foxglove::tf_every(ts, cfg.mcap_every),
                 )?)
             } else {
                 None
             },
             ts,
+            #[cfg(feature = "live-viewer")]
+            viewer: foxglove
+                .map(|a| crate::viewer::LiveServer::start(a, config, &urdf))
+                .transpose()?,
             last_k: None,
         };
+        #[cfg(not(feature = "live-viewer"))]
+        if foxglove.is_some() {
+            return Err(
+                "--foxglove: this rrr-supervisor was built without the live-viewer feature".into(),
+            );
+        }
         let flush = Duration::from_secs_f64(cfg.flush_interval);
         // Every batch holds at least one record: the queue's bound in
         // records bounds the channel as well.

@@ -7,11 +7,12 @@
 use std::collections::HashMap;
 use std::path::Path;
 
+use foxglove::Decode as _;
 use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3};
 use rrr_common::lcg::Lcg;
 use rrr_common::robot::Robot;
 use rrr_common::urdf::{BASE, LINKS};
-use rrr_supervisor::foxglove::{FrameTransforms, Log, LogLevel, LOG_TOPIC, TF_TOPIC};
+use rrr_supervisor::foxglove::{FrameTransforms, Log, LOG_TOPIC, TF_TOPIC};
 use rrr_tests::{bin, run_cli, serial, Trio};
 use rrr_tests::{default_config, repo_root};
 
@@ -87,12 +88,13 @@ fn urdf_rejects_a_bad_config_with_exit_2() {
 }
 
 fn pose(t: &rrr_supervisor::foxglove::FrameTransform) -> Matrix4<f64> {
-    let r = &t.rotation;
+    let r = t.rotation.unwrap();
+    let tr = t.translation.unwrap();
     let mut m =
         UnitQuaternion::from_quaternion(Quaternion::new(r.w, r.x, r.y, r.z)).to_homogeneous();
-    m[(0, 3)] = t.translation.x;
-    m[(1, 3)] = t.translation.y;
-    m[(2, 3)] = t.translation.z;
+    m[(0, 3)] = tr.x;
+    m[(1, 3)] = tr.y;
+    m[(2, 3)] = tr.z;
     m
 }
 
@@ -179,7 +181,7 @@ fn a_runs_mcap_draws_the_robot_where_trajectory_csv_has_it_and_logs_the_stop() {
     assert_eq!(tf.len(), at_50_hz, "one transform message every 20 ms");
     let mut worst: f64 = 0.0;
     for (log_time, data) in tf {
-        let msg: FrameTransforms = serde_json::from_slice(data).unwrap();
+        let msg = FrameTransforms::decode(&data[..]).unwrap();
         let k = log_time / ts_ns;
         assert_eq!(k % 20, 0, "/tf at k = {k}");
         let q = q_of_k[&k];
@@ -190,11 +192,8 @@ fn a_runs_mcap_draws_the_robot_where_trajectory_csv_has_it_and_logs_the_stop() {
             worst = worst.max(err);
             assert!(err < 1e-9, "k = {k}, {link}: {err}");
         }
-        let stamp = &msg.transforms[0].timestamp;
-        assert_eq!(
-            stamp.sec as u64 * 1_000_000_000 + stamp.nsec as u64,
-            *log_time
-        );
+        let stamp = msg.transforms[0].timestamp.unwrap();
+        assert_eq!(stamp.total_nanos(), *log_time);
     }
     eprintln!(
         "/tf against FK(q(k)) of trajectory.csv, {} samples: max error {worst:.3e}",
@@ -203,13 +202,13 @@ fn a_runs_mcap_draws_the_robot_where_trajectory_csv_has_it_and_logs_the_stop() {
 
     let logs: Vec<Log> = m.topics[LOG_TOPIC]
         .iter()
-        .map(|(_, d)| serde_json::from_slice(d).unwrap())
+        .map(|(_, d)| Log::decode(&d[..]).unwrap())
         .collect();
     let r = rrr_tests::report(&dir);
     let stop = r.faults.safe_stop.expect("the error limit stops the run");
     assert!(
         logs.iter()
-            .any(|l| l.level == LogLevel::Error && l.message.contains(&stop.reason)),
+            .any(|l| l.level == 4 && l.message.contains(&stop.reason)),
         "{logs:?}"
     );
     assert!(

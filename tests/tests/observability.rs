@@ -202,7 +202,8 @@ fn recordings_read_back_mcap_hgrm_and_figures() {
         assert_eq!(schema.encoding, "ros2msg");
         let v = rrr_supervisor::outputs::decode_message(&m.channel.topic, &m.data).unwrap();
         assert!(v["k"].is_u64());
-        assert_eq!(v["t"].as_f64().unwrap(), v["k"].as_f64().unwrap() * 1e-3);
+        // Its time is the log time, k·Ts.
+        assert_eq!(m.log_time, v["k"].as_u64().unwrap() * 1_000_000);
         // The schema names exactly the message's fields, in order.
         let text = std::str::from_utf8(&schema.data).unwrap();
         let declared: Vec<&str> = text

@@ -42,7 +42,7 @@ fn csv_max_e(csv: &str) -> [f64; 3] {
     max
 }
 
-/// Per joint max |e| over run.mcap's /rrr/plant messages, and their count.
+/// Per joint max |e| over run.mcap's /rrr/plant messages (float32), and their count.
 fn mcap_max_e(path: &Path) -> ([f64; 3], usize) {
     let bytes = std::fs::read(path).unwrap();
     let (mut max, mut n) = ([0.0f64; 3], 0);
@@ -80,5 +80,10 @@ fn after_a_safe_stop_report_csv_and_mcap_agree_on_the_tracking_error() {
         r.tracking.max_abs_error_rad,
         "trajectory.csv"
     );
-    assert_eq!(mcap, r.tracking.max_abs_error_rad, "run.mcap");
+    // run.mcap is the viewer's record, in float32.
+    assert_eq!(
+        mcap,
+        r.tracking.max_abs_error_rad.map(|e| e as f32 as f64),
+        "run.mcap"
+    );
 }
