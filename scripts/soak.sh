@@ -6,7 +6,7 @@
 # samples, lost telemetry, each process's RSS at start and end (and once a
 # minute), the latency percentiles and the recordings' size. The CSVs keep
 # every N-th sample (default 10), the MCAP every N-th (default 1: about
-# 1.3 GB an hour; 3 keeps about a third of that).
+# 0.55 GB an hour; 3 keeps about a third of that).
 # Exit 2 on bad flags, 1 if the run failed.
 set -euo pipefail
 cd "$(dirname "$0")/.."

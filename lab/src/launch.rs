@@ -231,13 +231,20 @@ impl Trio {
     /// (it records from k = 0), the controller, then the plant, with this
     /// process's stdout and stderr, each bounded by `limit` (then killed),
     /// a SIGINT or SIGTERM to this process passed on as SIGTERM. Err names
-    /// each process that failed.
-    pub fn run_to_end(&self, out: &Path, limit: Duration) -> Result<(), String> {
+    /// each process that failed. `supervisor` are the supervisor's flags
+    /// beyond `--out`.
+    pub fn run_to_end(
+        &self,
+        out: &Path,
+        supervisor: &[&str],
+        limit: Duration,
+    ) -> Result<(), String> {
         let d = out.to_str().ok_or("--out: not UTF-8")?;
         rrr_common::rt::install_termination_handler();
+        let sup = [&["--out", d][..], supervisor].concat();
         let mut procs = Vec::new();
         for (role, extra) in [
-            ("supervisor", &["--out", d][..]),
+            ("supervisor", &sup[..]),
             ("controller", &[]),
             ("plant", &[]),
         ] {

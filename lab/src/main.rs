@@ -138,6 +138,9 @@ enum Cmd {
         overrides: Overrides,
         #[arg(long, default_value = "results/run")]
         out: PathBuf,
+        /// Pass --foxglove [ADDR] to the supervisor: the run live in Foxglove.
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+        foxglove: Option<String>,
     },
     /// The trio as two hosts on one machine (root): robot and operator
     /// namespaces joined by rrr-bridge over zenoh (scripts/run-split.sh;
@@ -201,7 +204,11 @@ fn main() -> ExitCode {
             jobs,
         } => faults::main(&scenario, &out, jobs.as_deref()),
         Cmd::Recover { run } => recover(&run),
-        Cmd::Trio { overrides, out } => trio(&overrides, &out),
+        Cmd::Trio {
+            overrides,
+            out,
+            foxglove,
+        } => trio(&overrides, &out, foxglove.as_deref()),
         Cmd::Split { args } => rrr_lab::split::main(&args),
         Cmd::Urdf { config, out } => urdf(&config, out),
         Cmd::Soak {
@@ -226,7 +233,7 @@ fn run(overrides: &Overrides, csv: Option<PathBuf>) -> CmdResult {
     Ok(())
 }
 
-fn trio(overrides: &Overrides, out: &std::path::Path) -> CmdResult {
+fn trio(overrides: &Overrides, out: &std::path::Path, foxglove: Option<&str>) -> CmdResult {
     use rrr_common::cli::Failure;
     let (text, cfg) = overrides.load_text().or_bad_input()?;
     let limit = rrr_lab::launch::trio_timeout().or_bad_input()?;
@@ -235,7 +242,8 @@ fn trio(overrides: &Overrides, out: &std::path::Path) -> CmdResult {
     let scratch = std::env::temp_dir().join(format!("rrr-trio-{}", std::process::id()));
     let trio =
         rrr_lab::launch::Trio::from_text(&cfg.services.prefix, &scratch, &text).or_runtime()?;
-    let ran = trio.run_to_end(out, limit);
+    let sup: Vec<&str> = foxglove.map(|a| vec!["--foxglove", a]).unwrap_or_default();
+    let ran = trio.run_to_end(out, &sup, limit);
     let _ = std::fs::remove_dir_all(&scratch);
     let mut failed: Vec<String> = ran.err().into_iter().collect();
     if !out.join("report.json").is_file() {

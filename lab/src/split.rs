@@ -52,6 +52,10 @@ pub struct SplitArgs {
     /// Pass --live to the supervisor.
     #[arg(long)]
     pub live: bool,
+    /// Pass --foxglove [ADDR] to the supervisor on the operator's host:
+    /// the remote robot live in Foxglove, from the operator's namespace.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub foxglove: Option<String>,
     /// Join the bridges over plain TCP, not mutual TLS with throw-away
     /// certificates (anyone who reaches the robot's endpoint joins).
     #[arg(long)]
@@ -623,6 +627,9 @@ impl Run<'_> {
         let mut sup = vec!["--remote", "--out", out];
         if a.live {
             sup.push("--live");
+        }
+        if let Some(addr) = &a.foxglove {
+            sup.extend(["--foxglove", addr.as_str()]);
         }
         let cmds = [
             (Side::Robot, robot_bridge),

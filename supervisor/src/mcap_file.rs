@@ -28,11 +28,12 @@ const OP_STATISTICS: u8 = 0x0B;
 const OP_DATA_END: u8 = 0x0F;
 /// Channels a file may have: the statistics stay fixed-size.
 pub const MAX_CHANNELS: usize = 8;
-/// zstd's first negative ("fast") level: the writer's largest cost.
-/// Against level 1 it takes 1.5× less time on this telemetry (176 against
-/// 114 MB/s here) for a file 4 % larger; level 3 made the lockstep run end
-/// later (26–32 ms after the last sample, level 1: 15–23 ms).
-const ZSTD_LEVEL: i32 = -1;
+/// zstd level 1: the float32 telemetry's 50 ms chunks came out 4 % smaller
+/// than at level -1 (577 against 600 MB an hour of a realtime soak), at
+/// 1.5× the writer's compression time (114 against 176 MB/s here: 0.3 %
+/// of a core at 1 kHz); level 3 gained nothing more and made the lockstep
+/// run end later (26–32 ms after the last sample, level 1: 15–23 ms).
+const ZSTD_LEVEL: i32 = 1;
 
 fn u16le(b: &mut Vec<u8>, v: u16) {
     b.extend_from_slice(&v.to_le_bytes());

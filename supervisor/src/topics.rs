@@ -4,11 +4,13 @@
 //! messages.
 //!
 //! `/rrr/plant` and `/rrr/controller` are CDR with `ros2msg` schemas, one
-//! message per sample. They are the viewer's record: joint signals in
-//! float32, and no field that another field of the same topics gives
-//! (`trajectory.csv` keeps every signal in f64). Of the 48 joint values a
-//! sample had in f64, 39 remain: at 1 kHz a noisy f32 costs about 15 MB an
-//! hour after zstd, and the 48 in f64 were 1.3 GB an hour.
+//! message per sample. They are the viewer's record, which `trajectory.csv`
+//! backs with every signal in f64: joint signals in float32, and none that
+//! another field gives (q_r = q - e, the controller's τ = the plant's
+//! `tau_cmd`, s = `s_ratio`·`s_bound`), nor the plant's true speed and the
+//! observer's v̄. At 1 kHz a noisy float32 costs about 15 MB an hour after
+//! zstd: the 48 joint values in f64 were 1.3 GB an hour, these 33 about
+//! 0.55 GB.
 
 use std::fmt::Write as _;
 
@@ -135,7 +137,6 @@ const FIELDS: &[(Chan, &str, Ty, &str)] = &[
     (Chan::Plant, "flags", Ty::U32, ""),
     (Chan::Controller, "e_bar", Ty::Joints, "reconstructed error [rad] (eq. 13)"),
     (Chan::Controller, "ed_bar", Ty::Joints, "[rad/s] (eq. 13)"),
-    (Chan::Controller, "v_bar", Ty::Joints, "[rad/s^2] (eq. 13)"),
     (Chan::Controller, "s_bound", Ty::Joints, "half-width of S^rs (eq. 19a) [rad/s]"),
     (Chan::Controller, "s_ratio", Ty::Joints, "s/s_bound, s of eq. 15: inside S^rs within +-1 (eq. 19)"),
     (Chan::Controller, "u_star", Ty::Joints, "[rad/s^2] (eq. 17)"),
@@ -245,13 +246,13 @@ fn plant_vals(p: &PlantTelemetry, c: Option<&ControllerTelemetry>, ts: f64) -> [
 
 /// `/rrr/controller`'s fields of sample k, in [`FIELDS`] order.
 #[rustfmt::skip]
-fn controller_vals(c: &ControllerTelemetry) -> [(&'static str, Val); 11] {
+fn controller_vals(c: &ControllerTelemetry) -> [(&'static str, Val); 10] {
     use Val::*;
     let g = &c.signals;
     let s_ratio: [f64; 3] = core::array::from_fn(|i| g.s[i] / g.s_bound[i]);
     [
         ("k", I64(c.k as i64)), ("e_bar", Joints(g.e_bar)), ("ed_bar", Joints(g.ed_bar)),
-        ("v_bar", Joints(g.v_bar)), ("s_bound", Joints(g.s_bound)), ("s_ratio", Joints(s_ratio)),
+        ("s_bound", Joints(g.s_bound)), ("s_ratio", Joints(s_ratio)),
         ("u_star", Joints(g.u_star)), ("reconstruction", Joints(g.reconstruction)),
         ("compute_ns", ns32(c.compute_ns as i64)), ("wake_latency_ns", ns32(c.wake_latency_ns as i64)),
         ("safe_stop", Bool(c.safe_stop_k >= 0)),
@@ -377,8 +378,8 @@ mod tests {
         let p = PlantTelemetry::default();
         let c = ControllerTelemetry::default();
         for (chan, vals) in [
-            (Chan::Plant, plant_vals(&p, Some(&c), 1e-3)),
-            (Chan::Controller, controller_vals(&c)),
+            (Chan::Plant, plant_vals(&p, Some(&c), 1e-3).to_vec()),
+            (Chan::Controller, controller_vals(&c).to_vec()),
         ] {
             let names: Vec<&str> = fields(chan).map(|f| f.1).collect();
             let given: Vec<&str> = vals.iter().map(|v| v.0).collect();

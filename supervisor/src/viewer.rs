@@ -48,6 +48,10 @@ pub const URDF_PARAMETER: &str = "/robot_description";
 /// Messages a viewer may have waiting: 2 s of the default stream (100 Hz
 /// of each telemetry topic, 50 Hz of `/tf`) at 1 kHz.
 pub const QUEUE: usize = 512;
+/// The kernel's send buffer for a viewer: a viewer that stops reading
+/// backs up into its queue, where what is dropped is counted, instead of
+/// into seconds of stale data in the kernel.
+const SEND_BUFFER: usize = 64 * 1024;
 /// A viewer's thread looks for work this often when it has none.
 const IDLE: Duration = Duration::from_millis(1);
 /// At the end of the run a viewer gets this long to take what waits for it.
@@ -335,6 +339,9 @@ fn serve(
     rx: &Receiver<Frame>,
 ) -> Result<(), String> {
     stream.set_nodelay(true).map_err(|e| e.to_string())?;
+    socket2::SockRef::from(&stream)
+        .set_send_buffer_size(SEND_BUFFER)
+        .map_err(|e| e.to_string())?;
     // A stranger that connects and says nothing cannot hold this thread.
     stream
         .set_read_timeout(Some(Duration::from_secs(2)))

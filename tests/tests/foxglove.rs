@@ -263,3 +263,407 @@ fn a_runs_mcap_draws_the_robot_where_trajectory_csv_has_it_and_logs_the_stop() {
     }
     assert_eq!(panels.len(), configs.len());
 }
+
+// ---- Live: `rrr-supervisor --foxglove`, through a protocol client ----
+
+use foxglove::websocket::ws_protocol::client::{
+    FetchAsset, GetParameters, Subscribe, Subscription,
+};
+use foxglove::websocket::ws_protocol::server::{fetch_asset_response, ServerMessage};
+use foxglove::websocket::ws_protocol::JsonMessage as _;
+use rrr_supervisor::viewer::{SUBPROTOCOL, URDF_PARAMETER, URDF_URI};
+use std::net::TcpStream;
+use std::time::{Duration, Instant};
+use tungstenite::client::IntoClientRequest as _;
+use tungstenite::stream::MaybeTlsStream;
+use tungstenite::{Message, WebSocket};
+
+type Ws = WebSocket<MaybeTlsStream<TcpStream>>;
+
+/// A port nobody listens on now.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A Foxglove client: it connects (the supervisor may still be starting,
+/// so for up to 10 s), checks the subprotocol, and reads the server's
+/// hello. The advertised channels, by topic.
+fn connect(addr: &str) -> (Ws, HashMap<String, u64>) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let (mut ws, resp) = loop {
+        let mut req = format!("ws://{addr}").into_client_request().unwrap();
+        req.headers_mut()
+            .insert("Sec-WebSocket-Protocol", SUBPROTOCOL.parse().unwrap());
+        match tungstenite::connect(req) {
+            Ok(c) => break c,
+            Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(50)),
+            Err(e) => panic!("no Foxglove server on {addr}: {e}"),
+        }
+    };
+    assert_eq!(
+        resp.headers()["Sec-WebSocket-Protocol"].to_str().unwrap(),
+        SUBPROTOCOL
+    );
+    if let MaybeTlsStream::Plain(s) = ws.get_mut() {
+        s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+    }
+    let mut channels = HashMap::new();
+    while channels.is_empty() {
+        let msg = ws.read().unwrap();
+        match ServerMessage::try_from(&msg).unwrap() {
+            ServerMessage::ServerInfo(info) => {
+                let caps = serde_json::to_string(&info.capabilities).unwrap();
+                assert!(
+                    caps.contains("parameters") && caps.contains("assets"),
+                    "{caps}"
+                );
+            }
+            ServerMessage::Advertise(a) => {
+                for c in a.channels {
+                    channels.insert(c.topic.to_string(), c.id);
+                }
+            }
+            other => panic!("before advertise: {other:?}"),
+        }
+    }
+    (ws, channels)
+}
+
+fn subscribe_all(ws: &mut Ws, channels: &HashMap<String, u64>) -> HashMap<u32, String> {
+    let subs: Vec<(u32, &String, u64)> = channels
+        .iter()
+        .enumerate()
+        .map(|(i, (t, id))| (i as u32 + 7, t, *id))
+        .collect();
+    let msg = Subscribe::new(subs.iter().map(|(s, _, c)| Subscription::new(*s, *c)));
+    ws.send(Message::Text(msg.to_string().into())).unwrap();
+    subs.into_iter().map(|(s, t, _)| (s, t.clone())).collect()
+}
+
+/// Every parameter the server gave, against the value at its path in the
+/// run's own config (read back from its directory): the same values, and
+/// one parameter per value.
+fn assert_parameters_are_the_config(
+    params: &[foxglove::websocket::ws_protocol::parameter::Parameter],
+    dir: &Path,
+    urdf: &str,
+) {
+    let cfg = rrr_common::Config::load(&dir.join("config.toml")).unwrap();
+    let tree = serde_json::to_value(&cfg).unwrap();
+    let mut leaves = 0;
+    fn count(v: &serde_json::Value, n: &mut usize) {
+        match v {
+            serde_json::Value::Object(m) => m.values().for_each(|v| count(v, n)),
+            serde_json::Value::Array(a) if a.iter().all(|v| v.is_number()) => *n += 1,
+            serde_json::Value::Array(a) => a.iter().for_each(|v| count(v, n)),
+            _ => *n += 1,
+        }
+    }
+    count(&tree, &mut leaves);
+    assert_eq!(
+        params.len(),
+        leaves + 1,
+        "one parameter per config value, and the URDF"
+    );
+    for p in params {
+        let got = serde_json::to_value(p).unwrap();
+        if p.name == URDF_PARAMETER {
+            assert_eq!(got["value"], serde_json::json!(urdf));
+            continue;
+        }
+        let mut at = &tree;
+        for part in p.name.split('.') {
+            at = match part.parse::<usize>() {
+                Ok(i) if at.is_array() => &at[i],
+                _ => &at[part],
+            };
+        }
+        let want = at.clone();
+        let same = match (&got["value"], &want) {
+            (serde_json::Value::Number(a), serde_json::Value::Number(b)) => {
+                a.as_f64() == b.as_f64()
+            }
+            (a, b) => a == b,
+        };
+        assert!(
+            same,
+            "parameter {}: {} against the config's {want}",
+            p.name, got["value"]
+        );
+    }
+    for name in [
+        "controller.dsmc.lambda_p",
+        "controller.dsmc.mu",
+        "plant.flex.joint.0.stiffness",
+    ] {
+        assert!(
+            params.iter().any(|p| p.name.starts_with(name)),
+            "no parameter {name}"
+        );
+    }
+}
+
+/// A lockstep run watched live by a protocol client that subscribed to
+/// every topic before the run began: it gets the plant telemetry of every
+/// 10th sample, equal (at float32) to `trajectory.csv`, the transforms at
+/// 50 Hz where FK(q(k)) has the links, the URDF as topic, parameter and
+/// asset, and the config as parameters; nothing was dropped.
+#[test]
+fn a_live_viewer_sees_every_10th_sample_the_robot_and_the_config() {
+    let t = Trio::new("fox-live", &[]);
+    let out = t.out("run");
+    let addr = format!("127.0.0.1:{}", free_port());
+    let args = [
+        "--mode",
+        "lockstep",
+        "--out",
+        out.to_str().unwrap(),
+        "--foxglove",
+        &addr,
+    ];
+    let mut sup = t.spawn("supervisor", &args);
+    let (mut ws, channels) = connect(&addr);
+    for topic in [
+        "/rrr/plant",
+        "/rrr/controller",
+        TF_TOPIC,
+        LOG_TOPIC,
+        "/robot_description",
+    ] {
+        assert!(
+            channels.contains_key(topic),
+            "{topic} not advertised: {channels:?}"
+        );
+    }
+    let subs = subscribe_all(&mut ws, &channels);
+    let get = GetParameters::new(Vec::<String>::new()).with_id("all");
+    ws.send(Message::Text(get.to_string().into())).unwrap();
+    let fetch = FetchAsset::new(3, URDF_URI);
+    ws.send(Message::Text(fetch.to_string().into())).unwrap();
+    let (mut params, mut asset, mut desc) = (None, None, None);
+    while params.is_none() || asset.is_none() || desc.is_none() {
+        let msg = ws.read().unwrap();
+        match ServerMessage::try_from(&msg).unwrap() {
+            ServerMessage::ParameterValues(p) => params = Some(p.parameters),
+            ServerMessage::FetchAssetResponse(a) => asset = Some(a.into_owned()),
+            ServerMessage::MessageData(d) => {
+                assert_eq!(subs[&d.subscription_id], "/robot_description");
+                desc = Some(d.data.into_owned());
+            }
+            other => panic!("before the run: {other:?}"),
+        }
+    }
+    let mut controller = t.spawn("controller", &["--mode", "lockstep"]);
+    let mut plant = t.spawn("plant", &["--mode", "lockstep"]);
+
+    let mut got: HashMap<String, Vec<(u64, Vec<u8>)>> = HashMap::new();
+    loop {
+        match ws.read() {
+            Ok(msg) => {
+                if let Ok(ServerMessage::MessageData(d)) = ServerMessage::try_from(&msg) {
+                    got.entry(subs[&d.subscription_id].clone())
+                        .or_default()
+                        .push((d.log_time, d.data.into_owned()));
+                }
+            }
+            Err(tungstenite::Error::ConnectionClosed) => break,
+            Err(e) => panic!("reading the live stream: {e}"),
+        }
+    }
+    let res = [
+        plant.finish(rrr_tests::LIMIT),
+        controller.finish(rrr_tests::LIMIT),
+        sup.finish(rrr_tests::LIMIT),
+    ];
+    rrr_tests::assert_all_ok(&res, "live run");
+
+    let urdf = std::fs::read_to_string(out.join("robot.urdf")).unwrap();
+    let asset = asset.unwrap();
+    assert_eq!(asset.request_id, 3);
+    assert_eq!(
+        asset.payload,
+        fetch_asset_response::Payload::AssetData(urdf.as_bytes().into()),
+        "{URDF_URI}"
+    );
+    let d = desc.unwrap();
+    let n = u32::from_le_bytes(d[4..8].try_into().unwrap()) as usize;
+    assert_eq!(&d[8..8 + n - 1], urdf.as_bytes(), "/robot_description");
+    assert_parameters_are_the_config(&params.unwrap(), &out, &urdf);
+
+    // Plant telemetry: every 10th sample, each equal to its csv row at f32.
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rows: HashMap<u64, Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l
+                .split(',')
+                .map(|x| x.parse().unwrap_or(f64::NAN))
+                .collect();
+            (v[0] as u64, v)
+        })
+        .collect();
+    let plant_msgs = &got["/rrr/plant"];
+    let tenth = rows.keys().filter(|k| *k % 10 == 0).count();
+    assert_eq!(
+        plant_msgs.len(),
+        tenth,
+        "every 10th sample of {}",
+        rows.len()
+    );
+    let f32s = |row: &Vec<f64>, name: &str| -> Vec<f64> {
+        (1..=3)
+            .map(|i| row[col(&format!("{name}_{i}"))] as f32 as f64)
+            .collect()
+    };
+    for (log_time, data) in plant_msgs {
+        let v = rrr_supervisor::outputs::decode_message("/rrr/plant", data).unwrap();
+        let k = v["k"].as_u64().unwrap();
+        assert_eq!((k % 10, *log_time), (0, k * 1_000_000));
+        let row = &rows[&k];
+        for name in ["y", "q", "tau_cmd", "tau_applied"] {
+            assert_eq!(
+                v[name],
+                serde_json::json!(f32s(row, name)),
+                "k = {k}: {name}"
+            );
+        }
+        let e: Vec<f64> = (1..=3)
+            .map(|i| (row[col(&format!("q_{i}"))] - row[col(&format!("q_r_{i}"))]) as f32 as f64)
+            .collect();
+        assert_eq!(v["e"], serde_json::json!(e), "k = {k}: e");
+    }
+    assert_eq!(got["/rrr/controller"].len(), tenth, "controller telemetry");
+
+    // The robot: /tf at 50 Hz, where FK(q(k)) of trajectory.csv has the links.
+    let cfg = default_config();
+    let robot = Robot::from_config(&cfg.robot);
+    let tf = &got[TF_TOPIC];
+    assert_eq!(
+        tf.len(),
+        rows.keys().filter(|k| *k % 20 == 0).count(),
+        "/tf at 50 Hz"
+    );
+    for (log_time, data) in tf {
+        let k = log_time / 1_000_000;
+        let q: [f64; 3] = core::array::from_fn(|i| rows[&k][col(&format!("q_{}", i + 1))]);
+        let fk = robot.forward_kinematics(&Vector3::from(q));
+        let world = in_base(&FrameTransforms::decode(&data[..]).unwrap());
+        for (i, link) in LINKS.iter().enumerate() {
+            let err = (world[*link] - fk[i]).abs().max();
+            assert!(err < 1e-9, "live /tf at k = {k}, {link}: {err}");
+        }
+    }
+
+    let r = rrr_tests::report(&out);
+    let v = r.viewer.expect("the report's viewer");
+    assert_eq!(v.every, 10);
+    assert_eq!(v.viewers.len(), 1, "{v:?}");
+    let me = &v.viewers[0];
+    assert_eq!(me.dropped, 0, "{me:?}");
+    let received: usize = got.values().map(Vec::len).sum();
+    assert_eq!(
+        me.sent as usize,
+        received + 1,
+        "sent: the data and the URDF"
+    );
+    assert_eq!(me.subscribed.len(), channels.len(), "{me:?}");
+}
+
+/// A viewer that subscribes to everything at every sample
+/// (`foxglove_every = 1`) and then never reads, its receive buffer at the
+/// kernel's minimum: the run's trajectory and tracking figures equal
+/// those of the same run without the server, and what could not reach
+/// the viewer is counted as dropped for it.
+#[test]
+fn a_viewer_that_never_reads_loses_its_own_messages_not_the_run() {
+    let t = Trio::new(
+        "fox-stall",
+        &[("foxglove_every = 10", "foxglove_every = 1")],
+    );
+    let plain = {
+        let _g = serial();
+        t.run_ok("lockstep", "plain")
+    };
+    let out = t.out("watched");
+    let addr = format!("127.0.0.1:{}", free_port());
+    let args = [
+        "--mode",
+        "lockstep",
+        "--out",
+        out.to_str().unwrap(),
+        "--foxglove",
+        &addr,
+    ];
+    let _g = serial();
+    let mut sup = t.spawn("supervisor", &args);
+    let (mut ws, channels) = connect(&addr);
+    if let MaybeTlsStream::Plain(s) = ws.get_mut() {
+        use std::os::fd::AsRawFd as _;
+        let small: libc::c_int = 1;
+        // SAFETY: a valid socket and an int option of its size.
+        let rc = unsafe {
+            libc::setsockopt(
+                s.as_raw_fd(),
+                libc::SOL_SOCKET,
+                libc::SO_RCVBUF,
+                (&small as *const libc::c_int).cast(),
+                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+            )
+        };
+        assert_eq!(rc, 0);
+    }
+    subscribe_all(&mut ws, &channels);
+    // The server takes the subscription before the loop starts.
+    std::thread::sleep(Duration::from_millis(300));
+    let mut controller = t.spawn("controller", &["--mode", "lockstep"]);
+    let mut plant = t.spawn("plant", &["--mode", "lockstep"]);
+    let res = [
+        plant.finish(rrr_tests::LIMIT),
+        controller.finish(rrr_tests::LIMIT),
+        sup.finish(rrr_tests::LIMIT),
+    ];
+    drop(ws);
+    rrr_tests::assert_all_ok(&res, "watched run");
+
+    assert_eq!(
+        rrr_tests::trajectory(&out),
+        rrr_tests::trajectory(&plain),
+        "trajectory.csv with a stalled viewer"
+    );
+    let (a, b) = (rrr_tests::report(&plain), rrr_tests::report(&out));
+    assert_eq!(a.run.samples, b.run.samples);
+    assert_eq!(a.tracking, b.tracking);
+    assert_eq!(a.sliding, b.sliding);
+    assert_eq!(a.observer, b.observer);
+    assert_eq!(b.timing.deadline_misses, 0);
+    assert!(a.viewer.is_none());
+    let v = b.viewer.expect("the report's viewer");
+    assert_eq!(v.viewers.len(), 1, "{v:?}");
+    let me = &v.viewers[0];
+    assert!(me.dropped > 0, "a viewer that never reads: {me:?}");
+    eprintln!(
+        "stalled viewer: {} messages sent, {} dropped, run of {} samples",
+        me.sent, me.dropped, b.run.samples
+    );
+}
+
+/// `--foxglove` takes HOST:PORT: anything else is one line, exit 2.
+#[test]
+fn a_bad_foxglove_address_is_one_line_and_exit_2() {
+    let t = Trio::new("fox-bad", &[]);
+    for bad in ["localhost", "127.0.0.1", "127.0.0.1:99999"] {
+        let out = t
+            .spawn("supervisor", &["--foxglove", bad])
+            .finish(rrr_tests::LIMIT);
+        assert_eq!(out.1.code(), Some(2), "--foxglove {bad}: {}", out.2);
+        assert_eq!(out.2.trim().lines().count(), 1, "{}", out.2);
+        assert!(out.2.contains("--foxglove"), "{}", out.2);
+    }
+}
