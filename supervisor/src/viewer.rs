@@ -52,8 +52,10 @@ pub const QUEUE: usize = 512;
 /// backs up into its queue, where what is dropped is counted, instead of
 /// into seconds of stale data in the kernel.
 const SEND_BUFFER: usize = 64 * 1024;
-/// A viewer's thread looks for work this often when it has none.
-const IDLE: Duration = Duration::from_millis(1);
+/// A viewer's thread looks for work this often when it has none: at 1 ms
+/// its wake-ups cost the supervisor about 30 µs of CPU a sample; the
+/// stream is 100 Hz, and 5 ms is within a frame of the viewer's.
+const IDLE: Duration = Duration::from_millis(5);
 /// At the end of the run a viewer gets this long to take what waits for it.
 const DRAIN: Duration = Duration::from_secs(2);
 
