@@ -134,8 +134,9 @@ pub struct ViewerStats {
     pub subscribed: Vec<String>,
     /// Messages written to its socket.
     pub sent: u64,
-    /// Messages dropped because its queue was full: it read slower than
-    /// the run published.
+    /// Messages meant for it and never written to its socket: its queue
+    /// was full (it read slower than the run published), or they still
+    /// waited when it left or the end of the run's drain came.
     pub dropped: u64,
 }
 

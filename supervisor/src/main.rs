@@ -81,6 +81,11 @@ fn run(args: RunArgs) -> CmdResult {
             })
         })
         .transpose()?;
+    if foxglove.is_some() && !cfg!(feature = "live-viewer") {
+        return Err(Failure::bad_input(
+            "--foxglove: this rrr-supervisor was built without its live-viewer feature",
+        ));
+    }
     let (cfg, node) = start_process(PROGRAM, &overrides, "supervisor")?;
     rrr_controller::laws::check(&cfg).map_err(|e| Failure::bad_input(e.to_string()))?;
     std::fs::create_dir_all(&out).map_err(|e| {

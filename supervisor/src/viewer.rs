@@ -17,7 +17,7 @@
 
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TryRecvError, TrySendError};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TryRecvError};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -72,8 +72,10 @@ struct Viewer {
     /// Per topic: 0, or its subscription id + 1.
     subs: [AtomicU32; TOPICS.len()],
     tx: SyncSender<Frame>,
+    /// Messages meant for it; what was not `sent` was dropped: a full
+    /// queue, or what still waited when it left or the run's drain ended.
+    offered: AtomicU64,
     sent: AtomicU64,
-    dropped: AtomicU64,
     gone: AtomicBool,
 }
 
@@ -91,7 +93,10 @@ impl Viewer {
                 .map(|t| t.name().to_string())
                 .collect(),
             sent: self.sent.load(Ordering::Relaxed),
-            dropped: self.dropped.load(Ordering::Relaxed),
+            dropped: self
+                .offered
+                .load(Ordering::Relaxed)
+                .saturating_sub(self.sent.load(Ordering::Relaxed)),
         }
     }
 }
@@ -186,9 +191,8 @@ impl LiveServer {
                     log_time,
                     data: data.clone(),
                 };
-                if let Err(TrySendError::Full(_)) = v.tx.try_send(frame) {
-                    v.dropped.fetch_add(1, Ordering::Relaxed);
-                }
+                v.offered.fetch_add(1, Ordering::Relaxed);
+                let _ = v.tx.try_send(frame);
             }
         });
     }
@@ -293,8 +297,8 @@ fn accept_until_stopped(listener: &TcpListener, shared: &Arc<Shared>) {
                     peer,
                     subs: Default::default(),
                     tx,
+                    offered: AtomicU64::new(0),
                     sent: AtomicU64::new(0),
-                    dropped: AtomicU64::new(0),
                     gone: AtomicBool::new(false),
                 });
                 let (s, me) = (shared.clone(), v.clone());
@@ -452,6 +456,7 @@ fn answer(
                 me.subs[t as usize].store(sub.id + 1, Ordering::Relaxed);
                 if t == Topic::RobotDescription {
                     let m = MessageData::new(sub.id, 0, &shared.description[..]).to_bytes();
+                    me.offered.fetch_add(1, Ordering::Relaxed);
                     write(ws, Message::Binary(m.into()))?;
                     me.sent.fetch_add(1, Ordering::Relaxed);
                 }

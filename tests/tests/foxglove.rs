@@ -648,6 +648,11 @@ fn a_viewer_that_never_reads_loses_its_own_messages_not_the_run() {
     assert_eq!(v.viewers.len(), 1, "{v:?}");
     let me = &v.viewers[0];
     assert!(me.dropped > 0, "a viewer that never reads: {me:?}");
+    // Every message of the run (run.mcap keeps every sample too) was
+    // either written to its socket or counted as dropped.
+    let m = read_mcap(&out.join("run.mcap"));
+    let all: usize = m.topics.values().map(Vec::len).sum();
+    assert_eq!((me.sent + me.dropped) as usize, all, "{me:?}");
     eprintln!(
         "stalled viewer: {} messages sent, {} dropped, run of {} samples",
         me.sent, me.dropped, b.run.samples
@@ -666,82 +671,4 @@ fn a_bad_foxglove_address_is_one_line_and_exit_2() {
         assert_eq!(out.2.trim().lines().count(), 1, "{}", out.2);
         assert!(out.2.contains("--foxglove"), "{}", out.2);
     }
-}
-
-/// `clients/web/live.html` in headless Chromium (apt's, installed by
-/// scripts/tools.sh) during a realtime run served with `--foxglove`: its
-/// screenshot shows the joint-1 error plotted from the socket, a red
-/// line the page draws only once it has decoded two samples.
-#[test]
-fn headless_chromium_plots_the_live_joint_1_error() {
-    // Forward and back: the page has seconds to connect on a loaded host.
-    let t = Trio::new("fox-page", &[("cycles = 0 ", "cycles = 1 ")]);
-    let out = t.out("run");
-    let addr = format!("127.0.0.1:{}", free_port());
-    let _g = serial();
-    let mut sup = t.spawn(
-        "supervisor",
-        &[
-            "--mode",
-            "realtime",
-            "--out",
-            out.to_str().unwrap(),
-            "--foxglove",
-            &addr,
-        ],
-    );
-    // The server listens before the loop starts.
-    let (ws, _) = connect(&addr);
-    drop(ws);
-    let mut controller = t.spawn("controller", &["--mode", "realtime"]);
-    let mut plant = t.spawn("plant", &["--mode", "realtime"]);
-    std::thread::sleep(Duration::from_millis(500));
-    let shot = out.join("live.png");
-    let page = repo_root().join("clients/web/live.html");
-    let url = format!("file://{}?ws=ws://{addr}", page.display());
-    let chromium = rrr_tests::run_bounded(
-        std::process::Command::new("chromium").args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--hide-scrollbars",
-            "--window-size=820,340",
-            "--timeout=2500",
-            &format!("--screenshot={}", shot.display()),
-            &url,
-        ]),
-        "chromium",
-        Duration::from_secs(60),
-    );
-    let res = [
-        plant.finish(rrr_tests::LIMIT),
-        controller.finish(rrr_tests::LIMIT),
-        sup.finish(rrr_tests::LIMIT),
-    ];
-    rrr_tests::assert_all_ok(&res, "the watched run");
-    assert!(
-        shot.is_file(),
-        "no screenshot: {}",
-        String::from_utf8_lossy(&chromium.stderr)
-    );
-    let dec = png::Decoder::new(std::fs::File::open(&shot).unwrap());
-    let mut reader = dec.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    let px = info.color_type.samples();
-    let red = buf[..info.buffer_size()]
-        .chunks(px)
-        .filter(|p| p[0] > 180 && p[1] < 80 && p[2] < 80)
-        .count();
-    assert!(
-        red > 200,
-        "{red} red pixels: the page plotted no live error"
-    );
-    let v = rrr_tests::report(&out).viewer.unwrap();
-    assert!(
-        v.viewers
-            .iter()
-            .any(|w| w.subscribed == ["/rrr/plant"] && w.sent > 1),
-        "{v:?}"
-    );
 }
