@@ -289,6 +289,15 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// `t`'s supervisor in lockstep into `out`, serving Foxglove on a free
+/// port: it, and that address.
+fn watched_supervisor(t: &Trio, out: &Path) -> (rrr_tests::Proc, String) {
+    let addr = format!("127.0.0.1:{}", free_port());
+    let out = out.to_str().unwrap();
+    let args = ["--mode", "lockstep", "--out", out, "--foxglove", &addr];
+    (t.spawn("supervisor", &args), addr)
+}
+
 /// A Foxglove client: it connects (the supervisor may still be starting,
 /// so for up to 10 s), checks the subprotocol, and reads the server's
 /// hello. The advertised channels, by topic.
@@ -416,16 +425,7 @@ fn assert_parameters_are_the_config(
 fn a_live_viewer_sees_every_10th_sample_the_robot_and_the_config() {
     let t = Trio::new("fox-live", &[]);
     let out = t.out("run");
-    let addr = format!("127.0.0.1:{}", free_port());
-    let args = [
-        "--mode",
-        "lockstep",
-        "--out",
-        out.to_str().unwrap(),
-        "--foxglove",
-        &addr,
-    ];
-    let mut sup = t.spawn("supervisor", &args);
+    let (mut sup, addr) = watched_supervisor(&t, &out);
     let (mut ws, channels) = connect(&addr);
     for topic in [
         "/rrr/plant",
@@ -592,17 +592,8 @@ fn a_viewer_that_never_reads_loses_its_own_messages_not_the_run() {
         t.run_ok("lockstep", "plain")
     };
     let out = t.out("watched");
-    let addr = format!("127.0.0.1:{}", free_port());
-    let args = [
-        "--mode",
-        "lockstep",
-        "--out",
-        out.to_str().unwrap(),
-        "--foxglove",
-        &addr,
-    ];
     let _g = serial();
-    let mut sup = t.spawn("supervisor", &args);
+    let (mut sup, addr) = watched_supervisor(&t, &out);
     let (mut ws, channels) = connect(&addr);
     if let MaybeTlsStream::Plain(s) = ws.get_mut() {
         use std::os::fd::AsRawFd as _;
