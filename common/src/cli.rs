@@ -13,6 +13,10 @@ use toml_edit::{DocumentMut, ImDocument, Item, Value};
 use crate::config::ConfigError;
 use crate::Config;
 
+/// Where `--foxglove` with no address serves the live view: Foxglove's
+/// own default for a WebSocket connection.
+pub const FOXGLOVE_ADDR: &str = "127.0.0.1:8765";
+
 /// How a binary ends. Every rrr binary and script uses these three codes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Exit {

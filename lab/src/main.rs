@@ -139,7 +139,7 @@ enum Cmd {
         #[arg(long, default_value = "results/run")]
         out: PathBuf,
         /// Pass --foxglove [ADDR] to the supervisor: the run live in Foxglove.
-        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = rrr_common::cli::FOXGLOVE_ADDR)]
         foxglove: Option<String>,
     },
     /// The trio as two hosts on one machine (root): robot and operator

@@ -54,7 +54,7 @@ pub struct SplitArgs {
     pub live: bool,
     /// Pass --foxglove [ADDR] to the supervisor on the operator's host:
     /// the remote robot live in Foxglove, from the operator's namespace.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = rrr_common::cli::FOXGLOVE_ADDR)]
     pub foxglove: Option<String>,
     /// Join the bridges over plain TCP, not mutual TLS with throw-away
     /// certificates (anyone who reaches the robot's endpoint joins).

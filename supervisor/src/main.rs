@@ -41,7 +41,7 @@ struct RunArgs {
     /// Serve the run live to Foxglove (its WebSocket protocol) on ADDR
     /// (default 127.0.0.1:8765): the topics of run.mcap, the config as
     /// parameters, the URDF. Telemetry at every recording.foxglove_every-th sample.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = rrr_common::cli::FOXGLOVE_ADDR)]
     foxglove: Option<String>,
 }
 

@@ -144,8 +144,8 @@ impl SupervisorLoop {
         });
     }
 
-    /// Stream the recordings into `dir` from now on (writer thread).
-    /// Record into `dir`; serve live viewers on `foxglove` if given.
+    /// Stream the recordings into `dir` from now on (writer thread), and
+    /// serve live viewers on `foxglove` if given.
     pub fn record_to(
         &mut self,
         dir: &std::path::Path,

@@ -349,12 +349,9 @@ impl Recorder {
                 .transpose()?,
             last_k: None,
         };
+        // rrr-supervisor refuses --foxglove as bad input in such a build.
         #[cfg(not(feature = "live-viewer"))]
-        if foxglove.is_some() {
-            return Err(
-                "--foxglove: this rrr-supervisor was built without the live-viewer feature".into(),
-            );
-        }
+        let _ = foxglove;
         let flush = Duration::from_secs_f64(cfg.flush_interval);
         // Every batch holds at least one record: the queue's bound in
         // records bounds the channel as well.

@@ -38,7 +38,6 @@ use tungstenite::{Message, WebSocket};
 use crate::topics::{self, Encoder, Topic, TOPICS};
 use crate::Record;
 
-pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 /// The WebSocket subprotocol Foxglove speaks.
 pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
 /// Where the URDF is as an asset (`fetchAsset`), for a URDF layer by URL.
