@@ -305,7 +305,17 @@ fn a_cut_link_is_a_supervisor_loss_on_the_robot_and_a_gap_at_the_operator() {
                     controller.contains("continuing unsupervised"),
                     "{controller}"
                 );
-                assert_eq!(r.faults.controlled_stop_k, None);
+                // No stop of the controller's own; one the supervisor
+                // commanded is still obeyed (CI: a loaded host's miss rule
+                // stopped it at k 1462, before the cut).
+                match (&r.faults.safe_stop, r.faults.controlled_stop_k) {
+                    (_, None) => {}
+                    (Some(s), Some(k)) => {
+                        assert!(k >= s.k, "{s:?} {k}");
+                        eprintln!("the supervisor stopped first: {s:?}");
+                    }
+                    (None, Some(k)) => panic!("{policy}: a stop at k {k} nobody commanded"),
+                }
             }
         }
         // The plant ran to its end either way.
