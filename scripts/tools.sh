@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # What the tests need beyond the Rust toolchain, into the per-machine cache:
 #   scripts/tools.sh CACHE        (scripts/test.sh calls it; log in CACHE/tools.log)
-# tmux (the live-view test) from apt; iceoryx2's own link tunnel (the
+# tmux (the live-view test) and chromium (the Foxglove live page's
+# headless test) from apt; iceoryx2's own link tunnel (the
 # interoperability test) built from crates.io into CACHE/iox2-tunnel-0.10.0;
 # a venv with the iceoryx2 0.10.0 bindings from PyPI (the Python client's
 # tests) in CACHE/venv-iceoryx2-0.10.0, and one with the reference MCAP
@@ -18,6 +19,7 @@ exec >>"$CACHE/tools.log" 2>&1
 
 APT=()
 command -v tmux >/dev/null || APT+=(tmux)
+command -v chromium >/dev/null || APT+=(chromium)
 if (( ${#APT[@]} )); then
     SUDO=()
     [[ $(id -u) == 0 ]] || SUDO=(sudo)

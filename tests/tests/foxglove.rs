@@ -278,7 +278,7 @@ use tungstenite::client::IntoClientRequest as _;
 use tungstenite::stream::MaybeTlsStream;
 use tungstenite::{Message, WebSocket};
 
-type Ws = WebSocket<MaybeTlsStream<TcpStream>>;
+pub(crate) type Ws = WebSocket<MaybeTlsStream<TcpStream>>;
 
 /// A port nobody listens on now.
 fn free_port() -> u16 {
@@ -291,7 +291,7 @@ fn free_port() -> u16 {
 
 /// `t`'s supervisor in lockstep into `out`, serving Foxglove on a free
 /// port: it, and that address.
-fn watched_supervisor(t: &Trio, out: &Path) -> (rrr_tests::Proc, String) {
+pub(crate) fn watched_supervisor(t: &Trio, out: &Path) -> (rrr_tests::Proc, String) {
     let addr = format!("127.0.0.1:{}", free_port());
     let out = out.to_str().unwrap();
     let args = ["--mode", "lockstep", "--out", out, "--foxglove", &addr];
@@ -301,7 +301,7 @@ fn watched_supervisor(t: &Trio, out: &Path) -> (rrr_tests::Proc, String) {
 /// A Foxglove client: it connects (the supervisor may still be starting,
 /// so for up to 10 s), checks the subprotocol, and reads the server's
 /// hello. The advertised channels, by topic.
-fn connect(addr: &str) -> (Ws, HashMap<String, u64>) {
+pub(crate) fn connect(addr: &str) -> (Ws, HashMap<String, u64>) {
     let deadline = Instant::now() + Duration::from_secs(10);
     let (mut ws, resp) = loop {
         let mut req = format!("ws://{addr}").into_client_request().unwrap();

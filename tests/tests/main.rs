@@ -16,6 +16,7 @@ mod exclusive;
 mod faults;
 mod foxglove;
 mod laws;
+mod live_page;
 mod monitor;
 mod observability;
 mod paper;
