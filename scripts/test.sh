@@ -3,7 +3,7 @@
 # The quick tier:             scripts/test.sh --quick
 #   formatting, clippy as the workspace builds, the unit tests, the CLI
 #   checks and one lockstep trio (see tests/tests/main.rs).
-# Tools from the registries (tmux, iceoryx2's link tunnel, the Python
+# Tools from the registries (tmux, chromium, iceoryx2's link tunnel, the Python
 # bindings' venv) and the dependencies' build outputs live in a per-machine
 # cache, $RRR_CACHE (default ~/.cache/rrr); the workspace builds fresh.
 # Exit 1 if anything fails, 2 on a bad flag.
