@@ -298,6 +298,19 @@ pub(crate) fn watched_supervisor(t: &Trio, out: &Path) -> (rrr_tests::Proc, Stri
     (t.spawn("supervisor", &args), addr)
 }
 
+/// The lockstep loop under `watched_supervisor`, once its viewers are
+/// ready: all three exit cleanly.
+pub(crate) fn run_watched(t: &Trio, sup: &mut rrr_tests::Proc, what: &str) {
+    let mut controller = t.spawn("controller", &["--mode", "lockstep"]);
+    let mut plant = t.spawn("plant", &["--mode", "lockstep"]);
+    let res = [
+        plant.finish(rrr_tests::LIMIT),
+        controller.finish(rrr_tests::LIMIT),
+        sup.finish(rrr_tests::LIMIT),
+    ];
+    rrr_tests::assert_all_ok(&res, what);
+}
+
 /// A Foxglove client: it connects (the supervisor may still be starting,
 /// so for up to 10 s), checks the subprotocol, and reads the server's
 /// hello. The advertised channels, by topic.
@@ -613,15 +626,8 @@ fn a_viewer_that_never_reads_loses_its_own_messages_not_the_run() {
     subscribe_all(&mut ws, &channels);
     // The server takes the subscription before the loop starts.
     std::thread::sleep(Duration::from_millis(300));
-    let mut controller = t.spawn("controller", &["--mode", "lockstep"]);
-    let mut plant = t.spawn("plant", &["--mode", "lockstep"]);
-    let res = [
-        plant.finish(rrr_tests::LIMIT),
-        controller.finish(rrr_tests::LIMIT),
-        sup.finish(rrr_tests::LIMIT),
-    ];
+    run_watched(&t, &mut sup, "watched run");
     drop(ws);
-    rrr_tests::assert_all_ok(&res, "watched run");
 
     assert_eq!(
         rrr_tests::trajectory(&out),

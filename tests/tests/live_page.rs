@@ -13,7 +13,7 @@ use serde_json::{json, Value};
 use tungstenite::stream::MaybeTlsStream;
 use tungstenite::{Message, WebSocket};
 
-use crate::foxglove::{connect, watched_supervisor};
+use crate::foxglove::{connect, run_watched, watched_supervisor};
 use rrr_tests::{repo_root, serial, Trio};
 
 /// How long the browser may take to start, load the page or reach a
@@ -192,14 +192,7 @@ fn headless_chromium_plots_the_live_joint_1_error() {
     let page = browser.open(&format!("file://{}?ws=ws://{addr}", page.display()));
     browser.await_title(&page, |t| t == "ready");
 
-    let mut controller = t.spawn("controller", &["--mode", "lockstep"]);
-    let mut plant = t.spawn("plant", &["--mode", "lockstep"]);
-    let res = [
-        plant.finish(rrr_tests::LIMIT),
-        controller.finish(rrr_tests::LIMIT),
-        sup.finish(rrr_tests::LIMIT),
-    ];
-    rrr_tests::assert_all_ok(&res, "the watched run");
+    run_watched(&t, &mut sup, "the watched run");
     let title = browser.await_title(&page, |t| t.starts_with("closed"));
 
     // What the page decoded: (t, e_1) of every 10th sample.
