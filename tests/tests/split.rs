@@ -306,8 +306,8 @@ fn a_cut_link_is_a_supervisor_loss_on_the_robot_and_a_gap_at_the_operator() {
                     "{controller}"
                 );
                 // No stop of the controller's own; one the supervisor
-                // commanded is still obeyed (CI: a loaded host's miss rule
-                // stopped it at k 1462, before the cut).
+                // commanded is still obeyed (CI: on a loaded host the
+                // supervisor stopped the robot at k 1462, before the cut).
                 match (&r.faults.safe_stop, r.faults.controlled_stop_k) {
                     (_, None) => {}
                     (Some(s), Some(k)) => {
